@@ -1,0 +1,1 @@
+"""ftplan service: every interface to the solver (API schemas, the ``ftplan`` command line)."""

@@ -1,0 +1,178 @@
+"""Request and response models (pydantic v2), one pair per operation.
+
+The command line and the HTTP API serve these models unchanged.  Validation happens here, at the
+boundary: sizes are capped, numbers must be finite, angles are radians; the solver then receives
+clean arrays.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Angle = Annotated[float, Field(allow_inf_nan=False, ge=-100.0, le=100.0, description="radians")]
+Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
+
+MAX_JOINTS = 12
+MAX_TASK_POINTS = 100
+MAX_CONFIGURATIONS = 10_000
+MAX_GRID = 200
+
+StepDeg = Annotated[
+    float,
+    Field(
+        allow_inf_nan=False,
+        ge=0.25,
+        le=10.0,
+        description="joint-space step along the manifold, in degrees (a figure setting, not an angle input)",
+    ),
+]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# ------------------------------------------------------------------------------------ robots
+JointLimit = Annotated[list[Angle], Field(min_length=2, max_length=2)]
+
+
+class PresetRobot(_Model):
+    """A robot by preset name (see ``GET /v1/robots`` or ``ftplan robots``)."""
+
+    preset: Literal["planar3", "planar3-100", "puma560", "panda"]
+
+
+class PlanarRobot(_Model):
+    """A planar chain of revolute joints, base at the origin."""
+
+    type: Literal["planar"]
+    link_lengths: Annotated[list[Positive], Field(min_length=2, max_length=MAX_JOINTS)]
+    joint_limits: Annotated[list[JointLimit | None], Field(max_length=MAX_JOINTS)] | None = Field(
+        default=None, description="[lo, hi] in radians, or null for a continuous joint; null: all continuous"
+    )
+    task: Literal["position", "pose"] = "position"
+    link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0)]], Field(max_length=MAX_JOINTS)] | None = None
+
+
+class DHLinkModel(_Model):
+    """One revolute DH link: lengths in the robot's unit, angles in radians."""
+
+    a: Finite
+    alpha: Angle
+    d: Finite
+    offset: Angle = 0.0
+
+
+class DHRobot(_Model):
+    """A spatial chain from Denavit-Hartenberg parameters."""
+
+    type: Literal["dh"]
+    convention: Literal["standard", "modified"] = "standard"
+    links: Annotated[list[DHLinkModel], Field(min_length=4, max_length=MAX_JOINTS)]
+    tool: Annotated[list[Finite], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    joint_limits: Annotated[list[JointLimit | None], Field(max_length=MAX_JOINTS)] | None = None
+    task: Literal["position", "pose"] = "position"
+    link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0)]], Field(max_length=MAX_JOINTS + 1)] | None = None
+
+
+RobotSpec = Annotated[Union[PresetRobot, PlanarRobot, DHRobot], Field(union_mode="left_to_right")]
+
+TaskVector = Annotated[list[Finite], Field(min_length=2, max_length=6)]
+Configuration = Annotated[list[Angle], Field(min_length=2, max_length=MAX_JOINTS)]
+Interval = Annotated[list[float], Field(min_length=2, max_length=2, description="[lo, hi] radians, lo <= hi")]
+
+
+# ------------------------------------------------------------------------------ self-motion
+class SelfMotionRequest(_Model):
+    robot: RobotSpec
+    target: TaskVector
+    step_deg: StepDeg = 2.0
+    refine_bounds: bool = Field(default=True, description="refine the bounding boxes with the NLP")
+
+
+class ComponentOut(BaseModel):
+    closed: bool
+    dimension: int
+    length_deg: float
+    samples: list[list[float]]
+    bounds: list[Interval]
+    max_error: float
+
+
+class SelfMotionResponse(BaseModel):
+    components: list[ComponentOut]
+    total_length_deg: float
+    timing_ms: float
+
+
+# ------------------------------------------------------------------------ failure tolerance
+class FailureToleranceRequest(_Model):
+    robot: RobotSpec
+    configurations: Annotated[list[Configuration], Field(min_length=1, max_length=MAX_CONFIGURATIONS)]
+
+
+class FailureToleranceResponse(BaseModel):
+    k_fm: list[float]
+    per_joint: list[list[float]]
+    worst_joint: list[int] = Field(description="0-based index of the joint whose failure is worst")
+    timing_ms: float
+
+
+# ------------------------------------------------------------------------ joint constraints
+class JointConstraintsRequest(_Model):
+    robot: RobotSpec
+    task_points: Annotated[list[TaskVector], Field(min_length=1, max_length=MAX_TASK_POINTS)]
+    step_deg: StepDeg = 2.0
+
+
+class PointOut(BaseModel):
+    bounds: list[Interval]
+    coverage: list[list[Interval]] = Field(description="per joint, the union of the components' ranges")
+    components: list[list[Interval]]
+    k_fm_max: float
+    k_fm_min: float
+
+
+class JointConstraintsResponse(BaseModel):
+    per_point: list[PointOut]
+    constraints: list[Interval] | None
+    feasible: bool
+    witnesses: list[list[float] | None]
+    margins: list[float | None] = Field(description="distance of each witness from the nearest constraint face, rad")
+    unreachable: list[int]
+    ranking: list[int] = Field(description="task point indices, most failure tolerant (best k_fm) first")
+    reason: str
+    timing_ms: float
+
+
+# --------------------------------------------------------------------------- workspace map
+class WorkspaceMapRequest(_Model):
+    robot: RobotSpec
+    x_range: Annotated[list[Finite], Field(min_length=2, max_length=2)]
+    y_range: Annotated[list[Finite], Field(min_length=2, max_length=2)]
+    nx: Annotated[int, Field(ge=1, le=MAX_GRID)] = 21
+    ny: Annotated[int, Field(ge=1, le=MAX_GRID)] = 21
+    step_deg: StepDeg = 2.0
+    refine_bounds: bool = False
+
+
+class WorkspaceMapResponse(BaseModel):
+    x: list[float]
+    y: list[float]
+    best_k_fm: list[list[float | None]] = Field(description="[iy][ix]; null where unreachable")
+    box_size: list[list[float | None]] = Field(description="sum of joint ranges of the bounding box, rad")
+    timing_ms: float
+
+
+# ----------------------------------------------------------------------------------- robots
+class RobotInfo(BaseModel):
+    name: str
+    description: str
+    parameters: dict
+
+
+class RobotsResponse(BaseModel):
+    robots: list[RobotInfo]

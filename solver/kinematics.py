@@ -1,0 +1,444 @@
+"""Kinematics: CasADi forward kinematics and Jacobians (built once per robot, cached) and a
+vectorized numpy forward kinematics of all joint points over many configurations at once.
+
+Symbols: ``theta`` (n,) joint angles [rad]; ``x`` (m,) task vector (see :mod:`solver.robots`);
+``J = dx/dtheta`` (m, n).  For pose tasks of spatial arms the Jacobian is the geometric one
+``[J_v; J_w]`` (angular velocity rows), and the task error is
+``e = [p* - p ; 1/2 vee(R* R^T - R R*^T)]``, which vanishes exactly when the tool pose equals the
+target (for orientation errors below pi) and whose derivative is ``-J`` at the solution, so the
+Newton step ``theta += J^+ e`` converges quadratically.
+
+The *target parameter* ``xp`` passed to the CasADi functions is the task vector itself, except for
+spatial pose tasks where it is ``[p*, vec(R*)]`` (12 values, ``R*`` row-major) so that no
+rotation-vector singularity enters the symbolic graph.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from .errors import InvalidInputError
+from .robots import Robot
+
+_OPTS = {"cse": True}
+
+
+def _rot_x(a):
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
+
+
+def _rot_z(a):
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def _vee_skew_part(M):
+    """``vee((M - M^T) / 2)`` for a 3x3 matrix."""
+    return 0.5 * ca.vertcat(M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1])
+
+
+def rotation_vector_to_matrix(rv: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula: rotation vector (axis * angle, rad) -> 3x3 rotation matrix."""
+    rv = np.asarray(rv, dtype=float)
+    a = float(np.linalg.norm(rv))
+    K = np.array([[0, -rv[2], rv[1]], [rv[2], 0, -rv[0]], [-rv[1], rv[0], 0]])
+    if a < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + math.sin(a) / a * K + (1 - math.cos(a)) / a**2 * (K @ K)
+
+
+def matrix_to_rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`rotation_vector_to_matrix` (angle in [0, pi]); works on (..., 3, 3)."""
+    R = np.asarray(R, dtype=float)
+    tr = np.trace(R, axis1=-2, axis2=-1)
+    ang = np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0))
+    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    s = np.sin(ang)
+    small = s < 1e-6
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rv = w * (ang / (2 * np.where(small, 1.0, s)))[..., None]
+    # near pi the skew part vanishes: recover the axis from the symmetric part
+    near_pi = small & (ang > 1.0)
+    if np.any(near_pi):
+        B = (R + np.swapaxes(R, -1, -2)) / 2 - np.eye(3) * ((tr - 1) / 2)[..., None, None]
+        B = np.atleast_3d(B).reshape(-1, 3, 3)
+        flat_idx = np.flatnonzero(np.atleast_1d(near_pi))
+        rv_flat = np.atleast_2d(rv).reshape(-1, 3)
+        ang_flat = np.atleast_1d(ang).reshape(-1)
+        for k in flat_idx:
+            col = int(np.argmax(np.diag(B[k])))
+            axis = B[k][:, col] / np.sqrt(max(B[k][col, col], 1e-300))
+            rv_flat[k] = axis * ang_flat[k]
+        rv = rv_flat.reshape(rv.shape)
+    small_ang = small & (ang <= 1.0)
+    rv = np.where(small_ang[..., None], w / 2, rv)
+    return rv
+
+
+@dataclass
+class _Chain:
+    """Symbolic chain: joint symbols, polyline points, axis data, tool frame."""
+
+    q: ca.SX
+    points: list  # polyline vertices (each d x 1), base first, tool point last
+    axis_point_index: list[int]  # polyline vertex on joint i's axis
+    tip: ca.SX  # task point (d x 1)
+    R_tool: ca.SX | None  # 3x3 tool orientation (spatial only)
+    z_axes: list | None  # joint axes (3x1 each, spatial only)
+
+
+def _planar_chain(robot: Robot) -> _Chain:
+    n = robot.n
+    q = ca.SX.sym("theta", n)
+    pts = [ca.SX.zeros(2, 1)]
+    phi = 0
+    for i, length in enumerate(robot.link_lengths):
+        phi = phi + q[i]
+        pts.append(pts[-1] + length * ca.vertcat(ca.cos(phi), ca.sin(phi)))
+    return _Chain(q, pts, list(range(n)), pts[-1], None, None)
+
+
+def _dh_chain(robot: Robot) -> _Chain:
+    n = robot.n
+    q = ca.SX.sym("theta", n)
+    R = ca.SX.eye(3)
+    o = ca.SX.zeros(3, 1)
+    pts = [o]
+    axis_idx: list[int] = []
+    z_axes: list = []
+    for i, lk in enumerate(robot.links):
+        th = q[i] + lk.offset
+        if robot.convention == "standard":
+            # joint i rotates about z_{i-1} through o_{i-1}
+            axis_idx.append(len(pts) - 1)
+            z_axes.append(R[:, 2])
+            R = R @ _rot_z(th)
+            o = o + R[:, 2] * lk.d
+            pts.append(o)
+            o = o + R[:, 0] * lk.a
+            R = R @ _rot_x(lk.alpha)
+            pts.append(o)
+        else:
+            R = R @ _rot_x(lk.alpha)
+            o = o + R[:, 0] * lk.a
+            pts.append(o)
+            axis_idx.append(len(pts) - 1)
+            R = R @ _rot_z(th)
+            z_axes.append(R[:, 2])
+            o = o + R[:, 2] * lk.d
+            pts.append(o)
+    tip = o + R @ ca.DM(robot.tool)
+    pts.append(tip)
+    return _Chain(q, pts, axis_idx, tip, R, z_axes)
+
+
+class Kinematics:
+    """CasADi functions of one robot.  Get it with :func:`kinematics` (cached per robot).
+
+    Attributes (``casadi.Function``, built once, common-subexpression eliminated):
+
+    - ``points``: theta -> (d, P) polyline of the arm (base, joint/link points, tool point)
+    - ``tip``: theta -> (d,) task point position
+    - ``residual``: (theta, xp) -> e (m,) task error ``x* (-) f(theta)``
+    - ``jac``: theta -> J (m, n)
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        chain = _planar_chain(robot) if robot.kind == "planar" else _dh_chain(robot)
+        q = chain.q
+        n, m = robot.n, robot.m
+        self.n_points = len(chain.points)
+        self.axis_point_index = np.array(chain.axis_point_index)
+        P = ca.horzcat(*chain.points)
+        self.points = ca.Function("points", [q], [P], ["theta"], ["points"], _OPTS)
+        self.tip = ca.Function("tip", [q], [chain.tip], ["theta"], ["tip"], _OPTS)
+        xp_len = m if not (robot.kind == "dh" and robot.task == "pose") else 12
+        self.xp_len = xp_len
+        xp = ca.SX.sym("xp", xp_len)
+        pos_dim = robot.dim
+        if robot.kind == "planar":
+            if robot.task == "position":
+                e = xp - chain.tip
+                Jm = ca.jacobian(chain.tip, q)
+                task = chain.tip
+            else:
+                phi = ca.sum1(q)
+                dphi = xp[2] - phi
+                e = ca.vertcat(xp[:2] - chain.tip, ca.atan2(ca.sin(dphi), ca.cos(dphi)))
+                task = ca.vertcat(chain.tip, phi)
+                Jm = ca.jacobian(task, q)
+        else:
+            Jv = ca.jacobian(chain.tip, q)
+            if robot.task == "position":
+                e = xp - chain.tip
+                Jm = Jv
+                task = chain.tip
+            else:
+                Rstar = ca.reshape(xp[3:12], 3, 3).T  # row-major -> matrix
+                Rt = chain.R_tool
+                e = ca.vertcat(xp[:3] - chain.tip, _vee_skew_part(Rstar @ Rt.T))
+                Jm = ca.vertcat(Jv, ca.horzcat(*chain.z_axes))
+                task = ca.vertcat(chain.tip, ca.reshape(Rt.T, 9, 1))
+        self._task_raw = ca.Function("task_raw", [q], [task], ["theta"], ["task"], _OPTS)
+        self.residual = ca.Function("residual", [q, xp], [e], ["theta", "xp"], ["e"], _OPTS)
+        self.jac = ca.Function("jacobian", [q], [Jm], ["theta"], ["J"], _OPTS)
+        self.res_jac = ca.Function("res_jac", [q, xp], [e, Jm], ["theta", "xp"], ["e", "J"], _OPTS)
+        self._q, self._xp, self._e, self._J = q, xp, e, Jm
+        self._pos_dim = pos_dim
+        self._lock = threading.Lock()
+        self._maps: dict = {}
+
+    # ---------------------------------------------------------------- numeric helpers
+    def target_param(self, x: np.ndarray) -> np.ndarray:
+        """Task vector -> the parameter ``xp`` of :attr:`residual` (validated)."""
+        robot = self.robot
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.shape != (robot.m,):
+            raise InvalidInputError(
+                f"target has {x.size} values but the {robot.task} task of this robot has m = {robot.m}"
+            )
+        if not np.all(np.isfinite(x)):
+            raise InvalidInputError(f"target must be finite, got {x.tolist()}")
+        if robot.kind == "dh" and robot.task == "pose":
+            R = rotation_vector_to_matrix(x[3:])
+            return np.concatenate([x[:3], R.reshape(-1)])
+        return x
+
+    def mapped(self, name: str, K: int) -> ca.Function:
+        """``getattr(self, name).map(K)``, cached."""
+        key = (name, K)
+        with self._lock:
+            f = self._maps.get(key)
+            if f is None:
+                f = getattr(self, name).map(K)
+                self._maps[key] = f
+        return f
+
+    def task_vector(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, m) task vectors (rotation vectors for spatial pose tasks)."""
+        th = np.atleast_2d(np.asarray(thetas, dtype=float))
+        raw = np.asarray(self.mapped("_task_raw", th.shape[0])(th.T)).T
+        if self.robot.kind == "dh" and self.robot.task == "pose":
+            R = raw[:, 3:].reshape(-1, 3, 3)
+            return np.concatenate([raw[:, :3], matrix_to_rotation_vector(R)], axis=1)
+        return raw
+
+    def residuals(self, thetas: np.ndarray, xp: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, m) task errors."""
+        th = np.atleast_2d(np.asarray(thetas, dtype=float))
+        return np.asarray(self.mapped("residual", th.shape[0])(th.T, xp)).T
+
+    def jacobians(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, m, n) Jacobians."""
+        th = np.atleast_2d(np.asarray(thetas, dtype=float))
+        K = th.shape[0]
+        out = np.asarray(self.mapped("jac", K)(th.T))  # (m, n*K)
+        m, n = self.robot.m, self.robot.n
+        return out.reshape(m, K, n).transpose(1, 0, 2)
+
+    # ---------------------------------------------------------------- derived functions
+    @cached_property
+    def lever_arms(self) -> np.ndarray:
+        """(n,) bounds on the distance from joint i's axis to any arm point distal to it.
+
+        The polyline's segment lengths do not depend on theta; the distance from a point on
+        joint i's axis (polyline vertex ``axis_point_index[i]``) to any distal point is at most
+        the length of the polyline beyond that vertex, plus the largest distal link radius.
+        """
+        P = np.asarray(self.points(np.zeros(self.robot.n)))
+        seg = np.linalg.norm(np.diff(P, axis=1), axis=0)
+        tail = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
+        arms = tail[self.axis_point_index]
+        if self.robot.link_radii is not None:
+            arms = arms + max(self.robot.link_radii)
+        return arms
+
+    @cached_property
+    def newton_ik(self) -> ca.Function:
+        """(theta0, xp) -> theta: 30 damped, step-clamped Newton iterations (one symbolic graph).
+
+        ``theta += J^T (J J^T + lambda^2 I)^{-1} e`` with ``lambda = 1e-3 * reach`` and the step's
+        norm clamped to 0.5 rad, then 4 undamped steps; map it over many seeds for multi-start IK.
+        """
+        robot = self.robot
+        q = ca.SX.sym("q", robot.n)
+        xp = ca.SX.sym("xp", self.xp_len)
+        lam2 = (1e-3 * max(robot.reach, 1e-9)) ** 2
+        th = q
+        eye = ca.SX.eye(robot.m)
+        for k in range(34):
+            e = self.residual(th, xp)
+            J = self.jac(th)
+            damp = lam2 if k < 30 else 1e-14 * lam2
+            dq = J.T @ ca.solve(J @ J.T + damp * eye, e)
+            nrm = ca.norm_2(dq)
+            th = th + dq * ca.if_else(nrm > 0.5, 0.5 / (nrm + 1e-300), 1.0)
+        return ca.Function("newton_ik", [q, xp], [th], _OPTS)
+
+    @cached_property
+    def null_step(self) -> ca.Function:
+        """One predictor-corrector step along a 1-D self-motion manifold (r = 1).
+
+        State ``s = [theta; t_prev]`` (2n), parameters ``xp`` and step ``h`` [rad].
+
+        - tangent: the generalized cross product of the rows of J, ``t_i = (-1)^i det(J_{:, -i})``
+          (it spans the null space of J for r = 1), sign chosen so that ``t . t_prev >= 0``, normalized;
+        - predictor ``theta + h t``;
+        - corrector: 3 Newton steps ``theta += J^T (J J^T)^{-1} e``.
+        """
+        robot = self.robot
+        if robot.r != 1:
+            raise InvalidInputError("null_step is defined for one degree of redundancy")
+        n = robot.n
+        s = ca.SX.sym("s", 2 * n)
+        xp = ca.SX.sym("xp", self.xp_len)
+        h = ca.SX.sym("h")
+        th, tprev = s[:n], s[n:]
+        J = self.jac(th)
+        cols = []
+        for i in range(n):
+            keep = [j for j in range(n) if j != i]
+            cols.append(((-1) ** i) * ca.det(J[:, keep]))
+        t = ca.vertcat(*cols)
+        sgn = ca.if_else(ca.dot(t, tprev) < 0, -1.0, 1.0)
+        t = sgn * t / ca.norm_2(t)
+        th1 = th + h * t
+        for _ in range(3):
+            e = self.residual(th1, xp)
+            J1 = self.jac(th1)
+            th1 = th1 + J1.T @ ca.solve(J1 @ J1.T, e)
+        return ca.Function("null_step", [s, xp, h], [ca.vertcat(th1, t)], _OPTS)
+
+    @cached_property
+    def spiral_step(self) -> ca.Function:
+        """One step of 000's spiral on a 2-D self-motion surface (r = 2), eqs. (7)-(10).
+
+        State ``s = [theta (n); vec(B) (2n, column-major); phi]``, parameters ``xp``, ``h`` (step
+        along the spiral, rad) and ``gamma`` (``r = gamma phi``).  The planar spiral
+        ``p(phi) = gamma phi (cos phi, sin phi)`` has unit heading ``u = p'(phi) / |p'(phi)|``; the step
+        is ``theta += h B u + J^+ e`` (eq. (8)), then two Newton corrector steps, ``phi += h / |p'|``,
+        and the basis is carried to the new null space by the smallest rotation: ``B <- polar(P B)``
+        with ``P = I - J^+ J`` (the orthonormal basis of the new null space closest to B; eqs. (9)-(10)).
+        """
+        robot = self.robot
+        if robot.r != 2:
+            raise InvalidInputError("spiral_step is defined for two degrees of redundancy")
+        n = robot.n
+        s = ca.SX.sym("s", 3 * n + 1)
+        xp = ca.SX.sym("xp", self.xp_len)
+        h = ca.SX.sym("h")
+        gamma = ca.SX.sym("gamma")
+        th = s[:n]
+        B = ca.reshape(s[n : 3 * n], n, 2)
+        phi = s[3 * n]
+        dp = gamma * ca.vertcat(ca.cos(phi) - phi * ca.sin(phi), ca.sin(phi) + phi * ca.cos(phi))
+        speed = ca.norm_2(dp)
+        u = dp / speed
+        e = self.residual(th, xp)
+        J = self.jac(th)
+        th1 = th + h * (B @ u) + J.T @ ca.solve(J @ J.T, e)
+        for _ in range(2):
+            e1 = self.residual(th1, xp)
+            J1 = self.jac(th1)
+            th1 = th1 + J1.T @ ca.solve(J1 @ J1.T, e1)
+        J2 = self.jac(th1)
+        PB = B - J2.T @ ca.solve(J2 @ J2.T, J2 @ B)
+        G = PB.T @ PB  # 2x2 SPD; polar factor PB G^{-1/2}
+        a, b, c = G[0, 0], G[0, 1], G[1, 1]
+        sq = ca.sqrt(a * c - b * b)
+        tt = ca.sqrt(a + c + 2 * sq)
+        # sqrt(G) = (G + sq I) / tt  ->  G^{-1/2} = inverse of that 2x2
+        r00, r01, r11 = (a + sq) / tt, b / tt, (c + sq) / tt
+        det = r00 * r11 - r01 * r01
+        inv = ca.vertcat(ca.horzcat(r11, -r01), ca.horzcat(-r01, r00)) / det
+        B1 = PB @ inv
+        out = ca.vertcat(th1, ca.reshape(B1, 2 * n, 1), phi + h / speed)
+        return ca.Function("spiral_step", [s, xp, h, gamma], [out], _OPTS)
+
+    def spiral_chunk(self, N: int) -> ca.Function:
+        """``spiral_step`` accumulated over N steps: (s0, xp, h, gamma) -> (3n+1, N) states."""
+        key = ("spiral", N)
+        with self._lock:
+            f = self._maps.get(key)
+            if f is None:
+                f = self.spiral_step.mapaccum("spiral", N)
+                self._maps[key] = f
+        return f
+
+    def trace_chunk(self, N: int) -> ca.Function:
+        """``null_step`` accumulated over N steps: (s0, xp, h) -> (2n, N) states."""
+        key = ("trace", N)
+        with self._lock:
+            f = self._maps.get(key)
+            if f is None:
+                f = self.null_step.mapaccum("trace", N)
+                self._maps[key] = f
+        return f
+
+
+_CACHE: dict[tuple, Kinematics] = {}
+_CACHE_LOCK = threading.Lock()
+
+
+def kinematics(robot: Robot) -> Kinematics:
+    """The cached :class:`Kinematics` of a robot (built on first use)."""
+    with _CACHE_LOCK:
+        kin = _CACHE.get(robot.key)
+        if kin is None:
+            kin = Kinematics(robot)
+            _CACHE[robot.key] = kin
+        return kin
+
+
+# ------------------------------------------------------------------------------------------
+# numpy batch forward kinematics (collision checks)
+# ------------------------------------------------------------------------------------------
+
+
+def joint_points(robot: Robot, thetas: np.ndarray) -> np.ndarray:
+    """Vectorized numpy FK of the arm polyline: (K, n) -> (K, P, d).
+
+    Same vertices as :attr:`Kinematics.points` (base, joint/link points, tool point).
+    """
+    th = np.atleast_2d(np.asarray(thetas, dtype=float))
+    K = th.shape[0]
+    if robot.kind == "planar":
+        phi = np.cumsum(th, axis=1)
+        steps = np.stack([np.cos(phi), np.sin(phi)], axis=-1) * np.asarray(robot.link_lengths)[None, :, None]
+        pts = np.concatenate([np.zeros((K, 1, 2)), np.cumsum(steps, axis=1)], axis=1)
+        return pts
+    R = np.broadcast_to(np.eye(3), (K, 3, 3)).copy()
+    o = np.zeros((K, 3))
+    pts = [o.copy()]
+    for i, lk in enumerate(robot.links):
+        t = th[:, i] + lk.offset
+        c, s = np.cos(t), np.sin(t)
+        Rz = np.zeros((K, 3, 3))
+        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+        ca_, sa = math.cos(lk.alpha), math.sin(lk.alpha)
+        Rx = np.array([[1, 0, 0], [0, ca_, -sa], [0, sa, ca_]])
+        if robot.convention == "standard":
+            R = R @ Rz
+            o = o + R[:, :, 2] * lk.d
+            pts.append(o.copy())
+            o = o + R[:, :, 0] * lk.a
+            R = R @ Rx
+            pts.append(o.copy())
+        else:
+            R = R @ Rx
+            o = o + R[:, :, 0] * lk.a
+            pts.append(o.copy())
+            R = R @ Rz
+            o = o + R[:, :, 2] * lk.d
+            pts.append(o.copy())
+    tip = o + np.einsum("kij,j->ki", R, np.asarray(robot.tool))
+    pts.append(tip)
+    return np.stack(pts, axis=1)

@@ -1,0 +1,478 @@
+"""Self-motion manifolds: the pre-image ``f^{-1}(x*)`` as its disjoint components.
+
+- Seeding (both papers): multi-start inverse kinematics (one CasADi graph of damped Newton
+  iterations mapped over many random seeds); seeds that lie on a component already traced are
+  dropped.
+- One degree of redundancy (002, Sec. IV-A): predictor along the unit null vector of J (sign kept
+  continuous), Newton corrector ``theta += J^+ (x* - f(theta))``, at a fixed joint-space step
+  (default 2 deg), until the curve closes (on the torus for continuous joints) or meets a joint limit
+  (then the other way from the seed).  The step is one compiled CasADi function accumulated with
+  ``mapaccum`` over chunks of steps, so a whole manifold costs a handful of calls.
+- Two degrees of redundancy (000, eqs. (7)-(10)): a linearly increasing spiral ``r = gamma phi``
+  walked on the surface: ``dtheta = v (sin(psi) v_{n-1} + cos(psi) v_n) + J^+ (x* - x)`` with the
+  null-space basis ``(v_{n-1}, v_n)`` carried continuously from step to step by the smallest rotation
+  (the orthonormal basis of the new null space closest to the previous one: the polar factor of
+  ``N^T B``, which is what eqs. (9)-(10) compute with their sign rule).
+
+Samples are reported with continuous joints wrapped to ``[-pi, pi)``; :meth:`Component.unwrapped`
+gives them in one continuous chart along the curve.  Lengths are Euclidean in joint space.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InvalidInputError, UnreachableTargetError
+from .kinematics import Kinematics, kinematics
+from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits
+
+DEG = math.pi / 180.0
+
+#: steps per ``mapaccum`` chunk
+_CHUNK = 64
+#: a closed loop traced with fewer samples than this is retraced with a quarter of the step
+_MIN_LOOP_SAMPLES = 12
+
+
+@dataclass
+class Component:
+    """One connected component of a pre-image.
+
+    ``samples`` (N, n) ordered along the curve (1-D) or in spiral order (2-D); ``closed`` for a
+    loop (the last sample connects back to the first); ``length_deg`` is the polyline length in
+    degrees (1-D; for 2-D the spiral's length); ``max_error`` the largest task error of a sample;
+    ``dimension`` = r; ``step`` the joint-space step used [rad]; ``ends_at_limit`` which ends of an
+    open curve stopped at a joint limit (rather than at a singularity).
+    """
+
+    samples: np.ndarray
+    closed: bool
+    length_deg: float
+    max_error: float
+    dimension: int
+    step: float
+    in_limits: np.ndarray | None = None
+    ends_at_limit: tuple[bool, bool] = (False, False)
+
+    def unwrapped(self, robot: Robot) -> np.ndarray:
+        """Samples in one continuous chart: continuous joints unwrapped along the sample order."""
+        s = self.samples.copy()
+        if self.dimension == 1 and len(s) > 1:
+            d = joint_difference(robot, s[:-1], s[1:])
+            s = s[0] + np.concatenate([np.zeros((1, robot.n)), np.cumsum(d, axis=0)])
+        return s
+
+    def winding(self, robot: Robot) -> np.ndarray:
+        """Per joint, how many times a closed 1-D component winds around the circle (0 if open)."""
+        if not self.closed or self.dimension != 1:
+            return np.zeros(robot.n, dtype=int)
+        u = self.unwrapped(robot)
+        total = u[-1] - u[0] + joint_difference(robot, self.samples[-1], self.samples[0])
+        return np.rint(total / (2 * math.pi)).astype(int)
+
+
+@dataclass
+class SelfMotion:
+    """All components of the pre-image of ``target`` (timings in ms)."""
+
+    robot: Robot
+    target: np.ndarray
+    components: list[Component]
+    timing_ms: float
+    seeds: int
+    xp: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+
+    @property
+    def total_length_deg(self) -> float:
+        return float(sum(c.length_deg for c in self.components))
+
+    @property
+    def max_error(self) -> float:
+        return max((c.max_error for c in self.components), default=0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# seeding
+# --------------------------------------------------------------------------------------------
+
+
+def random_configurations(robot: Robot, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Uniform configurations inside the joint limits (continuous joints: ``[-pi, pi)``)."""
+    lo = np.where(robot.continuous, -math.pi, robot.lower)
+    hi = np.where(robot.continuous, math.pi, robot.upper)
+    return lo + (hi - lo) * rng.random((count, robot.n))
+
+
+def task_tolerance(robot: Robot) -> float:
+    """Residual norm accepted as 'on the manifold': 1e-9 of the reach (position units)."""
+    return 1e-9 * max(robot.reach, 1.0)
+
+
+def ik_solutions(
+    robot: Robot, target: np.ndarray, count: int = 32, seed: int = 0, kin: Kinematics | None = None
+) -> np.ndarray:
+    """Multi-start IK: up to ``count`` converged configurations inside the limits, (k, n).
+
+    Deterministic for a given ``seed``.  May return an empty array (unreachable, or unlucky seeds).
+    """
+    kin = kin or kinematics(robot)
+    xp = kin.target_param(target)
+    rng = np.random.default_rng(seed)
+    starts = random_configurations(robot, count, rng)
+    sols = np.asarray(kin.mapped("newton_ik", count)(starts.T, xp)).T
+    sols = normalize(robot, sols)
+    err = np.linalg.norm(kin.residuals(sols, xp), axis=1)
+    ok = np.isfinite(err) & (err < 1e3 * task_tolerance(robot)) & within_limits(robot, sols)
+    return sols[ok]
+
+
+def _polish(kin: Kinematics, theta: np.ndarray, xp: np.ndarray, fixed: int | None = None, iters: int = 8) -> np.ndarray:
+    """Newton projection onto the manifold, optionally keeping joint ``fixed`` constant."""
+    th = np.array(theta, dtype=float)
+    n = len(th)
+    free = [j for j in range(n) if j != fixed]
+    for _ in range(iters):
+        e, J = kin.res_jac(th, xp)
+        e = np.asarray(e).ravel()
+        J = np.asarray(J)
+        if np.linalg.norm(e) < 1e-3 * task_tolerance(kin.robot):
+            break
+        Jf = J[:, free]
+        dq = np.linalg.lstsq(Jf, e, rcond=None)[0]
+        th[free] += dq
+    return th
+
+
+def _null_vector(J: np.ndarray) -> np.ndarray:
+    """Unit vector spanning the null space of an (n-1, n) Jacobian (last right singular vector)."""
+    return np.linalg.svd(J)[2][-1]
+
+
+def _distance_to_polyline(robot: Robot, points: np.ndarray, samples: np.ndarray, closed: bool) -> np.ndarray:
+    """Joint-space distances (wrap-aware) from points (k, n) to a sampled curve's polyline, (k,)."""
+    points = np.atleast_2d(points)
+    if len(samples) == 1:
+        return np.linalg.norm(joint_difference(robot, samples[0][None, :], points), axis=1)
+    a = samples if closed else samples[:-1]
+    b = np.roll(samples, -1, axis=0) if closed else samples[1:]
+    ab = joint_difference(robot, a, b)  # (N, n)
+    ap = joint_difference(robot, a[None, :, :], points[:, None, :])  # (k, N, n)
+    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    t = np.clip(np.einsum("kij,ij->ki", ap, ab) / denom, 0.0, 1.0)
+    d = np.linalg.norm(ap - t[:, :, None] * ab[None], axis=2)
+    return d.min(axis=1)
+
+
+# --------------------------------------------------------------------------------------------
+# one degree of redundancy
+# --------------------------------------------------------------------------------------------
+
+
+def _trace_direction(
+    kin: Kinematics, theta0: np.ndarray, t0: np.ndarray, xp: np.ndarray, h: float, max_steps: int
+) -> tuple[np.ndarray, str]:
+    """Trace from ``theta0`` with initial direction ``t0``; returns samples (first = theta0) and why
+    it stopped: ``"closed"``, ``"limit"``, ``"singular"`` or ``"max_steps"``."""
+    robot = kin.robot
+    n = robot.n
+    chunk = kin.trace_chunk(_CHUNK)
+    state = np.concatenate([theta0, t0])
+    out = [theta0[None, :]]
+    steps = 0
+    while steps < max_steps:
+        S = np.asarray(chunk(state, xp, h))
+        th = S[:n].T
+        steps += _CHUNK
+        bad = ~np.all(np.isfinite(S), axis=0)
+        # a singular Jacobian makes the tangent or the corrector blow up
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            if k:
+                out.append(th[:k])
+            return np.concatenate(out), "singular"
+        jumps = np.linalg.norm(np.diff(np.vstack([out[-1][-1:], th]), axis=0), axis=1)
+        if np.any(jumps > 3 * h):  # corrector converged to a different branch: treat as singular
+            k = int(np.argmax(jumps > 3 * h))
+            if k:
+                out.append(th[:k])
+            return np.concatenate(out), "singular"
+        d = np.linalg.norm(joint_difference(robot, theta0[None, :], th), axis=1)
+        travelled = (steps - _CHUNK) + np.arange(1, _CHUNK + 1)
+        closing = (travelled >= 3) & (d <= h * (1 + 1e-9))
+        inside = within_limits(robot, th, tol=0.0)
+        first_close = int(np.argmax(closing)) if np.any(closing) else _CHUNK
+        first_out = int(np.argmax(~inside)) if np.any(~inside) else _CHUNK
+        if first_out < first_close:
+            prev = out[-1][-1] if first_out == 0 else th[first_out - 1]
+            if first_out:
+                out.append(th[:first_out])
+            end = _limit_point(kin, prev, th[first_out], xp)
+            if end is not None:
+                out.append(end[None, :])
+            return np.concatenate(out), "limit"
+        if first_close < _CHUNK:
+            keep = first_close + 1 if d[first_close] > 1e-3 * h else first_close
+            out.append(th[:keep])
+            return np.concatenate(out), "closed"
+        out.append(th)
+        state = S[:, -1]
+    return np.concatenate(out), "max_steps"
+
+
+def _limit_point(kin: Kinematics, inside: np.ndarray, outside: np.ndarray, xp: np.ndarray) -> np.ndarray | None:
+    """The manifold point where the chord from ``inside`` to ``outside`` first meets a joint limit,
+    projected back onto the manifold with that joint held at its limit."""
+    robot = kin.robot
+    delta = outside - inside
+    alphas = np.full(robot.n, np.inf)
+    for i in np.flatnonzero(robot.limited):
+        for bound in (robot.lower[i], robot.upper[i]):
+            if delta[i] != 0:
+                a = (bound - inside[i]) / delta[i]
+                if 0 <= a <= 1 and (outside[i] > robot.upper[i] or outside[i] < robot.lower[i]):
+                    alphas[i] = min(alphas[i], a)
+    j = int(np.argmin(alphas))
+    if not np.isfinite(alphas[j]):
+        return None
+    guess = inside + alphas[j] * delta
+    guess[j] = robot.upper[j] if outside[j] > robot.upper[j] else robot.lower[j]
+    p = _polish(kin, guess, xp, fixed=j)
+    err = np.linalg.norm(np.asarray(kin.residual(p, xp)).ravel())
+    if not np.isfinite(err) or err > 1e3 * task_tolerance(robot) or not within_limits(robot, p, tol=1e-9):
+        return None
+    if np.linalg.norm(p - inside) > 2 * np.linalg.norm(delta) + 1e-12:
+        return None
+    return p
+
+
+def _trace_component(kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float, max_steps: int) -> Component:
+    robot = kin.robot
+    J = np.asarray(kin.jac(seed))
+    t0 = _null_vector(J)
+    fwd, why = _trace_direction(kin, seed, t0, xp, h, max_steps)
+    if why == "closed" and len(fwd) < _MIN_LOOP_SAMPLES and h > 1e-4:
+        return _trace_component(kin, seed, xp, h / 4, max_steps * 4)
+    closed = why == "closed"
+    ends = (False, why == "limit")
+    if closed:
+        samples = fwd
+    else:
+        bwd, why_b = _trace_direction(kin, seed, -t0, xp, h, max_steps)
+        samples = np.concatenate([bwd[::-1], fwd[1:]])
+        ends = (why_b == "limit", why == "limit")
+    samples = normalize(robot, samples)
+    d = joint_difference(robot, samples[:-1], samples[1:])
+    length = float(np.linalg.norm(d, axis=1).sum())
+    if closed and len(samples) > 1:
+        length += float(np.linalg.norm(joint_difference(robot, samples[-1], samples[0])))
+    err = np.linalg.norm(kin.residuals(samples, xp), axis=1)
+    return Component(
+        samples=samples,
+        closed=closed,
+        length_deg=length / DEG,
+        max_error=float(err.max()),
+        dimension=1,
+        step=h,
+        ends_at_limit=ends,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# two degrees of redundancy: the spiral of 000
+# --------------------------------------------------------------------------------------------
+
+
+def _null_basis(J: np.ndarray, r: int) -> np.ndarray:
+    return np.linalg.svd(J)[2][-r:].T  # (n, r)
+
+
+def _smallest_rotation(N: np.ndarray, B_prev: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of span(N) closest to ``B_prev`` (000, eqs. (9)-(10))."""
+    U, _, Vt = np.linalg.svd(N.T @ B_prev)
+    return N @ (U @ Vt)
+
+
+def _spiral_component(
+    kin: Kinematics,
+    seed: np.ndarray,
+    xp: np.ndarray,
+    h: float,
+    spacing: float,
+    max_steps: int,
+) -> Component:
+    """Walk the linearly increasing spiral ``r = gamma phi`` (000, eq. (7)) over the surface.
+
+    ``spacing`` = ``2 pi gamma`` is the distance between successive turns [rad], ``h`` = ``v`` the
+    step along the spiral [rad].  Samples are folded into the joint limits (the same physical
+    configuration); the walk stops when two consecutive full turns grow no face of the bounding
+    box of the in-limit samples by more than ``h / 20`` (after at least 5 turns), or after
+    ``max_steps``.  Steps are one compiled CasADi function (:meth:`Kinematics.spiral_step`)
+    accumulated over chunks.
+    """
+    robot = kin.robot
+    n = robot.n
+    gamma = spacing / (2 * math.pi)
+    B = _null_basis(np.asarray(kin.jac(seed)), 2)
+    phi0 = 2 * math.pi  # start one turn out (r = spacing) so the first heading is well defined
+    state = np.concatenate([seed, B.reshape(-1, order="F"), [phi0]])
+    chunk = kin.spiral_chunk(256)
+    out = [seed[None, :]]
+    lo = seed.copy()
+    hi = seed.copy()
+    turn_lo, turn_hi = lo.copy(), hi.copy()
+    quiet = 0
+    next_turn = phi0 + 2 * math.pi
+    steps = 0
+    while steps < max_steps:
+        S = np.asarray(chunk(state, xp, h, gamma))
+        steps += S.shape[1]
+        if not np.all(np.isfinite(S)):
+            k = int(np.argmax(~np.all(np.isfinite(S), axis=0)))
+            out.append(S[:n, :k].T)
+            break
+        th = fold_into_limits(robot, S[:n].T)
+        out.append(th)
+        phis = S[3 * n]
+        inside = within_limits(robot, th, tol=0.0)
+        stop = False
+        for k in np.flatnonzero(phis >= next_turn):
+            if phis[k] < next_turn:
+                continue
+            seg = th[: k + 1][inside[: k + 1]]
+            if len(seg):
+                lo = np.minimum(lo, seg.min(axis=0))
+                hi = np.maximum(hi, seg.max(axis=0))
+            grew = max(float(np.max(turn_lo - lo)), float(np.max(hi - turn_hi)))
+            quiet = quiet + 1 if grew < h / 20 else 0
+            turn_lo, turn_hi = lo.copy(), hi.copy()
+            next_turn += 2 * math.pi
+            if quiet >= 2 and phis[k] > 12 * math.pi:
+                out[-1] = th[: k + 1]
+                stop = True
+                break
+        if not stop and np.any(inside):
+            lo = np.minimum(lo, th[inside].min(axis=0))
+            hi = np.maximum(hi, th[inside].max(axis=0))
+        state = S[:, -1]
+        if stop:
+            break
+    samples = np.concatenate(out)
+    length = float(np.linalg.norm(joint_difference(robot, samples[:-1], samples[1:]), axis=1).sum())
+    inside = within_limits(robot, samples, tol=0.0)
+    err = np.linalg.norm(kin.residuals(samples, xp), axis=1)
+    return Component(
+        samples=normalize(robot, samples),
+        closed=True,
+        length_deg=length / DEG,
+        max_error=float(err.max()),
+        dimension=2,
+        step=h,
+        in_limits=inside,
+    )
+
+
+def _connected_on_surface(
+    kin: Kinematics, start: np.ndarray, samples: np.ndarray, xp: np.ndarray, h: float, tol: float, max_steps: int = 400
+) -> bool:
+    """Whether ``start`` lies on the same surface component as ``samples``: walk on the manifold
+    (null-space steps of length <= h toward the nearest sample, Newton-corrected) until within
+    ``tol`` of a sample (True) or stuck / diverged (False: treated as a separate component)."""
+    robot = kin.robot
+    th = start.copy()
+    best = np.inf
+    stall = 0
+    for _ in range(max_steps):
+        d = np.linalg.norm(joint_difference(robot, th[None, :], samples), axis=1)
+        k = int(np.argmin(d))
+        if d[k] < tol:
+            return True
+        if d[k] > best - 1e-3 * h:
+            stall += 1
+            if stall > 20:
+                return False
+        else:
+            stall = 0
+        best = min(best, d[k])
+        e, J = kin.res_jac(th, xp)
+        J = np.asarray(J)
+        N = _null_basis(J, robot.r)
+        g = N @ (N.T @ joint_difference(robot, th, samples[k]))
+        gn = np.linalg.norm(g)
+        if gn < 1e-12:
+            return False
+        th = th + g * min(1.0, h / gn)
+        th = _polish(kin, th, xp, iters=4)
+        if not np.all(np.isfinite(th)):
+            return False
+    return False
+
+
+# --------------------------------------------------------------------------------------------
+# the public entry point
+# --------------------------------------------------------------------------------------------
+
+
+def self_motion(
+    robot: Robot,
+    target: np.ndarray,
+    step_deg: float = 2.0,
+    seeds: int = 32,
+    seed: int = 0,
+    spiral_spacing_deg: float | None = None,
+    max_steps: int = 50_000,
+) -> SelfMotion:
+    """All components of the self-motion manifold of ``target``.
+
+    Raises :class:`UnreachableTargetError` when no seed converges (target beyond reach or outside
+    the joint limits), :class:`InvalidInputError` for a bad step or a robot with r not in {1, 2}.
+    """
+    t_start = time.perf_counter()
+    if not (math.isfinite(step_deg) and 0.01 <= step_deg <= 30):
+        raise InvalidInputError(f"step_deg must be in [0.01, 30], got {step_deg}")
+    if robot.r not in (1, 2):
+        raise InvalidInputError(
+            f"self-motion tracing supports one or two degrees of redundancy, this robot has r = {robot.r}"
+        )
+    kin = kinematics(robot)
+    target = np.asarray(target, dtype=float)
+    xp = kin.target_param(target)
+    if robot.kind == "planar" and np.linalg.norm(target[:2]) > robot.reach * (1 + 1e-12):
+        raise UnreachableTargetError(
+            f"target {target.tolist()} is beyond the reach {robot.reach:g} of the arm", target=target.tolist()
+        )
+    h = step_deg * DEG
+    sols = ik_solutions(robot, target, seeds, seed, kin)
+    if len(sols) == 0:
+        sols = ik_solutions(robot, target, 4 * seeds, seed + 1, kin)
+    if len(sols) == 0:
+        raise UnreachableTargetError(
+            f"target {target.tolist()} has no inverse-kinematics solution within the joint limits "
+            f"({4 * seeds + seeds} multi-start Newton seeds failed)",
+            target=target.tolist(),
+        )
+    comps: list[Component] = []
+    spacing = (spiral_spacing_deg * DEG) if spiral_spacing_deg else 3 * h
+    pending = sols
+    while len(pending):
+        s = _polish(kin, pending[0], xp)
+        if robot.r == 1:
+            comp = _trace_component(kin, s, xp, h, max_steps)
+            on = _distance_to_polyline(robot, pending, comp.samples, comp.closed) < 0.25 * comp.step
+        else:
+            comp = _spiral_component(kin, s, xp, h, spacing, max_steps)
+            on = np.array([_connected_on_surface(kin, p, comp.samples, xp, h, 2 * spacing) for p in pending])
+        on[0] = True
+        comps.append(comp)
+        pending = pending[~on]
+    return SelfMotion(
+        robot=robot,
+        target=target,
+        components=comps,
+        timing_ms=(time.perf_counter() - t_start) * 1e3,
+        seeds=len(sols),
+        xp=xp,
+    )
