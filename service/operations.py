@@ -6,7 +6,7 @@ The command line and the HTTP app both call these, so they cannot drift apart.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -7,7 +7,7 @@ clean arrays.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -78,7 +78,7 @@ class DHRobot(_Model):
     link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0)]], Field(max_length=MAX_JOINTS + 1)] | None = None
 
 
-RobotSpec = Annotated[Union[PresetRobot, PlanarRobot, DHRobot], Field(union_mode="left_to_right")]
+RobotSpec = Annotated[PresetRobot | PlanarRobot | DHRobot, Field(union_mode="left_to_right")]
 
 TaskVector = Annotated[list[Finite], Field(min_length=2, max_length=6)]
 Configuration = Annotated[list[Angle], Field(min_length=2, max_length=MAX_JOINTS)]

@@ -106,6 +106,8 @@ def bounding_box(robot: Robot, sm: SelfMotion, comp: Component, refine: bool = T
     kin = kinematics(robot)
     n = robot.n
     xp = sm.xp
+    winding = comp.winding(robot)
+    window = 3 * comp.step if comp.dimension == 1 else 4 * comp.step + 0.1
     if comp.dimension == 1:
         chart = comp.unwrapped(robot)
         valid = np.ones(len(chart), dtype=bool)
@@ -123,8 +125,6 @@ def bounding_box(robot: Robot, sm: SelfMotion, comp: Component, refine: bool = T
             if gaps[k] < 2 * window:
                 winding[i] = 1  # no real gap: the samples cover the circle
             chart[:, i] = start + (chart[:, i] - start) % TWO_PI
-    winding = comp.winding(robot)
-    window = 3 * comp.step if comp.dimension == 1 else 4 * comp.step + 0.1
     bounds = np.zeros((n, 2))
     full = np.zeros(n, dtype=bool)
     minima: list[Extremum | None] = [None] * n

@@ -172,7 +172,7 @@ def witness(
             ubg=np.concatenate([np.zeros(m), np.full(2 * n, np.inf)]),
         )
         x = np.asarray(sol["x"]).ravel()
-        th, t = x[:n], float(x[n])
+        th = x[:n]
         err = float(np.linalg.norm(np.asarray(kin.residual(th, xp)).ravel()))
         real_margin = float(np.min(np.minimum(th - lo, hi - th)))
         if err < 1e-8 * max(robot.reach, 1.0) and real_margin > best[1]:

@@ -19,8 +19,8 @@ over rounds of subdivision.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -70,7 +70,7 @@ class Obstacles:
         object.__setattr__(self, "radii", radii)
 
     @classmethod
-    def empty(cls, d: int) -> "Obstacles":
+    def empty(cls, d: int) -> Obstacles:
         """No obstacles in a d-dimensional workspace."""
         return cls(np.zeros((0, int(d))), np.zeros(0))
 

@@ -55,31 +55,34 @@ def rotation_vector_to_matrix(rv: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rotation_vector_to_matrix` (angle in [0, pi]); works on (..., 3, 3)."""
+    """Inverse of :func:`rotation_vector_to_matrix` (angle in [0, pi]); works on (..., 3, 3).
+
+    The angle is ``atan2(|w| / 2, (tr R - 1) / 2)`` with ``w = vee(R - R^T) = 2 sin(angle) a``
+    (accurate over the whole range); near pi, where ``w`` vanishes, the axis comes from the
+    symmetric part ``(R + R^T) / 2 - cos(angle) I = (1 - cos(angle)) a a^T``, signed like ``w``.
+    """
     R = np.asarray(R, dtype=float)
-    tr = np.trace(R, axis1=-2, axis2=-1)
-    ang = np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0))
-    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
-    s = np.sin(ang)
-    small = s < 1e-6
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rv = w * (ang / (2 * np.where(small, 1.0, s)))[..., None]
-    # near pi the skew part vanishes: recover the axis from the symmetric part
-    near_pi = small & (ang > 1.0)
-    if np.any(near_pi):
-        B = (R + np.swapaxes(R, -1, -2)) / 2 - np.eye(3) * ((tr - 1) / 2)[..., None, None]
-        B = np.atleast_3d(B).reshape(-1, 3, 3)
-        flat_idx = np.flatnonzero(np.atleast_1d(near_pi))
-        rv_flat = np.atleast_2d(rv).reshape(-1, 3)
-        ang_flat = np.atleast_1d(ang).reshape(-1)
-        for k in flat_idx:
-            col = int(np.argmax(np.diag(B[k])))
-            axis = B[k][:, col] / np.sqrt(max(B[k][col, col], 1e-300))
-            rv_flat[k] = axis * ang_flat[k]
-        rv = rv_flat.reshape(rv.shape)
-    small_ang = small & (ang <= 1.0)
-    rv = np.where(small_ang[..., None], w / 2, rv)
-    return rv
+    shape = R.shape[:-2]
+    Rf = R.reshape(-1, 3, 3)
+    w = np.stack([Rf[:, 2, 1] - Rf[:, 1, 2], Rf[:, 0, 2] - Rf[:, 2, 0], Rf[:, 1, 0] - Rf[:, 0, 1]], -1)
+    cos = (np.trace(Rf, axis1=-2, axis2=-1) - 1) / 2
+    sin2 = np.linalg.norm(w, axis=-1)  # 2 sin(angle)
+    ang = np.arctan2(sin2 / 2, cos)
+    out = np.empty_like(w)
+    for k in range(len(Rf)):
+        if sin2[k] > 1e-4:
+            out[k] = w[k] / sin2[k] * ang[k]
+        elif cos[k] > 0:  # near 0: first order
+            out[k] = w[k] / 2
+        else:  # near pi
+            B = (Rf[k] + Rf[k].T) / 2 - cos[k] * np.eye(3)
+            col = int(np.argmax(np.diag(B)))
+            a = B[:, col] / np.sqrt(max(B[col, col] * (1 - cos[k]), 1e-300))
+            a /= np.linalg.norm(a)
+            if np.dot(a, w[k]) < 0:
+                a = -a
+            out[k] = a * ang[k]
+    return out.reshape(shape + (3,))
 
 
 @dataclass
@@ -154,7 +157,7 @@ class Kinematics:
         self.robot = robot
         chain = _planar_chain(robot) if robot.kind == "planar" else _dh_chain(robot)
         q = chain.q
-        n, m = robot.n, robot.m
+        m = robot.m
         self.n_points = len(chain.points)
         self.axis_point_index = np.array(chain.axis_point_index)
         P = ca.horzcat(*chain.points)

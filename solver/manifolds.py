@@ -28,11 +28,13 @@ import numpy as np
 
 from .errors import InvalidInputError, UnreachableTargetError
 from .kinematics import Kinematics, kinematics
-from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits
+from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits, wrap_angle
 
 DEG = math.pi / 180.0
 
 #: steps per ``mapaccum`` chunk
+#: a spiral turn with at most this fraction of samples in unvisited cells adds nothing new
+_SPIRAL_NEW_FRACTION = 0.01
 _CHUNK = 64
 #: a closed loop traced with fewer samples than this is retraced with a quarter of the step
 _MIN_LOOP_SAMPLES = 12
@@ -308,10 +310,11 @@ def _spiral_component(
 
     ``spacing`` = ``2 pi gamma`` is the distance between successive turns [rad], ``h`` = ``v`` the
     step along the spiral [rad].  Samples are folded into the joint limits (the same physical
-    configuration); the walk stops when two consecutive full turns grow no face of the bounding
-    box of the in-limit samples by more than ``h / 20`` (after at least 5 turns), or after
-    ``max_steps``.  Steps are one compiled CasADi function (:meth:`Kinematics.spiral_step`)
-    accumulated over chunks.
+    configuration).  On a compact surface the growing spiral eventually wraps over parts it has
+    already visited; the walk stops when two consecutive full turns add almost nothing new (at
+    least 99 % of their samples fall in joint-space cells of side ``2 spacing`` visited by earlier
+    turns, after at least 6 turns), or after ``max_steps``.  Steps are one compiled CasADi function
+    (:meth:`Kinematics.spiral_step`) accumulated over chunks.
     """
     robot = kin.robot
     n = robot.n
@@ -321,52 +324,54 @@ def _spiral_component(
     state = np.concatenate([seed, B.reshape(-1, order="F"), [phi0]])
     chunk = kin.spiral_chunk(256)
     out = [seed[None, :]]
-    lo = seed.copy()
-    hi = seed.copy()
-    turn_lo, turn_hi = lo.copy(), hi.copy()
+    visited = np.zeros(0, dtype=np.int64)  # sorted keys of visited cells
+    turn_keys: list[np.ndarray] = []
+    mult = (np.int64(1_000_003) ** np.arange(n, dtype=np.int64)).astype(np.int64)
     quiet = 0
+    turns = 0
     next_turn = phi0 + 2 * math.pi
     steps = 0
-    while steps < max_steps:
+    done = False
+    while steps < max_steps and not done:
         S = np.asarray(chunk(state, xp, h, gamma))
         steps += S.shape[1]
-        if not np.all(np.isfinite(S)):
-            k = int(np.argmax(~np.all(np.isfinite(S), axis=0)))
-            out.append(S[:n, :k].T)
+        finite = np.all(np.isfinite(S), axis=0)
+        if not np.all(finite):
+            k = int(np.argmax(~finite))
+            out.append(fold_into_limits(robot, S[:n, :k].T))
             break
         th = fold_into_limits(robot, S[:n].T)
-        out.append(th)
+        # joint-space cells of side `2 spacing` on the torus, hashed to one integer per sample
+        keys = (np.floor(wrap_angle(th) / (2 * spacing)).astype(np.int64) * mult).sum(axis=1)
         phis = S[3 * n]
-        inside = within_limits(robot, th, tol=0.0)
-        stop = False
+        start = 0
         for k in np.flatnonzero(phis >= next_turn):
             if phis[k] < next_turn:
                 continue
-            seg = th[: k + 1][inside[: k + 1]]
-            if len(seg):
-                lo = np.minimum(lo, seg.min(axis=0))
-                hi = np.maximum(hi, seg.max(axis=0))
-            grew = max(float(np.max(turn_lo - lo)), float(np.max(hi - turn_hi)))
-            quiet = quiet + 1 if grew < h / 20 else 0
-            turn_lo, turn_hi = lo.copy(), hi.copy()
+            turn_keys.append(keys[start : k + 1])
+            start = k + 1
+            tk = np.concatenate(turn_keys)
+            new = int(np.count_nonzero(~np.isin(tk, visited, assume_unique=False)))
+            quiet = quiet + 1 if new <= _SPIRAL_NEW_FRACTION * len(tk) else 0
+            visited = np.union1d(visited, tk)
+            turn_keys = []
+            turns += 1
             next_turn += 2 * math.pi
-            if quiet >= 2 and phis[k] > 12 * math.pi:
-                out[-1] = th[: k + 1]
-                stop = True
+            if quiet >= 2 and turns >= 6:
+                th = th[: k + 1]
+                done = True
                 break
-        if not stop and np.any(inside):
-            lo = np.minimum(lo, th[inside].min(axis=0))
-            hi = np.maximum(hi, th[inside].max(axis=0))
+        if not done:
+            turn_keys.append(keys[start:])
+        out.append(th)
         state = S[:, -1]
-        if stop:
-            break
     samples = np.concatenate(out)
     length = float(np.linalg.norm(joint_difference(robot, samples[:-1], samples[1:]), axis=1).sum())
     inside = within_limits(robot, samples, tol=0.0)
     err = np.linalg.norm(kin.residuals(samples, xp), axis=1)
     return Component(
         samples=normalize(robot, samples),
-        closed=True,
+        closed=done,
         length_deg=length / DEG,
         max_error=float(err.max()),
         dimension=2,
@@ -375,28 +380,37 @@ def _spiral_component(
     )
 
 
+def _embed(robot: Robot, th: np.ndarray) -> np.ndarray:
+    """Coordinates in which Euclidean nearest neighbours respect the circle of continuous joints."""
+    c = robot.continuous
+    return np.concatenate([th[:, ~c], np.cos(th[:, c]), np.sin(th[:, c])], axis=1)
+
+
 def _connected_on_surface(
     kin: Kinematics, start: np.ndarray, samples: np.ndarray, xp: np.ndarray, h: float, tol: float, max_steps: int = 400
 ) -> bool:
     """Whether ``start`` lies on the same surface component as ``samples``: walk on the manifold
     (null-space steps of length <= h toward the nearest sample, Newton-corrected) until within
     ``tol`` of a sample (True) or stuck / diverged (False: treated as a separate component)."""
+    from scipy.spatial import cKDTree
+
     robot = kin.robot
+    tree = cKDTree(_embed(robot, samples))
     th = start.copy()
     best = np.inf
     stall = 0
     for _ in range(max_steps):
-        d = np.linalg.norm(joint_difference(robot, th[None, :], samples), axis=1)
-        k = int(np.argmin(d))
-        if d[k] < tol:
+        _, k = tree.query(_embed(robot, th[None, :])[0])
+        dk = float(np.linalg.norm(joint_difference(robot, th, samples[k])))
+        if dk < tol:
             return True
-        if d[k] > best - 1e-3 * h:
+        if dk > best - 1e-3 * h:
             stall += 1
             if stall > 20:
                 return False
         else:
             stall = 0
-        best = min(best, d[k])
+        best = min(best, dk)
         e, J = kin.res_jac(th, xp)
         J = np.asarray(J)
         N = _null_basis(J, robot.r)
@@ -420,7 +434,7 @@ def self_motion(
     robot: Robot,
     target: np.ndarray,
     step_deg: float = 2.0,
-    seeds: int = 32,
+    seeds: int | None = None,
     seed: int = 0,
     spiral_spacing_deg: float | None = None,
     max_steps: int = 50_000,
@@ -445,6 +459,8 @@ def self_motion(
             f"target {target.tolist()} is beyond the reach {robot.reach:g} of the arm", target=target.tolist()
         )
     h = step_deg * DEG
+    if seeds is None:  # more joints, more (and smaller) components to find
+        seeds = 32 if robot.n <= 3 else 256
     sols = ik_solutions(robot, target, seeds, seed, kin)
     if len(sols) == 0:
         sols = ik_solutions(robot, target, 4 * seeds, seed + 1, kin)
@@ -464,7 +480,13 @@ def self_motion(
             on = _distance_to_polyline(robot, pending, comp.samples, comp.closed) < 0.25 * comp.step
         else:
             comp = _spiral_component(kin, s, xp, h, spacing, max_steps)
-            on = np.array([_connected_on_surface(kin, p, comp.samples, xp, h, 2 * spacing) for p in pending])
+            from scipy.spatial import cKDTree
+
+            near, _ = cKDTree(_embed(robot, comp.samples)).query(_embed(robot, pending))
+            on = near < spacing  # within a turn spacing of a sample (chordal distance <= joint distance)
+            on |= np.array(
+                [bool(o) or _connected_on_surface(kin, p, comp.samples, xp, h, 2 * spacing) for p, o in zip(pending, on)]
+            )
         on[0] = True
         comps.append(comp)
         pending = pending[~on]

@@ -7,6 +7,7 @@ where ``fJ`` is the Jacobian with column f zeroed (joint f locked) and ``sigma_m
 velocity of norm ``k_fm`` with unit joint speeds.  Since deleting a column of ``J`` removes
 ``j_f j_f^T`` from ``J J^T``, ``sigma_m(fJ)^2 = lambda_min(J J^T - j_f j_f^T)``; for one degree of
 redundancy interlacing gives ``|n_f| sigma_m(J) <= sigma_m(fJ) <= sigma_m(J)`` (n: unit null vector).
+(Zeroing column f or deleting it gives the same singular values but for one extra zero.)
 """
 
 from __future__ import annotations
@@ -35,18 +36,20 @@ class FailureTolerance:
 
 
 def locked_sigma_min(J: np.ndarray) -> np.ndarray:
-    """(K, m, n) Jacobians -> (K, n) smallest singular value with each column locked (zeroed)."""
+    """(K, m, n) Jacobians -> (K, n) smallest singular value with each column locked.
+
+    Locking joint f removes column f; the singular values of the remaining m x (n-1) matrix are
+    computed by a batched SVD (not from the eigenvalues of ``J J^T - j_f j_f^T``, which would
+    lose half the digits near singular configurations).
+    """
     K, m, n = J.shape
-    # sigma_m(fJ)^2 = lambda_min(J J^T - j_f j_f^T): one batched symmetric eigenproblem per joint
-    G = np.einsum("kmi,kli->kml", J, J)  # (K, m, m)
-    outer = np.einsum("kmf,klf->kfml", J, J)  # (K, n, m, m)
-    M = G[:, None] - outer
-    if m == 2:
-        a, b, c = M[..., 0, 0], M[..., 0, 1], M[..., 1, 1]
-        lam = 0.5 * (a + c) - np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
-    else:
-        lam = np.linalg.eigvalsh(M)[..., 0]
-    return np.sqrt(np.maximum(lam, 0.0))
+    idx = np.array([[j for j in range(n) if j != f] for f in range(n)])  # (n, n-1)
+    sub = J[:, :, idx]  # (K, m, n, n-1)
+    sub = np.moveaxis(sub, 2, 1)  # (K, n, m, n-1)
+    sv = np.linalg.svd(sub, compute_uv=False)  # (K, n, min(m, n-1))
+    if sv.shape[-1] < m:  # fewer remaining joints than task dimensions: rank deficient
+        return np.zeros((K, n))
+    return sv[..., m - 1]
 
 
 def failure_tolerance(robot: Robot, configurations: np.ndarray) -> FailureTolerance:

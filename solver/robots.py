@@ -23,8 +23,9 @@ dh         pose      ``(x, y, z, rx, ry, rz)``: tool point and rotation vector o
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 
@@ -373,7 +374,8 @@ def preset(name: str) -> Robot:
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     """Wrap angles to ``[-pi, pi)``."""
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+    a = np.asarray(a, dtype=float)
+    return a - (2 * math.pi) * np.floor((a + math.pi) * (0.5 / math.pi))
 
 
 def joint_difference(robot: Robot, a: np.ndarray, b: np.ndarray) -> np.ndarray:

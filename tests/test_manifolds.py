@@ -1,0 +1,196 @@
+"""Self-motion manifolds against the closed-form pre-image of the planar 3R arm, the spiral on the
+PUMA's 2-D surfaces, and the reproduction of 002's Table I lengths."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from closed_form import preimage
+
+from solver import UnreachableTargetError, kinematics, preset, self_motion
+from solver.errors import InvalidInputError
+from solver.robots import joint_difference
+
+LINKS = (100.0, 100.0, 100.0)
+PAPER_MS, PAPER_MG = 1043.95, 883.71  # 002, Table I
+
+
+def _fk(q):
+    phi = np.cumsum(q, axis=1)
+    return np.stack([(100 * np.cos(phi)).sum(1), (100 * np.sin(phi)).sum(1)], axis=1)
+
+
+def _box_closed_form(comp):
+    """Per-joint range of a closed-form component, in a chart unwrapped along the curve."""
+    d = np.diff(comp, axis=0)
+    d = (d + np.pi) % (2 * np.pi) - np.pi
+    u = comp[0] + np.concatenate([np.zeros((1, 3)), np.cumsum(d, axis=0)])
+    return u.min(0), u.max(0), np.abs(np.rint((u[-1] - u[0] + ((comp[0] - comp[-1] + np.pi) % (2 * np.pi) - np.pi)) / (2 * np.pi)))
+
+
+@pytest.mark.parametrize("x", [(1.0, 0.0), (20.0, 15.0), (99.0, 0.0), (101.0, 0.0), (150.0, 0.0), (-60.0, 200.0), (299.0, 0.0)])
+def test_planar3_100_matches_closed_form(x):
+    robot = preset("planar3-100")
+    sm = self_motion(robot, np.array(x))
+    comps, lengths = preimage(LINKS, x)
+    # every sample on the manifold
+    for c in sm.components:
+        assert np.max(np.linalg.norm(_fk(c.samples) - np.array(x), axis=1)) < 1e-6
+        assert c.closed
+        # consecutive samples at most one step apart (plus corrector slack)
+        gaps = np.linalg.norm(joint_difference(robot, c.samples[:-1], c.samples[1:]), axis=1)
+        assert gaps.max() < 1.05 * math.radians(2.0)
+    assert len(sm.components) == len(comps)
+    assert sm.total_length_deg == pytest.approx(sum(lengths), rel=5e-3)
+    # each traced component is one closed-form component: match by proximity, compare lengths
+    for c in sm.components:
+        dists = [
+            np.min(np.linalg.norm(joint_difference(robot, cf[::50], c.samples[0][None, :]), axis=1)) for cf in comps
+        ]
+        k = int(np.argmin(dists))
+        assert dists[k] < math.radians(1.0)
+        assert c.length_deg == pytest.approx(lengths[k], rel=5e-3)
+
+
+@pytest.mark.parametrize("x", [(1.0, 0.0), (60.0, -30.0), (150.0, 0.0), (250.0, 80.0), (299.0, 0.0)])
+def test_planar3_100_bounds_match_closed_form(x):
+    from solver import manifold_boxes
+
+    robot = preset("planar3-100")
+    sm = self_motion(robot, np.array(x))
+    boxes = manifold_boxes(robot, sm)
+    comps, _ = preimage(LINKS, x)
+    tol = math.radians(0.1)
+    for c, b in zip(sm.components, boxes):
+        k = int(np.argmin([np.min(np.linalg.norm(joint_difference(robot, cf[::50], c.samples[0]), axis=1)) for cf in comps]))
+        lo, hi, wind = _box_closed_form(comps[k])
+        for i in range(3):
+            if wind[i] or hi[i] - lo[i] >= 2 * np.pi:
+                assert b.full_circle[i]
+                assert b.bounds[i, 1] - b.bounds[i, 0] == pytest.approx(2 * np.pi)
+            else:
+                assert not b.full_circle[i]
+                assert b.bounds[i, 1] - b.bounds[i, 0] == pytest.approx(hi[i] - lo[i], abs=tol)
+                # same arc on the circle
+                assert abs(((b.bounds[i, 0] - lo[i]) + np.pi) % (2 * np.pi) - np.pi) < tol
+
+
+def test_singular_radius_100_total_length():
+    """At |x| = 100 the pre-image is not a manifold: the elbow branches and the circle
+    {theta2 = pi} (wrist at the base, theta1 free) cross.  The tracer reports three curves
+    (closed, meeting at the crossings); their total equals the closed form's length of the
+    pre-image just outside the singular radius (the set is its limit)."""
+    robot = preset("planar3-100")
+    sm = self_motion(robot, np.array([100.0, 0.0]))
+    _, lengths = preimage(LINKS, (100.0 + 1e-7, 0.0))
+    assert len(sm.components) == 3
+    assert sm.total_length_deg == pytest.approx(sum(lengths), rel=5e-3)
+    for c in sm.components:
+        assert np.max(np.linalg.norm(_fk(c.samples) - [100.0, 0.0], axis=1)) < 1e-6
+
+
+@pytest.mark.parametrize("x", [(300.5, 0.0), (0.0, -400.0)])
+def test_beyond_reach_is_an_error(x):
+    with pytest.raises(UnreachableTargetError, match="beyond the reach"):
+        self_motion(preset("planar3-100"), np.array(x))
+
+
+def test_unreachable_inside_limits_is_an_error():
+    # planar3 with every joint limited to [0, 0.1] cannot fold back to a point near the base
+    from solver import planar_robot
+
+    robot = planar_robot([1, 1, 1], joint_limits=[(0, 0.1)] * 3)
+    with pytest.raises(UnreachableTargetError, match="no inverse-kinematics solution"):
+        self_motion(robot, np.array([0.2, 0.1]))
+
+
+def test_bad_step_rejected():
+    with pytest.raises(InvalidInputError):
+        self_motion(preset("planar3-100"), np.array([150.0, 0.0]), step_deg=0.0)
+
+
+def test_limited_joints_open_arcs_end_on_the_limits():
+    robot = preset("planar3")  # joints limited to [-pi, pi]
+    sm = self_motion(robot, np.array([0.5, 0.3]))
+    kin = kinematics(robot)
+    for c in sm.components:
+        assert not c.closed
+        assert c.ends_at_limit == (True, True)
+        for end in (c.samples[0], c.samples[-1]):
+            assert np.min(np.abs(np.abs(end) - np.pi)) < 1e-9  # on a face
+        err = np.linalg.norm(kin.residuals(c.samples, sm.xp), axis=1)
+        assert err.max() < 1e-9
+
+
+def test_panda_pose_manifold_samples_hold_the_pose():
+    robot = preset("panda")
+    kin = kinematics(robot)
+    q0 = np.array([0.1, 0.3, 0.1, -1.5, 0.2, 1.8, 0.5])
+    x = kin.task_vector(q0[None, :])[0]
+    sm = self_motion(robot, x)
+    assert sm.components
+    for c in sm.components:
+        assert np.max(np.abs(kin.task_vector(c.samples) - x)) < 1e-8
+        assert np.all(c.samples >= robot.lower - 1e-9) and np.all(c.samples <= robot.upper + 1e-9)
+    # the configuration we started from lies on one of the traced components
+    d = min(np.min(np.linalg.norm(c.samples - q0, axis=1)) for c in sm.components)
+    assert d < math.radians(2.0)
+
+
+def test_puma_spiral_covers_a_2d_surface():
+    robot = preset("puma560")
+    kin = kinematics(robot)
+    x = np.array([0.4, 0.2, 0.3])
+    sm = self_motion(robot, x)
+    assert sm.components and all(c.dimension == 2 for c in sm.components)
+    for c in sm.components:
+        assert np.max(np.linalg.norm(kin.residuals(c.samples, sm.xp), axis=1)) < 1e-8
+        # a surface, not a curve: the samples around the seed fill a disk (two principal directions)
+        S = c.samples[np.linalg.norm(c.samples - c.samples[0], axis=1) < math.radians(20)]
+        sv = np.linalg.svd(S - S.mean(0), compute_uv=False)
+        assert sv[1] > 0.5 * sv[0] and sv[2] < 0.2 * sv[1]
+    # independent dense check: random IK solutions (other seeds) lie near the spiral samples.
+    # Random seeding can miss a component whose in-limit part is a sliver at a joint limit
+    # (this target has one near theta1 = -160 deg); missing it only shrinks the coverage.
+    from solver.manifolds import ik_solutions
+
+    sols = ik_solutions(robot, x, count=256, seed=7)
+    allS = np.concatenate([c.samples for c in sm.components])
+    near = np.array([np.min(np.linalg.norm(allS - s, axis=1)) for s in sols])
+    assert len(sols) > 50
+    assert np.mean(near < math.radians(15)) >= 0.97
+
+
+def _goal(rng, xs):
+    while True:
+        d, a = rng.uniform(0, 200), rng.uniform(0, 2 * np.pi)
+        g = np.array([xs + d * np.cos(a), d * np.sin(a)])
+        if np.hypot(*g) <= 300:
+            return g
+
+
+def test_reproduce_table_I_manifold_lengths(capsys):
+    """002, Table I: mean total length of M_s over x_s = (U[100, 200], 0) and of M_g over goals drawn
+    as in 002.  Our traced lengths equal the closed form's on the same draws (to 0.1 %); the paper's
+    means lie below the closed-form expectations (reported, see the README)."""
+    robot = preset("planar3-100")
+    rng = np.random.default_rng(2024)
+    starts = rng.uniform(100, 200, 1000)
+    goals = [_goal(rng, xs) for xs in starts]
+    ms = np.array([self_motion(robot, np.array([xs, 0.0])).total_length_deg for xs in starts])
+    mg = np.array([self_motion(robot, g).total_length_deg for g in goals])
+    ms_cf = np.array([sum(preimage(LINKS, (xs, 0.0), 20001)[1]) for xs in starts])
+    mg_cf = np.array([sum(preimage(LINKS, tuple(g), 20001)[1]) for g in goals])
+    with capsys.disabled():
+        print(
+            f"\n  M_s mean {ms.mean():8.2f} deg (closed form on the same draws {ms_cf.mean():8.2f}, paper {PAPER_MS})"
+            f"\n  M_g mean {mg.mean():8.2f} deg (closed form on the same draws {mg_cf.mean():8.2f}, paper {PAPER_MG})"
+            f"\n  std of the mean over 1000 draws: M_s {ms.std() / np.sqrt(1000):.2f}, M_g {mg.std() / np.sqrt(1000):.2f}"
+        )
+    assert ms.mean() == pytest.approx(ms_cf.mean(), rel=1e-3)
+    assert mg.mean() == pytest.approx(mg_cf.mean(), rel=2e-3)
+    # the paper's figures are within a few percent of ours and below them (its tracing is shorter)
+    assert 0.0 < ms.mean() / PAPER_MS - 1 < 0.04
+    assert -0.01 < mg.mean() / PAPER_MG - 1 < 0.04
