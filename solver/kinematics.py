@@ -225,10 +225,29 @@ class Kinematics:
                 self._maps[key] = f
         return f
 
+    def _batched(self, name: str, th: np.ndarray, *args) -> tuple[np.ndarray, int]:
+        """Evaluate a function over the rows of ``th`` (K, n) with a map padded to a power of two
+        (so only a few map sizes are ever built).  Returns the raw horizontally stacked output
+        (rows, cols * size) and the padded size."""
+        K = th.shape[0]
+        size = max(16, 1 << max(K - 1, 0).bit_length())
+        pad = np.zeros((size, th.shape[1]))
+        pad[:K] = th
+        return np.asarray(self.mapped(name, size)(pad.T, *args)), size
+
+    def _rows_eval(self, name: str, th: np.ndarray, *args) -> np.ndarray:
+        """(K, n) -> (K, rows) for a function with a column-vector output, in blocks of 4096."""
+        out = []
+        for i in range(0, th.shape[0], 4096):
+            blk = th[i : i + 4096]
+            raw, _ = self._batched(name, blk, *args)
+            out.append(raw[:, : blk.shape[0]].T)
+        return np.concatenate(out) if out else np.zeros((0, 0))
+
     def task_vector(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, m) task vectors (rotation vectors for spatial pose tasks)."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        raw = np.asarray(self.mapped("_task_raw", th.shape[0])(th.T)).T
+        raw = self._rows_eval("_task_raw", th)
         if self.robot.kind == "dh" and self.robot.task == "pose":
             R = raw[:, 3:].reshape(-1, 3, 3)
             return np.concatenate([raw[:, :3], matrix_to_rotation_vector(R)], axis=1)
@@ -237,15 +256,18 @@ class Kinematics:
     def residuals(self, thetas: np.ndarray, xp: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, m) task errors."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        return np.asarray(self.mapped("residual", th.shape[0])(th.T, xp)).T
+        return self._rows_eval("residual", th, xp)
 
     def jacobians(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, m, n) Jacobians."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        K = th.shape[0]
-        out = np.asarray(self.mapped("jac", K)(th.T))  # (m, n*K)
         m, n = self.robot.m, self.robot.n
-        return out.reshape(m, K, n).transpose(1, 0, 2)
+        out = []
+        for i in range(0, th.shape[0], 4096):
+            blk = th[i : i + 4096]
+            raw, size = self._batched("jac", blk)  # (m, n * size)
+            out.append(raw.reshape(m, size, n).transpose(1, 0, 2)[: blk.shape[0]])
+        return np.concatenate(out)
 
     # ---------------------------------------------------------------- derived functions
     @cached_property

@@ -35,7 +35,11 @@ DEG = math.pi / 180.0
 #: steps per ``mapaccum`` chunk
 #: a spiral turn with at most this fraction of samples in unvisited cells adds nothing new
 _SPIRAL_NEW_FRACTION = 0.01
-_CHUNK = 64
+_CHUNK = 128
+#: cosine of the largest turn between consecutive chords accepted without retracing finer
+_MAX_TURN_COS = math.cos(math.radians(30.0))
+#: smallest step the tracer refines to [rad]
+_MIN_STEP = 1e-3
 #: a closed loop traced with fewer samples than this is retraced with a quarter of the step
 _MIN_LOOP_SAMPLES = 12
 
@@ -256,7 +260,7 @@ def _trace_component(kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float
     J = np.asarray(kin.jac(seed))
     t0 = _null_vector(J)
     fwd, why = _trace_direction(kin, seed, t0, xp, h, max_steps)
-    if why == "closed" and len(fwd) < _MIN_LOOP_SAMPLES and h > 1e-4:
+    if why == "closed" and len(fwd) < _MIN_LOOP_SAMPLES and h > _MIN_STEP:
         return _trace_component(kin, seed, xp, h / 4, max_steps * 4)
     closed = why == "closed"
     ends = (False, why == "limit")
@@ -268,6 +272,14 @@ def _trace_component(kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float
         ends = (why_b == "limit", why == "limit")
     samples = normalize(robot, samples)
     d = joint_difference(robot, samples[:-1], samples[1:])
+    if len(d) > 2 and h > _MIN_STEP:
+        # A smooth curve sampled at step h turns little between chords; a sharp turn means the
+        # corrector jumped to a nearby branch (near a singular target): retrace finer.
+        nrm = np.linalg.norm(d, axis=1)
+        ok = nrm > 1e-12
+        u = d[ok] / nrm[ok, None]
+        if len(u) > 1 and float(np.min(np.einsum("ij,ij->i", u[:-1], u[1:]))) < _MAX_TURN_COS:
+            return _trace_component(kin, seed, xp, h / 4, max_steps * 4)
     length = float(np.linalg.norm(d, axis=1).sum())
     if closed and len(samples) > 1:
         length += float(np.linalg.norm(joint_difference(robot, samples[-1], samples[0])))
