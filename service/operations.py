@@ -11,7 +11,9 @@ from collections.abc import Callable
 import numpy as np
 
 import solver
-from solver.errors import InvalidInputError
+from solver.errors import InvalidInputError, NotGuaranteedError
+from solver.geometry import Obstacles
+from solver.planning import Plan, PlanOptions, plan, recovery_path
 
 from . import schemas as S
 
@@ -129,6 +131,66 @@ def workspace_map(req: S.WorkspaceMapRequest) -> S.WorkspaceMapResponse:
     )
 
 
+def _obstacles(robot: solver.Robot, obstacles: list) -> Obstacles:
+    d = robot.dim
+    wrong = [k for k, o in enumerate(obstacles) if len(o.center) != d]
+    if wrong:
+        kind = "circle" if d == 2 else "sphere"
+        raise InvalidInputError(f"obstacles {wrong[:5]} do not match the robot's {d}-D workspace (use {kind}s)")
+    if not obstacles:
+        return Obstacles.empty(d)
+    return Obstacles(np.array([o.center for o in obstacles], float), np.array([o.radius for o in obstacles], float))
+
+
+def _plan(req: S.PlanRequest) -> tuple[solver.Robot, Plan]:
+    robot = build_robot(req.robot)
+    start = _check_target(robot, req.start, "start")
+    goal = _check_target(robot, req.goal, "goal")
+    o = req.options
+    opts = PlanOptions(step_deg=o.step_deg, time_limit_s=o.time_limit_s, include_surface=o.include_surface, max_pairs=o.max_pairs)
+    return robot, plan(robot, start, goal, _obstacles(robot, req.obstacles), opts)
+
+
+def plan_op(req: S.PlanRequest) -> S.PlanResponse:
+    _, p = _plan(req)
+    surface = None
+    if req.options.include_surface and p.surface is not None:
+        surface = S.SurfaceOut(
+            paths=p.surface.vertices.tolist(),
+            straight=p.surface.straight.tolist(),
+            nodes=_rows(p.surface.nodes),
+            crossing=p.surface.crossing.astype(int).tolist(),
+            nominal=p.surface.nominal,
+        )
+    return S.PlanResponse(
+        status=p.status,
+        reason=p.reason,
+        start_configuration=None if p.start_configuration is None else p.start_configuration.tolist(),
+        goal_configuration=None if p.goal_configuration is None else p.goal_configuration.tolist(),
+        path=_rows(p.path),
+        goal_segment=_rows(p.goal_segment),
+        failure_box=None if p.failure_box is None else _rows(p.failure_box),
+        surface=surface,
+        stats=p.stats,
+        timings_ms=p.timings_ms,
+    )
+
+
+def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse:
+    robot, p = _plan(req)
+    f = req.failure
+    if (f.at is None) == (f.configuration is None):
+        raise InvalidInputError("failure needs exactly one of 'at' (fraction of the nominal path) or 'configuration'")
+    if f.joint >= robot.n:
+        raise InvalidInputError(f"failure joint {f.joint} does not exist: the robot has joints 0..{robot.n - 1}")
+    if f.configuration is not None and len(f.configuration) != robot.n:
+        raise InvalidInputError(f"failure configuration needs n = {robot.n} joint values")
+    if p.status != "guaranteed":
+        raise NotGuaranteedError(f"no recovery: the plan is not guaranteed ({p.status}: {p.reason})", status=p.status)
+    rec = recovery_path(p, f.joint, at=f.at, configuration=None if f.configuration is None else np.array(f.configuration))
+    return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)
+
+
 def robots() -> S.RobotsResponse:
     return S.RobotsResponse(
         robots=[
@@ -144,4 +206,6 @@ OPERATIONS: dict[str, tuple[type, Callable]] = {
     "failure-tolerance": (S.FailureToleranceRequest, failure_tolerance),
     "joint-constraints": (S.JointConstraintsRequest, joint_constraints),
     "workspace-map": (S.WorkspaceMapRequest, workspace_map),
+    "plan": (S.PlanRequest, plan_op),
+    "recovery": (S.RecoveryRequest, recovery_op),
 }

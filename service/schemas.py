@@ -176,3 +176,79 @@ class RobotInfo(BaseModel):
 
 class RobotsResponse(BaseModel):
     robots: list[RobotInfo]
+
+
+# ------------------------------------------------------------------------------- planning
+MAX_OBSTACLES = 500
+
+
+class CircleObstacle(_Model):
+    """A disk in the plane of a planar arm."""
+
+    type: Literal["circle"]
+    center: Annotated[list[Finite], Field(min_length=2, max_length=2)]
+    radius: Positive
+
+
+class SphereObstacle(_Model):
+    """A ball around a spatial arm."""
+
+    type: Literal["sphere"]
+    center: Annotated[list[Finite], Field(min_length=3, max_length=3)]
+    radius: Positive
+
+
+Obstacle = Annotated[CircleObstacle | SphereObstacle, Field(discriminator="type")]
+
+
+class PlanOptionsModel(_Model):
+    step_deg: StepDeg = 2.0
+    time_limit_s: Annotated[float, Field(allow_inf_nan=False, gt=0, le=600, description="seconds")] = 10.0
+    include_surface: bool = Field(default=False, description="return the fan of paths that forms the failure surface")
+    max_pairs: Annotated[int, Field(ge=1, le=10_000, description="(start, goal segment) pairs tried at most")] = 50
+
+
+class PlanRequest(_Model):
+    robot: RobotSpec
+    start: TaskVector
+    goal: TaskVector
+    obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
+    options: PlanOptionsModel = PlanOptionsModel()
+
+
+class SurfaceOut(BaseModel):
+    paths: list[list[list[float]]] = Field(description="the fan: one path per goal-segment node, matching parameters")
+    straight: list[bool]
+    nodes: list[list[float]]
+    crossing: list[int] = Field(description="per node: the joint whose failure hyperplane it lies on, or -1")
+    nominal: int
+
+
+class PlanResponse(BaseModel):
+    status: Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
+    reason: str
+    start_configuration: list[float] | None
+    goal_configuration: list[float] | None
+    path: list[list[float]]
+    goal_segment: list[list[float]]
+    failure_box: list[Interval] | None
+    surface: SurfaceOut | None
+    stats: dict
+    timings_ms: dict[str, float]
+
+
+class Failure(_Model):
+    joint: Annotated[int, Field(ge=0, le=MAX_JOINTS - 1, description="0-based index of the locked joint")]
+    at: Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1.0, description="fraction of the nominal path (arc length)")] | None = None
+    configuration: Configuration | None = None
+
+
+class RecoveryRequest(PlanRequest):
+    failure: Failure
+
+
+class RecoveryResponse(BaseModel):
+    locked_joint: int
+    locked_value: float
+    path: list[list[float]]
+    goal_error: float = Field(description="task error of the last configuration, in the robot's length unit")

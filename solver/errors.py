@@ -48,6 +48,12 @@ class UnreachableTargetError(FtplanError):
     code = "unreachable-target"
 
 
+class NotGuaranteedError(FtplanError):
+    """A recovery was asked for a plan that is not guaranteed (``data['status']`` says why)."""
+
+    code = "not-guaranteed"
+
+
 class SolverFailedError(FtplanError):
     """A numerical solver (IPOPT, OSQP, Newton) did not converge; ``data['status']`` says how."""
 

@@ -42,8 +42,8 @@ every point of ``B`` is reachable from q by a straight motion of at most those w
 triangle of S lies in the box of its three corners; it is proven free by that test, refined by
 midpoint subdivision (4 sub-triangles) where the test fails but no corner touches an obstacle
 (conservative advancement in two dimensions).  The far edge is joined to the manifold by the short
-locked-joint correction; the box spanned by two consecutive nodes and three manifold points between
-them (projected), widened by 25 % on every joint, must pass the same test.  Paths are checked with
+locked-joint correction, proven free by :func:`_corrections_free` (a clearance lower bound along
+each chord against the size of the corrections).  Paths are checked with
 :func:`solver.geometry.segments_free` (the one-dimensional version of the same lemma).
 """
 
@@ -74,14 +74,17 @@ class PlanOptions:
     """Planner settings.  ``step_deg``: manifold step and path density [deg]; ``time_limit_s``:
     budget for the whole plan [s]; ``max_pairs``: (theta_s, window) pairs tried at most;
     ``quadratic_candidates``: control points sampled per blocked straight path;
+    ``max_quadratic_share``: a fan whose straight paths are blocked for more than this share of
+    its nodes (plus two) is not tried (002 found 99.6 % of the paths on its surfaces straight);
     ``subdivision_depth``: triangle subdivisions allowed when proving S free."""
 
     step_deg: float = 2.0
     time_limit_s: float = 10.0
     include_surface: bool = False
-    max_pairs: int = 400
-    quadratic_candidates: int = 24
+    max_pairs: int = 50
+    quadratic_candidates: int = 16
     subdivision_depth: int = 4
+    max_quadratic_share: float = 0.25
 
 
 @dataclass
@@ -281,7 +284,7 @@ def _crossings(robot: Robot, values: np.ndarray, level: float, i: int) -> list[t
         zero = np.flatnonzero(d == 0)
         for z in zero:
             out.append((float(z), int(k)))
-        sc = np.flatnonzero((d[:-1] * d[1:] < 0))
+        sc = np.flatnonzero(d[:-1] * d[1:] < 0)
         for s in sc:
             out.append((s + d[s] / (d[s] - d[s + 1]), int(k)))
     return sorted(set(out))
@@ -388,13 +391,38 @@ def _halton(count: int, dim: int) -> np.ndarray:
     return out
 
 
-def _paths_free(robot: Robot, P: np.ndarray, obstacles: Obstacles, step: float) -> np.ndarray:
-    """(B, T, n) polylines -> (B,) proven free (sound segment checks)."""
+def _quadratic_candidates(theta_s: np.ndarray, g: np.ndarray, U: np.ndarray, t: np.ndarray, step: float) -> np.ndarray | None:
+    """Monotonic quadratic Béziers to ``g``: control points ``theta_s + u (g - theta_s)``, u in
+    [0, 1]^n (inside the box of the two ends, hence monotonic in every joint); (C, T, n), or None
+    when none is dense enough at the fan's matching parameters."""
+    if len(U) == 0:
+        return None
+    ctrl = theta_s + U * (g - theta_s)
+    P = _bezier(theta_s, ctrl, np.broadcast_to(g, ctrl.shape), t)
+    dense = np.linalg.norm(np.diff(P, axis=1), axis=2).max(axis=1) <= step * (1 + 1e-9)
+    return P[dense] if dense.any() else None
+
+
+def _paths_free(robot: Robot, P: np.ndarray, obstacles: Obstacles, step: float, C: np.ndarray | None = None) -> np.ndarray:
+    """(B, T, n) polylines -> (B,) proven free.  With the vertex clearances ``C`` (B, T) known, a
+    segment is proven at once when ``c_a + c_b > sum_i lever_i |b_i - a_i|`` (the lemma of
+    :func:`solver.geometry.segments_free`); only the others are refined by conservative advancement."""
     B, T, n = P.shape
-    a = P[:, :-1].reshape(-1, n)
-    b = P[:, 1:].reshape(-1, n)
-    chk = segments_free(a, b, _points_fn(robot), kinematics(robot).lever_arms, obstacles, _link_radii(robot), max_step=step)
-    return chk.free.reshape(B, T - 1).all(axis=1)
+    if C is None:
+        C = _clear(robot, P.reshape(-1, n), obstacles).reshape(B, T)
+    if not np.all(np.isfinite(C)):  # no obstacles
+        return np.ones(B, dtype=bool)
+    lever = kinematics(robot).lever_arms
+    d = np.abs(np.diff(P, axis=1)) @ lever  # (B, T-1) motion bounds
+    ok = (C[:, :-1] > 0) & (C[:, 1:] > 0) & (C[:, :-1] + C[:, 1:] > d)
+    bad_vertex = ~np.all(C > 0, axis=1)
+    todo = np.argwhere(~ok & ~bad_vertex[:, None])
+    if len(todo):
+        a = P[todo[:, 0], todo[:, 1]]
+        b = P[todo[:, 0], todo[:, 1] + 1]
+        chk = segments_free(a, b, _points_fn(robot), lever, obstacles, _link_radii(robot), max_step=step)
+        ok[todo[:, 0], todo[:, 1]] = chk.free
+    return ok.all(axis=1) & ~bad_vertex
 
 
 def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, obstacles: Obstacles, depth: int) -> tuple[bool, bool]:
@@ -466,20 +494,84 @@ def _project(robot: Robot, Q: np.ndarray, xp: np.ndarray, iters: int = 4) -> np.
     return Q
 
 
-def _corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, obstacles: Obstacles) -> bool:
-    """Prove the thin regions between the far edge (chords of consecutive nodes) and M_g free."""
+def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
+    """Batched Newton onto the manifold with joint j held fixed (square system for r = 1)."""
+    kin = kinematics(robot)
+    Q = np.array(Q, dtype=float)
+    free = [i for i in range(robot.n) if i != j]
+    for _ in range(iters):
+        e = kin.residuals(Q, xp)
+        J = kin.jacobians(Q)[:, :, free]
+        try:
+            dq = np.linalg.solve(J, e[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            dq = np.linalg.lstsq(J.reshape(-1, J.shape[-1]), e.reshape(-1), rcond=None)[0] if len(Q) == 1 else np.full(
+                (len(Q), len(free)), np.nan
+            )
+        Q[:, free] += dq
+    return Q
+
+
+#: sample points per goal-segment chord for the correction proof
+_CHORD_SAMPLES = 9
+
+
+def _corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, obstacles: Obstacles, cache: dict | None = None) -> bool:
+    """Prove the final corrections free: from a point c of the far edge (the chord between two
+    consecutive nodes) the recovery moves, with the locked joint fixed, to the manifold point q*
+    next to it.  Sampling each chord at 9 points gives a lower bound of the clearance along it
+    (``(c0 + c1 - delta) / 2`` per piece); every correction stays within ``eps`` (per joint: twice
+    the largest correction computed at the samples, for every joint j) of its chord point, so the
+    corrections are free when that bound exceeds ``sum_i lever_i eps_i``."""
     if len(nodes) < 2:
         return True
-    a, b = nodes[:-1], nodes[1:]
-    chords = np.concatenate([a + u * (b - a) for u in (0.25, 0.5, 0.75)])
-    subs = _project(robot, chords, xp).reshape(3, len(a), robot.n)
-    pts = np.stack([a, b, subs[0], subs[1], subs[2]], axis=1)  # (R, 5, n)
-    if not np.all(np.isfinite(pts)):
-        return False
-    cl = _clear(robot, pts.reshape(-1, robot.n), obstacles).reshape(len(a), -1)
-    if np.any(cl <= 0):
-        return False
-    return bool(np.all(_box_free(robot, pts, cl, widen=0.25)))
+    if len(obstacles) == 0:
+        return True
+    if cache is not None:
+        keys = [(a_.tobytes(), b_.tobytes()) for a_, b_ in zip(nodes[:-1], nodes[1:])]
+        known = [cache.get(k) for k in keys]
+        if any(v is False for v in known):
+            return False
+        todo = [i for i, v in enumerate(known) if v is None]
+        if not todo:
+            return True
+        ok = _chords_free(robot, nodes[:-1][todo], nodes[1:][todo], xp, obstacles)
+        for i, v in zip(todo, ok):
+            cache[keys[i]] = bool(v)
+        return bool(np.all(ok))
+    return bool(np.all(_chords_free(robot, nodes[:-1], nodes[1:], xp, obstacles)))
+
+
+def _chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, obstacles: Obstacles) -> np.ndarray:
+    """Per chord (a_r, b_r): the correction proof of :func:`_corrections_free`, (R,) bool."""
+    lever = kinematics(robot).lever_arms
+    R, n = a.shape
+    u = np.linspace(0.0, 1.0, _CHORD_SAMPLES)
+    chord = a[:, None, :] + u[None, :, None] * (b - a)[:, None, :]  # (R, M, n)
+    flat = chord.reshape(-1, n)
+    cl = _clear(robot, flat, obstacles).reshape(R, -1)
+    delta = np.abs(np.diff(chord, axis=1)) @ lever  # (R, M-1)
+    lower = np.min((cl[:, :-1] + cl[:, 1:] - delta) / 2, axis=1)
+    ok = np.all(cl > 0, axis=1) & (lower > 0)
+    if not ok.any():
+        return ok
+    idx = np.flatnonzero(ok)
+    sub = chord[idx].reshape(-1, n)
+    eps = np.zeros((len(idx), n))
+    conv = np.ones(len(idx), dtype=bool)
+    for j in range(n):
+        Qj = _locked_project(robot, sub, xp, j, iters=12)
+        err = np.linalg.norm(kinematics(robot).residuals(Qj, xp), axis=1).reshape(len(idx), -1)
+        conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
+        eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
+    ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
+    return ok
+
+
+def _reject(stats: dict, why: str) -> None:
+    rej = stats.setdefault("rejections", {})
+    rej[why] = rej.get(why, 0) + 1
+    return None
 
 
 def failure_surface(
@@ -491,59 +583,77 @@ def failure_surface(
     obstacles: Obstacles,
     options: PlanOptions,
     stats: dict,
+    cache: dict | None = None,
 ) -> Surface | None:
     """Build and prove the fan surface from ``theta_s`` to the window's nodes (step 4), or None."""
     step = options.step_deg * DEG
     K, n = nodes.shape
     reach = np.linalg.norm(nodes - theta_s, axis=1).max()
-    N = max(1, math.ceil(reach / step))
+    # matching parameters for every path; 30 % spare so that curved (quadratic) paths stay dense
+    N = max(1, math.ceil(1.3 * reach / step))
     t = np.linspace(0.0, 1.0, N + 1)
     V = theta_s + t[None, :, None] * (nodes - theta_s)[:, None, :]
     straight = np.ones(K, dtype=bool)
-    vertex_ok = np.all(_clear(robot, V.reshape(-1, n), obstacles).reshape(K, N + 1) > 0, axis=1)
+    stats["paths_tried"] += K
+    # 0. goal-segment corrections (cached per chord across pairs), and a coarse look at the fan
+    if not _corrections_free(robot, nodes, xp, obstacles, cache):
+        return _reject(stats, "goal_segment_not_proven")
+    coarse = V[:, :: max(1, N // 12)]
+    Cc = _clear(robot, coarse.reshape(-1, n), obstacles).reshape(K, -1)
+    if np.count_nonzero(~np.all(Cc > 0, axis=1)) > options.max_quadratic_share * K + 2:
+        return _reject(stats, "too_many_blocked_paths")
+    # 1. vertex clearances: straight paths, then quadratic candidates for the blocked
+    C0 = _clear(robot, V.reshape(-1, n), obstacles).reshape(K, N + 1)
+    vertex_ok = np.all(C0 > 0, axis=1)
+    quad: dict[int, np.ndarray] = {}
+    if not vertex_ok.all():
+        blocked = np.flatnonzero(~vertex_ok)
+        if len(blocked) > options.max_quadratic_share * K + 2:
+            return _reject(stats, "too_many_blocked_paths")
+        U = _halton(options.quadratic_candidates, n)
+        U = U[np.argsort(np.abs(U - 0.5).sum(axis=1), kind="stable")]  # nearest the straight line first
+        # the deepest contact first: the node most likely to have no free monotonic path
+        for k in blocked[np.argsort(C0[blocked].min(axis=1), kind="stable")]:
+            P = _quadratic_candidates(theta_s, nodes[k], U, t, step)
+            if P is None:
+                return _reject(stats, "no_dense_quadratic")
+            Cp = _clear(robot, P.reshape(-1, n), obstacles).reshape(P.shape[:2])
+            pv = np.all(Cp > 0, axis=1)
+            stats["paths_tried"] += len(P)
+            if not pv.any():
+                return _reject(stats, "no_free_path")  # no monotonic path with free vertices to this node
+            quad[int(k)] = (P[pv], Cp[pv])
+    # 2. sound checks of the straight paths with free vertices
     free = np.zeros(K, dtype=bool)
     if vertex_ok.any():
-        free[vertex_ok] = _paths_free(robot, V[vertex_ok], obstacles, step)
-    stats["paths_tried"] += K
-    blocked = np.flatnonzero(~free)
-    if len(blocked):
-        U = _halton(options.quadratic_candidates, n)
-        # try the candidates nearest the straight line (u = 1/2) first
-        U = U[np.argsort(np.abs(U - 0.5).sum(axis=1), kind="stable")]
-        prev_u = None
-        for k in blocked:
-            g = nodes[k]
-            cands = U if prev_u is None else np.vstack([prev_u[None, :], U])
-            ctrl = theta_s + cands * (g - theta_s)
-            # a longer curve needs more samples: keep N matching parameters, check densely
-            P = _bezier(theta_s, ctrl, np.broadcast_to(g, ctrl.shape), t)
-            seg = np.linalg.norm(np.diff(P, axis=1), axis=2).max()
-            if seg > step * 1.0000001:
-                return None  # would need more parameters than the fan has: give up this pair
-            pv = np.all(_clear(robot, P.reshape(-1, n), obstacles).reshape(P.shape[:2]) > 0, axis=1)
-            ok = np.zeros(len(cands), dtype=bool)
-            if pv.any():
-                first = int(np.argmax(pv))  # check candidates one at a time, in order, until one is free
-                for c_i in np.flatnonzero(pv):
-                    if _paths_free(robot, P[c_i : c_i + 1], obstacles, step)[0]:
-                        ok[c_i] = True
-                        break
-                del first
-            stats["paths_tried"] += len(cands)
-            if not ok.any():
+        free[vertex_ok] = _paths_free(robot, V[vertex_ok], obstacles, step, C0[vertex_ok])
+    U_q = None
+    for k in np.flatnonzero(~free):
+        cands = quad.get(int(k))
+        if cands is None:  # straight path had free vertices but a contact in between
+            if U_q is None:
+                U_q = _halton(options.quadratic_candidates, n)
+                U_q = U_q[np.argsort(np.abs(U_q - 0.5).sum(axis=1), kind="stable")]
+            P = _quadratic_candidates(theta_s, nodes[k], U_q, t, step)
+            if P is None:
                 return None
-            j = int(np.argmax(ok))
-            V[k] = P[j]
-            straight[k] = False
-            prev_u = cands[j]
-    if not _corrections_free(robot, nodes, xp, obstacles):
-        return None
+            Cp = _clear(robot, P.reshape(-1, n), obstacles).reshape(P.shape[:2])
+            pv = np.all(Cp > 0, axis=1)
+            stats["paths_tried"] += len(P)
+            cands = (P[pv], Cp[pv])
+        if len(cands[0]) == 0:
+            return _reject(stats, "no_free_path")
+        ok = _paths_free(robot, cands[0], obstacles, step, cands[1])  # all candidates in one vectorized check
+        if not ok.any():
+            return _reject(stats, "no_free_path")
+        V[k] = cands[0][int(np.argmax(ok))]  # the first proven free, in candidate order
+        straight[k] = False
     C = _clear(robot, V.reshape(-1, n), obstacles).reshape(K, N + 1)
     proven, point_ok = _triangles_free(robot, V, C, obstacles, options.subdivision_depth)
     if not proven:
         if point_ok:
             stats["rejected_by_sound_check"] += 1
-        return None
+        return _reject(stats, "strip_blocked")
     lengths = np.linalg.norm(np.diff(V, axis=1), axis=2).sum(axis=1)
     nominal = int(np.argmin(lengths))
     return Surface(V, straight, nodes, labels, nominal)
@@ -631,8 +741,10 @@ def plan(
                 L = float(np.interp(w[1], np.arange(len(cum)), cum) - np.interp(w[0], np.arange(len(cum)), cum))
                 pairs.append((L, int(s), a, w))
     pairs.sort(key=lambda p: (p[0], p[1], p[2], p[3]))
+    pairs = _diverse_first(pairs)
     tried = 0
     last_key = None
+    chord_cache: dict = {}
     for L, s, a, w in pairs:
         if tried >= options.max_pairs:
             break
@@ -651,7 +763,7 @@ def plan(
         nodes = _node_configs(robot, arcs[a], theta_s, w, mg.xp)
         if nodes is None:
             continue
-        surf = failure_surface(robot, theta_s, nodes[0], nodes[1], mg.xp, obstacles, options, stats)
+        surf = failure_surface(robot, theta_s, nodes[0], nodes[1], mg.xp, obstacles, options, stats, chord_cache)
         if surf is not None:
             return done(
                 STATUS_GUARANTEED,
@@ -664,9 +776,26 @@ def plan(
             )
     return done(
         STATUS_NO_SURFACE,
-        f"the necessary condition holds but none of the {tried} (start, goal segment) pairs tried gives a "
-        "collision-free monotonic failure surface",
+        f"the necessary condition holds but none of the {tried} (start, goal segment) pairs tried "
+        f"(of {len(pairs)} candidates) gives a collision-free monotonic failure surface",
     )
+
+
+def _diverse_first(pairs: list) -> list:
+    """Reorder pairs: a first pass keeps, in order, only pairs whose start sample is at least 4
+    samples (8 degrees) from every start already taken on that goal arc; the rest follow in order.
+    Neighbouring start samples mostly fail or succeed together, so a capped search sees more
+    distinct surfaces this way."""
+    first, rest = [], []
+    taken: dict[int, list[int]] = {}
+    for p in pairs:
+        _, s, a, _ = p
+        if all(abs(s - t) >= 4 for t in taken.get(a, [])):
+            taken.setdefault(a, []).append(s)
+            first.append(p)
+        else:
+            rest.append(p)
+    return first + rest
 
 
 def _manifold(robot: Robot, x: np.ndarray, role: str, step_deg: float) -> SelfMotion:
@@ -747,7 +876,8 @@ def recovery_path(plan: Plan, joint: int, at: float | None = None, configuration
     if not np.isfinite(err) or err > 1e-6 * robot.reach or np.max(np.abs(q - end)) > 0.5:
         raise SolverFailedError(f"the locked-joint correction onto the goal manifold did not converge (error {err:.3g})", status="newton")
     pts = np.vstack([pts, q])
-    dense = _densify(pts, plan.options.step_deg * DEG)
+    keep = np.concatenate([[True], np.max(np.abs(np.diff(pts, axis=0)), axis=1) > 1e-12])
+    dense = _densify(pts[keep], plan.options.step_deg * DEG)
     dense[:, joint] = v
     # defensive re-check with the sound motion check (S is already proven free)
     chk = segments_free(dense[:-1], dense[1:], _points_fn(robot), kin.lever_arms, plan.obstacles, _link_radii(robot))

@@ -1,0 +1,59 @@
+"""The 002 scenario protocol for tests, and independent geometry for planar3-100 (no solver code)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+LINKS = np.array([100.0, 100.0, 100.0])
+
+
+def scenario(rng: np.random.Generator, n_obstacles: int):
+    """Start (U[100, 200], 0); goal U[0, 200] away in a uniform direction, redrawn until within
+    reach; obstacle centres uniform over the disk of radius 300, diameter 40."""
+    xs = np.array([rng.uniform(100, 200), 0.0])
+    while True:
+        d, a = rng.uniform(0, 200), rng.uniform(0, 2 * np.pi)
+        g = xs + d * np.array([np.cos(a), np.sin(a)])
+        if np.hypot(*g) <= 300:
+            break
+    r = 300 * np.sqrt(rng.uniform(0, 1, n_obstacles))
+    a = rng.uniform(0, 2 * np.pi, n_obstacles)
+    centers = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    return xs, g, centers, np.full(n_obstacles, 20.0)
+
+
+def fk_points(q: np.ndarray) -> np.ndarray:
+    """(K, 3) -> (K, 4, 2) joint points of planar3-100."""
+    phi = np.cumsum(q, axis=1)
+    steps = LINKS[None, :, None] * np.stack([np.cos(phi), np.sin(phi)], axis=2)
+    return np.concatenate([np.zeros((len(q), 1, 2)), np.cumsum(steps, axis=1)], axis=1)
+
+
+def min_clearance(q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(K, 3) -> (K,) smallest distance from a link segment to an obstacle boundary (brute force)."""
+    if len(centers) == 0:
+        return np.full(len(q), np.inf)
+    out = np.full(len(q), np.inf)
+    for i0 in range(0, len(q), 20000):
+        P = fk_points(q[i0 : i0 + 20000])
+        a, b = P[:, :-1, None, :], P[:, 1:, None, :]
+        c = centers[None, None, :, :]
+        ab = b - a
+        t = np.clip(np.sum((c - a) * ab, -1) / np.sum(ab * ab, -1), 0, 1)
+        d = np.linalg.norm(a + t[..., None] * ab - c, axis=-1) - radii[None, None, :]
+        out[i0 : i0 + 20000] = d.min(axis=(1, 2))
+    return out
+
+
+def densify(path: np.ndarray, step: float) -> np.ndarray:
+    """Samples of a joint-space polyline with inf-norm spacing <= step."""
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        m = max(1, int(np.ceil(np.max(np.abs(b - a)) / step)))
+        u = np.linspace(0, 1, m + 1)[1:, None]
+        out.append(a + u * (b - a))
+    return np.concatenate(out)
+
+
+def tip(q: np.ndarray) -> np.ndarray:
+    return fk_points(np.atleast_2d(q))[:, -1]

@@ -1,0 +1,220 @@
+"""The 002 planner: hand-made cases with known answers, recoveries checked independently over
+hundreds of random scenarios, and a brute-force connectivity check of every guarantee."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from closed_form import preimage
+from scenarios import densify, min_clearance, scenario, tip
+from scipy import ndimage
+
+from solver import UnreachableTargetError, preset
+from solver.geometry import Obstacles
+from solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, PlanOptions, plan, recovery_path
+
+ROBOT = preset("planar3-100")
+TWO_PI = 2 * math.pi
+
+
+def _obs(centers, radii):
+    return Obstacles(np.asarray(centers, float).reshape(-1, 2), np.asarray(radii, float).reshape(-1))
+
+
+def _plan(xs, g, centers=(), radii=(), **kw):
+    return plan(ROBOT, np.asarray(xs, float), np.asarray(g, float), _obs(centers, radii), PlanOptions(**kw))
+
+
+# ------------------------------------------------------------------ hand-made known answers
+def _covered(values: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Whether angles v lie in the circular range spanned by a dense closed curve's values."""
+    u = np.sort((values + np.pi) % TWO_PI - np.pi)
+    gaps = np.diff(np.concatenate([u, [u[0] + TWO_PI]]))
+    k = int(np.argmax(gaps))
+    if gaps[k] < 1e-3:
+        return np.ones(len(v), bool)
+    lo = u[(k + 1) % len(u)]
+    width = TWO_PI - gaps[k]
+    return ((v - lo) % TWO_PI) <= width
+
+
+def test_no_obstacles_nc_iff_start_values_in_goal_projection():
+    """Without obstacles the necessary condition holds exactly when some start configuration has
+    every joint value inside the projection of one goal component (closed form, dense)."""
+    rng = np.random.default_rng(7)
+    agree = 0
+    for _ in range(30):
+        xs, g, _, _ = scenario(rng, 0)
+        p = _plan(xs, g)
+        ms, _ = preimage((100, 100, 100), tuple(xs), 20001)
+        mg, _ = preimage((100, 100, 100), tuple(g), 20001)
+        S = np.concatenate(ms)
+        ok = np.zeros(len(S), bool)
+        for comp in mg:
+            inside = np.ones(len(S), bool)
+            for i in range(3):
+                inside &= _covered(comp[:, i], S[:, i])
+            ok |= inside
+        expected = bool(ok.any())
+        # skip knife-edge cases: the planner samples M_s every 2 degrees
+        if 0 < ok.mean() < 0.004:
+            continue
+        assert (p.status != STATUS_NC_FAILED) == expected, (xs, g, p.status, ok.mean())
+        agree += 1
+        if expected:
+            assert p.status == STATUS_GUARANTEED  # nothing blocks a surface without obstacles
+    assert agree >= 25
+
+
+def test_obstacle_covering_the_goal():
+    p = _plan([150, 0], [0, 150], [[0, 150]], [30])
+    assert p.status == STATUS_NC_FAILED and "goal" in p.reason
+
+
+def test_obstacle_covering_the_base():
+    p = _plan([150, 0], [0, 150], [[0, 0]], [10])
+    assert p.status == STATUS_NC_FAILED and "start" in p.reason
+
+
+def test_goal_out_of_reach_is_an_error():
+    with pytest.raises(UnreachableTargetError, match="goal"):
+        _plan([150, 0], [400, 0])
+    with pytest.raises(UnreachableTargetError, match="start"):
+        _plan([301, 0], [100, 0])
+
+
+def test_wall_blocking_straight_paths_leaves_a_quadratic_one():
+    """Hand-made: plan a free scenario, then put a small obstacle on the elbow of the arm at 40 %
+    of the fan's edge path.  The straight paths at that edge are blocked; the planner bends them
+    with monotonic quadratic paths, and the straight line to such a node is really blocked
+    (independent dense check)."""
+    xs, g = np.array([124.55522672431776, 0.0]), np.array([161.2110558857138, 149.2685006697353])
+    free_plan = _plan(xs, g)
+    assert free_plan.status == STATUS_GUARANTEED
+    V = free_plan.surface.vertices
+    q = V[0, int(0.4 * (V.shape[1] - 1))]
+    from scenarios import fk_points
+
+    elbow = fk_points(q[None])[0, 2]
+    c, r = elbow[None, :], np.array([6.0])
+    p = _plan(xs, g, c, r)
+    assert p.status == STATUS_GUARANTEED
+    assert not p.surface.straight.all()
+    theta_s = p.start_configuration
+    for k in np.flatnonzero(~p.surface.straight):
+        node = p.surface.nodes[k]
+        line = theta_s + np.linspace(0, 1, 2000)[:, None] * (node - theta_s)
+        assert min_clearance(line, c, r).min() <= 0  # the straight path would collide
+        # the quadratic replacement is monotonic in every joint
+        d = np.diff(p.surface.vertices[k], axis=0)
+        for i in range(3):
+            assert np.all(d[:, i] >= -1e-12) or np.all(d[:, i] <= 1e-12)
+    _check_recoveries(p, c, r, points=20)
+
+
+# -------------------------------------------------------------- recoveries, checked apart
+def _check_recoveries(p, centers, radii, points=50):
+    path = p.path
+    assert np.max(np.linalg.norm(np.diff(path, axis=0), axis=1)) <= math.radians(2.0) * (1 + 1e-9)
+    assert np.linalg.norm(tip(p.goal_configuration)[0] - p.goal) < 1e-6 * 300
+    assert min_clearance(densify(path, math.radians(0.1)), centers, radii).min() > 0
+    for j in range(3):
+        for s in np.linspace(0.0, 1.0, points):
+            rec = recovery_path(p, j, at=float(s))
+            assert np.all(rec.path[:, j] == rec.locked_value)
+            assert np.linalg.norm(tip(rec.path[-1])[0] - p.goal) <= 1e-6 * 300
+            dense = densify(rec.path, math.radians(0.1))
+            assert min_clearance(dense, centers, radii).min() > 0, (j, s)
+            # it starts where the failure happened
+            seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+            assert np.min(np.linalg.norm(path - rec.path[0], axis=1)) <= seg.max()
+
+
+def test_recoveries_over_200_random_scenarios():
+    rng = np.random.default_rng(2002)
+    guaranteed = 0
+    for k in range(200):
+        n_obs = (k % 11) * 2
+        xs, g, c, r = scenario(rng, n_obs)
+        p = _plan(xs, g, c, r)
+        if p.status != STATUS_GUARANTEED:
+            continue
+        guaranteed += 1
+        _check_recoveries(p, c, r, points=50)
+    assert guaranteed >= 40
+
+
+# ------------------------------------------------------------- brute-force connectivity
+def _slice_connected(p, j, v, start_q, centers, radii, step_deg=1.0):
+    """Lock joint j at v; grid the other two joints (torus, step_deg); a cell is free when the
+    clearance at its centre exceeds the displacement margin; flood fill from the failure cell and
+    report whether it reaches a cell holding a goal configuration (refined by Newton)."""
+    h = math.radians(step_deg)
+    others = [i for i in range(3) if i != j]
+    g = np.arange(-math.pi, math.pi, h) + h / 2
+    A, B = np.meshgrid(g, g, indexing="ij")
+    Q = np.zeros((A.size, 3))
+    Q[:, j] = v
+    Q[:, others[0]] = A.ravel()
+    Q[:, others[1]] = B.ravel()
+    lever = np.array([300.0, 200.0, 100.0])
+    margin = (lever[others[0]] + lever[others[1]]) * h / 2
+    free = (min_clearance(Q, centers, radii) > margin).reshape(A.shape)
+    lab, _ = ndimage.label(free, structure=np.ones((3, 3)))
+    # wrap-around: merge labels across the torus seams
+    parent = {}
+
+    def find(x):
+        while parent.get(x, x) != x:
+            x = parent.get(x, x)
+        return x
+
+    for a_, b_ in list(zip(lab[0], lab[-1])) + list(zip(lab[:, 0], lab[:, -1])):
+        if a_ and b_:
+            ra, rb = find(a_), find(b_)
+            if ra != rb:
+                parent[ra] = rb
+
+    def cell(q):
+        ia = int(((q[others[0]] + math.pi) % TWO_PI) // h)
+        ib = int(((q[others[1]] + math.pi) % TWO_PI) // h)
+        return ia % len(g), ib % len(g)
+
+    s_lab = lab[cell(start_q)]
+    if s_lab == 0:
+        return None  # the failure cell itself is within the margin: undecidable at this grid
+    err = np.linalg.norm(tip(Q) - p.goal, axis=1).reshape(A.shape)
+    goal_cells = np.argwhere(err < 300 * h * 1.5)
+    for ia, ib in goal_cells:
+        if lab[ia, ib] and find(lab[ia, ib]) == find(s_lab):
+            return True
+    return False
+
+
+def test_brute_force_never_contradicts_a_guarantee():
+    rng = np.random.default_rng(77)
+    checked = 0
+    for k in range(80):
+        xs, g, c, r = scenario(rng, 2 + 2 * (k % 10))
+        p = _plan(xs, g, c, r)
+        if p.status != STATUS_GUARANTEED:
+            continue
+        for j in range(3):
+            for s in (0.0, 0.5, 1.0):
+                q = p.path[int(round(s * (len(p.path) - 1)))]
+                res = _slice_connected(p, j, q[j], q, c, r)
+                assert res is not False, (k, j, s)
+                checked += res is True
+        if checked >= 60:
+            break
+    assert checked >= 30
+
+
+def test_deterministic():
+    rng = np.random.default_rng(5)
+    xs, g, c, r = scenario(rng, 8)
+    a, b = _plan(xs, g, c, r), _plan(xs, g, c, r)
+    assert a.status == b.status and a.reason == b.reason
+    assert np.array_equal(a.path, b.path) and a.stats == b.stats
