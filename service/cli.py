@@ -133,8 +133,33 @@ def main(argv: list[str] | None = None) -> int:
         p.set_defaults(operation=name)
     sub.add_parser("robots", help="list the robot presets with their parameters")
     sub.add_parser("demo", help="print a self-motion and joint-constraint analysis")
+    sub.add_parser("openapi", help="print the OpenAPI document of the HTTP API")
+    serve = sub.add_parser("serve", help="serve the HTTP API with uvicorn")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--workers", type=int, default=1, help="uvicorn server processes (each with its solver pool)")
+    try:
+        from . import study_cli
+
+        study_cli.register(sub)
+    except ImportError:  # pragma: no cover - the study needs optional packages
+        study_cli = None  # type: ignore[assignment]
     args = parser.parse_args(argv)
     try:
+        if args.command == "openapi":
+            from .app import openapi_spec
+
+            print(json.dumps(openapi_spec(), indent=2, sort_keys=True))
+            return 0
+        if args.command == "serve":
+            import uvicorn
+
+            print(f"ftplan: serving http://{args.host}:{args.port} (docs at /docs)", file=sys.stderr)
+            uvicorn.run("service.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers,
+                        log_level="warning")
+            return 0
+        if args.command == "study" and study_cli is not None:
+            return study_cli.run(args)
         if args.command == "robots":
             print(operations.robots().model_dump_json(indent=2))
             return 0

@@ -209,3 +209,12 @@ OPERATIONS: dict[str, tuple[type, Callable]] = {
     "plan": (S.PlanRequest, plan_op),
     "recovery": (S.RecoveryRequest, recovery_op),
 }
+
+
+def call_with_budget(handler: Callable, req, budget_s: float):
+    """Run a handler with the solver's own time budget capped at ``budget_s`` (plans check it
+    between (start, goal segment) pairs and stop cleanly with TimeBudgetExceededError)."""
+    opts = getattr(req, "options", None)
+    if opts is not None and hasattr(opts, "time_limit_s"):
+        req = req.model_copy(update={"options": opts.model_copy(update={"time_limit_s": min(opts.time_limit_s, budget_s)})})
+    return handler(req)

@@ -1,0 +1,78 @@
+"""The loop of a solver worker process: receive ``(operation, request_json, budget_s)``, answer
+``("ok", response_json)`` or ``("error", code, message, data)``."""
+
+from __future__ import annotations
+
+import json
+import traceback
+from multiprocessing.connection import Connection
+
+import numpy as np
+from pydantic import ValidationError
+
+from solver.errors import FtplanError
+
+from . import operations
+
+
+def warm_up() -> None:
+    """Build the CasADi functions of the presets (kinematics, tracing steps, NLP solvers)."""
+    import solver
+    from solver.bounds import extremum_solver
+
+    for name in solver.PRESETS:
+        robot = solver.preset(name)
+        kin = solver.kinematics(robot)
+        _ = kin.newton_ik
+        if robot.r == 1:
+            _ = kin.null_step
+        extremum_solver(robot)
+    solver.self_motion(solver.preset("planar3-100"), np.array([150.0, 0.0]))
+
+
+def _jsonable(data: dict) -> dict:
+    try:
+        json.dumps(data)
+        return data
+    except TypeError:
+        return {k: repr(v) for k, v in data.items()}
+
+
+def handle(operation: str, payload: str, budget_s: float) -> tuple:
+    """Run one operation on a JSON request (already validated by the app) and encode the reply."""
+    model, handler = operations.OPERATIONS[operation]
+    try:
+        req = model.model_validate_json(payload)
+        resp = operations.call_with_budget(handler, req, budget_s)
+        return ("ok", resp.model_dump_json())
+    except FtplanError as exc:
+        return ("error", exc.code, exc.message, _jsonable(exc.data))
+    except ValidationError as exc:
+        return ("error", "invalid-input", str(exc).splitlines()[0], {})
+    except Exception as exc:  # a bug: report it as such, keep serving
+        return ("error", "internal", f"{type(exc).__name__}: {exc}", {"trace": traceback.format_exc(limit=5)})
+
+
+def serve(conn: Connection, warm: bool = True) -> None:  # pragma: no cover - runs in a child process
+    if warm:
+        warm_up()
+    conn.send(("ready",))
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        operation, payload, budget_s = msg
+        if operation == "__crash__":  # fault injection for tests
+            import os
+
+            os._exit(3)
+        if operation == "__sleep__":  # fault injection for tests
+            import time
+
+            time.sleep(float(payload))
+            conn.send(("ok", "{}"))
+            continue
+        conn.send(handle(operation, payload, budget_s))
