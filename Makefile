@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/ftplan demo
+	$(BIN)/ftplan serve --host 127.0.0.1 --port 8000
 
 # pytest exits 5 when it collects no tests: that is a failure here, as every other non-zero code.
 test: $(STAMP)

@@ -1,0 +1,162 @@
+"""The HTTP API in-process (TestClient, real worker processes): problem+json for every error,
+budgets, saturation, faults, authentication, metrics."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from scenarios import tip
+
+from service.app import create_app
+from service.pool import WorkerPool
+from service.settings import Settings
+
+PLAN = {"robot": {"preset": "planar3-100"}, "start": [150, 0], "goal": [100, 120]}
+
+
+@pytest.fixture(scope="module")
+def client():
+    app = create_app(Settings(workers=2, max_queue=1, warm_workers=False, max_time_limit_s=30))
+    with TestClient(app) as c:
+        yield c
+
+
+def _is_problem(r, status):
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    body = r.json()
+    assert body["status"] == status and body["detail"] and body["type"].startswith("https://")
+    return body
+
+
+def test_health(client):
+    assert client.get("/livez").json() == {"status": "ok"}
+    assert client.get("/readyz").json()["status"] == "ready"
+    m = client.get("/metrics")
+    assert m.status_code == 200 and "ftplan_requests_total" in m.text
+
+
+def test_robots(client):
+    names = [r["name"] for r in client.get("/v1/robots").json()["robots"]]
+    assert names == ["panda", "planar3", "planar3-100", "puma560"]
+
+
+def test_plan_and_recovery(client):
+    r = client.post("/v1/plans", json=PLAN)
+    assert r.status_code == 200
+    p = r.json()
+    assert p["status"] == "guaranteed"
+    assert r.headers["x-request-id"]
+    rec = client.post("/v1/plans/recovery", json={**PLAN, "failure": {"joint": 2, "at": 0.6}}).json()
+    path = np.array(rec["path"])
+    assert np.all(path[:, 2] == rec["locked_value"])
+    assert np.linalg.norm(tip(path[-1])[0] - PLAN["goal"]) < 3e-4
+
+
+def test_identical_requests_identical_responses(client):
+    a = client.post("/v1/self-motion", json={"robot": {"preset": "planar3"}, "target": [1.2, 0.3]}).json()
+    b = client.post("/v1/self-motion", json={"robot": {"preset": "planar3"}, "target": [1.2, 0.3]}).json()
+    a.pop("timing_ms"), b.pop("timing_ms")
+    assert a == b
+
+
+@pytest.mark.parametrize(
+    "path, body, status, needle",
+    [
+        ("/v1/plans", {**PLAN, "goal": [500, 0]}, 422, "not reachable"),
+        ("/v1/plans", {**PLAN, "robot": {"preset": "nope"}}, 422, "preset"),
+        ("/v1/plans", {**PLAN, "start": [1e400, 0]}, 422, "start"),
+        ("/v1/plans", {**PLAN, "obstacles": [{"type": "circle", "center": [0, 0], "radius": 0}]}, 422, "radius"),
+        ("/v1/plans", {**PLAN, "options": {"step_deg": 20}}, 422, "step_deg"),
+        ("/v1/self-motion", {"robot": {"preset": "planar3"}, "target": [1, 2, 3]}, 422, "m = 2"),
+        ("/v1/failure-tolerance", {"robot": {"preset": "planar3"}, "configurations": [[0, 0]]}, 422, "n = 3"),
+        ("/v1/joint-constraints", {"robot": {"preset": "planar3"}, "task_points": [[1, 0], [9, 9]]}, 422, "task point 1"),
+        ("/v1/plans/recovery", {**PLAN, "obstacles": [{"type": "circle", "center": [0, 0], "radius": 10}],
+                                "failure": {"joint": 0, "at": 0.5}}, 409, "not guaranteed"),
+        ("/v1/plans", {**PLAN, "options": {"time_limit_s": 100}}, 422, "server maximum"),
+    ],
+)
+def test_bad_input_is_problem_json(client, path, body, status, needle):
+    r = client.post(path, content=json.dumps(body).replace("Infinity", "1e400"), headers={"content-type": "application/json"})
+    assert needle in _is_problem(r, status)["detail"] or needle in json.dumps(r.json())
+
+
+def test_malformed_json_and_nan(client):
+    r = client.post("/v1/plans", content=b'{"robot": ', headers={"content-type": "application/json"})
+    _is_problem(r, 422)
+    r = client.post("/v1/plans", content=b'{"robot": {"preset": "planar3-100"}, "start": [NaN, 0], "goal": [1, 1]}',
+                    headers={"content-type": "application/json"})
+    _is_problem(r, 422)
+
+
+def test_body_too_large(client):
+    r = client.post("/v1/plans", content=b"x" * (2 << 20), headers={"content-type": "application/json"})
+    _is_problem(r, 413)
+
+
+def test_list_caps(client):
+    obs = [{"type": "circle", "center": [0, 290], "radius": 1}] * 501
+    _is_problem(client.post("/v1/plans", json={**PLAN, "obstacles": obs}), 422)
+
+
+def test_time_budget_gives_504_and_server_recovers(client):
+    # a hard problem with a tiny budget: the solver stops or the worker is killed; either way 504
+    rng = np.random.default_rng(0)
+    obs = [{"type": "circle", "center": list(map(float, c)), "radius": 20} for c in rng.uniform(-200, 200, (20, 2))]
+    r = client.post("/v1/workspace-map?time_limit_s=0.2",
+                    json={"robot": {"preset": "planar3"}, "x_range": [-2.9, 2.9], "y_range": [-2.9, 2.9], "nx": 60, "ny": 60})
+    _is_problem(r, 504)
+    del obs
+    assert client.post("/v1/plans", json=PLAN).json()["status"] == "guaranteed"
+
+
+def test_worker_crash_is_replaced():
+    async def go():
+        pool = WorkerPool(1, warm=False)
+        await pool.start()
+        from service.pool import WorkerDied
+
+        with pytest.raises(WorkerDied):
+            await pool.run("__crash__", "", 5)
+        reply = await pool.run("failure-tolerance", json.dumps({"robot": {"preset": "planar3"}, "configurations": [[0, 1, 2]]}), 5)
+        assert reply[0] == "ok"
+        assert pool.replaced == 1
+        await pool.stop()
+
+    asyncio.run(go())
+
+
+def test_saturation_answers_503(client):
+    results = []
+
+    def slow():
+        results.append(client.post("/v1/workspace-map?time_limit_s=3",
+                                   json={"robot": {"preset": "planar3"}, "x_range": [-2.9, 2.9], "y_range": [-2.9, 2.9],
+                                         "nx": 40, "ny": 40}).status_code)
+
+    threads = [threading.Thread(target=slow) for _ in range(5)]
+    for t in threads:
+        t.start()
+        time.sleep(0.05)
+    for t in threads:
+        t.join()
+    assert 503 in results
+    assert set(results) <= {503, 504, 200}
+    assert client.get("/readyz").status_code == 200
+
+
+def test_authentication():
+    app = create_app(Settings(workers=1, warm_workers=False, api_keys="k1, k2"))
+    with TestClient(app) as c:
+        assert c.get("/livez").status_code == 200
+        r = c.get("/v1/robots")
+        _is_problem(r, 401)
+        assert r.headers["www-authenticate"] == "Bearer"
+        _is_problem(c.get("/v1/robots", headers={"Authorization": "Bearer nope"}), 401)
+        assert c.get("/v1/robots", headers={"Authorization": "Bearer k2"}).status_code == 200
