@@ -1,0 +1,36 @@
+# ftplan HTTP service image.
+#   podman --storage-driver vfs build --isolation chroot --network host --format docker \
+#     -f docker/Dockerfile -t ftplan:latest .
+ARG BASE_IMAGE=debian:bookworm-slim
+FROM ${BASE_IMAGE}
+
+ENV DEBIAN_FRONTEND=noninteractive \
+    PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    OMP_NUM_THREADS=1 \
+    OPENBLAS_NUM_THREADS=1 \
+    MKL_NUM_THREADS=1 \
+    FTPLAN_WORKERS=2 \
+    UVICORN_WORKERS=1 \
+    PORT=8000
+
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends python3 python3-venv ca-certificates curl \
+ && rm -rf /var/lib/apt/lists/*
+
+WORKDIR /opt/ftplan
+COPY pyproject.toml README.md ./
+COPY solver ./solver
+COPY service ./service
+# Behind a TLS-inspecting proxy, mount the host's CA bundle at /run/host-ca.crt for the build.
+RUN if [ -s /run/host-ca.crt ]; then export PIP_CERT=/run/host-ca.crt; fi \
+ && python3 -m venv /opt/venv \
+ && /opt/venv/bin/pip install --no-cache-dir --upgrade pip \
+ && /opt/venv/bin/pip install --no-cache-dir . \
+ && /opt/venv/bin/python -c "import solver, service.app"
+
+USER 10001:10001
+EXPOSE 8000
+HEALTHCHECK --interval=15s --timeout=3s --start-period=60s --retries=3 \
+  CMD ["/usr/bin/curl", "-fsS", "http://127.0.0.1:8000/livez"]
+CMD ["/bin/sh", "-c", "exec /opt/venv/bin/uvicorn service.app:create_app --factory --host 0.0.0.0 --port \"$PORT\" --workers \"$UVICORN_WORKERS\""]

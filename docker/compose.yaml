@@ -1,0 +1,19 @@
+# ftplan for test pipelines:  docker compose -f docker/compose.yaml up -d
+services:
+  ftplan:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    image: ftplan:latest
+    ports:
+      - "8000:8000"
+    environment:
+      FTPLAN_WORKERS: "2"
+      UVICORN_WORKERS: "1"
+      # FTPLAN_API_KEYS: "change-me"
+    healthcheck:
+      test: ["CMD", "/usr/bin/curl", "-fsS", "http://127.0.0.1:8000/livez"]
+      interval: 15s
+      timeout: 3s
+      start_period: 60s
+      retries: 3

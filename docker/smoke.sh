@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Container smoke test: build the image with podman (no Docker engine needed), start the service
+# inside it with buildah (podman run does not work on these machines), wait for /livez, post a
+# plan, check that the answer is guaranteed, stop.
+#   docker/smoke.sh            (installs podman, buildah and debootstrap when missing)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export STORAGE_DRIVER=vfs BUILDAH_ISOLATION=chroot
+PORT=${SMOKE_PORT:-18000}
+IMAGE=ftplan:smoke
+BASE=localhost/bookworm-minbase:latest
+
+need() { command -v "$1" >/dev/null 2>&1; }
+if ! need podman || ! need buildah || ! need debootstrap; then
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq podman buildah debootstrap >/dev/null
+fi
+
+# 1. a base image from debootstrap (no registry is reachable)
+if ! podman --storage-driver vfs image exists "$BASE"; then
+  root=$(mktemp -d)
+  chmod 755 "$root"  # mktemp makes it 0700: the image root must be traversable by the non-root user
+  debootstrap --variant=minbase bookworm "$root" http://deb.debian.org/debian >/dev/null
+  tar -C "$root" -c . | podman --storage-driver vfs import - "$BASE" >/dev/null
+  rm -rf "$root"
+fi
+
+# 2. the image
+podman --storage-driver vfs build --isolation chroot --network host --format docker \
+  --build-arg BASE_IMAGE="$BASE" \
+  -v /etc/ssl/certs/ca-certificates.crt:/run/host-ca.crt:ro \
+  -f docker/Dockerfile -t "$IMAGE" . >/tmp/ftplan-smoke-build.log 2>&1 || { tail -30 /tmp/ftplan-smoke-build.log; exit 1; }
+
+# 3. start the service inside it and talk to it on loopback
+ctr=$(buildah --storage-driver vfs from "$IMAGE")
+cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null || true; buildah --storage-driver vfs rm "$ctr" >/dev/null 2>&1 || true; }
+trap cleanup EXIT
+buildah --storage-driver vfs run --isolation chroot --network host "$ctr" -- \
+  /opt/venv/bin/uvicorn service.app:create_app --factory --host 127.0.0.1 --port "$PORT" >/tmp/ftplan-smoke-run.log 2>&1 &
+pid=$!
+for _ in $(seq 1 120); do
+  curl -fsS "http://127.0.0.1:$PORT/livez" >/dev/null 2>&1 && break
+  sleep 1
+done
+curl -fsS "http://127.0.0.1:$PORT/livez"
+for _ in $(seq 1 120); do
+  curl -fsS "http://127.0.0.1:$PORT/readyz" >/dev/null 2>&1 && break
+  sleep 1
+done
+answer=$(curl -fsS -X POST "http://127.0.0.1:$PORT/v1/plans" -H 'content-type: application/json' \
+  -d '{"robot": {"preset": "planar3-100"}, "start": [150, 0], "goal": [100, 120]}')
+echo "$answer" | head -c 200; echo
+echo "$answer" | grep -q '"status":"guaranteed"' || { echo "smoke: plan not guaranteed"; exit 1; }
+echo "smoke: OK"
