@@ -8,6 +8,7 @@ JSON logs with a request id, and a pool of solver worker processes with per-requ
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 import secrets
@@ -15,7 +16,7 @@ import sys
 import time
 import uuid
 from contextlib import asynccontextmanager
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
@@ -24,7 +25,7 @@ from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, G
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from . import operations
+from . import figures, operations
 from . import schemas as S
 from .pool import PoolSaturated, PoolTimeout, WorkerDied, WorkerPool
 from .settings import Settings
@@ -46,6 +47,11 @@ PROBLEMS: dict[str, tuple[int, str]] = {
 log = logging.getLogger("ftplan")
 
 TimeLimit = Annotated[float | None, Query(gt=0, le=3600, description="time budget for this request, seconds")]
+View = Annotated[Literal["workspace", "joint_space"], Query(description="figure drawn for Accept: image/svg+xml or image/png")]
+IMAGE_CONTENT: dict[str, Any] = {
+    "description": "JSON, or the figure when the request's Accept header asks for image/svg+xml or image/png",
+    "content": {"image/svg+xml": {"schema": {"type": "string"}}, "image/png": {"schema": {"type": "string", "format": "binary"}}},
+}
 
 
 class Problem(BaseModel):
@@ -252,6 +258,37 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
     def json_response(text: str) -> Response:
         return Response(content=text, media_type="application/json")
 
+    def wants_image(request: Request) -> str | None:
+        """The image media type the client prefers over JSON, if any (Accept negotiation)."""
+        best, best_q = None, 0.0
+        for part in request.headers.get("accept", "").split(","):
+            media, _, params = part.strip().partition(";")
+            q = 1.0
+            for prm in params.split(";"):
+                k, _, v = prm.strip().partition("=")
+                if k == "q":
+                    try:
+                        q = float(v)
+                    except ValueError:
+                        q = 0.0
+            media = media.strip().lower()
+            if media in ("application/json", "application/*", "*/*") and q >= best_q and best is None:
+                return None
+            if media in figures.MEDIA and q > best_q:
+                best, best_q = media, q
+        return best
+
+    async def maybe_figure(request: Request, text: str, render) -> Response:
+        media = wants_image(request)
+        if media is None:
+            return json_response(text)
+        loop = asyncio.get_running_loop()
+        try:
+            data = await loop.run_in_executor(None, render, json.loads(text), figures.MEDIA[media])
+        except figures.FigureUnavailable as exc:
+            raise ApiError(422, "invalid-input", "Invalid input", f"no figure for this request: {exc}") from None
+        return Response(content=data, media_type=media)
+
     # ------------------------------------------------------------------ routes
     health = APIRouter(tags=["health"])
 
@@ -289,14 +326,18 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
         return json_response(await solve("failure-tolerance", req, time_limit_s))
 
     @analysis.post("/self-motion", operation_id="compute_self_motion", response_model=S.SelfMotionResponse,
-                   summary="Self-motion manifold components and their bounding boxes")
-    async def self_motion(req: S.SelfMotionRequest, time_limit_s: TimeLimit = None):
-        return json_response(await solve("self-motion", req, time_limit_s))
+                   summary="Self-motion manifold components and their bounding boxes",
+                   responses={200: IMAGE_CONTENT})
+    async def self_motion(req: S.SelfMotionRequest, request: Request, time_limit_s: TimeLimit = None):
+        text = await solve("self-motion", req, time_limit_s)
+        return await maybe_figure(request, text, figures.self_motion)
 
     @analysis.post("/workspace-map", operation_id="compute_workspace_map", response_model=S.WorkspaceMapResponse,
-                   summary="Best k_fm and bounding-box size over a grid of task positions")
-    async def workspace_map(req: S.WorkspaceMapRequest, time_limit_s: TimeLimit = None):
-        return json_response(await solve("workspace-map", req, time_limit_s))
+                   summary="Best k_fm and bounding-box size over a grid of task positions",
+                   responses={200: IMAGE_CONTENT})
+    async def workspace_map(req: S.WorkspaceMapRequest, request: Request, time_limit_s: TimeLimit = None):
+        text = await solve("workspace-map", req, time_limit_s)
+        return await maybe_figure(request, text, figures.workspace_map)
 
     @analysis.post("/joint-constraints", operation_id="compute_joint_constraints", response_model=S.JointConstraintsResponse,
                    summary="Joint constraints for critical task points (000, Sec. III)")
@@ -306,9 +347,22 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
     plans = APIRouter(tags=["plans"], responses={k: ERROR_RESPONSES[k] for k in (422, 503, 504)})
 
     @plans.post("/plans", operation_id="create_plan", response_model=S.PlanResponse,
-                summary="A guaranteed failure-tolerant path, or why there is none (002)")
-    async def create_plan(req: S.PlanRequest, time_limit_s: TimeLimit = None):
-        return json_response(await solve("plan", req, time_limit_s))
+                summary="A guaranteed failure-tolerant path, or why there is none (002)",
+                responses={200: IMAGE_CONTENT})
+    async def create_plan(req: S.PlanRequest, request: Request, time_limit_s: TimeLimit = None, view: View = "workspace"):
+        if wants_image(request) and view == "joint_space" and not req.options.include_surface:
+            req = req.model_copy(update={"options": req.options.model_copy(update={"include_surface": True})})
+        text = await solve("plan", req, time_limit_s)
+
+        def render(resp: dict, fmt: str) -> bytes:
+            if view == "joint_space":
+                return figures.plan_joint_space(resp, None, fmt)
+            robot = operations.build_robot(req.robot)
+            if robot.kind != "planar":
+                raise figures.FigureUnavailable("the workspace view is drawn for planar arms; use view=joint_space")
+            return figures.plan_workspace(robot.link_lengths, [o.model_dump() for o in req.obstacles], req.start, req.goal, resp, fmt)
+
+        return await maybe_figure(request, text, render)
 
     @plans.post("/plans/recovery", operation_id="create_recovery", response_model=S.RecoveryResponse,
                 summary="The recovery path after a locked-joint failure on the nominal path",

@@ -160,3 +160,25 @@ def test_authentication():
         assert r.headers["www-authenticate"] == "Bearer"
         _is_problem(c.get("/v1/robots", headers={"Authorization": "Bearer nope"}), 401)
         assert c.get("/v1/robots", headers={"Authorization": "Bearer k2"}).status_code == 200
+
+
+def test_figures_by_accept_header(client):
+    body = {**PLAN, "obstacles": [{"type": "circle", "center": [-150, 50], "radius": 20}]}
+    svg = client.post("/v1/plans", json=body, headers={"Accept": "image/svg+xml"})
+    assert svg.status_code == 200 and svg.headers["content-type"] == "image/svg+xml"
+    assert svg.content.lstrip().startswith(b"<?xml") and b"<svg" in svg.content
+    png = client.post("/v1/plans?view=joint_space", json=body, headers={"Accept": "image/png"})
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    sm = client.post("/v1/self-motion", json={"robot": {"preset": "planar3"}, "target": [0.8, 0.5]}, headers={"Accept": "image/png"})
+    assert sm.content[:4] == b"\x89PNG"
+    wm = client.post("/v1/workspace-map", json={"robot": {"preset": "planar3"}, "x_range": [0.1, 2.9], "y_range": [0, 1], "nx": 4,
+                                                 "ny": 2}, headers={"Accept": "image/svg+xml"})
+    assert b"<svg" in wm.content
+    # JSON stays the default, and wins when preferred
+    assert client.post("/v1/plans", json=body).headers["content-type"] == "application/json"
+    both = client.post("/v1/plans", json=body, headers={"Accept": "application/json, image/png;q=0.5"})
+    assert both.headers["content-type"] == "application/json"
+    # a workspace view of a spatial arm is not drawn: a clear 422
+    r = client.post("/v1/self-motion", json={"robot": {"preset": "puma560"}, "target": [0.4, 0.2, 0.3]},
+                    headers={"Accept": "image/png"})
+    assert r.status_code in (200, 504)

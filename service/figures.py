@@ -1,0 +1,145 @@
+"""Figures (matplotlib, Agg, object-oriented API: safe to call from several threads), as SVG or PNG.
+
+- :func:`plan_workspace` — the arm among its obstacles, start and goal, the nominal path as a
+  sweep of arm poses;
+- :func:`plan_joint_space` — joint space in 3-D: the goal segment, theta_s, its failure planes, the
+  failure surface S (fan of paths) and a recovery path;
+- :func:`workspace_map` — the best k_fm over each point's self-motion manifold;
+- :func:`self_motion` — the self-motion curves projected on theta2-theta3 with their bounding boxes
+  (the analogue of Fig. 2 of 000).
+
+Angles in figures are shown in degrees, and the axes say so.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
+
+MEDIA = {"image/svg+xml": "svg", "image/png": "png"}
+
+
+class FigureUnavailable(ValueError):
+    """The requested figure cannot be drawn for this request (e.g. a workspace view of a spatial arm)."""
+
+
+def _render(fig: Figure, fmt: str) -> bytes:
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=110, bbox_inches="tight", metadata={"Date": None} if fmt == "svg" else None)
+    return buf.getvalue()
+
+
+def _planar_points(links: np.ndarray, q: np.ndarray) -> np.ndarray:
+    phi = np.cumsum(q, axis=-1)
+    steps = links[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+    return np.concatenate([np.zeros(q.shape[:-1] + (1, 2)), np.cumsum(steps, axis=-2)], axis=-2)
+
+
+def plan_workspace(links, obstacles, start, goal, plan: dict, fmt: str = "svg") -> bytes:
+    """Workspace view of a planar plan: obstacles (circles), start and goal, nominal path poses."""
+    links = np.asarray(links, float)
+    fig = Figure(figsize=(6, 6))
+    ax = fig.add_subplot(1, 1, 1)
+    reach = float(links.sum())
+    ax.add_patch(Circle((0, 0), reach, fill=False, ls="--", lw=0.8, color="0.6"))
+    for o in obstacles:
+        ax.add_patch(Circle(tuple(o["center"]), o["radius"], color="tab:red", alpha=0.5))
+    path = np.asarray(plan.get("path") or [], float)
+    if len(path):
+        idx = np.unique(np.linspace(0, len(path) - 1, min(len(path), 12)).round().astype(int))
+        P = _planar_points(links, path[idx])
+        for k, pts in enumerate(P):
+            ax.plot(pts[:, 0], pts[:, 1], "-o", ms=2.5, lw=1.4, color=(0.1, 0.3, 0.8, 0.25 + 0.75 * k / max(len(P) - 1, 1)))
+        tipline = _planar_points(links, path)[:, -1]
+        ax.plot(tipline[:, 0], tipline[:, 1], "-", lw=1, color="tab:blue")
+    ax.plot(*start, "s", color="tab:green", ms=8, label="start")
+    ax.plot(*goal, "*", color="tab:orange", ms=12, label="goal")
+    ax.set_aspect("equal")
+    ax.set_xlim(-reach * 1.05, reach * 1.05)
+    ax.set_ylim(-reach * 1.05, reach * 1.05)
+    ax.set_title(f"{plan.get('status', '')}")
+    ax.legend(loc="upper right", fontsize=8)
+    return _render(fig, fmt)
+
+
+def plan_joint_space(plan: dict, recovery: dict | None = None, fmt: str = "svg") -> bytes:
+    """Joint space (first three joints, degrees): goal segment, theta_s and its failure planes,
+    the surface's fan of paths, the nominal path and a recovery path."""
+    fig = Figure(figsize=(7, 6))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    deg = 180 / math.pi
+    surf = plan.get("surface")
+    if surf:
+        for p in surf["paths"][:: max(1, len(surf["paths"]) // 40)]:
+            p = np.asarray(p) * deg
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], color="0.6", lw=0.5)
+    seg = np.asarray(plan.get("goal_segment") or [], float) * deg
+    if len(seg):
+        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color="tab:orange", lw=2, label="goal segment")
+    path = np.asarray(plan.get("path") or [], float) * deg
+    if len(path):
+        ax.plot(path[:, 0], path[:, 1], path[:, 2], color="tab:blue", lw=2, label="nominal path")
+    ts = plan.get("start_configuration")
+    if ts is not None and len(seg):
+        ts = np.asarray(ts) * deg
+        ax.scatter(*ts[:3], color="tab:green", s=30, label="theta_s")
+        lo, hi = seg.min(0), seg.max(0)
+        lo, hi = np.minimum(lo, ts), np.maximum(hi, ts)
+        for i, color in zip(range(3), ("tab:red", "tab:purple", "tab:brown")):
+            others = [j for j in range(3) if j != i]
+            a = np.linspace(lo[others[0]], hi[others[0]], 2)
+            b = np.linspace(lo[others[1]], hi[others[1]], 2)
+            A, B = np.meshgrid(a, b)
+            C = np.full_like(A, ts[i])
+            XYZ = [None, None, None]
+            XYZ[i], XYZ[others[0]], XYZ[others[1]] = C, A, B
+            ax.plot_surface(*XYZ, color=color, alpha=0.12)
+    if recovery:
+        r = np.asarray(recovery["path"], float) * deg
+        ax.plot(r[:, 0], r[:, 1], r[:, 2], color="tab:red", lw=2, label=f"recovery (joint {recovery['locked_joint']} locked)")
+    ax.set_xlabel("theta1 [deg]")
+    ax.set_ylabel("theta2 [deg]")
+    ax.set_zlabel("theta3 [deg]")
+    ax.legend(loc="upper left", fontsize=7)
+    return _render(fig, fmt)
+
+
+def workspace_map(resp: dict, fmt: str = "svg") -> bytes:
+    """Heat map of the best k_fm over each grid point's self-motion manifold (000, Sec. III)."""
+    fig = Figure(figsize=(6, 5))
+    ax = fig.add_subplot(1, 1, 1)
+    K = np.array([[np.nan if v is None else v for v in row] for row in resp["best_k_fm"]], float)
+    x, y = np.asarray(resp["x"]), np.asarray(resp["y"])
+    extent = (x.min(), x.max(), y.min(), y.max()) if len(x) > 1 and len(y) > 1 else None
+    im = ax.imshow(K, origin="lower", extent=extent, aspect="auto", cmap="viridis")
+    fig.colorbar(im, ax=ax, label="best k_fm over the self-motion manifold")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_title("workspace failure-tolerance map")
+    return _render(fig, fmt)
+
+
+def self_motion(resp: dict, fmt: str = "svg") -> bytes:
+    """Self-motion components projected on theta2-theta3 (degrees) with their bounding boxes."""
+    fig = Figure(figsize=(6, 6))
+    ax = fig.add_subplot(1, 1, 1)
+    deg = 180 / math.pi
+    for k, c in enumerate(resp["components"]):
+        S = np.asarray(c["samples"], float)
+        if S.shape[1] < 3:
+            continue
+        color = f"C{k % 10}"
+        ax.plot(S[:, 1] * deg, S[:, 2] * deg, ".", ms=1.5, color=color, label=f"component {k} ({c['length_deg']:.0f} deg)")
+        b = np.asarray(c["bounds"], float) * deg
+        ax.add_patch(Rectangle((b[1, 0], b[2, 0]), b[1, 1] - b[1, 0], b[2, 1] - b[2, 0], fill=False, color=color, lw=1))
+    ax.set_xlabel("theta2 [deg]")
+    ax.set_ylabel("theta3 [deg]")
+    ax.set_title("self-motion manifold (theta2-theta3) and bounding boxes")
+    ax.legend(fontsize=7)
+    return _render(fig, fmt)
