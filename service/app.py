@@ -15,12 +15,14 @@ import secrets
 import sys
 import time
 import uuid
+from pathlib import Path
 from contextlib import asynccontextmanager
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.staticfiles import StaticFiles
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -379,6 +381,13 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
             return json_response(await solve("trajectory", req, time_limit_s))
 
         v1.include_router(trajectories)
+
+    static = Path(__file__).resolve().parent / "static"
+    app.mount("/static", StaticFiles(directory=static), name="static")
+
+    @app.get("/", include_in_schema=False)
+    async def viewer() -> FileResponse:
+        return FileResponse(static / "index.html", media_type="text/html")
 
     v1.include_router(robots)
     v1.include_router(analysis)
