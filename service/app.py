@@ -92,6 +92,7 @@ def problem_response(request: Request, status: int, code: str, title: str, detai
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     code: {"model": Problem, "content": {PROBLEM_JSON: {}}, "description": desc}
     for code, desc in {
+        400: "The body could not be parsed",
         401: "Missing or invalid bearer token",
         409: "The plan is not guaranteed (no recovery exists to ask for)",
         413: "Request body too large",
@@ -312,7 +313,8 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
         m_replaced.set(pool.replaced)
         return Response(generate_latest(registry), media_type=CONTENT_TYPE_LATEST)
 
-    v1 = APIRouter(prefix="/v1", dependencies=[Depends(require_key)], responses={401: ERROR_RESPONSES[401], 413: ERROR_RESPONSES[413]})
+    v1 = APIRouter(prefix="/v1", dependencies=[Depends(require_key)],
+                   responses={k: ERROR_RESPONSES[k] for k in (400, 401, 413)})
 
     robots = APIRouter(tags=["robots"])
 

@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 
 import solver
+from solver import control
 from solver.errors import InvalidInputError, NotGuaranteedError
 from solver.geometry import Obstacles
 from solver.planning import Plan, PlanOptions, plan, recovery_path
@@ -191,6 +192,43 @@ def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse:
     return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)
 
 
+def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
+    robot = build_robot(req.robot)
+    pts = np.array([_check_target(robot, p, f"task point {k}") for k, p in enumerate(req.task_points)])
+    if len(req.start_configuration) != robot.n:
+        raise InvalidInputError(f"start_configuration needs n = {robot.n} joint values")
+    cons = None
+    if req.constraints is not None:
+        if len(req.constraints) != robot.n:
+            raise InvalidInputError(f"constraints need one [lo, hi] per joint (n = {robot.n})")
+        cons = np.array(req.constraints, float)
+    failure = None
+    if req.failure is not None:
+        if req.failure.joint >= robot.n:
+            raise InvalidInputError(f"failure joint {req.failure.joint} does not exist: joints are 0..{robot.n - 1}")
+        failure = (req.failure.joint, req.failure.time)
+    tr = control.trajectory(
+        robot, pts, cons, np.array(req.start_configuration, float), dt=req.dt, max_joint_speed=req.max_joint_speed,
+        failure=failure,
+    )
+    return S.TrajectoryResponse(
+        times=tr.times.tolist(),
+        configurations=_rows(tr.configurations),
+        positions=_rows(tr.positions),
+        task_errors=tr.task_errors.tolist(),
+        face_distance=[_opt(v) for v in tr.face_distance],
+        within_constraints=tr.within_constraints,
+        reached=list(tr.reached),
+        constraints=None if tr.constraints is None else _rows(tr.constraints),
+        locked_joint=tr.locked_joint,
+        locked_value=tr.locked_value,
+        lock_time=tr.lock_time,
+        notes=list(tr.notes),
+        qp=S.QPStats(median_solve_us=_opt(tr.median_solve_us), max_solve_us=_opt(tr.max_solve_us)),
+        timing_ms=tr.timing_ms,
+    )
+
+
 def robots() -> S.RobotsResponse:
     return S.RobotsResponse(
         robots=[
@@ -208,6 +246,7 @@ OPERATIONS: dict[str, tuple[type, Callable]] = {
     "workspace-map": (S.WorkspaceMapRequest, workspace_map),
     "plan": (S.PlanRequest, plan_op),
     "recovery": (S.RecoveryRequest, recovery_op),
+    "trajectory": (S.TrajectoryRequest, trajectory_op),
 }
 
 

@@ -252,3 +252,43 @@ class RecoveryResponse(BaseModel):
     locked_value: float
     path: list[list[float]]
     goal_error: float = Field(description="task error of the last configuration, in the robot's length unit")
+
+
+# ------------------------------------------------------------------------------ trajectories
+class TrajectoryFailure(_Model):
+    joint: Annotated[int, Field(ge=0, le=MAX_JOINTS - 1, description="0-based index of the joint that locks")]
+    time: Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e4, description="seconds after the start")]
+
+
+class TrajectoryRequest(_Model):
+    robot: RobotSpec
+    task_points: Annotated[list[TaskVector], Field(min_length=1, max_length=MAX_TASK_POINTS)]
+    constraints: Annotated[list[JointLimit], Field(max_length=MAX_JOINTS)] | None = Field(
+        default=None, description="joint constraints [lo, hi] (rad); computed with joint-constraints when absent"
+    )
+    start_configuration: Configuration
+    dt: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=0.5, description="control period, seconds")] = 0.01
+    max_joint_speed: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=100.0, description="rad/s")] = 1.0
+    failure: TrajectoryFailure | None = None
+
+
+class QPStats(BaseModel):
+    median_solve_us: float | None
+    max_solve_us: float | None
+
+
+class TrajectoryResponse(BaseModel):
+    times: list[float]
+    configurations: list[list[float]]
+    positions: list[list[float]]
+    task_errors: list[float]
+    face_distance: list[float | None] = Field(description="rad; null when no face is in force")
+    within_constraints: bool
+    reached: list[bool]
+    constraints: list[Interval] | None
+    locked_joint: int | None
+    locked_value: float | None
+    lock_time: float | None
+    notes: list[str]
+    qp: QPStats
+    timing_ms: float

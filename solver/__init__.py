@@ -10,6 +10,8 @@ papers, module by module:
 - :mod:`solver.bounds`       NLP extrema -> bounding boxes; interval arithmetic
 - :mod:`solver.constraints`  critical-task joint constraints (000, Sec. III)
 - :mod:`solver.geometry`     obstacles, collision checks, sound motion checks
+- :mod:`solver.planning`     002: obstacle-free parts, necessary condition, failure surface, recovery
+- :mod:`solver.control`      OSQP null-space velocity control inside the joint constraints; locked joints
 """
 
 from .bounds import BoundingBox, bounding_box, manifold_boxes
@@ -22,9 +24,12 @@ from .errors import (
     TimeBudgetExceededError,
     UnreachableTargetError,
 )
+from .control import Trajectory, trajectory
+from .geometry import Obstacles
 from .kinematics import Kinematics, joint_points, kinematics
 from .manifolds import Component, SelfMotion, self_motion
 from .measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspace_map
+from .planning import Plan, PlanOptions, Recovery, plan, recovery_path
 from .robots import PRESET_NOTES, PRESETS, DHLink, Robot, dh_robot, planar_robot, preset
 
 __all__ = [
@@ -37,6 +42,11 @@ __all__ = [
     "InvalidRobotError",
     "JointConstraints",
     "Kinematics",
+    "Obstacles",
+    "Plan",
+    "PlanOptions",
+    "Recovery",
+    "Trajectory",
     "PRESETS",
     "PRESET_NOTES",
     "Robot",
@@ -52,9 +62,12 @@ __all__ = [
     "joint_points",
     "kinematics",
     "manifold_boxes",
+    "plan",
     "planar_robot",
     "preset",
     "rank_task_locations",
+    "recovery_path",
     "self_motion",
+    "trajectory",
     "workspace_map",
 ]

@@ -182,3 +182,17 @@ def test_figures_by_accept_header(client):
     r = client.post("/v1/self-motion", json={"robot": {"preset": "puma560"}, "target": [0.4, 0.2, 0.3]},
                     headers={"Accept": "image/png"})
     assert r.status_code in (200, 504)
+
+
+def test_trajectory_endpoint(client):
+    body = {"robot": {"preset": "planar3"}, "task_points": [[1.2, 0.3], [1.0, 0.8], [0.9, -0.6]],
+            "start_configuration": [0.5, -0.6, -1.5], "failure": {"joint": 1, "time": 0.8}}
+    r = client.post("/v1/trajectories", json=body)
+    assert r.status_code == 200, r.text
+    t = r.json()
+    assert t["locked_joint"] == 1 and t["within_constraints"]
+    Q = np.array(t["configurations"])
+    locked = np.array(t["times"]) >= t["lock_time"]
+    assert np.all(Q[locked, 1] == t["locked_value"])
+    bad = client.post("/v1/trajectories", json={**body, "start_configuration": [3.0, 3.0, 3.0]})
+    assert "outside the joint constraints" in _is_problem(bad, 422)["detail"]
