@@ -63,6 +63,9 @@ def self_motion(req: S.SelfMotionRequest) -> S.SelfMotionResponse:
             length_deg=c.length_deg,
             samples=_rows(c.samples),
             bounds=_rows(b.bounds),
+            bounds_refined=all(
+                bool(b.full_circle[i]) or (b.minima[i].refined and b.maxima[i].refined) for i in range(robot.n)
+            ),
             max_error=c.max_error,
         )
         for c, b in zip(sm.components, boxes)

@@ -99,6 +99,7 @@ class ComponentOut(BaseModel):
     length_deg: float
     samples: list[list[float]]
     bounds: list[Interval]
+    bounds_refined: bool = Field(description="every extremum refined by IPOPT (else: the sampled extreme)")
     max_error: float
 
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InvalidInputError, UnreachableTargetError
+from .errors import InvalidInputError, SolverFailedError, UnreachableTargetError
 from .kinematics import Kinematics, kinematics
 from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits, wrap_angle
 
@@ -130,6 +130,10 @@ def ik_solutions(
     rng = np.random.default_rng(seed)
     starts = random_configurations(robot, count, rng)
     sols = np.asarray(kin.mapped("newton_ik", count)(starts.T, xp)).T
+    if not np.any(np.isfinite(sols)):
+        raise SolverFailedError(
+            "the kinematics produced NaN for every inverse-kinematics seed", status="nan", target=np.asarray(target).tolist()
+        )
     sols = normalize(robot, sols)
     err = np.linalg.norm(kin.residuals(sols, xp), axis=1)
     ok = np.isfinite(err) & (err < 1e3 * task_tolerance(robot)) & within_limits(robot, sols)
