@@ -9,11 +9,13 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+#: every length and coordinate is bounded so that no computation can overflow
+MAX_COORD = 1e6
+Finite = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORD, le=MAX_COORD)]
 Angle = Annotated[float, Field(allow_inf_nan=False, ge=-100.0, le=100.0, description="radians")]
-Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
+Positive = Annotated[float, Field(allow_inf_nan=False, ge=1e-6, le=MAX_COORD)]
 
 MAX_JOINTS = 12
 MAX_TASK_POINTS = 100
@@ -54,7 +56,7 @@ class PlanarRobot(_Model):
         default=None, description="[lo, hi] in radians, or null for a continuous joint; null: all continuous"
     )
     task: Literal["position", "pose"] = "position"
-    link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0)]], Field(max_length=MAX_JOINTS)] | None = None
+    link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0, le=MAX_COORD)]], Field(max_length=MAX_JOINTS)] | None = None
 
 
 class DHLinkModel(_Model):
@@ -75,10 +77,21 @@ class DHRobot(_Model):
     tool: Annotated[list[Finite], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
     joint_limits: Annotated[list[JointLimit | None], Field(max_length=MAX_JOINTS)] | None = None
     task: Literal["position", "pose"] = "position"
-    link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0)]], Field(max_length=MAX_JOINTS + 1)] | None = None
+    link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0, le=MAX_COORD)]], Field(max_length=MAX_JOINTS + 1)] | None = (
+        None
+    )
 
 
-RobotSpec = Annotated[PresetRobot | PlanarRobot | DHRobot, Field(union_mode="left_to_right")]
+def _robot_kind(v) -> str | None:
+    if isinstance(v, dict):
+        return "preset" if "preset" in v else v.get("type")
+    return "preset" if isinstance(v, PresetRobot) else getattr(v, "type", None)
+
+
+RobotSpec = Annotated[
+    Annotated[PresetRobot, Tag("preset")] | Annotated[PlanarRobot, Tag("planar")] | Annotated[DHRobot, Tag("dh")],
+    Discriminator(_robot_kind, custom_error_type="robot", custom_error_message='robot needs "preset", or "type": "planar" | "dh"'),
+]
 
 TaskVector = Annotated[list[Finite], Field(min_length=2, max_length=6)]
 Configuration = Annotated[list[Angle], Field(min_length=2, max_length=MAX_JOINTS)]

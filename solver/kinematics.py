@@ -23,7 +23,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .errors import InvalidInputError
+from .errors import InvalidInputError, UnreachableTargetError
 from .robots import Robot
 
 _OPTS = {"cse": True}
@@ -210,7 +210,14 @@ class Kinematics:
             )
         if not np.all(np.isfinite(x)):
             raise InvalidInputError(f"target must be finite, got {x.tolist()}")
+        pos = x[: robot.dim]
+        if float(np.linalg.norm(pos)) > robot.reach * (1 + 1e-9):
+            raise UnreachableTargetError(
+                f"target {x.tolist()} is beyond the reach {robot.reach:g} of the arm", target=x.tolist()
+            )
         if robot.kind == "dh" and robot.task == "pose":
+            if float(np.linalg.norm(x[3:])) > 100.0:
+                raise InvalidInputError(f"the rotation vector of the target {x[3:].tolist()} must have a norm <= 100 rad")
             R = rotation_vector_to_matrix(x[3:])
             return np.concatenate([x[:3], R.reshape(-1)])
         return x

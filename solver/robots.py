@@ -35,6 +35,8 @@ Task = Literal["position", "pose"]
 Convention = Literal["standard", "modified"]
 
 DEG = math.pi / 180.0
+#: largest link length / offset accepted (keeps every computation far from overflow)
+MAX_LENGTH = 1e6
 
 
 @dataclass(frozen=True)
@@ -188,8 +190,8 @@ def planar_robot(
     n = len(lengths)
     if n < 2:
         raise InvalidRobotError(f"a planar robot needs at least 2 joints, got {n}")
-    if np.any(lengths <= 0):
-        raise InvalidRobotError(f"link lengths must be positive, got {list(link_lengths)}")
+    if np.any(lengths <= 0) or np.any(lengths > MAX_LENGTH):
+        raise InvalidRobotError(f"link lengths must be in (0, {MAX_LENGTH:g}], got {list(link_lengths)}")
     if task not in ("position", "pose"):
         raise InvalidRobotError(f"task must be 'position' or 'pose', got {task!r}")
     m = 2 if task == "position" else 3
@@ -249,7 +251,11 @@ def dh_robot(
         raise InvalidRobotError(f"at most 12 joints are supported, got {n}")
     for i, lk in enumerate(links):
         _finite([lk.a, lk.alpha, lk.d, lk.offset], f"links[{i}]")
+        if max(abs(lk.a), abs(lk.d)) > MAX_LENGTH or max(abs(lk.alpha), abs(lk.offset)) > 100:
+            raise InvalidRobotError(f"links[{i}]: |a|, |d| must be <= {MAX_LENGTH:g} and |alpha|, |offset| <= 100 rad")
     tool_arr = _finite(tool, "tool")
+    if tool_arr.shape == (3,) and np.any(np.abs(tool_arr) > MAX_LENGTH):
+        raise InvalidRobotError(f"tool coordinates must be within +-{MAX_LENGTH:g}")
     if tool_arr.shape != (3,):
         raise InvalidRobotError(f"tool must be [x, y, z], got {list(tool)}")
     radii = _radii(link_radii, n + 1)

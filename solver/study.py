@@ -201,10 +201,11 @@ COLUMNS: list[tuple[str, type]] = [
     ("pairs_tried", int),
     ("rejected_by_sound_check", int),
     ("rejections", str),
+    ("cpu_ms", float),
 ]
 COLUMN_NAMES = [c for c, _ in COLUMNS]
 #: columns that depend on the machine and its load, not on the scenario
-TIMING_COLUMNS = ["t_manifolds_ms", "t_obstacle_free_ms", "t_necessary_ms", "t_sufficient_ms", "t_total_ms", "wall_ms"]
+TIMING_COLUMNS = ["t_manifolds_ms", "t_obstacle_free_ms", "t_necessary_ms", "t_sufficient_ms", "t_total_ms", "wall_ms", "cpu_ms"]
 
 STATUS_ERROR = "error"
 STATUS_TIME_BUDGET = "time_budget"
@@ -293,6 +294,7 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
     count), the fraction of M_s samples meeting the necessary condition (of all M_s samples),
     gamma_g and window lengths, straight path share, paths and pairs tried, surfaces rejected by
     the sound check that a point-sampled check would have accepted, and the rejection reasons;
+    ``cpu_ms`` the CPU time of the calling thread (unlike wall times, not inflated by other load);
     ``nc_satisfied``, ``nc_arcs`` and ``gamma_g_nc_length_deg`` (first NC pair) from the probe."""
     row: dict = {c: None for c in COLUMN_NAMES}
     row.update(
@@ -307,7 +309,7 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         goal_distance=float(np.linalg.norm(sc.goal - sc.start)),
         message="",
     )
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     with _nc_probe() as slot:
         try:
             p = planning.plan(robot, sc.start, sc.goal, sc.obstacles, options.plan_options())
@@ -317,6 +319,7 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         except Exception as e:  # noqa: BLE001 - a scenario must never kill the run
             p, exc, row["status"] = None, e, STATUS_ERROR
     row["wall_ms"] = (time.perf_counter() - t0) * 1e3
+    row["cpu_ms"] = (time.thread_time() - c0) * 1e3
     nc_ok, nc_arcs, nc_len = _nc_summary(slot)
     row["nc_arcs"] = nc_arcs
     row["gamma_g_nc_length_deg"] = nc_len
@@ -418,7 +421,9 @@ class RowWriter:
 
 def read_rows(path: Path, repair: bool = False) -> list[dict]:
     """Rows of a study CSV.  A last line without its newline (an interrupted write) is dropped, and
-    with ``repair`` cut from the file so that appending continues cleanly."""
+    with ``repair`` cut from the file so that appending continues cleanly.  A file written before
+    later columns were added (its header a prefix of :data:`COLUMN_NAMES`) reads with those columns
+    empty, and with ``repair`` is rewritten with the full header."""
     path = Path(path)
     if not path.exists():
         return []
@@ -433,9 +438,18 @@ def read_rows(path: Path, repair: bool = False) -> list[dict]:
         return []
     reader = csv.reader(io.StringIO(data.decode("utf-8")))
     header = next(reader)
-    if header != COLUMN_NAMES:
+    if header != COLUMN_NAMES[: len(header)] or len(header) < COLUMN_NAMES.index("rejections") + 1:
         raise ValueError(f"{path} is not a study file of this version (its columns differ)")
-    return [parse_row(f) for f in reader if f]
+    pad = [""] * (len(COLUMN_NAMES) - len(header))
+    rows = [parse_row(list(f) + pad) for f in reader if f]
+    if repair and pad:
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(COLUMN_NAMES)
+            w.writerows(format_row(r) for r in rows)
+        os.replace(tmp, path)
+    return rows
 
 
 # -------------------------------------------------------------------------- aggregates
@@ -456,6 +470,20 @@ def _std(x: np.ndarray) -> float:
 def _median(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     return float(np.median(x)) if len(x) else math.nan
+
+
+def _dist(x: np.ndarray) -> dict:
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return {k: math.nan for k in ("median", "mean", "p90", "p99", "max", "sum_s")}
+    return {
+        "median": float(np.median(x)),
+        "mean": float(x.mean()),
+        "p90": float(np.quantile(x, 0.9)),
+        "p99": float(np.quantile(x, 0.99)),
+        "max": float(x.max()),
+        "sum_s": float(x.sum() / 1e3),
+    }
 
 
 def _pct(num: int, den: int) -> float:
@@ -527,7 +555,6 @@ def aggregate(rows: Sequence[dict]) -> dict:
         v = np.array([p[key] for p in per.values()], float)
         return {"mean": _mean(v), "std_count_means": _std(v)}
 
-    is_nc = lambda r: bool(r["nc_satisfied"])  # noqa: E731
     is_gu = lambda r: r["status"] == GU  # noqa: E731
     is_ns = lambda r: r["status"] == NS  # noqa: E731
     nc_rows = [r for r in rows if r["nc_satisfied"]]
@@ -545,7 +572,9 @@ def aggregate(rows: Sequence[dict]) -> dict:
             "mean_of_counts": over_counts("pct_sc_given_nc")["mean"],
             "n": len(found),
         },
-        "pct_linear_paths": {k: (100.0 * v if k != "n" else v) for k, v in _two_level(rows, "straight_path_share", is_gu).items()},
+        "pct_linear_paths": {
+            k: (100.0 * v if k != "n" else v) for k, v in _two_level(rows, "straight_path_share", is_gu).items()
+        },
         "time_surface_s": {k: (v / 1e3 if k != "n" else v) for k, v in _two_level(rows, "t_sufficient_ms", is_gu).items()},
         "time_no_surface_s": {k: (v / 1e3 if k != "n" else v) for k, v in _two_level(rows, "t_sufficient_ms", is_ns).items()},
     }
@@ -563,27 +592,11 @@ def aggregate(rows: Sequence[dict]) -> dict:
         "n_20": per[20]["n_nc_known"] if 20 in per else 0,
         "time_no_path_s": _mean(_arr([r for r in rows if r["status"] == NF], "t_total_ms")) / 1e3,
         "time_surface_found_s": _mean(_arr([r for r in rows if r["status"] == GU], "t_total_ms")) / 1e3,
-        "time_undetermined_s": _mean(
-            _arr([r for r in rows if r["status"] in (NS, STATUS_TIME_BUDGET)], "wall_ms")
-        )
-        / 1e3,
+        "time_undetermined_s": _mean(_arr([r for r in rows if r["status"] in (NS, STATUS_TIME_BUDGET)], "wall_ms")) / 1e3,
     }
-    steps = {}
-    for s in ("manifolds", "obstacle_free", "necessary", "sufficient", "total"):
-        x = _arr(rows, f"t_{s}_ms")
-        x = x[np.isfinite(x)]
-        steps[s] = {
-            "median": float(np.median(x)) if len(x) else math.nan,
-            "mean": float(x.mean()) if len(x) else math.nan,
-            "p90": float(np.quantile(x, 0.9)) if len(x) else math.nan,
-            "p99": float(np.quantile(x, 0.99)) if len(x) else math.nan,
-            "max": float(x.max()) if len(x) else math.nan,
-            "sum_s": float(x.sum() / 1e3),
-        }
-    w = _arr(rows, "wall_ms")
-    steps["wall"] = {"median": _median(w), "mean": _mean(w), "p90": float(np.nanquantile(w, 0.9)) if len(w) else math.nan,
-                     "p99": float(np.nanquantile(w, 0.99)) if len(w) else math.nan, "max": float(np.nanmax(w)) if len(w) else math.nan,
-                     "sum_s": float(np.nansum(w) / 1e3)}
+    steps = {s: _dist(_arr(rows, f"t_{s}_ms")) for s in ("manifolds", "obstacle_free", "necessary", "sufficient", "total")}
+    steps["wall"] = _dist(_arr(rows, "wall_ms"))
+    steps["cpu"] = _dist(_arr(rows, "cpu_ms"))
     by_status_sum = {s: float(np.nansum(_arr([r for r in rows if r["status"] == s], "wall_ms")) / 1e3) for s in STATUSES}
     rej: dict[str, int] = {}
     for r in rows:
@@ -619,8 +632,6 @@ def aggregate(rows: Sequence[dict]) -> dict:
         "pairs": pairs,
         "statuses": statuses,
         "errors": errors,
-        "is_nc": is_nc,
-        "is_ns": is_ns,
     }
 
 
@@ -653,15 +664,22 @@ def differences(agg: dict) -> list[dict]:
     without a std (Table II) are listed when they differ by more than a factor of two."""
     out = []
     t1 = agg["table_I"]
-    for key, label in (("length_Ms_deg", "Table I: length of M_s [deg]"), ("length_Mg_deg", "Table I: length of M_g [deg]"),
-                       ("time_Ms_Mg_ms", "Table I: time for M_s and M_g [ms]")):
+    for key, label in (
+        ("length_Ms_deg", "Table I: length of M_s [deg]"),
+        ("length_Mg_deg", "Table I: length of M_g [deg]"),
+        ("time_Ms_Mg_ms", "Table I: time for M_s and M_g [ms]"),
+    ):
         pm, ps = PAPER_TABLE_I[key]
         ours = t1[key]["mean"]
         if math.isfinite(ours) and abs(ours - pm) > ps:
             out.append({"key": key, "what": label, "ours": ours, "paper": pm, "spread": ps, "sigmas": abs(ours - pm) / ps})
     t3 = agg["table_III"]
-    for key, label in (("pct_surface_found", "Table III: % S found given NC"), ("pct_linear_paths", "Table III: % linear paths on S"),
-                       ("time_surface_s", "Table III: time to compute S [s]"), ("time_no_surface_s", "Table III: time to not find S [s]")):
+    for key, label in (
+        ("pct_surface_found", "Table III: % S found given NC"),
+        ("pct_linear_paths", "Table III: % linear paths on S"),
+        ("time_surface_s", "Table III: time to compute S [s]"),
+        ("time_no_surface_s", "Table III: time to not find S [s]"),
+    ):
         pm, ps = PAPER_TABLE_III[key]
         ours = t3[key]["mean"]
         if math.isfinite(ours) and abs(ours - pm) > ps:
@@ -673,26 +691,57 @@ def differences(agg: dict) -> list[dict]:
         t_sat, t_not, pct_nc, pct_ms = PAPER_TABLE_II[c]
         sd = math.hypot(_binom_sd(pct_nc, 1000), _binom_sd(p["pct_nc"], p["n_nc_known"]))
         if math.isfinite(p["pct_nc"]) and abs(p["pct_nc"] - pct_nc) > 2 * sd:
-            out.append({"key": "pct_nc", "what": f"Table II, {c} obstacles: % cases NC", "ours": p["pct_nc"], "paper": pct_nc,
-                        "spread": 2 * sd, "sigmas": abs(p["pct_nc"] - pct_nc) / sd})
+            out.append(
+                {
+                    "key": "pct_nc",
+                    "what": f"Table II, {c} obstacles: % cases NC",
+                    "ours": p["pct_nc"],
+                    "paper": pct_nc,
+                    "spread": 2 * sd,
+                    "sigmas": abs(p["pct_nc"] - pct_nc) / sd,
+                }
+            )
         # % of M_s: a mean of fractions over the NC cases; its sampling spread is small, use 2 x binomial at n_nc
         sd2 = math.hypot(_binom_sd(pct_ms, max(int(10 * pct_nc), 1)), _binom_sd(p["pct_Ms_nc"], p["n_nc"]))
         if math.isfinite(p["pct_Ms_nc"]) and abs(p["pct_Ms_nc"] - pct_ms) > 2 * sd2:
-            out.append({"key": "pct_Ms_nc", "what": f"Table II, {c} obstacles: % of M_s meeting NC", "ours": p["pct_Ms_nc"],
-                        "paper": pct_ms, "spread": 2 * sd2, "sigmas": abs(p["pct_Ms_nc"] - pct_ms) / sd2})
+            out.append(
+                {
+                    "key": "pct_Ms_nc",
+                    "what": f"Table II, {c} obstacles: % of M_s meeting NC",
+                    "ours": p["pct_Ms_nc"],
+                    "paper": pct_ms,
+                    "spread": 2 * sd2,
+                    "sigmas": abs(p["pct_Ms_nc"] - pct_ms) / sd2,
+                }
+            )
         for key, ours, paper in (("t_nc_sat", p["t_nc_sat_ms"], t_sat), ("t_nc_not_sat", p["t_nc_not_sat_ms"], t_not)):
             if math.isfinite(ours) and not (0.5 <= ours / paper <= 2.0):
-                out.append({"key": key, "what": f"Table II, {c} obstacles: NC time {'satisfied' if key == 't_nc_sat' else 'not satisfied'} [ms]",
-                            "ours": ours, "paper": paper, "spread": math.nan, "sigmas": math.nan})
+                out.append(
+                    {
+                        "key": key,
+                        "what": f"Table II, {c} obstacles: NC time {'satisfied' if key == 't_nc_sat' else 'not satisfied'} [ms]",
+                        "ours": ours,
+                        "paper": paper,
+                        "spread": math.nan,
+                        "sigmas": math.nan,
+                    }
+                )
     s = agg["summary"]
-    for key, n_key, label in (("pct_paths_0", "n_0", "Sec. V: % cases with a path, 0 obstacles"),
-                              ("pct_paths_20", "n_20", "Sec. V: % cases with a path, 20 obstacles")):
+    for key, n_key, label in (
+        ("pct_paths_0", "n_0", "Sec. V: % cases with a path, 0 obstacles"),
+        ("pct_paths_20", "n_20", "Sec. V: % cases with a path, 20 obstacles"),
+    ):
         pm = PAPER_SUMMARY[key]
         sd = math.hypot(_binom_sd(pm, 1000), _binom_sd(s[key], s[n_key]))
         if math.isfinite(s[key]) and abs(s[key] - pm) > 2 * sd:
-            out.append({"key": key, "what": label, "ours": s[key], "paper": pm, "spread": 2 * sd, "sigmas": abs(s[key] - pm) / sd})
-    for key, label in (("time_no_path_s", "Sec. V: mean time, no path [s]"), ("time_surface_found_s", "Sec. V: mean time, surface found [s]"),
-                       ("time_undetermined_s", "Sec. V: mean time, undetermined [s]")):
+            out.append(
+                {"key": key, "what": label, "ours": s[key], "paper": pm, "spread": 2 * sd, "sigmas": abs(s[key] - pm) / sd}
+            )
+    for key, label in (
+        ("time_no_path_s", "Sec. V: mean time, no path [s]"),
+        ("time_surface_found_s", "Sec. V: mean time, surface found [s]"),
+        ("time_undetermined_s", "Sec. V: mean time, undetermined [s]"),
+    ):
         pm, ours = PAPER_SUMMARY[key], s[key]
         if math.isfinite(ours) and not (0.5 <= ours / pm <= 2.0):
             out.append({"key": key, "what": label, "ours": ours, "paper": pm, "spread": math.nan, "sigmas": math.nan})
@@ -703,75 +752,87 @@ def differences(agg: dict) -> list[dict]:
 #: only printed when that difference is flagged by :func:`differences` for the data at hand).
 EXPLANATIONS = {
     "length_Ms_deg": (
-        "Mean length of M_s.  Same protocol, same 2° step; the closed-form expectation of the length over "
-        "x_s ~ U[100, 200] is 1061.0° (README, 'Findings'), so our figure agrees with the exact pre-image and the "
-        "paper's is ~1.6 % short.  Most likely cause: the paper's fixed 2° tracer cuts corners where the two elbow "
-        "branches nearly touch (|x| close to 100, the singular radius); our tracer detects sharp turns and retraces "
-        "finer there (and measures the same curves, not a different convention: joint wrapping does not change a "
-        "length)."
+        "Mean length of M_s.  Same protocol, same 2° step.  The closed-form expectation of the length over "
+        "x_s ~ U[100, 200] is 1061.0° (README, 'Findings'; tests/test_manifolds.py -k table_I), so our figure is that of "
+        "the exact pre-image and the paper's is ~1.6 % (3-4 of its std) short.  The std of our per-count means matches "
+        "the paper's (4.9 vs 4.97), confirming that its std is that of group means.  Most likely cause: a fixed 2° "
+        "tracer cuts corners where the two elbow branches nearly touch (|x| close to 100, the singular radius); ours "
+        "detects sharp turns and retraces finer there.  Not the joint-range convention: for 100 < |x_s| <= 200 no "
+        "joint reaches ±180° on M_s, so M_s is identical under continuous and [-180°, 180°] joints."
     ),
     "length_Mg_deg": (
-        "Mean length of M_g.  The Monte-Carlo expectation for goals drawn as in 002 is 893.7° ± 1.9 (README); same "
-        "cause as for M_s (shortcut tracing near |x| = 100, which goals reach often)."
+        "Mean length of M_g.  The Monte-Carlo expectation for goals drawn as in 002 is 893.7° ± 1.9 (README); the "
+        "difference is about one of the paper's std, with the same likely cause as for M_s."
     ),
     "time_Ms_Mg_ms": (
-        "Manifold time.  Different hardware (the paper: dual Xeon 2.4 GHz, year ~2008) and a different tracer "
-        "(CasADi Newton corrector, adaptive retracing); not a property of the algorithm."
+        "Manifold time.  Different hardware (the paper: dual Xeon 2.4 GHz) and tracer (CasADi Newton corrector, "
+        "adaptive retracing); wall times here also include waiting for the CPU on a shared machine."
     ),
     "pct_nc": (
-        "Share of cases meeting the necessary condition.  The NC depends only on geometry (M_s, the free arcs of "
-        "M_g, and eq. (6)), which we evaluate exactly on the 2° samples (a crossing of H_i is a sign change of "
-        "theta_i - theta_s,i along the arc, with 2 pi lifts on continuous joints).  A higher share than the paper's "
-        "means the paper's NC test missed crossings: with continuous joints only a test that lifts by 2 pi finds a "
-        "hyperplane crossing that wraps through ±180°.  The fixed-range conventions (section 'Joint-range "
-        "convention') show how much of the gap such a convention explains."
+        "Share of cases meeting the necessary condition: ours is 13-19 points above the paper's at every obstacle "
+        "count (at 0 obstacles 82 % vs 69 %), with a parallel decline.  Checked and ruled out: (1) our NC test agrees "
+        "with an independent dense closed-form test of eq. (6) without obstacles "
+        "(tests/test_planning.py::test_no_obstacles_nc_iff_start_values_in_goal_projection); (2) the 2 pi lifts of "
+        "continuous joints change nothing (400 scenarios at 0 obstacles: 83.5 % with, 83.25 % without lifts); (3) "
+        "drawing the goal area-uniformly in the 200-disk instead of at a uniform distance would give 73 % NC, but a "
+        "mean M_g length of 838°, contradicting the paper's Table I (883.7°), so the paper's goals are drawn as ours; "
+        "(4) fixed joint ranges: see 'Joint-range convention' (they lower the NC share only where pieces of the "
+        "manifolds are lost).  NC falls steeply with the goal distance (87 % below 50, 41 % above 150), so a paper "
+        "protocol with more distant goals or a stricter (sampled) intersection test would show lower shares; the "
+        "paper gives neither.  Unexplained; reported as a finding."
     ),
     "pct_Ms_nc": (
-        "Share of M_s meeting the NC (over NC cases).  Ours counts free M_s samples meeting eq. (6) with any free "
-        "goal arc, divided by all M_s samples; the paper's exact normalisation (all of M_s or its free part) is not "
-        "stated.  The same wrapping effect as for % cases NC applies."
+        "Share of M_s meeting the NC, over the NC cases: ours is 1.8 x the paper's without obstacles and 5.6 x with "
+        "20.  Ours counts free M_s samples meeting eq. (6) with *any* free goal arc, over all M_s samples; the "
+        "paper does not state its normalisation.  A growing ratio with the obstacle count is what counting against a "
+        "single gamma_g (the first found) instead of every free arc would give, since obstacles cut M_g into more "
+        "arcs; this is a hypothesis, not checked against the paper."
     ),
     "t_nc_sat": (
-        "NC time.  Ours evaluates eq. (6) for every (theta_s, gamma_g) pair at once (vectorised, including the "
-        "% of M_s figure, which the paper excluded), while the paper scanned start samples one at a time and "
-        "stopped at the first success; different hardware."
+        "NC time.  Ours evaluates eq. (6) for every (theta_s, gamma_g) pair at once (vectorised numpy, including the "
+        "% of M_s figure, which the paper excluded), while the paper scanned start samples one at a time; different "
+        "hardware."
     ),
     "t_nc_not_sat": (
-        "NC time (not satisfied).  Ours is one vectorised evaluation of all pairs (sub-millisecond, independent "
-        "of the outcome); the paper scanned every start sample in a loop (~5 ms)."
+        "NC time (not satisfied).  Ours is one vectorised evaluation of all pairs (sub-millisecond, independent of "
+        "the outcome); the paper scanned every start sample in a loop (~5 ms)."
     ),
     "pct_surface_found": (
-        "Share of NC cases where a surface is found.  Our surfaces are *proven* collision-free (every triangle by "
-        "the lever-arm box test with subdivision, every goal-segment correction by a clearance bound), where the "
-        "paper checked sampled paths and straight connections between them; our pair search is capped "
-        "(max_pairs = 50, shortest window first, diverse start samples) and limited in time (time_limit_s); the "
-        "paper tried pairs until exhausted.  Sound rejections are counted in the section 'Sound check'."
+        "Share of NC cases where a surface is found: ours is higher (about 90 % over all counts, 88 % without the "
+        "obstacle-free count where it is 100 % by construction) and declines with the obstacle count (95 % at 2, "
+        "79 % at 20) where the paper reports it 'relatively independent'.  Our surfaces are *proven* collision-free "
+        "(every triangle by the lever-arm box test with subdivision, every goal-segment correction by a clearance "
+        "bound), which can only lower the share; what raises it is the pair order (shortest window first, diverse "
+        "start samples), under which the first pair succeeds in most cases (1.2 pairs per surface found).  The "
+        "paper's std (2.58) is smaller than ours over counts (6.4) because ours trends with the count."
     ),
     "pct_linear_paths": (
-        "Share of straight paths on S.  A fan whose straight paths are blocked for more than 25 % of its nodes is "
-        "not tried (max_quadratic_share), and quadratic candidates are only the 16 Halton control points; the "
-        "paper does not give its quadratic family.  The paper's 99.63 % is within a fraction of a percent of ours "
-        "when flagged only slightly."
+        "Share of straight paths on S: 99.998 % (3 of 6173 surfaces use a quadratic path) vs the paper's 99.63 %.  "
+        "The planner does not try a fan whose straight paths are blocked for more than 25 % of its nodes "
+        "(max_quadratic_share; 'too_many_blocked_paths' is the most frequent rejection) and prefers short windows, "
+        "so the surfaces it finds are nearly always straight fans; the paper tried quadratic paths for every "
+        "blocked node."
     ),
     "time_surface_s": (
-        "Time to compute S.  Ours proves the surface by vectorised numpy box tests (tens of ms); the paper's "
-        "implementation took ~1 s per surface on 2008 hardware.  A speed difference, not a different result."
+        "Time to compute S: ours ~0.13 s vs 1.16 s.  Vectorised numpy proofs and the first pair usually succeeding; "
+        "different hardware.  A speed difference, not a different result."
     ),
     "time_no_surface_s": (
-        "Time to not find S.  Ours stops after max_pairs = 50 pairs (or the time budget), cheap rejections first "
-        "(goal-segment corrections, too many blocked paths); the paper exhausted all NC pairs."
+        "Time to not find S.  Ours stops after max_pairs = 50 pairs (median 36 pairs tried) or the time budget, "
+        "cheap rejections first (goal-segment corrections, too many blocked paths); the paper exhausted all NC pairs."
     ),
     "pct_paths_0": (
         "Cases with a path, 0 obstacles: equals the NC share at 0 obstacles (every NC case has a surface without "
         "obstacles); see '% cases NC'."
     ),
     "pct_paths_20": (
-        "Cases with a path, 20 obstacles.  The paper's 15 % is inconsistent with its own Table II and III "
-        "(24.8 % NC x 84.23 % = 20.9 %); ours follows from our NC share and surface share at 20 obstacles."
+        "Cases with a path, 20 obstacles: ours follows from our NC share and surface share at 20 obstacles (44 % x "
+        "79 %).  The paper's 15 % does not follow from its own tables (24.8 % NC x 84.23 % = 20.9 %) unless its surface "
+        "share at 20 obstacles is ~60 %, which contradicts 'relatively independent of the number of obstacles'."
     ),
     "time_no_path_s": (
-        "Mean time when no path exists (NC fails).  Dominated by the manifold step (a few ms with our tracer); the "
-        "paper's 0.2 s is its hardware and implementation."
+        "Mean time when no path exists (NC fails): ours ~20 ms, dominated by the manifold step; the paper's 0.2 s is "
+        "its hardware and implementation."
     ),
     "time_surface_found_s": "Mean total time with a surface found: see 'Time to compute S'.",
     "time_undetermined_s": (
@@ -793,6 +854,9 @@ def _plot(path: Path, title: str, ylabel: str, series: list[tuple], xlabel: str 
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
+    xs_all = sorted({int(x) for xs, _, _, _ in series for x in xs})
+    if xs_all and len(xs_all) <= 21:
+        ax.set_xticks(xs_all)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
@@ -806,19 +870,41 @@ def write_plots(agg: dict, out: Path) -> list[str]:
     get = lambda k: [per[i][k] for i in c]  # noqa: E731
     pc = sorted(PAPER_TABLE_II)
     files = []
-    _plot(out / "fig5_obstacle_free.png", "Fig. 5: obstacle-free share of the self-motion manifolds", "% obstacle free",
-          [(c, get("pct_Ms_free"), "M_s (ours)", "o-"), (c, get("pct_Mg_free"), "M_g (ours)", "s-")])
+    _plot(
+        out / "fig5_obstacle_free.png",
+        "Fig. 5: obstacle-free share of the self-motion manifolds",
+        "% obstacle free",
+        [(c, get("pct_Ms_free"), "M_s (ours)", "o-"), (c, get("pct_Mg_free"), "M_g (ours)", "s-")],
+    )
     files.append("fig5_obstacle_free.png")
-    _plot(out / "fig6_obstacle_free_time.png", "Fig. 6: time to find the obstacle-free parts of M_s and M_g", "time [ms]",
-          [(c, get("t_obstacle_free_ms"), "mean (ours)", "o-"), (c, get("t_obstacle_free_median_ms"), "median (ours)", "s--")])
+    _plot(
+        out / "fig6_obstacle_free_time.png",
+        "Fig. 6: time to find the obstacle-free parts of M_s and M_g",
+        "time [ms]",
+        [(c, get("t_obstacle_free_ms"), "mean (ours)", "o-"), (c, get("t_obstacle_free_median_ms"), "median (ours)", "s--")],
+    )
     files.append("fig6_obstacle_free_time.png")
-    _plot(out / "fig7_gamma_g_length.png", "Fig. 7: mean length of gamma_g", "length [deg]",
-          [(c, get("gamma_nc_deg"), "meets NC (ours, first NC pair)", "o-"), (c, get("gamma_sc_deg"), "meets SC (ours, surface found)", "s-")])
+    _plot(
+        out / "fig7_gamma_g_length.png",
+        "Fig. 7: mean length of gamma_g",
+        "length [deg]",
+        [
+            (c, get("gamma_nc_deg"), "meets NC (ours, first NC pair)", "o-"),
+            (c, get("gamma_sc_deg"), "meets SC (ours, surface found)", "s-"),
+        ],
+    )
     files.append("fig7_gamma_g_length.png")
-    _plot(out / "fig8_nc_sc_share.png", "Fig. 8: share of cases meeting the NC and the SC", "% of cases",
-          [(c, get("pct_nc"), "NC (ours)", "o-"), (c, get("pct_sc"), "SC: surface found (ours)", "s-"),
-           (pc, [PAPER_TABLE_II[i][2] for i in pc], "NC (paper, Table II)", "k^:"),
-           ([0, 20], [PAPER_SUMMARY["pct_paths_0"], PAPER_SUMMARY["pct_paths_20"]], "SC (paper, Sec. V)", "rv:")])
+    _plot(
+        out / "fig8_nc_sc_share.png",
+        "Fig. 8: share of cases meeting the NC and the SC",
+        "% of cases",
+        [
+            (c, get("pct_nc"), "NC (ours)", "o-"),
+            (c, get("pct_sc"), "SC: surface found (ours)", "s-"),
+            (pc, [PAPER_TABLE_II[i][2] for i in pc], "NC (paper, Table II)", "k^:"),
+            ([0, 20], [PAPER_SUMMARY["pct_paths_0"], PAPER_SUMMARY["pct_paths_20"]], "SC (paper, Sec. V: 0 and 20 only)", "rv"),
+        ],
+    )
     files.append("fig8_nc_sc_share.png")
     return files
 
@@ -834,8 +920,8 @@ def _convention_section(studies: Sequence[tuple[str, Sequence[dict]]]) -> str:
     lines = [
         "## Joint-range convention",
         "",
-        f"The same {len(common)} scenarios (common ids, {len(common) // max(len(aggs[0][1]['per_count']), 1)} per count) under each "
-        "convention; the paper does not say which it used.",
+        f"The same {len(common)} scenarios (common ids, {len(common) // max(len(aggs[0][1]['per_count']), 1)} per count) "
+        "under each convention; the paper does not say which it used.",
         "",
     ]
     hdr = ["figure"] + [JOINT_LABELS.get(n, n) for n, _ in aggs]
@@ -843,8 +929,12 @@ def _convention_section(studies: Sequence[tuple[str, Sequence[dict]]]) -> str:
     for label, fn in (
         ("length of M_s [deg]", lambda a: _f(a["table_I"]["length_Ms_deg"]["mean"])),
         ("length of M_g [deg]", lambda a: _f(a["table_I"]["length_Mg_deg"]["mean"])),
-        ("% cases NC (all counts)", lambda a: _f(_pct(sum(p["n_nc"] for p in a["per_count"].values()),
-                                                      sum(p["n_nc_known"] for p in a["per_count"].values())), 1)),
+        (
+            "% cases NC (all counts)",
+            lambda a: _f(
+                _pct(sum(p["n_nc"] for p in a["per_count"].values()), sum(p["n_nc_known"] for p in a["per_count"].values())), 1
+            ),
+        ),
         ("% S found given NC", lambda a: _f(a["table_III"]["pct_surface_found"]["mean"], 1)),
         ("% linear paths on S", lambda a: _f(a["table_III"]["pct_linear_paths"]["mean"], 2)),
         ("mean wall time per scenario [ms]", lambda a: _f(a["steps_ms"]["wall"]["mean"], 1)),
@@ -856,8 +946,12 @@ def _convention_section(studies: Sequence[tuple[str, Sequence[dict]]]) -> str:
     hdr2 = ["obstacles"] + [f"% NC {n}" for n, _ in aggs] + [f"% SC {n}" for n, _ in aggs] + ["% NC paper"]
     rows2 = []
     for c in counts:
-        rows2.append([str(c)] + [_f(a["per_count"][c]["pct_nc"], 1) for _, a in aggs] + [_f(a["per_count"][c]["pct_sc"], 1) for _, a in aggs]
-                     + [_f(PAPER_TABLE_II[c][2], 1) if c in PAPER_TABLE_II else "–"])
+        rows2.append(
+            [str(c)]
+            + [_f(a["per_count"][c]["pct_nc"], 1) for _, a in aggs]
+            + [_f(a["per_count"][c]["pct_sc"], 1) for _, a in aggs]
+            + [_f(PAPER_TABLE_II[c][2], 1) if c in PAPER_TABLE_II else "–"]
+        )
     lines += [_table(hdr2, rows2), ""]
     # paired NC agreement against the first study
     base = {r["id"]: r for r in studies[0][1] if r["id"] in common}
@@ -866,14 +960,17 @@ def _convention_section(studies: Sequence[tuple[str, Sequence[dict]]]) -> str:
         both = [i for i in common if base[i]["nc_satisfied"] is not None and other[i]["nc_satisfied"] is not None]
         lost = sum(1 for i in both if base[i]["nc_satisfied"] and not other[i]["nc_satisfied"])
         won = sum(1 for i in both if not base[i]["nc_satisfied"] and other[i]["nc_satisfied"])
-        lines.append(f"- {JOINT_LABELS.get(name, name)} vs {JOINT_LABELS.get(studies[0][0], studies[0][0])}: NC lost in {lost}, "
-                     f"gained in {won} of {len(both)} paired scenarios.")
+        lines.append(
+            f"- {JOINT_LABELS.get(name, name)} vs {JOINT_LABELS.get(studies[0][0], studies[0][0])}: NC lost in {lost}, "
+            f"gained in {won} of {len(both)} paired scenarios."
+        )
     lines.append("")
     return "\n".join(lines)
 
 
-def render_report(rows: Sequence[dict], meta: dict, out: Path | None = None, compare: Sequence[tuple[str, Sequence[dict]]] = (),
-                  notes: str = "") -> str:
+def render_report(
+    rows: Sequence[dict], meta: dict, out: Path | None = None, compare: Sequence[tuple[str, Sequence[dict]]] = (), notes: str = ""
+) -> str:
     """The Markdown report (and, with ``out``, its PNG plots written there).  ``meta``: command,
     commit, machine, wall time, workers, options; ``compare``: (joint convention, rows) of other
     runs for the joint-range section (paired on common scenario ids)."""
@@ -888,26 +985,38 @@ def render_report(rows: Sequence[dict], meta: dict, out: Path | None = None, com
         "",
         "Generated by `ftplan study` (solver/study.py, service/study_cli.py).  Paper figures: " + PAPER_SOURCE + ".",
         "",
-        _table(["", ""], [
-            ["command", f"`{meta.get('command', '?')}`"],
-            ["git commit", f"`{meta.get('commit', '?')}`"],
-            ["machine", meta.get("machine", "?")],
-            ["date", meta.get("date", "?")],
-            ["executor", meta.get("executor", "?")],
-            ["wall time", meta.get("wall_time", "?")],
-            ["scenarios", f"{agg['n']} ({', '.join(str(n) for n in n_per)} per count; counts {', '.join(str(c) for c in counts)}); seed {meta.get('seed', '?')}"],
-            ["planner options", meta.get("options", "?")],
-            ["joint ranges", JOINT_LABELS.get(joints, joints)],
-        ]),
+        _table(
+            ["", ""],
+            [
+                ["command", f"`{meta.get('command', '?')}`"],
+                ["git commit", f"`{meta.get('commit', '?')}`"],
+                ["machine", meta.get("machine", "?")],
+                ["date", meta.get("date", "?")],
+                ["executor", meta.get("executor", "?")],
+                ["wall time", meta.get("wall_time", "?")],
+                ["machine load", meta.get("load", "?")],
+                [
+                    "scenarios",
+                    f"{agg['n']} ({', '.join(str(n) for n in n_per)} per count; "
+                    f"counts {', '.join(str(c) for c in counts)}); seed {meta.get('seed', '?')}",
+                ],
+                ["planner options", meta.get("options", "?")],
+                ["joint ranges", JOINT_LABELS.get(joints, joints)],
+            ],
+        ),
         "",
     ]
     if notes:
         L += [notes.strip(), ""]
     # outcomes
     L += ["## Outcomes", "", "Scenarios per status and obstacle count.", ""]
-    L.append(_table(["obstacles", "n", "guaranteed", "no surface", "NC fails", "time budget", "error"],
-                    [[str(c), str(per[c]["n"])] + [str(per[c][f"n_{s}"]) for s in STATUSES] for c in counts]
-                    + [["all", str(agg["n"])] + [str(agg["statuses"][s]) for s in STATUSES]]))
+    L.append(
+        _table(
+            ["obstacles", "n", "guaranteed", "no surface", "NC fails", "time budget", "error"],
+            [[str(c), str(per[c]["n"])] + [str(per[c][f"n_{s}"]) for s in STATUSES] for c in counts]
+            + [["all", str(agg["n"])] + [str(agg["statuses"][s]) for s in STATUSES]],
+        )
+    )
     L.append("")
     if agg["errors"]:
         L += [f"Scenarios stopped by an exception ({len(agg['errors'])}; first 10):", ""]
@@ -915,105 +1024,280 @@ def render_report(rows: Sequence[dict], meta: dict, out: Path | None = None, com
         L.append("")
     # Table I
     t1 = agg["table_I"]
-    L += ["## Table I — computation of self-motion manifolds", "",
-          "002's std is the spread of the 11 per-count means (the mean of 1000 draws), not of single scenarios; both are given.", ""]
-    L.append(_table(
-        ["", "ours: mean", "ours: std of per-count means", "ours: std over scenarios", "paper: mean", "paper: std"],
-        [[label, _f(t1[k]["mean"]), _f(t1[k]["std_count_means"]), _f(t1[k]["std_scenarios"]), _f(PAPER_TABLE_I[k][0]), _f(PAPER_TABLE_I[k][1])]
-         for k, label in (("length_Ms_deg", "Length of M_s (deg)"), ("length_Mg_deg", "Length of M_g (deg)"),
-                          ("time_Ms_Mg_ms", "Time to compute M_s, M_g (ms)"))]))
+    L += [
+        "## Table I — computation of self-motion manifolds",
+        "",
+        "002's std is the spread of the 11 per-count means (the mean of 1000 draws), not of single scenarios; both are given.",
+        "",
+    ]
+    L.append(
+        _table(
+            ["", "ours: mean", "ours: std of per-count means", "ours: std over scenarios", "paper: mean", "paper: std"],
+            [
+                [
+                    label,
+                    _f(t1[k]["mean"]),
+                    _f(t1[k]["std_count_means"]),
+                    _f(t1[k]["std_scenarios"]),
+                    _f(PAPER_TABLE_I[k][0]),
+                    _f(PAPER_TABLE_I[k][1]),
+                ]
+                for k, label in (
+                    ("length_Ms_deg", "Length of M_s (deg)"),
+                    ("length_Mg_deg", "Length of M_g (deg)"),
+                    ("time_Ms_Mg_ms", "Time to compute M_s, M_g (ms)"),
+                )
+            ],
+        )
+    )
     L.append("")
     # Table II
-    L += ["## Table II — computation to check the necessary condition", "",
-          "Times are our `necessary` step (one vectorised evaluation of eq. (6) for all pairs, mean over the cases), "
-          "% M_s is the mean fraction of M_s samples meeting the NC over the NC cases.", ""]
+    L += [
+        "## Table II — computation to check the necessary condition",
+        "",
+        "Times are our `necessary` step (one vectorised evaluation of eq. (6) for all pairs, mean over the cases), "
+        "% M_s is the mean fraction of M_s samples meeting the NC over the NC cases.",
+        "",
+    ]
     rows2 = []
     for c in counts:
         p = per[c]
         pp = PAPER_TABLE_II.get(c, (math.nan,) * 4)
-        rows2.append([str(c), _f(p["t_nc_sat_ms"]), _f(pp[0]), _f(p["t_nc_not_sat_ms"]), _f(pp[1]), _f(p["pct_nc"], 1), _f(pp[2], 1),
-                      _f(p["pct_Ms_nc"], 1), _f(pp[3], 1), str(p["n_nc_known"])])
-    L.append(_table(["No. of obs.", "Time NC sat. (ms) ours", "paper", "Time NC not sat. (ms) ours", "paper", "% cases NC sat. ours", "paper",
-                     "% M_s NC sat. ours", "paper", "n"], rows2))
+        rows2.append(
+            [
+                str(c),
+                _f(p["t_nc_sat_ms"]),
+                _f(pp[0]),
+                _f(p["t_nc_not_sat_ms"]),
+                _f(pp[1]),
+                _f(p["pct_nc"], 1),
+                _f(pp[2], 1),
+                _f(p["pct_Ms_nc"], 1),
+                _f(pp[3], 1),
+                str(p["n_nc_known"]),
+            ]
+        )
+    L.append(
+        _table(
+            [
+                "No. of obs.",
+                "Time NC sat. (ms) ours",
+                "paper",
+                "Time NC not sat. (ms) ours",
+                "paper",
+                "% cases NC sat. ours",
+                "paper",
+                "% M_s NC sat. ours",
+                "paper",
+                "n",
+            ],
+            rows2,
+        )
+    )
     L.append("")
     # Table III
     t3 = agg["table_III"]
-    L += ["## Table III — computation to check the sufficient condition (once the necessary condition is satisfied)", "",
-          "Ours: mean over the scenarios (for % S found: over all NC cases), std over scenarios, and std of the per-count values "
-          "(002's convention).  Times are our `sufficient` step (pair search and surface proofs).", ""]
-    L.append(_table(
-        ["", "ours: mean", "ours: std of per-count values", "ours: std over scenarios", "paper: mean", "paper: std", "n"],
-        [[label, _f(t3[k]["mean"], nd), _f(t3[k]["std_count_means"], nd), _f(t3[k]["std_scenarios"], nd), _f(PAPER_TABLE_III[k][0], nd),
-          _f(PAPER_TABLE_III[k][1], nd), str(t3[k]["n"])]
-         for k, label, nd in (("pct_surface_found", "% of times S found", 2), ("pct_linear_paths", "% linear paths on S", 2),
-                              ("time_surface_s", "Time to compute S (s)", 3), ("time_no_surface_s", "Time to not find S (s)", 3))]))
+    L += [
+        "## Table III — computation to check the sufficient condition (once the necessary condition is satisfied)",
+        "",
+        "Ours: mean over the scenarios (for % S found: over all NC cases), std over scenarios, and std of the per-count values "
+        "(002's convention).  Times are our `sufficient` step (pair search and surface proofs).",
+        "",
+    ]
+    L.append(
+        _table(
+            ["", "ours: mean", "ours: std of per-count values", "ours: std over scenarios", "paper: mean", "paper: std", "n"],
+            [
+                [
+                    label,
+                    _f(t3[k]["mean"], nd),
+                    _f(t3[k]["std_count_means"], nd),
+                    _f(t3[k]["std_scenarios"], nd),
+                    _f(PAPER_TABLE_III[k][0], nd),
+                    _f(PAPER_TABLE_III[k][1], nd),
+                    str(t3[k]["n"]),
+                ]
+                for k, label, nd in (
+                    ("pct_surface_found", "% of times S found", 2),
+                    ("pct_linear_paths", "% linear paths on S", 2),
+                    ("time_surface_s", "Time to compute S (s)", 3),
+                    ("time_no_surface_s", "Time to not find S (s)", 3),
+                )
+            ],
+        )
+    )
     L.append("")
     sf = t3["pct_surface_found"]
-    L += [f"% S found: mean of the per-count values {_f(sf['mean_of_counts'])}; without the obstacle-free count (002: "
-          f"\"relatively independent of the number of obstacles ... except for no obstacles\") {_f(sf['mean_with_obstacles'])} "
-          f"(std of per-count values {_f(sf['std_count_means_with_obstacles'])}).", ""]
+    L += [
+        f"% S found: mean of the per-count values {_f(sf['mean_of_counts'])}; without the obstacle-free count (002: "
+        f'"relatively independent of the number of obstacles ... except for no obstacles") {_f(sf["mean_with_obstacles"])} '
+        f"(std of per-count values {_f(sf['std_count_means_with_obstacles'])}).",
+        "",
+    ]
     # Sec V summary
     s = agg["summary"]
     L += ["## Summary figures (002, Sec. V)", ""]
-    L.append(_table(["", "ours", "paper"], [
-        ["% cases with a failure-tolerant path, 0 obstacles", _f(s["pct_paths_0"], 1), _f(PAPER_SUMMARY["pct_paths_0"], 0)],
-        ["% cases with a failure-tolerant path, 20 obstacles", _f(s["pct_paths_20"], 1), _f(PAPER_SUMMARY["pct_paths_20"], 0)],
-        ["mean time when no path exists (NC fails) (s)", _f(s["time_no_path_s"], 4), _f(PAPER_SUMMARY["time_no_path_s"], 1)],
-        ["mean time when a surface is found (s)", _f(s["time_surface_found_s"], 4), _f(PAPER_SUMMARY["time_surface_found_s"], 1)],
-        ["mean time when undetermined (no surface / budget) (s)", _f(s["time_undetermined_s"], 4), _f(PAPER_SUMMARY["time_undetermined_s"], 1)],
-    ]))
+    L.append(
+        _table(
+            ["", "ours", "paper"],
+            [
+                [
+                    "% cases with a failure-tolerant path, 0 obstacles",
+                    _f(s["pct_paths_0"], 1),
+                    _f(PAPER_SUMMARY["pct_paths_0"], 0),
+                ],
+                [
+                    "% cases with a failure-tolerant path, 20 obstacles",
+                    _f(s["pct_paths_20"], 1),
+                    _f(PAPER_SUMMARY["pct_paths_20"], 0),
+                ],
+                [
+                    "mean time when no path exists (NC fails) (s)",
+                    _f(s["time_no_path_s"], 4),
+                    _f(PAPER_SUMMARY["time_no_path_s"], 1),
+                ],
+                [
+                    "mean time when a surface is found (s)",
+                    _f(s["time_surface_found_s"], 4),
+                    _f(PAPER_SUMMARY["time_surface_found_s"], 1),
+                ],
+                [
+                    "mean time when undetermined (no surface / budget) (s)",
+                    _f(s["time_undetermined_s"], 4),
+                    _f(PAPER_SUMMARY["time_undetermined_s"], 1),
+                ],
+            ],
+        )
+    )
     L.append("")
     # figures
     if out is not None:
         files = write_plots(agg, Path(out))
     else:
         files = []
-    L += ["## Figures 5–8", "", "002 shows these only as charts; the paper's numbers are drawn where it gives them (Fig. 8: the NC share "
-          "of Table II and the path shares of Sec. V).", ""]
+    L += [
+        "## Figures 5–8",
+        "",
+        "002 shows these only as charts; the paper's numbers are drawn where it gives them (Fig. 8: the NC share "
+        "of Table II and the path shares of Sec. V).",
+        "",
+    ]
     for f in files:
         L += [f"![{f}]({f})", ""]
-    L.append(_table(
-        ["obstacles", "% M_s free (Fig. 5)", "% M_g free (Fig. 5)", "obstacle-free time, mean (ms) (Fig. 6)", "median (ms)",
-         "gamma_g NC (deg) (Fig. 7)", "gamma_g SC (deg) (Fig. 7)", "window SC (deg)", "% NC (Fig. 8)", "% SC (Fig. 8)", "% SC given NC"],
-        [[str(c), _f(per[c]["pct_Ms_free"], 1), _f(per[c]["pct_Mg_free"], 1), _f(per[c]["t_obstacle_free_ms"], 3),
-          _f(per[c]["t_obstacle_free_median_ms"], 3), _f(per[c]["gamma_nc_deg"], 1), _f(per[c]["gamma_sc_deg"], 1),
-          _f(per[c]["window_sc_deg"], 1), _f(per[c]["pct_nc"], 1), _f(per[c]["pct_sc"], 1), _f(per[c]["pct_sc_given_nc"], 1)]
-         for c in counts]))
-    L += ["", "gamma_g NC: the free goal arc of the first (theta_s, gamma_g) pair meeting the NC in the paper's scan order (start "
-          "samples along M_s, then goal arcs); gamma_g SC: the free goal arc holding the proven surface's window (whole arc, one "
-          "lap); window: the part of gamma_g between the first and last hyperplane crossings that the surface spans.", ""]
+    L.append(
+        _table(
+            [
+                "obstacles",
+                "% M_s free (Fig. 5)",
+                "% M_g free (Fig. 5)",
+                "obstacle-free time, mean (ms) (Fig. 6)",
+                "median (ms)",
+                "gamma_g NC (deg) (Fig. 7)",
+                "gamma_g SC (deg) (Fig. 7)",
+                "window SC (deg)",
+                "% NC (Fig. 8)",
+                "% SC (Fig. 8)",
+                "% SC given NC",
+            ],
+            [
+                [
+                    str(c),
+                    _f(per[c]["pct_Ms_free"], 1),
+                    _f(per[c]["pct_Mg_free"], 1),
+                    _f(per[c]["t_obstacle_free_ms"], 3),
+                    _f(per[c]["t_obstacle_free_median_ms"], 3),
+                    _f(per[c]["gamma_nc_deg"], 1),
+                    _f(per[c]["gamma_sc_deg"], 1),
+                    _f(per[c]["window_sc_deg"], 1),
+                    _f(per[c]["pct_nc"], 1),
+                    _f(per[c]["pct_sc"], 1),
+                    _f(per[c]["pct_sc_given_nc"], 1),
+                ]
+                for c in counts
+            ],
+        )
+    )
+    L += [
+        "",
+        "gamma_g NC: the free goal arc of the first (theta_s, gamma_g) pair meeting the NC in the paper's scan order (start "
+        "samples along M_s, then goal arcs); gamma_g SC: the free goal arc holding the proven surface's window (whole arc, one "
+        "lap); window: the part of gamma_g between the first and last hyperplane crossings that the surface spans.",
+        "",
+    ]
     # timings
     st = agg["steps_ms"]
     L += ["## Per-step timings (ms per scenario)", ""]
-    L.append(_table(["step", "median", "mean", "p90", "p99", "max", "sum (s, CPU)"],
-                    [[k, _f(v["median"], 3), _f(v["mean"], 3), _f(v["p90"], 2), _f(v["p99"], 1), _f(v["max"], 1), _f(v["sum_s"], 1)]
-                     for k, v in st.items()]))
+    L.append(
+        _table(
+            ["step", "median", "mean", "p90", "p99", "max", "sum (s, CPU)"],
+            [
+                [k, _f(v["median"], 3), _f(v["mean"], 3), _f(v["p90"], 2), _f(v["p99"], 1), _f(v["max"], 1), _f(v["sum_s"], 1)]
+                for k, v in st.items()
+            ],
+        )
+    )
     L.append("")
+    cores = int(meta.get("cores") or os.cpu_count() or 1)
+    cpu_sum = st["cpu"]["sum_s"]
+    if math.isfinite(cpu_sum):
+        per_ms = cpu_sum / max(agg["n"], 1) * 1e3
+        full_min = per_ms * 11000 / cores / 60e3
+        L += [
+            f"Aim: 11,000 scenarios in 5 min on this {cores}-core machine.  The scenarios' CPU time sums to {cpu_sum:.0f} s "
+            f"({per_ms:.1f} ms per scenario): about {cpu_sum / cores:.0f} s of wall time on {cores} otherwise idle cores for "
+            f"these {agg['n']} scenarios, {full_min:.1f} min for 11,000 ({full_min / 5:.2f} x the aim).  Wall times (`wall` "
+            "and the planner's step timings) include waiting for the CPU when the machine is shared; `cpu` (thread CPU "
+            "time) does not.",
+            "",
+        ]
     wb = agg["wall_by_status_s"]
     tot = sum(wb.values()) or math.nan
-    L += ["CPU time (sum of per-scenario wall times) by outcome: " + ", ".join(
-        f"{k} {_f(v, 1)} s ({_f(100 * v / tot, 1)} %)" for k, v in wb.items() if v > 0) + ".", ""]
-    L.append(_table(["outcome", "mean pairs tried", "mean paths tried"],
-                    [[k, _f(v["pairs_tried"], 2), _f(v["paths_tried"], 1)] for k, v in agg["pairs"].items()]))
+    L += [
+        "CPU time (sum of per-scenario wall times) by outcome: "
+        + ", ".join(f"{k} {_f(v, 1)} s ({_f(100 * v / tot, 1)} %)" for k, v in wb.items() if v > 0)
+        + ".",
+        "",
+    ]
+    L.append(
+        _table(
+            ["outcome", "mean pairs tried", "mean paths tried"],
+            [[k, _f(v["pairs_tried"], 2), _f(v["paths_tried"], 1)] for k, v in agg["pairs"].items()],
+        )
+    )
     L.append("")
     # sound check
     sc = agg["sound_check"]
-    L += ["## Sound check vs a point-sampled check", "",
-          f"Surfaces whose every vertex is collision-free (a plain point-sampled check would have accepted them) but which the sound "
-          f"check (lever-arm box test with subdivision) could not prove free: **{sc['surfaces_rejected']}**, in "
-          f"{sc['scenarios_with_rejection']} scenarios; {sc['no_surface_with_rejection']} of these ended without a surface (a "
-          f"point-sampled planner could have reported a path there that is not proven), {sc['guaranteed_after_rejection']} found "
-          "another, proven surface.", "",
-          "Rejection reasons of the tried (theta_s, window) pairs, summed: "
-          + (", ".join(f"{k} {v}" for k, v in sc["rejections"].items()) or "none") + ".", ""]
+    L += [
+        "## Sound check vs a point-sampled check",
+        "",
+        "Surfaces whose every vertex is collision-free (a plain point-sampled check would have accepted them) but which the "
+        f"sound check (lever-arm box test with subdivision) could not prove free: **{sc['surfaces_rejected']}**, in "
+        f"{sc['scenarios_with_rejection']} scenarios; {sc['no_surface_with_rejection']} of these ended without a surface (a "
+        f"point-sampled planner could have reported a path there that is not proven), {sc['guaranteed_after_rejection']} found "
+        "another, proven surface.",
+        "",
+        "Rejection reasons of the tried (theta_s, window) pairs, summed: "
+        + (", ".join(f"{k} {v}" for k, v in sc["rejections"].items()) or "none")
+        + ".",
+        "",
+    ]
     # differences
     diffs = differences(agg)
-    L += ["## Differences from the paper that exceed its spread", "",
-          "Spread: the paper's std (Tables I, III); for shares without one, twice the binomial sampling std of the difference; for "
-          "times without one, a factor of two.  Each flagged difference is listed with its explanation.", ""]
+    L += [
+        "## Differences from the paper that exceed its spread",
+        "",
+        "Spread: the paper's std (Tables I, III); for shares without one, twice the binomial sampling std of the difference; for "
+        "times without one, a factor of two.  Each flagged difference is listed with its explanation; the explanations were "
+        "written from the full 11,000-scenario run (docs/study/report.md) and the figures they quote are that run's.",
+        "",
+    ]
     if diffs:
-        L.append(_table(["figure", "ours", "paper", "spread", "|diff| / std"],
-                        [[d["what"], _f(d["ours"], 3), _f(d["paper"], 3), _f(d["spread"], 3), _f(d["sigmas"], 1)] for d in diffs]))
+        L.append(
+            _table(
+                ["figure", "ours", "paper", "spread", "|diff| / std"],
+                [[d["what"], _f(d["ours"], 3), _f(d["paper"], 3), _f(d["spread"], 3), _f(d["sigmas"], 1)] for d in diffs],
+            )
+        )
         L.append("")
         for key in dict.fromkeys(d["key"] for d in diffs):
             L += [f"- **{key}** — {EXPLANATIONS.get(key, 'no explanation recorded')}", ""]
@@ -1032,7 +1316,9 @@ def git_commit(cwd: Path | None = None) -> str:
         h = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10)
         if h.returncode != 0:
             return "unknown (not a git checkout)"
-        d = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True, text=True, timeout=10)
+        d = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True, text=True, timeout=10
+        )
         return h.stdout.strip() + (" (with uncommitted changes)" if d.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
