@@ -19,6 +19,7 @@ run: $(STAMP)
 
 # pytest exits 5 when it collects no tests: that is a failure here, as every other non-zero code.
 test: $(STAMP)
+	$(BIN)/ruff check solver service tests benchmarks
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)

@@ -39,7 +39,7 @@ def main() -> None:
     for name in ("planar3-100", "puma560", "panda"):
         r = preset(name)
         Q = rng.uniform(-np.pi, np.pi, (10_000, r.n))
-        times = timed(lambda: failure_tolerance(r, Q), 20)
+        times = timed(lambda r=r, Q=Q: failure_tolerance(r, Q), 20)
         summary(f"k_fm {name}, per 10,000 configurations", times)
 
     r = preset("planar3")

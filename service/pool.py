@@ -135,7 +135,7 @@ class WorkerPool:
         self._waiting += 1
         try:
             w = await asyncio.wait_for(self._idle.get(), timeout=max(0.0, deadline - time.monotonic()))
-        except asyncio.TimeoutError:
+        except TimeoutError:
             raise PoolTimeout() from None
         finally:
             self._waiting -= 1

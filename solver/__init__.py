@@ -16,6 +16,7 @@ papers, module by module:
 
 from .bounds import BoundingBox, bounding_box, manifold_boxes
 from .constraints import JointConstraints, joint_constraints, rank_task_locations
+from .control import Trajectory, trajectory
 from .errors import (
     FtplanError,
     InvalidInputError,
@@ -24,7 +25,6 @@ from .errors import (
     TimeBudgetExceededError,
     UnreachableTargetError,
 )
-from .control import Trajectory, trajectory
 from .geometry import Obstacles
 from .kinematics import Kinematics, joint_points, kinematics
 from .manifolds import Component, SelfMotion, self_motion

@@ -223,7 +223,7 @@ def _free_arcs(robot: Robot, comp: Component, U: np.ndarray, cg: np.ndarray, fre
     runs = list(zip(starts, ends))
     if comp.closed and len(runs) > 1 and runs[0][0] == 0 and runs[-1][1] == N - 1:
         # the run through the closing sample wraps: join last and first
-        (s0, e0), (s1, e1) = runs[0], runs[-1]
+        (_, e0), (s1, _) = runs[0], runs[-1]
         runs = runs[1:-1] + [(s1, e0 + N)]
     out = []
     for s, e in runs:
