@@ -402,6 +402,34 @@ def _embed(robot: Robot, th: np.ndarray) -> np.ndarray:
     return np.concatenate([th[:, ~c], np.cos(th[:, c]), np.sin(th[:, c])], axis=1)
 
 
+def _shifted_seeds(robot: Robot, comps: list[Component]) -> np.ndarray:
+    """Seeds for pieces cut off by joint limits that random seeding can miss.
+
+    When a traced arc ends on a limit face of joint i and the limits are wider than the joint's
+    period (``upper - lower >= 2 pi``, e.g. [0, 360 deg]), the same physical configuration with
+    ``theta_i -/+ 2 pi`` lies inside the limits on another piece of the pre-image: the curve goes on
+    there.  Returns those configurations that no traced component passes through yet."""
+    out = []
+    for c in comps:
+        if c.closed or c.dimension != 1:
+            continue
+        for end, at_limit in ((c.samples[0], c.ends_at_limit[0]), (c.samples[-1], c.ends_at_limit[1])):
+            if not at_limit:
+                continue
+            for i in np.flatnonzero(robot.limited):
+                for shift in (-2 * math.pi, 2 * math.pi):
+                    if min(abs(end[i] - robot.lower[i]), abs(end[i] - robot.upper[i])) > 1e-7:
+                        continue
+                    q = end.copy()
+                    q[i] += shift
+                    if not within_limits(robot, q, tol=1e-9):
+                        continue
+                    q[i] = min(max(q[i], robot.lower[i]), robot.upper[i])
+                    if all(_distance_to_polyline(robot, q[None, :], d.samples, d.closed)[0] > 0.25 * d.step for d in comps):
+                        out.append(q)
+    return np.array(out).reshape(-1, robot.n)
+
+
 def _connected_on_surface(
     kin: Kinematics, start: np.ndarray, samples: np.ndarray, xp: np.ndarray, h: float, tol: float, max_steps: int = 400
 ) -> bool:
@@ -506,6 +534,8 @@ def self_motion(
         on[0] = True
         comps.append(comp)
         pending = pending[~on]
+        if robot.r == 1 and not len(pending):
+            pending = _shifted_seeds(robot, comps)
     return SelfMotion(
         robot=robot,
         target=target,

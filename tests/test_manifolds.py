@@ -194,3 +194,19 @@ def test_reproduce_table_I_manifold_lengths(capsys):
     # the paper's figures are within a few percent of ours and below them (its tracing is shorter)
     assert 0.0 < ms.mean() / PAPER_MS - 1 < 0.04
     assert -0.01 < mg.mean() / PAPER_MG - 1 < 0.04
+
+
+@pytest.mark.parametrize("limits", [(0.0, 2 * math.pi), (-math.pi, math.pi)])
+def test_full_turn_limits_cut_but_keep_the_whole_preimage(limits):
+    """Limits spanning a full turn cut the loops into pieces; every piece is found (including those
+    only reachable across a limit cut), so the total length equals the continuous arm's."""
+    from solver import planar_robot
+
+    cut = planar_robot([100, 100, 100], joint_limits=[limits] * 3)
+    rng = np.random.default_rng(4)
+    for _ in range(12):
+        rho, ang = rng.uniform(5, 295), rng.uniform(-math.pi, math.pi)
+        x = rho * np.array([math.cos(ang), math.sin(ang)])
+        a = self_motion(cut, x)
+        b = self_motion(preset("planar3-100"), x)
+        assert a.total_length_deg == pytest.approx(b.total_length_deg, rel=2e-3)
