@@ -704,6 +704,14 @@ def plan(
     t3 = time.perf_counter()
     timings["necessary"] = (t3 - t2) * 1e3
     stats["Ms_nc_fraction"] = float(nc.any(axis=1).sum()) / max(stats["Ms_samples"], 1)
+    stats["nc_arcs"] = int(nc.any(axis=0).sum()) if nc.size else 0
+    if nc.any():
+        s0 = int(np.argmax(nc.any(axis=1)))  # scan order: start samples along M_s, then arcs
+        a0 = int(np.argmax(nc[s0]))
+        lap = arcs[a0].samples[: arcs[a0].lap + (1 if arcs[a0].closed_loop else 0)]
+        stats["gamma_g_nc_length_deg"] = float(np.linalg.norm(np.diff(lap, axis=0), axis=1).sum() / DEG)
+    else:
+        stats["gamma_g_nc_length_deg"] = 0.0
 
     def done(status: str, reason: str, surface: Surface | None = None, theta_s=None, arc=None, window_len=0.0):
         t_end = time.perf_counter()
@@ -753,9 +761,12 @@ def plan(
             continue
         last_key = key
         if time.perf_counter() > deadline:
+            timings["total"] = (time.perf_counter() - t0) * 1e3
             raise TimeBudgetExceededError(
                 f"planning ran past its time budget of {options.time_limit_s:g} s after {tried} (start, goal segment) pairs",
                 time_limit_s=options.time_limit_s,
+                stats=dict(stats),
+                timings_ms=dict(timings),
             )
         tried += 1
         stats["pairs_tried"] = tried
