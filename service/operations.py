@@ -151,7 +151,10 @@ def _plan(req: S.PlanRequest) -> tuple[solver.Robot, Plan]:
     start = _check_target(robot, req.start, "start")
     goal = _check_target(robot, req.goal, "goal")
     o = req.options
-    opts = PlanOptions(step_deg=o.step_deg, time_limit_s=o.time_limit_s, include_surface=o.include_surface, max_pairs=o.max_pairs)
+    opts = PlanOptions(
+        step_deg=o.step_deg, time_limit_s=o.time_limit_s, include_surface=o.include_surface, max_pairs=o.max_pairs,
+        method=o.method, resolution_deg=o.resolution_deg,
+    )
     return robot, plan(robot, start, goal, _obstacles(robot, req.obstacles), opts)
 
 
@@ -168,6 +171,7 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
         )
     return S.PlanResponse(
         status=p.status,
+        method=p.stats.get("method", "surface"),
         reason=p.reason,
         start_configuration=None if p.start_configuration is None else p.start_configuration.tolist(),
         goal_configuration=None if p.goal_configuration is None else p.goal_configuration.tolist(),

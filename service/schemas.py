@@ -220,6 +220,12 @@ class PlanOptionsModel(_Model):
     time_limit_s: Annotated[float, Field(allow_inf_nan=False, gt=0, le=600, description="seconds")] = 10.0
     include_surface: bool = Field(default=False, description="return the fan of paths that forms the failure surface")
     max_pairs: Annotated[int, Field(ge=1, le=10_000, description="(start, goal segment) pairs tried at most")] = 50
+    method: Literal["surface", "complete", "auto"] = Field(
+        default="auto",
+        description="surface: 002's failure surface; complete: resolution-complete grid search; "
+        "auto: the surface first, the complete search when no surface is found although the necessary condition holds",
+    )
+    resolution_deg: Annotated[float, Field(allow_inf_nan=False, ge=1.5, le=10.0, description="grid of the complete search, degrees")] = 2.0
 
 
 class PlanRequest(_Model):
@@ -240,6 +246,7 @@ class SurfaceOut(BaseModel):
 
 class PlanResponse(BaseModel):
     status: Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
+    method: Literal["surface", "complete"] = Field(description="the method that produced this answer")
     reason: str
     start_configuration: list[float] | None
     goal_configuration: list[float] | None

@@ -61,9 +61,12 @@ unproven path.
 
 Completeness and its limits.  If some path of cells of F joins a start cell to a goal cell, the
 search finds one.  What the method cannot see: cells lost to the margin (clearance between 0 and the
-margin at the centre), layers where M_g turns in ``theta_j`` without crossing the slab (no
-transversal), and transversals touching a blocked cell of the widened set.  So "no failure
-surface" from this method means: none exists at this resolution, with these margins.
+margin at the centre: at 2 degrees the margin of ``planar3-100`` is 10.5 length units, so an obstacle
+closer than that to the start or goal point, or to the arm all along every way, hides the answer;
+the adaptive triangles of the surface method see closer), layers where M_g turns in ``theta_j``
+without crossing the slab (no transversal), and transversals touching a blocked cell of the
+widened set.  So "no failure surface" from this method means: none exists at this resolution, with
+these margins.  Finer cells shrink the margin; the grid is capped at :data:`MAX_CELLS` cells.
 """
 
 from __future__ import annotations
@@ -78,7 +81,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .errors import InvalidInputError, SolverFailedError, TimeBudgetExceededError
-from .geometry import Obstacles, segments_free
+from .geometry import Obstacles, clearance, segments_free
 from .kinematics import joint_points, kinematics
 from .manifolds import DEG, _polish
 from .planning import (
@@ -327,7 +330,7 @@ class _Neighbours:
             yield f, ok
 
 
-def _bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.ndarray) -> list[np.ndarray] | None:
+def _bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.ndarray) -> np.ndarray | None:
     """Bidirectional breadth-first search over the full-connectivity neighbours (3^d - 1) of the
     cells of ``mask`` (wrap-aware) between the ``sources`` (k, d) cells and the cells of the bool
     array ``targets``: a shortest cell path (in steps), as wrapped indices, source first; or None."""
@@ -350,14 +353,14 @@ def _bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nd
         side = 0 if len(front[0]) <= len(front[1]) else 1
         P, Q = par[side], par[1 - side]
         fr = front[side]
-        cand, pa = [], []
+        cands, pas = [], []
         for f, ok in nb(fr):
             keep = ok.copy()
             keep[ok] = flat_mask[f[ok]] & (P[f[ok]] == -2)
-            cand.append(f[keep])
-            pa.append(fr[keep])
-        cand = np.concatenate(cand)
-        pa = np.concatenate(pa)
+            cands.append(f[keep])
+            pas.append(fr[keep])
+        cand = np.concatenate(cands)
+        pa = np.concatenate(pas)
         new, first = np.unique(cand, return_index=True)
         P[new] = pa[first]
         front[side] = new
@@ -599,10 +602,19 @@ class CompletePlan(Plan):
     complete_data: CompleteData | None = field(repr=False, default=None)
 
 
+#: largest grid the complete method builds (cells); 1.5-degree cells on the torus are 13.8 million
+MAX_CELLS = 25_000_000
+
+
+def supports(robot: Robot) -> bool:
+    """Whether :func:`plan_complete` handles this robot (planar 3R, tip position task)."""
+    return robot.kind == "planar" and robot.n == 3 and robot.task == "position"
+
+
 def _check_robot(robot: Robot, obstacles: Obstacles) -> None:
     if robot.r != 1:
         raise InvalidInputError(f"failure-tolerant planning needs one degree of redundancy; this robot has r = {robot.r}")
-    if robot.kind != "planar" or robot.n != 3 or robot.task != "position":
+    if not supports(robot):
         raise InvalidInputError("the complete method supports planar three-joint arms with a position task")
     if len(obstacles) and obstacles.dim != robot.dim:
         raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
@@ -623,6 +635,11 @@ def plan_complete(
     _check_robot(robot, obstacles)
     if not (math.isfinite(resolution_deg) and 0.25 <= resolution_deg <= 30):
         raise InvalidInputError(f"resolution_deg must be in [0.25, 30], got {resolution_deg}")
+    grid = make_grid(robot, resolution_deg)
+    if math.prod(grid.N) > MAX_CELLS:
+        raise InvalidInputError(
+            f"resolution_deg = {resolution_deg:g} gives {math.prod(grid.N)} cells, more than the {MAX_CELLS} the complete method builds"
+        )
     t0 = time.perf_counter()
     deadline = t0 + time_limit_s
     timings = {"manifolds": 0.0, "occupancy": 0.0, "slices": 0.0, "search": 0.0, "total": 0.0}
@@ -639,7 +656,6 @@ def plan_complete(
                 f"complete planning ran past its time budget of {time_limit_s:g} s ({what})", time_limit_s=time_limit_s
             )
 
-    grid = make_grid(robot, resolution_deg)
     trace = min(0.5, resolution_deg / 4)
     ms = _manifold(robot, start, "start", trace)
     mg = _manifold(robot, goal, "goal", trace)
@@ -664,20 +680,29 @@ def plan_complete(
         "path_cells": 0,
     }
 
-    def done(status, reason, path=None, cells=None, data=None):
+    def done(status, reason, path=None, data=None):
         t_end = time.perf_counter()
         timings["total"] = (t_end - t0) * 1e3
         if path is None:
             return CompletePlan(status, reason, None, None, np.zeros((0, n)), np.zeros((0, n)), None, None, stats, timings, **result)
-        box = np.stack([path.min(axis=0), path.max(axis=0)], axis=1)
+        # no failure box: recoveries may use any free cell of their slice, not a box around the path
         return CompletePlan(
-            status, reason, path[0].copy(), path[-1].copy(), path, path[-1:].copy(), box, None, stats, timings,
-            **result, complete_data=data,
+            status,
+            reason,
+            path[0].copy(),
+            path[-1].copy(),
+            path,
+            path[-1:].copy(),
+            None,
+            None,
+            stats,
+            timings,
+            **result,
+            complete_data=data,
         )
 
     # collision-free samples of the manifolds (point check, as the surface method's step 2)
     radii = _link_radii(robot)
-    from .geometry import clearance
 
     def clear(Q):
         return np.full(len(Q), np.inf) if len(obstacles) == 0 else clearance(joint_points(robot, Q), obstacles, radii)
@@ -777,7 +802,6 @@ def plan_complete(
         f"failure-tolerant path through {len(cells)} grid cells ({resolution_deg:g} degree cells) from each of which every "
         "single-joint failure has a proven collision-free way to the goal",
         path,
-        cells,
         data,
     )
 
@@ -895,6 +919,7 @@ def recovery_complete(plan: Plan, joint: int, at: float | None = None, configura
     C[:, others] = grid.centers(np.insert(U2, j, 0, axis=1))[:, others]
     C[:, j] = v
     # lift g into the last cell of the chart
+    assert goal_cell is not None
     shift = U2[-1] - goal_cell[others]
     g = g.copy()
     g[others] += np.where(grid.wrap[others], 2 * math.pi * np.round(shift / np.asarray(grid.N)[others]), 0.0)

@@ -76,6 +76,9 @@ class PlanOptions:
     ``quadratic_candidates``: control points sampled per blocked straight path;
     ``max_quadratic_share``: a fan whose straight paths are blocked for more than this share of
     its nodes (plus two) is not tried (002 found 99.6 % of the paths on its surfaces straight);
+    ``method``: ``"surface"`` (002), ``"complete"`` (:mod:`solver.complete`, resolution-complete on a
+    grid of ``resolution_deg``) or ``"auto"`` (the surface first, the complete search when it finds no
+    surface although the necessary condition holds);
     ``subdivision_depth``: triangle subdivisions allowed when proving S free."""
 
     step_deg: float = 2.0
@@ -85,6 +88,8 @@ class PlanOptions:
     quadratic_candidates: int = 16
     subdivision_depth: int = 4
     max_quadratic_share: float = 0.25
+    method: str = "auto"
+    resolution_deg: float = 2.0
 
 
 @dataclass
@@ -674,6 +679,15 @@ def plan(
         raise InvalidInputError(f"failure-tolerant planning needs one degree of redundancy; this robot has r = {robot.r}")
     if obstacles.dim != robot.dim and len(obstacles):
         raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
+    if options.method not in ("surface", "complete", "auto"):
+        raise InvalidInputError(f"method must be 'surface', 'complete' or 'auto', got {options.method!r}")
+    if options.method == "complete":
+        from . import complete
+
+        return complete.plan_complete(
+            robot, np.asarray(start, float), np.asarray(goal, float), obstacles, options.resolution_deg, options.time_limit_s,
+            options.step_deg,
+        )
     t0 = time.perf_counter()
     deadline = t0 + options.time_limit_s
     timings = {"manifolds": 0.0, "obstacle_free": 0.0, "necessary": 0.0, "sufficient": 0.0, "total": 0.0}
@@ -698,6 +712,7 @@ def plan(
         "paths_tried": 0,
         "pairs_tried": 0,
         "rejected_by_sound_check": 0,
+        "method": "surface",
     }
     result = dict(robot=robot, goal=goal, obstacles=obstacles, options=options)
     nc = necessary_condition(robot, starts, arcs) if len(starts) and arcs else np.zeros((len(starts), len(arcs)), bool)
@@ -785,11 +800,26 @@ def plan(
                 arcs[a],
                 L / DEG,
             )
-    return done(
+    surface_answer = done(
         STATUS_NO_SURFACE,
         f"the necessary condition holds but none of the {tried} (start, goal segment) pairs tried "
         f"(of {len(pairs)} candidates) gives a collision-free monotonic failure surface",
     )
+    if options.method == "auto":
+        from . import complete
+
+        if complete.supports(robot):
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                raise TimeBudgetExceededError(
+                    f"planning ran past its time budget of {options.time_limit_s:g} s before the complete search",
+                    time_limit_s=options.time_limit_s, stats=dict(stats), timings_ms=dict(timings),
+                )
+            cp = complete.plan_complete(robot, start, goal, obstacles, options.resolution_deg, remaining, options.step_deg)
+            cp.stats["surface_stats"] = dict(surface_answer.stats)
+            if cp.status == STATUS_GUARANTEED or cp.status == STATUS_NO_SURFACE:
+                return cp
+    return surface_answer
 
 
 def _diverse_first(pairs: list) -> list:
@@ -834,6 +864,10 @@ def recovery_path(plan: Plan, joint: int, at: float | None = None, configuration
     """The recovery after ``joint`` locks at a point of the nominal path (``at`` in [0, 1], by arc
     length) or at a given configuration on the nominal path: the level set ``theta_j = v`` of S,
     marched triangle by triangle to the far edge, then the locked-joint correction onto M_g."""
+    if getattr(plan, "complete_data", None) is not None:
+        from . import complete
+
+        return complete.recovery_complete(plan, joint, at=at, configuration=configuration)
     if plan.status != STATUS_GUARANTEED or plan.surface is None:
         raise InvalidInputError(f"there is no failure surface to recover on (plan status: {plan.status})")
     robot = plan.robot
