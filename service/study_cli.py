@@ -74,9 +74,7 @@ class Progress:
         eta = _hms(left / rate) if rate > 0 else "?"
         frac = self.done / self.total if self.total else 1.0
         bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
-        line = (
-            f"{self.label} [{bar}] {self.done}/{self.total} {100 * frac:5.1f}%  {rate:6.1f} scen/s  elapsed {_hms(el)}  ETA {eta}"
-        )
+        line = f"{self.label} [{bar}] {self.done}/{self.total} {100 * frac:5.1f}%  {rate:6.1f} scen/s  elapsed {_hms(el)}  ETA {eta}"
         if self.tty:
             self.stream.write("\r" + line)
         else:
@@ -194,9 +192,7 @@ def _dask_results(chunks: Sequence, run_args: tuple, client, max_retries: int, c
             except Exception as exc:  # noqa: BLE001 - KilledWorker, CancelledError, CommClosedError, ...
                 f.release()
                 if attempt >= max_retries:
-                    raise RuntimeError(
-                        f"chunk {idx} failed {attempt + 1} times on the cluster: {type(exc).__name__}: {exc}"
-                    ) from exc
+                    raise RuntimeError(f"chunk {idx} failed {attempt + 1} times on the cluster: {type(exc).__name__}: {exc}") from exc
                 submit(idx, keys, attempt + 1)
                 continue
             f.release()
@@ -283,9 +279,14 @@ def run_study(
     key = _meta_key(seed, joints, options)
     meta = _load_meta(out)
     if meta is not None:
-        old = {k: meta.get(k) for k in key}
+        try:  # options compared with their defaults filled in (older study files lack later options)
+            old_opts = study.StudyOptions(**(meta.get("options") or {}))
+        except TypeError:
+            old_opts = None
+        old = {"seed": meta.get("seed"), "joints": meta.get("joints"), "options": asdict(old_opts) if old_opts else meta.get("options")}
         if old != json.loads(json.dumps(key)):
             raise StudyConfigError(f"{out} holds a different study ({old}); this one is {key}: use another --out")
+        meta["options"] = key["options"]
     else:
         meta = {**key, "sessions": []}
     existing = study.read_rows(csv_path, repair=True)
@@ -326,6 +327,7 @@ def run_study(
         "command": command,
         "rows": 0,
         "loadavg_start": _loadavg(),
+        "commit": study.git_commit(),
     }
     t0 = time.perf_counter()
     written = 0
@@ -397,13 +399,12 @@ def write_report(
         wall = f"{total_wall:.1f} s for {rows_sessions} rows ({rows_sessions / total_wall if total_wall else 0:.1f} scenarios/s)"
     info = {
         "command": command or last.get("command") or "ftplan study",
-        "commit": study.git_commit(),
+        "commit": _commit_text(last.get("commit")),
         "machine": study.machine(),
         "date": last.get("finished", time.strftime("%Y-%m-%d %H:%M:%S %Z")),
         "executor": last.get("executor", "?"),
         "wall_time": wall,
-        "load": f"1/5/15-min load average {last.get('loadavg_start')} at the start, "
-        f"{last.get('loadavg_end')} at the end of the last session",
+        "load": _load_text(last.get("loadavg_start"), last.get("loadavg_end")),
         "cores": os.cpu_count(),
         "seed": meta.get("seed"),
         "options": study.options_text(study.StudyOptions(**meta.get("options", {}))),
@@ -420,6 +421,20 @@ def write_report(
 
 
 # ---------------------------------------------------------------------------------- CLI
+def _commit_text(run_commit: str | None) -> str:
+    now = study.git_commit()
+    if not run_commit:
+        return f"{now} (at report time; the run's commit was not recorded)"
+    if run_commit.split()[0] == now.split()[0]:
+        return run_commit
+    return f"{run_commit} (the run); report regenerated at {now}"
+
+
+def _load_text(start, end) -> str:
+    fmt = lambda v: "not recorded" if v is None else "/".join(f"{x:g}" for x in v)  # noqa: E731
+    return f"1/5/15-min load average {fmt(start)} at the start, {fmt(end)} at the end of the last session"
+
+
 def parse_counts(text: str) -> list[int]:
     """``A:B:S`` (A to B inclusive, step S), ``A:B`` (step 1) or a comma list."""
     text = text.strip()
@@ -473,6 +488,12 @@ def register(subparsers) -> None:
     p.add_argument("--time-limit", type=float, default=10.0, help="planner time budget per scenario [s] (default 10)")
     p.add_argument("--max-pairs", type=int, default=50, help="(theta_s, window) pairs tried at most per scenario (default 50)")
     p.add_argument(
+        "--method",
+        choices=["surface", "auto", "complete"],
+        default="surface",
+        help="planner method (default surface: 002's algorithm; auto/complete need a planner that offers them)",
+    )
+    p.add_argument(
         "--compare",
         nargs="*",
         default=[],
@@ -480,9 +501,7 @@ def register(subparsers) -> None:
         help="other study directories (other --joints) for the report's joint-range section",
     )
     p.add_argument("--report-only", action="store_true", help="only regenerate the report from OUT/scenarios.csv")
-    p.add_argument(
-        "--notes", default=None, metavar="FILE", help="Markdown file whose text goes into the report (after the run facts)"
-    )
+    p.add_argument("--notes", default=None, metavar="FILE", help="Markdown file whose text goes into the report (after the run facts)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(handler=run)
 
@@ -490,11 +509,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     """Handler of ``ftplan study``: exit 0 (done), 2 (bad input), 130 (interrupted; resumable)."""
     err = sys.stderr
-    if (
-        args.per_count < 0
-        or (args.workers is not None and args.workers < 0)
-        or (args.chunk_size is not None and args.chunk_size <= 0)
-    ):
+    if args.per_count < 0 or (args.workers is not None and args.workers < 0) or (args.chunk_size is not None and args.chunk_size <= 0):
         print("ftplan study: --per-count and --workers must be >= 0, --chunk-size > 0", file=err)
         return EXIT_BAD_INPUT
     if not (args.step_deg > 0 and args.time_limit > 0 and args.max_pairs > 0):
@@ -503,7 +518,12 @@ def run(args: argparse.Namespace) -> int:
     command = "ftplan " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[1:2] == ["study"] else None
     if command is None:
         command = _reconstruct(args)
-    options = study.StudyOptions(step_deg=args.step_deg, time_limit_s=args.time_limit, max_pairs=args.max_pairs)
+    options = study.StudyOptions(step_deg=args.step_deg, time_limit_s=args.time_limit, max_pairs=args.max_pairs, method=args.method)
+    try:
+        options.plan_options()
+    except ValueError as exc:
+        print(f"ftplan study: {exc}", file=err)
+        return EXIT_BAD_INPUT
     out = Path(args.out)
     try:
         notes = Path(args.notes).read_text(encoding="utf-8") if args.notes else ""
@@ -541,9 +561,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"ftplan study: {exc}", file=err)
         return EXIT_BAD_INPUT
     if res.interrupted:
-        print(
-            f"ftplan study: interrupted with {res.rows_total} rows in {out / CSV_NAME}; run the same command to resume", file=err
-        )
+        print(f"ftplan study: interrupted with {res.rows_total} rows in {out / CSV_NAME}; run the same command to resume", file=err)
         return EXIT_INTERRUPTED
     if res.report is None:
         print(
@@ -558,11 +576,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _reconstruct(args: argparse.Namespace) -> str:
     c = args.counts
-    counts = (
-        f"{c[0]}:{c[-1]}:{c[1] - c[0]}"
-        if len(c) > 2 and all(b - a == c[1] - c[0] for a, b in zip(c, c[1:]))
-        else ",".join(map(str, c))
-    )
+    counts = f"{c[0]}:{c[-1]}:{c[1] - c[0]}" if len(c) > 2 and all(b - a == c[1] - c[0] for a, b in zip(c, c[1:])) else ",".join(map(str, c))
     parts = [
         "ftplan study",
         f"--per-count {args.per_count}",

@@ -35,7 +35,7 @@ import subprocess
 import threading
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -202,6 +202,7 @@ COLUMNS: list[tuple[str, type]] = [
     ("rejected_by_sound_check", int),
     ("rejections", str),
     ("cpu_ms", float),
+    ("method", str),
 ]
 COLUMN_NAMES = [c for c, _ in COLUMNS]
 #: columns that depend on the machine and its load, not on the scenario
@@ -219,9 +220,17 @@ class StudyOptions:
     step_deg: float = 2.0
     time_limit_s: float = 10.0
     max_pairs: int = 50
+    #: the planner's method: "surface" is 002's algorithm (what the study reproduces); planners that
+    #: offer more (e.g. "auto": a complete search where no surface is found) can be studied with it
+    method: str = "surface"
 
     def plan_options(self) -> planning.PlanOptions:
-        return planning.PlanOptions(step_deg=self.step_deg, time_limit_s=self.time_limit_s, max_pairs=self.max_pairs)
+        kw = dict(step_deg=self.step_deg, time_limit_s=self.time_limit_s, max_pairs=self.max_pairs)
+        if "method" in {f.name for f in fields(planning.PlanOptions)}:
+            kw["method"] = self.method
+        elif self.method != "surface":
+            raise ValueError(f"this planner has only the surface method, not {self.method!r}")
+        return planning.PlanOptions(**kw)
 
 
 # The necessary-condition matrix and the goal arcs are not part of Plan.stats, but Fig. 7 needs the
@@ -267,8 +276,8 @@ def _nc_probe():
 
 
 def _arc_length_deg(arc) -> float:
-    """Joint-space length of a goal arc (one lap), degrees — the planner's gamma_g measure."""
-    s = arc.samples[: arc.lap]
+    """Joint-space length of a goal arc (one lap, closed by its closing segment for a closed loop), degrees."""
+    s = arc.samples[: arc.lap + (1 if arc.closed_loop else 0)]
     return float(np.linalg.norm(np.diff(s, axis=0), axis=1).sum() / planning.DEG) if len(s) > 1 else 0.0
 
 
@@ -308,6 +317,7 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         goal_y=float(sc.goal[1]),
         goal_distance=float(np.linalg.norm(sc.goal - sc.start)),
         message="",
+        method=options.method,
     )
     t0, c0 = time.perf_counter(), time.thread_time()
     with _nc_probe() as slot:
@@ -327,29 +337,26 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         msg = exc.message if isinstance(exc, FtplanError) else f"{type(exc).__name__}: {exc}"
         row["message"] = msg.replace("\n", " ")[:500]
         row["nc_satisfied"] = True if row["status"] == STATUS_TIME_BUDGET else nc_ok
+        data = getattr(exc, "data", None) or {}
+        if isinstance(data.get("stats"), dict):  # a planner that attaches its partial stats to the stop
+            try:
+                _fill_from_stats(row, data["stats"], data.get("timings_ms") or {})
+            except Exception:  # noqa: BLE001 - partial stats are a bonus
+                pass
         return row
-    st, tm = p.stats, p.timings_ms
-    row["status"] = p.status
-    row["nc_satisfied"] = p.status != planning.STATUS_NC_FAILED
-    for step in ("manifolds", "obstacle_free", "necessary", "sufficient", "total"):
-        row[f"t_{step}_ms"] = float(tm.get(step, math.nan))
-    row["Ms_length_deg"] = float(st["Ms_length_deg"])
-    row["Mg_length_deg"] = float(st["Mg_length_deg"])
-    row["Ms_samples"] = int(st["Ms_samples"])
-    row["Ms_free_fraction"] = float(st["Ms_obstacle_free_fraction"])
-    row["Mg_free_fraction"] = float(st["Mg_obstacle_free_fraction"])
-    row["Ms_nc_fraction"] = float(st["Ms_nc_fraction"])
-    if "gamma_g_nc_length_deg" in st:
-        row["gamma_g_nc_length_deg"] = float(st["gamma_g_nc_length_deg"])
-    guaranteed = p.status == planning.STATUS_GUARANTEED
-    row["gamma_g_length_deg"] = float(st["gamma_g_length_deg"]) if guaranteed else math.nan
-    row["window_length_deg"] = float(st["window_length_deg"]) if guaranteed else math.nan
-    share = st.get("straight_path_share")
-    row["straight_path_share"] = math.nan if share is None else float(share)
-    row["paths_tried"] = int(st["paths_tried"])
-    row["pairs_tried"] = int(st["pairs_tried"])
-    row["rejected_by_sound_check"] = int(st["rejected_by_sound_check"])
-    row["rejections"] = json.dumps(st.get("rejections", {}), sort_keys=True)
+    try:
+        row["status"] = p.status
+        row["nc_satisfied"] = p.status != planning.STATUS_NC_FAILED
+        _fill_from_stats(row, p.stats, p.timings_ms)
+        guaranteed = p.status == planning.STATUS_GUARANTEED
+        st = p.stats
+        row["gamma_g_length_deg"] = float(st.get("gamma_g_length_deg", math.nan)) if guaranteed else math.nan
+        row["window_length_deg"] = float(st.get("window_length_deg", math.nan)) if guaranteed else math.nan
+        share = st.get("straight_path_share")
+        row["straight_path_share"] = math.nan if share is None or not guaranteed else float(share)
+    except Exception as e:  # noqa: BLE001 - a plan whose stats this study cannot read is an error row
+        row["status"], row["message"] = STATUS_ERROR, f"reading the plan's stats: {type(e).__name__}: {e}"[:500]
+        return row
     if p.status == planning.STATUS_NC_FAILED:
         if row["Ms_free_fraction"] == 0:
             row["message"] = "no collision-free start configuration"
@@ -358,6 +365,32 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         else:
             row["message"] = "necessary condition (eq. 6) fails"
     return row
+
+
+def _fill_from_stats(row: dict, stats: dict, timings: dict) -> None:
+    """The row's step timings and manifold/NC/search figures from a plan's ``stats`` and
+    ``timings_ms``.  A plan from another method that carries the surface pipeline's stats under
+    ``stats["surface_stats"]`` (the planner's "auto" method) is read from those."""
+    st = stats.get("surface_stats") if isinstance(stats.get("surface_stats"), dict) else stats
+    row["method"] = str(stats.get("method", "surface"))
+    for step in ("manifolds", "obstacle_free", "necessary", "sufficient", "total"):
+        row[f"t_{step}_ms"] = float(timings.get(step, math.nan))
+    num = lambda k, typ=float: typ(st[k]) if st.get(k) is not None else (math.nan if typ is float else None)  # noqa: E731
+    row["Ms_length_deg"] = num("Ms_length_deg")
+    row["Mg_length_deg"] = num("Mg_length_deg")
+    row["Ms_samples"] = num("Ms_samples", int)
+    row["Ms_free_fraction"] = num("Ms_obstacle_free_fraction")
+    row["Mg_free_fraction"] = num("Mg_obstacle_free_fraction")
+    row["Ms_nc_fraction"] = num("Ms_nc_fraction")
+    if st.get("nc_arcs") is not None:
+        row["nc_arcs"] = int(st["nc_arcs"])
+    if st.get("gamma_g_nc_length_deg") is not None:
+        has_nc = (row["nc_arcs"] or 0) > 0 or (row["Ms_nc_fraction"] or 0) > 0
+        row["gamma_g_nc_length_deg"] = float(st["gamma_g_nc_length_deg"]) if has_nc else math.nan
+    row["paths_tried"] = num("paths_tried", int)
+    row["pairs_tried"] = num("pairs_tried", int)
+    row["rejected_by_sound_check"] = num("rejected_by_sound_check", int)
+    row["rejections"] = json.dumps(st.get("rejections", {}), sort_keys=True)
 
 
 def run_chunk(keys: Sequence[tuple[int, int]], seed: int, joints: str, options: dict) -> list[dict]:
@@ -572,9 +605,7 @@ def aggregate(rows: Sequence[dict]) -> dict:
             "mean_of_counts": over_counts("pct_sc_given_nc")["mean"],
             "n": len(found),
         },
-        "pct_linear_paths": {
-            k: (100.0 * v if k != "n" else v) for k, v in _two_level(rows, "straight_path_share", is_gu).items()
-        },
+        "pct_linear_paths": {k: (100.0 * v if k != "n" else v) for k, v in _two_level(rows, "straight_path_share", is_gu).items()},
         "time_surface_s": {k: (v / 1e3 if k != "n" else v) for k, v in _two_level(rows, "t_sufficient_ms", is_gu).items()},
         "time_no_surface_s": {k: (v / 1e3 if k != "n" else v) for k, v in _two_level(rows, "t_sufficient_ms", is_ns).items()},
     }
@@ -582,9 +613,7 @@ def aggregate(rows: Sequence[dict]) -> dict:
     with_obs = [r for r in rows if int(r["count"]) > 0]
     nc_obs = np.array([r["status"] == GU for r in with_obs if r["nc_satisfied"]], float)
     t3["pct_surface_found"]["mean_with_obstacles"] = 100.0 * _mean(nc_obs)
-    t3["pct_surface_found"]["std_count_means_with_obstacles"] = _std(
-        np.array([p["pct_sc_given_nc"] for c, p in per.items() if c > 0], float)
-    )
+    t3["pct_surface_found"]["std_count_means_with_obstacles"] = _std(np.array([p["pct_sc_given_nc"] for c, p in per.items() if c > 0], float))
     summary = {
         "pct_paths_0": per[0]["pct_sc"] if 0 in per else math.nan,
         "pct_paths_20": per[20]["pct_sc"] if 20 in per else math.nan,
@@ -642,6 +671,10 @@ def _f(v, nd: int = 2) -> str:
     return f"{v:.{nd}f}"
 
 
+def _fs(v, nd: int = 2) -> str:
+    return v if isinstance(v, str) else _f(v, nd)
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(r) + " |" for r in rows]
@@ -685,6 +718,7 @@ def differences(agg: dict) -> list[dict]:
         if math.isfinite(ours) and abs(ours - pm) > ps:
             out.append({"key": key, "what": label, "ours": ours, "paper": pm, "spread": ps, "sigmas": abs(ours - pm) / ps})
     per = agg["per_count"]
+    time_flags: dict[str, list] = {}
     for c, p in per.items():
         if c not in PAPER_TABLE_II:
             continue
@@ -716,16 +750,23 @@ def differences(agg: dict) -> list[dict]:
             )
         for key, ours, paper in (("t_nc_sat", p["t_nc_sat_ms"], t_sat), ("t_nc_not_sat", p["t_nc_not_sat_ms"], t_not)):
             if math.isfinite(ours) and not (0.5 <= ours / paper <= 2.0):
-                out.append(
-                    {
-                        "key": key,
-                        "what": f"Table II, {c} obstacles: NC time {'satisfied' if key == 't_nc_sat' else 'not satisfied'} [ms]",
-                        "ours": ours,
-                        "paper": paper,
-                        "spread": math.nan,
-                        "sigmas": math.nan,
-                    }
-                )
+                time_flags.setdefault(key, []).append((c, ours, paper))
+    # Table II times: one entry per column (counts flagged, our and the paper's ranges)
+    for key, label in (("t_nc_sat", "NC satisfied"), ("t_nc_not_sat", "NC not satisfied")):
+        fl = time_flags.get(key, [])
+        if fl:
+            ours_r = f"{min(o for _, o, _ in fl):.2f}-{max(o for _, o, _ in fl):.2f}"
+            paper_r = f"{min(q for _, _, q in fl):.2f}-{max(q for _, _, q in fl):.2f}"
+            out.append(
+                {
+                    "key": key,
+                    "what": f"Table II: NC time, {label} [ms], {len(fl)} of {len(per)} counts differ by more than 2x",
+                    "ours": ours_r,
+                    "paper": paper_r,
+                    "spread": math.nan,
+                    "sigmas": math.nan,
+                }
+            )
     s = agg["summary"]
     for key, n_key, label in (
         ("pct_paths_0", "n_0", "Sec. V: % cases with a path, 0 obstacles"),
@@ -734,9 +775,7 @@ def differences(agg: dict) -> list[dict]:
         pm = PAPER_SUMMARY[key]
         sd = math.hypot(_binom_sd(pm, 1000), _binom_sd(s[key], s[n_key]))
         if math.isfinite(s[key]) and abs(s[key] - pm) > 2 * sd:
-            out.append(
-                {"key": key, "what": label, "ours": s[key], "paper": pm, "spread": 2 * sd, "sigmas": abs(s[key] - pm) / sd}
-            )
+            out.append({"key": key, "what": label, "ours": s[key], "paper": pm, "spread": 2 * sd, "sigmas": abs(s[key] - pm) / sd})
     for key, label in (
         ("time_no_path_s", "Sec. V: mean time, no path [s]"),
         ("time_surface_found_s", "Sec. V: mean time, surface found [s]"),
@@ -822,8 +861,7 @@ EXPLANATIONS = {
         "cheap rejections first (goal-segment corrections, too many blocked paths); the paper exhausted all NC pairs."
     ),
     "pct_paths_0": (
-        "Cases with a path, 0 obstacles: equals the NC share at 0 obstacles (every NC case has a surface without "
-        "obstacles); see '% cases NC'."
+        "Cases with a path, 0 obstacles: equals the NC share at 0 obstacles (every NC case has a surface without obstacles); see '% cases NC'."
     ),
     "pct_paths_20": (
         "Cases with a path, 20 obstacles: ours follows from our NC share and surface share at 20 obstacles (44 % x "
@@ -835,9 +873,7 @@ EXPLANATIONS = {
         "its hardware and implementation."
     ),
     "time_surface_found_s": "Mean total time with a surface found: see 'Time to compute S'.",
-    "time_undetermined_s": (
-        "Mean time when NC holds but no surface is found (including time-budget stops): see 'Time to not find S'."
-    ),
+    "time_undetermined_s": ("Mean time when NC holds but no surface is found (including time-budget stops): see 'Time to not find S'."),
 }
 
 
@@ -931,9 +967,7 @@ def _convention_section(studies: Sequence[tuple[str, Sequence[dict]]]) -> str:
         ("length of M_g [deg]", lambda a: _f(a["table_I"]["length_Mg_deg"]["mean"])),
         (
             "% cases NC (all counts)",
-            lambda a: _f(
-                _pct(sum(p["n_nc"] for p in a["per_count"].values()), sum(p["n_nc_known"] for p in a["per_count"].values())), 1
-            ),
+            lambda a: _f(_pct(sum(p["n_nc"] for p in a["per_count"].values()), sum(p["n_nc_known"] for p in a["per_count"].values())), 1),
         ),
         ("% S found given NC", lambda a: _f(a["table_III"]["pct_surface_found"]["mean"], 1)),
         ("% linear paths on S", lambda a: _f(a["table_III"]["pct_linear_paths"]["mean"], 2)),
@@ -1229,7 +1263,7 @@ def render_report(
     L += ["## Per-step timings (ms per scenario)", ""]
     L.append(
         _table(
-            ["step", "median", "mean", "p90", "p99", "max", "sum (s, CPU)"],
+            ["step", "median", "mean", "p90", "p99", "max", "sum (s)"],
             [
                 [k, _f(v["median"], 3), _f(v["mean"], 3), _f(v["p90"], 2), _f(v["p99"], 1), _f(v["max"], 1), _f(v["sum_s"], 1)]
                 for k, v in st.items()
@@ -1253,7 +1287,7 @@ def render_report(
     wb = agg["wall_by_status_s"]
     tot = sum(wb.values()) or math.nan
     L += [
-        "CPU time (sum of per-scenario wall times) by outcome: "
+        "Time by outcome (sum of per-scenario wall times): "
         + ", ".join(f"{k} {_f(v, 1)} s ({_f(100 * v / tot, 1)} %)" for k, v in wb.items() if v > 0)
         + ".",
         "",
@@ -1295,7 +1329,7 @@ def render_report(
         L.append(
             _table(
                 ["figure", "ours", "paper", "spread", "|diff| / std"],
-                [[d["what"], _f(d["ours"], 3), _f(d["paper"], 3), _f(d["spread"], 3), _f(d["sigmas"], 1)] for d in diffs],
+                [[d["what"], _fs(d["ours"], 3), _fs(d["paper"], 3), _f(d["spread"], 3), _f(d["sigmas"], 1)] for d in diffs],
             )
         )
         L.append("")
@@ -1316,9 +1350,7 @@ def git_commit(cwd: Path | None = None) -> str:
         h = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10)
         if h.returncode != 0:
             return "unknown (not a git checkout)"
-        d = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True, text=True, timeout=10
-        )
+        d = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True, text=True, timeout=10)
         return h.stdout.strip() + (" (with uncommitted changes)" if d.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
