@@ -6,14 +6,13 @@ from __future__ import annotations
 import importlib
 import json
 import os
-import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
 import pytest
+from live_server import live_server
 from openapi_spec_validator import validate
 
 from service.app import openapi_spec
@@ -32,36 +31,10 @@ def test_committed_spec_matches_app_and_is_valid():
     assert "/metrics" not in committed["paths"]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def server():
-    port = _free_port()
-    env = {**os.environ, "FTPLAN_WORKERS": "1", "FTPLAN_WARM_WORKERS": "false"}
-    proc = subprocess.Popen(
-        [str(BIN / "python"), "-m", "uvicorn", "service.app:create_app", "--factory", "--host", "127.0.0.1", "--port", str(port)],
-        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )
-    url = f"http://127.0.0.1:{port}"
-    for _ in range(240):
-        try:
-            if httpx.get(url + "/readyz", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            pass
-        if proc.poll() is not None:
-            pytest.fail(proc.stderr.read().decode())
-        time.sleep(0.25)
-    else:
-        proc.kill()
-        pytest.fail("server did not become ready")
-    yield url
-    proc.terminate()
-    proc.wait(timeout=10)
+    with live_server() as url:
+        yield url
 
 
 @pytest.fixture(scope="module")

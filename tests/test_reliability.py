@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import socket
 import subprocess
 import sys
 import threading
@@ -21,6 +19,7 @@ import pytest
 from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from live_server import live_server
 from scenarios import scenario, tip
 
 import solver
@@ -34,32 +33,10 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def live():
-    port = _free_port()
-    env = {**os.environ, "FTPLAN_WORKERS": "2", "FTPLAN_MAX_QUEUE": "64", "FTPLAN_WARM_WORKERS": "false",
-           "FTPLAN_LOG_LEVEL": "WARNING"}
-    proc = subprocess.Popen(
-        [str(BIN / "python"), "-m", "uvicorn", "service.app:create_app", "--factory", "--host", "127.0.0.1", "--port", str(port)],
-        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )
-    url = f"http://127.0.0.1:{port}"
-    for _ in range(240):
-        try:
-            if httpx.get(url + "/readyz", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.25)
-    yield url
-    proc.terminate()
-    proc.wait(timeout=10)
+    with live_server(FTPLAN_WORKERS="2", FTPLAN_MAX_QUEUE="64", FTPLAN_LOG_LEVEL="WARNING") as url:
+        yield url
 
 
 # ------------------------------------------------------------------ generated bad input
@@ -144,10 +121,10 @@ def test_client_disconnecting_mid_request(live):
     slow = {"robot": {"preset": "planar3"}, "x_range": [-2.9, 2.9], "y_range": [-2.9, 2.9], "nx": 30, "ny": 30}
     for _ in range(3):
         with pytest.raises(httpx.TimeoutException):
-            httpx.post(live + "/v1/workspace-map?time_limit_s=20", json=slow, timeout=0.3)
+            httpx.post(live + "/v1/workspace-map?time_limit_s=5", json=slow, timeout=0.3)
     # the server keeps answering correctly, and the workers come back to the pool
-    r = httpx.post(live + "/v1/failure-tolerance", json={"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]},
-                   timeout=120)
+    r = httpx.post(live + "/v1/failure-tolerance?time_limit_s=60",
+                   json={"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]}, timeout=120)
     assert r.status_code == 200 and len(r.json()["k_fm"]) == 1
     deadline = time.time() + 120
     while time.time() < deadline:
