@@ -193,6 +193,14 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
         raise InvalidInputError(f"task points need m = {robot.m} values each, got {pts.shape[1]}")
     if len(pts) == 0:
         raise InvalidInputError("at least one task point is needed")
+    kin = kinematics(robot)
+    for k, x in enumerate(pts):  # cheap reachability checks first, before any manifold is traced
+        try:
+            kin.target_param(x)
+        except UnreachableTargetError as exc:
+            raise UnreachableTargetError(
+                f"task point {k} {x.tolist()} is not reachable: {exc.message}", target=x.tolist(), index=k
+            ) from None
     analyses = []
     for k, x in enumerate(pts):
         try:

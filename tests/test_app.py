@@ -22,7 +22,7 @@ PLAN = {"robot": {"preset": "planar3-100"}, "start": [150, 0], "goal": [100, 120
 
 @pytest.fixture(scope="module")
 def client():
-    app = create_app(Settings(workers=2, max_queue=1, warm_workers=False, max_time_limit_s=30))
+    app = create_app(Settings(workers=2, max_queue=1, warm_workers=False, max_time_limit_s=30, default_time_limit_s=30))
     with TestClient(app) as c:
         yield c
 
@@ -83,6 +83,8 @@ def test_identical_requests_identical_responses(client):
     ],
 )
 def test_bad_input_is_problem_json(client, path, body, status, needle):
+    if "time_limit_s" not in json.dumps(body):
+        path += "?time_limit_s=30"  # a loaded machine must not turn a 422 into a 504
     r = client.post(path, content=json.dumps(body).replace("Infinity", "1e400"), headers={"content-type": "application/json"})
     assert needle in _is_problem(r, status)["detail"] or needle in json.dumps(r.json())
 
