@@ -108,32 +108,32 @@ def intersect_coverages(robot: Robot, covs: list[list[list[tuple[float, float]]]
     return out
 
 
-_WIT_CACHE: dict[tuple, ca.Function] = {}
-_WIT_LOCK = threading.Lock()
+_MARGIN_NLP_CACHE: dict[tuple, ca.Function] = {}
+_MARGIN_NLP_LOCK = threading.Lock()
 
 
-def _witness_solver(robot: Robot) -> ca.Function:
-    with _WIT_LOCK:
-        solver = _WIT_CACHE.get(robot.key)
+def margin_nlp(robot: Robot) -> ca.Function:
+    """IPOPT (cached per robot): ``min -w_m t + w_d/2 |theta - ref|^2  s.t.  e(theta, xp) = 0,
+    lo + t <= theta <= hi - t``; variables ``[theta, t]``, parameters ``[xp, lo, hi, ref, w_m, w_d]``.
+
+    With ``w_m = 1, w_d = 0`` it is the witness NLP (as far from the faces as possible); the
+    controller adds a pull toward a reference configuration."""
+    with _MARGIN_NLP_LOCK:
+        solver = _MARGIN_NLP_CACHE.get(robot.key)
         if solver is None:
             kin = kinematics(robot)
             n = robot.n
             th = ca.SX.sym("theta", n)
             t = ca.SX.sym("t")
             xp = ca.SX.sym("xp", kin.xp_len)
-            lo = ca.SX.sym("lo", n)
-            hi = ca.SX.sym("hi", n)
+            lo, hi, ref = ca.SX.sym("lo", n), ca.SX.sym("hi", n), ca.SX.sym("ref", n)
+            wm, wd = ca.SX.sym("wm"), ca.SX.sym("wd")
+            f = -wm * t + 0.5 * wd * ca.sumsqr(th - ref)
             g = ca.vertcat(kin.residual(th, xp), th - t - lo, hi - th - t)
-            nlp = {"x": ca.vertcat(th, t), "p": ca.vertcat(xp, lo, hi), "f": -t, "g": g}
-            opts = {
-                "print_time": False,
-                "ipopt.print_level": 0,
-                "ipopt.sb": "yes",
-                "ipopt.tol": 1e-10,
-                "ipopt.max_iter": 300,
-            }
-            solver = ca.nlpsol("witness", "ipopt", nlp, opts)
-            _WIT_CACHE[robot.key] = solver
+            nlp = {"x": ca.vertcat(th, t), "p": ca.vertcat(xp, lo, hi, ref, wm, wd), "f": f, "g": g}
+            opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.max_iter": 300}
+            solver = ca.nlpsol("margin", "ipopt", nlp, opts)
+            _MARGIN_NLP_CACHE[robot.key] = solver
         return solver
 
 
@@ -157,7 +157,7 @@ def witness(
         chart[:, i] = lo[i] + (samples[:, i] - lo[i]) % TWO_PI
     margin = np.min(np.minimum(chart - lo, hi - chart), axis=1)
     order = np.argsort(-margin, kind="stable")[:3]
-    solver = _witness_solver(robot)
+    solver = margin_nlp(robot)
     lbx = np.concatenate([np.where(robot.continuous, -np.inf, robot.lower), [-10.0]])
     ubx = np.concatenate([np.where(robot.continuous, np.inf, robot.upper), [math.pi]])
     best: tuple[np.ndarray | None, float] = (None, -np.inf)
@@ -165,7 +165,7 @@ def witness(
         x0 = np.concatenate([chart[k], [min(margin[k], math.pi)]])
         sol = solver(
             x0=x0,
-            p=np.concatenate([xp, lo, hi]),
+            p=np.concatenate([xp, lo, hi, np.zeros(n), [1.0, 0.0]]),
             lbx=lbx,
             ubx=ubx,
             lbg=np.zeros(m + 2 * n),

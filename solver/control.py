@@ -105,12 +105,11 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Literal
 
-import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
 from .bounds import TWO_PI
-from .constraints import JointConstraints, joint_constraints
+from .constraints import JointConstraints, joint_constraints, margin_nlp
 from .errors import InvalidInputError, SolverFailedError, UnreachableTargetError
 from .kinematics import Kinematics, kinematics, matrix_to_rotation_vector, rotation_vector_to_matrix
 from .manifolds import SelfMotion, ik_solutions, self_motion, task_tolerance
@@ -557,33 +556,6 @@ class _Segment:
 # IK helpers: witnesses inside a box, configurations with a locked joint
 # --------------------------------------------------------------------------------------------
 
-_NLP_CACHE: dict[tuple, ca.Function] = {}
-_NLP_LOCK = threading.Lock()
-
-
-def _ik_nlp(robot: Robot) -> ca.Function:
-    """IPOPT: ``min -w_m t + w_d/2 |theta - ref|^2  s.t.  e(theta, xp) = 0,
-    lo + t <= theta <= hi - t``; parameters ``[xp, lo, hi, ref, w_m, w_d]``."""
-    with _NLP_LOCK:
-        solver = _NLP_CACHE.get(robot.key)
-        if solver is None:
-            kin = kinematics(robot)
-            n = robot.n
-            th = ca.SX.sym("theta", n)
-            t = ca.SX.sym("t")
-            xp = ca.SX.sym("xp", kin.xp_len)
-            lo, hi, ref = ca.SX.sym("lo", n), ca.SX.sym("hi", n), ca.SX.sym("ref", n)
-            wm, wd = ca.SX.sym("wm"), ca.SX.sym("wd")
-            f = -wm * t + 0.5 * wd * ca.sumsqr(th - ref)
-            g = ca.vertcat(kin.residual(th, xp), th - t - lo, hi - th - t)
-            nlp = {"x": ca.vertcat(th, t), "p": ca.vertcat(xp, lo, hi, ref, wm, wd), "f": f, "g": g}
-            opts: dict = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
-            opts.update({"ipopt.tol": 1e-10, "ipopt.max_iter": 300})
-            solver = ca.nlpsol("control_ik", "ipopt", nlp, opts)
-            _NLP_CACHE[robot.key] = solver
-        return solver
-
-
 def _nlp(robot: Robot, xp: np.ndarray, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, ref: np.ndarray,
          wm: float, wd: float, fixed: int | None = None, margin: bool = True) -> np.ndarray:
     n, m = robot.n, robot.m
@@ -592,7 +564,7 @@ def _nlp(robot: Robot, xp: np.ndarray, x0: np.ndarray, lo: np.ndarray, hi: np.nd
     if fixed is not None:
         lbx[fixed] = ubx[fixed] = x0[fixed]
     t0 = 0.0 if not margin else float(np.clip(np.min(np.minimum(x0[:n] - lo, hi - x0[:n])), -10, math.pi))
-    sol = _ik_nlp(robot)(
+    sol = margin_nlp(robot)(
         x0=np.concatenate([x0[:n], [t0]]),
         p=np.concatenate([xp, lo, hi, ref, [wm, wd]]),
         lbx=lbx,
