@@ -18,13 +18,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _common import header, summary, timed  # noqa: E402
+from ftplan.solver import preset  # noqa: E402
+from ftplan.solver.complete import _label, make_grid, occupancy, plan_complete  # noqa: E402
+from ftplan.solver.geometry import Obstacles  # noqa: E402
+from ftplan.solver.kinematics import kinematics  # noqa: E402
+from ftplan.solver.planning import PlanOptions, plan  # noqa: E402
 from scenarios import scenario  # noqa: E402
-
-from solver import preset  # noqa: E402
-from solver.complete import _label, make_grid, occupancy, plan_complete  # noqa: E402
-from solver.geometry import Obstacles  # noqa: E402
-from solver.kinematics import kinematics  # noqa: E402
-from solver.planning import PlanOptions, plan  # noqa: E402
 
 STAGES = ("manifolds", "occupancy", "slices", "search", "total")
 

@@ -14,7 +14,7 @@ persistent, warm-started OSQP object.  Reported per step:
 
 Tasks: ``planar3`` (n = 3, m = 2) through the three critical points of the tests, inside their joint
 constraints; ``panda`` (n = 7, pose task m = 6: position + rotation vector) through two poses, inside
-the joint constraints that :func:`solver.constraints.joint_constraints` computes for them.
+the joint constraints that :func:`ftplan.solver.constraints.joint_constraints` computes for them.
 """
 
 from __future__ import annotations
@@ -27,10 +27,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import header, summary  # noqa: E402
-
-from solver import preset  # noqa: E402
-from solver.control import ControlOptions, cached_joint_constraints, trajectory  # noqa: E402
-from solver.kinematics import kinematics  # noqa: E402
+from ftplan.solver import preset  # noqa: E402
+from ftplan.solver.control import ControlOptions, cached_joint_constraints, trajectory  # noqa: E402
+from ftplan.solver.kinematics import kinematics  # noqa: E402
 
 
 def _report(label: str, run, repeat: int = 3) -> None:

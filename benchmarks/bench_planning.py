@@ -16,11 +16,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _common import header  # noqa: E402
+from ftplan.solver import preset  # noqa: E402
+from ftplan.solver.geometry import Obstacles  # noqa: E402
+from ftplan.solver.planning import PlanOptions, plan  # noqa: E402
 from scenarios import scenario  # noqa: E402
-
-from solver import preset  # noqa: E402
-from solver.geometry import Obstacles  # noqa: E402
-from solver.planning import PlanOptions, plan  # noqa: E402
 
 STEPS = ("manifolds", "obstacle_free", "necessary", "sufficient", "total")
 

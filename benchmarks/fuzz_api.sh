@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 N=${1:-200}
 SEED=${2:-1}
 PORT=${FUZZ_PORT:-18090}
-FTPLAN_WORKERS=2 FTPLAN_MAX_QUEUE=64 FTPLAN_LOG_LEVEL=WARNING .venv/bin/uvicorn service.app:create_app --factory \
+FTPLAN_WORKERS=2 FTPLAN_MAX_QUEUE=64 FTPLAN_LOG_LEVEL=WARNING .venv/bin/uvicorn ftplan.service.app:create_app --factory \
   --host 127.0.0.1 --port "$PORT" --log-level warning >/tmp/ftplan-fuzz-server.log 2>&1 &
 srv=$!
 trap 'kill $srv 2>/dev/null || true' EXIT

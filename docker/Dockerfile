@@ -26,11 +26,11 @@ COPY service ./service
 RUN if [ -s /run/host-ca.crt ]; then export PIP_CERT=/run/host-ca.crt; fi \
  && python3 -m venv /opt/venv \
  && /opt/venv/bin/pip install --no-cache-dir --upgrade pip \
- && /opt/venv/bin/pip install --no-cache-dir . \
- && /opt/venv/bin/python -c "import solver, service.app"
+ && /opt/venv/bin/pip install --no-cache-dir ".[service]" \
+ && /opt/venv/bin/python -c "import ftplan.solver, ftplan.service.app"
 
 USER 10001:10001
 EXPOSE 8000
 HEALTHCHECK --interval=15s --timeout=3s --start-period=60s --retries=3 \
   CMD ["/usr/bin/curl", "-fsS", "http://127.0.0.1:8000/livez"]
-CMD ["/bin/sh", "-c", "exec /opt/venv/bin/uvicorn service.app:create_app --factory --host 0.0.0.0 --port \"$PORT\" --workers \"$UVICORN_WORKERS\""]
+CMD ["/bin/sh", "-c", "exec /opt/venv/bin/uvicorn ftplan.service.app:create_app --factory --host 0.0.0.0 --port \"$PORT\" --workers \"$UVICORN_WORKERS\""]

@@ -35,7 +35,7 @@ ctr=$(buildah --storage-driver vfs from "$IMAGE")
 cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null || true; buildah --storage-driver vfs rm "$ctr" >/dev/null 2>&1 || true; }
 trap cleanup EXIT
 buildah --storage-driver vfs run --isolation chroot --network host "$ctr" -- \
-  /opt/venv/bin/uvicorn service.app:create_app --factory --host 127.0.0.1 --port "$PORT" >/tmp/ftplan-smoke-run.log 2>&1 &
+  /opt/venv/bin/uvicorn ftplan.service.app:create_app --factory --host 127.0.0.1 --port "$PORT" >/tmp/ftplan-smoke-run.log 2>&1 &
 pid=$!
 for _ in $(seq 1 120); do
   curl -fsS "http://127.0.0.1:$PORT/livez" >/dev/null 2>&1 && break

@@ -2,7 +2,7 @@
 
 ``ftplan OPERATION [FILE|-] [--jsonl]`` reads one JSON request (or, with ``--jsonl``, one request
 per line, answering one JSON line each) and prints the JSON response.  Requests and responses are
-the models of :mod:`service.schemas`, the same ones the HTTP API serves.
+the models of :mod:`ftplan.service.schemas`, the same ones the HTTP API serves.
 
 Other commands: ``ftplan robots`` (the presets), ``ftplan demo`` (a printed self-motion analysis).
 
@@ -18,9 +18,8 @@ import sys
 from typing import Any, TextIO
 
 import numpy as np
+from ftplan.solver.errors import FtplanError
 from pydantic import ValidationError
-
-from solver.errors import FtplanError
 
 from . import operations
 
@@ -100,8 +99,7 @@ def _serve_operation(args: argparse.Namespace) -> int:
 
 def demo() -> int:
     """Print a self-motion analysis of the 002 arm and the critical-task constraints of 000."""
-    import solver
-
+    from ftplan import solver
     robot = solver.preset("planar3-100")
     print("ftplan demo: self-motion analysis of planar3-100 (links 100, 100, 100; continuous joints)")
     print(f"{'target':>16} {'comps':>5} {'length [deg]':>13} {'trace [ms]':>10}  bounds per joint [deg]")
@@ -155,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
             import uvicorn
 
             print(f"ftplan: serving http://{args.host}:{args.port} (docs at /docs)", file=sys.stderr)
-            uvicorn.run("service.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers,
+            uvicorn.run("ftplan.service.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers,
                         log_level="warning")
             return 0
         if args.command == "study" and study_cli is not None:

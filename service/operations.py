@@ -9,12 +9,11 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-
-import solver
-from solver import control
-from solver.errors import InvalidInputError, NotGuaranteedError
-from solver.geometry import Obstacles
-from solver.planning import Plan, PlanOptions, plan, recovery_path
+from ftplan import solver
+from ftplan.solver import control
+from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
+from ftplan.solver.geometry import Obstacles
+from ftplan.solver.planning import Plan, PlanOptions, plan, recovery_path
 
 from . import schemas as S
 

@@ -3,7 +3,7 @@
     ftplan study --per-count 1000 --counts 0:20:2 --seed 0 --out DIR
                  [--joints continuous|pm180|0to360] [--workers N] [--scheduler tcp://HOST:PORT]
 
-writes ``DIR/scenarios.csv`` (one row per scenario, columns :data:`solver.study.COLUMNS`),
+writes ``DIR/scenarios.csv`` (one row per scenario, columns :data:`ftplan.solver.study.COLUMNS`),
 ``DIR/study.json`` (the study's settings and its run sessions), ``DIR/report.md`` and the PNG
 figures.  Scenarios run in chunks on a local process pool (all cores by default) or on a dask
 cluster (``--scheduler``); rows are written in the study's order as chunks come back, so the CSV is
@@ -12,7 +12,7 @@ running the same command again skips the scenario ids already in the file.  A ch
 worker (dask: ``KilledWorker``, cancelled or lost futures; pool: a crashed worker process) is
 submitted again, up to ``--max-retries`` times.
 
-The lead hooks this into :mod:`service.cli` with ``study_cli.register(subparsers)``; the
+The lead hooks this into :mod:`ftplan.service.cli` with ``study_cli.register(subparsers)``; the
 sub-command's handler is :func:`run` (``args.handler``).
 """
 
@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from solver import study
+from ftplan.solver import study
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -593,7 +593,7 @@ def _reconstruct(args: argparse.Namespace) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (until the lead hooks ``register`` into :mod:`service.cli`)."""
+    """Stand-alone entry (until the lead hooks ``register`` into :mod:`ftplan.service.cli`)."""
     parser = argparse.ArgumentParser(prog="ftplan")
     sub = parser.add_subparsers(dest="command", required=True)
     register(sub)

@@ -8,17 +8,16 @@ import traceback
 from multiprocessing.connection import Connection
 
 import numpy as np
+from ftplan.solver.errors import FtplanError
 from pydantic import ValidationError
-
-from solver.errors import FtplanError
 
 from . import operations
 
 
 def warm_up() -> None:
     """Build the CasADi functions of the presets (kinematics, tracing steps, NLP solvers)."""
-    import solver
-    from solver.bounds import extremum_solver
+    from ftplan import solver
+    from ftplan.solver.bounds import extremum_solver
 
     for name in solver.PRESETS:
         robot = solver.preset(name)

@@ -3,15 +3,15 @@
 Pure computation (numpy, CasADi, qpsolvers/OSQP); no HTTP, no pydantic.  The pipeline of the
 papers, module by module:
 
-- :mod:`solver.robots`       robots, joint limits, presets
-- :mod:`solver.kinematics`   CasADi FK / Jacobians (cached), numpy batch FK of joint points
-- :mod:`solver.measures`     k_fm (000, eq. (5)), workspace maps
-- :mod:`solver.manifolds`    self-motion manifolds: 1-D tracing, 2-D spiral (000, eqs. (7)-(10))
-- :mod:`solver.bounds`       NLP extrema -> bounding boxes; interval arithmetic
-- :mod:`solver.constraints`  critical-task joint constraints (000, Sec. III)
-- :mod:`solver.geometry`     obstacles, collision checks, sound motion checks
-- :mod:`solver.planning`     002: obstacle-free parts, necessary condition, failure surface, recovery
-- :mod:`solver.control`      OSQP null-space velocity control inside the joint constraints; locked joints
+- :mod:`ftplan.solver.robots`       robots, joint limits, presets
+- :mod:`ftplan.solver.kinematics`   CasADi FK / Jacobians (cached), numpy batch FK of joint points
+- :mod:`ftplan.solver.measures`     k_fm (000, eq. (5)), workspace maps
+- :mod:`ftplan.solver.manifolds`    self-motion manifolds: 1-D tracing, 2-D spiral (000, eqs. (7)-(10))
+- :mod:`ftplan.solver.bounds`       NLP extrema -> bounding boxes; interval arithmetic
+- :mod:`ftplan.solver.constraints`  critical-task joint constraints (000, Sec. III)
+- :mod:`ftplan.solver.geometry`     obstacles, collision checks, sound motion checks
+- :mod:`ftplan.solver.planning`     002: obstacle-free parts, necessary condition, failure surface, recovery
+- :mod:`ftplan.solver.control`      OSQP null-space velocity control inside the joint constraints; locked joints
 """
 
 from .bounds import BoundingBox, bounding_box, manifold_boxes

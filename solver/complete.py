@@ -1,6 +1,6 @@
 """Resolution-complete failure-tolerant planning for arms with one degree of redundancy (issue 9).
 
-The 002 surface method (:mod:`solver.planning`) proves a plan by one monotonic failure surface; when
+The 002 surface method (:mod:`ftplan.solver.planning`) proves a plan by one monotonic failure surface; when
 it finds none the question stays open.  This module answers it on a grid: it finds a failure-tolerant
 path whenever one exists *inside the grid's proven-free cells* (at the chosen resolution), and
 otherwise says that none exists at that resolution.  Supported: planar three-joint arms with a tip
@@ -13,9 +13,9 @@ Method
    limited joint: its interval cut into ``ceil(width / resolution)`` equal cells).  A cell is the
    *closed* box ``prod_i [lo_i + k_i h_i, lo_i + (k_i + 1) h_i]``.
 2. **Occupancy.**  A cell is *free* iff the clearance at its centre exceeds the displacement margin
-   ``sum_i lever_i h_i / 2`` (:attr:`solver.kinematics.Kinematics.lever_arms`).  Every point of the
+   ``sum_i lever_i h_i / 2`` (:attr:`ftplan.solver.kinematics.Kinematics.lever_arms`).  Every point of the
    closed box is reached from the centre by a straight motion of at most ``h_i / 2`` per joint, which
-   moves no arm point further than the margin (the lemma of :func:`solver.geometry.motion_bound`), so
+   moves no arm point further than the margin (the lemma of :func:`ftplan.solver.geometry.motion_bound`), so
    a free cell is collision-free *as a whole*.  Computed separably (link 1 per ``theta_0``, link 2 per
    ``(theta_0, theta_1)``, link 3 per cell only against obstacles within its reach of the elbow).
 3. **Failure slices.**  For every joint j and every cell layer m of joint j (the slab
@@ -37,7 +37,7 @@ Method
    otherwise a breadth-first search over 26 neighbours (wrap-aware) gives a cell path.  The nominal
    path ``theta_s -> centres -> theta_g`` is shortened greedily by straight shortcuts that stay in F
    (checked exactly: every piece of the segment between grid planes lies in a cell of F), densified
-   to ``step_deg``, and re-checked with :func:`solver.geometry.segments_free`.
+   to ``step_deg``, and re-checked with :func:`ftplan.solver.geometry.segments_free`.
 
 Why every failure, anywhere on the path, can be recovered (soundness between grid values)
 ------------------------------------------------------------------------------------------
@@ -55,7 +55,7 @@ holds a goal configuration g with ``g_j = v`` (step 4).  The recovery moves from
 two free boxes), to the centre of g's cell and on to g (inside that box), all at ``theta_j = v``.
 :func:`recovery_complete` builds exactly this path, shortens it by shortcuts that stay in free cells
 of the layer, finds g by Newton with the locked joint fixed and re-proves the result with
-:func:`solver.geometry.segments_free`; the goal manifold's polyline enters only through the widened
+:func:`ftplan.solver.geometry.segments_free`; the goal manifold's polyline enters only through the widened
 cell sets of step 4, and any inaccuracy there could only make a recovery raise, never return an
 unproven path.
 
@@ -596,7 +596,7 @@ class CompleteData:
 
 @dataclass
 class CompletePlan(Plan):
-    """A :class:`solver.planning.Plan` from the complete method (``surface`` is None,
+    """A :class:`ftplan.solver.planning.Plan` from the complete method (``surface`` is None,
     ``stats["method"] == "complete"``); ``complete_data`` is set for guaranteed plans."""
 
     complete_data: CompleteData | None = field(repr=False, default=None)
@@ -827,7 +827,7 @@ def recovery_complete(plan: Plan, joint: int, at: float | None = None, configura
     """The recovery after ``joint`` locks at a point of the nominal path (``at`` in [0, 1] by arc
     length, or a ``configuration`` on the path): a path at ``theta_j = v`` through free cells of
     the failure cell's layer to a goal configuration with ``theta_j = v`` (module docstring),
-    proven with :func:`solver.geometry.segments_free`."""
+    proven with :func:`ftplan.solver.geometry.segments_free`."""
     data = getattr(plan, "complete_data", None)
     if plan.status != STATUS_GUARANTEED or data is None:
         raise InvalidInputError(f"there is no complete plan to recover on (plan status: {plan.status})")

@@ -1,7 +1,7 @@
 """Critical-task joint constraints: the procedure of 000, Sec. III.
 
 1. For each critical task point ``x_k`` its self-motion manifold and the bounding box of each
-   component (:mod:`solver.bounds`); the point's *coverage* of joint i is the union of its
+   component (:mod:`ftplan.solver.bounds`); the point's *coverage* of joint i is the union of its
    components' ranges of ``theta_i``.
 2. The joint constraints are the intersection over the points of the coverages, per joint (when an
    intersection falls apart into several intervals, the combinations of one interval per joint are
@@ -79,7 +79,7 @@ class JointConstraints:
 
 
 def coverage(robot: Robot, boxes: list[BoundingBox]) -> list[list[tuple[float, float]]]:
-    """Per joint, the union of the components' ranges (interval convention of :mod:`solver.bounds`)."""
+    """Per joint, the union of the components' ranges (interval convention of :mod:`ftplan.solver.bounds`)."""
     out = []
     for i in range(robot.n):
         c = bool(robot.continuous[i])

@@ -6,7 +6,7 @@ boxes; then any joint may fail (be locked) at any time and every remaining criti
 reachable.  This module makes that real and checks it by simulation.
 
 Units: angles [rad], time [s], joint velocities [rad/s]; task vectors in the robot's task units
-(length for positions, rad for orientations; see :mod:`solver.robots`).
+(length for positions, rad for orientations; see :mod:`ftplan.solver.robots`).
 
 The control QP (one per step, OSQP)
 -----------------------------------
@@ -41,7 +41,7 @@ angle rows, so that ``lambda`` and ``eps`` do not depend on the length unit.
   tasks the rotation follows the geodesic ``R(s) = R_a exp(s [w])``, ``w = log(R_a^T R_b)``;
   angular rows are world angular velocity, as in the geometric Jacobian), ``s`` a quintic time
   scaling of the phase ``tau`` in [0, 1], and ``e`` the task error of
-  :attr:`solver.kinematics.Kinematics.residual` (``-de/dtheta = J`` at the solution).  The phase
+  :attr:`ftplan.solver.kinematics.Kinematics.residual` (``-de/dtheta = J`` at the solution).  The phase
   advances at ``kappa / T`` with ``kappa = 1 / (1 + (|e| / e_slow)^2)``, so the reference waits for
   the arm when the constraints or the speed limit hold it back.
 - Secondary velocity (joint-limit avoidance in the spirit of Liegeois, 000 refs. [8], [10]): the
@@ -81,7 +81,7 @@ solve without an active set, whatever ``verbose`` says; the tolerances are tight
 solution is finally projected onto the (box-shaped) feasible set, a change within the solver
 tolerance, so that ``lo <= theta <= hi`` holds to rounding.  A status other than ``solved`` (e.g.
 ``primal infeasible``, ``maximum iterations reached``, ``solved inaccurate``) raises
-:class:`solver.errors.SolverFailedError` with the step, the configuration and the QP data.
+:class:`ftplan.solver.errors.SolverFailedError` with the step, the configuration and the QP data.
 
 Failure simulation
 ------------------
@@ -92,7 +92,7 @@ configuration with ``theta_f`` at its locked value is found on the point's self-
 ``theta_f`` held; on a 2-D surface the samples nearest in ``theta_f`` seed the same Newton, with an
 IPOPT fallback ``min |theta - theta_seed|^2 s.t. e(theta) = 0, theta_f = v, limits``.  The nearest
 such configuration is then approached in joint space by the same QP controller with ``qd_f = 0``.
-With the joint constraints of :func:`solver.constraints.joint_constraints` the locked value lies in
+With the joint constraints of :func:`ftplan.solver.constraints.joint_constraints` the locked value lies in
 every point's coverage of joint f, so such a configuration exists (000, Sec. III).
 """
 
@@ -740,13 +740,13 @@ def _cached(key: tuple, make):
 
 
 def cached_joint_constraints(robot: Robot, task_points: np.ndarray) -> JointConstraints:
-    """:func:`solver.constraints.joint_constraints`, memoized per (robot, points)."""
+    """:func:`ftplan.solver.constraints.joint_constraints`, memoized per (robot, points)."""
     pts = np.ascontiguousarray(task_points, dtype=float)
     return _cached(("jc", robot.key, pts.shape, pts.tobytes()), lambda: joint_constraints(robot, pts))
 
 
 def cached_self_motion(robot: Robot, target: np.ndarray) -> SelfMotion:
-    """:func:`solver.manifolds.self_motion` (default step), memoized per (robot, target)."""
+    """:func:`ftplan.solver.manifolds.self_motion` (default step), memoized per (robot, target)."""
     x = np.ascontiguousarray(target, dtype=float)
     return _cached(("sm", robot.key, x.tobytes()), lambda: self_motion(robot, x))
 
@@ -982,9 +982,9 @@ def trajectory(
 ) -> Trajectory:
     """Simulate the controlled motion through the critical points ``task_points`` (K, m), in order.
 
-    - ``constraints`` (n, 2) [rad], interval convention of :mod:`solver.bounds` (a continuous joint
+    - ``constraints`` (n, 2) [rad], interval convention of :mod:`ftplan.solver.bounds` (a continuous joint
       may have ``hi - lo = 2 pi``: unconstrained), or None: computed by
-      :func:`solver.constraints.joint_constraints` (memoized); :class:`InvalidInputError` when they
+      :func:`ftplan.solver.constraints.joint_constraints` (memoized); :class:`InvalidInputError` when they
       are infeasible, naming the unreachable points.  Given constraints must lie within the robot's
       limits, and every task point must have a configuration inside them
       (:class:`UnreachableTargetError` otherwise: found by multi-start IK and IPOPT, see

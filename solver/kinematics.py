@@ -1,7 +1,7 @@
 """Kinematics: CasADi forward kinematics and Jacobians (built once per robot, cached) and a
 vectorized numpy forward kinematics of all joint points over many configurations at once.
 
-Symbols: ``theta`` (n,) joint angles [rad]; ``x`` (m,) task vector (see :mod:`solver.robots`);
+Symbols: ``theta`` (n,) joint angles [rad]; ``x`` (m,) task vector (see :mod:`ftplan.solver.robots`);
 ``J = dx/dtheta`` (m, n).  For pose tasks of spatial arms the Jacobian is the geometric one
 ``[J_v; J_w]`` (angular velocity rows), and the task error is
 ``e = [p* - p ; 1/2 vee(R* R^T - R R*^T)]``, which vanishes exactly when the tool pose equals the

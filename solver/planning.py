@@ -44,7 +44,7 @@ midpoint subdivision (4 sub-triangles) where the test fails but no corner touche
 (conservative advancement in two dimensions).  The far edge is joined to the manifold by the short
 locked-joint correction, proven free by :func:`_corrections_free` (a clearance lower bound along
 each chord against the size of the corrections).  Paths are checked with
-:func:`solver.geometry.segments_free` (the one-dimensional version of the same lemma).
+:func:`ftplan.solver.geometry.segments_free` (the one-dimensional version of the same lemma).
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ class PlanOptions:
     ``quadratic_candidates``: control points sampled per blocked straight path;
     ``max_quadratic_share``: a fan whose straight paths are blocked for more than this share of
     its nodes (plus two) is not tried (002 found 99.6 % of the paths on its surfaces straight);
-    ``method``: ``"surface"`` (002), ``"complete"`` (:mod:`solver.complete`, resolution-complete on a
+    ``method``: ``"surface"`` (002), ``"complete"`` (:mod:`ftplan.solver.complete`, resolution-complete on a
     grid of ``resolution_deg``) or ``"auto"`` (the surface first, the complete search when it finds no
     surface although the necessary condition holds);
     ``subdivision_depth``: triangle subdivisions allowed when proving S free."""
@@ -411,7 +411,7 @@ def _quadratic_candidates(theta_s: np.ndarray, g: np.ndarray, U: np.ndarray, t: 
 def _paths_free(robot: Robot, P: np.ndarray, obstacles: Obstacles, step: float, C: np.ndarray | None = None) -> np.ndarray:
     """(B, T, n) polylines -> (B,) proven free.  With the vertex clearances ``C`` (B, T) known, a
     segment is proven at once when ``c_a + c_b > sum_i lever_i |b_i - a_i|`` (the lemma of
-    :func:`solver.geometry.segments_free`); only the others are refined by conservative advancement."""
+    :func:`ftplan.solver.geometry.segments_free`); only the others are refined by conservative advancement."""
     B, T, n = P.shape
     if C is None:
         C = _clear(robot, P.reshape(-1, n), obstacles).reshape(B, T)

@@ -1,7 +1,7 @@
 """Robots: planar serial chains and Denavit-Hartenberg spatial chains of revolute joints.
 
 A :class:`Robot` is an immutable description; its kinematics are built by
-:mod:`solver.kinematics` (CasADi, cached per robot).  Angles are radians everywhere.
+:mod:`ftplan.solver.kinematics` (CasADi, cached per robot).  Angles are radians everywhere.
 
 Joints are either *limited* (``lower[i] <= theta_i <= upper[i]``) or *continuous*
 (``continuous[i]``: the angle lives on the circle, ``lower = -pi``, ``upper = pi`` only

@@ -16,7 +16,7 @@ The paper does not say whether its joints wrap.  :data:`JOINT_CONVENTIONS` names
 
 This module is pure computation and plain-file I/O (CSV rows, the Markdown report, PNG plots with
 matplotlib's Agg backend).  Running many scenarios in parallel (process pool or dask) is the job of
-:mod:`service.study_cli`.
+:mod:`ftplan.service.study_cli`.
 
 What each row holds and how the report computes every figure is documented where it is computed:
 :func:`run_scenario` (the row), :func:`aggregate` (the figures), :func:`render_report`.
@@ -97,7 +97,7 @@ OBSTACLE_RADIUS = 20.0
 DEFAULT_COUNTS = tuple(range(0, 21, 2))
 
 _TWO_PI = 2 * math.pi
-#: joint-range conventions: name -> joint_limits for :func:`solver.planar_robot` (None: continuous)
+#: joint-range conventions: name -> joint_limits for :func:`ftplan.solver.planar_robot` (None: continuous)
 JOINT_CONVENTIONS: dict[str, list[tuple[float, float]] | None] = {
     "continuous": None,
     "pm180": [(-math.pi, math.pi)] * 3,
@@ -215,7 +215,7 @@ STATUSES = (planning.STATUS_GUARANTEED, planning.STATUS_NO_SURFACE, planning.STA
 
 @dataclass(frozen=True)
 class StudyOptions:
-    """Planner settings of a study (those of :class:`solver.planning.PlanOptions` it varies)."""
+    """Planner settings of a study (those of :class:`ftplan.solver.planning.PlanOptions` it varies)."""
 
     step_deg: float = 2.0
     time_limit_s: float = 10.0
@@ -295,7 +295,7 @@ def _nc_summary(slot: dict) -> tuple[bool | None, int, float]:
 
 
 def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions) -> dict:
-    """Run one scenario through :func:`solver.planning.plan`; never raises for a planner failure.
+    """Run one scenario through :func:`ftplan.solver.planning.plan`; never raises for a planner failure.
 
     The row: the scenario (id, start, goal); ``status`` (the plan's, or ``time_budget`` /
     ``error`` with the exception's ``message``); the plan's ``timings_ms`` per step and the wall

@@ -27,7 +27,7 @@ def live_server(**env_overrides: str):
     port = free_port()
     env = {**os.environ, "FTPLAN_WORKERS": "1", "FTPLAN_WARM_WORKERS": "false", "FTPLAN_DEFAULT_TIME_LIMIT_S": "30", **env_overrides}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "uvicorn", "service.app:create_app", "--factory", "--host", "127.0.0.1", "--port", str(port)],
+        [sys.executable, "-m", "uvicorn", "ftplan.service.app:create_app", "--factory", "--host", "127.0.0.1", "--port", str(port)],
         cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )
     url = f"http://127.0.0.1:{port}"

@@ -11,11 +11,10 @@ import time
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from ftplan.service.app import create_app
+from ftplan.service.pool import WorkerPool
+from ftplan.service.settings import Settings
 from scenarios import tip
-
-from service.app import create_app
-from service.pool import WorkerPool
-from service.settings import Settings
 
 PLAN = {"robot": {"preset": "planar3-100"}, "start": [150, 0], "goal": [100, 120]}
 
@@ -122,7 +121,7 @@ def test_worker_crash_is_replaced():
     async def go():
         pool = WorkerPool(1, warm=False)
         await pool.start()
-        from service.pool import WorkerDied
+        from ftplan.service.pool import WorkerDied
 
         with pytest.raises(WorkerDied):
             await pool.run("__crash__", "", 5)

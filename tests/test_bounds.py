@@ -8,9 +8,8 @@ import math
 import numpy as np
 import pytest
 from closed_form import preimage
-
-from solver import kinematics, manifold_boxes, preset, self_motion
-from solver.bounds import as_arcs, contains, intersect, union
+from ftplan.solver import kinematics, manifold_boxes, preset, self_motion
+from ftplan.solver.bounds import as_arcs, contains, intersect, union
 
 PI = math.pi
 

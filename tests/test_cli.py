@@ -13,8 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from service.cli import main
+from ftplan.service.cli import main
 
 PI = math.pi
 FTPLAN = Path(sys.executable).parent / "ftplan"

@@ -9,9 +9,8 @@ import math
 
 import numpy as np
 import pytest
+from ftplan.service.cli import main
 from scenarios import densify, min_clearance, tip
-
-from service.cli import main
 
 REQ = {
     "robot": {"preset": "planar3-100"},

@@ -11,14 +11,13 @@ from collections import deque
 import numpy as np
 import pytest
 from closed_form import preimage
+from ftplan.solver import InvalidInputError, TimeBudgetExceededError, planar_robot, preset
+from ftplan.solver.complete import _label, make_grid, occupancy, plan_complete, recovery_complete
+from ftplan.solver.geometry import Obstacles
+from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, PlanOptions, plan, recovery_path
 from scenarios import densify, min_clearance, scenario, tip
 from scipy import ndimage
 from test_planning import _slice_connected
-
-from solver import InvalidInputError, TimeBudgetExceededError, planar_robot, preset
-from solver.complete import _label, make_grid, occupancy, plan_complete, recovery_complete
-from solver.geometry import Obstacles
-from solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, PlanOptions, plan, recovery_path
 
 ROBOT = preset("planar3-100")
 LEVER = np.array([300.0, 200.0, 100.0])  # planar3-100: reach beyond each joint

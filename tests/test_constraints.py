@@ -8,8 +8,7 @@ import math
 import numpy as np
 import pytest
 from closed_form import preimage
-
-from solver import InvalidInputError, UnreachableTargetError, joint_constraints, preset, rank_task_locations
+from ftplan.solver import InvalidInputError, UnreachableTargetError, joint_constraints, preset, rank_task_locations
 
 PI = math.pi
 
@@ -100,7 +99,7 @@ def test_disjoint_boxes_name_the_joints():
 
 def test_puma_two_points():
     robot = preset("puma560")
-    from solver import kinematics
+    from ftplan.solver import kinematics
 
     kin = kinematics(robot)
     pts = np.array([(0.4, 0.2, 0.3), (0.45, 0.1, 0.25)])

@@ -12,10 +12,9 @@ import math
 
 import numpy as np
 import pytest
-
-from solver import preset
-from solver.bounds import contains
-from solver.control import (
+from ftplan.solver import preset
+from ftplan.solver.bounds import contains
+from ftplan.solver.control import (
     ControlOptions,
     VelocityQP,
     barrier_velocity,
@@ -23,8 +22,8 @@ from solver.control import (
     default_task_weight,
     trajectory,
 )
-from solver.errors import InvalidInputError, SolverFailedError, UnreachableTargetError
-from solver.kinematics import joint_points, kinematics
+from ftplan.solver.errors import InvalidInputError, SolverFailedError, UnreachableTargetError
+from ftplan.solver.kinematics import joint_points, kinematics
 
 PLANAR_PTS = np.array([[1.2, 0.3], [1.0, 0.8], [0.9, -0.6]])
 PLANAR_START = np.array([0.3, 0.8, 0.8])

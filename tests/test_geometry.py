@@ -11,8 +11,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
-
-from solver.geometry import (
+from ftplan.solver.geometry import (
     MotionCheck,
     Obstacles,
     _clearance_chunked,

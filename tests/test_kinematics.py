@@ -9,16 +9,15 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
-
-from solver.errors import InvalidInputError
-from solver.kinematics import (
+from ftplan.solver.errors import InvalidInputError
+from ftplan.solver.kinematics import (
     joint_points,
     kinematics,
     matrix_to_rotation_vector,
     rotation_vector_to_matrix,
 )
-from solver.robots import DHLink, dh_robot, planar_robot, preset
+from ftplan.solver.robots import DHLink, dh_robot, planar_robot, preset
+from scipy.linalg import expm
 
 PI = math.pi
 PRESETS = ("planar3", "planar3-100", "puma560", "panda")

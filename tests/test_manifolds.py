@@ -8,10 +8,9 @@ import math
 import numpy as np
 import pytest
 from closed_form import preimage
-
-from solver import UnreachableTargetError, kinematics, preset, self_motion
-from solver.errors import InvalidInputError
-from solver.robots import joint_difference
+from ftplan.solver import UnreachableTargetError, kinematics, preset, self_motion
+from ftplan.solver.errors import InvalidInputError
+from ftplan.solver.robots import joint_difference
 
 LINKS = (100.0, 100.0, 100.0)
 PAPER_MS, PAPER_MG = 1043.95, 883.71  # 002, Table I
@@ -56,7 +55,7 @@ def test_planar3_100_matches_closed_form(x):
 
 @pytest.mark.parametrize("x", [(1.0, 0.0), (60.0, -30.0), (150.0, 0.0), (250.0, 80.0), (299.0, 0.0)])
 def test_planar3_100_bounds_match_closed_form(x):
-    from solver import manifold_boxes
+    from ftplan.solver import manifold_boxes
 
     robot = preset("planar3-100")
     sm = self_motion(robot, np.array(x))
@@ -99,7 +98,7 @@ def test_beyond_reach_is_an_error(x):
 
 def test_unreachable_inside_limits_is_an_error():
     # planar3 with every joint limited to [0, 0.1] cannot fold back to a point near the base
-    from solver import planar_robot
+    from ftplan.solver import planar_robot
 
     robot = planar_robot([1, 1, 1], joint_limits=[(0, 0.1)] * 3)
     with pytest.raises(UnreachableTargetError, match="no inverse-kinematics solution"):
@@ -154,7 +153,7 @@ def test_puma_spiral_covers_a_2d_surface():
     # independent dense check: random IK solutions (other seeds) lie near the spiral samples.
     # Random seeding can miss a component whose in-limit part is a sliver at a joint limit
     # (this target has one near theta1 = -160 deg); missing it only shrinks the coverage.
-    from solver.manifolds import ik_solutions
+    from ftplan.solver.manifolds import ik_solutions
 
     sols = ik_solutions(robot, x, count=256, seed=7)
     allS = np.concatenate([c.samples for c in sm.components])
@@ -200,7 +199,7 @@ def test_reproduce_table_I_manifold_lengths(capsys):
 def test_full_turn_limits_cut_but_keep_the_whole_preimage(limits):
     """Limits spanning a full turn cut the loops into pieces; every piece is found (including those
     only reachable across a limit cut), so the total length equals the continuous arm's."""
-    from solver import planar_robot
+    from ftplan.solver import planar_robot
 
     cut = planar_robot([100, 100, 100], joint_limits=[limits] * 3)
     rng = np.random.default_rng(4)

@@ -7,11 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from ftplan.solver import failure_tolerance, manifold_boxes, preset, self_motion
+from ftplan.solver.constraints import coverage
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from solver import failure_tolerance, manifold_boxes, preset, self_motion
-from solver.constraints import coverage
 
 
 def planar_jacobian(links, q):
@@ -106,7 +105,7 @@ def test_unit_circle_is_globally_failure_tolerant():
 
 
 def test_workspace_map_peaks_near_unit_radius():
-    from solver import workspace_map
+    from ftplan.solver import workspace_map
 
     robot = preset("planar3")
     wm = workspace_map(robot, (0.1, 2.9), (0.0, 0.0), nx=15, ny=1)

@@ -8,12 +8,11 @@ import math
 import numpy as np
 import pytest
 from closed_form import preimage
+from ftplan.solver import UnreachableTargetError, preset
+from ftplan.solver.geometry import Obstacles
+from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, PlanOptions, plan, recovery_path
 from scenarios import densify, min_clearance, scenario, tip
 from scipy import ndimage
-
-from solver import UnreachableTargetError, preset
-from solver.geometry import Obstacles
-from solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, PlanOptions, plan, recovery_path
 
 ROBOT = preset("planar3-100")
 TWO_PI = 2 * math.pi

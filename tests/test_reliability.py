@@ -17,17 +17,16 @@ import httpx
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from ftplan import solver
+from ftplan.service import operations
+from ftplan.service import schemas as S
+from ftplan.service.app import create_app
+from ftplan.service.settings import Settings
+from ftplan.solver.errors import SolverFailedError
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from live_server import live_server
 from scenarios import scenario, tip
-
-import solver
-from service import operations
-from service import schemas as S
-from service.app import create_app
-from service.settings import Settings
-from solver.errors import SolverFailedError
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -52,7 +51,7 @@ def test_schemathesis_seeded_run_has_no_failures(live):
 # ------------------------------------------------------------------------------- faults
 def test_ipopt_not_converging_falls_back_to_sampled_extremes(monkeypatch):
     """IPOPT stopped after one iteration: the boxes keep the sampled extremes, flagged unrefined."""
-    from solver import bounds
+    from ftplan.solver import bounds
 
     robot = solver.preset("planar3")
     kin = solver.kinematics(robot)

@@ -9,9 +9,8 @@ import math
 
 import numpy as np
 import pytest
-
-from solver.errors import InvalidInputError, InvalidRobotError
-from solver.robots import (
+from ftplan.solver.errors import InvalidInputError, InvalidRobotError
+from ftplan.solver.robots import (
     DHLink,
     dh_robot,
     fold_into_limits,

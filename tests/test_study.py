@@ -15,11 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ftplan.service import study_cli
+from ftplan.solver import planning, study
+from ftplan.solver.errors import TimeBudgetExceededError
 from scipy import stats
-
-from service import study_cli
-from solver import planning, study
-from solver.errors import TimeBudgetExceededError
 
 REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "paper-002-tables.json"
 COUNTS = list(range(0, 21, 2))
@@ -106,7 +105,7 @@ def test_a_raising_scenario_is_a_row_not_a_crash(monkeypatch):
     row = study.run_scenario(sc, robot, "continuous", study.StudyOptions())
     assert row["status"] == study.STATUS_ERROR and "synthetic failure" in row["message"]
     # the probe is removed again after the scenario
-    assert planning.necessary_condition.__module__ == "solver.planning"
+    assert planning.necessary_condition.__module__ == "ftplan.solver.planning"
 
 
 def test_the_study_runs_002s_surface_method():
@@ -329,7 +328,7 @@ def _die_once(keys, seed, joints, options, marker):
     import os as _os
     from pathlib import Path as _Path
 
-    from solver.study import run_chunk
+    from ftplan.solver.study import run_chunk
 
     if (12, 1) in [tuple(k) for k in keys] and not _Path(marker).exists():
         _Path(marker).write_text("died")

@@ -11,7 +11,7 @@ BIN=.venv/bin
 OUT=${LOAD_OUT:-/tmp/ftplan-load}
 mkdir -p "$OUT"
 FTPLAN_WORKERS=1 FTPLAN_MAX_QUEUE=16 FTPLAN_LOG_LEVEL=WARNING timeout $((DUR + 120)) \
-  $BIN/uvicorn service.app:create_app --factory --host 127.0.0.1 --port "$PORT" --workers 2 --log-level warning \
+  $BIN/uvicorn ftplan.service.app:create_app --factory --host 127.0.0.1 --port "$PORT" --workers 2 --log-level warning \
   >"$OUT/server.log" 2>&1 &
 srv=$!
 trap 'kill $srv 2>/dev/null || true' EXIT
@@ -38,7 +38,7 @@ for name, r in served.items():
 
 sys.path.insert(0, "benchmarks/load")
 import locustfile as lf
-from service import operations, schemas as S
+from ftplan.service import operations, schemas as S
 mix = [("plan", S.PlanRequest, lf.PLANS), ("recovery", S.RecoveryRequest, lf.RECOVERIES), ("self-motion", S.SelfMotionRequest, lf.MOTIONS)]
 weights = {"plan": 4, "recovery": 3, "self-motion": 3}
 t0 = time.perf_counter(); n = 0
