@@ -16,14 +16,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _common import header, summary, timed  # noqa: E402
 from ftplan.solver import preset  # noqa: E402
 from ftplan.solver.complete import _label, make_grid, occupancy, plan_complete  # noqa: E402
 from ftplan.solver.geometry import Obstacles  # noqa: E402
 from ftplan.solver.kinematics import kinematics  # noqa: E402
 from ftplan.solver.planning import PlanOptions, plan  # noqa: E402
-from scenarios import scenario  # noqa: E402
+from ftplan.solver.study import draw_scenario  # noqa: E402
 
 STAGES = ("manifolds", "occupancy", "slices", "search", "total")
 
@@ -43,7 +42,7 @@ def main() -> None:
     robot = preset("planar3-100")
     # the building blocks on their own: occupancy of the full grid with 20 obstacles, 3 x N labellings
     rng = np.random.default_rng([args.seed, 99])
-    _, _, c, r = scenario(rng, 20)
+    _, _, c, r = draw_scenario(rng, 20)
     obs = Obstacles(c, r)
     grid = make_grid(robot, args.resolution)
     margin = float(np.sum(kinematics(robot).lever_arms * grid.h) / 2)
@@ -61,7 +60,7 @@ def main() -> None:
         times = {s: [] for s in STAGES}
         status = []
         for _ in range(args.per_count):
-            xs, g, c, r = scenario(rng, count)
+            xs, g, c, r = draw_scenario(rng, count)
             o = Obstacles(c.reshape(-1, 2), r)
             p = plan_complete(robot, xs, g, o, resolution_deg=args.resolution, time_limit_s=120)
             status.append(p.status)

@@ -14,12 +14,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _common import header  # noqa: E402
 from ftplan.solver import preset  # noqa: E402
 from ftplan.solver.geometry import Obstacles  # noqa: E402
 from ftplan.solver.planning import PlanOptions, plan  # noqa: E402
-from scenarios import scenario  # noqa: E402
+from ftplan.solver.study import draw_scenario  # noqa: E402
 
 STEPS = ("manifolds", "obstacle_free", "necessary", "sufficient", "total")
 
@@ -43,7 +42,7 @@ def main() -> None:
         times = {s: [] for s in STEPS}
         status = []
         for _ in range(args.per_count):
-            xs, g, c, r = scenario(rng, count)
+            xs, g, c, r = draw_scenario(rng, count)
             p = plan(robot, xs, g, Obstacles(c.reshape(-1, 2), r), opts)
             status.append(p.status)
             for s in STEPS:

@@ -5,15 +5,15 @@
 
 writes ``DIR/scenarios.csv`` (one row per scenario, columns :data:`ftplan.solver.study.COLUMNS`),
 ``DIR/study.json`` (the study's settings and its run sessions), ``DIR/report.md`` and the PNG
-figures.  Scenarios run in chunks on a local process pool (all cores by default) or on a dask
-cluster (``--scheduler``); rows are written in the study's order as chunks come back, so the CSV is
-always a valid prefix-by-chunks of the run.  Interrupting (Ctrl-C) keeps every row written;
+figures (:mod:`ftplan.service.report`).  Scenarios run in chunks on a local process pool (all
+cores by default) or on a dask cluster (``--scheduler``); rows are written in the study's order as
+chunks come back, so the CSV is always a valid prefix-by-chunks of the run.  Interrupting (Ctrl-C) keeps every row written;
 running the same command again skips the scenario ids already in the file.  A chunk lost with its
 worker (dask: ``KilledWorker``, cancelled or lost futures; pool: a crashed worker process) is
 submitted again, up to ``--max-retries`` times.
 
-The lead hooks this into :mod:`ftplan.service.cli` with ``study_cli.register(subparsers)``; the
-sub-command's handler is :func:`run` (``args.handler``).
+:mod:`ftplan.service.cli` adds the sub-command with :func:`register`; its handler is :func:`run`
+(``args.handler``).
 """
 
 from __future__ import annotations
@@ -32,9 +32,11 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from ftplan.solver import study
+
+from .report import git_commit, machine, options_text, render_report
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -303,6 +305,7 @@ def run_study(
         from distributed import Client
 
         own_client = client = Client(scheduler)
+    pool_workers = workers or os.cpu_count() or 1  # the local pool's size when neither dask nor serial
     if client is not None:
         nth = client.nthreads()
         executor = f"dask.distributed at {client.scheduler.address}, {len(nth)} workers, {sum(nth.values())} threads"
@@ -311,8 +314,7 @@ def run_study(
         executor = "in-process (serial)"
         cs = chunk_size or 10
     else:
-        workers = workers or os.cpu_count() or 1
-        executor = f"process pool, {workers} workers (spawn)"
+        executor = f"process pool, {pool_workers} workers (spawn)"
         cs = chunk_size or 10
     executor += f", chunks of {cs}"
     chunks = [todo[i : i + cs] for i in range(0, len(todo), cs)]
@@ -321,13 +323,13 @@ def run_study(
         os.environ.setdefault(var, "1")  # single-threaded BLAS in spawned workers: one scenario per core
     writer = study.RowWriter(csv_path)
     bar = Progress(len(keys), len(keys) - len([k for k in keys if study.scenario_id(*k) not in done_ids]), progress)
-    session = {
+    session: dict[str, Any] = {
         "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "executor": executor,
         "command": command,
         "rows": 0,
         "loadavg_start": _loadavg(),
-        "commit": study.git_commit(),
+        "commit": git_commit(),
     }
     t0 = time.perf_counter()
     written = 0
@@ -337,7 +339,7 @@ def run_study(
     elif workers == 0:
         gen = _serial_results(chunks, run_args)
     else:
-        gen = _pool_results(chunks, run_args, workers, max_retries) if chunks else iter(())
+        gen = _pool_results(chunks, run_args, pool_workers, max_retries) if chunks else iter(())
     buffer: dict[int, list[dict]] = {}
     nxt = 0
     try:
@@ -400,21 +402,21 @@ def write_report(
     info = {
         "command": command or last.get("command") or "ftplan study",
         "commit": _commit_text(last.get("commit")),
-        "machine": study.machine(),
+        "machine": machine(),
         "date": last.get("finished", time.strftime("%Y-%m-%d %H:%M:%S %Z")),
         "executor": last.get("executor", "?"),
         "wall_time": wall,
         "load": _load_text(last.get("loadavg_start"), last.get("loadavg_end")),
         "cores": os.cpu_count(),
         "seed": meta.get("seed"),
-        "options": study.options_text(study.StudyOptions(**meta.get("options", {}))),
+        "options": options_text(study.StudyOptions(**meta.get("options", {}))),
         "joints": meta.get("joints", "continuous"),
     }
     others = [(meta.get("joints", "continuous"), rows)]
     for d in compare:
         m = _load_meta(Path(d)) or {}
         others.append((m.get("joints", str(d)), study.read_rows(Path(d) / CSV_NAME)))
-    text = study.render_report(rows, info, out, compare=others if len(others) > 1 else (), notes=notes)
+    text = render_report(rows, info, out, compare=others if len(others) > 1 else (), notes=notes)
     path = out / REPORT_NAME
     path.write_text(text, encoding="utf-8")
     return path
@@ -422,7 +424,7 @@ def write_report(
 
 # ---------------------------------------------------------------------------------- CLI
 def _commit_text(run_commit: str | None) -> str:
-    now = study.git_commit()
+    now = git_commit()
     if not run_commit:
         return f"{now} (at report time; the run's commit was not recorded)"
     if run_commit.split()[0] == now.split()[0]:
@@ -593,7 +595,7 @@ def _reconstruct(args: argparse.Namespace) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (until the lead hooks ``register`` into :mod:`ftplan.service.cli`)."""
+    """Stand-alone entry: ``python -m ftplan.service.study_cli study ...`` (the same as ``ftplan study``)."""
     parser = argparse.ArgumentParser(prog="ftplan")
     sub = parser.add_subparsers(dest="command", required=True)
     register(sub)

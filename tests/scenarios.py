@@ -1,25 +1,12 @@
-"""The 002 scenario protocol for tests, and independent geometry for planar3-100 (no solver code)."""
+"""Independent geometry of planar3-100 for the tests (no solver code): joint points, brute-force
+clearance, path densification.  The 002 scenarios themselves come from the solver's one generator,
+:func:`ftplan.solver.study.draw_scenario`."""
 
 from __future__ import annotations
 
 import numpy as np
 
 LINKS = np.array([100.0, 100.0, 100.0])
-
-
-def scenario(rng: np.random.Generator, n_obstacles: int):
-    """Start (U[100, 200], 0); goal U[0, 200] away in a uniform direction, redrawn until within
-    reach; obstacle centres uniform over the disk of radius 300, diameter 40."""
-    xs = np.array([rng.uniform(100, 200), 0.0])
-    while True:
-        d, a = rng.uniform(0, 200), rng.uniform(0, 2 * np.pi)
-        g = xs + d * np.array([np.cos(a), np.sin(a)])
-        if np.hypot(*g) <= 300:
-            break
-    r = 300 * np.sqrt(rng.uniform(0, 1, n_obstacles))
-    a = rng.uniform(0, 2 * np.pi, n_obstacles)
-    centers = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-    return xs, g, centers, np.full(n_obstacles, 20.0)
 
 
 def fk_points(q: np.ndarray) -> np.ndarray:

@@ -15,7 +15,8 @@ from ftplan.solver import InvalidInputError, TimeBudgetExceededError, planar_rob
 from ftplan.solver.complete import _label, make_grid, occupancy, plan_complete, recovery_complete
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, PlanOptions, plan, recovery_path
-from scenarios import densify, min_clearance, scenario, tip
+from ftplan.solver.study import draw_scenario
+from scenarios import densify, min_clearance, tip
 from scipy import ndimage
 from test_planning import _slice_connected
 
@@ -78,7 +79,7 @@ def test_occupancy_matches_brute_force():
     h = math.radians(2.0)
     margin = LEVER.sum() * h / 2
     for n_obs in (1, 10, 20):
-        _, _, c, r = scenario(rng, n_obs)
+        _, _, c, r = draw_scenario(rng, n_obs)
         free = occupancy(ROBOT, grid, _obs(c, r), margin)
         idx = np.stack([rng.integers(0, 180, 30000) for _ in range(3)], axis=1)
         q = -math.pi + (idx + 0.5) * h
@@ -88,7 +89,7 @@ def test_occupancy_matches_brute_force():
     grid = make_grid(box, 2.0)
     assert not grid.wrap.any() and grid.N == (144, 161, 172)
     margin = float(np.sum(np.array([3.0, 2.0, 1.0]) * grid.h) / 2)
-    _, _, c, r = scenario(rng, 20)
+    _, _, c, r = draw_scenario(rng, 20)
     free = occupancy(box, grid, _obs(c / 100, r / 100), margin)
     idx = np.stack([rng.integers(0, n, 30000) for n in grid.N], axis=1)
     q = grid.lo + (idx + 0.5) * grid.h
@@ -147,7 +148,7 @@ def _random_recoveries(seed, count, resolution_deg):
     rng = np.random.default_rng(seed)
     guaranteed = 0
     for k in range(count):
-        xs, g, c, r = scenario(rng, (k % 11) * 2)
+        xs, g, c, r = draw_scenario(rng, (k % 11) * 2)
         p = _plan(xs, g, c, r, resolution_deg=resolution_deg)
         assert p.status in (STATUS_GUARANTEED, STATUS_NO_SURFACE, STATUS_NC_FAILED)
         if p.status != STATUS_GUARANTEED:
@@ -173,12 +174,12 @@ def test_failures_strictly_between_grid_values():
     """Failures where the locked joint's value lies strictly inside a cell layer (between two grid
     values), given as configurations on the path's segments."""
     rng = np.random.default_rng(31)
-    xs, g, c, r = scenario(rng, 12)
+    xs, g, c, r = draw_scenario(rng, 12)
     while True:
         p = _plan(xs, g, c, r)
         if p.status == STATUS_GUARANTEED and len(p.path) > 4:
             break
-        xs, g, c, r = scenario(rng, 12)
+        xs, g, c, r = draw_scenario(rng, 12)
     grid = p.complete_data.grid
     path = p.path
     for i in range(len(path) - 1):
@@ -197,7 +198,7 @@ def test_brute_force_slices_never_contradict_a_complete_guarantee():
     rng = np.random.default_rng(78)
     checked = 0
     for k in range(40):
-        xs, g, c, r = scenario(rng, 4 + 2 * (k % 8))
+        xs, g, c, r = draw_scenario(rng, 4 + 2 * (k % 8))
         p = _plan(xs, g, c, r)
         if p.status != STATUS_GUARANTEED:
             continue
@@ -216,7 +217,7 @@ def test_brute_force_slices_never_contradict_a_complete_guarantee():
 def test_surface_method_fails_where_complete_succeeds():
     """Seeded 002 scenario (found by search): the surface method proves no failure surface; the
     complete method finds a failure-tolerant path, and its recoveries pass the checks."""
-    xs, g, c, r = scenario(np.random.default_rng(19), 12)
+    xs, g, c, r = draw_scenario(np.random.default_rng(19), 12)
     surf = plan(ROBOT, xs, g, _obs(c, r), PlanOptions(method="surface"))
     assert surf.status == STATUS_NO_SURFACE
     p = _plan(xs, g, c, r)
@@ -303,7 +304,7 @@ def test_limited_joints_box():
     rng = np.random.default_rng(12)
     done = 0
     for k in range(12):
-        xs, g, c, r = scenario(rng, 4 * (k % 4))
+        xs, g, c, r = draw_scenario(rng, 4 * (k % 4))
         p = plan_complete(box, xs / 100, g / 100, _obs(c / 100, r / 100))
         if p.status != STATUS_GUARANTEED:
             continue
@@ -344,7 +345,7 @@ def test_necessary_condition_failed_and_errors():
 
 
 def test_deterministic():
-    xs, g, c, r = scenario(np.random.default_rng(5), 8)
+    xs, g, c, r = draw_scenario(np.random.default_rng(5), 8)
     a, b = _plan(xs, g, c, r), _plan(xs, g, c, r)
     assert a.status == b.status and a.reason == b.reason and np.array_equal(a.path, b.path)
     assert a.stats == b.stats

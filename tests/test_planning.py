@@ -11,7 +11,8 @@ from closed_form import preimage
 from ftplan.solver import UnreachableTargetError, preset
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, PlanOptions, plan, recovery_path
-from scenarios import densify, min_clearance, scenario, tip
+from ftplan.solver.study import draw_scenario
+from scenarios import densify, min_clearance, tip
 from scipy import ndimage
 
 ROBOT = preset("planar3-100")
@@ -46,7 +47,7 @@ def test_no_obstacles_nc_iff_start_values_in_goal_projection():
     rng = np.random.default_rng(7)
     agree = 0
     for _ in range(30):
-        xs, g, _, _ = scenario(rng, 0)
+        xs, g, _, _ = draw_scenario(rng, 0)
         p = _plan(xs, g)
         ms, _ = preimage((100, 100, 100), tuple(xs), 20001)
         mg, _ = preimage((100, 100, 100), tuple(g), 20001)
@@ -137,7 +138,7 @@ def test_recoveries_over_200_random_scenarios():
     guaranteed = 0
     for k in range(200):
         n_obs = (k % 11) * 2
-        xs, g, c, r = scenario(rng, n_obs)
+        xs, g, c, r = draw_scenario(rng, n_obs)
         p = _plan(xs, g, c, r)
         if p.status != STATUS_GUARANTEED:
             continue
@@ -197,7 +198,7 @@ def test_brute_force_never_contradicts_a_guarantee():
     rng = np.random.default_rng(77)
     checked = 0
     for k in range(80):
-        xs, g, c, r = scenario(rng, 2 + 2 * (k % 10))
+        xs, g, c, r = draw_scenario(rng, 2 + 2 * (k % 10))
         p = _plan(xs, g, c, r)
         if p.status != STATUS_GUARANTEED:
             continue
@@ -214,7 +215,7 @@ def test_brute_force_never_contradicts_a_guarantee():
 
 def test_deterministic():
     rng = np.random.default_rng(5)
-    xs, g, c, r = scenario(rng, 8)
+    xs, g, c, r = draw_scenario(rng, 8)
     a, b = _plan(xs, g, c, r), _plan(xs, g, c, r)
     assert a.status == b.status and a.reason == b.reason
     assert np.array_equal(a.path, b.path) and a.stats == b.stats

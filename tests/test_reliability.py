@@ -23,10 +23,11 @@ from ftplan.service import schemas as S
 from ftplan.service.app import create_app
 from ftplan.service.settings import Settings
 from ftplan.solver.errors import SolverFailedError
+from ftplan.solver.study import draw_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from live_server import live_server
-from scenarios import scenario, tip
+from scenarios import tip
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -155,7 +156,7 @@ def test_manifold_samples_satisfy_kinematics_and_boxes_contain_them(rho, ang):
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10**6), st.integers(0, 2), st.floats(0.0, 1.0), st.sampled_from([0, 4, 8]))
 def test_recoveries_keep_the_joint_and_end_at_the_goal(seed, joint, at, n_obs):
-    xs, g, c, r = scenario(np.random.default_rng(seed), n_obs)
+    xs, g, c, r = draw_scenario(np.random.default_rng(seed), n_obs)
     p = solver.plan(ROBOT, xs, g, solver.Obstacles(c.reshape(-1, 2), r))
     if p.status != "guaranteed":
         return
@@ -167,7 +168,7 @@ def test_recoveries_keep_the_joint_and_end_at_the_goal(seed, joint, at, n_obs):
 @settings(max_examples=10, deadline=None)
 @given(st.integers(0, 10**6))
 def test_identical_requests_identical_responses(seed):
-    xs, g, c, r = scenario(np.random.default_rng(seed), 6)
+    xs, g, c, r = draw_scenario(np.random.default_rng(seed), 6)
     body = {"robot": {"preset": "planar3-100"}, "start": xs.tolist(), "goal": g.tolist(),
             "obstacles": [{"type": "circle", "center": cc.tolist(), "radius": float(rr)} for cc, rr in zip(c, r)]}
     a = json.loads(operations.plan_op(S.PlanRequest.model_validate(body)).model_dump_json())

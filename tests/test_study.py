@@ -10,6 +10,7 @@ import csv
 import functools
 import json
 import math
+import subprocess
 import sys
 from pathlib import Path
 
@@ -20,7 +21,8 @@ from ftplan.solver import planning, study
 from ftplan.solver.errors import TimeBudgetExceededError
 from scipy import stats
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "paper-002-tables.json"
+#: 002's figures as transcribed from the paper ("A Computational Feasibility Study of Failure-Tolerant Path Planning")
+REFERENCE = Path(__file__).resolve().parents[1] / "docs" / "study" / "paper-002-tables.json"
 COUNTS = list(range(0, 21, 2))
 
 
@@ -38,6 +40,21 @@ def test_scenarios_are_seeded_and_independent_of_order():
     keys = study.study_keys([0, 2], 3)
     assert keys == [(0, 0), (2, 0), (0, 1), (2, 1), (0, 2), (2, 2)]
     assert set(study.study_keys([0, 2], 2)) <= set(keys)
+    with pytest.raises(ValueError):
+        study.scenario(0, -1, 0)
+    with pytest.raises(ValueError):
+        study.draw_scenario(np.random.default_rng(0), -2)
+
+
+def test_draw_scenario_gives_002_obstacles():
+    """The one generator of 002 scenarios (used by the study, the tests and the benchmarks): radius-20
+    obstacles, as many as asked, within the 300-disk; start and goal as in the protocol."""
+    rng = np.random.default_rng(11)
+    for count in (0, 1, 7, 20):
+        xs, g, c, r = study.draw_scenario(rng, count)
+        assert xs.shape == g.shape == (2,) and c.shape == (count, 2) and r.shape == (count,)
+        assert np.all(r == 20.0) and np.all(np.linalg.norm(c, axis=1) <= 300)
+        assert 100 <= xs[0] <= 200 and xs[1] == 0 and np.linalg.norm(g) <= 300 and np.linalg.norm(g - xs) <= 200
 
 
 def test_scenario_geometry_follows_002():
@@ -71,6 +88,47 @@ def test_obstacle_centres_uniform_over_the_disk_area():
     assert stats.kstest((phi + np.pi) / (2 * np.pi), "uniform").pvalue > 1e-3
     # the mean radius of an area-uniform point is 2/3 of the disk's (variance 300^2/2 - 200^2 = 5000)
     assert abs(r.mean() - 200) < 4 * np.sqrt(5000 / len(r))
+
+
+def test_paper_figures_match_the_transcription():
+    """The PAPER_* constants (compared with in every report) against the in-repo transcription of 002."""
+    ref = json.loads(REFERENCE.read_text())
+    t1 = ref["table_I_self_motion_manifolds"]
+    assert study.PAPER_TABLE_I == {
+        "length_Ms_deg": (t1["length_Ms_deg"]["mean"], t1["length_Ms_deg"]["std"]),
+        "length_Mg_deg": (t1["length_Mg_deg"]["mean"], t1["length_Mg_deg"]["std"]),
+        "time_Ms_Mg_ms": (t1["time_to_compute_Ms_Mg_ms"]["mean"], t1["time_to_compute_Ms_Mg_ms"]["std"]),
+    }
+    assert study.PAPER_TABLE_II == {row[0]: tuple(row[1:]) for row in ref["table_II_necessary_condition"]["rows"]}
+    t3 = ref["table_III_sufficient_condition_given_nc"]
+    assert study.PAPER_TABLE_III == {
+        "pct_surface_found": (t3["pct_failure_surface_found"]["mean"], t3["pct_failure_surface_found"]["std"]),
+        "pct_linear_paths": (t3["pct_linear_paths_on_surface"]["mean"], t3["pct_linear_paths_on_surface"]["std"]),
+        "time_surface_s": (t3["time_to_compute_surface_s"]["mean"], t3["time_to_compute_surface_s"]["std"]),
+        "time_no_surface_s": (t3["time_to_not_find_surface_s"]["mean"], t3["time_to_not_find_surface_s"]["std"]),
+    }
+    s = ref["summary_text"]
+    assert study.PAPER_SUMMARY == {
+        "pct_paths_0": s["pct_paths_exist_0_obstacles"],
+        "pct_paths_20": s["pct_paths_exist_20_obstacles"],
+        "time_no_path_s": s["mean_time_no_path_s"],
+        "time_surface_found_s": s["mean_time_surface_found_s"],
+        "time_undetermined_s": s["mean_time_undetermined_s"],
+    }
+    assert "docs/study/paper-002-tables.json" in study.PAPER_SOURCE
+
+
+def test_the_study_protocol_is_pure_solver_code():
+    """Importing the study protocol loads no plotting, HTTP or schema library and nothing of the service."""
+    code = (
+        "import sys\n"
+        "import ftplan.solver.study\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] in ('matplotlib', 'fastapi', 'pydantic') or m.startswith('ftplan.service')]\n"
+        "print(bad)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
 
 
 def test_joint_conventions_build_limited_robots():
@@ -218,15 +276,14 @@ def test_smoke_study_report_is_filled_from_the_data(smoke):
         assert [int(x) for x in outc[c][2:7]] == [p["status"][s] for s in study.STATUSES]
     # Table II
     t2 = {int(r[0]): r for r in next(v for k, v in T.items() if k.startswith("Table II"))[1:]}
-    paper = json.loads(REFERENCE.read_text())["table_II_necessary_condition"]["rows"] if REFERENCE.exists() else None
+    paper = json.loads(REFERENCE.read_text())["table_II_necessary_condition"]["rows"]
     for c, p in ref["per"].items():
         r = t2[c]
         assert _close(r[1], p["t_sat"], 2) and _close(r[3], p["t_not"], 2)
         assert _close(r[5], p["pct_nc"], 1) and _close(r[7], p["pct_Ms_nc"], 1)
         assert int(r[9]) == p["n_known"]
-        if paper:
-            prow = next(x for x in paper if x[0] == c)
-            assert [_num(r[2]), _num(r[4]), _num(r[6]), _num(r[8])] == pytest.approx(prow[1:], abs=1e-9)
+        prow = next(x for x in paper if x[0] == c)
+        assert [_num(r[2]), _num(r[4]), _num(r[6]), _num(r[8])] == pytest.approx(prow[1:], abs=1e-9)
     # Table I
     t1 = {r[0]: r for r in next(v for k, v in T.items() if k.startswith("Table I "))[1:]}
     assert _close(t1["Length of M_s (deg)"][1], ref["Ms_mean"], 2)
