@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 def machine() -> str:
     """CPU model, cores, Python and OS (the same description the study report gives)."""
-    from ftplan.solver.study import machine as _machine
+    from ftplan.service.report import machine as _machine
 
     return _machine()
 

@@ -1,4 +1,4 @@
-"""Study benchmark (issue 5): planner time per scenario of the 002 protocol, per step and per
+"""Study benchmark: planner time per scenario of the 002 protocol, per step and per
 obstacle count, and the study throughput on the local process pool, extrapolated to 11,000.
 
 Run: ``.venv/bin/python benchmarks/bench_study.py [PER_COUNT]`` (default 20 per count, 220

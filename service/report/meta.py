@@ -12,6 +12,7 @@ from ftplan.solver.study import StudyOptions
 
 
 def git_commit(cwd: Path | None = None) -> str:
+    """HEAD of the checkout holding this file (or ``cwd``), marked when tracked files have changes."""
     cwd = Path(cwd or Path(__file__).resolve().parents[2])
     try:
         h = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10)
@@ -24,6 +25,7 @@ def git_commit(cwd: Path | None = None) -> str:
 
 
 def machine() -> str:
+    """CPU model, logical cores, Python and OS of this machine."""
     cpu = platform.processor() or "unknown CPU"
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as fh:
@@ -37,4 +39,5 @@ def machine() -> str:
 
 
 def options_text(options: StudyOptions) -> str:
+    """``name=value, ...`` of a study's planner options."""
     return ", ".join(f"{k}={v}" for k, v in asdict(options).items())

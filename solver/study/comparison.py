@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import math
 
+#: where the figures below come from (printed at the top of every report)
 PAPER_SOURCE = (
     "A Computational Feasibility Study of Failure-Tolerant Path Planning (002), "
     "Section IV, Tables I-III and Section V; transcribed in docs/study/paper-002-tables.json"
 )
+#: Table I: figure -> (mean, std); lengths [deg], time [ms]
 PAPER_TABLE_I = {
     "length_Ms_deg": (1043.95, 4.97),
     "length_Mg_deg": (883.71, 8.52),
@@ -32,6 +34,7 @@ PAPER_TABLE_II = {
     18: (1.90, 5.56, 27.6, 4.1),
     20: (2.92, 5.53, 24.8, 3.7),
 }
+#: Table III (given the NC): figure -> (mean, std); shares [%], times [s]
 PAPER_TABLE_III = {
     "pct_surface_found": (84.23, 2.58),
     "pct_linear_paths": (99.63, 0.19),
@@ -46,6 +49,7 @@ PAPER_SUMMARY = {
     "time_surface_found_s": 1.2,
     "time_undetermined_s": 2.0,
 }
+#: the paper's set-up, for the reader
 PAPER_SETUP = {"scenarios_per_count": 1000, "hardware": "dual Intel Xeon, 2.4 GHz", "manifold_step_deg": 2}
 
 
