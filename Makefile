@@ -19,11 +19,11 @@ run: $(STAMP)
 
 # pytest exits 5 when it collects no tests: that is a failure here, as every other non-zero code.
 test: $(STAMP)
-	$(BIN)/ruff check solver service tests benchmarks
+	$(BIN)/ruff check solver service tests benchmarks examples
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check solver service tests benchmarks
+	$(BIN)/ruff check solver service tests benchmarks examples
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_core.py

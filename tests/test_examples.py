@@ -1,0 +1,37 @@
+"""Every example in ``examples/`` runs from the repository as a user would run it (so none can rot)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from live_server import live_server
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args: str) -> str:
+    out = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return out.stdout
+
+
+def test_plan_and_recover() -> None:
+    out = run("examples/plan_and_recover.py")
+    assert "status: guaranteed" in out
+    assert out.count("locks at s =") == 15
+    assert "every recovery stays free and ends at the goal" in out
+
+
+def test_constraints_and_trajectory() -> None:
+    out = run("examples/constraints_and_trajectory.py")
+    assert "feasible: True" in out
+    assert out.count("reached [True, True, True], inside the constraints: True") == 2
+
+
+def test_http_client() -> None:
+    with live_server() as url:
+        out = run("examples/http_client.py", url)
+    assert "status: guaranteed" in out
+    assert out.count("locked at") == 3
