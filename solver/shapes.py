@@ -272,7 +272,8 @@ def aabb(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
 
 # --------------------------------------------------------------------------- kernels
 def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.sum(u * v, axis=-1)
+    """Dot products over the last axis, broadcast over the others."""
+    return np.einsum("...i,...i->...", u, v)
 
 
 def _point_segment(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -379,24 +380,31 @@ def _convex_segment_lb(point_dist: Callable[[np.ndarray], np.ndarray], a: np.nda
 # --------------------------------------------------------------------------- shape groups
 class _RoundGroup:
     """Spheres, capsules and circles as capsules: core segments [p0, p1] (P, d), radii (P,).
-    Element-to-member distance: ``max(segment_segment_distance - radius, 0)`` (exact)."""
+
+    ``center`` is the core's midpoint; the ball of radius ``inner`` (= radius) about it lies
+    in the shape and the ball of radius ``bound`` (= radius + half length) holds it.
+    ``refine``: ``max(segment_segment_distance - radius, 0)``, exact."""
 
     def __init__(self, shapes: Sequence[Sphere | Capsule | Circle], index: Sequence[int], d: int) -> None:
         ends = [s.endpoints if isinstance(s, Capsule) else (s.center, s.center) for s in shapes]
         self.p0 = np.array([e[0] for e in ends]).reshape(-1, d)
         self.p1 = np.array([e[1] for e in ends]).reshape(-1, d)
         self.radius = np.array([s.radius for s in shapes], dtype=np.float64)
+        self.center = 0.5 * (self.p0 + self.p1)
+        self.inner = self.radius
+        self.bound = np.array([bounding_radius(s) for s in shapes], dtype=np.float64)
         self.index = np.asarray(index, dtype=np.int64)
 
-    def exact(self, a: np.ndarray, b: np.ndarray, sl: slice) -> np.ndarray:
-        """a, b: (k, L, 1, d) -> (k, L, p) distances to members ``sl``."""
-        dist = segment_segment_distance(a, b, self.p0[None, None, sl], self.p1[None, None, sl])
-        return np.maximum(dist - self.radius[None, None, sl], 0.0)
+    def refine(self, a: np.ndarray, b: np.ndarray, rows: np.ndarray, rounds: int) -> np.ndarray:
+        """Exact distances (n,) from segments [a_i, b_i] (n, d) to members rows_i."""
+        dist = segment_segment_distance(a, b, self.p0[rows], self.p1[rows])
+        return np.maximum(dist - self.radius[rows], 0.0)
 
 
 class _ConvexGroup:
     """Boxes / rectangles (``kind = 'box'``) or cylinders (``kind = 'cylinder'``): centers
-    (P, d), rotations (P, d, d), sizes, and bounding radii (P,) about the centers."""
+    (P, d), rotations (P, d, d), sizes; balls about the centers of radius ``inner`` (the
+    smallest half size) inside and ``bound`` (:func:`bounding_radius`) around each shape."""
 
     def __init__(self, kind: str, shapes: Sequence[Box | Rectangle | Cylinder], index: Sequence[int], d: int) -> None:
         self.kind = kind
@@ -406,9 +414,11 @@ class _ConvexGroup:
         self.index = np.asarray(index, dtype=np.int64)
         if kind == "box":
             self.half = np.array([s.half_extents for s in shapes if not isinstance(s, Cylinder)]).reshape(-1, d)
+            self.inner = self.half.min(axis=1)
         else:
             self.radius = np.array([s.radius for s in shapes if isinstance(s, Cylinder)], dtype=np.float64)
             self.half_length = np.array([0.5 * s.length for s in shapes if isinstance(s, Cylinder)], dtype=np.float64)
+            self.inner = np.minimum(self.radius, self.half_length)
 
     def point_distance(self, rows: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         """Exact distance function x (n, m, d) -> (n, m) to members ``rows`` (n,)."""
@@ -419,7 +429,7 @@ class _ConvexGroup:
         rad, hl = self.radius[rows], self.half_length[rows]
         return lambda x: _cylinder_point(x, c, rot, rad, hl)
 
-    def lower_bound(self, a: np.ndarray, b: np.ndarray, rows: np.ndarray, rounds: int) -> np.ndarray:
+    def refine(self, a: np.ndarray, b: np.ndarray, rows: np.ndarray, rounds: int) -> np.ndarray:
         """Certified lower bounds (n,) of dist([a_i, b_i], member rows_i), a, b (n, d)."""
         return _convex_segment_lb(self.point_distance(rows), a, b, rounds)
 
@@ -470,12 +480,8 @@ def segment_distance(shape: Shape, a, b, rounds: int = DEFAULT_ROUNDS) -> np.nda
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         raise InvalidInputError("segment ends must be finite")
     rounds = _rounds(rounds)
-    group = _single_group(shape)
     fa, fb = a.reshape(-1, shape.dim), b.reshape(-1, shape.dim)
-    if isinstance(group, _RoundGroup):
-        dist = np.maximum(segment_segment_distance(fa, fb, group.p0, group.p1) - group.radius[0], 0.0)
-    else:
-        dist = group.lower_bound(fa, fb, np.zeros(fa.shape[0], dtype=np.int64), rounds)
+    dist = _single_group(shape).refine(fa, fb, np.zeros(fa.shape[0], dtype=np.int64), rounds)
     return dist.reshape(a.shape[:-1])
 
 
@@ -511,19 +517,16 @@ class Scene:
         if len(self.names) != len(self.shapes):
             raise InvalidInputError(f"names must have {len(self.shapes)} entries, got {len(self.names)}")
         self.frame = str(frame)
-        round_idx = [i for i, s in enumerate(self.shapes) if isinstance(s, Sphere | Capsule | Circle)]
-        box_idx = [i for i, s in enumerate(self.shapes) if isinstance(s, Box | Rectangle)]
-        cyl_idx = [i for i, s in enumerate(self.shapes) if isinstance(s, Cylinder)]
-        pick = self._pick
-        self._round = _RoundGroup(pick(round_idx), round_idx, self.dim) if round_idx else None  # type: ignore[arg-type]
-        self._convex = [
-            _ConvexGroup(kind, pick(idx), idx, self.dim)  # type: ignore[arg-type]
-            for kind, idx in (("box", box_idx), ("cylinder", cyl_idx))
-            if idx
-        ]
-
-    def _pick(self, idx: Sequence[int]) -> list[Shape]:
-        return [self.shapes[i] for i in idx]
+        rounds = [(i, s) for i, s in enumerate(self.shapes) if isinstance(s, Sphere | Capsule | Circle)]
+        boxes = [(i, s) for i, s in enumerate(self.shapes) if isinstance(s, Box | Rectangle)]
+        cylinders = [(i, s) for i, s in enumerate(self.shapes) if isinstance(s, Cylinder)]
+        self._groups: list[_RoundGroup | _ConvexGroup] = []
+        if rounds:
+            self._groups.append(_RoundGroup([s for _, s in rounds], [i for i, _ in rounds], self.dim))
+        if boxes:
+            self._groups.append(_ConvexGroup("box", [s for _, s in boxes], [i for i, _ in boxes], self.dim))
+        if cylinders:
+            self._groups.append(_ConvexGroup("cylinder", [s for _, s in cylinders], [i for i, _ in cylinders], self.dim))
 
     def __len__(self) -> int:
         return len(self.shapes)
@@ -548,14 +551,15 @@ class Scene:
         proves the configuration free.  Exact for sphere / capsule / circle obstacles; for
         the others at most ``max_l |b_l - a_l| / (16 * 4**rounds)`` low.
 
-        Cheap rejection, without changing the result: the centre of each box / cylinder
-        lies in it, so ``u = dist(segment, centre) - rho`` is an upper bound of that pair's
-        clearance and ``max(dist(segment, centre) - R, 0) - rho`` (R = bounding radius) a
-        lower bound.  Pairs whose lower bound exceeds the smallest upper bound U of their
-        configuration cannot hold the minimum (their bound is > U >= the returned value,
-        since the pair attaining U is evaluated and its bound is <= U), so only pairs with
-        cheap bound <= U are refined.  Memory is chunked over configurations and obstacles
-        (temporaries of at most ~5e5 float64).
+        Cheap rejection, without changing the result: each shape holds the ball of radius
+        r_in about its centre c and lies in the ball of radius R about c, so with
+        ``e = dist(segment, c)`` the pair's clearance is at most ``max(e - r_in, 0) - rho``
+        and at least ``max(e - R, 0) - rho``.  Let U be the smallest such upper bound of a
+        configuration.  The pair attaining U has a cheap bound <= U, so it is refined and
+        its result is <= its clearance <= U; a pair whose cheap bound is > U can therefore
+        not hold the minimum, and only pairs with cheap bound <= U are refined (exactly for
+        spheres, capsules, circles, by sampling for the others).  Memory is chunked over
+        configurations and obstacles (temporaries of at most ~5e5 float64 each).
         """
         a = np.asarray(segments_a, dtype=np.float64)
         b = np.asarray(segments_b, dtype=np.float64)
@@ -575,38 +579,30 @@ class Scene:
         out = np.full(K, np.inf)
         if K == 0 or L == 0 or P == 0:
             return out
-        pc = int(max(1, min(P, _CHUNK_ELEMS // (L * d))))
-        kc = int(max(1, min(K, _CHUNK_ELEMS // (L * pc * d))))
+        kc = int(max(1, min(K, _CHUNK_ELEMS // (L * P))))
+        pc = int(max(1, _CHUNK_ELEMS // (kc * L * d)))
         rows_per_block = max(1, _CHUNK_ELEMS // (SEGMENT_SAMPLES * d))
         for k0 in range(0, K, kc):
             A, B = a[k0 : k0 + kc, :, None, :], b[k0 : k0 + kc, :, None, :]
+            upper = np.full(A.shape[0], np.inf)
+            centre_dist = []
+            for g in self._groups:
+                dc = np.concatenate([_point_segment(g.center[None, None, p0 : p0 + pc], A, B) for p0 in range(0, len(g.index), pc)], axis=2)
+                up = np.maximum(dc - g.inner[None, None, :], 0.0) - rho[None, :, None]
+                up[:, allow[:, g.index]] = np.inf
+                np.minimum(upper, up.min(axis=(1, 2)), out=upper)
+                centre_dist.append(dc)
             best = np.full(A.shape[0], np.inf)
-            if self._round is not None:
-                g = self._round
-                for p0 in range(0, len(g.index), pc):
-                    sl = slice(p0, p0 + pc)
-                    val = g.exact(A, B, sl) - rho[None, :, None]
-                    val[:, allow[:, g.index[sl]]] = np.inf
-                    np.minimum(best, val.min(axis=(1, 2)), out=best)
-            upper = best.copy()
-            for cg in self._convex:
-                for p0 in range(0, len(cg.index), pc):
-                    sl = slice(p0, p0 + pc)
-                    val = _point_segment(cg.center[None, None, sl], A, B) - rho[None, :, None]
-                    val[:, allow[:, cg.index[sl]]] = np.inf
-                    np.minimum(upper, val.min(axis=(1, 2)), out=upper)
-            for cg in self._convex:
-                for p0 in range(0, len(cg.index), pc):
-                    sl = slice(p0, p0 + pc)
-                    cheap = np.maximum(_point_segment(cg.center[None, None, sl], A, B) - cg.bound[None, None, sl], 0.0)
-                    cand = cheap - rho[None, :, None] <= upper[:, None, None]
-                    cand[:, allow[:, cg.index[sl]]] = False
-                    ki, li, pi = np.nonzero(cand)
-                    for r0 in range(0, ki.shape[0], rows_per_block):
-                        r = slice(r0, r0 + rows_per_block)
-                        lb = cg.lower_bound(A[ki[r], li[r], 0], B[ki[r], li[r], 0], pi[r] + p0, rounds)
-                        val = np.maximum(lb, cheap[ki[r], li[r], pi[r]]) - rho[li[r]]
-                        np.minimum.at(best, ki[r], val)
+            for g, dc in zip(self._groups, centre_dist):
+                cheap = np.maximum(dc - g.bound[None, None, :], 0.0)
+                cand = cheap - rho[None, :, None] <= upper[:, None, None]
+                cand[:, allow[:, g.index]] = False
+                ki, li, pi = np.nonzero(cand)
+                for r0 in range(0, ki.shape[0], rows_per_block):
+                    r = slice(r0, r0 + rows_per_block)
+                    lb = g.refine(A[ki[r], li[r], 0], B[ki[r], li[r], 0], pi[r], rounds)
+                    val = np.maximum(lb, cheap[ki[r], li[r], pi[r]]) - rho[li[r]]
+                    np.minimum.at(best, ki[r], val)
             out[k0 : k0 + kc] = best
         return out
 
