@@ -548,8 +548,10 @@ class Scene:
         Returns ``min_{l, p} (lower bound of dist(segment_l, shape_p)) - rho_l``; ``+inf``
         without obstacles or elements.  The true clearance ``min dist(capsule_l, shape_p)``
         equals ``min dist(segment_l, shape_p) - rho_l`` where positive, so a positive result
-        proves the configuration free.  Exact for sphere / capsule / circle obstacles; for
-        the others at most ``max_l |b_l - a_l| / (16 * 4**rounds)`` low.
+        proves the configuration free.  Distances are between solid sets, so a touching or
+        penetrating pair gives ``-rho_l`` (not a signed depth as in ``geometry.clearance``).
+        Exact for sphere / capsule / circle obstacles; for the others at most
+        ``max_l |b_l - a_l| / (16 * 4**rounds)`` low.
 
         Cheap rejection, without changing the result: each shape holds the ball of radius
         r_in about its centre c and lies in the ball of radius R about c, so with

@@ -439,7 +439,7 @@ def test_scene_lower_bound_against_pairwise_reference():
         assert true - got[k] <= slack + 1e-9
 
 
-def test_scene_chunking_and_pruning_do_not_change_result(monkeypatch):
+def test_scene_chunking_does_not_change_result(monkeypatch):
     rng = np.random.default_rng(13)
     scene, _ = mixed_scene(rng, n_each=6)
     a = rng.uniform(-3, 3, (40, 4, 3))
