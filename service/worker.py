@@ -1,4 +1,5 @@
-"""The loop of a solver worker process: receive ``(operation, request_json, budget_s)``, answer
+"""The loop of a solver worker process: receive ``(operation, request_json, budget_s)``, acknowledge
+it with ``("started",)`` (the pool then knows the request ran on this worker), answer
 ``("ok", response_json)`` or ``("error", code, message, data)``."""
 
 from __future__ import annotations
@@ -6,12 +7,14 @@ from __future__ import annotations
 import json
 import traceback
 from multiprocessing.connection import Connection
+from typing import cast
 
 import numpy as np
 from ftplan.solver.errors import FtplanError
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from . import operations
+from .pool import STARTED
 
 
 def warm_up() -> None:
@@ -39,9 +42,11 @@ def _jsonable(data: dict) -> dict:
 
 def handle(operation: str, payload: str, budget_s: float) -> tuple:
     """Run one operation on a JSON request (already validated by the app) and encode the reply."""
+    if operation not in operations.OPERATIONS:
+        return ("error", "internal", f"unknown operation {operation!r}", {})
     model, handler = operations.OPERATIONS[operation]
     try:
-        req = model.model_validate_json(payload)
+        req = cast("type[BaseModel]", model).model_validate_json(payload)
         resp = operations.call_with_budget(handler, req, budget_s)
         return ("ok", resp.model_dump_json())
     except FtplanError as exc:
@@ -63,6 +68,7 @@ def serve(conn: Connection, warm: bool = True) -> None:  # pragma: no cover - ru
             return
         if msg is None:
             return
+        conn.send(STARTED)
         operation, payload, budget_s = msg
         if operation == "__crash__":  # fault injection for tests
             import os
