@@ -2,29 +2,65 @@
 
 ``ftplan OPERATION [FILE|-] [--jsonl]`` reads one JSON request (or, with ``--jsonl``, one request
 per line, answering one JSON line each) and prints the JSON response.  Requests and responses are
-the models of :mod:`ftplan.service.schemas`, the same ones the HTTP API serves.
+the models of :mod:`ftplan.service.schemas`, the same ones the HTTP API serves, and the answers come
+from the same :mod:`ftplan.service.operations` functions.
+
+Input is read as bytes and decoded as UTF-8 (per line with ``--jsonl``); a leading UTF-8 byte order
+mark is stripped.  Bad input (unreadable file, invalid UTF-8, invalid or too deeply nested JSON, a
+request the schema or the solver rejects) gets one line on stderr and exit status 2, never a
+traceback; an internal failure gets one line and status 70.
+
+With ``--jsonl`` every non-blank line gets exactly one answer line, in order: the response, or an
+error record ``{"error": {"code": ..., "detail": ..., "line": N}}`` (``N`` counts from 1, blank
+lines included; blank lines are not requests and get no answer).  The stream goes on after a failed
+line; the exit status at the end is 70 if any line failed internally, else 2 if any line was bad
+input, else 0.
 
 Other commands: ``ftplan robots`` (the presets), ``ftplan demo`` (a printed self-motion analysis).
-
-Bad input gets a one-line error on stderr and exit status 2 (with ``--jsonl`` an
-``{"error": ...}`` line for that request, and status 2 at the end), never a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import sys
-from typing import Any, TextIO
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any, BinaryIO, cast
 
 import numpy as np
 from ftplan.solver.errors import FtplanError
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from . import operations
 
+EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 70
+BOM = b"\xef\xbb\xbf"
+
+EXIT_STATUS_HELP = (
+    "exit status: 0 answered; 2 bad input (with --jsonl: some line was bad input); "
+    "70 internal failure (with --jsonl: some line failed internally, which takes precedence over 2)"
+)
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Why a request got no response: ``code`` (``invalid-encoding``, ``invalid-json``,
+    ``invalid-request``, a solver error code such as ``unreachable-target``, or ``internal``)
+    and a one-line ``detail``."""
+
+    code: str
+    detail: str
+
+    @property
+    def internal(self) -> bool:
+        return self.code == "internal"
+
+    def line(self) -> str:
+        return f"{self.code}: {self.detail}"
 
 
 def _validation_message(exc: ValidationError) -> str:
@@ -41,60 +77,101 @@ def _reject_constant(name: str) -> Any:
 
 
 def parse_json(text: str) -> Any:
-    """Strict JSON: NaN and Infinity are rejected (they are not JSON)."""
-    return json.loads(text, parse_constant=_reject_constant)
+    """Strict JSON: NaN and Infinity are rejected (they are not JSON); nesting deeper than the
+    interpreter's recursion limit is a ValueError, not a RecursionError."""
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise ValueError("the JSON is nested too deeply") from None
 
 
-def run_one(operation: str, text: str) -> tuple[str | None, str | None]:
-    """Run one request; returns ``(response_json, None)`` or ``(None, error_message)``."""
+def decode(data: bytes) -> str:
+    """UTF-8 text of ``data`` without a leading byte order mark (UnicodeDecodeError if invalid)."""
+    return data.removeprefix(BOM).decode("utf-8")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def run_request(operation: str, data: bytes) -> tuple[str, None] | tuple[None, Failure]:
+    """Run one request given as bytes; returns ``(response_json, None)`` or ``(None, failure)``."""
     model, handler = operations.OPERATIONS[operation]
+    try:
+        text = decode(data)
+    except UnicodeDecodeError as exc:
+        return None, Failure("invalid-encoding", f"invalid UTF-8 at byte {exc.start}: {exc.reason}")
     try:
         payload = parse_json(text)
     except ValueError as exc:
-        return None, f"invalid JSON: {exc}"
+        return None, Failure("invalid-json", _one_line(f"invalid JSON: {exc}"))
     try:
-        req = model.model_validate(payload)
-        resp = handler(req)
+        req = cast("type[BaseModel]", model).model_validate(payload)
+        return handler(req).model_dump_json(), None
     except ValidationError as exc:
-        return None, _validation_message(exc)
+        return None, Failure("invalid-request", _one_line(_validation_message(exc)))
     except FtplanError as exc:
-        return None, f"{exc.code}: {exc.message}"
-    return resp.model_dump_json(), None
+        return None, Failure(exc.code, _one_line(exc.message))
+    except Exception as exc:  # a bug: this request's failure, never a traceback
+        return None, Failure("internal", _one_line(f"{type(exc).__name__}: {exc}"))
 
 
-def _read(path: str) -> TextIO:
-    if path == "-":
-        return sys.stdin
-    return open(path, encoding="utf-8")
+def _binary_stdin() -> BinaryIO:
+    buffer = getattr(sys.stdin, "buffer", None)
+    if buffer is not None:
+        return buffer
+    # a text stream without bytes underneath (tests): its text, encoded again
+    return io.BytesIO(sys.stdin.read().encode("utf-8", "surrogatepass"))
+
+
+def _open(path: str) -> BinaryIO:
+    return _binary_stdin() if path == "-" else open(path, "rb")
+
+
+def _records(stream: BinaryIO) -> Iterator[tuple[int, bytes]]:
+    """``(line number, bytes)`` of the non-blank lines, the byte order mark stripped from the first."""
+    for lineno, raw in enumerate(stream, 1):
+        if lineno == 1:
+            raw = raw.removeprefix(BOM)
+        if raw.strip():
+            yield lineno, raw
 
 
 def _serve_operation(args: argparse.Namespace) -> int:
+    op = args.operation
     try:
-        stream = _read(args.file)
+        stream = _open(args.file)
     except OSError as exc:
         print(f"ftplan: cannot read {args.file}: {exc.strerror}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    with stream:
+    try:
         if not args.jsonl:
-            out, err = run_one(args.operation, stream.read())
-            if err:
-                print(f"ftplan {args.operation}: {err}", file=sys.stderr)
+            try:
+                data = stream.read()
+            except OSError as exc:
+                print(f"ftplan: cannot read {args.file}: {exc.strerror}", file=sys.stderr)
                 return EXIT_BAD_INPUT
+            out, failure = run_request(op, data)
+            if failure is not None:
+                print(f"ftplan {op}: {failure.line()}", file=sys.stderr)
+                return EXIT_INTERNAL if failure.internal else EXIT_BAD_INPUT
             print(out)
-            return 0
-        status = 0
-        for lineno, line in enumerate(stream, 1):
-            if not line.strip():
-                continue
-            out, err = run_one(args.operation, line)
-            if err:
-                print(json.dumps({"error": err, "line": lineno}))
-                print(f"ftplan {args.operation}: line {lineno}: {err}", file=sys.stderr)
-                status = EXIT_BAD_INPUT
+            return EXIT_OK
+        status = EXIT_OK
+        for lineno, raw in _records(stream):
+            out, failure = run_request(op, raw)
+            if failure is not None:
+                record = {"error": {"code": failure.code, "detail": failure.detail, "line": lineno}}
+                print(json.dumps(record))
+                print(f"ftplan {op}: line {lineno}: {failure.line()}", file=sys.stderr)
+                status = EXIT_INTERNAL if failure.internal else max(status, EXIT_BAD_INPUT)
             else:
                 print(out)
             sys.stdout.flush()
         return status
+    finally:
+        if stream is not getattr(sys.stdin, "buffer", None):
+            stream.close()
 
 
 def demo() -> int:
@@ -122,12 +199,16 @@ def demo() -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ftplan", description="failure-tolerant motion planning for redundant arms")
+    parser = argparse.ArgumentParser(prog="ftplan", description="failure-tolerant motion planning for redundant arms",
+                                     epilog=EXIT_STATUS_HELP)
     sub = parser.add_subparsers(dest="command", required=True)
     for name in operations.OPERATIONS:
-        p = sub.add_parser(name, help=f"run the {name} operation on a JSON request")
+        p = sub.add_parser(name, help=f"run the {name} operation on a JSON request", epilog=EXIT_STATUS_HELP,
+                           description=f"Run the {name} operation on a JSON request (UTF-8, a leading BOM is "
+                           'stripped). With --jsonl: one request per line, one answer line each, in order; a failed '
+                           'line answers {"error": {"code", "detail", "line"}} and the stream goes on.')
         p.add_argument("file", nargs="?", default="-", help="request file, or - for stdin (default)")
-        p.add_argument("--jsonl", action="store_true", help="one request per line, one response line each")
+        p.add_argument("--jsonl", action="store_true", help="one request per line, one response (or error record) line each")
         p.set_defaults(operation=name)
     sub.add_parser("robots", help="list the robot presets with their parameters")
     sub.add_parser("demo", help="print a self-motion and joint-constraint analysis")

@@ -37,8 +37,10 @@ def planar_jacobian(lengths, theta):
 
 
 def run(capsys, monkeypatch, argv, stdin_text=None):
+    """Run ``main(argv)`` with ``stdin_text`` (str, or bytes as they would come from a pipe) on stdin."""
     if stdin_text is not None:
-        monkeypatch.setattr(sys, "stdin", io.StringIO(stdin_text))
+        data = stdin_text.encode() if isinstance(stdin_text, str) else stdin_text
+        monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data), encoding="utf-8"))
     code = main(argv)
     out, err = capsys.readouterr()
     return code, out, err
@@ -139,8 +141,9 @@ def test_jsonl_two_good_one_bad(capsys, monkeypatch):
     assert len(lines) == 3
     parsed = [json.loads(line) for line in lines]
     assert "k_fm" in parsed[0] and "k_fm" in parsed[2]
-    assert set(parsed[1]) >= {"error"} and parsed[1].get("line") == 2
-    assert "preset" in parsed[1]["error"]
+    assert set(parsed[1]) == {"error"} and set(parsed[1]["error"]) == {"code", "detail", "line"}
+    assert parsed[1]["error"]["line"] == 2 and parsed[1]["error"]["code"] == "invalid-request"
+    assert "preset" in parsed[1]["error"]["detail"]
     # the good answers are right (independent Jacobian)
     J = planar_jacobian(np.full(3, 100.0), np.array([0.5, -1.0, 2.2]))
     kfm = min(np.linalg.svd(np.delete(J, f, axis=1), compute_uv=False)[-1] for f in range(3))
@@ -196,6 +199,120 @@ def test_robots_in_process(capsys, monkeypatch):
     assert robots["puma560"]["parameters"]["tool"] == [0.0, 0.0, 0.1]
 
 
+# ------------------------------------------------------------------ encodings, nesting, streams
+FT_REQ = {"robot": {"preset": "planar3-100"}, "configurations": [[0.5, -1.0, 2.2]]}
+DEEP = b'{"robot": {"preset": "planar3"}, "target": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"
+BAD_UTF8 = b'{"robot": {"preset": "planar3"}, "target": [1, 0], "note": "\xff\xfe"}'
+
+
+def _kfm(q):
+    """k_fm of planar3-100 at q: the smallest singular value over the locked-joint Jacobians."""
+    J = planar_jacobian(np.full(3, 100.0), np.asarray(q, float))
+    return min(np.linalg.svd(np.delete(J, f, axis=1), compute_uv=False)[-1] for f in range(3))
+
+
+def _bad_input_or_fail(code, out, err, keyword):
+    assert code == 2 and out == "" and "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert keyword.lower() in lines[0].lower(), lines[0]
+
+
+@pytest.mark.parametrize("via", ["stdin", "file"])
+@pytest.mark.parametrize(("data", "keyword"), [(DEEP, "nested too deeply"), (BAD_UTF8, "UTF-8")], ids=["deep", "utf8"])
+def test_deep_nesting_and_invalid_utf8_are_bad_input(data, keyword, via, capsys, monkeypatch, tmp_path):
+    if via == "stdin":
+        code, out, err = run(capsys, monkeypatch, ["self-motion"], data)
+    else:
+        f = tmp_path / "req.json"
+        f.write_bytes(data)
+        code, out, err = run(capsys, monkeypatch, ["self-motion", str(f)])
+    _bad_input_or_fail(code, out, err, keyword)
+
+
+@pytest.mark.parametrize("via", ["stdin", "file", "jsonl"])
+def test_leading_bom_is_stripped(via, capsys, monkeypatch, tmp_path):
+    data = b"\xef\xbb\xbf" + json.dumps(FT_REQ).encode()
+    if via == "file":
+        f = tmp_path / "req.json"
+        f.write_bytes(data)
+        code, out, err = run(capsys, monkeypatch, ["failure-tolerance", str(f)])
+    else:
+        argv = ["failure-tolerance"] + (["--jsonl"] if via == "jsonl" else [])
+        code, out, err = run(capsys, monkeypatch, argv, data + b"\n")
+    assert code == 0, err
+    assert json.loads(out)["k_fm"][0] == pytest.approx(_kfm(FT_REQ["configurations"][0]), rel=1e-9)
+
+
+def test_jsonl_invalid_utf8_line_gets_its_own_error_record(capsys, monkeypatch, tmp_path):
+    q1, q3 = [0.1, 0.2, 0.3], [0.5, -1.0, 2.2]
+    f = tmp_path / "reqs.jsonl"
+    f.write_bytes(b"\n".join([
+        json.dumps({**FT_REQ, "configurations": [q1]}).encode(),
+        b'{"robot": {"preset": "planar3\xff"}, "configurations": [[0, 0, 0]]}',
+        b"",  # blank: not a request, no answer
+        json.dumps({**FT_REQ, "configurations": [q3]}).encode(),
+    ]) + b"\n")
+    code, out, err = run(capsys, monkeypatch, ["failure-tolerance", "--jsonl", str(f)])
+    assert code == 2
+    parsed = [json.loads(line) for line in out.strip().splitlines()]
+    assert len(parsed) == 3
+    assert parsed[0]["k_fm"][0] == pytest.approx(_kfm(q1), rel=1e-9)
+    assert parsed[1]["error"]["code"] == "invalid-encoding" and parsed[1]["error"]["line"] == 2
+    assert "UTF-8" in parsed[1]["error"]["detail"]
+    assert parsed[2]["k_fm"][0] == pytest.approx(_kfm(q3), rel=1e-9)
+    assert len(err.strip().splitlines()) == 1 and "line 2" in err and "Traceback" not in err
+
+
+def _explode_on_first_joint(value):
+    """Make failure-tolerance fail inside the solver (a bug) for configurations starting at ``value``."""
+    from ftplan.service import operations
+
+    model, handler = operations.OPERATIONS["failure-tolerance"]
+
+    def broken(req):
+        if req.configurations[0][0] == value:
+            raise ZeroDivisionError("simulated solver bug")
+        return handler(req)
+
+    return {**operations.OPERATIONS, "failure-tolerance": (model, broken)}
+
+
+def test_jsonl_internal_failure_is_that_lines_record_and_the_stream_goes_on(capsys, monkeypatch):
+    from ftplan.service import operations
+
+    monkeypatch.setattr(operations, "OPERATIONS", _explode_on_first_joint(0.25))
+    lines = [json.dumps({**FT_REQ, "configurations": [q]}) for q in ([0.1, 0.2, 0.3], [0.25, 0, 0], [0.5, -1.0, 2.2])]
+    bad = json.dumps({"robot": {"preset": "nope"}, "configurations": [[0, 0, 0]]})
+    code, out, err = run(capsys, monkeypatch, ["failure-tolerance", "--jsonl"], "\n".join([*lines, bad]) + "\n")
+    assert code == 70  # an internal failure outranks bad input
+    parsed = [json.loads(line) for line in out.strip().splitlines()]
+    assert len(parsed) == 4
+    assert parsed[0]["k_fm"][0] == pytest.approx(_kfm([0.1, 0.2, 0.3]), rel=1e-9)
+    assert parsed[1] == {"error": {"code": "internal", "detail": "ZeroDivisionError: simulated solver bug", "line": 2}}
+    assert parsed[2]["k_fm"][0] == pytest.approx(_kfm([0.5, -1.0, 2.2]), rel=1e-9)
+    assert parsed[3]["error"]["code"] == "invalid-request" and parsed[3]["error"]["line"] == 4
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 2
+
+
+def test_single_request_internal_failure_exits_70(capsys, monkeypatch):
+    from ftplan.service import operations
+
+    monkeypatch.setattr(operations, "OPERATIONS", _explode_on_first_joint(0.25))
+    code, out, err = run(capsys, monkeypatch, ["failure-tolerance"], json.dumps({**FT_REQ, "configurations": [[0.25, 0, 0]]}))
+    assert code == 70 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "internal" in err and "Traceback" not in err
+
+
+def test_help_names_the_exit_statuses(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["failure-tolerance", "--help"])
+    assert info.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "exit status: 0" in out and "2 bad input" in out and "70 internal failure" in out
+    assert '{"error": {"code", "detail", "line"}}' in out
+
+
 # ------------------------------------------------------------------------- console script
 def test_console_script_robots_and_error():
     assert FTPLAN.exists(), FTPLAN
@@ -213,3 +330,12 @@ def test_console_script_robots_and_error():
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert "reach" in p.stderr
+
+
+def test_console_script_reads_bytes():
+    """Real pipes: invalid UTF-8 and deep nesting are bad input (2); a BOM is accepted."""
+    for data, code in ((BAD_UTF8, 2), (DEEP, 2), (b"\xef\xbb\xbf" + json.dumps(FT_REQ).encode(), 0)):
+        p = subprocess.run([str(FTPLAN), "failure-tolerance"], input=data, capture_output=True, timeout=60)
+        assert p.returncode == code, p.stderr
+        assert b"Traceback" not in p.stderr
+        assert len(p.stderr.strip().splitlines()) == (1 if code else 0)
