@@ -8,9 +8,9 @@ is *saturated* and the caller answers 503), then runs until its deadline.
 Time budget: the deadline of a request is ``t0 + budget_s`` with ``t0`` the moment :meth:`WorkerPool.run`
 is called, so time spent waiting in the queue counts against the budget.  The worker is told the
 budget that remains when it receives the request (the solver stops itself at it where it can); the
-pool answers :class:`PoolTimeout` at the deadline (plus ``grace_s``, 0.05 s by default, for a solver
-that stops itself right at its budget) and kills and replaces an overrunning worker in the
-background, after the answer.
+pool answers :class:`PoolTimeout` at the deadline.  After that answer, in the background, the worker
+gets ``grace_s`` more seconds to finish (then it simply returns to the pool); a worker still
+running then is killed and replaced.
 
 Healing: a monitor task started by :meth:`WorkerPool.start` checks every ``monitor_interval_s``
 whether an idle worker died (killed by the OOM killer, ``kill -9``, ...) and replaces it, so
@@ -47,7 +47,8 @@ class PoolTimeout(Exception):
 
     ``phase`` is ``"queued"`` when it never started on a worker (it waited for an idle worker
     past the budget: queue time counts against the budget) and ``"running"`` when it ran past the
-    budget on a worker (that worker is killed and replaced in the background).  ``budget_s`` is
+    budget on a worker (that worker is given ``WorkerPool.grace_s`` more seconds in the background,
+    then killed and replaced).  ``budget_s`` is
     the budget in seconds, ``elapsed_s`` the seconds from the call of :meth:`WorkerPool.run` to
     this exception."""
 
@@ -56,7 +57,7 @@ class PoolTimeout(Exception):
         self.budget_s = budget_s
         self.elapsed_s = elapsed_s
         if phase == "running":
-            message = f"the request ran past its time budget of {budget_s:g} s; its worker is being replaced"
+            message = f"the request ran past its time budget of {budget_s:g} s"
         else:
             message = (f"the request waited in the queue past its time budget of {budget_s:g} s; "
                        "queue time counts against the budget")
@@ -84,6 +85,7 @@ class _Worker:
     process: Any
     conn: Connection
     state: State = "starting"
+    started: bool = False  # the current request was acknowledged (written by the exchange thread)
     successor: bool = False  # the first successor of a retired worker (not one after a failed start)
 
 
@@ -94,15 +96,17 @@ Outcome = tuple[Literal["reply", "not-started", "died", "timeout"], Any]
 class WorkerPool:
     """``size`` worker processes, ``max_queue`` waiting requests.
 
-    Budget: :meth:`run` answers by ``budget_s + grace_s`` seconds after it was called, and queue
-    time counts against the budget: a request that waits for an idle worker has that much less
-    time to run, and one that is still waiting at its deadline gets ``PoolTimeout(phase="queued")``
-    without touching any worker.  A worker past a request's deadline is killed and replaced in the
-    background (``replaced`` counts these replacements and those of dead workers, nothing else).
+    Budget: :meth:`run` answers within ``budget_s`` seconds of its call, and queue time counts
+    against the budget: a request that waits for an idle worker has that much less time to run, and
+    one still waiting at its deadline gets ``PoolTimeout(phase="queued")`` without touching any
+    worker.  A request still running at its deadline gets ``PoolTimeout(phase="running")``; its
+    worker may finish within ``grace_s`` more seconds (then it serves again), otherwise it is killed
+    and replaced in the background.  ``replaced`` counts these replacements and those of dead
+    workers, nothing else.
 
     Every state change happens on the event loop of :meth:`start`; threads only block on pipes."""
 
-    def __init__(self, size: int = 2, max_queue: int = 8, grace_s: float = 0.05, warm: bool = True,
+    def __init__(self, size: int = 2, max_queue: int = 8, grace_s: float = 1.0, warm: bool = True,
                  monitor_interval_s: float = 0.2) -> None:
         self.size = max(1, size)
         self.max_queue = max(0, max_queue)
@@ -282,19 +286,19 @@ class WorkerPool:
 
     def _exchange(self, w: _Worker, message: tuple, deadline: float) -> Outcome:
         """Send one request and wait for its reply until ``deadline + grace_s`` (in a thread)."""
-        started = False
+        w.started = False
         try:
             w.conn.send(message)
             while True:
                 if not w.conn.poll(max(0.0, deadline + self.grace_s - time.monotonic())):
-                    return ("timeout", started)
+                    return ("timeout", w.started)
                 reply = w.conn.recv()
                 if reply == STARTED:
-                    started = True
+                    w.started = True
                     continue
                 return ("reply", reply)
         except (EOFError, OSError):
-            return ("died", True) if started else ("not-started", None)
+            return ("died", True) if w.started else ("not-started", None)
 
     def _settle(self, w: _Worker, outcome: Outcome) -> None:
         """Return ``w`` to the idle queue after a reply, otherwise retire it."""
@@ -333,7 +337,11 @@ class WorkerPool:
             message = (operation, payload, max(0.0, deadline - time.monotonic()))
             fut = loop.run_in_executor(self._threads, self._exchange, w, message, deadline)
             try:
-                outcome = await asyncio.shield(fut)
+                outcome = await asyncio.wait_for(asyncio.shield(fut), timeout=max(0.0, deadline - time.monotonic()))
+            except TimeoutError:
+                # answer now; the worker gets grace_s more, then is settled in the background
+                fut.add_done_callback(functools.partial(self._settle_later, w))
+                raise PoolTimeout("running" if w.started else "queued", budget_s, time.monotonic() - t0) from None
             except asyncio.CancelledError:
                 # the caller went away: let the worker finish, then settle it in the background
                 fut.add_done_callback(functools.partial(self._settle_later, w))

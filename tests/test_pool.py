@@ -136,6 +136,27 @@ def test_timeout_while_running_is_raised_at_the_budget():
     asyncio.run(go())
 
 
+def test_worker_finishing_within_the_grace_is_not_replaced():
+    async def go():
+        pool = WorkerPool(1, warm=False, grace_s=5.0)
+        await pool.start()
+        try:
+            pid = pool._workers[0].process.pid
+            t0 = time.monotonic()
+            with pytest.raises(PoolTimeout) as info:
+                await pool.run("__sleep__", "1.5", 0.5)
+            assert time.monotonic() - t0 < 0.5 + 0.5
+            assert info.value.phase == "running"
+            assert pool.busy == 1  # still finishing its request, in the background
+            assert await _until(lambda: pool.busy == 0, 10.0)
+            assert pool.replaced == 0 and pool._workers[0].process.pid == pid
+            _check_ft_reply(await pool.run("failure-tolerance", FT, 30))
+        finally:
+            await pool.stop()
+
+    asyncio.run(go())
+
+
 def test_real_slow_request_answers_at_the_budget():
     async def go():
         pool = WorkerPool(1, warm=False)
