@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import io
 import math
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -24,10 +25,6 @@ from matplotlib.patches import Circle, Rectangle
 MEDIA = {"image/svg+xml": "svg", "image/png": "png"}
 
 
-class FigureUnavailable(ValueError):
-    """The requested figure cannot be drawn for this request (e.g. a workspace view of a spatial arm)."""
-
-
 def _render(fig: Figure, fmt: str) -> bytes:
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
@@ -35,35 +32,28 @@ def _render(fig: Figure, fmt: str) -> bytes:
     return buf.getvalue()
 
 
-def _planar_points(links: np.ndarray, q: np.ndarray) -> np.ndarray:
-    phi = np.cumsum(q, axis=-1)
-    steps = links[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
-    return np.concatenate([np.zeros(q.shape[:-1] + (1, 2)), np.cumsum(steps, axis=-2)], axis=-2)
-
-
-def plan_workspace(links, obstacles, start, goal, plan: dict, fmt: str = "svg") -> bytes:
-    """Workspace view of a planar plan: obstacles (circles), start and goal, nominal path poses."""
-    links = np.asarray(links, float)
+def plan_workspace(figure: dict, obstacles: list[dict], start, goal, fmt: str = "svg") -> bytes:
+    """Workspace view of a planar plan: obstacles (circles), start and goal, the arm at poses along
+    the nominal path and the tool's path.  ``figure`` is a ``PlanWorkspaceFigure`` (the joint points
+    were computed by the solver in the worker)."""
     fig = Figure(figsize=(6, 6))
     ax = fig.add_subplot(1, 1, 1)
-    reach = float(links.sum())
+    reach = float(figure["reach"])
     ax.add_patch(Circle((0, 0), reach, fill=False, ls="--", lw=0.8, color="0.6"))
     for o in obstacles:
         ax.add_patch(Circle(tuple(o["center"]), o["radius"], color="tab:red", alpha=0.5))
-    path = np.asarray(plan.get("path") or [], float)
-    if len(path):
-        idx = np.unique(np.linspace(0, len(path) - 1, min(len(path), 12)).round().astype(int))
-        P = _planar_points(links, path[idx])
-        for k, pts in enumerate(P):
-            ax.plot(pts[:, 0], pts[:, 1], "-o", ms=2.5, lw=1.4, color=(0.1, 0.3, 0.8, 0.25 + 0.75 * k / max(len(P) - 1, 1)))
-        tipline = _planar_points(links, path)[:, -1]
+    poses = [np.asarray(p, float) for p in figure["poses"]]
+    for k, pts in enumerate(poses):
+        ax.plot(pts[:, 0], pts[:, 1], "-o", ms=2.5, lw=1.4, color=(0.1, 0.3, 0.8, 0.25 + 0.75 * k / max(len(poses) - 1, 1)))
+    tipline = np.asarray(figure["tip_path"], float)
+    if len(tipline):
         ax.plot(tipline[:, 0], tipline[:, 1], "-", lw=1, color="tab:blue")
     ax.plot(*start, "s", color="tab:green", ms=8, label="start")
     ax.plot(*goal, "*", color="tab:orange", ms=12, label="goal")
     ax.set_aspect("equal")
     ax.set_xlim(-reach * 1.05, reach * 1.05)
     ax.set_ylim(-reach * 1.05, reach * 1.05)
-    ax.set_title(f"{plan.get('status', '')}")
+    ax.set_title(f"{figure['plan'].get('status', '')}")
     ax.legend(loc="upper right", fontsize=8)
     return _render(fig, fmt)
 
@@ -97,7 +87,7 @@ def plan_joint_space(plan: dict, recovery: dict | None = None, fmt: str = "svg")
             b = np.linspace(lo[others[1]], hi[others[1]], 2)
             A, B = np.meshgrid(a, b)
             C = np.full_like(A, ts[i])
-            XYZ = [None, None, None]
+            XYZ: list[Any] = [None, None, None]
             XYZ[i], XYZ[others[0]], XYZ[others[1]] = C, A, B
             ax.plot_surface(*XYZ, color=color, alpha=0.12)
     if recovery:

@@ -14,6 +14,7 @@ from ftplan.solver import control
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import Plan, PlanOptions, plan, recovery_path
+from pydantic import BaseModel
 
 from . import schemas as S
 
@@ -183,6 +184,20 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
     )
 
 
+def plan_workspace_figure_op(req: S.PlanRequest) -> S.PlanWorkspaceFigure:
+    """The plan and the arm's joint points along its path, for the workspace figure (planar arms)."""
+    robot = build_robot(req.robot)
+    if robot.kind != "planar":
+        raise InvalidInputError("no figure for this request: the workspace view is drawn for planar arms; use view=joint_space")
+    resp = plan_op(req)
+    path = np.asarray(resp.path, dtype=float).reshape(-1, robot.n)
+    points = solver.joint_points(robot, path) if len(path) else np.zeros((0, robot.n + 1, 2))
+    idx = np.unique(np.linspace(0, len(path) - 1, min(len(path), 12)).round().astype(int))
+    return S.PlanWorkspaceFigure(
+        plan=resp, reach=float(np.sum(robot.link_lengths)), poses=points[idx].tolist(), tip_path=_rows(points[:, -1]),
+    )
+
+
 def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse:
     robot, p = _plan(req)
     f = req.failure
@@ -198,7 +213,28 @@ def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse:
     return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)
 
 
+#: time budget of each task point's approach in the simulated trajectory, seconds
+SEGMENT_TIME_S = 10.0
+
+
+def trajectory_steps_bound(n_points: int, dt: float, failure: bool) -> int:
+    """Worst-case number of control steps of :func:`ftplan.solver.control.trajectory`: each task
+    point gets at most ``SEGMENT_TIME_S`` of task-space tracking plus ``SEGMENT_TIME_S`` of joint-space
+    approach to its witness; a failure adds at most one recovery approach (``SEGMENT_TIME_S``) per
+    point after it, the point in progress included.  Duration bound
+    ``T = (2 K + [failure]) SEGMENT_TIME_S`` for K points; steps ``ceil(T / dt)``."""
+    duration = (2 * n_points + (1 if failure else 0)) * SEGMENT_TIME_S
+    return math.ceil(duration / dt)
+
+
 def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
+    steps = trajectory_steps_bound(len(req.task_points), req.dt, req.failure is not None)
+    if steps > S.MAX_TRAJECTORY_STEPS:
+        raise InvalidInputError(
+            f"dt = {req.dt:g} s with {len(req.task_points)} task point(s) may need up to {steps} control steps "
+            f"(each point has up to {2 * SEGMENT_TIME_S:g} s); the limit is {S.MAX_TRAJECTORY_STEPS}: use a larger dt or fewer points",
+            steps=steps, max_steps=S.MAX_TRAJECTORY_STEPS,
+        )
     robot = build_robot(req.robot)
     pts = np.array([_check_target(robot, p, f"task point {k}") for k, p in enumerate(req.task_points)])
     if len(req.start_configuration) != robot.n:
@@ -215,7 +251,7 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
         failure = (req.failure.joint, req.failure.time)
     tr = control.trajectory(
         robot, pts, cons, np.array(req.start_configuration, float), dt=req.dt, max_joint_speed=req.max_joint_speed,
-        failure=failure,
+        failure=failure, max_time_per_segment=SEGMENT_TIME_S,
     )
     return S.TrajectoryResponse(
         times=tr.times.tolist(),
@@ -230,7 +266,7 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
         locked_value=tr.locked_value,
         lock_time=tr.lock_time,
         notes=list(tr.notes),
-        qp=S.QPStats(median_solve_us=_opt(tr.median_solve_us), max_solve_us=_opt(tr.max_solve_us)),
+        timing_qp_us=S.QPTimings(median=_opt(tr.median_solve_us), max=_opt(tr.max_solve_us)),
         timing_ms=tr.timing_ms,
     )
 
@@ -245,12 +281,13 @@ def robots() -> S.RobotsResponse:
 
 
 #: operation name -> (request model, handler)
-OPERATIONS: dict[str, tuple[type, Callable]] = {
+OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "self-motion": (S.SelfMotionRequest, self_motion),
     "failure-tolerance": (S.FailureToleranceRequest, failure_tolerance),
     "joint-constraints": (S.JointConstraintsRequest, joint_constraints),
     "workspace-map": (S.WorkspaceMapRequest, workspace_map),
     "plan": (S.PlanRequest, plan_op),
+    "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),
     "trajectory": (S.TrajectoryRequest, trajectory_op),
 }

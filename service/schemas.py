@@ -2,20 +2,26 @@
 
 The command line and the HTTP API serve these models unchanged.  Validation happens here, at the
 boundary: sizes are capped, numbers must be finite, angles are radians; the solver then receives
-clean arrays.
+clean arrays.  Numbers are strict: a JSON number (an integer is accepted where a float is asked
+for), never a string such as ``"150"`` or a boolean.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Strict, Tag
+
+#: a strict number: ints and floats, no strings or booleans (pydantic's strict float accepts ints)
+Num = Annotated[float, Strict()]
+#: a strict integer: no strings, booleans or floats
+Int = Annotated[int, Strict()]
 
 #: every length and coordinate is bounded so that no computation can overflow
 MAX_COORD = 1e6
-Finite = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORD, le=MAX_COORD)]
-Angle = Annotated[float, Field(allow_inf_nan=False, ge=-100.0, le=100.0, description="radians")]
-Positive = Annotated[float, Field(allow_inf_nan=False, ge=1e-6, le=MAX_COORD)]
+Finite = Annotated[Num, Field(allow_inf_nan=False, ge=-MAX_COORD, le=MAX_COORD)]
+Angle = Annotated[Num, Field(allow_inf_nan=False, ge=-100.0, le=100.0, description="radians")]
+Positive = Annotated[Num, Field(allow_inf_nan=False, ge=1e-6, le=MAX_COORD)]
 
 MAX_JOINTS = 12
 MAX_TASK_POINTS = 100
@@ -23,7 +29,7 @@ MAX_CONFIGURATIONS = 10_000
 MAX_GRID = 200
 
 StepDeg = Annotated[
-    float,
+    Num,
     Field(
         allow_inf_nan=False,
         ge=0.25,
@@ -56,7 +62,7 @@ class PlanarRobot(_Model):
         default=None, description="[lo, hi] in radians, or null for a continuous joint; null: all continuous"
     )
     task: Literal["position", "pose"] = "position"
-    link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0, le=MAX_COORD)]], Field(max_length=MAX_JOINTS)] | None = None
+    link_radii: Annotated[list[Annotated[Num, Field(allow_inf_nan=False, ge=0, le=MAX_COORD)]], Field(max_length=MAX_JOINTS)] | None = None
 
 
 class DHLinkModel(_Model):
@@ -77,7 +83,7 @@ class DHRobot(_Model):
     tool: Annotated[list[Finite], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
     joint_limits: Annotated[list[JointLimit | None], Field(max_length=MAX_JOINTS)] | None = None
     task: Literal["position", "pose"] = "position"
-    link_radii: Annotated[list[Annotated[float, Field(allow_inf_nan=False, ge=0, le=MAX_COORD)]], Field(max_length=MAX_JOINTS + 1)] | None = (
+    link_radii: Annotated[list[Annotated[Num, Field(allow_inf_nan=False, ge=0, le=MAX_COORD)]], Field(max_length=MAX_JOINTS + 1)] | None = (
         None
     )
 
@@ -95,7 +101,7 @@ RobotSpec = Annotated[
 
 TaskVector = Annotated[list[Finite], Field(min_length=2, max_length=6)]
 Configuration = Annotated[list[Angle], Field(min_length=2, max_length=MAX_JOINTS)]
-Interval = Annotated[list[float], Field(min_length=2, max_length=2, description="[lo, hi] radians, lo <= hi")]
+Interval = Annotated[list[Num], Field(min_length=2, max_length=2, description="[lo, hi] radians, lo <= hi")]
 
 
 # ------------------------------------------------------------------------------ self-motion
@@ -167,8 +173,8 @@ class WorkspaceMapRequest(_Model):
     robot: RobotSpec
     x_range: Annotated[list[Finite], Field(min_length=2, max_length=2)]
     y_range: Annotated[list[Finite], Field(min_length=2, max_length=2)]
-    nx: Annotated[int, Field(ge=1, le=MAX_GRID)] = 21
-    ny: Annotated[int, Field(ge=1, le=MAX_GRID)] = 21
+    nx: Annotated[Int, Field(ge=1, le=MAX_GRID)] = 21
+    ny: Annotated[Int, Field(ge=1, le=MAX_GRID)] = 21
     step_deg: StepDeg = 2.0
     refine_bounds: bool = False
 
@@ -217,15 +223,15 @@ Obstacle = Annotated[CircleObstacle | SphereObstacle, Field(discriminator="type"
 
 class PlanOptionsModel(_Model):
     step_deg: StepDeg = 2.0
-    time_limit_s: Annotated[float, Field(allow_inf_nan=False, gt=0, le=600, description="seconds")] = 10.0
+    time_limit_s: Annotated[Num, Field(allow_inf_nan=False, gt=0, le=600, description="seconds")] = 10.0
     include_surface: bool = Field(default=False, description="return the fan of paths that forms the failure surface")
-    max_pairs: Annotated[int, Field(ge=1, le=10_000, description="(start, goal segment) pairs tried at most")] = 50
+    max_pairs: Annotated[Int, Field(ge=1, le=10_000, description="(start, goal segment) pairs tried at most")] = 50
     method: Literal["surface", "complete", "auto"] = Field(
         default="auto",
         description="surface: 002's failure surface; complete: resolution-complete grid search; "
         "auto: the surface first, the complete search when no surface is found although the necessary condition holds",
     )
-    resolution_deg: Annotated[float, Field(allow_inf_nan=False, ge=1.5, le=10.0, description="grid of the complete search, degrees")] = 2.0
+    resolution_deg: Annotated[Num, Field(allow_inf_nan=False, ge=1.5, le=10.0, description="grid of the complete search, degrees")] = 2.0
 
 
 class PlanRequest(_Model):
@@ -258,9 +264,19 @@ class PlanResponse(BaseModel):
     timings_ms: dict[str, float]
 
 
+class PlanWorkspaceFigure(BaseModel):
+    """What the workspace figure of a planar plan needs, computed in the worker (not part of the
+    HTTP API: the API answers the figure itself)."""
+
+    plan: PlanResponse
+    reach: float = Field(description="sum of the link lengths")
+    poses: list[list[list[float]]] = Field(description="joint points (base ... tool) of up to 12 poses along the path")
+    tip_path: list[list[float]] = Field(description="the tool point at every configuration of the path")
+
+
 class Failure(_Model):
-    joint: Annotated[int, Field(ge=0, le=MAX_JOINTS - 1, description="0-based index of the locked joint")]
-    at: Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1.0, description="fraction of the nominal path (arc length)")] | None = None
+    joint: Annotated[Int, Field(ge=0, le=MAX_JOINTS - 1, description="0-based index of the locked joint")]
+    at: Annotated[Num, Field(allow_inf_nan=False, ge=0.0, le=1.0, description="fraction of the nominal path (arc length)")] | None = None
     configuration: Configuration | None = None
 
 
@@ -276,9 +292,14 @@ class RecoveryResponse(BaseModel):
 
 
 # ------------------------------------------------------------------------------ trajectories
+#: the shortest control period, seconds
+MIN_DT = 1e-4
+#: the most control steps a trajectory request may need in the worst case (checked by the operation)
+MAX_TRAJECTORY_STEPS = 250_000
+
 class TrajectoryFailure(_Model):
-    joint: Annotated[int, Field(ge=0, le=MAX_JOINTS - 1, description="0-based index of the joint that locks")]
-    time: Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e4, description="seconds after the start")]
+    joint: Annotated[Int, Field(ge=0, le=MAX_JOINTS - 1, description="0-based index of the joint that locks")]
+    time: Annotated[Num, Field(allow_inf_nan=False, ge=0.0, le=1e4, description="seconds after the start")]
 
 
 class TrajectoryRequest(_Model):
@@ -288,14 +309,19 @@ class TrajectoryRequest(_Model):
         default=None, description="joint constraints [lo, hi] (rad); computed with joint-constraints when absent"
     )
     start_configuration: Configuration
-    dt: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=0.5, description="control period, seconds")] = 0.01
-    max_joint_speed: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=100.0, description="rad/s")] = 1.0
+    dt: Annotated[
+        Num,
+        Field(allow_inf_nan=False, ge=MIN_DT, le=0.5, description=f"control period, seconds (at least {MIN_DT:g} s; see MAX_TRAJECTORY_STEPS)"),
+    ] = 0.01
+    max_joint_speed: Annotated[Num, Field(allow_inf_nan=False, gt=0.0, le=100.0, description="rad/s")] = 1.0
     failure: TrajectoryFailure | None = None
 
 
-class QPStats(BaseModel):
-    median_solve_us: float | None
-    max_solve_us: float | None
+class QPTimings(BaseModel):
+    """Wall-clock times of the QP solves, microseconds: timings, which differ between identical requests."""
+
+    median: float | None
+    max: float | None
 
 
 class TrajectoryResponse(BaseModel):
@@ -311,5 +337,5 @@ class TrajectoryResponse(BaseModel):
     locked_value: float | None
     lock_time: float | None
     notes: list[str]
-    qp: QPStats
+    timing_qp_us: QPTimings = Field(description="QP solve times (a timing: differs between identical requests, as timing_ms)")
     timing_ms: float

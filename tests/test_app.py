@@ -30,7 +30,7 @@ def _is_problem(r, status):
     assert r.status_code == status, r.text
     assert r.headers["content-type"].startswith("application/problem+json")
     body = r.json()
-    assert body["status"] == status and body["detail"] and body["type"].startswith("https://")
+    assert body["status"] == status and body["detail"] and body["type"] == "/problems/" + body["code"]
     return body
 
 
@@ -90,7 +90,7 @@ def test_bad_input_is_problem_json(client, path, body, status, needle):
 
 def test_malformed_json_and_nan(client):
     r = client.post("/v1/plans", content=b'{"robot": ', headers={"content-type": "application/json"})
-    _is_problem(r, 422)
+    assert "not valid JSON" in _is_problem(r, 400)["detail"]
     r = client.post("/v1/plans", content=b'{"robot": {"preset": "planar3-100"}, "start": [NaN, 0], "goal": [1, 1]}',
                     headers={"content-type": "application/json"})
     _is_problem(r, 422)

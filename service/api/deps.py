@@ -1,0 +1,114 @@
+"""Authentication and the time budget: what every ``/v1`` request needs before the solver runs.
+
+Authentication is checked by :class:`AuthGate`, an ASGI middleware, because it must come before
+the body is read (FastAPI reads and parses a route's body before it resolves the route's
+dependencies) and before routing (an unknown path or method under ``/v1`` answers 401, not 404 or
+405, to a client without a token).  :data:`bearer` declares the scheme in OpenAPI.
+
+The time budget of a request (:class:`Solver`, the ``SolverDep`` dependency) is, in order: the
+``time_limit_s`` query parameter, the body's ``options.time_limit_s`` when the client set it, the
+server default; above the server maximum it is a 422.  The pool counts queue time against it.
+"""
+
+from __future__ import annotations
+
+import hmac
+import logging
+from typing import Annotated
+
+from fastapi import Depends, Query, Request
+from fastapi.security import HTTPBearer
+from pydantic import BaseModel
+from starlette.datastructures import Headers
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from ..pool import PoolSaturated, PoolTimeout, WorkerDied, WorkerPool
+from ..settings import Settings
+from .middleware import Metrics
+from .problems import ApiError, pool_problem, problem_response, solver_problem, unauthorized
+
+log = logging.getLogger("ftplan")
+
+PREFIX = "/v1"
+
+#: the scheme, for OpenAPI (the check itself is :class:`AuthGate`)
+bearer = HTTPBearer(auto_error=False, description="required when the server has API keys (FTPLAN_API_KEYS)")
+
+
+def token_ok(authorization: str | None, keys: list[str]) -> bool:
+    """``Authorization: Bearer <token>`` with one of ``keys``, compared in constant time on bytes
+    (a header is Latin-1 text in ASGI: any byte, ASCII or not, is a plain mismatch)."""
+    scheme, _, token = (authorization or "").partition(" ")
+    if scheme.lower() != "bearer":
+        return False
+    given = token.strip().encode("latin-1")
+    ok = False
+    for key in keys:
+        ok |= hmac.compare_digest(given, key.encode("utf-8"))
+    return ok
+
+
+class AuthGate:
+    """401 for a request under ``/v1`` without a valid bearer token, before its body is read."""
+
+    def __init__(self, app: ASGIApp, keys: list[str]) -> None:
+        self.app = app
+        self.keys = keys
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        path = scope.get("path", "")
+        guarded = scope["type"] == "http" and self.keys and (path == PREFIX or path.startswith(PREFIX + "/"))
+        if guarded and not token_ok(Headers(scope=scope).get("authorization"), self.keys):
+            e = unauthorized()
+            await problem_response(Request(scope), e.status, e.code, e.title, e.detail, e.headers)(scope, receive, send)
+            return
+        await self.app(scope, receive, send)
+
+
+TimeLimit = Annotated[float | None, Query(gt=0, le=3600, description="time budget for this request, seconds")]
+
+
+class Solver:
+    """The worker pool as seen by one request: runs an operation within the request's budget and
+    turns every failure into a problem (:mod:`.problems`)."""
+
+    def __init__(self, pool: WorkerPool, settings: Settings, metrics: Metrics, time_limit_s: float | None) -> None:
+        self.pool, self.settings, self.metrics, self.time_limit_s = pool, settings, metrics, time_limit_s
+
+    def budget(self, req: BaseModel) -> float:
+        """Seconds: the query's ``time_limit_s``, else the body's ``options.time_limit_s`` if given, else the default."""
+        limit = self.time_limit_s
+        opts = getattr(req, "options", None)
+        if limit is None and opts is not None and "time_limit_s" in opts.model_fields_set:
+            limit = opts.time_limit_s
+        budget = self.settings.default_time_limit_s if limit is None else limit
+        if budget > self.settings.max_time_limit_s:
+            raise ApiError(422, "invalid-input", "Invalid input",
+                           f"time_limit_s = {budget:g} exceeds the server maximum of {self.settings.max_time_limit_s:g} s")
+        return budget
+
+    async def run(self, operation: str, req: BaseModel) -> str:
+        """The response JSON of ``operation`` on the validated request ``req``."""
+        budget = self.budget(req)
+        try:
+            reply = await self.pool.run(operation, req.model_dump_json(), budget)
+        except (PoolSaturated, PoolTimeout, WorkerDied) as exc:
+            raise pool_problem(exc) from None
+        finally:
+            self.metrics.busy.set(self.pool.busy)
+            self.metrics.replaced.set(self.pool.replaced)
+        if reply[0] == "ok":
+            return reply[1]
+        _, code, message, data = reply
+        problem = solver_problem(code, message, data)
+        if problem.status == 500:
+            log.error("solver bug", extra={"fields": {"error": message, "data": data}})
+        raise problem
+
+
+def solver(request: Request, time_limit_s: TimeLimit = None) -> Solver:
+    state = request.app.state
+    return Solver(state.pool, state.settings, state.metrics, time_limit_s)
+
+
+SolverDep = Annotated[Solver, Depends(solver)]

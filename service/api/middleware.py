@@ -1,0 +1,142 @@
+"""ASGI middleware, outermost first: :class:`RequestContext` (request id, metrics, access log, and
+the 500 answer for an unhandled exception) wraps everything, the exception handlers and the
+authentication gate included, so every response is counted and logged with its request id;
+:class:`BodyCap` counts the body while it streams and cuts it at the cap."""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import sys
+import time
+import uuid
+
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+from starlette.datastructures import Headers, MutableHeaders
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import Request
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from .problems import problem_response
+
+log = logging.getLogger("ftplan")
+
+_CLIENT_ID = re.compile(r"[A-Za-z0-9._:-]{1,128}")
+
+
+class Metrics:
+    """The Prometheus registry of one app."""
+
+    def __init__(self) -> None:
+        self.registry = CollectorRegistry()
+        self.requests = Counter("ftplan_requests_total", "HTTP requests", ["route", "status"], registry=self.registry)
+        self.latency = Histogram("ftplan_request_seconds", "HTTP request latency", ["route"], registry=self.registry)
+        self.busy = Gauge("ftplan_workers_busy", "solver workers busy", registry=self.registry)
+        self.replaced = Gauge("ftplan_workers_replaced", "solver workers replaced after a timeout or crash", registry=self.registry)
+
+
+class _JsonFormatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        out = {"time": round(record.created, 3), "level": record.levelname, "message": record.getMessage()}
+        out.update(getattr(record, "fields", {}))
+        return json.dumps(out)
+
+
+def setup_logging(level: str) -> None:
+    """JSON lines on stderr for the ``ftplan`` logger (once per process)."""
+    if not any(isinstance(h.formatter, _JsonFormatter) for h in log.handlers):
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(_JsonFormatter())
+        log.addHandler(h)
+        log.propagate = False
+    log.setLevel(level.upper())
+
+
+class RequestContext:
+    """Request id (the client's ``x-request-id`` when it is a short token, else a new one; echoed
+    on every response), the request counter and latency histogram by route template, one JSON
+    access-log line per request, and a problem+json 500 for any exception nothing else handled."""
+
+    def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
+        self.app = app
+        self.metrics = metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        given = Headers(scope=scope).get("x-request-id", "")
+        rid = given if _CLIENT_ID.fullmatch(given) else uuid.uuid4().hex
+        scope.setdefault("state", {})["request_id"] = rid
+        t0 = time.perf_counter()
+        status = 0
+
+        async def send_with_id(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = message["status"]
+                MutableHeaders(scope=message)["x-request-id"] = rid
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_with_id)
+        except Exception as exc:
+            log.error("unhandled", extra={"fields": {"request_id": rid, "error": repr(exc)}})
+            if status == 0:
+                response = problem_response(Request(scope), 500, "internal", "Internal error", type(exc).__name__)
+                await response(scope, receive, send_with_id)
+            else:
+                status = 500  # the response had started: the client sees a cut connection
+        finally:
+            route = scope.get("route")
+            name = getattr(route, "path", "unmatched")
+            dt = time.perf_counter() - t0
+            self.metrics.requests.labels(name, str(status)).inc()
+            self.metrics.latency.labels(name).observe(dt)
+            log.info("request", extra={"fields": {"request_id": rid, "method": scope["method"], "path": scope["path"],
+                                                  "status": status, "ms": round(dt * 1e3, 2)}})
+
+
+class BodyTooLarge(StarletteHTTPException):
+    """Raised from ``receive`` when the streamed body passes the cap (answered 413 by the problem
+    handlers; FastAPI passes HTTP exceptions raised while it reads the body through)."""
+
+    def __init__(self, limit: int) -> None:
+        super().__init__(413, f"the body is larger than the limit of {limit} bytes")
+
+
+class BodyCap:
+    """At most ``limit`` body bytes: a ``Content-Length`` over it is answered 413 before anything is
+    read; a body without one (chunked) is counted while it streams and cut at the limit."""
+
+    def __init__(self, app: ASGIApp, limit: int) -> None:
+        self.app = app
+        self.limit = limit
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        length = Headers(scope=scope).get("content-length")
+        if length is not None:
+            declared = int(length) if length.strip().isdigit() else -1
+            if declared < 0:
+                await problem_response(Request(scope), 400, "bad-request", "Bad request", "invalid Content-Length header")(scope, receive, send)
+                return
+            if declared > self.limit:
+                detail = f"the body has {declared} bytes; the limit is {self.limit}"
+                await problem_response(Request(scope), 413, "body-too-large", "Request body too large", detail)(scope, receive, send)
+                return
+        seen = 0
+
+        async def capped() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.limit:
+                    raise BodyTooLarge(self.limit)
+            return message
+
+        await self.app(scope, capped, send)

@@ -1,0 +1,163 @@
+"""RFC 9457 problem details: every error the API answers, mapped to HTTP in this one module.
+
+A problem body has ``type`` (a relative URI reference ``/problems/<code>``: the project owns no
+domain), ``title``, ``status``, ``detail``, ``instance`` (the request path), ``request_id``, and a
+stable machine-readable ``code``; validation problems add ``errors``, solver problems may add
+``data``.  Sources of problems, all mapped here:
+
+- the solver's exception tree (``FtplanError.code``, sent back by the worker as a reply tuple):
+  :data:`SOLVER_PROBLEMS`;
+- the worker pool (:func:`pool_problem`): saturated -> 503, past the time budget -> 504, a worker
+  that died while running the request -> 500;
+- request validation (422; an unparsable body: 400), Starlette's HTTP errors (404, 405, ...), and
+  :class:`ApiError` raised by the routes and dependencies.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from ..pool import PoolSaturated, PoolTimeout, WorkerDied
+
+PROBLEM_JSON = "application/problem+json"
+
+#: solver error code -> (HTTP status, title)
+SOLVER_PROBLEMS: dict[str, tuple[int, str]] = {
+    "invalid-input": (422, "Invalid input"),
+    "invalid-robot": (422, "Invalid robot"),
+    "unreachable-target": (422, "Unreachable target"),
+    "not-guaranteed": (409, "Plan not guaranteed"),
+    "solver-failed": (422, "Solver failed"),
+    "time-budget-exceeded": (504, "Time budget exceeded"),
+    "internal": (500, "Internal error"),
+}
+
+#: HTTP status -> (code, title) of Starlette's own errors (unknown path, wrong method, body cut at the cap)
+_HTTP_PROBLEMS = {404: ("not-found", "Not found"), 405: ("method-not-allowed", "Method not allowed"),
+                  413: ("body-too-large", "Request body too large")}
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details (``application/problem+json``)."""
+
+    type: str = Field(description="relative URI reference /problems/<code>")
+    title: str
+    status: int
+    code: str = Field(description="stable machine-readable error code, e.g. invalid-request, unauthorized, time-budget-exceeded")
+    detail: str
+    instance: str | None = None
+    request_id: str | None = None
+    errors: list[dict[str, Any]] | None = None
+    data: dict[str, Any] | None = None
+
+
+class ApiError(Exception):
+    """An error answered as a problem: raise it anywhere below the routes."""
+
+    def __init__(self, status: int, code: str, title: str, detail: str, headers: dict[str, str] | None = None, **extra: Any):
+        super().__init__(detail)
+        self.status, self.code, self.title, self.detail = status, code, title, detail
+        self.headers = headers or {}
+        self.extra = extra
+
+
+def problem_body(status: int, code: str, title: str, detail: str, path: str | None, request_id: str | None, **extra: Any) -> dict:
+    body: dict[str, Any] = {
+        "type": f"/problems/{code}",
+        "title": title,
+        "status": status,
+        "code": code,
+        "detail": detail,
+        "instance": path,
+        "request_id": request_id,
+    }
+    body.update({k: v for k, v in extra.items() if v is not None})
+    return body
+
+
+def problem_response(request: Request, status: int, code: str, title: str, detail: str,
+                     headers: dict[str, str] | None = None, **extra: Any) -> JSONResponse:
+    body = problem_body(status, code, title, detail, request.url.path, getattr(request.state, "request_id", None), **extra)
+    return JSONResponse(body, status_code=status, media_type=PROBLEM_JSON, headers=headers)
+
+
+def unauthorized() -> ApiError:
+    return ApiError(401, "unauthorized", "Unauthorized", "a valid bearer token is required", {"WWW-Authenticate": "Bearer"})
+
+
+def pool_problem(exc: Exception) -> ApiError:
+    """The problem for an exception of :meth:`WorkerPool.run` (the request did not get an answer)."""
+    if isinstance(exc, PoolSaturated):
+        return ApiError(503, "saturated", "Server saturated", "every solver worker is busy; retry later", {"Retry-After": "1"})
+    if isinstance(exc, PoolTimeout):
+        budget = getattr(exc, "budget_s", None)
+        limit = "its time budget" if budget is None else f"its time budget of {budget:g} s"
+        if getattr(exc, "phase", "running") == "queued":
+            detail = f"the request waited in the queue past {limit} (queue time counts against the budget)"
+        else:
+            detail = f"the request ran past {limit}"
+        return ApiError(504, "time-budget-exceeded", "Time budget exceeded", detail)
+    if isinstance(exc, WorkerDied):
+        return ApiError(500, "worker-died", "Worker died", "the solver process died while running the request; it was replaced")
+    raise TypeError(f"not a pool exception: {exc!r}")
+
+
+def solver_problem(code: str, message: str, data: dict | None) -> ApiError:
+    """The problem for a worker's error reply ``("error", code, message, data)``; internal errors
+    are logged by the caller and answered without their message (it may hold a traceback)."""
+    status, title = SOLVER_PROBLEMS.get(code, (500, "Internal error"))
+    if status == 500:
+        return ApiError(500, "internal", "Internal error", "the solver failed unexpectedly; the error was logged")
+    return ApiError(status, code, title, message, data=data or None)
+
+
+# ------------------------------------------------------------------------------ handlers
+def install(app: FastAPI) -> None:
+    """Register the problem+json handlers.  Unhandled exceptions (500) are answered by the
+    request-context middleware, which wraps these handlers, so that every response is counted."""
+
+    @app.exception_handler(ApiError)
+    async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
+        return problem_response(request, exc.status, exc.code, exc.title, exc.detail, exc.headers, **exc.extra)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+        raw = exc.errors()
+        bad_json = [e for e in raw if e.get("type") == "json_invalid"]
+        if bad_json:
+            # FastAPI reports an unparsable body as a validation error: it is a malformed request (400)
+            why = (bad_json[0].get("ctx") or {}).get("error", bad_json[0].get("msg"))
+            return problem_response(request, 400, "malformed-body", "Malformed body", f"the body is not valid JSON: {why}")
+        errors = [{"loc": [str(p) for p in e.get("loc", ())], "msg": str(e.get("msg")), "type": str(e.get("type"))} for e in raw[:20]]
+        first = errors[0] if errors else {"loc": [], "msg": "invalid request"}
+        detail = f"{'.'.join(first['loc'])}: {first['msg']}"
+        return problem_response(request, 422, "invalid-request", "Invalid request", detail, errors=errors)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        code, title = _HTTP_PROBLEMS.get(exc.status_code, (f"http-{exc.status_code}", str(exc.detail)))
+        return problem_response(request, exc.status_code, code, title, str(exc.detail), getattr(exc, "headers", None))
+
+
+def responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` entries (problem+json) for these statuses."""
+    return {s: {"model": Problem, "content": {PROBLEM_JSON: {}}, "description": _DESCRIPTIONS[s]} for s in statuses}
+
+
+_DESCRIPTIONS = {
+    400: "The body could not be parsed (not JSON)",
+    401: "Missing or invalid bearer token (when the server has API keys)",
+    404: "No such resource",
+    409: "The plan is not guaranteed (no recovery exists to ask for)",
+    413: "Request body too large",
+    422: "Invalid request, robot or target",
+    500: "Internal error, or the solver process died while running the request",
+    503: "Server saturated or not ready: retry later (Retry-After)",
+    504: "Time budget exceeded (queue time counts against the budget)",
+}

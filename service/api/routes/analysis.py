@@ -1,0 +1,37 @@
+"""Analysis of one arm: failure tolerance k_fm, self-motion manifolds, workspace maps, joint constraints (000)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+
+from ... import figures
+from ... import schemas as S
+from ..deps import SolverDep
+from ..media import IMAGE_CONTENT, json_or_figure, json_response
+from ..problems import responses
+
+router = APIRouter(tags=["analysis"], responses=responses(422, 503, 504))
+
+
+@router.post("/failure-tolerance", operation_id="compute_failure_tolerance", response_model=S.FailureToleranceResponse,
+             summary="k_fm and the per-joint values (000, eq. 5)")
+async def failure_tolerance(req: S.FailureToleranceRequest, solver: SolverDep):
+    return json_response(await solver.run("failure-tolerance", req))
+
+
+@router.post("/self-motion", operation_id="compute_self_motion", response_model=S.SelfMotionResponse,
+             summary="Self-motion manifold components and their bounding boxes", responses={200: IMAGE_CONTENT})
+async def self_motion(req: S.SelfMotionRequest, request: Request, solver: SolverDep):
+    return await json_or_figure(request, await solver.run("self-motion", req), figures.self_motion)
+
+
+@router.post("/workspace-map", operation_id="compute_workspace_map", response_model=S.WorkspaceMapResponse,
+             summary="Best k_fm and bounding-box size over a grid of task positions", responses={200: IMAGE_CONTENT})
+async def workspace_map(req: S.WorkspaceMapRequest, request: Request, solver: SolverDep):
+    return await json_or_figure(request, await solver.run("workspace-map", req), figures.workspace_map)
+
+
+@router.post("/joint-constraints", operation_id="compute_joint_constraints", response_model=S.JointConstraintsResponse,
+             summary="Joint constraints for critical task points (000, Sec. III)")
+async def joint_constraints(req: S.JointConstraintsRequest, solver: SolverDep):
+    return json_response(await solver.run("joint-constraints", req))

@@ -1,0 +1,41 @@
+"""Guaranteed failure-tolerant plans and recoveries (002)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query, Request
+
+from ... import figures
+from ... import schemas as S
+from ..deps import SolverDep
+from ..media import IMAGE_CONTENT, figure_response, json_response, wants_image
+from ..problems import responses
+
+router = APIRouter(tags=["plans"], responses=responses(422, 503, 504))
+
+View = Annotated[Literal["workspace", "joint_space"], Query(description="figure drawn for Accept: image/svg+xml or image/png")]
+
+
+@router.post("/plans", operation_id="create_plan", response_model=S.PlanResponse,
+             summary="A guaranteed failure-tolerant path, or why there is none (002)", responses={200: IMAGE_CONTENT})
+async def create_plan(req: S.PlanRequest, request: Request, solver: SolverDep, view: View = "workspace"):
+    media = wants_image(request)
+    if media is None:
+        return json_response(await solver.run("plan", req))
+    if view == "joint_space":
+        if not req.options.include_surface:
+            req = req.model_copy(update={"options": req.options.model_copy(update={"include_surface": True})})
+        return await figure_response(media, lambda plan, fmt: figures.plan_joint_space(plan, None, fmt), await solver.run("plan", req))
+    obstacles = [o.model_dump() for o in req.obstacles]
+
+    def draw(figure: dict, fmt: str) -> bytes:
+        return figures.plan_workspace(figure, obstacles, req.start, req.goal, fmt)
+
+    return await figure_response(media, draw, await solver.run("plan-workspace-figure", req))
+
+
+@router.post("/plans/recovery", operation_id="create_recovery", response_model=S.RecoveryResponse,
+             summary="The recovery path after a locked-joint failure on the nominal path", responses=responses(409))
+async def create_recovery(req: S.RecoveryRequest, solver: SolverDep):
+    return json_response(await solver.run("recovery", req))
