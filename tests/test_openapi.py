@@ -30,6 +30,23 @@ def test_committed_spec_matches_app_and_is_valid():
     assert "/metrics" not in committed["paths"]
 
 
+def test_spec_declares_security_and_the_error_responses():
+    spec = openapi_spec()
+    assert spec["components"]["securitySchemes"]["HTTPBearer"] == {
+        "type": "http", "scheme": "bearer", "description": "required when the server has API keys (FTPLAN_API_KEYS)"}
+    for path, item in spec["paths"].items():
+        for method, op in item.items():
+            codes = set(op["responses"])
+            assert "500" in codes, (path, method)
+            if path.startswith("/v1/"):
+                assert op["security"] == [{"HTTPBearer": []}, {}] and {"401", "413"} <= codes, (path, method)
+            if method == "post":
+                assert {"400", "422", "503", "504"} <= codes, (path, method)
+            for code in codes - {"200"}:
+                assert op["responses"][code]["content"]["application/problem+json"] is not None
+    assert "code" in spec["components"]["schemas"]["Problem"]["required"]
+
+
 @pytest.fixture(scope="module")
 def server():
     with live_server() as url:

@@ -22,7 +22,7 @@ from starlette.middleware import Middleware
 
 from ..pool import WorkerPool
 from ..settings import Settings
-from . import problems
+from . import openapi, problems
 from .deps import PREFIX, AuthGate, bearer
 from .middleware import BodyCap, Metrics, RequestContext, setup_logging
 from .problems import responses
@@ -79,6 +79,7 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
     app.include_router(health.router, responses=responses(500))
     app.include_router(v1)
 
+    openapi.optional_bearer(app)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     @app.get("/", include_in_schema=False)

@@ -24,7 +24,7 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from ..pool import PoolSaturated, PoolTimeout, WorkerDied, WorkerPool
 from ..settings import Settings
-from .middleware import Metrics
+from .middleware import CLOSE, Metrics
 from .problems import ApiError, pool_problem, problem_response, solver_problem, unauthorized
 
 log = logging.getLogger("ftplan")
@@ -58,10 +58,14 @@ class AuthGate:
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         path = scope.get("path", "")
         guarded = scope["type"] == "http" and self.keys and (path == PREFIX or path.startswith(PREFIX + "/"))
-        if guarded and not token_ok(Headers(scope=scope).get("authorization"), self.keys):
-            e = unauthorized()
-            await problem_response(Request(scope), e.status, e.code, e.title, e.detail, e.headers)(scope, receive, send)
-            return
+        if guarded:
+            headers = Headers(scope=scope)
+            if not token_ok(headers.get("authorization"), self.keys):
+                e = unauthorized()
+                has_body = "transfer-encoding" in headers or headers.get("content-length", "0") != "0"
+                close = CLOSE if has_body else {}
+                await problem_response(Request(scope), e.status, e.code, e.title, e.detail, {**e.headers, **close})(scope, receive, send)
+                return
         await self.app(scope, receive, send)
 
 

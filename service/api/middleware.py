@@ -22,6 +22,9 @@ from .problems import problem_response
 
 log = logging.getLogger("ftplan")
 
+#: on an answer given before the whole body was read: the rest of the body is not read either
+CLOSE = {"Connection": "close"}
+
 _CLIENT_ID = re.compile(r"[A-Za-z0-9._:-]{1,128}")
 
 
@@ -103,7 +106,7 @@ class BodyTooLarge(StarletteHTTPException):
     handlers; FastAPI passes HTTP exceptions raised while it reads the body through)."""
 
     def __init__(self, limit: int) -> None:
-        super().__init__(413, f"the body is larger than the limit of {limit} bytes")
+        super().__init__(413, f"the body is larger than the limit of {limit} bytes", headers=CLOSE)
 
 
 class BodyCap:
@@ -122,11 +125,11 @@ class BodyCap:
         if length is not None:
             declared = int(length) if length.strip().isdigit() else -1
             if declared < 0:
-                await problem_response(Request(scope), 400, "bad-request", "Bad request", "invalid Content-Length header")(scope, receive, send)
+                await problem_response(Request(scope), 400, "bad-request", "Bad request", "invalid Content-Length header", CLOSE)(scope, receive, send)
                 return
             if declared > self.limit:
                 detail = f"the body has {declared} bytes; the limit is {self.limit}"
-                await problem_response(Request(scope), 413, "body-too-large", "Request body too large", detail)(scope, receive, send)
+                await problem_response(Request(scope), 413, "body-too-large", "Request body too large", detail, CLOSE)(scope, receive, send)
                 return
         seen = 0
 
