@@ -125,11 +125,13 @@ class BodyCap:
         if length is not None:
             declared = int(length) if length.strip().isdigit() else -1
             if declared < 0:
-                await problem_response(Request(scope), 400, "bad-request", "Bad request", "invalid Content-Length header", CLOSE)(scope, receive, send)
+                response = problem_response(Request(scope), 400, "bad-request", "Bad request", "invalid Content-Length header", CLOSE)
+                await response(scope, receive, send)
                 return
             if declared > self.limit:
                 detail = f"the body has {declared} bytes; the limit is {self.limit}"
-                await problem_response(Request(scope), 413, "body-too-large", "Request body too large", detail, CLOSE)(scope, receive, send)
+                response = problem_response(Request(scope), 413, "body-too-large", "Request body too large", detail, CLOSE)
+                await response(scope, receive, send)
                 return
         seen = 0
 
