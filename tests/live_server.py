@@ -39,7 +39,7 @@ def live_server(**env_overrides: str):
             except httpx.HTTPError:
                 pass
             if proc.poll() is not None:
-                raise RuntimeError(proc.stderr.read().decode())
+                raise RuntimeError(proc.communicate()[1].decode())
             time.sleep(0.25)
         else:
             raise RuntimeError("the server did not become ready")

@@ -64,7 +64,7 @@ def _count(client, status: int) -> float:
 # ---------------------------------------------------------------- 1. body cap, auth before the body
 def _asgi_call(app, method: str, path: str, headers: list[tuple[bytes, bytes]], body: bytes):
     """Call the ASGI app directly; returns (status, bytes of the body the app asked for)."""
-    pulled = []
+    pulled: list[bytes] = []
     sent: list[dict] = []
 
     async def receive():
@@ -307,8 +307,9 @@ def test_request_id_is_echoed_only_when_it_is_a_short_token(client):
 def test_pool_timeout_detail_names_the_phase(phase, needle):
     exc = PoolTimeout()
     exc.phase, exc.budget_s, exc.elapsed_s = phase, 2.5, 2.5  # type: ignore[attr-defined]
-    problem = pool_problem(exc)
+    problem = pool_problem(exc, 99.0)
     assert problem.status == 504 and needle in problem.detail
+    assert "ran past its time budget of 7 s" in pool_problem(PoolTimeout(), 7.0).detail  # a PoolTimeout without the attributes
 
 
 def test_workspace_figure_is_drawn_from_the_solver_joint_points():

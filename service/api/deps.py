@@ -97,7 +97,7 @@ class Solver:
         try:
             reply = await self.pool.run(operation, req.model_dump_json(), budget)
         except (PoolSaturated, PoolTimeout, WorkerDied) as exc:
-            raise pool_problem(exc) from None
+            raise pool_problem(exc, budget) from None
         finally:
             self.metrics.busy.set(self.pool.busy)
             self.metrics.replaced.set(self.pool.replaced)

@@ -91,13 +91,13 @@ def unauthorized() -> ApiError:
     return ApiError(401, "unauthorized", "Unauthorized", "a valid bearer token is required", {"WWW-Authenticate": "Bearer"})
 
 
-def pool_problem(exc: Exception) -> ApiError:
-    """The problem for an exception of :meth:`WorkerPool.run` (the request did not get an answer)."""
+def pool_problem(exc: Exception, budget_s: float) -> ApiError:
+    """The problem for an exception of :meth:`WorkerPool.run` (the request did not get an answer);
+    ``budget_s`` is the request's budget (the exception's own ``budget_s`` wins when it has one)."""
     if isinstance(exc, PoolSaturated):
         return ApiError(503, "saturated", "Server saturated", "every solver worker is busy; retry later", {"Retry-After": "1"})
     if isinstance(exc, PoolTimeout):
-        budget = getattr(exc, "budget_s", None)
-        limit = "its time budget" if budget is None else f"its time budget of {budget:g} s"
+        limit = f"its time budget of {getattr(exc, 'budget_s', budget_s):g} s"
         if getattr(exc, "phase", "running") == "queued":
             detail = f"the request waited in the queue past {limit} (queue time counts against the budget)"
         else:
