@@ -305,11 +305,8 @@ def test_request_id_is_echoed_only_when_it_is_a_short_token(client):
 @pytest.mark.parametrize("phase, needle", [("running", "ran past its time budget of 2.5 s"),
                                            ("queued", "waited in the queue past its time budget of 2.5 s")])
 def test_pool_timeout_detail_names_the_phase(phase, needle):
-    exc = PoolTimeout()
-    exc.phase, exc.budget_s, exc.elapsed_s = phase, 2.5, 2.5  # type: ignore[attr-defined]
-    problem = pool_problem(exc, 99.0)
+    problem = pool_problem(PoolTimeout(phase, 2.5, 2.5), 99.0)  # the pool's budget wins over the request's
     assert problem.status == 504 and needle in problem.detail
-    assert "ran past its time budget of 7 s" in pool_problem(PoolTimeout(), 7.0).detail  # a PoolTimeout without the attributes
 
 
 def test_workspace_figure_is_drawn_from_the_solver_joint_points():

@@ -93,12 +93,12 @@ def unauthorized() -> ApiError:
 
 def pool_problem(exc: Exception, budget_s: float) -> ApiError:
     """The problem for an exception of :meth:`WorkerPool.run` (the request did not get an answer);
-    ``budget_s`` is the request's budget (the exception's own ``budget_s`` wins when it has one)."""
+    ``budget_s`` is the request's budget (a :class:`PoolTimeout` carries the budget it ran under)."""
     if isinstance(exc, PoolSaturated):
         return ApiError(503, "saturated", "Server saturated", "every solver worker is busy; retry later", {"Retry-After": "1"})
     if isinstance(exc, PoolTimeout):
-        limit = f"its time budget of {getattr(exc, 'budget_s', budget_s):g} s"
-        if getattr(exc, "phase", "running") == "queued":
+        limit = f"its time budget of {exc.budget_s:g} s"
+        if exc.phase == "queued":
             detail = f"the request waited in the queue past {limit} (queue time counts against the budget)"
         else:
             detail = f"the request ran past {limit}"
