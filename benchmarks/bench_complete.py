@@ -1,4 +1,4 @@
-"""Complete-planner benchmark (issue 9): median time of ``plan_complete`` per 002 scenario at 0, 10
+"""Complete-planner benchmark: median time of ``plan_complete`` per 002 scenario at 0, 10
 and 20 obstacles (per stage and in total), the 180^3 occupancy grid with 20 obstacles and the
 3 x 180 slice labellings on their own, and optionally (``--compare``) the share of
 necessary-condition cases that end "guaranteed" with the surface method vs surface-then-complete.
@@ -19,10 +19,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _common import header, summary, timed  # noqa: E402
 from ftplan.solver import preset  # noqa: E402
-from ftplan.solver.complete import _label, make_grid, occupancy, plan_complete  # noqa: E402
 from ftplan.solver.geometry import Obstacles  # noqa: E402
 from ftplan.solver.kinematics import kinematics  # noqa: E402
 from ftplan.solver.planning import PlanOptions, plan  # noqa: E402
+from ftplan.solver.planning.complete import plan_complete  # noqa: E402
+from ftplan.solver.planning.grid import label, make_grid, occupancy  # noqa: E402
 from scenarios import scenario  # noqa: E402
 
 STAGES = ("manifolds", "occupancy", "slices", "search", "total")
@@ -51,7 +52,7 @@ def main() -> None:
     summary(f"occupancy {'x'.join(map(str, grid.N))}, 20 obstacles", timed(lambda: occupancy(robot, grid, obs, margin), 5))
     summary(
         f"slice labellings 3 x {grid.N[0]} (wrap-aware)",
-        timed(lambda: [_label(free, grid.wrap, tuple(a for a in range(3) if a != j)) for j in range(3)], 5),
+        timed(lambda: [label(free, grid.wrap, tuple(a for a in range(3) if a != j)) for j in range(3)], 5),
     )
     plan_complete(robot, np.array([150.0, 0.0]), np.array([100.0, 100.0]), Obstacles.empty(2), resolution_deg=args.resolution)
     print(f"{'obst':>4} {'guar':>5} {'none':>5} {'NCf':>5} " + " ".join(f"{s + ' med/p90 [ms]':>24}" for s in STAGES))

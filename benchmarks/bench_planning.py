@@ -35,7 +35,7 @@ def main() -> None:
     args = ap.parse_args()
     header("ftplan planner, 002 protocol (planar3-100, circles of diameter 40)")
     robot = preset("planar3-100")
-    opts = PlanOptions(time_limit_s=120)
+    opts = PlanOptions(time_limit_s=120, method="surface")
     print(f"{'obst':>4} {'guar':>5} {'NC':>5} " + " ".join(f"{s + ' med/p90 [ms]':>26}" for s in STEPS))
     plan(robot, np.array([150.0, 0.0]), np.array([100.0, 100.0]), Obstacles.empty(2))
     for count in range(0, 21, 2):

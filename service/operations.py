@@ -13,7 +13,7 @@ from ftplan import solver
 from ftplan.solver import control
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
-from ftplan.solver.planning import Plan, PlanOptions, plan, recovery_path
+from ftplan.solver.planning import STATUS_GUARANTEED, Plan, PlanOptions, cached_plan, plan, recovery_path
 
 from . import schemas as S
 
@@ -145,7 +145,9 @@ def _obstacles(robot: solver.Robot, obstacles: list) -> Obstacles:
     return Obstacles(np.array([o.center for o in obstacles], float), np.array([o.radius for o in obstacles], float))
 
 
-def _plan(req: S.PlanRequest) -> tuple[solver.Robot, Plan]:
+def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
+    """The plan of a request; ``reuse``: answer from the solver's cache of recent plans when the
+    same request was planned before (:func:`ftplan.solver.planning.cached_plan`)."""
     robot = build_robot(req.robot)
     start = _check_target(robot, req.start, "start")
     goal = _check_target(robot, req.goal, "goal")
@@ -154,7 +156,8 @@ def _plan(req: S.PlanRequest) -> tuple[solver.Robot, Plan]:
         step_deg=o.step_deg, time_limit_s=o.time_limit_s, include_surface=o.include_surface, max_pairs=o.max_pairs,
         method=o.method, resolution_deg=o.resolution_deg,
     )
-    return robot, plan(robot, start, goal, _obstacles(robot, req.obstacles), opts)
+    planner = cached_plan if reuse else plan
+    return robot, planner(robot, start, goal, _obstacles(robot, req.obstacles), opts)
 
 
 def plan_op(req: S.PlanRequest) -> S.PlanResponse:
@@ -170,7 +173,7 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
         )
     return S.PlanResponse(
         status=p.status,
-        method=p.stats.get("method", "surface"),
+        method=p.stats.method,
         reason=p.reason,
         start_configuration=None if p.start_configuration is None else p.start_configuration.tolist(),
         goal_configuration=None if p.goal_configuration is None else p.goal_configuration.tolist(),
@@ -178,13 +181,17 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
         goal_segment=_rows(p.goal_segment),
         failure_box=None if p.failure_box is None else _rows(p.failure_box),
         surface=surface,
-        stats=p.stats,
+        stats=p.stats.to_dict(),
         timings_ms=p.timings_ms,
     )
 
 
 def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse:
-    robot, p = _plan(req)
+    """The recovery of a failure on the plan of the request.  Stateless: the plan is re-planned on
+    every call; plans are deterministic, so this is the plan the plan operation answered, and the
+    solver's cache of recent plans makes the re-plan cheap (nothing per-robot is rebuilt either:
+    the compiled kinematics are cached per robot)."""
+    robot, p = _plan(req, reuse=True)
     f = req.failure
     if (f.at is None) == (f.configuration is None):
         raise InvalidInputError("failure needs exactly one of 'at' (fraction of the nominal path) or 'configuration'")
@@ -192,7 +199,7 @@ def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse:
         raise InvalidInputError(f"failure joint {f.joint} does not exist: the robot has joints 0..{robot.n - 1}")
     if f.configuration is not None and len(f.configuration) != robot.n:
         raise InvalidInputError(f"failure configuration needs n = {robot.n} joint values")
-    if p.status != "guaranteed":
+    if p.status != STATUS_GUARANTEED:
         raise NotGuaranteedError(f"no recovery: the plan is not guaranteed ({p.status}: {p.reason})", status=p.status)
     rec = recovery_path(p, f.joint, at=f.at, configuration=None if f.configuration is None else np.array(f.configuration))
     return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)

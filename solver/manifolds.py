@@ -544,3 +544,4 @@ def self_motion(
         seeds=len(sols),
         xp=xp,
     )
+polish = _polish

@@ -24,7 +24,6 @@ What each row holds and how the report computes every figure is documented where
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
@@ -32,7 +31,6 @@ import math
 import os
 import platform
 import subprocess
-import threading
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, fields
@@ -210,7 +208,7 @@ TIMING_COLUMNS = ["t_manifolds_ms", "t_obstacle_free_ms", "t_necessary_ms", "t_s
 
 STATUS_ERROR = "error"
 STATUS_TIME_BUDGET = "time_budget"
-STATUSES = (planning.STATUS_GUARANTEED, planning.STATUS_NO_SURFACE, planning.STATUS_NC_FAILED, STATUS_TIME_BUDGET, STATUS_ERROR)
+STATUSES: tuple[str, ...] = (planning.STATUS_GUARANTEED, planning.STATUS_NO_SURFACE, planning.STATUS_NC_FAILED, STATUS_TIME_BUDGET, STATUS_ERROR)
 
 
 @dataclass(frozen=True)
@@ -233,67 +231,6 @@ class StudyOptions:
         return planning.PlanOptions(**kw)
 
 
-# The necessary-condition matrix and the goal arcs are not part of Plan.stats, but Fig. 7 needs the
-# length of gamma_g of the first (theta_s, gamma_g) pair meeting the necessary condition.  While a
-# study scenario runs, ``planning.necessary_condition`` is wrapped (transparently: same arguments,
-# same result) to capture them into a thread-local slot; the planner's file is not changed.  If a
-# later planner reports ``stats["gamma_g_nc_length_deg"]`` itself, that value is used instead.
-_probe_local = threading.local()
-_probe_lock = threading.Lock()
-_probe_users = 0
-_probe_original = None
-
-
-@contextlib.contextmanager
-def _nc_probe():
-    global _probe_users, _probe_original
-    with _probe_lock:
-        if _probe_users == 0:
-            original = getattr(planning, "necessary_condition", None)
-            if original is not None:
-
-                def necessary_condition(robot, starts, arcs, _orig=original):
-                    out = _orig(robot, starts, arcs)
-                    slot = getattr(_probe_local, "slot", None)
-                    if slot is not None:
-                        slot["arcs"], slot["nc"] = arcs, out
-                    return out
-
-                _probe_original = original
-                planning.necessary_condition = necessary_condition
-        _probe_users += 1
-    slot: dict = {}
-    _probe_local.slot = slot
-    try:
-        yield slot
-    finally:
-        _probe_local.slot = None
-        with _probe_lock:
-            _probe_users -= 1
-            if _probe_users == 0 and _probe_original is not None:
-                planning.necessary_condition = _probe_original
-                _probe_original = None
-
-
-def _arc_length_deg(arc) -> float:
-    """Joint-space length of a goal arc (one lap, closed by its closing segment for a closed loop), degrees."""
-    s = arc.samples[: arc.lap + (1 if arc.closed_loop else 0)]
-    return float(np.linalg.norm(np.diff(s, axis=0), axis=1).sum() / planning.DEG) if len(s) > 1 else 0.0
-
-
-def _nc_summary(slot: dict) -> tuple[bool | None, int, float]:
-    """(NC holds, arcs meeting it, length of gamma_g in the first NC pair in the paper's scan
-    order: start samples along M_s, then goal arcs) from the captured matrix."""
-    if "nc" not in slot:
-        return None, 0, math.nan
-    nc = np.asarray(slot["nc"], bool)
-    if nc.size == 0 or not nc.any():
-        return False, 0, math.nan
-    s = int(np.flatnonzero(nc.any(axis=1))[0])
-    a = int(np.flatnonzero(nc[s])[0])
-    return True, int(nc.any(axis=0).sum()), _arc_length_deg(slot["arcs"][a])
-
-
 def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions) -> dict:
     """Run one scenario through :func:`ftplan.solver.planning.plan`; never raises for a planner failure.
 
@@ -304,7 +241,9 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
     gamma_g and window lengths, straight path share, paths and pairs tried, surfaces rejected by
     the sound check that a point-sampled check would have accepted, and the rejection reasons;
     ``cpu_ms`` the CPU time of the calling thread (unlike wall times, not inflated by other load);
-    ``nc_satisfied``, ``nc_arcs`` and ``gamma_g_nc_length_deg`` (first NC pair) from the probe."""
+    ``nc_satisfied`` (the plan's status, or for a stopped plan whether its partial
+    :class:`~ftplan.solver.planning.PlanStats` meet the necessary condition), ``nc_arcs`` and
+    ``gamma_g_nc_length_deg`` (first NC pair in scan order) from :class:`~ftplan.solver.planning.SurfaceStats`."""
     row: dict = {c: None for c in COLUMN_NAMES}
     row.update(
         id=sc.id,
@@ -320,27 +259,28 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         method=options.method,
     )
     t0, c0 = time.perf_counter(), time.thread_time()
-    with _nc_probe() as slot:
-        try:
-            p = planning.plan(robot, sc.start, sc.goal, sc.obstacles, options.plan_options())
-            exc = None
-        except TimeBudgetExceededError as e:
-            p, exc, row["status"] = None, e, STATUS_TIME_BUDGET
-        except Exception as e:  # noqa: BLE001 - a scenario must never kill the run
-            p, exc, row["status"] = None, e, STATUS_ERROR
+    try:
+        p = planning.plan(robot, sc.start, sc.goal, sc.obstacles, options.plan_options())
+        exc = None
+    except TimeBudgetExceededError as e:
+        p, exc, row["status"] = None, e, STATUS_TIME_BUDGET
+    except Exception as e:  # noqa: BLE001 - a scenario must never kill the run
+        p, exc, row["status"] = None, e, STATUS_ERROR
     row["wall_ms"] = (time.perf_counter() - t0) * 1e3
     row["cpu_ms"] = (time.thread_time() - c0) * 1e3
-    nc_ok, nc_arcs, nc_len = _nc_summary(slot)
-    row["nc_arcs"] = nc_arcs
-    row["gamma_g_nc_length_deg"] = nc_len
+    row["nc_arcs"] = 0
+    row["gamma_g_nc_length_deg"] = math.nan
     if p is None:
         msg = exc.message if isinstance(exc, FtplanError) else f"{type(exc).__name__}: {exc}"
         row["message"] = msg.replace("\n", " ")[:500]
-        row["nc_satisfied"] = True if row["status"] == STATUS_TIME_BUDGET else nc_ok
+        row["nc_satisfied"] = True if row["status"] == STATUS_TIME_BUDGET else None
         data = getattr(exc, "data", None) or {}
-        if isinstance(data.get("stats"), dict):  # a planner that attaches its partial stats to the stop
+        if isinstance(data.get("stats"), dict):  # the planner attaches its partial stats to a stop
             try:
-                _fill_from_stats(row, data["stats"], data.get("timings_ms") or {})
+                partial = planning.SurfaceStats.from_dict(data["stats"])
+                _fill_from_stats(row, planning.PlanStats("surface", surface=partial), data.get("timings_ms") or {})
+                if row["nc_satisfied"] is None:
+                    row["nc_satisfied"] = partial.nc_holds
             except Exception:  # noqa: BLE001 - partial stats are a bonus
                 pass
         return row
@@ -349,10 +289,10 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         row["nc_satisfied"] = p.status != planning.STATUS_NC_FAILED
         _fill_from_stats(row, p.stats, p.timings_ms)
         guaranteed = p.status == planning.STATUS_GUARANTEED
-        st = p.stats
-        row["gamma_g_length_deg"] = float(st.get("gamma_g_length_deg", math.nan)) if guaranteed else math.nan
-        row["window_length_deg"] = float(st.get("window_length_deg", math.nan)) if guaranteed else math.nan
-        share = st.get("straight_path_share")
+        st = p.stats.surface if p.stats.method == "surface" else None
+        row["gamma_g_length_deg"] = float(st.gamma_g_length_deg) if guaranteed and st is not None else math.nan
+        row["window_length_deg"] = float(st.window_length_deg) if guaranteed and st is not None else math.nan
+        share = None if st is None else st.straight_path_share
         row["straight_path_share"] = math.nan if share is None or not guaranteed else float(share)
     except Exception as e:  # noqa: BLE001 - a plan whose stats this study cannot read is an error row
         row["status"], row["message"] = STATUS_ERROR, f"reading the plan's stats: {type(e).__name__}: {e}"[:500]
@@ -367,30 +307,35 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
     return row
 
 
-def _fill_from_stats(row: dict, stats: dict, timings: dict) -> None:
-    """The row's step timings and manifold/NC/search figures from a plan's ``stats`` and
-    ``timings_ms``.  A plan from another method that carries the surface pipeline's stats under
-    ``stats["surface_stats"]`` (the planner's "auto" method) is read from those."""
-    st = stats.get("surface_stats") if isinstance(stats.get("surface_stats"), dict) else stats
-    row["method"] = str(stats.get("method", "surface"))
+def _fill_from_stats(row: dict, stats: planning.PlanStats, timings: dict) -> None:
+    """The row's step timings and manifold/NC/search figures from a plan's
+    :class:`~ftplan.solver.planning.PlanStats` and ``timings_ms``.  A plan from the complete method
+    is read from the surface attempt's figures (``stats.surface``, after the planner's "auto"
+    method); without them those columns stay empty."""
+    st = stats.surface
+    row["method"] = str(stats.method)
     for step in ("manifolds", "obstacle_free", "necessary", "sufficient", "total"):
         row[f"t_{step}_ms"] = float(timings.get(step, math.nan))
-    num = lambda k, typ=float: typ(st[k]) if st.get(k) is not None else (math.nan if typ is float else None)  # noqa: E731
-    row["Ms_length_deg"] = num("Ms_length_deg")
-    row["Mg_length_deg"] = num("Mg_length_deg")
-    row["Ms_samples"] = num("Ms_samples", int)
-    row["Ms_free_fraction"] = num("Ms_obstacle_free_fraction")
-    row["Mg_free_fraction"] = num("Mg_obstacle_free_fraction")
-    row["Ms_nc_fraction"] = num("Ms_nc_fraction")
-    if st.get("nc_arcs") is not None:
-        row["nc_arcs"] = int(st["nc_arcs"])
-    if st.get("gamma_g_nc_length_deg") is not None:
-        has_nc = (row["nc_arcs"] or 0) > 0 or (row["Ms_nc_fraction"] or 0) > 0
-        row["gamma_g_nc_length_deg"] = float(st["gamma_g_nc_length_deg"]) if has_nc else math.nan
-    row["paths_tried"] = num("paths_tried", int)
-    row["pairs_tried"] = num("pairs_tried", int)
-    row["rejected_by_sound_check"] = num("rejected_by_sound_check", int)
-    row["rejections"] = json.dumps(st.get("rejections", {}), sort_keys=True)
+    if st is None:  # figures of the surface pipeline: none
+        for col in ("Ms_length_deg", "Mg_length_deg", "Ms_free_fraction", "Mg_free_fraction", "Ms_nc_fraction"):
+            row[col] = math.nan
+        for col in ("Ms_samples", "paths_tried", "pairs_tried", "rejected_by_sound_check"):
+            row[col] = None
+        row["rejections"] = json.dumps({}, sort_keys=True)
+        return
+    row["Ms_length_deg"] = float(st.Ms_length_deg)
+    row["Mg_length_deg"] = float(st.Mg_length_deg)
+    row["Ms_samples"] = int(st.Ms_samples)
+    row["Ms_free_fraction"] = float(st.Ms_obstacle_free_fraction)
+    row["Mg_free_fraction"] = float(st.Mg_obstacle_free_fraction)
+    row["Ms_nc_fraction"] = float(st.Ms_nc_fraction)
+    row["nc_arcs"] = int(st.nc_arcs)
+    has_nc = (row["nc_arcs"] or 0) > 0 or (row["Ms_nc_fraction"] or 0) > 0
+    row["gamma_g_nc_length_deg"] = float(st.gamma_g_nc_length_deg) if has_nc else math.nan
+    row["paths_tried"] = int(st.paths_tried)
+    row["pairs_tried"] = int(st.pairs_tried)
+    row["rejected_by_sound_check"] = int(st.rejected_by_sound_check)
+    row["rejections"] = json.dumps(st.rejections, sort_keys=True)
 
 
 def run_chunk(keys: Sequence[tuple[int, int]], seed: int, joints: str, options: dict) -> list[dict]:

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 from closed_form import preimage
 from ftplan.solver import InvalidInputError, TimeBudgetExceededError, planar_robot, preset
-from ftplan.solver.complete import _label, make_grid, occupancy, plan_complete, recovery_complete
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, PlanOptions, plan, recovery_path
+from ftplan.solver.planning.complete import plan_complete
+from ftplan.solver.planning.grid import label, make_grid, occupancy
+from ftplan.solver.planning.recovery import recover_complete
 from scenarios import densify, min_clearance, scenario, tip
 from scipy import ndimage
 from test_planning import _slice_connected
@@ -53,7 +55,7 @@ def _check_recovery(p, rec, j, q_fail, centers, radii, scale=1.0):
 def _check_plan(p, xs, centers, radii, points=20, scale=1.0):
     """Nominal path checks and recoveries for every joint at ``points`` failure positions."""
     path = p.path
-    assert p.stats["method"] == "complete" and p.surface is None
+    assert p.stats.method == "complete" and p.surface is None
     assert np.max(np.linalg.norm(np.diff(path, axis=0), axis=1)) <= math.radians(2.0) * (1 + 1e-9)
     assert np.linalg.norm(tip(p.start_configuration)[0] / scale - xs) <= 1e-6 * 300 / scale
     assert np.linalg.norm(tip(p.goal_configuration)[0] / scale - p.goal) <= 1e-6 * 300 / scale
@@ -61,7 +63,7 @@ def _check_plan(p, xs, centers, radii, points=20, scale=1.0):
     for j in range(3):
         for s in np.linspace(0.0, 1.0, points):
             q = _point_at(path, float(s))
-            rec = recovery_complete(p, j, at=float(s))
+            rec = recover_complete(p, j, at=float(s))
             _check_recovery(p, rec, j, q, centers, radii, scale)
 
 
@@ -139,7 +141,7 @@ def test_slice_labels_match_flood_fill_across_seams():
         mask = rng.random((7, 9, 8)) < 0.35
         wrap = np.array([trial % 2 == 0, True, trial % 3 != 0])
         for axes in ((1, 2), (0, 2), (0, 1), (0, 1, 2)):
-            _same_partition(_label(mask, wrap, axes), _flood(mask, wrap, axes))
+            _same_partition(label(mask, wrap, axes), _flood(mask, wrap, axes))
 
 
 # ----------------------------------------------------------------- recoveries at scale
@@ -179,7 +181,7 @@ def test_failures_strictly_between_grid_values():
         if p.status == STATUS_GUARANTEED and len(p.path) > 4:
             break
         xs, g, c, r = scenario(rng, 12)
-    grid = p.complete_data.grid
+    grid = p.complete.grid
     path = p.path
     for i in range(len(path) - 1):
         for u in (0.13, 0.5, 0.77):
@@ -187,7 +189,7 @@ def test_failures_strictly_between_grid_values():
             for j in range(3):
                 w = (q[j] - grid.lo[j]) / grid.h[j]
                 assert w != math.floor(w)
-                rec = recovery_complete(p, j, configuration=q)
+                rec = recover_complete(p, j, configuration=q)
                 _check_recovery(p, rec, j, q, c, r)
 
 
@@ -224,7 +226,7 @@ def test_surface_method_fails_where_complete_succeeds():
     _check_plan(p, xs, c, r, points=25)
     # method "auto" (the default) falls back to the complete search here, and says so
     auto = plan(ROBOT, xs, g, _obs(c, r))
-    assert auto.status == STATUS_GUARANTEED and auto.stats["method"] == "complete"
+    assert auto.status == STATUS_GUARANTEED and auto.stats.method == "complete"
     rec = recovery_path(auto, 1, at=0.5)
     assert np.all(rec.path[:, 1] == rec.locked_value)
 
@@ -283,9 +285,9 @@ def test_complete_finds_none_and_a_rigorous_flood_fill_agrees():
     assert plan(ROBOT, xs, g, _obs(c, r)).status == STATUS_NO_SURFACE
     p = _plan(xs, g, c, r)
     assert p.status == STATUS_NO_SURFACE and "resolution" in p.reason
-    assert p.stats["method"] == "complete"
+    assert p.stats.method == "complete"
     with pytest.raises(InvalidInputError):
-        recovery_complete(p, 0, at=0.5)
+        recover_complete(p, 0, at=0.5)
     ms, _ = preimage((100, 100, 100), tuple(xs), 2001)
     S = np.concatenate(ms)
     S = S[min_clearance(S, c, r) > 0]
@@ -311,7 +313,7 @@ def test_limited_joints_box():
         _check_plan(p, xs / 100, c / 100, r / 100, points=8, scale=100.0)
         for j in range(3):
             for s in np.linspace(0, 1, 8):
-                rec = recovery_complete(p, j, at=float(s))
+                rec = recover_complete(p, j, at=float(s))
                 assert np.all((rec.path >= box.lower) & (rec.path <= box.upper))
         done += 1
         if done >= 3:
@@ -334,11 +336,11 @@ def test_necessary_condition_failed_and_errors():
     p = _plan([150, 0], [100, 120])
     assert p.status == STATUS_GUARANTEED
     with pytest.raises(InvalidInputError):
-        recovery_complete(p, 3, at=0.5)
+        recover_complete(p, 3, at=0.5)
     with pytest.raises(InvalidInputError):
-        recovery_complete(p, 0, at=1.5)
+        recover_complete(p, 0, at=1.5)
     with pytest.raises(InvalidInputError):
-        recovery_complete(p, 0, configuration=p.path[0] + 0.1)
+        recover_complete(p, 0, configuration=p.path[0] + 0.1)
     with pytest.raises(TimeBudgetExceededError):
         _plan([150, 0], [100, 120], [[-150, 50]], [20], time_limit_s=1e-4)
 

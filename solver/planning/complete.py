@@ -1,0 +1,392 @@
+"""Resolution-complete failure-tolerant planning for arms with one degree of redundancy.
+
+The 002 surface method (:mod:`ftplan.solver.planning.surface`) proves a plan by one monotonic failure surface; when
+it finds none the question stays open.  This module answers it on a grid: it finds a failure-tolerant
+path whenever one exists *inside the grid's proven-free cells* (at the chosen resolution), and
+otherwise says that none exists at that resolution.  Supported: planar three-joint arms with a tip
+position task (r = 1; ``planar3-100``: continuous joints, the torus; ``planar3``: limited joints, a box).
+
+Method
+------
+1. **Grid.**  Joint i is cut into ``N_i`` cells of width ``h_i`` (``resolution_deg``; a continuous
+   joint: ``N_i = round(360 / resolution)`` cells round the circle, indices taken modulo ``N_i``; a
+   limited joint: its interval cut into ``ceil(width / resolution)`` equal cells).  A cell is the
+   *closed* box ``prod_i [lo_i + k_i h_i, lo_i + (k_i + 1) h_i]``.
+2. **Occupancy.**  A cell is *free* iff the clearance at its centre exceeds the displacement margin
+   ``sum_i lever_i h_i / 2`` (:attr:`ftplan.solver.kinematics.Kinematics.lever_arms`).  Every point of the
+   closed box is reached from the centre by a straight motion of at most ``h_i / 2`` per joint, which
+   moves no arm point further than the margin (the lemma of :func:`ftplan.solver.geometry.motion_bound`), so
+   a free cell is collision-free *as a whole*.  Computed separably (link 1 per ``theta_0``, link 2 per
+   ``(theta_0, theta_1)``, link 3 per cell only against obstacles within its reach of the elbow).
+3. **Failure slices.**  For every joint j and every cell layer m of joint j (the slab
+   ``theta_j in [lo_j + m h_j, lo_j + (m+1) h_j]``), the free cells of the layer are labelled into
+   8-connected components of the other two joints (one ``scipy.ndimage.label`` call per joint labels
+   all its layers; the torus seams are merged with a union-find).  Two free cells of a layer that
+   touch (by a face, an edge or a corner) are joined at any fixed ``theta_j = v`` of the slab by the
+   straight segment between their centres, which lies in the union of the two closed boxes.
+4. **Goal transversals.**  The goal manifold M_g is traced finely (``resolution / 4``).  A
+   *transversal* of layer m is a run of samples strictly inside the slab whose neighbours on both
+   sides lie on opposite faces (or beyond): the manifold arc between them takes *every* value of
+   ``theta_j`` in the slab (intermediate value theorem).  Every cell of the layer that the arc may
+   touch (the chords' boxes widened by twice the measured chord sag) must be free and in one
+   component; that component then holds, for every v in the slab, a goal configuration with
+   ``theta_j = v``.  Such components are *goal-reaching* for (j, m).
+5. **F** = the free cells whose component is goal-reaching in the failure slices of all joints.
+6. **Search.**  Start cells are the cells of F holding a (finely traced) sample of M_s, goal cells
+   those of F holding a sample of M_g.  A 26-connectivity labelling of F rules out a path at once;
+   otherwise a breadth-first search over 26 neighbours (wrap-aware) gives a cell path.  The nominal
+   path ``theta_s -> centres -> theta_g`` is shortened greedily by straight shortcuts that stay in F
+   (checked exactly: every piece of the segment between grid planes lies in a cell of F), densified
+   to ``step_deg``, and re-checked with :func:`ftplan.solver.geometry.segments_free`.
+
+Why every failure, anywhere on the path, can be recovered (soundness between grid values)
+------------------------------------------------------------------------------------------
+A 26-neighbour move between two centres crosses every changing coordinate's cell boundary at the same
+parameter 1/2, so each half lies in one closed box; a shortcut is accepted only if each of its pieces
+lies in a closed box of F.  Hence *every* point p of the nominal path, including points whose
+``theta_j`` lies strictly between two grid values, lies in the closed box of some cell c of F.  Let
+joint j lock at ``v = p_j``; v lies in the slab of c's layer ``m = c_j``.  Because cells are proven
+free as whole boxes and components are taken per *layer* (not per grid value), the slice
+``{theta_j = v}`` of every free cell of that layer is collision-free, for every v in the slab: the
+failure value is covered by the layer's proof, however it falls between grid values, and no
+bracketing by neighbouring slices is needed.  c's component is goal-reaching for (j, m), so it
+holds a goal configuration g with ``g_j = v`` (step 4).  The recovery moves from p to c's centre
+(inside c's box), along an 8-connected path of centres in the layer (each move inside the union of
+two free boxes), to the centre of g's cell and on to g (inside that box), all at ``theta_j = v``.
+:func:`ftplan.solver.planning.recovery.recover_complete` builds exactly this path, shortens it by shortcuts that stay in free cells
+of the layer, finds g by Newton with the locked joint fixed and re-proves the result with
+:func:`ftplan.solver.geometry.segments_free`; the goal manifold's polyline enters only through the widened
+cell sets of step 4, and any inaccuracy there could only make a recovery raise, never return an
+unproven path.
+
+Completeness and its limits.  If some path of cells of F joins a start cell to a goal cell, the
+search finds one.  What the method cannot see: cells lost to the margin (clearance between 0 and the
+margin at the centre: at 2 degrees the margin of ``planar3-100`` is 10.5 length units, so an obstacle
+closer than that to the start or goal point, or to the arm all along every way, hides the answer;
+the adaptive triangles of the surface method see closer), layers where M_g turns in ``theta_j``
+without crossing the slab (no transversal), and transversals touching a blocked cell of the
+widened set.  So "no failure surface" from this method means: none exists at this resolution, with
+these margins.  Finer cells shrink the margin; the grid is capped at :data:`MAX_CELLS` cells.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..errors import InvalidInputError, SolverFailedError, TimeBudgetExceededError
+from ..geometry import Obstacles, segments_free
+from ..kinematics import joint_points, kinematics
+from ..manifolds import DEG
+from ..robots import Robot
+from .common import clearances, densify, link_radii
+from .grid import Grid, Transversal, bfs, label, make_grid, occupancy, shortcut, unwrap_cells
+from .steps import manifold
+from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, CompleteData, CompleteStats, Plan, PlanOptions, PlanStats, Status
+
+METHOD = "complete"
+#: largest grid the complete method builds (cells); 1.5-degree cells on the torus are 13.8 million
+MAX_CELLS = 25_000_000
+
+
+# ------------------------------------------------------------------- goal transversals
+def _chord_cells(grid: Grid, P: np.ndarray, Q: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cells (unwrapped indices) whose boxes meet the chords' boxes widened by ``tol`` [rad];
+    returns (cells (k, n), chord id (k,))."""
+    lo = np.floor(grid.coords(np.minimum(P, Q) - tol)).astype(np.int64)
+    hi = np.floor(grid.coords(np.maximum(P, Q) + tol)).astype(np.int64)
+    span = hi - lo + 1
+    out, ids = [], []
+    smax = int(span.max()) if len(span) else 1
+    for off in np.ndindex(*([smax] * P.shape[1])):
+        o = np.array(off)
+        ok = np.all(o < span, axis=1)
+        out.append(lo[ok] + o)
+        ids.append(np.flatnonzero(ok))
+    return np.concatenate(out), np.concatenate(ids)
+
+
+def _goal_transversals(robot: Robot, grid: Grid, comps: list[np.ndarray], closed: list[bool], sag: float) -> list[Transversal]:
+    """Every transversal of every layer of every joint (module docstring, step 4).  A closed
+    component is walked twice round (one chart) so that arcs through its closing sample are seen;
+    each arc is kept once (its first sample in the first lap)."""
+    out: list[Transversal] = []
+    tol = np.full(robot.n, 2 * sag + 1e-9)
+    for U, is_closed in zip(comps, closed):
+        if len(U) < 2:
+            continue
+        N = len(U)
+        if is_closed:
+            last = U[-1] + wrap_diff(robot, U[-1], U[0])
+            ext = np.concatenate([U, U + (last - U[0])])
+        else:
+            ext = U
+        L = len(ext)
+        # the cells every chord may touch, grouped by chord
+        cells, cid = _chord_cells(grid, ext[:-1], ext[1:], tol)
+        order = np.argsort(cid, kind="stable")
+        cells, cid = cells[order], cid[order]
+        ptr = np.searchsorted(cid, np.arange(L))
+        for j in range(robot.n):
+            w = (ext[:, j] - grid.lo[j]) / grid.h[j]
+            on_face = w == np.floor(w)
+            layer = np.floor(w).astype(np.int64)
+            # runs of consecutive samples strictly inside one layer: [i, k]
+            inner = ~on_face
+            brk = np.ones(L, dtype=bool)
+            brk[1:] = on_face[:-1] | (layer[1:] != layer[:-1])
+            i_s = np.flatnonzero(inner & brk)
+            endm = np.ones(L, dtype=bool)
+            endm[:-1] = on_face[1:] | (layer[1:] != layer[:-1])
+            k_s = np.flatnonzero(inner & endm)
+            m = layer[i_s]
+            a, b = i_s - 1, k_s + 1
+            ok = (a >= 0) & (b < L) & (b - a <= N)
+            if is_closed:
+                ok &= a < N
+            a, b, m = a[ok], b[ok], m[ok]
+            wa, wb = w[a], w[b]
+            cross = ((wa <= m) & (wb >= m + 1)) | ((wa >= m + 1) & (wb <= m))
+            for aa, bb, mm in zip(a[cross], b[cross], m[cross]):
+                cs = cells[ptr[aa] : ptr[bb]]
+                cs = cs[cs[:, j] == mm]
+                wc, okc = grid.wrapped(cs)
+                mw = int(mm % grid.N[j]) if grid.wrap[j] else int(mm)
+                if 0 <= mw < grid.N[j] and okc.any():
+                    out.append(Transversal(j, mw, int(mm), ext[aa : bb + 1].copy(), wc[okc]))
+    return out
+
+
+def wrap_diff(robot: Robot, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = b - a
+    return np.where(robot.continuous, d - 2 * math.pi * np.round(d / (2 * math.pi)), d)
+
+
+def unwrapped(robot: Robot, S: np.ndarray) -> np.ndarray:
+    if len(S) < 2:
+        return S.copy()
+    d = wrap_diff(robot, S[:-1], S[1:])
+    return S[0] + np.concatenate([np.zeros((1, robot.n)), np.cumsum(d, axis=0)])
+
+
+def _project(kin, Q: np.ndarray, xp: np.ndarray, iters: int = 5) -> np.ndarray:
+    """Batched minimum-norm Newton steps onto the manifold."""
+    Q = np.array(Q, float)
+    for _ in range(iters):
+        e = kin.residuals(Q, xp)
+        J = kin.jacobians(Q)
+        y = np.linalg.solve(np.einsum("kmi,kli->kml", J, J), e[..., None])[..., 0]
+        Q += np.einsum("kmi,km->ki", J, y)
+    return Q
+
+
+def _chord_sag(robot: Robot, comps: list[np.ndarray], closed: list[bool], xp: np.ndarray) -> float:
+    """Largest distance from a chord midpoint of the traced polyline to the manifold (the chord's
+    sag, measured by projecting the midpoints)."""
+    kin = kinematics(robot)
+    mids = []
+    for U, c in zip(comps, closed):
+        if len(U) < 2:
+            continue
+        V = np.vstack([U, U[-1] + wrap_diff(robot, U[-1], U[0])]) if c else U
+        mids.append(0.5 * (V[:-1] + V[1:]))
+    if not mids:
+        return 0.0
+    M = np.concatenate(mids)
+    P = _project(kin, M, xp)
+    d = np.linalg.norm(P - M, axis=1)
+    d = d[np.isfinite(d)]
+    return float(d.max()) if len(d) else 0.0
+
+
+def supports(robot: Robot) -> bool:
+    """Whether :func:`plan_complete` handles this robot (planar 3R, tip position task)."""
+    return robot.kind == "planar" and robot.n == 3 and robot.task == "position"
+
+
+def _check_robot(robot: Robot, obstacles: Obstacles) -> None:
+    if robot.r != 1:
+        raise InvalidInputError(f"failure-tolerant planning needs one degree of redundancy; this robot has r = {robot.r}")
+    if not supports(robot):
+        raise InvalidInputError("the complete method supports planar three-joint arms with a position task")
+    if len(obstacles) and obstacles.dim != robot.dim:
+        raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
+
+
+def _result(
+    robot: Robot,
+    goal: np.ndarray,
+    obstacles: Obstacles,
+    options: PlanOptions,
+    status: Status,
+    reason: str,
+    stats: PlanStats,
+    timings: dict[str, float],
+    path: np.ndarray | None,
+    data: CompleteData | None,
+) -> Plan:
+    """The plan of the complete method; no failure box (recoveries may use any free cell of their
+    slice, not a box around the path)."""
+    if path is None:
+        empty = np.zeros((0, robot.n))
+        return Plan(status, reason, None, None, empty, empty.copy(), None, None, stats, timings, robot, goal, obstacles, options)
+    return Plan(
+        status, reason, path[0].copy(), path[-1].copy(), path, path[-1:].copy(), None, None, stats, timings, robot, goal, obstacles, options,
+        complete=data,
+    )
+
+
+def plan_complete(
+    robot: Robot,
+    start: np.ndarray,
+    goal: np.ndarray,
+    obstacles: Obstacles,
+    resolution_deg: float = 2.0,
+    time_limit_s: float = 10.0,
+    step_deg: float = 2.0,
+) -> Plan:
+    """Resolution-complete failure-tolerant plan (module docstring).  Status ``guaranteed``
+    (path, recovery data), ``necessary_condition_failed`` (no collision-free configuration on M_s
+    or on M_g) or ``no_failure_surface`` (no failure-tolerant path exists at this resolution)."""
+    _check_robot(robot, obstacles)
+    if not (math.isfinite(resolution_deg) and 0.25 <= resolution_deg <= 30):
+        raise InvalidInputError(f"resolution_deg must be in [0.25, 30], got {resolution_deg}")
+    grid = make_grid(robot, resolution_deg)
+    if math.prod(grid.N) > MAX_CELLS:
+        raise InvalidInputError(
+            f"resolution_deg = {resolution_deg:g} gives {math.prod(grid.N)} cells, more than the {MAX_CELLS} the complete method builds"
+        )
+    t0 = time.perf_counter()
+    deadline = t0 + time_limit_s
+    timings = {"manifolds": 0.0, "occupancy": 0.0, "slices": 0.0, "search": 0.0, "total": 0.0}
+    start = np.asarray(start, float)
+    goal = np.asarray(goal, float)
+    kin = kinematics(robot)
+    options = PlanOptions(step_deg=step_deg, time_limit_s=time_limit_s)
+    n = robot.n
+
+    def check_time(what: str) -> None:
+        if time.perf_counter() > deadline:
+            raise TimeBudgetExceededError(
+                f"complete planning ran past its time budget of {time_limit_s:g} s ({what})", time_limit_s=time_limit_s
+            )
+
+    trace = min(0.5, resolution_deg / 4)
+    ms = manifold(robot, start, "start", trace)
+    mg = manifold(robot, goal, "goal", trace)
+    S_s = np.concatenate([c.samples for c in ms.components])
+    S_g = np.concatenate([c.samples for c in mg.components])
+    g_comps = [unwrapped(robot, c.samples) for c in mg.components]
+    g_closed = [c.closed for c in mg.components]
+    t1 = time.perf_counter()
+    timings["manifolds"] = (t1 - t0) * 1e3
+    lever = kin.lever_arms
+    margin = float(np.sum(lever * grid.h) / 2)
+    stats = CompleteStats(float(resolution_deg), tuple(grid.N), margin)
+
+    def done(status: Status, reason: str, path: np.ndarray | None = None, data: CompleteData | None = None) -> Plan:
+        timings["total"] = (time.perf_counter() - t0) * 1e3
+        return _result(robot, goal, obstacles, options, status, reason, PlanStats("complete", complete=stats), timings, path, data)
+
+    # collision-free samples of the manifolds (point check, as the surface method's step 2)
+    radii = link_radii(robot)
+    if not np.any(clearances(robot, S_s, obstacles) > 0):
+        return done(STATUS_NC_FAILED, "no collision-free configuration on the start self-motion manifold")
+    if not np.any(clearances(robot, S_g, obstacles) > 0):
+        return done(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold")
+    check_time("manifolds")
+
+    free = occupancy(robot, grid, obstacles, margin)
+    t2 = time.perf_counter()
+    timings["occupancy"] = (t2 - t1) * 1e3
+    stats.free_fraction = float(free.mean())
+    check_time("occupancy")
+
+    sag = _chord_sag(robot, g_comps, g_closed, kin.target_param(goal))
+    trans = _goal_transversals(robot, grid, g_comps, g_closed, sag)
+    F = free.copy()
+    valid: list[Transversal] = []
+    for j in range(n):
+        comp = label(free, grid.wrap, tuple(a for a in range(n) if a != j))
+        ids = []
+        for tr in (t for t in trans if t.joint == j):
+            c = comp[tuple(tr.cells.T)]
+            if np.all(c > 0) and np.all(c == c[0]):
+                ids.append(int(c[0]))
+                valid.append(tr)
+        lut = np.zeros(int(comp.max()) + 1, dtype=bool)
+        lut[ids] = True
+        lut[0] = False
+        F &= lut[comp]
+        del comp
+        check_time("failure slices")
+    t3 = time.perf_counter()
+    timings["slices"] = (t3 - t2) * 1e3
+    stats.transversals = len(valid)
+    stats.F_fraction = float(F.mean())
+    stats.goal_chord_sag_rad = sag
+
+    # start and goal cells
+    cs, oks = grid.wrapped(np.floor(grid.coords(S_s)).astype(np.int64))
+    cg, okg = grid.wrapped(np.floor(grid.coords(S_g)).astype(np.int64))
+    in_s = np.zeros(len(S_s), bool)
+    in_s[oks] = F[tuple(cs[oks].T)]
+    in_g = np.zeros(len(S_g), bool)
+    in_g[okg] = F[tuple(cg[okg].T)]
+    stats.start_cells = int(len(np.unique(cs[in_s], axis=0))) if in_s.any() else 0
+    stats.goal_cells = int(len(np.unique(cg[in_g], axis=0))) if in_g.any() else 0
+
+    def none(why: str) -> Plan:
+        timings["search"] = (time.perf_counter() - t3) * 1e3
+        return done(STATUS_NO_SURFACE, f"no failure-tolerant path exists at {resolution_deg:g} degree resolution: {why}")
+
+    if not in_s.any():
+        return none("no start configuration lies in a cell from which every single-joint failure still reaches the goal")
+    if not in_g.any():
+        return none("no goal configuration lies in a cell from which every single-joint failure still reaches the goal")
+    # one labelling of F rules out the search when no start cell shares a component with a goal cell
+    lab = label(F, grid.wrap, tuple(range(n)))
+    gl = np.unique(lab[tuple(cg[in_g].T)])
+    sl = lab[tuple(cs[in_s].T)]
+    reach = np.isin(sl, gl)
+    del lab
+    if not reach.any():
+        return none("the cells of F holding start configurations are not connected to those holding goal configurations")
+    check_time("search")
+    targets = np.zeros(grid.N, dtype=bool)
+    targets[tuple(cg[in_g].T)] = True
+    src = cs[in_s][reach]
+    cells = bfs(F, grid.wrap, src, targets)
+    if cells is None:  # pragma: no cover - the labelling said they are connected
+        raise SolverFailedError("internal error: the search found no path between connected cells", status="search")
+    # start and goal configurations inside the end cells, path in one chart
+    s_idx = np.flatnonzero(in_s & np.all(cs == cells[0], axis=1))
+    g_idx = np.flatnonzero(in_g & np.all(cg == cells[-1], axis=1))
+    c0 = grid.centers(cells[0])
+    theta_s = S_s[s_idx[np.argmin(np.linalg.norm(S_s[s_idx] - c0, axis=1))]]
+    first = np.floor(grid.coords(theta_s)).astype(np.int64)
+    U = unwrap_cells(grid, cells, first, list(range(n)))
+    cK = grid.centers(U[-1])
+    gi = g_idx[np.argmin(np.linalg.norm(wrap_diff(robot, cK, S_g[g_idx]), axis=1))]
+    theta_g = cK + wrap_diff(robot, cK, S_g[gi])
+    # lift exactly: a lift by whole turns keeps the configuration
+    theta_g = np.where(robot.continuous, S_g[gi] + 2 * math.pi * np.round((theta_g - S_g[gi]) / (2 * math.pi)), S_g[gi])
+    V = np.vstack([theta_s, grid.centers(U), theta_g])
+    V = shortcut(grid, F, V)
+    path = densify(V, step_deg * DEG)
+    chk = segments_free(path[:-1], path[1:], lambda th: joint_points(robot, th), lever, obstacles, radii)
+    if len(path) > 1 and not chk.free.all():  # pragma: no cover - F cells are free boxes
+        raise SolverFailedError("internal error: the complete path is not proven collision-free", status="complete")
+    stats.path_cells = int(len(cells))
+    timings["search"] = (time.perf_counter() - t3) * 1e3
+    data = CompleteData(grid, free, F, valid, kin.target_param(goal), margin, cells)
+    return done(
+        STATUS_GUARANTEED,
+        f"failure-tolerant path through {len(cells)} grid cells ({resolution_deg:g} degree cells) from each of which every "
+        "single-joint failure has a proven collision-free way to the goal",
+        path,
+        data,
+    )
+

@@ -1,0 +1,408 @@
+"""The grid of the resolution-complete method (:mod:`ftplan.solver.planning.complete`): cells,
+occupancy, connected components, breadth-first search and the exact segment-in-cells test.
+
+A cell is the closed box ``prod_i [lo_i + k_i h_i, lo_i + (k_i + 1) h_i]`` (radians); indices of a
+continuous joint are taken modulo ``N_i``.  A cell is *free* when the clearance at its centre
+exceeds the displacement margin ``sum_i lever_i h_i / 2`` (length units): every point of the box is
+reached from the centre by a straight motion of at most ``h_i / 2`` per joint, which moves no arm
+point further than that margin, so the whole box is collision-free.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ..geometry import Obstacles
+from ..manifolds import DEG
+from ..robots import Robot
+
+#: closed-box membership tolerance [cell widths] when locating a configuration in the grid
+BOX_EPS = 1e-9
+#: candidate end vertices tried per shortcut
+_SHORTCUT_WINDOW = 48
+
+# ------------------------------------------------------------------------------- the grid
+@dataclass(frozen=True)
+class Grid:
+    """Cells ``prod_i [lo_i + k_i h_i, lo_i + (k_i + 1) h_i]``, ``0 <= k_i < N_i``; indices of a
+    continuous joint (``wrap[i]``) are taken modulo ``N_i`` (unwrapped indices name lifts)."""
+
+    lo: np.ndarray
+    h: np.ndarray
+    N: tuple[int, ...]
+    wrap: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.N
+
+    def coords(self, q: np.ndarray) -> np.ndarray:
+        """Configurations -> continuous cell coordinates ``(q - lo) / h`` (unwrapped)."""
+        return (np.asarray(q, float) - self.lo) / self.h
+
+    def centers(self, idx: np.ndarray) -> np.ndarray:
+        """Unwrapped integer indices (..., n) -> cell centres (radians, same chart)."""
+        return self.lo + (np.asarray(idx, float) + 0.5) * self.h
+
+    def wrapped(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unwrapped indices -> (indices modulo N on continuous joints, valid mask: inside the box
+        on limited joints)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        N = np.asarray(self.N)
+        out = np.where(self.wrap, np.mod(idx, N), idx)
+        ok = np.all((out >= 0) & (out < N), axis=-1)
+        return out, ok
+
+
+def make_grid(robot: Robot, resolution_deg: float) -> Grid:
+    lo, h, N = [], [], []
+    res = resolution_deg * DEG
+    for i in range(robot.n):
+        if robot.continuous[i]:
+            n_i = max(4, int(round(2 * math.pi / res)))
+            lo.append(-math.pi)
+            h.append(2 * math.pi / n_i)
+        else:
+            width = float(robot.upper[i] - robot.lower[i])
+            n_i = max(1, int(math.ceil(width / res - 1e-9)))
+            lo.append(float(robot.lower[i]))
+            h.append(width / n_i)
+        N.append(n_i)
+    return Grid(np.array(lo), np.array(h), tuple(N), np.asarray(robot.continuous, bool).copy())
+
+
+# -------------------------------------------------------------------------- occupancy
+def _seg_clear(ax, ay, bx, by, cx, cy):
+    """Distance from points c to segments [a, b] (broadcast arrays), as in geometry.clearance."""
+    abx, aby = bx - ax, by - ay
+    acx, acy = cx - ax, cy - ay
+    ab2 = abx * abx + aby * aby
+    inv = np.where(ab2 > 0, 1.0 / np.where(ab2 > 0, ab2, 1.0), 0.0)
+    t = np.clip((acx * abx + acy * aby) * inv, 0.0, 1.0)
+    dx, dy = acx - t * abx, acy - t * aby
+    return np.sqrt(dx * dx + dy * dy)
+
+
+def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float, chunk: int = 4_000_000) -> np.ndarray:
+    """(N0, N1, N2) bool: clearance at the cell centre > ``margin`` (a planar 3R arm).
+
+    Separable: link 1 depends on ``theta_0`` only, link 2 on ``(theta_0, theta_1)``; link 3 is
+    evaluated per cell only for elbow positions whose links 1-2 are clear and only against the
+    obstacles that link 3 can reach from that elbow (closer than ``l_3 + r_p + rho_3 + margin``)."""
+    N0, N1, N2 = grid.N
+    if len(obstacles) == 0:
+        return np.ones(grid.N, dtype=bool)
+    L = np.asarray(robot.link_lengths, float)
+    rho = np.zeros(3) if robot.link_radii is None else np.asarray(robot.link_radii, float)
+    C, R = obstacles.centers, obstacles.radii
+    t = [grid.lo[i] + (np.arange(n) + 0.5) * grid.h[i] for i, n in enumerate(grid.N)]
+    cx, cy = C[:, 0], C[:, 1]
+    # link 1: base -> p1(theta_0)
+    p1x, p1y = L[0] * np.cos(t[0]), L[0] * np.sin(t[0])
+    d1 = _seg_clear(0.0, 0.0, p1x[:, None], p1y[:, None], cx[None], cy[None]) - R[None] - rho[0]
+    ok1 = d1.min(axis=1) > margin  # (N0,)
+    # link 2: p1 -> p2(theta_0, theta_1)
+    phi2 = t[0][:, None] + t[1][None, :]
+    p2x = p1x[:, None] + L[1] * np.cos(phi2)
+    p2y = p1y[:, None] + L[1] * np.sin(phi2)
+    d2 = _seg_clear(p1x[:, None, None], p1y[:, None, None], p2x[..., None], p2y[..., None], cx, cy) - R - rho[1]
+    ok2 = (d2.min(axis=2) > margin) & ok1[:, None]  # (N0, N1)
+    free = np.zeros(grid.N, dtype=bool)
+    pairs = np.flatnonzero(ok2.ravel())
+    if not len(pairs):
+        return free
+    ex, ey, ph = p2x.ravel()[pairs], p2y.ravel()[pairs], phi2.ravel()[pairs]
+    # link 3 from the elbow p2, direction phi2 + theta_2: only obstacles it can reach matter
+    acx, acy = cx[None] - ex[:, None], cy[None] - ey[:, None]
+    rho_c = np.hypot(acx, acy)  # elbow-centre distances (pairs, P)
+    Reff = R[None] + rho[2] + margin  # blocked iff dist(centre, link 3) <= Reff
+    pp, oo = np.nonzero(rho_c <= Reff + L[2])
+    r_ = rho_c[pp, oo]
+    Rr = Reff[0, oo]
+    alpha = np.arctan2(acy[pp, oo], acx[pp, oo])
+    # half-width of the blocked cone of directions (exact point-segment distance <= Reff):
+    # the elbow inside the disc -> every direction; the tangent point within reach -> the
+    # tangent cone asin(R/rho); else the tip must enter the disc: cos d >= kappa
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tang = np.sqrt(np.maximum(r_ * r_ - Rr * Rr, 0.0))
+        kappa = (r_ * r_ + L[2] ** 2 - Rr * Rr) / (2 * r_ * L[2])
+        half = np.where(
+            r_ <= Rr,
+            np.pi,
+            np.where(tang <= L[2], np.arcsin(np.clip(Rr / r_, 0.0, 1.0)), np.where(kappa <= 1, np.arccos(np.clip(kappa, -1, 1)), -1.0)),
+        )
+    keep = half >= 0
+    pp, alpha, half = pp[keep], alpha[keep], half[keep]
+    lo2, h2 = grid.lo[2], grid.h[2]
+    hi2 = lo2 + N2 * h2
+    two_pi = 2 * np.pi
+    start = alpha - ph[pp] - half  # blocked theta_2 in [start, start + 2 half] (mod 2 pi)
+    s0 = lo2 + np.mod(start - lo2, two_pi) - two_pi
+    diff = np.zeros((len(pairs), N2 + 1), dtype=np.int32)
+    flat = diff.ravel()
+    full = half >= np.pi
+    rows_k = []
+    for q in range(3):
+        s_ = s0 + two_pi * q
+        e_ = s_ + 2 * half
+        klo = np.ceil((s_ - lo2) / h2 - 0.5)
+        khi = np.floor((e_ - lo2) / h2 - 0.5)
+        klo = np.where(full, 0, np.clip(klo, 0, N2)).astype(np.int64)
+        khi = np.where(full, N2 - 1, np.clip(khi, -1, N2 - 1)).astype(np.int64)
+        ok = (klo <= khi) & ((s_ <= hi2) | full) & ((e_ >= lo2) | full)
+        if q and np.any(full):
+            ok &= ~full
+        rows_k.append((pp[ok], klo[ok], khi[ok]))
+    for r_i, klo, khi in rows_k:
+        flat += np.bincount(r_i * (N2 + 1) + klo, minlength=flat.size).astype(np.int32)
+        flat -= np.bincount(r_i * (N2 + 1) + khi + 1, minlength=flat.size).astype(np.int32)
+    blocked = np.cumsum(diff, axis=1)[:, :N2] > 0
+    free.reshape(N0 * N1, N2)[pairs] = ~blocked
+    return free
+
+
+# ------------------------------------------------------------------------- labelling
+def label(mask: np.ndarray, wrap: np.ndarray, axes: tuple[int, ...]) -> np.ndarray:
+    """Connected components of ``mask`` with full connectivity (faces, edges, corners) along
+    ``axes`` only (other axes do not connect: their layers are labelled apart), merged across the
+    seams of the wrapping axes.  Returns integer ids (0 = not in mask), equal ids = one component."""
+    d = mask.ndim
+    st = np.zeros((3,) * d, dtype=bool)
+    sl = tuple(slice(None) if a in axes else 1 for a in range(d))
+    st[sl] = True
+    lab, nlab = ndimage.label(mask, structure=st)
+    if nlab == 0:
+        return lab
+    us, vs = [], []
+    for a in axes:
+        if not wrap[a] or mask.shape[a] < 3:
+            continue
+        A = lab.take(0, axis=a)
+        B = lab.take(mask.shape[a] - 1, axis=a)
+        others = [b for b in axes if b != a]
+        oth_red = [b if b < a else b - 1 for b in others]  # axis numbers after removing a
+        for offs in np.ndindex(*([3] * len(others))):
+            Bs = B
+            okmask = np.ones(B.shape, dtype=bool)
+            for b, br, o in zip(others, oth_red, offs):
+                s = o - 1
+                if s == 0:
+                    continue
+                Bs = np.roll(Bs, -s, axis=br)  # Bs[x] = B[x + s]
+                if not wrap[b]:
+                    idx = [slice(None)] * Bs.ndim
+                    idx[br] = slice(-1, None) if s > 0 else slice(0, 1)
+                    okmask[tuple(idx)] = False
+            m = (A > 0) & (Bs > 0) & okmask
+            us.append(A[m])
+            vs.append(Bs[m])
+    u = np.concatenate(us) if us else np.zeros(0, np.int64)
+    v = np.concatenate(vs) if vs else np.zeros(0, np.int64)
+    if len(u) == 0:
+        return lab
+    g = coo_matrix((np.ones(len(u), dtype=np.int8), (u, v)), shape=(nlab + 1, nlab + 1))
+    _, cc = connected_components(g, directed=False)
+    ids = cc.astype(lab.dtype) + 1
+    ids[0] = 0
+    return ids[lab]
+
+
+# ------------------------------------------------------------------------------ BFS
+def _offsets(d: int) -> np.ndarray:
+    o = np.array(list(np.ndindex(*([3] * d)))) - 1
+    return o[np.any(o != 0, axis=1)]
+
+
+class _Neighbours:
+    """Flat indices of the full-connectivity neighbours of many cells of a grid (wrap-aware)."""
+
+    def __init__(self, shape: tuple[int, ...], wrap: np.ndarray) -> None:
+        self.shape = shape
+        self.strides = np.cumprod((shape[1:] + (1,))[::-1])[::-1].astype(np.int64)
+        self.tables = []
+        for a, n in enumerate(shape):
+            x = np.arange(n)
+            t = []
+            for o in (-1, 0, 1):
+                y = x + o
+                y = np.mod(y, n) if wrap[a] else np.where((y >= 0) & (y < n), y, -1)
+                t.append(y)
+            self.tables.append(np.stack(t))
+        self.offsets = _offsets(len(shape))
+
+    def __call__(self, flat: np.ndarray):
+        """Yields (neighbour flat indices, mask of the cells that have that neighbour) per offset."""
+        co = np.unravel_index(flat, self.shape)
+        parts = []
+        for a in range(len(self.shape)):
+            sh = self.tables[a][:, co[a]]  # (3, k)
+            parts.append((np.where(sh >= 0, sh * self.strides[a], 0), sh >= 0))
+        for o in self.offsets:
+            f = parts[0][0][o[0] + 1].copy()
+            ok = parts[0][1][o[0] + 1].copy()
+            for a in range(1, len(self.shape)):
+                f += parts[a][0][o[a] + 1]
+                ok &= parts[a][1][o[a] + 1]
+            yield f, ok
+
+
+def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.ndarray) -> np.ndarray | None:
+    """Bidirectional breadth-first search over the full-connectivity neighbours (3^d - 1) of the
+    cells of ``mask`` (wrap-aware) between the ``sources`` (k, d) cells and the cells of the bool
+    array ``targets``: a shortest cell path (in steps), as wrapped indices, source first; or None."""
+    flat_mask = mask.ravel()
+    nb = _Neighbours(mask.shape, wrap)
+    src = np.unique(np.ravel_multi_index(tuple(np.asarray(sources).T), mask.shape))
+    src = src[flat_mask[src]]
+    dst = np.flatnonzero(targets.ravel() & flat_mask)
+    if not len(src) or not len(dst):
+        return None
+    par = [np.full(mask.size, -2, dtype=np.int64), np.full(mask.size, -2, dtype=np.int64)]  # -2 unvisited, -1 root
+    par[0][src] = -1
+    par[1][dst] = -1
+    front = [src, dst]
+    meet = None
+    both = np.intersect1d(src, dst)
+    if len(both):
+        meet = int(both.min())
+    while meet is None and len(front[0]) and len(front[1]):
+        side = 0 if len(front[0]) <= len(front[1]) else 1
+        P, Q = par[side], par[1 - side]
+        fr = front[side]
+        cands, pas = [], []
+        for f, ok in nb(fr):
+            keep = ok.copy()
+            keep[ok] = flat_mask[f[ok]] & (P[f[ok]] == -2)
+            cands.append(f[keep])
+            pas.append(fr[keep])
+        cand = np.concatenate(cands)
+        pa = np.concatenate(pas)
+        new, first = np.unique(cand, return_index=True)
+        P[new] = pa[first]
+        front[side] = new
+        hit = new[Q[new] != -2]
+        if len(hit):
+            meet = int(hit.min())
+    if meet is None:
+        return None
+    chains = []
+    for side in (0, 1):
+        c = [meet]
+        while par[side][c[-1]] >= 0:
+            c.append(int(par[side][c[-1]]))
+        chains.append(c)
+    chain = chains[0][::-1] + chains[1][1:]
+    return np.stack(np.unravel_index(np.array(chain), mask.shape), axis=1)
+
+
+def unwrap_cells(grid: Grid, cells: np.ndarray, first: np.ndarray, axes: list[int]) -> np.ndarray:
+    """Wrapped cell path (k, len(axes)) -> unwrapped indices continuing from ``first`` (steps of
+    -1, 0, 1 per axis)."""
+    N = np.asarray(grid.N)[axes]
+    w = grid.wrap[axes]
+    d = np.diff(cells, axis=0)
+    d = np.where(w, np.mod(d + 1, N) - 1, d)
+    return first + np.concatenate([np.zeros((1, len(axes)), dtype=np.int64), np.cumsum(d, axis=0)])
+
+
+# ---------------------------------------------------------------- exact segment-in-cells test
+def segments_in(grid: Grid, mask: np.ndarray, A: np.ndarray, B: np.ndarray, fixed: tuple[int, int] | None = None) -> np.ndarray:
+    """(S, n) segment ends (one chart) -> (S,) bool: every piece of the segment between
+    consecutive grid-plane crossings lies in a cell of ``mask`` (closed boxes, so the whole
+    segment does).  ``fixed = (axis, index)``: the segment keeps that joint constant and is
+    assigned to that layer (its coordinate may sit on the layer's face)."""
+    S, n = A.shape
+    if S == 0:
+        return np.zeros(0, bool)
+    wa, wb = grid.coords(A), grid.coords(B)
+    lo_w, hi_w = np.minimum(wa, wb), np.maximum(wa, wb)
+    kmin = np.floor(lo_w).astype(np.int64) + 1
+    kmax = np.ceil(hi_w).astype(np.int64) - 1
+    cnt = np.maximum(0, kmax - kmin + 1)
+    if fixed is not None:
+        cnt[:, fixed[0]] = 0
+    seg_ids, ts = [np.arange(S), np.arange(S)], [np.zeros(S), np.ones(S)]
+    for i in range(n):
+        c = cnt[:, i]
+        tot = int(c.sum())
+        if not tot:
+            continue
+        sid = np.repeat(np.arange(S), c)
+        off = np.arange(tot) - np.repeat(np.cumsum(c) - c, c)
+        k = kmin[sid, i] + off
+        den = wb[sid, i] - wa[sid, i]
+        seg_ids.append(sid)
+        ts.append((k - wa[sid, i]) / den)
+    sid = np.concatenate(seg_ids)
+    t = np.clip(np.concatenate(ts), 0.0, 1.0)
+    order = np.lexsort((t, sid))
+    sid, t = sid[order], t[order]
+    same = sid[1:] == sid[:-1]
+    length = np.linalg.norm(B - A, axis=1)
+    piece = same & ((t[1:] > t[:-1]) | (length[sid[:-1]] == 0))
+    ps = sid[:-1][piece]
+    tm = 0.5 * (t[:-1][piece] + t[1:][piece])
+    w = wa[ps] + tm[:, None] * (wb[ps] - wa[ps])
+    idx = np.floor(w).astype(np.int64)
+    if fixed is not None:
+        idx[:, fixed[0]] = fixed[1]
+    wi, ok = grid.wrapped(idx)
+    inside = np.zeros(len(ps), dtype=bool)
+    inside[ok] = mask[tuple(wi[ok].T)]
+    bad = np.bincount(ps[~inside], minlength=S)
+    return bad == 0
+
+
+def shortcut(grid: Grid, mask: np.ndarray, V: np.ndarray, fixed=None, passes: int = 2) -> np.ndarray:
+    """Greedy shortening: from each kept vertex jump to the farthest of the next vertices (within
+    a window) whose straight segment stays in ``mask`` (:func:`_segments_in`)."""
+    for _ in range(passes):
+        out = [0]
+        i = 0
+        K = len(V)
+        while i < K - 1:
+            ks = np.arange(i + 1, min(K, i + 1 + _SHORTCUT_WINDOW))
+            ok = segments_in(grid, mask, np.repeat(V[i : i + 1], len(ks), axis=0), V[ks], fixed)
+            good = ks[ok]
+            i = int(good.max()) if len(good) else i + 1
+            out.append(i)
+        if len(out) == len(V):
+            break
+        V = V[out]
+    return V
+
+
+@dataclass
+class Transversal:
+    """An arc of M_g crossing the slab of layer ``layer`` of ``joint`` from face to face: its
+    samples (one chart; first and last on or beyond opposite faces), the unwrapped layer index of
+    the slab in that chart, and the (wrapped) cells of the layer the arc may touch."""
+
+    joint: int
+    layer: int
+    layer_unwrapped: int
+    samples: np.ndarray
+    cells: np.ndarray
+
+
+def containing_cells(grid: Grid, q: np.ndarray, eps: float = BOX_EPS) -> np.ndarray:
+    """Unwrapped indices of the cells whose closed boxes (widened by ``eps`` cell widths) contain
+    q, the floor cell first."""
+    w = grid.coords(q)
+    base = np.floor(w).astype(np.int64)
+    out = [base]
+    for off in np.ndindex(*([3] * len(q))):
+        o = np.array(off) - 1
+        if not o.any():
+            continue
+        c = base + o
+        if np.all((w >= c - eps) & (w <= c + 1 + eps)):
+            out.append(c)
+    return np.array(out)
+

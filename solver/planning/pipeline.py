@@ -1,0 +1,157 @@
+"""The surface method of 002 ("A Computational Feasibility Study of Failure-Tolerant Path
+Planning", Sec. III-B) as a pipeline of named steps:
+
+manifolds (:func:`ftplan.solver.planning.steps.manifolds`) -> obstacle-free parts
+(:func:`~ftplan.solver.planning.steps.obstacle_free_parts`) -> necessary condition
+(:func:`~ftplan.solver.planning.steps.necessary_condition`, eq. (6)) -> sufficient condition
+(:func:`~ftplan.solver.planning.surface.sufficient_condition`, eq. (7)).
+
+When the start and the goal are closer than one step (:mod:`ftplan.solver.planning.near`), the
+fan of 002 degenerates (its crossing nodes coincide); the plan is then the trivial one, a chord
+from a start configuration to its projection onto the goal manifold, proven by its locked-joint
+corrections, or "not guaranteed".
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import TimeBudgetExceededError
+from ..geometry import Obstacles
+from ..manifolds import SelfMotion
+from ..robots import Robot
+from . import near
+from .steps import candidate_pairs, manifolds, nc_figures, necessary_condition, obstacle_free_parts
+from .surface import SurfaceFound, sufficient_condition
+from .types import (
+    STATUS_GUARANTEED,
+    STATUS_NC_FAILED,
+    STATUS_NO_SURFACE,
+    Plan,
+    PlanOptions,
+    PlanStats,
+    Status,
+    Surface,
+    SurfaceStats,
+)
+
+STEPS = ("manifolds", "obstacle_free", "necessary", "sufficient", "total")
+
+
+class _Clock:
+    """Step timings [ms] since the start of the plan."""
+
+    def __init__(self) -> None:
+        self.t0 = self.last = time.perf_counter()
+        self.ms: dict[str, float] = dict.fromkeys(STEPS, 0.0)
+
+    def lap(self, step: str) -> None:
+        now = time.perf_counter()
+        self.ms[step] = (now - self.last) * 1e3
+        self.last = now
+        self.ms["total"] = (now - self.t0) * 1e3
+
+
+def manifold_stats(ms: SelfMotion, mg: SelfMotion) -> SurfaceStats:
+    """The statistics' manifold figures: lengths [deg] and the number of M_s samples."""
+    return SurfaceStats(
+        Ms_length_deg=ms.total_length_deg,
+        Mg_length_deg=mg.total_length_deg,
+        Ms_samples=int(sum(len(c.samples) for c in ms.components)),
+    )
+
+
+def _result(
+    robot: Robot,
+    goal: np.ndarray,
+    obstacles: Obstacles,
+    options: PlanOptions,
+    status: Status,
+    reason: str,
+    stats: SurfaceStats,
+    clock: _Clock,
+    found: SurfaceFound | None = None,
+) -> Plan:
+    """The plan of a finished pipeline (``found``: the surface of a guaranteed plan)."""
+    clock.lap("sufficient")
+    pstats = PlanStats("surface", surface=stats)
+    if found is None:
+        empty = np.zeros((0, robot.n))
+        return Plan(status, reason, None, None, empty, empty.copy(), None, None, pstats, clock.ms, robot, goal, obstacles, options)
+    surface: Surface = found.surface
+    theta_s = found.theta_s
+    V = surface.vertices
+    path = V[surface.nominal]
+    box = np.stack([np.minimum(V.min(axis=(0, 1)), theta_s), np.maximum(V.max(axis=(0, 1)), theta_s)], axis=1)
+    stats.straight_path_share = float(surface.straight.mean())
+    stats.gamma_g_length_deg = found.arc.lap_length_deg(closing=False)
+    stats.window_length_deg = found.window_length_deg
+    return Plan(
+        status, reason, theta_s.copy(), path[-1].copy(), path, surface.nodes, box, surface, pstats, clock.ms, robot, goal, obstacles, options
+    )
+
+
+def plan_surface(
+    robot: Robot, start: np.ndarray, goal: np.ndarray, obstacles: Obstacles, options: PlanOptions, deadline: float
+) -> Plan:
+    """The surface method: a guaranteed plan (status ``guaranteed``, with its surface), or
+    ``necessary_condition_failed`` / ``no_failure_surface`` with the reason.  Raises
+    :class:`UnreachableTargetError` for a start or goal outside the workspace and
+    :class:`TimeBudgetExceededError` (carrying the partial ``stats`` and ``timings_ms``) when the
+    pair search passes ``deadline`` (``time.perf_counter()`` seconds)."""
+    clock = _Clock()
+    ms, mg = manifolds(robot, start, goal, options.step_deg)
+    clock.lap("manifolds")
+    parts = obstacle_free_parts(robot, ms, mg, obstacles)
+    clock.lap("obstacle_free")
+    stats = manifold_stats(ms, mg)
+    stats.Ms_obstacle_free_fraction = parts.ms_free_fraction
+    stats.Mg_obstacle_free_fraction = parts.mg_free_fraction
+    starts, arcs = parts.starts, parts.arcs
+    if len(starts) and arcs:
+        nc = necessary_condition(robot, starts, arcs)
+    else:
+        nc = np.zeros((len(starts), len(arcs)), bool)
+    clock.lap("necessary")
+    fig = nc_figures(nc, arcs, stats.Ms_samples)
+    stats.Ms_nc_fraction, stats.nc_arcs, stats.gamma_g_nc_length_deg = fig.ms_nc_fraction, fig.nc_arcs, fig.gamma_g_nc_length_deg
+
+    def finish(status: Status, reason: str, found: SurfaceFound | None = None) -> Plan:
+        return _result(robot, goal, obstacles, options, status, reason, stats, clock, found)
+
+    if not len(starts):
+        return finish(STATUS_NC_FAILED, "no collision-free configuration on the start self-motion manifold")
+    if not arcs:
+        return finish(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold")
+    if not nc.any():
+        return finish(
+            STATUS_NC_FAILED,
+            "no collision-free start configuration has every failure hyperplane meeting a collision-free "
+            "part of the goal self-motion manifold (002, eq. (6))",
+        )
+    if near.may_apply(robot, start, goal, options.step_deg):
+        near_s, near_g = near.near_starts(robot, starts[nc.any(axis=1)], mg.xp, options.step_deg)
+        if len(near_s):
+            found, reason = near.trivial_plan(robot, near_s, near_g, arcs, mg.xp, obstacles, options, stats)
+            return finish(STATUS_GUARANTEED if found is not None else STATUS_NO_SURFACE, reason, found)
+    pairs = candidate_pairs(robot, starts, arcs, nc)
+    try:
+        found = sufficient_condition(robot, starts, arcs, pairs, mg.xp, obstacles, options, stats, deadline)
+    except TimeBudgetExceededError as exc:
+        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
+        exc.data.update(stats=stats.to_dict(), timings_ms=dict(clock.ms))
+        raise
+    if found is not None:
+        return finish(
+            STATUS_GUARANTEED,
+            f"failure surface found: {len(found.surface.nodes)} monotonic paths from the start configuration to the goal "
+            "segment, proven collision-free",
+            found,
+        )
+    return finish(
+        STATUS_NO_SURFACE,
+        f"the necessary condition holds but none of the {stats.pairs_tried} (start, goal segment) pairs tried "
+        f"(of {len(pairs)} candidates) gives a collision-free monotonic failure surface",
+    )

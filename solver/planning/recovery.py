@@ -1,0 +1,304 @@
+"""Recoveries: after one joint locks at a point of a guaranteed plan's path, a dense
+collision-free path with that joint constant to a goal configuration (radians).
+
+- surface plans (002's fan, :mod:`ftplan.solver.planning.surface`): the level set ``theta_j = v``
+  of S, marched triangle by triangle (:func:`march`) to the far edge, then the locked-joint
+  correction onto M_g (the argument in the surface module's docstring);
+- trivial plans (start and goal closer than a step, :mod:`ftplan.solver.planning.near`): the
+  locked-joint correction from the failure point onto M_g;
+- complete plans (:mod:`ftplan.solver.planning.complete`): a path at ``theta_j = v`` through free
+  cells of the failure cell's layer to a goal configuration with ``theta_j = v``.
+
+Every recovery is re-checked with the sound motion check
+:func:`ftplan.solver.geometry.segments_free` before it is returned.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import InvalidInputError, SolverFailedError
+from ..geometry import segments_free
+from ..kinematics import kinematics
+from ..manifolds import DEG, polish
+from .common import densify, link_radii, nearest_on_path, point_on_path, points_fn
+from .grid import bfs, containing_cells, label, shortcut, unwrap_cells
+from .types import STATUS_GUARANTEED, Plan, Recovery, Surface
+
+
+def _check_joint(plan: Plan, joint: int) -> None:
+    if not 0 <= joint < plan.robot.n:
+        raise InvalidInputError(f"joint must be in 0..{plan.robot.n - 1} (0-based), got {joint}")
+
+
+def _check_at(at: float | None) -> float:
+    if at is None or not math.isfinite(at) or not (0.0 <= at <= 1.0):
+        raise InvalidInputError(f"failure 'at' must be in [0, 1], got {at}")
+    return at
+
+
+def _on_path(path: np.ndarray, q: np.ndarray) -> tuple[int, float]:
+    """(segment, parameter) of the configuration q on the polyline, which it must lie on (1e-6 rad)."""
+    dist, i, u = nearest_on_path(path, q)
+    if dist > 1e-6:
+        raise InvalidInputError(f"the failure configuration is {dist:.3g} rad from the nominal path; give a point of the path")
+    return i, u
+
+
+def _proven(plan: Plan, dense: np.ndarray) -> None:
+    """Raise unless the dense recovery path is proven collision-free (a defensive re-check: the
+    plan's proof already covers it)."""
+    robot = plan.robot
+    chk = segments_free(dense[:-1], dense[1:], points_fn(robot), kinematics(robot).lever_arms, plan.obstacles, link_radii(robot))
+    if len(dense) > 1 and not chk.free.all():
+        raise SolverFailedError("internal error: the recovery path is not proven collision-free", status="recovery")
+
+
+def _correction(plan: Plan, end: np.ndarray, joint: int, v: float) -> tuple[np.ndarray, float]:
+    """The locked-joint correction of ``end`` onto M_g with ``theta_joint = v``: (configuration,
+    task error [length]); raises when Newton does not converge or moves further than 0.5 rad."""
+    robot = plan.robot
+    kin = kinematics(robot)
+    xp = kin.target_param(plan.goal)
+    end = end.copy()
+    end[joint] = v
+    q = polish(kin, end, xp, fixed=joint, iters=20)
+    q[joint] = v
+    err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
+    if not np.isfinite(err) or err > 1e-6 * robot.reach or np.max(np.abs(q - end)) > 0.5:
+        raise SolverFailedError(f"the locked-joint correction onto the goal manifold did not converge (error {err:.3g})", status="newton")
+    return q, err
+
+
+# ------------------------------------------------------------------------------ surface
+def recover_on_surface(plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None) -> Recovery:
+    """The recovery on a surface plan (module docstring); the failure point is given by ``at``
+    (arc-length fraction of the nominal path) or by a ``configuration`` on it."""
+    if plan.status != STATUS_GUARANTEED or plan.surface is None:
+        raise InvalidInputError(f"there is no failure surface to recover on (plan status: {plan.status})")
+    _check_joint(plan, joint)
+    surf = plan.surface
+    V = surf.vertices
+    K, T, n = V.shape
+    k0 = surf.nominal
+    if configuration is not None:
+        i, u = _on_path(V[k0], np.asarray(configuration, float))
+        pos = i + u
+        i = min(int(pos), T - 2)
+        p = V[k0, i] + (pos - i) * (V[k0, i + 1] - V[k0, i])
+    else:
+        p, i, _ = point_on_path(V[k0], _check_at(at))
+    v = float(p[joint])
+    if surf.trivial:
+        return _recover_trivial(plan, joint, p, v)
+    rest = V[k0, i + 1 :]
+    if np.max(np.abs(p - V[k0, 0])) == 0.0:
+        # failure at the start configuration: follow the path to a node on H_j (theta_j constant)
+        pts = V[_nearest_on_hyperplane(surf, joint)]
+    elif np.all(rest[:, joint] == v):
+        pts = np.vstack([p, rest])
+    else:
+        pts = march(V, joint, v, p, k0, i, surf)
+    q, err = _correction(plan, pts[-1], joint, v)
+    pts = np.vstack([pts, q])
+    keep = np.concatenate([[True], np.max(np.abs(np.diff(pts, axis=0)), axis=1) > 1e-12])
+    dense = densify(pts[keep], plan.options.step_deg * DEG)
+    dense[:, joint] = v
+    _proven(plan, dense)
+    return Recovery(joint, v, dense, err)
+
+
+def _recover_trivial(plan: Plan, joint: int, p: np.ndarray, v: float) -> Recovery:
+    """The recovery on a trivial plan: the straight locked-joint correction from p onto M_g (the
+    plan's proof covers every such correction; :mod:`ftplan.solver.planning.near`)."""
+    q, err = _correction(plan, p, joint, v)
+    pts = np.vstack([p, q])
+    if np.max(np.abs(q - p)) <= 1e-12:
+        pts = p[None].copy()
+    dense = densify(pts, plan.options.step_deg * DEG)
+    dense[:, joint] = v
+    _proven(plan, dense)
+    return Recovery(joint, v, dense, err)
+
+
+def _nearest_on_hyperplane(surf: Surface, j: int) -> int:
+    """Index of the window node on ``H_j`` nearest (by index) to the nominal path."""
+    hs = np.flatnonzero(surf.crossing == j)
+    if len(hs) == 0:
+        raise SolverFailedError(f"internal error: the surface has no node on H_{j}", status="recovery")
+    return int(hs[np.argmin(np.abs(hs - surf.nominal))])
+
+
+def march(V: np.ndarray, j: int, v: float, p: np.ndarray, k0: int, i0: int, surf: Surface) -> np.ndarray:
+    """March the level set ``theta_j = v`` over the fan mesh from p (on path k0, segment i0) to the
+    far edge (parameter index T-1).  Vertices above the level are those with ``theta_j >= v``."""
+    K, T, n = V.shape
+    val = V[..., j]
+    up = val >= v
+
+    def crossing(a: tuple[int, int], b: tuple[int, int]) -> np.ndarray:
+        va, vb = val[a], val[b]
+        if va == vb:
+            return V[a].copy()
+        u = (v - va) / (vb - va)
+        q = V[a] + u * (V[b] - V[a])
+        q[j] = v
+        return q
+
+    # entry edge on the nominal path: the crossed segment nearest p
+    cands = [(abs(i - i0), i) for i in range(T - 1) if up[k0, i] != up[k0, i + 1]]
+    if not cands:
+        raise SolverFailedError("internal error: the level set does not cross the nominal path", status="recovery")
+    _, ie = min(cands)
+    # direction toward the nearest node on H_j
+    h = _nearest_on_hyperplane(surf, j)
+    direction = 1 if h > k0 else -1
+    pts = [p.copy()]
+    # a triangle is (quad k, l, which): which 0 -> (A,B,C) = ((k,l),(k+1,l),(k+1,l+1)); 1 -> (A,C,D)
+    edge = ((k0, ie), (k0, ie + 1))
+    k = k0 if direction > 0 else k0 - 1
+    if not 0 <= k < K - 1:
+        raise SolverFailedError("internal error: the level set leaves the surface", status="recovery")
+    tri = (k, ie, 1 if direction > 0 else 0)  # the triangle on that side holding the entry edge
+    for _ in range(4 * K * T + 10):
+        kq, l, w = tri
+        A, B, C, D = (kq, l), (kq + 1, l), (kq + 1, l + 1), (kq, l + 1)
+        verts = (A, B, C) if w == 0 else (A, C, D)
+        edges = [(verts[0], verts[1]), (verts[1], verts[2]), (verts[2], verts[0])]
+        nxt = None
+        for e in edges:
+            if set(e) == set(edge):
+                continue
+            if up[e[0]] != up[e[1]]:
+                nxt = e
+                break
+        if nxt is None:
+            raise SolverFailedError("internal error: lost the level set", status="recovery")
+        pts.append(crossing(*nxt))
+        a, b = sorted(nxt)
+        edge = nxt
+        # far edge reached?
+        if a[1] == T - 1 and b[1] == T - 1:
+            return np.array(pts)
+        # neighbour across the edge
+        if w == 0:
+            if set(nxt) == {A, B}:  # rung l: quad (kq, l-1) triangle 1
+                if l == 0:
+                    break
+                tri = (kq, l - 1, 1)
+            elif set(nxt) == {B, C}:  # path kq+1: next strip, triangle 1
+                if kq + 1 >= K - 1:
+                    break
+                tri = (kq + 1, l, 1)
+            else:  # diagonal
+                tri = (kq, l, 1)
+        else:
+            if set(nxt) == {C, D}:  # rung l+1
+                tri = (kq, l + 1, 0)
+            elif set(nxt) == {A, D}:  # path kq: previous strip, triangle 0
+                if kq == 0:
+                    break
+                tri = (kq - 1, l, 0)
+            else:
+                tri = (kq, l, 0)
+    raise SolverFailedError("internal error: the level set left the surface before the goal segment", status="recovery")
+
+# ----------------------------------------------------------------------------- complete
+def recover_complete(plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None) -> Recovery:
+    """The recovery on a complete plan (``at`` in [0, 1] by arc length, or a ``configuration`` on
+    the path): a path at ``theta_j = v`` through free cells of the failure cell's layer to a goal
+    configuration with ``theta_j = v`` (the argument of :mod:`ftplan.solver.planning.complete`),
+    proven with :func:`ftplan.solver.geometry.segments_free`."""
+    data = plan.complete
+    if plan.status != STATUS_GUARANTEED or data is None:
+        raise InvalidInputError(f"there is no complete plan to recover on (plan status: {plan.status})")
+    robot = plan.robot
+    n = robot.n
+    _check_joint(plan, joint)
+    path = plan.path
+    if configuration is not None:
+        i, u = _on_path(path, np.asarray(configuration, float))
+        p = path[i] + u * (path[i + 1] - path[i]) if len(path) > 1 else path[0].copy()
+    else:
+        p, _, _ = point_on_path(path, _check_at(at))
+    j = joint
+    v = float(p[j])
+    kin = kinematics(robot)
+    xp = data.xp
+    grid = data.grid
+    tol_goal = 1e-6 * robot.reach
+    err0 = float(np.linalg.norm(np.asarray(kin.residual(p, xp)).ravel()))
+    if err0 <= 1e-9 * robot.reach:  # failed at the goal
+        return Recovery(j, v, p[None].copy(), err0)
+    # the cell of F holding p
+    cand = containing_cells(grid, p)
+    wc, ok = grid.wrapped(cand)
+    inF = np.zeros(len(cand), bool)
+    inF[ok] = data.F[tuple(wc[ok].T)]
+    if not inF.any():
+        raise SolverFailedError("internal error: the failure point lies in no cell of F", status="recovery")
+    c_un = cand[int(np.argmax(inF))]
+    c = wc[int(np.argmax(inF))]
+    m = int(c[j])
+    others = [i for i in range(n) if i != j]
+    layer = data.free.take(m, axis=j)
+    lab = label(layer, grid.wrap[others], tuple(range(n - 1)))
+    comp = lab[tuple(c[others])]
+    frac = float(np.clip(grid.coords(p)[j] - c_un[j], 0.0, 1.0))
+    goal_cell: np.ndarray | None = None
+    g: np.ndarray | None = None
+    for tr in data.transversals:
+        if tr.joint != j or tr.layer != m or lab[tuple(tr.cells[0][others])] != comp:
+            continue
+        target = grid.lo[j] + (tr.layer_unwrapped + frac) * grid.h[j]
+        vals = tr.samples[:, j] - target
+        for i in np.flatnonzero(vals[:-1] * vals[1:] <= 0):
+            a, b = tr.samples[i], tr.samples[i + 1]
+            u = 0.5 if vals[i] == vals[i + 1] else vals[i] / (vals[i] - vals[i + 1])
+            q0 = a + u * (b - a)
+            q0[j] = v
+            qg = polish(kin, q0, xp, fixed=j, iters=30)
+            qg[j] = v
+            err = float(np.linalg.norm(np.asarray(kin.residual(qg, xp)).ravel()))
+            if not np.isfinite(err) or err > tol_goal:
+                continue
+            cc = containing_cells(grid, qg)
+            cw, okc = grid.wrapped(cc)
+            for k in np.flatnonzero(okc):
+                if layer[tuple(cw[k][others])] and lab[tuple(cw[k][others])] == comp:
+                    goal_cell, g = cc[k], qg
+                    break
+            if g is not None:
+                break
+        if g is not None:
+            break
+    if g is None or goal_cell is None:
+        raise SolverFailedError(
+            f"internal error: no goal configuration with joint {j} at {v:.6g} found in the failure cell's component",
+            status="recovery",
+        )
+    tgt = np.zeros(layer.shape, bool)
+    gw, _ = grid.wrapped(goal_cell)
+    tgt[tuple(gw[others])] = True
+    cells2 = bfs(layer, grid.wrap[others], c[others][None], tgt)
+    if cells2 is None:  # pragma: no cover - same component
+        raise SolverFailedError("internal error: no grid path in the failure slice", status="recovery")
+    U2 = unwrap_cells(grid, cells2, c_un[others], others)
+    C = np.zeros((len(U2), n))
+    C[:, others] = grid.centers(np.insert(U2, j, 0, axis=1))[:, others]
+    C[:, j] = v
+    # lift g into the last cell of the chart
+    shift = U2[-1] - goal_cell[others]
+    g = g.copy()
+    g[others] += np.where(grid.wrap[others], 2 * math.pi * np.round(shift / np.asarray(grid.N)[others]), 0.0)
+    V = np.vstack([p, C, g])
+    V[:, j] = v
+    V = shortcut(grid, data.free, V, fixed=(j, m))
+    dense = densify(V, plan.options.step_deg * DEG)
+    dense[:, j] = v
+    dense[-1] = g
+    err = float(np.linalg.norm(np.asarray(kin.residual(dense[-1], xp)).ravel()))
+    _proven(plan, dense)
+    return Recovery(j, v, dense, err)

@@ -1,0 +1,433 @@
+"""The failure surface of 002 ("A Computational Feasibility Study of Failure-Tolerant Path
+Planning", Sec. III-B, eq. (7)), the sufficient condition, and its proofs.
+
+On the *window* of ``gamma_g`` between a first and a last crossing that together meet every failure
+hyperplane (the part of ``gamma_g`` inside the failure hypercube V), a fan of monotonic paths runs
+from ``theta_s`` to every node of the window (the samples plus the exact crossing nodes): straight
+lines, or quadratic Béziers whose control point lies in the box spanned by ``theta_s`` and the node.
+The triangle mesh between consecutive paths at matching parameters is the surface S.
+
+Why S guarantees the goal (the argument the recovery follows)
+------------------------------------------------------------
+Every path ``P_k`` of the fan is monotonic in every joint.  Let joint j lock at a point p of S with
+value ``v = p_j``; v lies between ``theta_s,j`` and ``g_k,j`` for the path through p.  The window
+holds a node ``g_h`` on ``H_j`` (``g_h,j = theta_s,j``).  Walking the node index from k toward h,
+``g_i,j - v`` keeps the sign of ``g_k,j - v`` until it changes at some m with ``g_m`` at or before
+``g_h`` (intermediate value theorem along ``gamma_g``).  For every path strictly between, v lies
+strictly between the path's end values, so (monotonicity) the path crosses the level v exactly once;
+the level set ``{theta_j = v}`` of the piecewise-linear mesh therefore runs from p across those
+paths, never reaches the apex ``theta_s`` (where ``theta_j = theta_s,j != v``), and leaves S through
+the far edge between ``g_{m-1}`` and ``g_m``.  There the manifold point with ``theta_j = v`` between
+the two nodes (locked-joint IK) is the goal configuration of the recovery
+(:mod:`ftplan.solver.planning.recovery` marches this level set triangle by triangle).
+
+Soundness (nothing between samples may hide a contact)
+-------------------------------------------------------
+Each triangle of S lies in the box of its three corners; it is proven free by the box lemma of
+:mod:`ftplan.solver.planning.common`, refined by midpoint subdivision (4 sub-triangles) where the
+test fails but no corner touches an obstacle (conservative advancement in two dimensions).  The far
+edge is joined to the manifold by the short locked-joint correction, proven free by
+:func:`corrections_free` (a clearance lower bound along each chord against the size of the
+corrections).  Paths are checked with :func:`ftplan.solver.geometry.segments_free` (the
+one-dimensional version of the same lemma).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import TimeBudgetExceededError
+from ..geometry import Obstacles, segments_free
+from ..kinematics import kinematics
+from ..manifolds import DEG, polish
+from ..robots import Robot
+from .common import box_free, clearances, link_radii, points_fn
+from .steps import Pair, crossings
+from .types import Arc, PlanOptions, Surface, SurfaceStats
+
+#: configurations the triangle subdivision may evaluate per surface before giving up (not proven)
+_TRIANGLE_BUDGET = 30_000
+#: sample points per goal-segment chord for the correction proof
+_CHORD_SAMPLES = 9
+#: proven chords of the goal segment, by the bytes of their end nodes (shared across the pairs of a plan)
+ChordCache = dict[tuple[bytes, bytes], bool]
+
+
+def node_configs(
+    robot: Robot, arc: Arc, theta_s: np.ndarray, window: tuple[float, float], xp: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Nodes of a window: exact crossing nodes (locked-joint IK onto M_g) and the samples between,
+    in the chart lifted so that every crossing value equals ``theta_s,i`` (per-joint shift)."""
+    kin = kinematics(robot)
+    lo, hi = window
+    U = arc.samples
+    # per joint: the lift whose crossing lies in the window (closest to theta_s if several)
+    shift = np.zeros(robot.n)
+    cross_nodes: list[tuple[float, int]] = []
+    for i in range(robot.n):
+        cands = [(p, k) for p, k in crossings(robot, U[:, i], theta_s[i], i) if lo - 1e-12 <= p <= hi + 1e-12]
+        if not cands:
+            return None
+        ks = sorted({k for _, k in cands}, key=lambda k: abs(k))
+        k = ks[0]
+        shift[i] = -2 * math.pi * k
+        cross_nodes += [(p, i) for p, kk in cands if kk == k]
+    Us = U + shift
+    positions: list[tuple[float, int]] = [(float(p), -1) for p in range(math.ceil(lo), math.floor(hi) + 1)]
+    positions += cross_nodes
+    positions.sort()
+    nodes, labels = [], []
+    for p, lab in positions:
+        a = int(math.floor(p))
+        f = p - a
+        if f < 1e-12 or a + 1 >= len(Us):
+            q = Us[min(a, len(Us) - 1)].copy()
+            if lab >= 0:
+                q[lab] = theta_s[lab]
+                q = polish(kin, q, xp, fixed=lab)
+        else:
+            q = Us[a] + f * (Us[a + 1] - Us[a])
+            if lab >= 0:
+                q[lab] = theta_s[lab]
+                q = polish(kin, q, xp, fixed=lab)
+            else:
+                q = polish(kin, q, xp)
+        err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
+        if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
+            return None
+        if nodes and np.max(np.abs(q - nodes[-1])) < 1e-12:
+            if lab >= 0:
+                labels[-1] = lab
+            continue
+        nodes.append(q)
+        labels.append(lab)
+    return np.array(nodes), np.array(labels, dtype=int)
+
+
+def _bezier(theta_s: np.ndarray, c: np.ndarray, g: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Quadratic Bézier ``(1-t)^2 theta_s + 2 t (1-t) c + t^2 g`` at parameters t: (..., T, n)."""
+    t = t[:, None]
+    return (1 - t) ** 2 * theta_s + 2 * t * (1 - t) * c[..., None, :] + t**2 * g[..., None, :]
+
+
+def _halton(count: int, dim: int) -> np.ndarray:
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37][:dim]
+    out = np.zeros((count, dim))
+    for d, p in enumerate(primes):
+        for k in range(count):
+            f, r, i = 1.0, 0.0, k + 1
+            while i > 0:
+                f /= p
+                r += f * (i % p)
+                i //= p
+            out[k, d] = r
+    return out
+
+
+def _quadratic_candidates(theta_s: np.ndarray, g: np.ndarray, U: np.ndarray, t: np.ndarray, step: float) -> np.ndarray | None:
+    """Monotonic quadratic Béziers to ``g``: control points ``theta_s + u (g - theta_s)``, u in
+    [0, 1]^n (inside the box of the two ends, hence monotonic in every joint); (C, T, n), or None
+    when none is dense enough at the fan's matching parameters."""
+    if len(U) == 0:
+        return None
+    ctrl = theta_s + U * (g - theta_s)
+    P = _bezier(theta_s, ctrl, np.broadcast_to(g, ctrl.shape), t)
+    dense = np.linalg.norm(np.diff(P, axis=1), axis=2).max(axis=1) <= step * (1 + 1e-9)
+    return P[dense] if dense.any() else None
+
+
+def _paths_free(robot: Robot, P: np.ndarray, obstacles: Obstacles, step: float, C: np.ndarray | None = None) -> np.ndarray:
+    """(B, T, n) polylines -> (B,) proven free.  With the vertex clearances ``C`` (B, T) known, a
+    segment is proven at once when ``c_a + c_b > sum_i lever_i |b_i - a_i|`` (the lemma of
+    :func:`ftplan.solver.geometry.segments_free`); only the others are refined by conservative advancement."""
+    B, T, n = P.shape
+    if C is None:
+        C = clearances(robot, P.reshape(-1, n), obstacles).reshape(B, T)
+    if not np.all(np.isfinite(C)):  # no obstacles
+        return np.ones(B, dtype=bool)
+    lever = kinematics(robot).lever_arms
+    d = np.abs(np.diff(P, axis=1)) @ lever  # (B, T-1) motion bounds
+    ok = (C[:, :-1] > 0) & (C[:, 1:] > 0) & (C[:, :-1] + C[:, 1:] > d)
+    bad_vertex = ~np.all(C > 0, axis=1)
+    todo = np.argwhere(~ok & ~bad_vertex[:, None])
+    if len(todo):
+        a = P[todo[:, 0], todo[:, 1]]
+        b = P[todo[:, 0], todo[:, 1] + 1]
+        chk = segments_free(a, b, points_fn(robot), lever, obstacles, link_radii(robot), max_step=step)
+        ok[todo[:, 0], todo[:, 1]] = chk.free
+    return ok.all(axis=1) & ~bad_vertex
+
+
+def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, obstacles: Obstacles, depth: int) -> tuple[bool, bool]:
+    """Prove every triangle of the fan mesh free.  Returns (proven, point_sampled_ok) where the
+    second says what a plain vertex check (all vertex clearances > 0) would have accepted."""
+    K, T, n = V.shape
+    point_ok = bool(np.all(C > 0))
+    if K < 2:
+        return point_ok, point_ok
+    A = V[:-1, :-1]
+    B_ = V[1:, :-1]
+    Cc = V[1:, 1:]
+    D = V[:-1, 1:]
+    cA, cB, cC, cD = C[:-1, :-1], C[1:, :-1], C[1:, 1:], C[:-1, 1:]
+    tri = np.concatenate(
+        [np.stack([A, B_, Cc], axis=2).reshape(-1, 3, n), np.stack([A, Cc, D], axis=2).reshape(-1, 3, n)]
+    )
+    tc = np.concatenate([np.stack([cA, cB, cC], axis=2).reshape(-1, 3), np.stack([cA, cC, cD], axis=2).reshape(-1, 3)])
+    budget = _TRIANGLE_BUDGET
+    for _ in range(depth + 1):
+        if np.any(tc <= 0):
+            return False, point_ok
+        ok = box_free(robot, tri, tc)
+        tri, tc = tri[~ok], tc[~ok]
+        if len(tri) == 0:
+            return True, point_ok
+        budget -= 3 * len(tri)
+        if budget < 0:
+            return False, point_ok
+        # midpoint subdivision: 4 sub-triangles each
+        m01 = 0.5 * (tri[:, 0] + tri[:, 1])
+        m12 = 0.5 * (tri[:, 1] + tri[:, 2])
+        m20 = 0.5 * (tri[:, 2] + tri[:, 0])
+        mids = np.concatenate([m01, m12, m20])
+        cm = clearances(robot, mids, obstacles)
+        R = len(tri)
+        c01, c12, c20 = cm[:R], cm[R : 2 * R], cm[2 * R :]
+        p0, p1, p2 = tri[:, 0], tri[:, 1], tri[:, 2]
+        q0, q1, q2 = tc[:, 0], tc[:, 1], tc[:, 2]
+        tri = np.concatenate(
+            [
+                np.stack([p0, m01, m20], 1),
+                np.stack([m01, p1, m12], 1),
+                np.stack([m20, m12, p2], 1),
+                np.stack([m01, m12, m20], 1),
+            ]
+        )
+        tc = np.concatenate(
+            [
+                np.stack([q0, c01, c20], 1),
+                np.stack([c01, q1, c12], 1),
+                np.stack([c20, c12, q2], 1),
+                np.stack([c01, c12, c20], 1),
+            ]
+        )
+    return False, point_ok
+
+
+def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
+    """Batched Newton onto the manifold with joint j held fixed (square system for r = 1)."""
+    kin = kinematics(robot)
+    Q = np.array(Q, dtype=float)
+    free = [i for i in range(robot.n) if i != j]
+    for _ in range(iters):
+        e = kin.residuals(Q, xp)
+        J = kin.jacobians(Q)[:, :, free]
+        try:
+            dq = np.linalg.solve(J, e[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            dq = np.linalg.lstsq(J.reshape(-1, J.shape[-1]), e.reshape(-1), rcond=None)[0] if len(Q) == 1 else np.full(
+                (len(Q), len(free)), np.nan
+            )
+        Q[:, free] += dq
+    return Q
+
+
+def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, obstacles: Obstacles, cache: ChordCache | None = None) -> bool:
+    """Prove the final corrections free: from a point c of the far edge (the chord between two
+    consecutive nodes) the recovery moves, with the locked joint fixed, to the manifold point q*
+    next to it.  Sampling each chord at 9 points gives a lower bound of the clearance along it
+    (``(c0 + c1 - delta) / 2`` per piece); every correction stays within ``eps`` (per joint: twice
+    the largest correction computed at the samples, for every joint j) of its chord point, so the
+    corrections are free when that bound exceeds ``sum_i lever_i eps_i``."""
+    if len(nodes) < 2:
+        return True
+    if len(obstacles) == 0:
+        return True
+    if cache is not None:
+        keys = [(a_.tobytes(), b_.tobytes()) for a_, b_ in zip(nodes[:-1], nodes[1:])]
+        known = [cache.get(k) for k in keys]
+        if any(v is False for v in known):
+            return False
+        todo = [i for i, v in enumerate(known) if v is None]
+        if not todo:
+            return True
+        ok = chords_free(robot, nodes[:-1][todo], nodes[1:][todo], xp, obstacles)
+        for i, v in zip(todo, ok):
+            cache[keys[i]] = bool(v)
+        return bool(np.all(ok))
+    return bool(np.all(chords_free(robot, nodes[:-1], nodes[1:], xp, obstacles)))
+
+
+def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, obstacles: Obstacles) -> np.ndarray:
+    """Per chord (a_r, b_r): the correction proof of :func:`corrections_free`, (R,) bool."""
+    lever = kinematics(robot).lever_arms
+    R, n = a.shape
+    u = np.linspace(0.0, 1.0, _CHORD_SAMPLES)
+    chord = a[:, None, :] + u[None, :, None] * (b - a)[:, None, :]  # (R, M, n)
+    flat = chord.reshape(-1, n)
+    cl = clearances(robot, flat, obstacles).reshape(R, -1)
+    delta = np.abs(np.diff(chord, axis=1)) @ lever  # (R, M-1)
+    lower = np.min((cl[:, :-1] + cl[:, 1:] - delta) / 2, axis=1)
+    ok = np.all(cl > 0, axis=1) & (lower > 0)
+    if not ok.any():
+        return ok
+    idx = np.flatnonzero(ok)
+    sub = chord[idx].reshape(-1, n)
+    eps = np.zeros((len(idx), n))
+    conv = np.ones(len(idx), dtype=bool)
+    for j in range(n):
+        Qj = _locked_project(robot, sub, xp, j, iters=12)
+        err = np.linalg.norm(kinematics(robot).residuals(Qj, xp), axis=1).reshape(len(idx), -1)
+        conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
+        eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
+    ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
+    return ok
+
+
+def failure_surface(
+    robot: Robot,
+    theta_s: np.ndarray,
+    nodes: np.ndarray,
+    labels: np.ndarray,
+    xp: np.ndarray,
+    obstacles: Obstacles,
+    options: PlanOptions,
+    stats: SurfaceStats,
+    cache: ChordCache | None = None,
+) -> Surface | None:
+    """Build and prove the fan surface from ``theta_s`` to the window's nodes (step 4), or None."""
+    step = options.step_deg * DEG
+    K, n = nodes.shape
+    reach = np.linalg.norm(nodes - theta_s, axis=1).max()
+    # matching parameters for every path; 30 % spare so that curved (quadratic) paths stay dense
+    N = max(1, math.ceil(1.3 * reach / step))
+    t = np.linspace(0.0, 1.0, N + 1)
+    V = theta_s + t[None, :, None] * (nodes - theta_s)[:, None, :]
+    straight = np.ones(K, dtype=bool)
+    stats.paths_tried += K
+    # 0. goal-segment corrections (cached per chord across pairs), and a coarse look at the fan
+    if not corrections_free(robot, nodes, xp, obstacles, cache):
+        stats.reject("goal_segment_not_proven")
+        return None
+    coarse = V[:, :: max(1, N // 12)]
+    Cc = clearances(robot, coarse.reshape(-1, n), obstacles).reshape(K, -1)
+    if np.count_nonzero(~np.all(Cc > 0, axis=1)) > options.max_quadratic_share * K + 2:
+        stats.reject("too_many_blocked_paths")
+        return None
+    # 1. vertex clearances: straight paths, then quadratic candidates for the blocked
+    C0 = clearances(robot, V.reshape(-1, n), obstacles).reshape(K, N + 1)
+    vertex_ok = np.all(C0 > 0, axis=1)
+    quad: dict[int, np.ndarray] = {}
+    if not vertex_ok.all():
+        blocked = np.flatnonzero(~vertex_ok)
+        if len(blocked) > options.max_quadratic_share * K + 2:
+            stats.reject("too_many_blocked_paths")
+            return None
+        U = _halton(options.quadratic_candidates, n)
+        U = U[np.argsort(np.abs(U - 0.5).sum(axis=1), kind="stable")]  # nearest the straight line first
+        # the deepest contact first: the node most likely to have no free monotonic path
+        for k in blocked[np.argsort(C0[blocked].min(axis=1), kind="stable")]:
+            P = _quadratic_candidates(theta_s, nodes[k], U, t, step)
+            if P is None:
+                stats.reject("no_dense_quadratic")
+                return None
+            Cp = clearances(robot, P.reshape(-1, n), obstacles).reshape(P.shape[:2])
+            pv = np.all(Cp > 0, axis=1)
+            stats.paths_tried += len(P)
+            if not pv.any():
+                stats.reject("no_free_path")  # no monotonic path with free vertices to this node
+                return None
+            quad[int(k)] = (P[pv], Cp[pv])
+    # 2. sound checks of the straight paths with free vertices
+    free = np.zeros(K, dtype=bool)
+    if vertex_ok.any():
+        free[vertex_ok] = _paths_free(robot, V[vertex_ok], obstacles, step, C0[vertex_ok])
+    U_q = None
+    for k in np.flatnonzero(~free):
+        cands = quad.get(int(k))
+        if cands is None:  # straight path had free vertices but a contact in between
+            if U_q is None:
+                U_q = _halton(options.quadratic_candidates, n)
+                U_q = U_q[np.argsort(np.abs(U_q - 0.5).sum(axis=1), kind="stable")]
+            P = _quadratic_candidates(theta_s, nodes[k], U_q, t, step)
+            if P is None:
+                return None
+            Cp = clearances(robot, P.reshape(-1, n), obstacles).reshape(P.shape[:2])
+            pv = np.all(Cp > 0, axis=1)
+            stats.paths_tried += len(P)
+            cands = (P[pv], Cp[pv])
+        if len(cands[0]) == 0:
+            stats.reject("no_free_path")
+            return None
+        ok = _paths_free(robot, cands[0], obstacles, step, cands[1])  # all candidates in one vectorized check
+        if not ok.any():
+            stats.reject("no_free_path")
+            return None
+        V[k] = cands[0][int(np.argmax(ok))]  # the first proven free, in candidate order
+        straight[k] = False
+    C = clearances(robot, V.reshape(-1, n), obstacles).reshape(K, N + 1)
+    proven, point_ok = _triangles_free(robot, V, C, obstacles, options.subdivision_depth)
+    if not proven:
+        if point_ok:
+            stats.rejected_by_sound_check += 1
+        stats.reject("strip_blocked")
+        return None
+    lengths = np.linalg.norm(np.diff(V, axis=1), axis=2).sum(axis=1)
+    nominal = int(np.argmin(lengths))
+    return Surface(V, straight, nodes, labels, nominal)
+
+
+@dataclass
+class SurfaceFound:
+    """A proven surface with the pair it was built for: the start configuration, the goal arc and
+    the window's length along the arc [deg]."""
+
+    surface: Surface
+    theta_s: np.ndarray
+    arc: Arc
+    window_length_deg: float
+
+
+def sufficient_condition(
+    robot: Robot,
+    starts: np.ndarray,
+    arcs: list[Arc],
+    pairs: list[Pair],
+    xp: np.ndarray,
+    obstacles: Obstacles,
+    options: PlanOptions,
+    stats: SurfaceStats,
+    deadline: float,
+) -> SurfaceFound | None:
+    """Step 5 (eq. (7)): try the pairs in order (at most ``options.max_pairs``, repeated pairs
+    skipped) until one gives a proven :func:`failure_surface`.  Counts ``stats.pairs_tried``;
+    raises :class:`TimeBudgetExceededError` when ``time.perf_counter()`` passes ``deadline``."""
+    tried = 0
+    last_key = None
+    chord_cache: ChordCache = {}
+    for L, s, a, w in pairs:
+        if tried >= options.max_pairs:
+            break
+        key = (s, a, round(w[0], 9), round(w[1], 9))
+        if key == last_key:
+            continue
+        last_key = key
+        if time.perf_counter() > deadline:
+            raise TimeBudgetExceededError(
+                f"planning ran past its time budget of {options.time_limit_s:g} s after {tried} (start, goal segment) pairs",
+                time_limit_s=options.time_limit_s,
+            )
+        tried += 1
+        stats.pairs_tried = tried
+        theta_s = starts[s]
+        nodes = node_configs(robot, arcs[a], theta_s, w, xp)
+        if nodes is None:
+            continue
+        surf = failure_surface(robot, theta_s, nodes[0], nodes[1], xp, obstacles, options, stats, chord_cache)
+        if surf is not None:
+            return SurfaceFound(surf, theta_s, arcs[a], L / DEG)
+    return None

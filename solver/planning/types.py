@@ -1,0 +1,262 @@
+"""The planner's data: options, statuses, typed statistics and results (radians throughout).
+
+Statistics are typed dataclasses; :meth:`PlanStats.to_dict` gives the JSON object the service
+emits as ``stats`` (the keys and values the untyped dictionary had).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from ..geometry import Obstacles
+from ..manifolds import DEG
+from ..robots import Robot
+from .grid import Grid, Transversal
+
+Status = Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
+Method = Literal["surface", "complete"]
+
+#: a failure-tolerant path with its proof (a failure surface, or the complete method's cells)
+STATUS_GUARANTEED: Status = "guaranteed"
+#: 002's necessary condition (eq. (6)) fails: no plan can be failure tolerant
+STATUS_NC_FAILED: Status = "necessary_condition_failed"
+#: the necessary condition holds but no proof was found (surface) or none exists at the resolution (complete)
+STATUS_NO_SURFACE: Status = "no_failure_surface"
+STATUSES: tuple[Status, ...] = (STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE)
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Planner settings.  ``step_deg``: manifold step and path density [deg]; ``time_limit_s``:
+    budget for the whole plan [s]; ``max_pairs``: (theta_s, window) pairs tried at most;
+    ``quadratic_candidates``: control points sampled per blocked straight path;
+    ``max_quadratic_share``: a fan whose straight paths are blocked for more than this share of
+    its nodes (plus two) is not tried (002 found 99.6 % of the paths on its surfaces straight);
+    ``method``: ``"surface"`` (002), ``"complete"`` (:mod:`ftplan.solver.planning.complete`,
+    resolution-complete on a grid of ``resolution_deg``) or ``"auto"`` (the surface first, the
+    complete search when it finds no surface although the necessary condition holds);
+    ``subdivision_depth``: triangle subdivisions allowed when proving S free."""
+
+    step_deg: float = 2.0
+    time_limit_s: float = 10.0
+    include_surface: bool = False
+    max_pairs: int = 50
+    quadratic_candidates: int = 16
+    subdivision_depth: int = 4
+    max_quadratic_share: float = 0.25
+    method: str = "auto"
+    resolution_deg: float = 2.0
+
+
+@dataclass
+class Arc:
+    """A maximal collision-free arc of a goal-manifold component, as an ordered sample list in a
+    chart unwrapped along the arc (closed free loops are listed twice round, windows stay within
+    one lap)."""
+
+    samples: np.ndarray  # (L, n)
+    clearance: np.ndarray  # (L,)
+    lap: int  # samples per lap for a fully free closed loop, else len(samples)
+    closed_loop: bool
+
+    def lap_length_deg(self, closing: bool = True) -> float:
+        """Joint-space length of one lap [deg]; a closed loop including its closing segment when
+        ``closing``."""
+        s = self.samples[: self.lap + (1 if closing and self.closed_loop else 0)]
+        return float(np.linalg.norm(np.diff(s, axis=0), axis=1).sum() / DEG)
+
+
+@dataclass
+class Surface:
+    """The proven failure surface: fan vertices ``V[k, l]`` (node k, parameter ``t_l = l / N``),
+    whether each path is straight, and the window's nodes and their crossing labels
+    (``crossing[k] = j`` when node k lies exactly on ``H_j``, else -1)."""
+
+    vertices: np.ndarray  # (K, N+1, n)
+    straight: np.ndarray  # (K,)
+    nodes: np.ndarray  # (K, n)
+    crossing: np.ndarray  # (K,) int
+    nominal: int  # index of the nominal path
+    #: the trivial plan of a start and goal closer than one step (:mod:`ftplan.solver.planning.near`):
+    #: one straight path from theta_s to its projection onto M_g
+    trivial: bool = False
+
+
+# ------------------------------------------------------------------------------ statistics
+@dataclass
+class SurfaceStats:
+    """Figures of the 002 pipeline.  Lengths in degrees of joint space (sum of per-sample joint
+    distances), fractions by sample count.  ``Ms_nc_fraction``: start samples meeting the necessary
+    condition (of all M_s samples); ``nc_arcs``: goal arcs meeting it with some start sample;
+    ``gamma_g_nc_length_deg``: one lap of the goal arc of the first pair meeting it in scan order
+    (start samples along M_s, then arcs; 0 when none); ``gamma_g_length_deg`` /
+    ``window_length_deg`` / ``straight_path_share``: of the surface found (0, 0, None without one);
+    ``paths_tried``, ``pairs_tried``; ``rejected_by_sound_check``: surfaces a plain vertex check
+    would have accepted; ``rejections``: reason -> count of rejected (theta_s, window) pairs."""
+
+    Ms_length_deg: float = 0.0
+    Mg_length_deg: float = 0.0
+    Ms_samples: int = 0
+    Ms_obstacle_free_fraction: float = 0.0
+    Mg_obstacle_free_fraction: float = 0.0
+    Ms_nc_fraction: float = 0.0
+    gamma_g_length_deg: float = 0.0
+    window_length_deg: float = 0.0
+    straight_path_share: float | None = None
+    paths_tried: int = 0
+    pairs_tried: int = 0
+    rejected_by_sound_check: int = 0
+    nc_arcs: int = 0
+    gamma_g_nc_length_deg: float = 0.0
+    rejections: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def nc_holds(self) -> bool:
+        """Some collision-free start configuration meets the necessary condition (002, eq. (6))."""
+        return self.Ms_nc_fraction > 0
+
+    def reject(self, why: str) -> None:
+        """Count one rejected (theta_s, window) pair under reason ``why``."""
+        self.rejections[why] = self.rejections.get(why, 0) + 1
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "Ms_length_deg": self.Ms_length_deg,
+            "Mg_length_deg": self.Mg_length_deg,
+            "Ms_samples": self.Ms_samples,
+            "Ms_obstacle_free_fraction": self.Ms_obstacle_free_fraction,
+            "Mg_obstacle_free_fraction": self.Mg_obstacle_free_fraction,
+            "Ms_nc_fraction": self.Ms_nc_fraction,
+            "gamma_g_length_deg": self.gamma_g_length_deg,
+            "window_length_deg": self.window_length_deg,
+            "straight_path_share": self.straight_path_share,
+            "paths_tried": self.paths_tried,
+            "pairs_tried": self.pairs_tried,
+            "rejected_by_sound_check": self.rejected_by_sound_check,
+            "method": "surface",
+            "nc_arcs": self.nc_arcs,
+            "gamma_g_nc_length_deg": self.gamma_g_nc_length_deg,
+        }
+        if self.rejections:
+            out["rejections"] = dict(self.rejections)
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SurfaceStats:
+        """The inverse of :meth:`to_dict` (e.g. for the partial stats a time-budget error carries);
+        missing keys keep their defaults."""
+        names = {f for f in cls.__dataclass_fields__}
+        kw = {k: v for k, v in d.items() if k in names}
+        if "rejections" in kw:
+            kw["rejections"] = dict(kw["rejections"])
+        return cls(**kw)
+
+
+@dataclass
+class CompleteStats:
+    """Figures of the complete method: cell size [deg], grid shape, displacement margin [length],
+    shares of free cells and of F, goal transversals kept, start/goal/path cell counts, and the
+    largest chord sag of the traced goal manifold [rad] (None before it is measured)."""
+
+    resolution_deg: float
+    grid: tuple[int, ...]
+    margin: float
+    free_fraction: float = 0.0
+    F_fraction: float = 0.0
+    transversals: int = 0
+    start_cells: int = 0
+    goal_cells: int = 0
+    path_cells: int = 0
+    goal_chord_sag_rad: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "method": "complete",
+            "resolution_deg": self.resolution_deg,
+            "grid": list(self.grid),
+            "margin": self.margin,
+            "free_fraction": self.free_fraction,
+            "F_fraction": self.F_fraction,
+            "transversals": self.transversals,
+            "start_cells": self.start_cells,
+            "goal_cells": self.goal_cells,
+            "path_cells": self.path_cells,
+        }
+        if self.goal_chord_sag_rad is not None:
+            out["goal_chord_sag_rad"] = self.goal_chord_sag_rad
+        return out
+
+
+@dataclass
+class PlanStats:
+    """Statistics of a plan: the method that produced it, the surface pipeline's figures (for a
+    complete plan after ``method="auto"``: those of the surface attempt; None for
+    ``method="complete"``) and the complete method's figures (None for a surface plan)."""
+
+    method: Method
+    surface: SurfaceStats | None = None
+    complete: CompleteStats | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The service's ``stats`` object: the surface figures for a surface plan; the complete
+        figures, plus ``surface_stats`` after a surface attempt, for a complete plan."""
+        if self.method == "surface":
+            return self.surface.to_dict() if self.surface is not None else {"method": "surface"}
+        out = self.complete.to_dict() if self.complete is not None else {"method": "complete"}
+        if self.surface is not None:
+            out["surface_stats"] = self.surface.to_dict()
+        return out
+
+
+# ---------------------------------------------------------------------------------- results
+@dataclass
+class CompleteData:
+    """What the complete method's recovery needs: the grid, the free cells, F, the goal
+    transversals, the goal's task parameter, the margin and the nominal cell path."""
+
+    grid: Grid
+    free: np.ndarray
+    F: np.ndarray
+    transversals: list[Transversal]
+    xp: np.ndarray
+    margin: float
+    path_cells: np.ndarray
+
+
+@dataclass
+class Plan:
+    """Result of :func:`ftplan.solver.planning.plan` (radians; paths in one continuous chart:
+    continuous joints may leave ``[-pi, pi)`` so that consecutive configurations stay close).
+    ``surface`` is the proof of a guaranteed surface plan, ``complete`` that of a guaranteed
+    complete plan; ``timings_ms`` per step [ms].  Plans may be shared (cached): do not mutate."""
+
+    status: Status
+    reason: str
+    start_configuration: np.ndarray | None
+    goal_configuration: np.ndarray | None
+    path: np.ndarray
+    goal_segment: np.ndarray
+    failure_box: np.ndarray | None
+    surface: Surface | None
+    stats: PlanStats
+    timings_ms: dict[str, float]
+    robot: Robot = field(repr=False)
+    goal: np.ndarray = field(repr=False)
+    obstacles: Obstacles = field(repr=False)
+    options: PlanOptions = field(repr=False, default_factory=PlanOptions)
+    complete: CompleteData | None = field(repr=False, default=None)
+
+
+@dataclass
+class Recovery:
+    """A recovery after joint ``locked_joint`` locks at ``locked_value`` [rad]: a dense,
+    collision-free path with that joint constant, ending at a goal configuration whose task error
+    is ``goal_error`` [length]."""
+
+    locked_joint: int
+    locked_value: float
+    path: np.ndarray
+    goal_error: float
