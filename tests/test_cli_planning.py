@@ -95,3 +95,22 @@ def test_recovery_bad_input(capsys, monkeypatch):
     blocked = {**REQ, "obstacles": [{"type": "circle", "center": [0, 0], "radius": 10}]}
     code, _, err = run(capsys, monkeypatch, "recovery", {**blocked, "failure": {"joint": 0, "at": 0.5}})
     assert code == 2 and "not guaranteed" in err
+
+
+@pytest.mark.parametrize("at", [0.0, 0.5, 1.0])
+def test_recovery_operation_with_start_at_the_goal(at):
+    """Regression: start (150, 0), goal 1e-6 away: the plan said "guaranteed" and the recovery
+    operation failed (an IndexError-like 500 at at = 0, "no node on H_1" at 0.5).  Now the plan is
+    guaranteed and every joint recovers, checked apart (own kinematics)."""
+    from ftplan.service import operations, schemas
+
+    base = {"robot": {"preset": "planar3-100"}, "start": [150, 0], "goal": [150, 1e-6]}
+    plan = operations.plan_op(schemas.PlanRequest.model_validate(base))
+    assert plan.status == "guaranteed"
+    for joint in range(3):
+        req = schemas.RecoveryRequest.model_validate({**base, "failure": {"joint": joint, "at": at}})
+        rec = operations.recovery_op(req)
+        path = np.array(rec.path)
+        assert rec.locked_joint == joint and np.all(path[:, joint] == rec.locked_value)
+        assert np.linalg.norm(tip(path[-1])[0] - np.array(base["goal"])) <= 1e-6 * 300
+        assert np.min(np.linalg.norm(np.array(plan.path) - path[0], axis=1)) <= math.radians(2)

@@ -11,6 +11,8 @@ from closed_form import preimage
 from ftplan.solver import UnreachableTargetError, preset
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, PlanOptions, plan, recovery_path
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scenarios import densify, min_clearance, scenario, tip
 from scipy import ndimage
 
@@ -218,3 +220,85 @@ def test_deterministic():
     a, b = _plan(xs, g, c, r), _plan(xs, g, c, r)
     assert a.status == b.status and a.reason == b.reason
     assert np.array_equal(a.path, b.path) and a.stats == b.stats
+
+
+# ------------------------------------------------- start and goal closer than one step
+def _at_fraction(path: np.ndarray, s: float) -> np.ndarray:
+    """The point at arc-length fraction s of a polyline (own computation)."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    if len(seg) == 0 or seg.sum() == 0:
+        return path[0]
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    t = s * cum[-1]
+    i = min(int(np.searchsorted(cum, t, side="right")) - 1, len(seg) - 1)
+    return path[i] + (t - cum[i]) / seg[i] * (path[i + 1] - path[i])
+
+
+def _check_recovery_apart(p, j: int, s: float, centers: np.ndarray, radii: np.ndarray) -> None:
+    """One recovery, checked with the tests' own planar kinematics and brute-force clearance."""
+    rec = recovery_path(p, j, at=s)
+    q_fail = _at_fraction(p.path, s)
+    assert np.max(np.abs(rec.path[0] - q_fail)) <= 1e-9, (j, s)  # it starts where joint j locked
+    assert rec.locked_joint == j and abs(rec.locked_value - q_fail[j]) <= 1e-12
+    assert np.all(rec.path[:, j] == rec.locked_value)  # the locked joint never moves
+    assert np.linalg.norm(tip(rec.path[-1])[0] - p.goal) <= 1e-6 * 300, (j, s)
+    assert min_clearance(densify(rec.path, math.radians(0.05)), centers, radii).min() > 0, (j, s)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    radius=st.floats(1.0, 290.0),
+    angle=st.floats(-math.pi, math.pi),
+    gap=st.one_of(st.just(0.0), st.sampled_from([1e-12, 1e-9, 1e-6]), st.floats(0.0, 1e-3)),
+    direction=st.floats(-math.pi, math.pi),
+    obstacles=st.lists(st.tuples(st.floats(0.0, 300.0), st.floats(-math.pi, math.pi)), max_size=3),
+    extra=st.lists(st.floats(0.0, 1.0), min_size=3, max_size=3),
+)
+def test_start_and_goal_closer_than_a_step_recover_from_every_failure(radius, angle, gap, direction, obstacles, extra):
+    """Start and goal equal or up to 1e-3 apart (where the fan of 002 degenerates): every
+    guaranteed plan recovers from every joint locking anywhere, checked apart: the locked joint
+    constant, the tip at the goal within 1e-6 reach, the dense path clear of the obstacles."""
+    xs = radius * np.array([math.cos(angle), math.sin(angle)])
+    g = xs + gap * np.array([math.cos(direction), math.sin(direction)])
+    c = np.array([[r * math.cos(a), r * math.sin(a)] for r, a in obstacles]).reshape(-1, 2)
+    r = np.full(len(c), 20.0)
+    p = _plan(xs, g, c, r)
+    if p.status != STATUS_GUARANTEED:
+        return
+    assert np.linalg.norm(tip(p.path[0])[0] - xs) <= 1e-6 * 300
+    assert np.linalg.norm(tip(p.path[-1])[0] - g) <= 1e-6 * 300
+    assert min_clearance(densify(p.path, math.radians(0.05)), c, r).min() > 0
+    for j in range(3):
+        for s in (0.0, 0.25, 0.5, 0.75, 1.0, *extra):
+            _check_recovery_apart(p, j, float(s), c, r)
+
+
+@pytest.mark.parametrize("gap", [0.0, 1e-12, 1e-9, 1e-6])
+def test_equal_start_and_goal_is_the_trivial_plan(gap):
+    """The reported case (start (150, 0)): equal or nearly equal start and goal give a guaranteed
+    plan of one tiny path, and every (joint, at) recovers (each checked apart)."""
+    p = _plan([150.0, 0.0], [150.0, gap])
+    assert p.status == STATUS_GUARANTEED and p.surface is not None and p.surface.trivial
+    assert np.linalg.norm(p.path[-1] - p.path[0]) < math.radians(2.0)
+    for j in range(3):
+        for s in (0.0, 0.25, 0.5, 0.75, 1.0):
+            _check_recovery_apart(p, j, s, np.zeros((0, 2)), np.zeros(0))
+
+
+def test_cached_plan_reuses_the_same_request_only():
+    """cached_plan answers a repeated request with the plan a re-plan gives (deterministic), a
+    changed request with a new plan, and keeps at most CACHE_SIZE plans."""
+    from ftplan.solver import planning
+
+    planning.clear_cache()
+    xs, g = np.array([150.0, 0.0]), np.array([100.0, 120.0])
+    opts = PlanOptions(method="surface")
+    first = planning.cached_plan(ROBOT, xs, g, Obstacles.empty(2), opts)
+    again = planning.cached_plan(ROBOT, xs.copy(), g.copy(), Obstacles.empty(2), opts)
+    fresh = plan(ROBOT, xs, g, Obstacles.empty(2), opts)
+    assert again is first and np.array_equal(fresh.path, first.path) and fresh.stats == first.stats
+    other = planning.cached_plan(ROBOT, xs, g, Obstacles.empty(2), PlanOptions(method="surface", step_deg=3.0))
+    assert other is not first and len(other.path) != len(first.path)
+    for k in range(planning.CACHE_SIZE + 2):
+        planning.cached_plan(ROBOT, xs, g + np.array([0.0, k + 1.0]), Obstacles.empty(2), opts)
+    assert len(planning._CACHE) == planning.CACHE_SIZE

@@ -254,9 +254,9 @@ def recover_complete(plan: Plan, joint: int, at: float | None = None, configurat
             continue
         target = grid.lo[j] + (tr.layer_unwrapped + frac) * grid.h[j]
         vals = tr.samples[:, j] - target
-        for i in np.flatnonzero(vals[:-1] * vals[1:] <= 0):
-            a, b = tr.samples[i], tr.samples[i + 1]
-            u = 0.5 if vals[i] == vals[i + 1] else vals[i] / (vals[i] - vals[i + 1])
+        for c_i in np.flatnonzero(vals[:-1] * vals[1:] <= 0):
+            a, b = tr.samples[c_i], tr.samples[c_i + 1]
+            u = 0.5 if vals[c_i] == vals[c_i + 1] else vals[c_i] / (vals[c_i] - vals[c_i + 1])
             q0 = a + u * (b - a)
             q0[j] = v
             qg = polish(kin, q0, xp, fixed=j, iters=30)

@@ -80,7 +80,8 @@ def node_configs(
     positions: list[tuple[float, int]] = [(float(p), -1) for p in range(math.ceil(lo), math.floor(hi) + 1)]
     positions += cross_nodes
     positions.sort()
-    nodes, labels = [], []
+    nodes: list[np.ndarray] = []
+    labels: list[int] = []
     for p, lab in positions:
         a = int(math.floor(p))
         f = p - a
@@ -321,7 +322,7 @@ def failure_surface(
     # 1. vertex clearances: straight paths, then quadratic candidates for the blocked
     C0 = clearances(robot, V.reshape(-1, n), obstacles).reshape(K, N + 1)
     vertex_ok = np.all(C0 > 0, axis=1)
-    quad: dict[int, np.ndarray] = {}
+    quad: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     if not vertex_ok.all():
         blocked = np.flatnonzero(~vertex_ok)
         if len(blocked) > options.max_quadratic_share * K + 2:
@@ -348,7 +349,7 @@ def failure_surface(
         free[vertex_ok] = _paths_free(robot, V[vertex_ok], obstacles, step, C0[vertex_ok])
     U_q = None
     for k in np.flatnonzero(~free):
-        cands = quad.get(int(k))
+        cands: tuple[np.ndarray, np.ndarray] | None = quad.get(int(k))
         if cands is None:  # straight path had free vertices but a contact in between
             if U_q is None:
                 U_q = _halton(options.quadratic_candidates, n)

@@ -205,7 +205,7 @@ class PlanStats:
         figures, plus ``surface_stats`` after a surface attempt, for a complete plan."""
         if self.method == "surface":
             return self.surface.to_dict() if self.surface is not None else {"method": "surface"}
-        out = self.complete.to_dict() if self.complete is not None else {"method": "complete"}
+        out: dict[str, Any] = self.complete.to_dict() if self.complete is not None else {"method": "complete"}
         if self.surface is not None:
             out["surface_stats"] = self.surface.to_dict()
         return out
