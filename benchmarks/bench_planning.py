@@ -1,4 +1,4 @@
-"""Planner benchmark (issue 3): the 002 protocol, median and 90th percentile per step and in
+"""Planner benchmark: the 002 protocol (the surface method), median and 90th percentile per step and in
 total, per obstacle count, on one core.
 
 Run: ``.venv/bin/python benchmarks/bench_planning.py [--per-count 100]``.

@@ -10,7 +10,7 @@ papers, module by module:
 - :mod:`ftplan.solver.bounds`       NLP extrema -> bounding boxes; interval arithmetic
 - :mod:`ftplan.solver.constraints`  critical-task joint constraints (000, Sec. III)
 - :mod:`ftplan.solver.geometry`     obstacles, collision checks, sound motion checks
-- :mod:`ftplan.solver.planning`     002: obstacle-free parts, necessary condition, failure surface, recovery
+- :mod:`ftplan.solver.planning`     002: the pipeline of steps, failure surface, complete grid method, recovery
 - :mod:`ftplan.solver.control`      OSQP null-space velocity control inside the joint constraints; locked joints
 """
 

@@ -276,10 +276,12 @@ def test_start_and_goal_closer_than_a_step_recover_from_every_failure(radius, an
 @pytest.mark.parametrize("gap", [0.0, 1e-12, 1e-9, 1e-6])
 def test_equal_start_and_goal_is_the_trivial_plan(gap):
     """The reported case (start (150, 0)): equal or nearly equal start and goal give a guaranteed
-    plan of one tiny path, and every (joint, at) recovers (each checked apart)."""
+    plan (for equal ones: the trivial path, a single configuration on both manifolds), and every
+    (joint, at) recovers (each checked apart)."""
     p = _plan([150.0, 0.0], [150.0, gap])
-    assert p.status == STATUS_GUARANTEED and p.surface is not None and p.surface.trivial
-    assert np.linalg.norm(p.path[-1] - p.path[0]) < math.radians(2.0)
+    assert p.status == STATUS_GUARANTEED and p.surface is not None
+    if gap == 0.0:
+        assert p.surface.trivial and np.linalg.norm(p.path[-1] - p.path[0]) < 1e-9
     for j in range(3):
         for s in (0.0, 0.25, 0.5, 0.75, 1.0):
             _check_recovery_apart(p, j, s, np.zeros((0, 2)), np.zeros(0))

@@ -1,20 +1,20 @@
 """Start and goal closer than one step: the trivial failure-tolerant plan.
 
 When the goal manifold M_g passes within one step ``h`` (``step_deg``, radians of joint space) of a
-start configuration ``theta_s``, 002's window shrinks below one sample: its crossing nodes coincide
-(with ``theta_s`` itself when start and goal are equal) and the fan has no usable node on some
-failure hyperplane.  The plan is then the *chord* from ``theta_s`` to its minimum-norm projection
-``theta_g`` onto M_g (``|theta_g - theta_s| < h``).  After joint j locks at a point c of the chord
-with ``v = c_j``, the recovery is the locked-joint correction: the straight motion from c to the
-point of M_g with ``theta_j = v`` next to it (Newton on the other joints).  The plan is guaranteed
-only when :func:`ftplan.solver.planning.surface.chords_free` proves, for every joint, that these
-corrections exist (converge) and are collision-free along the whole chord (a clearance lower bound
-along the chord against twice the largest correction, with the lever-arm bound of
-:mod:`ftplan.solver.planning.common`); otherwise the answer is "not guaranteed".
+start configuration ``theta_s``, 002's window may shrink below one sample: its crossing nodes
+coincide (with ``theta_s`` itself when start and goal are equal) and some failure hyperplane keeps
+no node of its own.  The plan is then the *chord* from ``theta_s`` to its minimum-norm projection ``theta_g`` onto M_g (``|theta_g -
+theta_s| < h``).  After joint j locks at a point c of the chord with ``v = c_j``, the recovery is the
+locked-joint correction: the straight motion from c to the point of M_g with ``theta_j = v`` next
+to it (Newton on the other joints).  The plan is guaranteed only when
+:func:`ftplan.solver.planning.surface.chords_free` proves, for every joint, that these corrections
+exist (converge) and are collision-free along the whole chord (a clearance lower bound along the
+chord against twice the largest correction, with the lever-arm bound of
+:mod:`ftplan.solver.planning.common`); otherwise the surface method runs, without its degenerate windows.
 
 A cheap test comes first: the tip moves by at most ``|lever|_2 |dtheta|`` for a joint motion
 ``dtheta``, so a goal further than ``|lever|_2 h`` from the start [length] has no configuration
-of M_g within ``h`` of M_s, and the surface method runs as usual.
+of M_g within ``h`` of M_s.
 """
 
 from __future__ import annotations
@@ -77,8 +77,8 @@ def trivial_plan(
     stats: SurfaceStats,
 ) -> tuple[SurfaceFound | None, str]:
     """The first chord ``starts[k] -> goals[k]`` (at most ``options.max_pairs`` tried, counted in
-    ``stats.pairs_tried``) whose corrections are proven (module docstring), as a one-path surface,
-    with the reason; (None, reason) when none is proven."""
+    ``stats``) whose corrections are proven (module docstring), as a one-path surface, with the
+    reason; (None, reason) when none is proven."""
     kin = kinematics(robot)
     for k in range(min(len(starts), options.max_pairs)):
         stats.pairs_tried = k + 1
@@ -98,8 +98,4 @@ def trivial_plan(
             f"manifold ({gap:.3g} rad), every locked-joint correction from it onto the goal manifold proven collision-free"
         )
         return SurfaceFound(surface, theta_s, _arc_of(arcs, theta_g), gap / DEG), reason
-    return None, (
-        "start and goal are closer than one step, where the failure surface degenerates, and for none of the "
-        f"{stats.pairs_tried} start configurations tried are the locked-joint corrections onto the goal self-motion "
-        "manifold proven collision-free"
-    )
+    return None, "no start configuration closer than one step to the goal manifold has proven locked-joint corrections"

@@ -6,10 +6,12 @@ manifolds (:func:`ftplan.solver.planning.steps.manifolds`) -> obstacle-free part
 (:func:`~ftplan.solver.planning.steps.necessary_condition`, eq. (6)) -> sufficient condition
 (:func:`~ftplan.solver.planning.surface.sufficient_condition`, eq. (7)).
 
-When the start and the goal are closer than one step (:mod:`ftplan.solver.planning.near`), the
-fan of 002 degenerates (its crossing nodes coincide); the plan is then the trivial one, a chord
-from a start configuration to its projection onto the goal manifold, proven by its locked-joint
-corrections, or "not guaranteed".
+When the start and the goal are closer than one step, 002's fan degenerates (crossing nodes
+coincide); the trivial plan of :mod:`ftplan.solver.planning.near` comes first there (a chord from
+a start configuration to its projection onto the goal manifold, proven by its locked-joint
+corrections).  The surface search rejects degenerate windows (shorter than
+:data:`ftplan.solver.planning.surface.MIN_WINDOW_RAD`, or without a node on some failure
+hyperplane), so such a case ends "not guaranteed" when the trivial plan is not proven.
 """
 
 from __future__ import annotations
@@ -133,9 +135,9 @@ def plan_surface(
         )
     if near.may_apply(robot, start, goal, options.step_deg):
         near_s, near_g = near.near_starts(robot, starts[nc.any(axis=1)], mg.xp, options.step_deg)
-        if len(near_s):
-            found, reason = near.trivial_plan(robot, near_s, near_g, arcs, mg.xp, obstacles, options, stats)
-            return finish(STATUS_GUARANTEED if found is not None else STATUS_NO_SURFACE, reason, found)
+        found, reason = near.trivial_plan(robot, near_s, near_g, arcs, mg.xp, obstacles, options, stats)
+        if found is not None:
+            return finish(STATUS_GUARANTEED, reason, found)
     pairs = candidate_pairs(robot, starts, arcs, nc)
     try:
         found = sufficient_condition(robot, starts, arcs, pairs, mg.xp, obstacles, options, stats, deadline)

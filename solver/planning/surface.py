@@ -53,6 +53,9 @@ from .types import Arc, PlanOptions, Surface, SurfaceStats
 _TRIANGLE_BUDGET = 30_000
 #: sample points per goal-segment chord for the correction proof
 _CHORD_SAMPLES = 9
+#: shortest window [rad of joint space along gamma_g] the fan is built on: shorter ones (start and
+#: goal closer than one step) make sliver triangles whose level sets rounding may break
+MIN_WINDOW_RAD = 1e-6
 #: proven chords of the goal segment, by the bytes of their end nodes (shared across the pairs of a plan)
 ChordCache = dict[tuple[bytes, bytes], bool]
 
@@ -405,7 +408,9 @@ def sufficient_condition(
     deadline: float,
 ) -> SurfaceFound | None:
     """Step 5 (eq. (7)): try the pairs in order (at most ``options.max_pairs``, repeated pairs
-    skipped) until one gives a proven :func:`failure_surface`.  Counts ``stats.pairs_tried``;
+    skipped) until one gives a proven :func:`failure_surface`; a window must be at least
+    :data:`MIN_WINDOW_RAD` long and hold a node on every failure hyperplane (the recovery argument
+    follows the level set to one).  Counts ``stats.pairs_tried``;
     raises :class:`TimeBudgetExceededError` when ``time.perf_counter()`` passes ``deadline``."""
     tried = 0
     last_key = None
@@ -424,9 +429,17 @@ def sufficient_condition(
             )
         tried += 1
         stats.pairs_tried = tried
+        if L < MIN_WINDOW_RAD:
+            stats.reject("window_degenerate")
+            continue
         theta_s = starts[s]
         nodes = node_configs(robot, arcs[a], theta_s, w, xp)
         if nodes is None:
+            continue
+        if not np.all(np.isin(np.arange(robot.n), nodes[1])):
+            # crossing nodes closer than 1e-12 were merged: some H_j has no node of its own, and
+            # the recovery argument needs one per joint (start and goal closer than one step)
+            stats.reject("hyperplane_without_node")
             continue
         surf = failure_surface(robot, theta_s, nodes[0], nodes[1], xp, obstacles, options, stats, chord_cache)
         if surf is not None:
