@@ -20,16 +20,21 @@ of M_g within ``h`` of M_s.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..geometry import Obstacles
 from ..kinematics import kinematics
-from ..manifolds import DEG, polish
+from ..manifolds import DEG, SelfMotion
 from ..robots import Robot
 from .surface import SurfaceFound, chords_free
 from .types import Arc, PlanOptions, Surface, SurfaceStats
 
 #: Newton steps of the batched projection onto M_g
 _PROJECTION_STEPS = 6
+#: start configurations projected and proven per batch
+_BATCH = 8
+#: chords tried at most (neighbouring chords mostly prove or fail together)
+MAX_CHORDS = 8
 
 
 def may_apply(robot: Robot, start: np.ndarray, goal: np.ndarray, step_deg: float) -> bool:
@@ -52,13 +57,22 @@ def projections(robot: Robot, Q: np.ndarray, xp: np.ndarray) -> np.ndarray:
     return Q
 
 
-def near_starts(robot: Robot, starts: np.ndarray, xp: np.ndarray, step_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """The start configurations (in their order) whose projection onto M_g lies closer than one
-    step, and those projections: ((k, n), (k, n)); empty when the goal is not that close."""
-    P = projections(robot, starts, xp)
-    d = np.linalg.norm(P - starts, axis=1)
-    keep = np.isfinite(d) & (d < step_deg * DEG)
-    return starts[keep], P[keep]
+def _embed(robot: Robot, Q: np.ndarray) -> np.ndarray:
+    """Continuous joints as (cos, sin), limited joints as they are: Euclidean distances of the
+    embedding never exceed the wrap-aware joint distances (a chord is shorter than its arc)."""
+    cols = [np.stack([np.cos(Q[:, i]), np.sin(Q[:, i])], axis=1) if robot.continuous[i] else Q[:, i : i + 1] for i in range(robot.n)]
+    return np.concatenate(cols, axis=1)
+
+
+def near_candidates(robot: Robot, starts: np.ndarray, mg: SelfMotion, step_deg: float) -> np.ndarray:
+    """Indices of the start configurations that may lie within ``h`` of M_g: within ``2 h`` of a
+    sample of M_g in the embedding of :func:`_embed` (samples are about ``h`` apart along M_g, so a
+    point within ``h`` of M_g is within about ``1.5 h`` of one); every 4th first (neighbouring
+    starts mostly prove or fail together), then the rest."""
+    G = np.concatenate([c.samples for c in mg.components])
+    dist, _ = cKDTree(_embed(robot, G)).query(_embed(robot, starts))
+    idx = np.flatnonzero(dist < 2 * step_deg * DEG)
+    return np.concatenate([idx[::4], np.setdiff1d(idx, idx[::4])])
 
 
 def _arc_of(arcs: list[Arc], q: np.ndarray) -> Arc:
@@ -69,33 +83,44 @@ def _arc_of(arcs: list[Arc], q: np.ndarray) -> Arc:
 def trivial_plan(
     robot: Robot,
     starts: np.ndarray,
-    goals: np.ndarray,
     arcs: list[Arc],
-    xp: np.ndarray,
+    mg: SelfMotion,
     obstacles: Obstacles,
     options: PlanOptions,
     stats: SurfaceStats,
 ) -> tuple[SurfaceFound | None, str]:
-    """The first chord ``starts[k] -> goals[k]`` (at most ``options.max_pairs`` tried, counted in
-    ``stats``) whose corrections are proven (module docstring), as a one-path surface, with the
-    reason; (None, reason) when none is proven."""
-    kin = kinematics(robot)
-    for k in range(min(len(starts), options.max_pairs)):
-        stats.pairs_tried = k + 1
-        theta_s = starts[k]
-        theta_g = polish(kin, goals[k], xp)
-        err = float(np.linalg.norm(np.asarray(kin.residual(theta_g, xp)).ravel()))
-        if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
+    """The first chord from a start configuration (in the order of :func:`near_candidates`) to
+    its projection onto M_g closer than one step whose corrections are proven (module docstring),
+    as a one-path surface, with the reason; (None, reason) when none of the first
+    ``min(options.max_pairs, MAX_CHORDS)`` such chords is proven.  Counts in ``stats``."""
+    h = options.step_deg * DEG
+    cand = near_candidates(robot, starts, mg, options.step_deg)
+    tried = 0
+    limit = min(options.max_pairs, MAX_CHORDS)
+    for b in range(0, len(cand), _BATCH):
+        if tried >= limit:
+            break
+        S = starts[cand[b : b + _BATCH]]
+        P = projections(robot, S, mg.xp)
+        d = np.linalg.norm(P - S, axis=1)
+        keep = np.flatnonzero(np.isfinite(d) & (d < h))[: limit - tried]
+        if not len(keep):
             continue
-        stats.paths_tried += 1
-        if not bool(chords_free(robot, theta_s[None], theta_g[None], xp, obstacles)[0]):
-            stats.reject("near_corrections_not_proven")
-            continue
-        gap = float(np.linalg.norm(theta_g - theta_s))
-        surface = Surface(np.stack([theta_s, theta_g])[None], np.ones(1, bool), theta_g[None].copy(), np.full(1, -1), 0, trivial=True)
-        reason = (
-            f"start and goal are closer than one step: the straight path from a start configuration to the goal self-motion "
-            f"manifold ({gap:.3g} rad), every locked-joint correction from it onto the goal manifold proven collision-free"
-        )
-        return SurfaceFound(surface, theta_s, _arc_of(arcs, theta_g), gap / DEG), reason
+        tried += len(keep)
+        proven = chords_free(robot, S[keep], P[keep], mg.xp, obstacles)
+        unproven = int(np.argmax(proven)) if proven.any() else len(keep)
+        stats.paths_tried += unproven + (1 if proven.any() else 0)
+        stats.pairs_tried += unproven + (1 if proven.any() else 0)
+        if unproven:
+            stats.reject("near_corrections_not_proven", unproven)
+        if proven.any():
+            theta_s, theta_g = S[keep[unproven]], P[keep[unproven]]
+            gap = float(np.linalg.norm(theta_g - theta_s))
+            surface = Surface(np.stack([theta_s, theta_g])[None], np.ones(1, bool), theta_g[None].copy(), np.full(1, -1), 0, trivial=True)
+            reason = (
+                f"start and goal are closer than one step: the straight path from a start configuration to the goal "
+                f"self-motion manifold ({gap:.3g} rad), every locked-joint correction from it onto the goal manifold "
+                "proven collision-free"
+            )
+            return SurfaceFound(surface, theta_s, _arc_of(arcs, theta_g), gap / DEG), reason
     return None, "no start configuration closer than one step to the goal manifold has proven locked-joint corrections"

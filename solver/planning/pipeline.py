@@ -134,9 +134,10 @@ def plan_surface(
             "part of the goal self-motion manifold (002, eq. (6))",
         )
     if near.may_apply(robot, start, goal, options.step_deg):
-        near_s, near_g = near.near_starts(robot, starts[nc.any(axis=1)], mg.xp, options.step_deg)
-        found, reason = near.trivial_plan(robot, near_s, near_g, arcs, mg.xp, obstacles, options, stats)
+        trial = SurfaceStats()  # a trivial attempt that fails leaves the surface search's figures as they were
+        found, reason = near.trivial_plan(robot, starts[nc.any(axis=1)], arcs, mg, obstacles, options, trial)
         if found is not None:
+            stats.pairs_tried, stats.paths_tried, stats.rejections = trial.pairs_tried, trial.paths_tried, trial.rejections
             return finish(STATUS_GUARANTEED, reason, found)
     pairs = candidate_pairs(robot, starts, arcs, nc)
     try:

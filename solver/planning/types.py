@@ -118,9 +118,9 @@ class SurfaceStats:
         """Some collision-free start configuration meets the necessary condition (002, eq. (6))."""
         return self.Ms_nc_fraction > 0
 
-    def reject(self, why: str) -> None:
-        """Count one rejected (theta_s, window) pair under reason ``why``."""
-        self.rejections[why] = self.rejections.get(why, 0) + 1
+    def reject(self, why: str, count: int = 1) -> None:
+        """Count ``count`` rejected (theta_s, window) pairs under reason ``why``."""
+        self.rejections[why] = self.rejections.get(why, 0) + count
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
