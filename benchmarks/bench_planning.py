@@ -1,4 +1,4 @@
-"""Planner benchmark (issue 3): the 002 protocol, median and 90th percentile per step and in
+"""Planner benchmark: the 002 protocol (the surface method), median and 90th percentile per step and in
 total, per obstacle count, on one core.
 
 Run: ``.venv/bin/python benchmarks/bench_planning.py [--per-count 100]``.
@@ -34,7 +34,7 @@ def main() -> None:
     args = ap.parse_args()
     header("ftplan planner, 002 protocol (planar3-100, circles of diameter 40)")
     robot = preset("planar3-100")
-    opts = PlanOptions(time_limit_s=120)
+    opts = PlanOptions(time_limit_s=120, method="surface")
     print(f"{'obst':>4} {'guar':>5} {'NC':>5} " + " ".join(f"{s + ' med/p90 [ms]':>26}" for s in STEPS))
     plan(robot, np.array([150.0, 0.0]), np.array([100.0, 100.0]), Obstacles.empty(2))
     for count in range(0, 21, 2):

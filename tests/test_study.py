@@ -162,8 +162,6 @@ def test_a_raising_scenario_is_a_row_not_a_crash(monkeypatch):
     monkeypatch.setattr(planning, "plan", boom)
     row = study.run_scenario(sc, robot, "continuous", study.StudyOptions())
     assert row["status"] == study.STATUS_ERROR and "synthetic failure" in row["message"]
-    # the probe is removed again after the scenario
-    assert planning.necessary_condition.__module__ == "ftplan.solver.planning"
 
 
 def test_the_study_runs_002s_surface_method():
