@@ -3,7 +3,9 @@
 Pure computation (numpy, CasADi, qpsolvers/OSQP); no HTTP, no pydantic.  The pipeline of the
 papers, module by module:
 
-- :mod:`ftplan.solver.robots`       robots, joint limits, presets
+- :mod:`ftplan.solver.robots`       the robot protocol, planar and DH chains, task kinds, joint limits, presets
+- :mod:`ftplan.solver.units`        units and limits (DEG, TWO_PI, default step, MAX_JOINTS, ...)
+- :mod:`ftplan.solver.cache`        the bounded cache of compiled per-robot functions
 - :mod:`ftplan.solver.kinematics`   CasADi FK / Jacobians (cached), numpy batch FK of joint points
 - :mod:`ftplan.solver.measures`     k_fm (000, eq. (5)), workspace maps
 - :mod:`ftplan.solver.manifolds`    self-motion manifolds: 1-D tracing, 2-D spiral (000, eqs. (7)-(10))
@@ -15,12 +17,15 @@ papers, module by module:
 """
 
 from .bounds import BoundingBox, bounding_box, manifold_boxes
+from .cache import CacheInfo, cache_info, clear_cache, robot_cache
 from .constraints import JointConstraints, joint_constraints, rank_task_locations
 from .control import Trajectory, trajectory
 from .errors import (
     FtplanError,
     InvalidInputError,
     InvalidRobotError,
+    InvalidShapeError,
+    NotGuaranteedError,
     SolverFailedError,
     TimeBudgetExceededError,
     UnreachableTargetError,
@@ -30,20 +35,25 @@ from .kinematics import Kinematics, joint_points, kinematics
 from .manifolds import Component, SelfMotion, self_motion
 from .measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspace_map
 from .planning import Plan, PlanOptions, Recovery, plan, recovery_path
-from .robots import PRESET_NOTES, PRESETS, DHLink, Robot, dh_robot, planar_robot, preset
+from .robots import PRESET_NOTES, PRESETS, DHLink, DHRobot, PlanarRobot, Robot, TaskKind, dh_robot, planar_robot, preset
 
 __all__ = [
     "BoundingBox",
+    "CacheInfo",
     "Component",
     "DHLink",
+    "DHRobot",
     "FailureTolerance",
     "FtplanError",
     "InvalidInputError",
     "InvalidRobotError",
+    "InvalidShapeError",
     "JointConstraints",
     "Kinematics",
+    "NotGuaranteedError",
     "Obstacles",
     "Plan",
+    "PlanarRobot",
     "PlanOptions",
     "Recovery",
     "Trajectory",
@@ -52,10 +62,13 @@ __all__ = [
     "Robot",
     "SelfMotion",
     "SolverFailedError",
+    "TaskKind",
     "TimeBudgetExceededError",
     "UnreachableTargetError",
     "WorkspaceMap",
     "bounding_box",
+    "cache_info",
+    "clear_cache",
     "dh_robot",
     "failure_tolerance",
     "joint_constraints",
@@ -66,6 +79,7 @@ __all__ = [
     "planar_robot",
     "preset",
     "rank_task_locations",
+    "robot_cache",
     "recovery_path",
     "self_motion",
     "trajectory",

@@ -19,44 +19,43 @@ exceed ``pi``); the whole circle is ``hi - lo = 2 pi``.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from .cache import SlotView, robot_cache
 from .kinematics import kinematics
 from .manifolds import Component, SelfMotion
 from .robots import Robot, wrap_angle
+from .units import TWO_PI
 
-TWO_PI = 2 * math.pi
-
-_NLP_CACHE: dict[tuple, ca.Function] = {}
-_NLP_LOCK = threading.Lock()
+#: ``robot.key -> extremum NLP`` view of the robot cache (:mod:`ftplan.solver.cache`)
+_NLP_CACHE = SlotView("extremum_nlp")
 
 
 def extremum_solver(robot: Robot) -> ca.Function:
-    """The cached IPOPT solver ``min c^T theta s.t. e(theta, xp) = 0``, parameters ``p = [xp; c]``."""
-    with _NLP_LOCK:
-        solver = _NLP_CACHE.get(robot.key)
-        if solver is None:
-            kin = kinematics(robot)
-            th = ca.SX.sym("theta", robot.n)
-            xp = ca.SX.sym("xp", kin.xp_len)
-            c = ca.SX.sym("c", robot.n)
-            nlp = {"x": th, "p": ca.vertcat(xp, c), "f": ca.dot(c, th), "g": kin.residual(th, xp)}
-            opts = {
-                "print_time": False,
-                "ipopt.print_level": 0,
-                "ipopt.sb": "yes",
-                "ipopt.tol": 1e-12,
-                "ipopt.constr_viol_tol": 1e-12,
-                "ipopt.max_iter": 200,
-            }
-            solver = ca.nlpsol("extremum", "ipopt", nlp, opts)
-            _NLP_CACHE[robot.key] = solver
-        return solver
+    """The IPOPT solver ``min c^T theta s.t. e(theta, xp) = 0``, parameters ``p = [xp; c]``
+    (built once per robot, kept in the robot cache)."""
+
+    def build() -> ca.Function:
+        kin = kinematics(robot)
+        th = ca.SX.sym("theta", robot.n)
+        xp = ca.SX.sym("xp", kin.xp_len)
+        c = ca.SX.sym("c", robot.n)
+        nlp = {"x": th, "p": ca.vertcat(xp, c), "f": ca.dot(c, th), "g": kin.residual(th, xp)}
+        opts = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": 1e-12,
+            "ipopt.constr_viol_tol": 1e-12,
+            "ipopt.max_iter": 200,
+        }
+        return ca.nlpsol("extremum", "ipopt", nlp, opts)
+
+    return robot_cache(robot).get("extremum_nlp", build)
 
 
 @dataclass
@@ -130,7 +129,8 @@ def bounding_box(robot: Robot, sm: SelfMotion, comp: Component, refine: bool = T
     minima: list[Extremum | None] = [None] * n
     maxima: list[Extremum | None] = [None] * n
     solves = 0
-    solver = extremum_solver(robot) if refine else None
+    # an isolated point (dimension 0) is its own box: no NLP (its constraint Jacobian is singular there)
+    solver = extremum_solver(robot) if refine and comp.dimension > 0 else None
     idx_valid = np.flatnonzero(valid)
     pts = chart[idx_valid]
     for i in range(n):

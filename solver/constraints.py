@@ -20,19 +20,20 @@ from __future__ import annotations
 
 import itertools
 import math
-import threading
 import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from .bounds import TWO_PI, BoundingBox, as_arcs, intersect, manifold_boxes, union
+from .bounds import BoundingBox, as_arcs, intersect, manifold_boxes, union
+from .cache import SlotView, robot_cache
 from .errors import InvalidInputError, UnreachableTargetError
 from .kinematics import kinematics
 from .manifolds import SelfMotion, self_motion
 from .measures import failure_tolerance
 from .robots import Robot
+from .units import TWO_PI
 
 _BIG = 1e6
 #: at most this many per-joint interval combinations are tried
@@ -108,33 +109,33 @@ def intersect_coverages(robot: Robot, covs: list[list[list[tuple[float, float]]]
     return out
 
 
-_MARGIN_NLP_CACHE: dict[tuple, ca.Function] = {}
-_MARGIN_NLP_LOCK = threading.Lock()
+#: ``robot.key -> margin NLP`` view of the robot cache (:mod:`ftplan.solver.cache`)
+_MARGIN_NLP_CACHE = SlotView("margin_nlp")
 
 
 def margin_nlp(robot: Robot) -> ca.Function:
-    """IPOPT (cached per robot): ``min -w_m t + w_d/2 |theta - ref|^2  s.t.  e(theta, xp) = 0,
-    lo + t <= theta <= hi - t``; variables ``[theta, t]``, parameters ``[xp, lo, hi, ref, w_m, w_d]``.
+    """IPOPT (built once per robot, kept in the robot cache): ``min -w_m t + w_d/2 |theta - ref|^2
+    s.t.  e(theta, xp) = 0, lo + t <= theta <= hi - t``; variables ``[theta, t]``, parameters
+    ``[xp, lo, hi, ref, w_m, w_d]``.
 
     With ``w_m = 1, w_d = 0`` it is the witness NLP (as far from the faces as possible); the
     controller adds a pull toward a reference configuration."""
-    with _MARGIN_NLP_LOCK:
-        solver = _MARGIN_NLP_CACHE.get(robot.key)
-        if solver is None:
-            kin = kinematics(robot)
-            n = robot.n
-            th = ca.SX.sym("theta", n)
-            t = ca.SX.sym("t")
-            xp = ca.SX.sym("xp", kin.xp_len)
-            lo, hi, ref = ca.SX.sym("lo", n), ca.SX.sym("hi", n), ca.SX.sym("ref", n)
-            wm, wd = ca.SX.sym("wm"), ca.SX.sym("wd")
-            f = -wm * t + 0.5 * wd * ca.sumsqr(th - ref)
-            g = ca.vertcat(kin.residual(th, xp), th - t - lo, hi - th - t)
-            nlp = {"x": ca.vertcat(th, t), "p": ca.vertcat(xp, lo, hi, ref, wm, wd), "f": f, "g": g}
-            opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.max_iter": 300}
-            solver = ca.nlpsol("margin", "ipopt", nlp, opts)
-            _MARGIN_NLP_CACHE[robot.key] = solver
-        return solver
+
+    def build() -> ca.Function:
+        kin = kinematics(robot)
+        n = robot.n
+        th = ca.SX.sym("theta", n)
+        t = ca.SX.sym("t")
+        xp = ca.SX.sym("xp", kin.xp_len)
+        lo, hi, ref = ca.SX.sym("lo", n), ca.SX.sym("hi", n), ca.SX.sym("ref", n)
+        wm, wd = ca.SX.sym("wm"), ca.SX.sym("wd")
+        f = -wm * t + 0.5 * wd * ca.sumsqr(th - ref)
+        g = ca.vertcat(kin.residual(th, xp), th - t - lo, hi - th - t)
+        nlp = {"x": ca.vertcat(th, t), "p": ca.vertcat(xp, lo, hi, ref, wm, wd), "f": f, "g": g}
+        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.max_iter": 300}
+        return ca.nlpsol("margin", "ipopt", nlp, opts)
+
+    return robot_cache(robot).get("margin_nlp", build)
 
 
 def witness(

@@ -108,12 +108,12 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
-from .bounds import TWO_PI
 from .constraints import JointConstraints, joint_constraints, margin_nlp
 from .errors import InvalidInputError, SolverFailedError, UnreachableTargetError
-from .kinematics import Kinematics, kinematics, matrix_to_rotation_vector, rotation_vector_to_matrix
+from .kinematics import Kinematics, kinematics
 from .manifolds import SelfMotion, ik_solutions, self_motion, task_tolerance
 from .robots import Robot, joint_difference, normalize, within_limits, wrap_angle
+from .units import TWO_PI
 
 Backend = Literal["osqp", "qpsolvers"]
 
@@ -521,35 +521,19 @@ def _trapezoid(tau: float, a: float = 0.2) -> tuple[float, float]:
 
 
 class _Segment:
-    """Straight task-space segment from ``x_a`` to ``x_b``: ``s -> (xp(s), dx/ds)``."""
+    """Straight task-space segment from ``x_a`` to ``x_b``: ``s -> xp(s)`` (:meth:`at`) and the
+    constant task velocity ``d = dx/ds`` (the robot's task kind interpolates:
+    :meth:`ftplan.solver.robots.tasks.TaskKind.segment`)."""
 
     def __init__(self, kin: Kinematics, x_a: np.ndarray, x_b: np.ndarray) -> None:
-        robot = kin.robot
         self.kin = kin
-        self.pose3 = robot.kind == "dh" and robot.task == "pose"
-        self.x_b = np.asarray(x_b, float)
-        self.xp_b = kin.target_param(x_b)
-        if self.pose3:
-            self.p_a, self.p_b = x_a[:3], x_b[:3]
-            self.R_a = rotation_vector_to_matrix(x_a[3:])
-            R_b = rotation_vector_to_matrix(x_b[3:])
-            self.w = matrix_to_rotation_vector(self.R_a.T @ R_b)
-            self.d = np.concatenate([self.p_b - self.p_a, self.R_a @ self.w])
-        else:
-            d = np.asarray(x_b, float) - np.asarray(x_a, float)
-            if robot.kind == "planar" and robot.task == "pose":
-                d[2] = float(wrap_angle(d[2]))
-            self.x_a = np.asarray(x_a, float)
-            self.d = d
+        self._seg = kin.task_kind.segment(np.asarray(x_a, float), np.asarray(x_b, float))
+        self.x_b = self._seg.x_b
+        self.xp_b = self._seg.xp_b
+        self.d = self._seg.d
 
     def at(self, s: float) -> np.ndarray:
-        if s >= 1.0:
-            return self.xp_b
-        if self.pose3:
-            p = self.p_a + s * (self.p_b - self.p_a)
-            R = self.R_a @ rotation_vector_to_matrix(s * self.w)
-            return np.concatenate([p, R.reshape(-1)])
-        return self.x_a + s * self.d
+        return self._seg.at(s)
 
 
 # --------------------------------------------------------------------------------------------
@@ -718,7 +702,9 @@ def locked_configurations(robot: Robot, manifold: SelfMotion, joint: int, value:
 
 
 # --------------------------------------------------------------------------------------------
-# caches (manifolds and joint constraints are expensive and reused across failure simulations)
+# memo of results (manifolds and joint constraints are expensive and reused across failure
+# simulations).  It holds *results* per (robot, task points / target), not compiled functions (those
+# are in the robot cache of :mod:`ftplan.solver.cache`), so it is a separate LRU of _CACHE_SIZE entries.
 # --------------------------------------------------------------------------------------------
 
 _CACHE: OrderedDict = OrderedDict()

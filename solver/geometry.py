@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InvalidInputError, InvalidShapeError
+
 __all__ = [
     "Obstacles",
     "clearance",
@@ -61,10 +63,10 @@ class Obstacles:
         centers = np.asarray(self.centers, dtype=np.float64)
         radii = np.asarray(self.radii, dtype=np.float64).reshape(-1)
         if centers.ndim != 2:
-            raise ValueError(f"centers must have shape (P, d), got {centers.shape}")
+            raise InvalidShapeError(f"centers must have shape (P, d), got {centers.shape}", "centers", "(P, d)", list(centers.shape))
         if radii.shape[0] != centers.shape[0]:
-            raise ValueError(
-                f"radii must have shape ({centers.shape[0]},), got {radii.shape}"
+            raise InvalidShapeError(
+                f"radii must have shape ({centers.shape[0]},), got {radii.shape}", "radii", [centers.shape[0]], list(radii.shape)
             )
         object.__setattr__(self, "centers", centers)
         object.__setattr__(self, "radii", radii)
@@ -92,7 +94,7 @@ def _link_radii_array(link_radii, n_links: int) -> np.ndarray:
         return np.full(n_links, float(r))
     r = r.reshape(-1)
     if r.shape[0] != n_links:
-        raise ValueError(f"link_radii must have {n_links} entries, got {r.shape[0]}")
+        raise InvalidShapeError(f"link_radii must have {n_links} entries, got {r.shape[0]}", "link_radii", n_links, r.shape[0])
     return r
 
 
@@ -111,12 +113,12 @@ def _clearance_chunked(
     """
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 3:
-        raise ValueError(f"points must have shape (K, L+1, d), got {points.shape}")
+        raise InvalidShapeError(f"points must have shape (K, L+1, d), got {points.shape}", "points", "(K, L+1, d)", list(points.shape))
     K, n_pts, d = points.shape
     n_links = n_pts - 1
     out = np.full(K, np.inf)
     if len(obstacles) and obstacles.dim != d:
-        raise ValueError(f"obstacles are {obstacles.dim}-D but points are {d}-D")
+        raise InvalidShapeError(f"obstacles are {obstacles.dim}-D but points are {d}-D", "obstacles", d, obstacles.dim)
     rho = _link_radii_array(link_radii, max(n_links, 0))
     first = 1 if skip_first_link else 0
     if K == 0 or n_links - first <= 0 or len(obstacles) == 0:
@@ -299,17 +301,20 @@ def segments_free(
     theta_a = np.atleast_2d(np.asarray(theta_a, dtype=np.float64))
     theta_b = np.atleast_2d(np.asarray(theta_b, dtype=np.float64))
     if theta_a.shape != theta_b.shape or theta_a.ndim != 2:
-        raise ValueError(
-            f"theta_a and theta_b must both have shape (S, n), got {theta_a.shape} and {theta_b.shape}"
+        raise InvalidShapeError(
+            f"theta_a and theta_b must both have shape (S, n), got {theta_a.shape} and {theta_b.shape}",
+            "theta_b",
+            list(theta_a.shape),
+            list(theta_b.shape),
         )
     if not max_step > 0:
-        raise ValueError("max_step must be > 0")
+        raise InvalidInputError(f"max_step must be > 0, got {max_step}", max_step=max_step)
     S, n = theta_a.shape
     lever_arms = np.asarray(lever_arms, dtype=np.float64).reshape(-1)
     if lever_arms.shape[0] != n:
-        raise ValueError(f"lever_arms must have {n} entries, got {lever_arms.shape[0]}")
+        raise InvalidShapeError(f"lever_arms must have {n} entries, got {lever_arms.shape[0]}", "lever_arms", n, lever_arms.shape[0])
     if not np.all(np.isfinite(theta_a)) or not np.all(np.isfinite(theta_b)):
-        raise ValueError("segment ends must be finite")
+        raise InvalidInputError("segment ends must be finite")
 
     if S == 0:
         empty = np.zeros(0, dtype=bool)
@@ -402,7 +407,7 @@ def path_free(path: np.ndarray, points_fn, lever_arms, obstacles, link_radii=Non
     zero-length segment (free iff its clearance > 0)."""
     path = np.asarray(path, dtype=np.float64)
     if path.ndim != 2 or path.shape[0] == 0:
-        raise ValueError(f"path must have shape (N, n) with N >= 1, got {path.shape}")
+        raise InvalidShapeError(f"path must have shape (N, n) with N >= 1, got {path.shape}", "path", "(N, n), N >= 1", list(path.shape))
     if path.shape[0] == 1:
         a = b = path
     else:
@@ -423,7 +428,9 @@ def planar_joint_points(link_lengths: np.ndarray, thetas: np.ndarray) -> np.ndar
     lengths = np.asarray(link_lengths, dtype=np.float64).reshape(-1)
     thetas = np.asarray(thetas, dtype=np.float64)
     if thetas.shape[-1] != lengths.shape[0]:
-        raise ValueError(f"thetas must end in {lengths.shape[0]} joints, got {thetas.shape}")
+        raise InvalidShapeError(
+            f"thetas must end in {lengths.shape[0]} joints, got {thetas.shape}", "thetas", lengths.shape[0], list(thetas.shape)
+        )
     phi = np.cumsum(thetas, axis=-1)
     steps = np.stack((lengths * np.cos(phi), lengths * np.sin(phi)), axis=-1)  # (..., n, 2)
     pts = np.zeros(thetas.shape[:-1] + (lengths.shape[0] + 1, 2))

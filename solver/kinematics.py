@@ -8,138 +8,28 @@ Symbols: ``theta`` (n,) joint angles [rad]; ``x`` (m,) task vector (see :mod:`ft
 target (for orientation errors below pi) and whose derivative is ``-J`` at the solution, so the
 Newton step ``theta += J^+ e`` converges quadratically.
 
-The *target parameter* ``xp`` passed to the CasADi functions is the task vector itself, except for
+The task kinds (task vector, error, Jacobian rows, the *target parameter* ``xp``) are defined in
+:mod:`ftplan.solver.robots.tasks`; ``xp`` is the task vector itself, except for
 spatial pose tasks where it is ``[p*, vec(R*)]`` (12 values, ``R*`` row-major) so that no
 rotation-vector singularity enters the symbolic graph.
 """
 
 from __future__ import annotations
 
-import math
 import threading
-from dataclasses import dataclass
 from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
+from .cache import SlotView, robot_cache
 from .errors import InvalidInputError, UnreachableTargetError
 from .robots import Robot
+from .robots.tasks import matrix_to_rotation_vector, rotation_vector_to_matrix
+
+__all__ = ["Kinematics", "joint_points", "kinematics", "matrix_to_rotation_vector", "rotation_vector_to_matrix"]
 
 _OPTS = {"cse": True}
-
-
-def _rot_x(a):
-    c, s = ca.cos(a), ca.sin(a)
-    return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
-
-
-def _rot_z(a):
-    c, s = ca.cos(a), ca.sin(a)
-    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
-
-
-def _vee_skew_part(M):
-    """``vee((M - M^T) / 2)`` for a 3x3 matrix."""
-    return 0.5 * ca.vertcat(M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1])
-
-
-def rotation_vector_to_matrix(rv: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula: rotation vector (axis * angle, rad) -> 3x3 rotation matrix."""
-    rv = np.asarray(rv, dtype=float)
-    a = float(np.linalg.norm(rv))
-    K = np.array([[0, -rv[2], rv[1]], [rv[2], 0, -rv[0]], [-rv[1], rv[0], 0]])
-    if a < 1e-12:
-        return np.eye(3) + K
-    return np.eye(3) + math.sin(a) / a * K + (1 - math.cos(a)) / a**2 * (K @ K)
-
-
-def matrix_to_rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rotation_vector_to_matrix` (angle in [0, pi]); works on (..., 3, 3).
-
-    The angle is ``atan2(|w| / 2, (tr R - 1) / 2)`` with ``w = vee(R - R^T) = 2 sin(angle) a``
-    (accurate over the whole range); near pi, where ``w`` vanishes, the axis comes from the
-    symmetric part ``(R + R^T) / 2 - cos(angle) I = (1 - cos(angle)) a a^T``, signed like ``w``.
-    """
-    R = np.asarray(R, dtype=float)
-    shape = R.shape[:-2]
-    Rf = R.reshape(-1, 3, 3)
-    w = np.stack([Rf[:, 2, 1] - Rf[:, 1, 2], Rf[:, 0, 2] - Rf[:, 2, 0], Rf[:, 1, 0] - Rf[:, 0, 1]], -1)
-    cos = (np.trace(Rf, axis1=-2, axis2=-1) - 1) / 2
-    sin2 = np.linalg.norm(w, axis=-1)  # 2 sin(angle)
-    ang = np.arctan2(sin2 / 2, cos)
-    out = np.empty_like(w)
-    for k in range(len(Rf)):
-        if sin2[k] > 1e-4:
-            out[k] = w[k] / sin2[k] * ang[k]
-        elif cos[k] > 0:  # near 0: first order
-            out[k] = w[k] / 2
-        else:  # near pi
-            B = (Rf[k] + Rf[k].T) / 2 - cos[k] * np.eye(3)
-            col = int(np.argmax(np.diag(B)))
-            a = B[:, col] / np.sqrt(max(B[col, col] * (1 - cos[k]), 1e-300))
-            a /= np.linalg.norm(a)
-            if np.dot(a, w[k]) < 0:
-                a = -a
-            out[k] = a * ang[k]
-    return out.reshape(shape + (3,))
-
-
-@dataclass
-class _Chain:
-    """Symbolic chain: joint symbols, polyline points, axis data, tool frame."""
-
-    q: ca.SX
-    points: list  # polyline vertices (each d x 1), base first, tool point last
-    axis_point_index: list[int]  # polyline vertex on joint i's axis
-    tip: ca.SX  # task point (d x 1)
-    R_tool: ca.SX | None  # 3x3 tool orientation (spatial only)
-    z_axes: list | None  # joint axes (3x1 each, spatial only)
-
-
-def _planar_chain(robot: Robot) -> _Chain:
-    n = robot.n
-    q = ca.SX.sym("theta", n)
-    pts = [ca.SX.zeros(2, 1)]
-    phi = 0
-    for i, length in enumerate(robot.link_lengths):
-        phi = phi + q[i]
-        pts.append(pts[-1] + length * ca.vertcat(ca.cos(phi), ca.sin(phi)))
-    return _Chain(q, pts, list(range(n)), pts[-1], None, None)
-
-
-def _dh_chain(robot: Robot) -> _Chain:
-    n = robot.n
-    q = ca.SX.sym("theta", n)
-    R = ca.SX.eye(3)
-    o = ca.SX.zeros(3, 1)
-    pts = [o]
-    axis_idx: list[int] = []
-    z_axes: list = []
-    for i, lk in enumerate(robot.links):
-        th = q[i] + lk.offset
-        if robot.convention == "standard":
-            # joint i rotates about z_{i-1} through o_{i-1}
-            axis_idx.append(len(pts) - 1)
-            z_axes.append(R[:, 2])
-            R = R @ _rot_z(th)
-            o = o + R[:, 2] * lk.d
-            pts.append(o)
-            o = o + R[:, 0] * lk.a
-            R = R @ _rot_x(lk.alpha)
-            pts.append(o)
-        else:
-            R = R @ _rot_x(lk.alpha)
-            o = o + R[:, 0] * lk.a
-            pts.append(o)
-            axis_idx.append(len(pts) - 1)
-            R = R @ _rot_z(th)
-            z_axes.append(R[:, 2])
-            o = o + R[:, 2] * lk.d
-            pts.append(o)
-    tip = o + R @ ca.DM(robot.tool)
-    pts.append(tip)
-    return _Chain(q, pts, axis_idx, tip, R, z_axes)
 
 
 class Kinematics:
@@ -155,49 +45,25 @@ class Kinematics:
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot
-        chain = _planar_chain(robot) if robot.kind == "planar" else _dh_chain(robot)
-        q = chain.q
-        m = robot.m
+        q = ca.SX.sym("theta", robot.n)
+        chain = robot.chain(q)
+        self.task_kind = robot.task_kind
         self.n_points = len(chain.points)
         self.axis_point_index = np.array(chain.axis_point_index)
         P = ca.horzcat(*chain.points)
         self.points = ca.Function("points", [q], [P], ["theta"], ["points"], _OPTS)
         self.tip = ca.Function("tip", [q], [chain.tip], ["theta"], ["tip"], _OPTS)
-        xp_len = m if not (robot.kind == "dh" and robot.task == "pose") else 12
-        self.xp_len = xp_len
-        xp = ca.SX.sym("xp", xp_len)
-        pos_dim = robot.dim
-        if robot.kind == "planar":
-            if robot.task == "position":
-                e = xp - chain.tip
-                Jm = ca.jacobian(chain.tip, q)
-                task = chain.tip
-            else:
-                phi = ca.sum1(q)
-                dphi = xp[2] - phi
-                e = ca.vertcat(xp[:2] - chain.tip, ca.atan2(ca.sin(dphi), ca.cos(dphi)))
-                task = ca.vertcat(chain.tip, phi)
-                Jm = ca.jacobian(task, q)
-        else:
-            Jv = ca.jacobian(chain.tip, q)
-            if robot.task == "position":
-                e = xp - chain.tip
-                Jm = Jv
-                task = chain.tip
-            else:
-                Rstar = ca.reshape(xp[3:12], 3, 3).T  # row-major -> matrix
-                Rt = chain.R_tool
-                e = ca.vertcat(xp[:3] - chain.tip, _vee_skew_part(Rstar @ Rt.T))
-                Jm = ca.vertcat(Jv, ca.horzcat(*chain.z_axes))
-                task = ca.vertcat(chain.tip, ca.reshape(Rt.T, 9, 1))
+        self.xp_len = self.task_kind.xp_len
+        xp = ca.SX.sym("xp", self.xp_len)
+        task, e, Jm = self.task_kind.build(chain, xp)
         self._task_raw = ca.Function("task_raw", [q], [task], ["theta"], ["task"], _OPTS)
         self.residual = ca.Function("residual", [q, xp], [e], ["theta", "xp"], ["e"], _OPTS)
         self.jac = ca.Function("jacobian", [q], [Jm], ["theta"], ["J"], _OPTS)
         self.res_jac = ca.Function("res_jac", [q, xp], [e, Jm], ["theta", "xp"], ["e", "J"], _OPTS)
         self._q, self._xp, self._e, self._J = q, xp, e, Jm
-        self._pos_dim = pos_dim
+        self._pos_dim = robot.dim
         self._lock = threading.Lock()
-        self._maps: dict = {}
+        self._maps: dict[tuple[str, int], ca.Function] = {}
 
     # ---------------------------------------------------------------- numeric helpers
     def target_param(self, x: np.ndarray) -> np.ndarray:
@@ -215,12 +81,7 @@ class Kinematics:
             raise UnreachableTargetError(
                 f"target {x.tolist()} is beyond the reach {robot.reach:g} of the arm", target=x.tolist()
             )
-        if robot.kind == "dh" and robot.task == "pose":
-            if float(np.linalg.norm(x[3:])) > 100.0:
-                raise InvalidInputError(f"the rotation vector of the target {x[3:].tolist()} must have a norm <= 100 rad")
-            R = rotation_vector_to_matrix(x[3:])
-            return np.concatenate([x[:3], R.reshape(-1)])
-        return x
+        return self.task_kind.target_param(x)
 
     def mapped(self, name: str, K: int) -> ca.Function:
         """``getattr(self, name).map(K)``, cached."""
@@ -254,11 +115,7 @@ class Kinematics:
     def task_vector(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, m) task vectors (rotation vectors for spatial pose tasks)."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        raw = self._rows_eval("_task_raw", th)
-        if self.robot.kind == "dh" and self.robot.task == "pose":
-            R = raw[:, 3:].reshape(-1, 3, 3)
-            return np.concatenate([raw[:, :3], matrix_to_rotation_vector(R)], axis=1)
-        return raw
+        return self.task_kind.from_raw(self._rows_eval("_task_raw", th))
 
     def residuals(self, thetas: np.ndarray, xp: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, m) task errors."""
@@ -279,19 +136,9 @@ class Kinematics:
     # ---------------------------------------------------------------- derived functions
     @cached_property
     def lever_arms(self) -> np.ndarray:
-        """(n,) bounds on the distance from joint i's axis to any arm point distal to it.
-
-        The polyline's segment lengths do not depend on theta; the distance from a point on
-        joint i's axis (polyline vertex ``axis_point_index[i]``) to any distal point is at most
-        the length of the polyline beyond that vertex, plus the largest distal link radius.
-        """
-        P = np.asarray(self.points(np.zeros(self.robot.n)))
-        seg = np.linalg.norm(np.diff(P, axis=1), axis=0)
-        tail = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
-        arms = tail[self.axis_point_index]
-        if self.robot.link_radii is not None:
-            arms = arms + max(self.robot.link_radii)
-        return arms
+        """(n,) :meth:`ftplan.solver.robots.base.Robot.lever_arms` (bounds on the distance from joint
+        i's axis to any arm point distal to it)."""
+        return self.robot.lever_arms()
 
     @cached_property
     def newton_ik(self) -> ca.Function:
@@ -416,61 +263,18 @@ class Kinematics:
         return f
 
 
-_CACHE: dict[tuple, Kinematics] = {}
-_CACHE_LOCK = threading.Lock()
+#: ``robot.key -> Kinematics`` view of the robot cache (:mod:`ftplan.solver.cache`)
+_CACHE = SlotView("kinematics")
 
 
 def kinematics(robot: Robot) -> Kinematics:
-    """The cached :class:`Kinematics` of a robot (built on first use)."""
-    with _CACHE_LOCK:
-        kin = _CACHE.get(robot.key)
-        if kin is None:
-            kin = Kinematics(robot)
-            _CACHE[robot.key] = kin
-        return kin
-
-
-# ------------------------------------------------------------------------------------------
-# numpy batch forward kinematics (collision checks)
-# ------------------------------------------------------------------------------------------
+    """The cached :class:`Kinematics` of a robot (built on first use; :func:`ftplan.solver.cache.robot_cache`)."""
+    return robot_cache(robot).get("kinematics", lambda: Kinematics(robot))
 
 
 def joint_points(robot: Robot, thetas: np.ndarray) -> np.ndarray:
-    """Vectorized numpy FK of the arm polyline: (K, n) -> (K, P, d).
+    """Vectorized numpy FK of the arm polyline: (K, n) -> (K, P, d) (:meth:`Robot.joint_points`).
 
     Same vertices as :attr:`Kinematics.points` (base, joint/link points, tool point).
     """
-    th = np.atleast_2d(np.asarray(thetas, dtype=float))
-    K = th.shape[0]
-    if robot.kind == "planar":
-        phi = np.cumsum(th, axis=1)
-        steps = np.stack([np.cos(phi), np.sin(phi)], axis=-1) * np.asarray(robot.link_lengths)[None, :, None]
-        pts = np.concatenate([np.zeros((K, 1, 2)), np.cumsum(steps, axis=1)], axis=1)
-        return pts
-    R = np.broadcast_to(np.eye(3), (K, 3, 3)).copy()
-    o = np.zeros((K, 3))
-    pts = [o.copy()]
-    for i, lk in enumerate(robot.links):
-        t = th[:, i] + lk.offset
-        c, s = np.cos(t), np.sin(t)
-        Rz = np.zeros((K, 3, 3))
-        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
-        ca_, sa = math.cos(lk.alpha), math.sin(lk.alpha)
-        Rx = np.array([[1, 0, 0], [0, ca_, -sa], [0, sa, ca_]])
-        if robot.convention == "standard":
-            R = R @ Rz
-            o = o + R[:, :, 2] * lk.d
-            pts.append(o.copy())
-            o = o + R[:, :, 0] * lk.a
-            R = R @ Rx
-            pts.append(o.copy())
-        else:
-            R = R @ Rx
-            o = o + R[:, :, 0] * lk.a
-            pts.append(o.copy())
-            R = R @ Rz
-            o = o + R[:, :, 2] * lk.d
-            pts.append(o.copy())
-    tip = o + np.einsum("kij,j->ki", R, np.asarray(robot.tool))
-    pts.append(tip)
-    return np.stack(pts, axis=1)
+    return robot.joint_points(thetas)

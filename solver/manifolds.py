@@ -14,8 +14,19 @@
   (the orthonormal basis of the new null space closest to the previous one: the polar factor of
   ``N^T B``, which is what eqs. (9)-(10) compute with their sign rule).
 
+- Singular pre-images: at a seed where ``J`` is (nearly) rank deficient the pre-image near the seed
+  is probed on a small sphere ``|theta - p| = rho`` (Newton on ``e(theta) = 0`` together with the
+  sphere equation, started along the null directions of ``J``).  If no point of the pre-image lies
+  on the sphere, ``p`` is an isolated point (e.g. a planar arm stretched out at ``|x| = reach``:
+  the only solution has every joint after the first at 0) and is reported once as a component of
+  dimension 0.  Otherwise the local dimension ``r_eff = n - rank J`` at the points found decides:
+  when it differs from ``r = n - m`` (zero-length or collinear links, whose pre-image has more
+  dimensions than the robot's redundancy) the target is refused with :class:`InvalidInputError`.
+
 Samples are reported with continuous joints wrapped to ``[-pi, pi)``; :meth:`Component.unwrapped`
 gives them in one continuous chart along the curve.  Lengths are Euclidean in joint space.
+A component traced again from another seed (its samples on one already found) is dropped, so the
+components are pairwise disjoint (except where curves of a singular pre-image cross).
 """
 
 from __future__ import annotations
@@ -29,8 +40,9 @@ import numpy as np
 from .errors import InvalidInputError, SolverFailedError, UnreachableTargetError
 from .kinematics import Kinematics, kinematics
 from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits, wrap_angle
+from .units import DEFAULT_STEP_DEG, DEG
 
-DEG = math.pi / 180.0
+__all__ = ["DEG", "Component", "SelfMotion", "ik_solutions", "random_configurations", "self_motion", "task_tolerance"]
 
 #: steps per ``mapaccum`` chunk
 #: a spiral turn with at most this fraction of samples in unvisited cells adds nothing new
@@ -42,6 +54,12 @@ _MAX_TURN_COS = math.cos(math.radians(30.0))
 _MIN_STEP = 1e-3
 #: a closed loop traced with fewer samples than this is retraced with a quarter of the step
 _MIN_LOOP_SAMPLES = 12
+#: a seed whose smallest task singular value is below this fraction of the largest is probed
+_NEAR_SINGULAR = 1e-3
+#: singular values of J below this fraction of max(reach, 1) count as zero (numerical rank)
+_RANK_TOL = 1e-7
+#: radius of the sphere probed around a singular seed [rad]
+_PROBE_RADIUS = 5 * DEG
 
 
 @dataclass
@@ -50,9 +68,10 @@ class Component:
 
     ``samples`` (N, n) ordered along the curve (1-D) or in spiral order (2-D); ``closed`` for a
     loop (the last sample connects back to the first); ``length_deg`` is the polyline length in
-    degrees (1-D; for 2-D the spiral's length); ``max_error`` the largest task error of a sample;
-    ``dimension`` = r; ``step`` the joint-space step used [rad]; ``ends_at_limit`` which ends of an
-    open curve stopped at a joint limit (rather than at a singularity).
+    degrees (1-D; for 2-D the spiral's length; 0 for a point); ``max_error`` the largest task error
+    of a sample; ``dimension`` = r, or 0 for an isolated point (one sample); ``step`` the joint-space
+    step used [rad]; ``ends_at_limit`` which ends of an open curve stopped at a joint limit (rather
+    than at a singularity).
     """
 
     samples: np.ndarray
@@ -470,6 +489,112 @@ def _connected_on_surface(
 
 
 # --------------------------------------------------------------------------------------------
+# singular seeds: isolated points and degenerate pre-images
+# --------------------------------------------------------------------------------------------
+
+
+def _rank(robot: Robot, J: np.ndarray) -> int:
+    """Numerical rank of J: singular values above ``_RANK_TOL * max(reach, 1)``."""
+    sv = np.linalg.svd(J, compute_uv=False)
+    return int(np.count_nonzero(sv > _RANK_TOL * max(robot.reach, 1.0)))
+
+
+def _near_singular(J: np.ndarray) -> bool:
+    """Smallest of the m singular values below ``_NEAR_SINGULAR`` times the largest (or J = 0)."""
+    sv = np.linalg.svd(J, compute_uv=False)
+    return bool(sv[0] == 0.0 or sv[-1] < _NEAR_SINGULAR * sv[0])
+
+
+def _probe(kin: Kinematics, p: np.ndarray, xp: np.ndarray, rho: float) -> np.ndarray:
+    """Pre-image points on the sphere ``|theta - p| = rho`` near ``p``, (k, n) (k = 0: none found).
+
+    Newton (least squares) on ``[e(theta, xp); |theta - p|^2 - rho^2] = 0`` from ``p + rho u`` for
+    ``u`` = +- each numerical null direction of ``J(p)`` (right singular vectors of the singular
+    values below ``_NEAR_SINGULAR`` of the largest, and the n - m exact ones) and a few fixed
+    combinations of them; a start counts when the task error falls below ``10 task_tolerance``
+    and the point is on the sphere to 1e-9 rad.
+    """
+    robot = kin.robot
+    J = np.asarray(kin.jac(p))
+    _, sv, Vt = np.linalg.svd(J)
+    big = int(np.count_nonzero(sv >= _NEAR_SINGULAR * sv[0])) if sv[0] > 0 else 0
+    null = Vt[big:]
+    rng = np.random.default_rng(0)
+    mix = rng.standard_normal((4, len(null))) @ null
+    dirs = np.concatenate([null, -null, mix / np.linalg.norm(mix, axis=1, keepdims=True)])
+    tol = 10 * task_tolerance(robot)
+    found = []
+    for u in dirs:
+        th = p + rho * u
+        for _ in range(30):
+            e, Jt = kin.res_jac(th, xp)
+            e = np.asarray(e).ravel()
+            d = th - p
+            gap = rho * rho - float(d @ d)
+            if np.linalg.norm(e) < tol and abs(gap) < 2e-9 * rho:
+                found.append(th.copy())
+                break
+            A = np.vstack([np.asarray(Jt), 2 * d[None, :]])
+            th = th + np.linalg.lstsq(A, np.concatenate([e, [gap]]), rcond=None)[0]
+            if not np.all(np.isfinite(th)):
+                break
+    return np.array(found).reshape(-1, robot.n)
+
+
+def _point_component(kin: Kinematics, p: np.ndarray, xp: np.ndarray, h: float) -> Component:
+    err = float(np.linalg.norm(np.asarray(kin.residual(p, xp)).ravel()))
+    return Component(samples=normalize(kin.robot, p)[None, :], closed=False, length_deg=0.0, max_error=err, dimension=0, step=h)
+
+
+def _singular_seed(kin: Kinematics, s: np.ndarray, xp: np.ndarray, h: float, target: np.ndarray) -> tuple[np.ndarray, Component | None]:
+    """Examine a seed at which J is nearly rank deficient (see the module docstring).
+
+    Returns ``(seed, point)``: ``point`` the dimension-0 component when the seed is an isolated
+    point of the pre-image (else None, and ``seed`` a regular point to trace from).  Raises
+    :class:`InvalidInputError` when the local dimension ``n - rank J`` of the pre-image differs
+    from the robot's redundancy ``r``.
+    """
+    robot = kin.robot
+    p = _polish(kin, s, xp, iters=60)
+    found = _probe(kin, p, xp, _PROBE_RADIUS)
+    if len(found) == 0:
+        return p, _point_component(kin, p, xp, h)
+    ranks = [_rank(robot, np.asarray(kin.jac(q))) for q in found]
+    if any(robot.n - k == robot.r for k in ranks):
+        # a singular point of a regular pre-image (e.g. where two branches cross): trace through it,
+        # from a regular neighbour inside the limits if there is one
+        inside = [q for q, k in zip(found, ranks) if robot.n - k == robot.r and within_limits(robot, q)]
+        return (inside[0] if inside else p), None
+    r_eff = robot.n - min(ranks)
+    raise InvalidInputError(
+        f"the pre-image of the target {target.tolist()} has local dimension n - rank J = {robot.n} - {min(ranks)} = {r_eff} "
+        f"near {np.round(p, 6).tolist()}, but this robot's redundancy is r = {robot.r} (degenerate links, e.g. zero-length "
+        "or collinear ones, or a degenerate target): its self-motion cannot be traced faithfully",
+        target=target.tolist(),
+        local_dimension=r_eff,
+        redundancy=robot.r,
+    )
+
+
+def _duplicate(robot: Robot, comp: Component, comps: list[Component]) -> bool:
+    """Whether ``comp`` is an already found component traced again from another seed: at least
+    90 % of (up to 64 evenly spaced of) its samples lie within a quarter step of that component's
+    polyline (curves that merely cross at a singular point share only that point)."""
+    for c in comps:
+        if c.dimension != comp.dimension or c.dimension == 2:
+            continue
+        if c.dimension == 0:
+            if float(np.linalg.norm(joint_difference(robot, c.samples[0], comp.samples[0]))) < _PROBE_RADIUS:
+                return True
+            continue
+        pick = comp.samples[np.unique(np.linspace(0, len(comp.samples) - 1, 64).astype(int))]
+        near = _distance_to_polyline(robot, pick, c.samples, c.closed) < 0.25 * max(c.step, comp.step)
+        if np.mean(near) >= 0.9:
+            return True
+    return False
+
+
+# --------------------------------------------------------------------------------------------
 # the public entry point
 # --------------------------------------------------------------------------------------------
 
@@ -477,7 +602,7 @@ def _connected_on_surface(
 def self_motion(
     robot: Robot,
     target: np.ndarray,
-    step_deg: float = 2.0,
+    step_deg: float = DEFAULT_STEP_DEG,
     seeds: int | None = None,
     seed: int = 0,
     spiral_spacing_deg: float | None = None,
@@ -486,7 +611,9 @@ def self_motion(
     """All components of the self-motion manifold of ``target``.
 
     Raises :class:`UnreachableTargetError` when no seed converges (target beyond reach or outside
-    the joint limits), :class:`InvalidInputError` for a bad step or a robot with r not in {1, 2}.
+    the joint limits), :class:`InvalidInputError` for a bad step, a robot with r not in {1, 2}, or a
+    pre-image whose local dimension ``n - rank J`` differs from r (see the module docstring).
+    Isolated points of the pre-image are components of dimension 0 with one sample.
     """
     t_start = time.perf_counter()
     if not (math.isfinite(step_deg) and 0.01 <= step_deg <= 30):
@@ -498,7 +625,7 @@ def self_motion(
     kin = kinematics(robot)
     target = np.asarray(target, dtype=float)
     xp = kin.target_param(target)
-    if robot.kind == "planar" and np.linalg.norm(target[:2]) > robot.reach * (1 + 1e-12):
+    if np.linalg.norm(target[: robot.dim]) > robot.reach * (1 + 1e-12):
         raise UnreachableTargetError(
             f"target {target.tolist()} is beyond the reach {robot.reach:g} of the arm", target=target.tolist()
         )
@@ -519,7 +646,13 @@ def self_motion(
     pending = sols
     while len(pending):
         s = _polish(kin, pending[0], xp)
-        if robot.r == 1:
+        point = None
+        if _near_singular(np.asarray(kin.jac(s))):
+            s, point = _singular_seed(kin, s, xp, h, target)
+        if point is not None:
+            comp = point
+            on = np.linalg.norm(joint_difference(robot, point.samples[0][None, :], pending), axis=1) < _PROBE_RADIUS
+        elif robot.r == 1:
             comp = _trace_component(kin, s, xp, h, max_steps)
             on = _distance_to_polyline(robot, pending, comp.samples, comp.closed) < 0.25 * comp.step
         else:
@@ -532,7 +665,8 @@ def self_motion(
                 [bool(o) or _connected_on_surface(kin, p, comp.samples, xp, h, 2 * spacing) for p, o in zip(pending, on)]
             )
         on[0] = True
-        comps.append(comp)
+        if not _duplicate(robot, comp, comps):
+            comps.append(comp)
         pending = pending[~on]
         if robot.r == 1 and not len(pending):
             pending = _shifted_seeds(robot, comps)

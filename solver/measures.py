@@ -94,7 +94,7 @@ def workspace_map(
     boxes, each joint's width capped at 2 pi; ``refine=True`` refines the boxes with the NLP.
     """
     t0 = time.perf_counter()
-    if robot.kind != "planar" or robot.task != "position":
+    if robot.dim != 2 or robot.task != "position":
         raise InvalidInputError("workspace maps are defined for planar arms with a position task")
     xs = np.linspace(x_range[0], x_range[1], nx)
     ys = np.linspace(y_range[0], y_range[1], ny)

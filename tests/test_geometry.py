@@ -11,6 +11,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from ftplan.solver.errors import InvalidShapeError
 from ftplan.solver.geometry import (
     MotionCheck,
     Obstacles,
@@ -134,8 +135,10 @@ def test_obstacles_basic():
     assert len(ob) == 1 and ob.dim == 2
     e = Obstacles.empty(3)
     assert len(e) == 0 and e.centers.shape == (0, 3) and e.radii.shape == (0,)
-    with pytest.raises(ValueError):
+    with pytest.raises(InvalidShapeError) as err:
         Obstacles(np.zeros((2, 2)), np.zeros(3))
+    assert err.value.argument == "radii" and err.value.expected == [2] and err.value.got == [3]
+    assert err.value.data["argument"] == "radii" and err.value.code == "invalid-input"
 
 
 # ----------------------------------------------------------------------------- clearance

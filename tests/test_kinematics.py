@@ -476,3 +476,34 @@ def test_newton_ik_converges_from_perturbed_start(name):
             p2, R2 = ref_pose(robot, sol)
             np.testing.assert_allclose(p2, p, atol=1e-10)
             np.testing.assert_allclose(R2, R, atol=1e-9)
+
+
+# ------------------------------------------------------------------ the bounded robot cache
+def test_robot_cache_stays_bounded_and_correct():
+    """500 distinct planar robots: the cache holds at most its bound, and every kinematics is right
+    (closed-form planar FK), including robots rebuilt after eviction."""
+    from ftplan.solver.cache import cache_info
+
+    rng = np.random.default_rng(5)
+    bound = cache_info().max_robots
+    robots = [planar_robot([1.0 + 1e-3 * k, 0.5, 0.25]) for k in range(500)]
+    for r in robots + robots[:3]:
+        th = rng.uniform(-np.pi, np.pi, 3)
+        tip = np.asarray(kinematics(r).tip(th)).ravel()
+        np.testing.assert_allclose(tip, planar_tip(np.asarray(r.link_lengths), th), atol=1e-12)
+        assert cache_info().size <= bound
+    assert cache_info().size == bound
+
+
+def test_robot_cache_holds_every_compiled_object_of_a_robot():
+    from ftplan.solver.bounds import extremum_solver
+    from ftplan.solver.cache import robot_cache
+    from ftplan.solver.constraints import margin_nlp
+
+    r = planar_robot([1.0, 0.9, 0.8], name="cache-test")
+    kin = kinematics(r)
+    ext, mar = extremum_solver(r), margin_nlp(r)
+    rc = robot_cache(r)
+    assert rc.peek("kinematics") is kin and rc.peek("extremum_nlp") is ext and rc.peek("margin_nlp") is mar
+    # an equal robot (same key) shares the entry
+    assert kinematics(planar_robot([1.0, 0.9, 0.8], name="other name")) is kin

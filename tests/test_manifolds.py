@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 from closed_form import preimage
-from ftplan.solver import UnreachableTargetError, kinematics, preset, self_motion
-from ftplan.solver.errors import InvalidInputError
+from ftplan.solver import DHLink, UnreachableTargetError, dh_robot, kinematics, planar_robot, preset, self_motion
+from ftplan.solver.errors import InvalidInputError, InvalidRobotError
 from ftplan.solver.robots import joint_difference
 
 LINKS = (100.0, 100.0, 100.0)
@@ -209,3 +209,73 @@ def test_full_turn_limits_cut_but_keep_the_whole_preimage(limits):
         a = self_motion(cut, x)
         b = self_motion(preset("planar3-100"), x)
         assert a.total_length_deg == pytest.approx(b.total_length_deg, rel=2e-3)
+
+
+# ------------------------------------------------------------------ singular and degenerate pre-images
+@pytest.mark.parametrize("x", [(300.0, 0.0), (0.0, -300.0), (300 / math.sqrt(2), 300 / math.sqrt(2))])
+def test_outer_boundary_is_one_isolated_point(x):
+    """At |x| = reach the arm must be stretched out: theta_1 = atan2(y, x), theta_2 = theta_3 = 0
+    (closed form), one configuration, reported once as a point."""
+    robot = preset("planar3-100")
+    sm = self_motion(robot, np.array(x))
+    assert len(sm.components) == 1
+    c = sm.components[0]
+    assert c.dimension == 0 and c.samples.shape == (1, 3) and c.length_deg == 0.0 and not c.closed
+    expected = np.array([math.atan2(x[1], x[0]), 0.0, 0.0])
+    np.testing.assert_allclose(joint_difference(robot, expected, c.samples[0]), 0.0, atol=1e-5)
+    assert np.linalg.norm(_fk(c.samples) - np.array(x)) < 1e-6
+
+
+def test_just_inside_the_outer_boundary_is_still_a_loop():
+    """|x| = reach - 0.01: a small closed loop (closed form length), not a point."""
+    robot = preset("planar3-100")
+    sm = self_motion(robot, np.array([299.99, 0.0]))
+    _, lengths = preimage(LINKS, (299.99, 0.0))
+    assert [c.dimension for c in sm.components] == [1]
+    assert sm.total_length_deg == pytest.approx(sum(lengths), rel=1e-2)
+
+
+def _pairwise_disjoint(robot, comps, tol):
+    for i, a in enumerate(comps):
+        for b in comps[i + 1 :]:
+            d = np.linalg.norm(joint_difference(robot, a.samples[:, None, :], b.samples[None, :, :]), axis=2)
+            assert d.min() > tol
+
+
+def test_extreme_but_accepted_link_ratio_gives_disjoint_components():
+    """Link ratio 1e4 (the bound): the pre-image at |x| = l1 + l2 + l3 - 1 is one loop; the components
+    are pairwise disjoint and every sample is on the pre-image (closed-form FK)."""
+    robot = planar_robot([1.0, 1e4, 1.0])
+    x = np.array([1e4 + 1.0, 0.0])
+    sm = self_motion(robot, x)
+    _pairwise_disjoint(robot, sm.components, 1e-3)
+    for c in sm.components:
+        phi = np.cumsum(c.samples, axis=1)
+        tip = (np.array([1.0, 1e4, 1.0]) * np.stack([np.cos(phi), np.sin(phi)], axis=-1).transpose(2, 0, 1)).sum(axis=2).T
+        assert np.max(np.linalg.norm(tip - x, axis=1)) < 1e-4
+
+
+@pytest.mark.parametrize("links", [[0.001, 1000.0, 0.001], [1e-6, 1e6, 1e-6]])
+def test_link_ratio_beyond_the_bound_is_refused(links):
+    with pytest.raises(InvalidRobotError, match="times the shortest"):
+        planar_robot(links)
+
+
+def test_all_zero_links_are_refused_not_traced():
+    """Every configuration reaches [0, 0, 0]: the pre-image is 4-D, not a curve (r = 1)."""
+    robot = dh_robot([DHLink(0.0, 0.0, 0.0)] * 4)
+    with pytest.raises(InvalidInputError, match="local dimension n - rank J = 4 - 0 = 4") as err:
+        self_motion(robot, np.zeros(3))
+    assert err.value.data["local_dimension"] == 4 and err.value.data["redundancy"] == 1
+
+
+def test_coplanar_links_with_a_2d_preimage_are_refused():
+    """Four parallel axes (a = 1, alpha = 0): the arm moves in the plane z = 0, so J has rank 2 and the
+    pre-image of [2, 0, 0] is 2-D although the position task leaves r = 1."""
+    robot = dh_robot([DHLink(1.0, 0.0, 0.0)] * 4)
+    th = np.array([0.3, -0.4, 1.0, 0.2])
+    J = np.asarray(kinematics(robot).jac(th))
+    assert np.linalg.matrix_rank(J, tol=1e-9) == 2  # independent check: the z row vanishes
+    with pytest.raises(InvalidInputError, match="= 2 near") as err:
+        self_motion(robot, np.array([2.0, 0.0, 0.0]))
+    assert err.value.data["local_dimension"] == 2

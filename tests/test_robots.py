@@ -269,3 +269,68 @@ def test_normalize_and_within_limits():
     assert not within_limits(r, np.array([0.0, 0.0, -0.1]))
     assert within_limits(r, np.array([PI / 2 + 1e-10, 0.0, 0.0]))  # inside the tolerance
     np.testing.assert_array_equal(within_limits(r, np.array([[0, 0, 0], [2, 0, 0]])), [True, False])
+
+
+# ------------------------------------------------------------------ the robot protocol
+def test_describe_is_unchanged_plain_data():
+    assert preset("planar3").describe() == {
+        "name": "planar3",
+        "type": "planar",
+        "task": "position",
+        "n": 3,
+        "m": 2,
+        "joint_limits": [[-PI, PI]] * 3,
+        "link_lengths": [1.0, 1.0, 1.0],
+    }
+    r = dh_robot(_links(4), tool=(0.0, 0.0, 0.1), link_radii=[0.1] * 5)
+    assert list(r.describe()) == ["name", "type", "task", "n", "m", "joint_limits", "convention", "links", "tool", "link_radii"]
+    assert r.describe()["links"][1] == {"a": 0.2, "alpha": -PI / 2, "d": 0.05, "offset": 0.0}
+
+
+def test_implementations_provide_the_protocol():
+    from ftplan.solver.robots import DHRobot, PlanarRobot, Robot
+
+    planar, dh = preset("planar3-100"), preset("puma560")
+    assert isinstance(planar, PlanarRobot) and isinstance(dh, DHRobot)
+    assert isinstance(planar, Robot) and isinstance(dh, Robot)
+    assert (planar.dim, planar.m, planar.r) == (2, 2, 1) and (dh.dim, dh.m, dh.r) == (3, 3, 2)
+    with pytest.raises(AttributeError):
+        planar.kind = "dh"  # read-only
+    # joint_points: the stretched planar arm lies on the x axis at 0, 100, 200, 300
+    np.testing.assert_allclose(planar.joint_points(np.zeros((1, 3)))[0], [[0, 0], [100, 0], [200, 0], [300, 0]], atol=1e-12)
+    # lever arms of a planar arm: suffix sums of the link lengths
+    np.testing.assert_allclose(planar.lever_arms(), [300.0, 200.0, 100.0])
+    # DH segment radii: two segments per link, the last radius on the tool segment
+    r = dh_robot(_links(4), link_radii=[1.0, 2.0, 3.0, 4.0, 5.0])
+    np.testing.assert_allclose(r.segment_radii(), [1, 1, 2, 2, 3, 3, 4, 4, 5])
+    assert len(r.segment_radii()) == r.joint_points(np.zeros((1, 4))).shape[1] - 1
+
+
+def test_preset_names_are_defined_once():
+    from ftplan.solver.robots import PRESETS
+    from ftplan.solver.units import PRESET_NAMES
+
+    assert tuple(PRESETS) == PRESET_NAMES
+
+
+def test_dh_length_ratio_beyond_the_bound_is_refused():
+    with pytest.raises(InvalidRobotError, match="times the shortest"):
+        dh_robot([DHLink(1.0, 0.0, 0.0), DHLink(1e-5, 0.0, 0.0), DHLink(1.0, 0.0, 0.0), DHLink(1.0, 0.0, 0.0)])
+    # zero lengths do not count (DH tables are full of them); the ratio 1e4 itself is accepted
+    dh_robot([DHLink(1.0, 0.0, 0.0), DHLink(1e-4, 0.0, 0.0), DHLink(0.0, PI / 2, 0.0), DHLink(1.0, 0.0, 0.0)])
+
+
+def test_errors_carry_typed_attributes_and_data():
+    from ftplan import solver
+    from ftplan.solver.errors import FtplanError, SolverFailedError, TimeBudgetExceededError, UnreachableTargetError
+
+    e = UnreachableTargetError("no", target=[1.0, 2.0], index=3, role="goal")
+    assert (e.target, e.index, e.role) == ([1.0, 2.0], 3, "goal")
+    assert e.data == {"target": [1.0, 2.0], "index": 3, "role": "goal"} and e.code == "unreachable-target"
+    s = SolverFailedError("x", status="nan", target=[0.0])
+    assert s.status == "nan" and s.data == {"status": "nan", "target": [0.0]}
+    t = TimeBudgetExceededError("late", time_limit_s=2.0)
+    assert t.time_limit_s == 2.0 and t.data == {"time_limit_s": 2.0}
+    for name in ("FtplanError", "InvalidInputError", "InvalidRobotError", "InvalidShapeError", "NotGuaranteedError",
+                 "SolverFailedError", "TimeBudgetExceededError", "UnreachableTargetError"):
+        assert issubclass(getattr(solver, name), FtplanError)

@@ -1,0 +1,84 @@
+"""Preset robots of the papers and of common arms, by name (:data:`~ftplan.solver.units.PRESET_NAMES`)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from ..errors import InvalidRobotError
+from ..units import DEG, PRESET_NAMES
+from .base import Robot
+from .dh import DHLink, dh_robot
+from .planar import planar_robot
+
+#: Corke's ``mdl_puma560`` (standard DH, SI units), joint limits of the same model (Wang & Chen 1991).
+_PUMA560_LINKS = (
+    DHLink(a=0.0, alpha=math.pi / 2, d=0.0),
+    DHLink(a=0.4318, alpha=0.0, d=0.0),
+    DHLink(a=0.0203, alpha=-math.pi / 2, d=0.15005),
+    DHLink(a=0.0, alpha=math.pi / 2, d=0.4318),
+    DHLink(a=0.0, alpha=-math.pi / 2, d=0.0),
+    DHLink(a=0.0, alpha=0.0, d=0.0),
+)
+_PUMA560_LIMITS_DEG = ((-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266))
+#: tool point on joint 6's axis (z of frame 5), 0.1 m past the wrist centre
+PUMA560_TOOL_OFFSET = 0.1
+
+#: Franka Emika Panda, Craig's (modified) DH from the manufacturer's documentation, flange 0.107 m.
+_PANDA_LINKS = (
+    DHLink(a=0.0, alpha=0.0, d=0.333),
+    DHLink(a=0.0, alpha=-math.pi / 2, d=0.0),
+    DHLink(a=0.0, alpha=math.pi / 2, d=0.316),
+    DHLink(a=0.0825, alpha=math.pi / 2, d=0.0),
+    DHLink(a=-0.0825, alpha=-math.pi / 2, d=0.384),
+    DHLink(a=0.0, alpha=math.pi / 2, d=0.0),
+    DHLink(a=0.088, alpha=math.pi / 2, d=0.0),
+)
+_PANDA_LIMITS = (
+    (-2.8973, 2.8973),
+    (-1.7628, 1.7628),
+    (-2.8973, 2.8973),
+    (-3.0718, -0.0698),
+    (-2.8973, 2.8973),
+    (-0.0175, 3.7525),
+    (-2.8973, 2.8973),
+)
+
+
+def _puma560() -> Robot:
+    # Joint 6 rotates about z5; a tool point (0, 0, t) in frame 5 lies on that axis, so the
+    # position task depends on joints 1-5 only: the task is posed on those five (r = 2).
+    lims = [(lo * DEG, hi * DEG) for lo, hi in _PUMA560_LIMITS_DEG[:5]]
+    return dh_robot(
+        _PUMA560_LINKS[:5], convention="standard", tool=(0.0, 0.0, PUMA560_TOOL_OFFSET), joint_limits=lims, task="position", name="puma560"
+    )
+
+
+def _panda() -> Robot:
+    return dh_robot(_PANDA_LINKS, convention="modified", tool=(0.0, 0.0, 0.107), joint_limits=_PANDA_LIMITS, task="pose", name="panda")
+
+
+_BUILDERS: dict[str, Callable[[], Robot]] = {
+    "planar3": lambda: planar_robot([1.0, 1.0, 1.0], joint_limits=[(-math.pi, math.pi)] * 3, name="planar3"),
+    "planar3-100": lambda: planar_robot([100.0, 100.0, 100.0], joint_limits=None, name="planar3-100"),
+    "puma560": _puma560,
+    "panda": _panda,
+}
+#: preset name -> builder, in the order of :data:`~ftplan.solver.units.PRESET_NAMES`
+PRESETS: dict[str, Callable[[], Robot]] = {name: _BUILDERS[name] for name in PRESET_NAMES}
+
+PRESET_NOTES = {
+    "planar3": "planar 3R, links 1, 1, 1 (000, Fig. 1), joints limited to [-pi, pi], tip position task",
+    "planar3-100": "planar 3R, links 100, 100, 100, continuous joints (002), tip position task",
+    "puma560": "PUMA 560 (Corke's standard DH and limits), joints 1-5, tool point 0.1 m along joint 6's "
+    "axis past the wrist centre, position task: 2-D self-motion surfaces (000, Fig. 4)",
+    "panda": "Franka Emika Panda (modified DH, manufacturer's limits), flange pose task (r = 1)",
+}
+
+
+def preset(name: str) -> Robot:
+    """A robot by preset name: one of :data:`PRESETS`."""
+    try:
+        return PRESETS[name]()
+    except KeyError:
+        raise InvalidRobotError(f"unknown preset {name!r}; valid presets: {', '.join(sorted(PRESETS))}") from None

@@ -1,0 +1,237 @@
+"""Task kinds: what a task vector ``x`` is and how its error and Jacobian are built.
+
+=================  ===  ==============================================================
+task               m    x
+=================  ===  ==============================================================
+planar position    2    ``(x, y)`` of the tip
+planar pose        3    ``(x, y, phi)``, ``phi = sum(theta)`` the tip's absolute angle [rad]
+spatial position   3    ``(x, y, z)`` of the tool point
+spatial pose       6    ``(x, y, z, rx, ry, rz)``: tool point and rotation vector of the tool
+                        frame (axis * angle, radians)
+=================  ===  ==============================================================
+
+Each kind builds, from the symbolic chain of a robot (:class:`Chain`), the task map, the task
+error ``e(theta, xp)`` (zero exactly on the pre-image, ``de/dtheta = -J`` there) and the Jacobian
+``J`` (m, n).  The *target parameter* ``xp`` is the task vector itself, except for spatial pose
+tasks where it is ``[p*, vec(R*)]`` (12 values, ``R*`` row-major), so that no rotation-vector
+singularity enters the symbolic graph; the spatial pose error is
+``e = [p* - p ; 1/2 vee(R* R^T - R R*^T)]`` and its Jacobian the geometric one ``[J_v; J_w]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..units import MAX_ANGLE
+
+
+@dataclass
+class Chain:
+    """Symbolic chain of a robot: joint symbols, polyline points, axis data, tool frame."""
+
+    q: ca.SX
+    points: list[Any]  # polyline vertices (each d x 1), base first, tool point last
+    axis_point_index: list[int]  # polyline vertex on joint i's axis
+    tip: ca.SX  # task point (d x 1)
+    R_tool: ca.SX | None = None  # 3x3 tool orientation (spatial only)
+    z_axes: list[Any] | None = None  # joint axes (3x1 each, spatial only)
+
+
+def rotation_vector_to_matrix(rv: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula: rotation vector (axis * angle, rad) -> 3x3 rotation matrix."""
+    rv = np.asarray(rv, dtype=float)
+    a = float(np.linalg.norm(rv))
+    K = np.array([[0, -rv[2], rv[1]], [rv[2], 0, -rv[0]], [-rv[1], rv[0], 0]])
+    if a < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + math.sin(a) / a * K + (1 - math.cos(a)) / a**2 * (K @ K)
+
+
+def matrix_to_rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`rotation_vector_to_matrix` (angle in [0, pi]); works on (..., 3, 3).
+
+    The angle is ``atan2(|w| / 2, (tr R - 1) / 2)`` with ``w = vee(R - R^T) = 2 sin(angle) a``
+    (accurate over the whole range); near pi, where ``w`` vanishes, the axis comes from the
+    symmetric part ``(R + R^T) / 2 - cos(angle) I = (1 - cos(angle)) a a^T``, signed like ``w``.
+    """
+    R = np.asarray(R, dtype=float)
+    shape = R.shape[:-2]
+    Rf = R.reshape(-1, 3, 3)
+    w = np.stack([Rf[:, 2, 1] - Rf[:, 1, 2], Rf[:, 0, 2] - Rf[:, 2, 0], Rf[:, 1, 0] - Rf[:, 0, 1]], -1)
+    cos = (np.trace(Rf, axis1=-2, axis2=-1) - 1) / 2
+    sin2 = np.linalg.norm(w, axis=-1)  # 2 sin(angle)
+    ang = np.arctan2(sin2 / 2, cos)
+    out = np.empty_like(w)
+    for k in range(len(Rf)):
+        if sin2[k] > 1e-4:
+            out[k] = w[k] / sin2[k] * ang[k]
+        elif cos[k] > 0:  # near 0: first order
+            out[k] = w[k] / 2
+        else:  # near pi
+            B = (Rf[k] + Rf[k].T) / 2 - cos[k] * np.eye(3)
+            col = int(np.argmax(np.diag(B)))
+            a = B[:, col] / np.sqrt(max(B[col, col] * (1 - cos[k]), 1e-300))
+            a /= np.linalg.norm(a)
+            if np.dot(a, w[k]) < 0:
+                a = -a
+            out[k] = a * ang[k]
+    return out.reshape(shape + (3,))
+
+
+def _wrap(a: float) -> float:
+    return a - 2 * math.pi * math.floor((a + math.pi) / (2 * math.pi))
+
+
+def _vee_skew_part(M: Any) -> Any:
+    """``vee((M - M^T) / 2)`` for a 3x3 matrix."""
+    return 0.5 * ca.vertcat(M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1])
+
+
+class Segment:
+    """Straight task-space segment from ``x_a`` to ``x_b``: :meth:`at` gives ``xp(s)``, ``s`` in
+    [0, 1], and ``d`` the constant task velocity ``dx/ds`` (in the Jacobian's coordinates)."""
+
+    def __init__(self, task: TaskKind, x_a: np.ndarray, x_b: np.ndarray) -> None:
+        self.x_a = np.asarray(x_a, float)
+        self.x_b = np.asarray(x_b, float)
+        self.xp_b = task.target_param(self.x_b)
+        d = self.x_b - self.x_a
+        for i in task.angle_rows:
+            d[i] = _wrap(float(d[i]))
+        self.d = d
+
+    def at(self, s: float) -> np.ndarray:
+        if s >= 1.0:
+            return self.xp_b
+        return self.x_a + s * self.d
+
+
+class _RotationSegment(Segment):
+    """Spatial pose segment: the point moves straight, the frame turns about one fixed axis
+    (``R(s) = R_a exp(s [w])``, ``w`` the rotation vector of ``R_a^T R_b``)."""
+
+    def __init__(self, task: TaskKind, x_a: np.ndarray, x_b: np.ndarray) -> None:
+        self.x_a = np.asarray(x_a, float)
+        self.x_b = np.asarray(x_b, float)
+        self.xp_b = task.target_param(self.x_b)
+        self.p_a, self.p_b = self.x_a[:3], self.x_b[:3]
+        self.R_a = rotation_vector_to_matrix(self.x_a[3:])
+        R_b = rotation_vector_to_matrix(self.x_b[3:])
+        self.w = matrix_to_rotation_vector(self.R_a.T @ R_b)
+        self.d = np.concatenate([self.p_b - self.p_a, self.R_a @ self.w])
+
+    def at(self, s: float) -> np.ndarray:
+        if s >= 1.0:
+            return self.xp_b
+        p = self.p_a + s * (self.p_b - self.p_a)
+        R = self.R_a @ rotation_vector_to_matrix(s * self.w)
+        return np.concatenate([p, R.reshape(-1)])
+
+
+class TaskKind:
+    """Position task of the tip in a ``dim``-D workspace (m = dim).  Subclasses add orientation."""
+
+    name = "position"
+    #: rows of x that are angles (wrapped in differences)
+    angle_rows: tuple[int, ...] = ()
+
+    def __init__(self, dim: int) -> None:
+        self.dim = dim
+
+    @property
+    def m(self) -> int:
+        return self.dim
+
+    @property
+    def xp_len(self) -> int:
+        return self.m
+
+    def build(self, chain: Chain, xp: Any) -> tuple[Any, Any, Any]:
+        """(task map (raw), error e(theta, xp), Jacobian J) as CasADi expressions of ``chain.q``."""
+        return chain.tip, xp - chain.tip, ca.jacobian(chain.tip, chain.q)
+
+    def target_param(self, x: np.ndarray) -> np.ndarray:
+        """Validated task vector (length m, finite) -> ``xp``."""
+        return x
+
+    def from_raw(self, raw: np.ndarray) -> np.ndarray:
+        """(K, raw) values of the raw task map -> (K, m) task vectors."""
+        return raw
+
+    def segment(self, x_a: np.ndarray, x_b: np.ndarray) -> Segment:
+        return Segment(self, x_a, x_b)
+
+
+class PlanarPose(TaskKind):
+    """``(x, y, phi)`` with ``phi = sum(theta)``; the angle error is wrapped to (-pi, pi]."""
+
+    name = "pose"
+    angle_rows = (2,)
+
+    def __init__(self) -> None:
+        super().__init__(2)
+
+    @property
+    def m(self) -> int:
+        return 3
+
+    def build(self, chain: Chain, xp: Any) -> tuple[Any, Any, Any]:
+        q = chain.q
+        phi = ca.sum1(q)
+        dphi = xp[2] - phi
+        e = ca.vertcat(xp[:2] - chain.tip, ca.atan2(ca.sin(dphi), ca.cos(dphi)))
+        task = ca.vertcat(chain.tip, phi)
+        return task, e, ca.jacobian(task, q)
+
+
+class SpatialPose(TaskKind):
+    """``(p, rotation vector)``; ``xp = [p*, vec(R*)]``, geometric Jacobian ``[J_v; z_1 .. z_n]``."""
+
+    name = "pose"
+
+    def __init__(self) -> None:
+        super().__init__(3)
+
+    @property
+    def m(self) -> int:
+        return 6
+
+    @property
+    def xp_len(self) -> int:
+        return 12
+
+    def build(self, chain: Chain, xp: Any) -> tuple[Any, Any, Any]:
+        if chain.R_tool is None or chain.z_axes is None:
+            raise InvalidInputError("a spatial pose task needs a chain with a tool frame and joint axes")
+        Rstar = ca.reshape(xp[3:12], 3, 3).T  # row-major -> matrix
+        Rt = chain.R_tool
+        e = ca.vertcat(xp[:3] - chain.tip, _vee_skew_part(Rstar @ Rt.T))
+        J = ca.vertcat(ca.jacobian(chain.tip, chain.q), ca.horzcat(*chain.z_axes))
+        task = ca.vertcat(chain.tip, ca.reshape(Rt.T, 9, 1))
+        return task, e, J
+
+    def target_param(self, x: np.ndarray) -> np.ndarray:
+        if float(np.linalg.norm(x[3:])) > MAX_ANGLE:
+            raise InvalidInputError(f"the rotation vector of the target {x[3:].tolist()} must have a norm <= {MAX_ANGLE:g} rad")
+        R = rotation_vector_to_matrix(x[3:])
+        return np.concatenate([x[:3], R.reshape(-1)])
+
+    def from_raw(self, raw: np.ndarray) -> np.ndarray:
+        R = raw[:, 3:].reshape(-1, 3, 3)
+        return np.concatenate([raw[:, :3], matrix_to_rotation_vector(R)], axis=1)
+
+    def segment(self, x_a: np.ndarray, x_b: np.ndarray) -> Segment:
+        return _RotationSegment(self, x_a, x_b)
+
+
+def task_kind(dim: int, task: str) -> TaskKind:
+    """The task kind of a ``dim``-D (2 or 3) workspace: ``"position"`` or ``"pose"``."""
+    if task == "position":
+        return TaskKind(dim)
+    return PlanarPose() if dim == 2 else SpatialPose()
