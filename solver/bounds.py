@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -45,7 +46,7 @@ def extremum_solver(robot: Robot) -> ca.Function:
         xp = ca.SX.sym("xp", kin.xp_len)
         c = ca.SX.sym("c", robot.n)
         nlp = {"x": th, "p": ca.vertcat(xp, c), "f": ca.dot(c, th), "g": kin.residual(th, xp)}
-        opts = {
+        opts: dict[str, Any] = {
             "print_time": False,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
@@ -115,7 +116,7 @@ def bounding_box(robot: Robot, sm: SelfMotion, comp: Component, refine: bool = T
         valid = comp.in_limits if comp.in_limits is not None else np.ones(len(chart), dtype=bool)
         if not np.any(valid):
             valid = np.ones(len(chart), dtype=bool)
-        for i in np.flatnonzero(robot.continuous):
+        for i in map(int, np.flatnonzero(robot.continuous)):
             # the smallest arc covering the samples: start it after the largest gap
             v = np.sort(wrap_angle(chart[valid, i]))
             gaps = np.diff(np.concatenate([v, [v[0] + TWO_PI]]))

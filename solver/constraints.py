@@ -22,6 +22,7 @@ import itertools
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -132,7 +133,7 @@ def margin_nlp(robot: Robot) -> ca.Function:
         f = -wm * t + 0.5 * wd * ca.sumsqr(th - ref)
         g = ca.vertcat(kin.residual(th, xp), th - t - lo, hi - th - t)
         nlp = {"x": ca.vertcat(th, t), "p": ca.vertcat(xp, lo, hi, ref, wm, wd), "f": f, "g": g}
-        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.max_iter": 300}
+        opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.max_iter": 300}
         return ca.nlpsol("margin", "ipopt", nlp, opts)
 
     return robot_cache(robot).get("margin_nlp", build)
@@ -228,17 +229,16 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
     # One interval per joint: when an intersection falls apart (several branches), try the
     # combinations widest first and keep the first in which every point has a witness.
     combos = sorted(itertools.product(*inter), key=lambda c: -sum(p[1] - p[0] for p in c))[:_MAX_COMBOS]
-    best = None
+    tried = []
     for combo in combos:
         box = np.array(combo, dtype=float)
         found = [witness(robot, a, box) for a in analyses]
         unreachable = [k for k, (th, _) in enumerate(found) if th is None]
-        if best is None or len(unreachable) < len(best[2]):
-            best = (box, found, unreachable)
+        tried.append((box, found, unreachable))
         if not unreachable:
             break
-    assert best is not None
-    box, found, unreachable = best
+    # the first combination with the fewest points without a witness
+    box, found, unreachable = min(tried, key=lambda t: len(t[2]))
     witnesses = [th for th, _ in found]
     margins = [mg if th is not None else None for th, mg in found]
     feasible = not unreachable

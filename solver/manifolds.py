@@ -40,7 +40,7 @@ import numpy as np
 from .errors import InvalidInputError, SolverFailedError, UnreachableTargetError
 from .kinematics import Kinematics, kinematics
 from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits, wrap_angle
-from .units import DEFAULT_STEP_DEG, DEG
+from .units import DEFAULT_STEP_DEG, DEG, TWO_PI
 
 __all__ = ["DEG", "Component", "SelfMotion", "ik_solutions", "random_configurations", "self_motion", "task_tolerance"]
 
@@ -97,7 +97,7 @@ class Component:
             return np.zeros(robot.n, dtype=int)
         u = self.unwrapped(robot)
         total = u[-1] - u[0] + joint_difference(robot, self.samples[-1], self.samples[0])
-        return np.rint(total / (2 * math.pi)).astype(int)
+        return np.rint(total / TWO_PI).astype(int)
 
 
 @dataclass
@@ -353,9 +353,9 @@ def _spiral_component(
     """
     robot = kin.robot
     n = robot.n
-    gamma = spacing / (2 * math.pi)
+    gamma = spacing / TWO_PI
     B = _null_basis(np.asarray(kin.jac(seed)), 2)
-    phi0 = 2 * math.pi  # start one turn out (r = spacing) so the first heading is well defined
+    phi0 = TWO_PI  # start one turn out (r = spacing) so the first heading is well defined
     state = np.concatenate([seed, B.reshape(-1, order="F"), [phi0]])
     chunk = kin.spiral_chunk(256)
     out = [seed[None, :]]
@@ -364,7 +364,7 @@ def _spiral_component(
     mult = (np.int64(1_000_003) ** np.arange(n, dtype=np.int64)).astype(np.int64)
     quiet = 0
     turns = 0
-    next_turn = phi0 + 2 * math.pi
+    next_turn = phi0 + TWO_PI
     steps = 0
     done = False
     while steps < max_steps and not done:
@@ -380,7 +380,7 @@ def _spiral_component(
         keys = (np.floor(wrap_angle(th) / (2 * spacing)).astype(np.int64) * mult).sum(axis=1)
         phis = S[3 * n]
         start = 0
-        for k in np.flatnonzero(phis >= next_turn):
+        for k in map(int, np.flatnonzero(phis >= next_turn)):
             if phis[k] < next_turn:
                 continue
             turn_keys.append(keys[start : k + 1])
@@ -391,7 +391,7 @@ def _spiral_component(
             visited = np.union1d(visited, tk)
             turn_keys = []
             turns += 1
-            next_turn += 2 * math.pi
+            next_turn += TWO_PI
             if quiet >= 2 and turns >= 6:
                 th = th[: k + 1]
                 done = True
@@ -436,7 +436,7 @@ def _shifted_seeds(robot: Robot, comps: list[Component]) -> np.ndarray:
             if not at_limit:
                 continue
             for i in np.flatnonzero(robot.limited):
-                for shift in (-2 * math.pi, 2 * math.pi):
+                for shift in (-TWO_PI, TWO_PI):
                     if min(abs(end[i] - robot.lower[i]), abs(end[i] - robot.upper[i])) > 1e-7:
                         continue
                     q = end.copy()

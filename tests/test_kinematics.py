@@ -507,3 +507,65 @@ def test_robot_cache_holds_every_compiled_object_of_a_robot():
     assert rc.peek("kinematics") is kin and rc.peek("extremum_nlp") is ext and rc.peek("margin_nlp") is mar
     # an equal robot (same key) shares the entry
     assert kinematics(planar_robot([1.0, 0.9, 0.8], name="other name")) is kin
+
+
+# ------------------------------------------------------------------ one more robot implementation
+def test_a_new_robot_kind_needs_no_solver_changes():
+    """A robot kind the solver has never seen (a planar chain whose base is turned by beta, with
+    its own chain and numpy FK) gets kinematics, IK and a traced self-motion through the protocol
+    alone; checked against the closed-form FK of the turned chain."""
+    from dataclasses import dataclass
+
+    import casadi as ca
+    from ftplan.solver import self_motion
+    from ftplan.solver.robots import Robot
+    from ftplan.solver.robots.tasks import Chain
+
+    @dataclass(frozen=True, eq=False)
+    class TurnedPlanar(Robot):
+        lengths: tuple = (1.0, 0.8, 0.6)
+        beta: float = 0.7
+
+        kind = property(lambda self: "turned-planar")
+        dim = property(lambda self: 2)
+        reach = property(lambda self: float(sum(self.lengths)))
+
+        def chain(self, q):
+            pts, phi = [ca.SX.zeros(2, 1)], self.beta
+            for i, length in enumerate(self.lengths):
+                phi = phi + q[i]
+                pts.append(pts[-1] + length * ca.vertcat(ca.cos(phi), ca.sin(phi)))
+            return Chain(q, pts, self.axis_point_index(), pts[-1])
+
+        def axis_point_index(self):
+            return list(range(self.n))
+
+        def joint_points(self, thetas):
+            th = np.atleast_2d(thetas)
+            phi = self.beta + np.cumsum(th, axis=1)
+            steps = np.stack([np.cos(phi), np.sin(phi)], axis=-1) * np.asarray(self.lengths)[None, :, None]
+            return np.concatenate([np.zeros((len(th), 1, 2)), np.cumsum(steps, axis=1)], axis=1)
+
+        def segment_radii(self):
+            return None
+
+        def _parameters(self):
+            return {"lengths": list(self.lengths), "beta": self.beta}
+
+    lo, hi = np.full(3, -np.pi), np.full(3, np.pi)
+    robot = TurnedPlanar(name="turned", task="position", lower=lo, upper=hi, continuous=np.ones(3, bool), key=("turned", 0.7))
+    L = np.array([1.0, 0.8, 0.6])
+
+    def fk(th):
+        phi = 0.7 + np.cumsum(th, axis=-1)
+        return np.stack([(L * np.cos(phi)).sum(-1), (L * np.sin(phi)).sum(-1)], axis=-1)
+
+    th = np.array([0.2, -0.5, 1.1])
+    np.testing.assert_allclose(np.asarray(kinematics(robot).tip(th)).ravel(), fk(th), atol=1e-12)
+    np.testing.assert_allclose(joint_points(robot, th[None])[0, -1], fk(th), atol=1e-12)
+    np.testing.assert_allclose(kinematics(robot).lever_arms, [2.4, 1.4, 0.6])
+    assert robot.describe()["type"] == "turned-planar" and robot.describe()["beta"] == 0.7
+    sm = self_motion(robot, np.array([0.5, 1.2]))
+    assert sm.components and all(c.dimension == 1 for c in sm.components)
+    for c in sm.components:
+        assert np.max(np.linalg.norm(fk(c.samples) - [0.5, 1.2], axis=1)) < 1e-6
