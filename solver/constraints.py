@@ -20,19 +20,21 @@ from __future__ import annotations
 
 import itertools
 import math
-import threading
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from .bounds import TWO_PI, BoundingBox, as_arcs, intersect, manifold_boxes, union
+from .bounds import BoundingBox, as_arcs, intersect, manifold_boxes, union
+from .cache import SlotView, robot_cache
 from .errors import InvalidInputError, UnreachableTargetError
 from .kinematics import kinematics
 from .manifolds import SelfMotion, self_motion
 from .measures import failure_tolerance
 from .robots import Robot
+from .units import TWO_PI
 
 _BIG = 1e6
 #: at most this many per-joint interval combinations are tried
@@ -108,33 +110,33 @@ def intersect_coverages(robot: Robot, covs: list[list[list[tuple[float, float]]]
     return out
 
 
-_MARGIN_NLP_CACHE: dict[tuple, ca.Function] = {}
-_MARGIN_NLP_LOCK = threading.Lock()
+#: ``robot.key -> margin NLP`` view of the robot cache (:mod:`ftplan.solver.cache`)
+_MARGIN_NLP_CACHE = SlotView("margin_nlp")
 
 
 def margin_nlp(robot: Robot) -> ca.Function:
-    """IPOPT (cached per robot): ``min -w_m t + w_d/2 |theta - ref|^2  s.t.  e(theta, xp) = 0,
-    lo + t <= theta <= hi - t``; variables ``[theta, t]``, parameters ``[xp, lo, hi, ref, w_m, w_d]``.
+    """IPOPT (built once per robot, kept in the robot cache): ``min -w_m t + w_d/2 |theta - ref|^2
+    s.t.  e(theta, xp) = 0, lo + t <= theta <= hi - t``; variables ``[theta, t]``, parameters
+    ``[xp, lo, hi, ref, w_m, w_d]``.
 
     With ``w_m = 1, w_d = 0`` it is the witness NLP (as far from the faces as possible); the
     controller adds a pull toward a reference configuration."""
-    with _MARGIN_NLP_LOCK:
-        solver = _MARGIN_NLP_CACHE.get(robot.key)
-        if solver is None:
-            kin = kinematics(robot)
-            n = robot.n
-            th = ca.SX.sym("theta", n)
-            t = ca.SX.sym("t")
-            xp = ca.SX.sym("xp", kin.xp_len)
-            lo, hi, ref = ca.SX.sym("lo", n), ca.SX.sym("hi", n), ca.SX.sym("ref", n)
-            wm, wd = ca.SX.sym("wm"), ca.SX.sym("wd")
-            f = -wm * t + 0.5 * wd * ca.sumsqr(th - ref)
-            g = ca.vertcat(kin.residual(th, xp), th - t - lo, hi - th - t)
-            nlp = {"x": ca.vertcat(th, t), "p": ca.vertcat(xp, lo, hi, ref, wm, wd), "f": f, "g": g}
-            opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.max_iter": 300}
-            solver = ca.nlpsol("margin", "ipopt", nlp, opts)
-            _MARGIN_NLP_CACHE[robot.key] = solver
-        return solver
+
+    def build() -> ca.Function:
+        kin = kinematics(robot)
+        n = robot.n
+        th = ca.SX.sym("theta", n)
+        t = ca.SX.sym("t")
+        xp = ca.SX.sym("xp", kin.xp_len)
+        lo, hi, ref = ca.SX.sym("lo", n), ca.SX.sym("hi", n), ca.SX.sym("ref", n)
+        wm, wd = ca.SX.sym("wm"), ca.SX.sym("wd")
+        f = -wm * t + 0.5 * wd * ca.sumsqr(th - ref)
+        g = ca.vertcat(kin.residual(th, xp), th - t - lo, hi - th - t)
+        nlp = {"x": ca.vertcat(th, t), "p": ca.vertcat(xp, lo, hi, ref, wm, wd), "f": f, "g": g}
+        opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.max_iter": 300}
+        return ca.nlpsol("margin", "ipopt", nlp, opts)
+
+    return robot_cache(robot).get("margin_nlp", build)
 
 
 def witness(
@@ -227,17 +229,16 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
     # One interval per joint: when an intersection falls apart (several branches), try the
     # combinations widest first and keep the first in which every point has a witness.
     combos = sorted(itertools.product(*inter), key=lambda c: -sum(p[1] - p[0] for p in c))[:_MAX_COMBOS]
-    best = None
+    tried = []
     for combo in combos:
         box = np.array(combo, dtype=float)
         found = [witness(robot, a, box) for a in analyses]
         unreachable = [k for k, (th, _) in enumerate(found) if th is None]
-        if best is None or len(unreachable) < len(best[2]):
-            best = (box, found, unreachable)
+        tried.append((box, found, unreachable))
         if not unreachable:
             break
-    assert best is not None
-    box, found, unreachable = best
+    # the first combination with the fewest points without a witness
+    box, found, unreachable = min(tried, key=lambda t: len(t[2]))
     witnesses = [th for th, _ in found]
     margins = [mg if th is not None else None for th, mg in found]
     feasible = not unreachable
