@@ -190,14 +190,14 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
 def plan_workspace_figure_op(req: S.PlanRequest) -> S.PlanWorkspaceFigure:
     """The plan and the arm's joint points along its path, for the workspace figure (planar arms)."""
     robot = build_robot(req.robot)
-    if robot.kind != "planar":
+    if robot.dim != 2:
         raise InvalidInputError("no figure for this request: the workspace view is drawn for planar arms; use view=joint_space")
     resp = plan_op(req)
     path = np.asarray(resp.path, dtype=float).reshape(-1, robot.n)
     points = solver.joint_points(robot, path) if len(path) else np.zeros((0, robot.n + 1, 2))
     idx = np.unique(np.linspace(0, len(path) - 1, min(len(path), 12)).round().astype(int))
     return S.PlanWorkspaceFigure(
-        plan=resp, reach=float(np.sum(robot.link_lengths)), poses=points[idx].tolist(), tip_path=_rows(points[:, -1]),
+        plan=resp, reach=float(robot.reach), poses=points[idx].tolist(), tip_path=_rows(points[:, -1]),
     )
 
 

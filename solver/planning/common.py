@@ -25,15 +25,8 @@ def points_fn(robot: Robot) -> Callable[[np.ndarray], np.ndarray]:
 
 def link_radii(robot: Robot) -> np.ndarray | None:
     """Radius [length] per segment of :func:`ftplan.solver.kinematics.joint_points`'s polyline
-    (None: lines).  DH polylines have two segments per link (d, then a) and the tool segment."""
-    if robot.link_radii is None:
-        return None
-    nl = joint_points(robot, np.zeros((1, robot.n))).shape[1] - 1
-    if robot.kind == "planar":
-        return np.asarray(robot.link_radii)
-    r = np.asarray(robot.link_radii)
-    out = np.concatenate([np.repeat(r[:-1], 2), r[-1:]])
-    return out[:nl]
+    (None: lines): the robot's :meth:`~ftplan.solver.robots.base.Robot.segment_radii`."""
+    return robot.segment_radii()
 
 
 def clearances(robot: Robot, thetas: np.ndarray, obstacles: Obstacles) -> np.ndarray:

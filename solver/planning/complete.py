@@ -203,7 +203,7 @@ def _chord_sag(robot: Robot, comps: list[np.ndarray], closed: list[bool], xp: np
 
 def supports(robot: Robot) -> bool:
     """Whether :func:`plan_complete` handles this robot (planar 3R, tip position task)."""
-    return robot.kind == "planar" and robot.n == 3 and robot.task == "position"
+    return robot.dim == 2 and robot.n == 3 and robot.task == "position"
 
 
 def _check_robot(robot: Robot, obstacles: Obstacles) -> None:
