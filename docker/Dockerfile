@@ -4,7 +4,10 @@
 ARG BASE_IMAGE=debian:bookworm-slim
 FROM ${BASE_IMAGE}
 
-ENV DEBIAN_FRONTEND=noninteractive \
+# the commit shown at GET /v1/version (the image holds no .git): --build-arg FTPLAN_GIT_COMMIT=$(git rev-parse HEAD)
+ARG FTPLAN_GIT_COMMIT=
+ENV FTPLAN_GIT_COMMIT=${FTPLAN_GIT_COMMIT} \
+    DEBIAN_FRONTEND=noninteractive \
     PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     OMP_NUM_THREADS=1 \

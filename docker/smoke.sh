@@ -26,7 +26,7 @@ fi
 
 # 2. the image
 podman --storage-driver vfs build --isolation chroot --network host --format docker \
-  --build-arg BASE_IMAGE="$BASE" \
+  --build-arg BASE_IMAGE="$BASE" --build-arg FTPLAN_GIT_COMMIT="$(git rev-parse HEAD 2>/dev/null || true)" \
   -v /etc/ssl/certs/ca-certificates.crt:/run/host-ca.crt:ro \
   -f docker/Dockerfile -t "$IMAGE" . >/tmp/ftplan-smoke-build.log 2>&1 || { tail -30 /tmp/ftplan-smoke-build.log; exit 1; }
 
@@ -50,4 +50,7 @@ answer=$(curl -fsS -X POST "http://127.0.0.1:$PORT/v1/plans" -H 'content-type: a
   -d '{"robot": {"preset": "planar3-100"}, "start": [150, 0], "goal": [100, 120]}')
 echo "$answer" | head -c 200; echo
 echo "$answer" | grep -q '"status":"guaranteed"' || { echo "smoke: plan not guaranteed"; exit 1; }
+version=$(curl -fsS "http://127.0.0.1:$PORT/v1/version")
+echo "$version"
+echo "$version" | grep -q '"version":"' || { echo "smoke: no version"; exit 1; }
 echo "smoke: OK"

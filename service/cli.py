@@ -34,6 +34,7 @@ from ftplan.solver.errors import FtplanError
 from pydantic import BaseModel, ValidationError
 
 from . import operations
+from .version import version_text
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -198,9 +199,21 @@ def demo() -> int:
     return 0
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: computed only when asked (it may run ``git``)."""
+
+    def __init__(self, option_strings: list[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> None:
+        print(version_text())
+        parser.exit(0)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ftplan", description="failure-tolerant motion planning for redundant arms",
                                      epilog=EXIT_STATUS_HELP)
+    parser.add_argument("--version", action=_VersionAction, help="print the version (and the git commit when known) and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in operations.OPERATIONS:
         p = sub.add_parser(name, help=f"run the {name} operation on a JSON request", epilog=EXIT_STATUS_HELP,

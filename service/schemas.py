@@ -339,3 +339,11 @@ class TrajectoryResponse(BaseModel):
     notes: list[str]
     timing_qp_us: QPTimings = Field(description="QP solve times (a timing: differs between identical requests, as timing_ms)")
     timing_ms: float
+
+
+class VersionResponse(BaseModel):
+    """``GET /v1/version``: the running service."""
+
+    version: str = Field(description="the ftplan package version (pyproject.toml, installed metadata)")
+    commit: str | None = Field(description="git commit of the running code (FTPLAN_GIT_COMMIT or the checkout HEAD); null when unknown")
+    api: str = Field(description="the API version prefix served, e.g. v1")

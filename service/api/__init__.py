@@ -22,11 +22,12 @@ from starlette.middleware import Middleware
 
 from ..pool import WorkerPool
 from ..settings import Settings
+from ..version import package_version
 from . import openapi, problems
 from .deps import PREFIX, AuthGate, bearer
 from .middleware import BodyCap, Metrics, RequestContext, setup_logging
 from .problems import responses
-from .routes import analysis, health, plans, robots, trajectories
+from .routes import analysis, health, plans, robots, trajectories, version
 
 __all__ = ["create_app", "openapi_spec"]
 
@@ -58,7 +59,7 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
 
     app = FastAPI(
         title="ftplan",
-        version="1.0.0",
+        version=package_version(),
         description=DESCRIPTION,
         lifespan=lifespan,
         redirect_slashes=False,
@@ -74,7 +75,7 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
     problems.install(app)
 
     v1 = APIRouter(prefix=PREFIX, dependencies=[Security(bearer)], responses=responses(400, 401, 413, 500))
-    for router in (robots.router, analysis.router, plans.router, trajectories.router):
+    for router in (robots.router, analysis.router, plans.router, trajectories.router, version.router):
         v1.include_router(router)
     app.include_router(health.router, responses=responses(500))
     app.include_router(v1)

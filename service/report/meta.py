@@ -4,24 +4,13 @@ from __future__ import annotations
 
 import os
 import platform
-import subprocess
 from dataclasses import asdict
-from pathlib import Path
 
 from ftplan.solver.study import StudyOptions
 
+from ..version import git_commit
 
-def git_commit(cwd: Path | None = None) -> str:
-    """HEAD of the checkout holding this file (or ``cwd``), marked when tracked files have changes."""
-    cwd = Path(cwd or Path(__file__).resolve().parents[2])
-    try:
-        h = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10)
-        if h.returncode != 0:
-            return "unknown (not a git checkout)"
-        d = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True, text=True, timeout=10)
-        return h.stdout.strip() + (" (with uncommitted changes)" if d.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+__all__ = ["git_commit", "machine", "options_text"]
 
 
 def machine() -> str:

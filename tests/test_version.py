@@ -1,0 +1,35 @@
+"""One version, from the package metadata: ``ftplan --version``, the OpenAPI ``info.version`` and
+``GET /v1/version`` agree with pyproject.toml."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+from fastapi.testclient import TestClient
+from ftplan.service.api import create_app, openapi_spec
+from ftplan.service.settings import Settings
+
+ROOT = Path(__file__).resolve().parents[1]
+VERSION = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+
+
+def test_cli_version_is_the_pyproject_version() -> None:
+    out = subprocess.run([str(Path(sys.executable).parent / "ftplan"), "--version"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.startswith(f"ftplan {VERSION}")
+
+
+def test_openapi_and_version_route_agree() -> None:
+    assert openapi_spec()["info"]["version"] == VERSION
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+
+    class Pool:  # the route needs no worker
+        alive, size, busy, replaced = True, 0, 0, 0
+
+    with TestClient(create_app(Settings(warm_workers=False), pool=Pool())) as client:  # type: ignore[arg-type]
+        body = client.get("/v1/version").json()
+    assert body["version"] == VERSION and body["api"] == "v1"
+    if head:  # a git checkout: the commit is its HEAD (possibly marked as having local changes)
+        assert body["commit"].startswith(head)
