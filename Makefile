@@ -20,10 +20,12 @@ run: $(STAMP)
 # pytest exits 5 when it collects no tests: that is a failure here, as every other non-zero code.
 test: $(STAMP)
 	$(BIN)/ruff check solver service tests benchmarks examples
+	$(BIN)/mypy solver service
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check solver service tests benchmarks examples
+	$(BIN)/mypy solver service examples
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_core.py

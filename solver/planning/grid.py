@@ -98,8 +98,10 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float, chu
     N0, N1, N2 = grid.N
     if len(obstacles) == 0:
         return np.ones(grid.N, dtype=bool)
-    L = np.asarray(robot.link_lengths, float)
-    rho = np.zeros(3) if robot.link_radii is None else np.asarray(robot.link_radii, float)
+    # link lengths and radii of the planar chain, from the robot protocol (the polyline at theta = 0)
+    L = np.linalg.norm(np.diff(robot.joint_points(np.zeros((1, 3)))[0], axis=0), axis=1)
+    radii = robot.segment_radii()
+    rho = np.zeros(3) if radii is None else np.asarray(radii, dtype=float)
     C, R = obstacles.centers, obstacles.radii
     t = [grid.lo[i] + (np.arange(n) + 0.5) * grid.h[i] for i, n in enumerate(grid.N)]
     cx, cy = C[:, 0], C[:, 1]

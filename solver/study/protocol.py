@@ -70,6 +70,7 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         method=options.method,
     )
     t0, c0 = time.perf_counter(), time.thread_time()
+    exc: Exception | None
     try:
         p = planning.plan(robot, sc.start, sc.goal, sc.obstacles, options.plan_options())
         exc = None
