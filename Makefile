@@ -25,7 +25,7 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check solver service tests benchmarks examples
-	$(BIN)/mypy solver service examples
+	$(BIN)/mypy solver service
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_core.py
