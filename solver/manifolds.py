@@ -644,6 +644,7 @@ def self_motion(
     comps: list[Component] = []
     spacing = (spiral_spacing_deg * DEG) if spiral_spacing_deg else 3 * h
     pending = sols
+    tried = np.zeros((0, robot.n))  # shifted seeds already traced (a duplicate must not be re-seeded)
     while len(pending):
         s = _polish(kin, pending[0], xp)
         point = None
@@ -669,7 +670,12 @@ def self_motion(
             comps.append(comp)
         pending = pending[~on]
         if robot.r == 1 and not len(pending):
-            pending = _shifted_seeds(robot, comps)
+            cand = _shifted_seeds(robot, comps)
+            if len(cand) and len(tried):
+                gap = np.linalg.norm(joint_difference(robot, cand[:, None, :], tried[None, :, :]), axis=2)
+                cand = cand[np.all(gap > 1e-9, axis=1)]
+            tried = np.concatenate([tried, cand])
+            pending = cand
     return SelfMotion(
         robot=robot,
         target=target,
