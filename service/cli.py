@@ -16,7 +16,10 @@ lines included; blank lines are not requests and get no answer).  The stream goe
 line; the exit status at the end is 70 if any line failed internally, else 2 if any line was bad
 input, else 0.
 
-Other commands: ``ftplan robots`` (the presets), ``ftplan demo`` (a printed self-motion analysis).
+Other commands: ``ftplan robots`` (the presets), ``ftplan demo`` (a printed self-motion analysis),
+``ftplan scene FILE`` (the ftplan obstacles of a MoveIt planning scene file, YAML or JSON: the
+``obstacles`` a plan request takes, the object names, the allowed collision pairs; exit status 2 for
+an unreadable file or a scene the reader refuses).
 """
 
 from __future__ import annotations
@@ -198,6 +201,26 @@ def demo() -> int:
     return 0
 
 
+def _scene(path: str) -> int:
+    """``ftplan scene FILE``: print the scene's obstacles (module docstring)."""
+    try:
+        with _open(path) as f:
+            text = decode(f.read())
+    except OSError as exc:
+        print(f"ftplan: cannot read {path}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except UnicodeDecodeError as exc:
+        print(f"ftplan: {path} is not UTF-8 text ({exc.reason})", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        out = operations.scene_obstacles(text)
+    except FtplanError as exc:
+        print(f"ftplan: {_one_line(exc.message)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(out.model_dump_json(indent=2))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ftplan", description="failure-tolerant motion planning for redundant arms",
                                      epilog=EXIT_STATUS_HELP)
@@ -213,6 +236,9 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("robots", help="list the robot presets with their parameters")
     sub.add_parser("demo", help="print a self-motion and joint-constraint analysis")
     sub.add_parser("openapi", help="print the OpenAPI document of the HTTP API")
+    scene = sub.add_parser("scene", help="print the ftplan obstacles of a MoveIt planning scene file (YAML or JSON)",
+                           epilog=EXIT_STATUS_HELP)
+    scene.add_argument("file", help="a moveit_msgs/PlanningScene as YAML or JSON, or - for stdin")
     serve = sub.add_parser("serve", help="serve the HTTP API with uvicorn")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
@@ -244,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "demo":
             return demo()
+        if args.command == "scene":
+            return _scene(args.file)
         return _serve_operation(args)
     except KeyboardInterrupt:
         return 130

@@ -13,7 +13,9 @@ from ftplan import solver
 from ftplan.solver import control
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
-from ftplan.solver.planning import STATUS_GUARANTEED, Plan, PlanOptions, cached_plan, plan, recovery_path
+from ftplan.solver.planning import STATUS_GUARANTEED, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
+from ftplan.solver.scene import AllowedPairs, load_scene_text, scene_from_moveit
+from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
 
 from . import schemas as S
@@ -135,22 +137,69 @@ def workspace_map(req: S.WorkspaceMapRequest) -> S.WorkspaceMapResponse:
     )
 
 
-def _obstacles(robot: solver.Robot, obstacles: list) -> Obstacles:
+def _shape(robot: solver.Robot, k: int, o: S.BoxObstacle | S.CylinderObstacle | S.CapsuleObstacle) -> Shape:
+    """The solver shape of obstacle k (not a circle or sphere); InvalidInputError names it."""
     d = robot.dim
-    wrong = [k for k, o in enumerate(obstacles) if len(o.center) != d]
-    if wrong:
-        kind = "circle" if d == 2 else "sphere"
-        raise InvalidInputError(f"obstacles {wrong[:5]} do not match the robot's {d}-D workspace (use {kind}s)")
-    if not obstacles:
-        return Obstacles.empty(d)
-    return Obstacles(np.array([o.center for o in obstacles], float), np.array([o.radius for o in obstacles], float))
+    identity = [0.0, 0.0, 0.0, 1.0]
+    try:
+        if isinstance(o, S.BoxObstacle):
+            if len(o.center) != d or len(o.half_extents) != d:
+                raise InvalidInputError(f"a box of the robot's {d}-D workspace needs {d} center and {d} half_extents values")
+            if d == 2:
+                if o.orientation is not None:
+                    raise InvalidInputError("a 2-D box is turned by 'angle' (radians), not by an orientation quaternion")
+                return Rectangle(o.center, o.half_extents, 0.0 if o.angle is None else o.angle)
+            if o.angle is not None:
+                raise InvalidInputError("a 3-D box is turned by 'orientation' ([x, y, z, w]), not by an angle")
+            return Box(o.center, o.half_extents, identity if o.orientation is None else o.orientation)
+        if d != 3:
+            raise InvalidInputError(f"{o.type}s are 3-D obstacles; the robot's workspace is {d}-D (use circles and boxes)")
+        cls = Cylinder if isinstance(o, S.CylinderObstacle) else Capsule
+        return cls(o.center, o.radius, o.length, identity if o.orientation is None else o.orientation)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"obstacle {k} ({o.type}): {exc.message}") from None
+
+
+def _obstacles(robot: solver.Robot, req: S.PlanRequest) -> tuple[Obstacles | Scene, AllowedPairs | None]:
+    """The request's obstacles: discs / balls as before when they are all circles or spheres, a
+    scene otherwise or for a MoveIt scene (with its allowed collision pairs)."""
+    d = robot.dim
+    if req.moveit_scene is not None:
+        if req.obstacles:
+            raise InvalidInputError("give either obstacles or moveit_scene, not both")
+        scene, allowed = scene_from_moveit(req.moveit_scene)
+        if len(scene) > S.MAX_SCENE_OBSTACLES:
+            raise InvalidInputError(f"the MoveIt scene has {len(scene)} primitives; at most {S.MAX_SCENE_OBSTACLES} are accepted")
+        if len(scene) and scene.dim != d:
+            raise InvalidInputError(f"the MoveIt scene is {scene.dim}-D but the robot's workspace is {d}-D")
+        return scene, allowed
+    obstacles = req.obstacles
+    if all(isinstance(o, S.CircleObstacle | S.SphereObstacle) for o in obstacles):
+        wrong = [k for k, o in enumerate(obstacles) if len(o.center) != d]
+        if wrong:
+            kind = "circle" if d == 2 else "sphere"
+            raise InvalidInputError(f"obstacles {wrong[:5]} do not match the robot's {d}-D workspace (use {kind}s)")
+        if not obstacles:
+            return Obstacles.empty(d), None
+        return Obstacles(np.array([o.center for o in obstacles], float), np.array([o.radius for o in obstacles], float)), None
+    shapes: list[Shape] = []
+    for k, o in enumerate(obstacles):
+        if isinstance(o, S.CircleObstacle | S.SphereObstacle):
+            if len(o.center) != d:
+                raise InvalidInputError(f"obstacle {k} ({o.type}) does not match the robot's {d}-D workspace")
+            shapes.append(Circle(o.center, o.radius) if d == 2 else Sphere(o.center, o.radius))
+        else:
+            shapes.append(_shape(robot, k, o))
+    return Scene(shapes, dim=d), None
 
 
 def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
     """The plan of a request; ``reuse``: answer from the solver's cache of recent plans when the
     same request was planned before (:func:`ftplan.solver.planning.cached_plan`)."""
     robot = build_robot(req.robot)
-    start = _check_target(robot, req.start, "start")
+    if (req.start is None) == (req.start_configuration is None):
+        raise InvalidInputError("give exactly one of start (a task point) and start_configuration (a joint state)")
+    start = None if req.start is None else _check_target(robot, req.start, "start")
     goal = _check_target(robot, req.goal, "goal")
     o = req.options
     opts = PlanOptions(
@@ -158,7 +207,9 @@ def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
         method=o.method, resolution_deg=o.resolution_deg,
     )
     planner = cached_plan if reuse else plan
-    return robot, planner(robot, start, goal, _obstacles(robot, req.obstacles), opts)
+    obstacles, allowed = _obstacles(robot, req)
+    theta0 = None if req.start_configuration is None else np.asarray(req.start_configuration, float)
+    return robot, planner(robot, start, goal, obstacles, opts, start_configuration=theta0, allowed=allowed)
 
 
 def plan_op(req: S.PlanRequest) -> S.PlanResponse:
@@ -201,23 +252,65 @@ def plan_workspace_figure_op(req: S.PlanRequest) -> S.PlanWorkspaceFigure:
     )
 
 
-def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse:
-    """The recovery of a failure on the plan of the request.  Stateless: the plan is re-planned on
-    every call; plans are deterministic, so this is the plan the plan operation answered, and the
-    solver's cache of recent plans makes the re-plan cheap (nothing per-robot is rebuilt either:
-    the compiled kinematics are cached per robot)."""
-    robot, p = _plan(req, reuse=True)
-    f = req.failure
+def _failure(robot: solver.Robot, f: S.Failure, what: str) -> tuple[int, float | np.ndarray]:
+    """(joint, at) or (joint, configuration) of a failure of the request; InvalidInputError names it."""
     if (f.at is None) == (f.configuration is None):
-        raise InvalidInputError("failure needs exactly one of 'at' (fraction of the nominal path) or 'configuration'")
+        raise InvalidInputError(f"{what} needs exactly one of 'at' (fraction of the nominal path) or 'configuration'")
     if f.joint >= robot.n:
-        raise InvalidInputError(f"failure joint {f.joint} does not exist: the robot has joints 0..{robot.n - 1}")
+        raise InvalidInputError(f"{what} joint {f.joint} does not exist: the robot has joints 0..{robot.n - 1}")
     if f.configuration is not None and len(f.configuration) != robot.n:
-        raise InvalidInputError(f"failure configuration needs n = {robot.n} joint values")
+        raise InvalidInputError(f"{what} configuration needs n = {robot.n} joint values")
+    return (f.joint, f.at) if f.at is not None else (f.joint, np.array(f.configuration, float))
+
+
+def _recovery_out(rec: Recovery) -> S.RecoveryResponse:
+    return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)
+
+
+def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse | S.RecoveriesResponse:
+    """The recovery of a failure (``failure``), or of each of several (``failures``, answered
+    ``{"recoveries": [...]}`` in order), on the plan of the request.  Stateless: the plan is
+    re-planned on every call; plans are deterministic, so this is the plan the plan operation
+    answered, and the solver's cache of recent plans makes the re-plan cheap (nothing per-robot is
+    rebuilt either: the compiled kinematics are cached per robot)."""
+    if (req.failure is None) == (req.failures is None):
+        raise InvalidInputError("give exactly one of failure and failures")
+    robot, p = _plan(req, reuse=True)
+    if req.failure is not None:
+        joint, where = _failure(robot, req.failure, "failure")
+    else:
+        failures = [_failure(robot, f, f"failures[{k}]") for k, f in enumerate(req.failures or [])]
     if p.status != STATUS_GUARANTEED:
         raise NotGuaranteedError(f"no recovery: the plan is not guaranteed ({p.status}: {p.reason})", status=p.status)
-    rec = recovery_path(p, f.joint, at=f.at, configuration=None if f.configuration is None else np.array(f.configuration))
-    return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)
+    if req.failure is not None:
+        if isinstance(where, np.ndarray):
+            rec = recovery_path(p, joint, configuration=where)
+        else:
+            rec = recovery_path(p, joint, at=where)
+        return _recovery_out(rec)
+    return S.RecoveriesResponse(recoveries=[_recovery_out(r) for r in recovery_paths(p, failures)])
+
+
+def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
+    """The ftplan obstacles of a MoveIt planning scene (YAML or JSON text,
+    :func:`ftplan.solver.scene.load_scene_text`), with the object id of each, the allowed collision
+    pairs and the frame (``ftplan scene``)."""
+    scene, allowed = load_scene_text(text)
+    out: list[S.BoxObstacle | S.SphereObstacle | S.CylinderObstacle] = []
+    for shape in scene.shapes:
+        if isinstance(shape, Box):
+            out.append(S.BoxObstacle(type="box", center=shape.center.tolist(), half_extents=shape.half_extents.tolist(),
+                                     orientation=shape.orientation.tolist()))
+        elif isinstance(shape, Cylinder):
+            out.append(S.CylinderObstacle(type="cylinder", center=shape.center.tolist(), radius=shape.radius, length=shape.length,
+                                          orientation=shape.orientation.tolist()))
+        elif isinstance(shape, Sphere):
+            out.append(S.SphereObstacle(type="sphere", center=shape.center.tolist(), radius=shape.radius))
+        else:  # pragma: no cover - scene_from_moveit makes boxes, spheres and cylinders only
+            raise InvalidInputError(f"unexpected shape {type(shape).__name__} in a MoveIt scene")
+    return S.SceneObstaclesResponse(
+        obstacles=out, names=list(scene.names), allowed_collisions=[list(p) for p in sorted(allowed)], frame=scene.frame
+    )
 
 
 #: time budget of each task point's approach in the simulated trajectory, seconds

@@ -218,7 +218,49 @@ class SphereObstacle(_Model):
     radius: Positive
 
 
-Obstacle = Annotated[CircleObstacle | SphereObstacle, Field(discriminator="type")]
+NonNegative = Annotated[Num, Field(allow_inf_nan=False, ge=0.0, le=MAX_COORD)]
+#: a quaternion [x, y, z, w] (normalised by the solver; the zero quaternion is refused)
+Quaternion = Annotated[list[Finite], Field(min_length=4, max_length=4, description="[x, y, z, w], normalised; default identity")]
+
+
+class BoxObstacle(_Model):
+    """A solid box: 3-D (``center`` [x, y, z], ``half_extents`` [hx, hy, hz], ``orientation``) or a
+    rectangle of a planar scene (``center`` [x, y], ``half_extents`` [hx, hy], ``angle`` in radians)."""
+
+    type: Literal["box"]
+    center: Annotated[list[Finite], Field(min_length=2, max_length=3)]
+    half_extents: Annotated[list[NonNegative], Field(min_length=2, max_length=3)]
+    orientation: Quaternion | None = Field(default=None, description="3-D boxes only")
+    angle: Angle | None = Field(default=None, description="2-D boxes only: radians, counter-clockwise from the x axis")
+
+
+class CylinderObstacle(_Model):
+    """A solid cylinder: ``length`` is the full height along its local z axis."""
+
+    type: Literal["cylinder"]
+    center: Annotated[list[Finite], Field(min_length=3, max_length=3)]
+    radius: NonNegative
+    length: NonNegative
+    orientation: Quaternion | None = None
+
+
+class CapsuleObstacle(_Model):
+    """A solid capsule: the points within ``radius`` of a core segment of ``length`` along the local z axis."""
+
+    type: Literal["capsule"]
+    center: Annotated[list[Finite], Field(min_length=3, max_length=3)]
+    radius: NonNegative
+    length: NonNegative
+    orientation: Quaternion | None = None
+
+
+Obstacle = Annotated[
+    CircleObstacle | SphereObstacle | BoxObstacle | CylinderObstacle | CapsuleObstacle, Field(discriminator="type")
+]
+#: most primitives a MoveIt scene of a plan request may hold
+MAX_SCENE_OBSTACLES = 2_000
+#: most failures of one recovery request
+MAX_FAILURES = 100
 
 
 class PlanOptionsModel(_Model):
@@ -236,9 +278,17 @@ class PlanOptionsModel(_Model):
 
 class PlanRequest(_Model):
     robot: RobotSpec
-    start: TaskVector
+    start: TaskVector | None = Field(default=None, description="start task point; exactly one of start and start_configuration")
+    start_configuration: Configuration | None = Field(
+        default=None, description="plan from this joint state (radians) instead of from start"
+    )
     goal: TaskVector
     obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
+    moveit_scene: dict | None = Field(
+        default=None,
+        description="a moveit_msgs/PlanningScene as a mapping (boxes, spheres, cylinders; its allowed collision matrix), "
+        f"instead of obstacles; at most {MAX_SCENE_OBSTACLES} primitives",
+    )
     options: PlanOptionsModel = PlanOptionsModel()
 
 
@@ -281,7 +331,10 @@ class Failure(_Model):
 
 
 class RecoveryRequest(PlanRequest):
-    failure: Failure
+    failure: Failure | None = Field(default=None, description="one failure; exactly one of failure and failures")
+    failures: Annotated[list[Failure], Field(min_length=1, max_length=MAX_FAILURES)] | None = Field(
+        default=None, description="several failures, answered {\"recoveries\": [...]} in order"
+    )
 
 
 class RecoveryResponse(BaseModel):
@@ -289,6 +342,19 @@ class RecoveryResponse(BaseModel):
     locked_value: float
     path: list[list[float]]
     goal_error: float = Field(description="task error of the last configuration, in the robot's length unit")
+
+
+class RecoveriesResponse(BaseModel):
+    recoveries: list[RecoveryResponse] = Field(description="one recovery per failure of the request, in order")
+
+
+class SceneObstaclesResponse(BaseModel):
+    """The ftplan obstacles of a MoveIt planning scene (``ftplan scene``)."""
+
+    obstacles: list[Obstacle]
+    names: list[str] = Field(description="the collision object id of each obstacle")
+    allowed_collisions: list[list[str]] = Field(description="name pairs the allowed collision matrix lets touch")
+    frame: str
 
 
 # ------------------------------------------------------------------------------ trajectories

@@ -1,4 +1,5 @@
-"""Collision geometry and sound motion checks for serial arms among round obstacles.
+"""Collision geometry and sound motion checks for serial arms among round obstacles (and, in
+the motion check, the shapes of :mod:`ftplan.solver.shapes`).
 
 Conventions
 -----------
@@ -25,14 +26,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InvalidInputError, InvalidShapeError
+from .shapes import Scene
 
 __all__ = [
     "Obstacles",
     "clearance",
+    "segment_clearance",
     "in_collision",
     "motion_bound",
     "MotionCheck",
     "segments_free",
+    "segments_free_by",
     "path_free",
     "planar_joint_points",
     "planar_lever_arms",
@@ -114,20 +118,38 @@ def _clearance_chunked(
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 3:
         raise InvalidShapeError(f"points must have shape (K, L+1, d), got {points.shape}", "points", "(K, L+1, d)", list(points.shape))
-    K, n_pts, d = points.shape
-    n_links = n_pts - 1
+    n_links = points.shape[1] - 1
+    rho = _link_radii_array(link_radii, max(n_links, 0))
+    first = 1 if skip_first_link else 0
+    if n_links - first <= 0:
+        return np.full(points.shape[0], np.inf)
+    return _segment_clearance(points[:, first:-1, :], points[:, first + 1 :, :], obstacles, rho[first:], chunk_elems)
+
+
+def segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, radii=None) -> np.ndarray:
+    """Signed clearance (K,) of K sets of L capsules among discs / balls (workspace units).
+
+    a, b: (K, L, d) core-segment ends of the capsules; radii: None (0), a scalar or (L,) capsule
+    radii.  Returns ``min_{l, p} dist([a_l, b_l], c_p) - r_p - rho_l`` (``+inf`` without obstacles
+    or capsules), computed as in :func:`clearance` (which is this function on consecutive joint
+    points, with identical arithmetic).
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.ndim != 3 or a.shape != b.shape:
+        raise InvalidShapeError(f"a and b must both have shape (K, L, d), got {a.shape} and {b.shape}", "b", list(a.shape), list(b.shape))
+    return _segment_clearance(a, b, obstacles, _link_radii_array(radii, a.shape[1]), _CHUNK_ELEMS)
+
+
+def _segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: np.ndarray, chunk_elems: int) -> np.ndarray:
+    """The chunked kernel of :func:`segment_clearance` (rho: (L,) radii)."""
+    K, Lp, d = a.shape
     out = np.full(K, np.inf)
     if len(obstacles) and obstacles.dim != d:
         raise InvalidShapeError(f"obstacles are {obstacles.dim}-D but points are {d}-D", "obstacles", d, obstacles.dim)
-    rho = _link_radii_array(link_radii, max(n_links, 0))
-    first = 1 if skip_first_link else 0
-    if K == 0 or n_links - first <= 0 or len(obstacles) == 0:
+    if K == 0 or Lp == 0 or len(obstacles) == 0:
         return out
-
-    a = points[:, first:-1, :]  # (K, L', d) link start points
-    ab = points[:, first + 1 :, :] - a  # (K, L', d) link vectors
-    rho = rho[first:]  # (L',)
-    Lp = a.shape[1]
+    ab = b - a  # (K, L', d) link vectors
     ab2 = np.sum(ab * ab, axis=-1)  # (K, L') squared link lengths
     with np.errstate(divide="ignore"):
         inv_ab2 = np.where(ab2 > 0.0, 1.0 / np.where(ab2 > 0.0, ab2, 1.0), 0.0)
@@ -253,8 +275,37 @@ def segments_free(
     theta_b: np.ndarray,
     points_fn: Callable[[np.ndarray], np.ndarray],
     lever_arms,
-    obstacles: Obstacles,
+    obstacles: Obstacles | Scene,
     link_radii=None,
+    max_step: float = np.radians(2.0),
+    min_piece: float = 1e-7,
+    max_evaluations: int = 2_000_000,
+) -> MotionCheck:
+    """Soundly check S straight joint-space segments of an arm polyline (``points_fn``) among
+    discs / balls (:func:`clearance`) or the shapes of a :class:`~ftplan.solver.shapes.Scene`
+    (its certified lower bound ``Scene.distance_lower_bound`` on the polyline's capsules): the
+    conservative advancement of :func:`segments_free_by` (its docstring has the lemma; a lower
+    bound of the clearance keeps it sound, see :mod:`ftplan.solver.shapes`)."""
+    if isinstance(obstacles, Scene):
+        scene = obstacles
+
+        def clearance_fn(th: np.ndarray) -> np.ndarray:
+            P = points_fn(th)
+            return scene.distance_lower_bound(P[:, :-1], P[:, 1:], link_radii)
+
+    else:
+
+        def clearance_fn(th: np.ndarray) -> np.ndarray:
+            return clearance(points_fn(th), obstacles, link_radii)
+
+    return segments_free_by(theta_a, theta_b, clearance_fn, lever_arms, max_step, min_piece, max_evaluations)
+
+
+def segments_free_by(
+    theta_a: np.ndarray,
+    theta_b: np.ndarray,
+    clearance_fn: Callable[[np.ndarray], np.ndarray],
+    lever_arms,
     max_step: float = np.radians(2.0),
     min_piece: float = 1e-7,
     max_evaluations: int = 2_000_000,
@@ -263,9 +314,11 @@ def segments_free(
 
     theta_a, theta_b: (S, n) segment ends in radians, already unwrapped: the motion
         is ``theta(t) = theta_a + t (theta_b - theta_a)``, t in [0, 1].
-    points_fn: thetas (K, n) -> (K, L+1, d) joint points.
+    clearance_fn: thetas (K, n) -> (K,) clearance, or a lower bound of it, that is
+        1-Lipschitz in the displacement bound: when no model point moves farther than D
+        between two configurations, their clearances differ by at most D (true of
+        :func:`clearance` and of ``ftplan.solver.planning.common.Environment.clearance``).
     lever_arms: (n,) see :func:`motion_bound`.
-    obstacles, link_radii: see :func:`clearance`.
     max_step: initial piece length, radians, inf-norm in joint space.
     min_piece: smallest piece length (radians, inf-norm) that may still be split.
     max_evaluations: configuration budget for the refinement (the initial samples
@@ -330,7 +383,7 @@ def segments_free(
             i1 = min(seg.shape[0], i0 + _EVAL_BLOCK)
             s = seg[i0:i1]
             th = theta_a[s] + t[i0:i1, None] * delta[s]
-            out[i0:i1] = clearance(points_fn(th), obstacles, link_radii)
+            out[i0:i1] = clearance_fn(th)
         return out
 
     # ---- initial uniform samples

@@ -10,7 +10,9 @@ Two methods, chosen by :attr:`PlanOptions.method`:
 - ``"auto"``: the surface first, the complete search when no surface is found although the
   necessary condition holds (planar three-joint arms).
 
-:func:`plan` dispatches, :func:`recovery_path` recovers from a locked joint (:mod:`.recovery`),
+:func:`plan` dispatches (obstacles: discs or a scene; from a task point or a joint state),
+:func:`recovery_path` recovers from a locked joint (:mod:`.recovery`), :func:`recovery_paths` from
+several,
 :func:`cached_plan` reuses one of the last plans for the same request.  The data are in
 :mod:`.types`.  Angles in radians, lengths in the robot's units.
 """
@@ -20,15 +22,19 @@ from __future__ import annotations
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Hashable
+from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from ..errors import InvalidInputError, TimeBudgetExceededError
+from ..errors import FtplanError, InvalidInputError, SolverFailedError, TimeBudgetExceededError
 from ..geometry import Obstacles
+from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
+from ..scene import AllowedPairs
+from ..shapes import Scene
 from . import complete
+from .common import Environment
 from .complete import plan_complete
 from .grid import Grid, Transversal
 from .pipeline import plan_surface
@@ -58,11 +64,30 @@ METHODS = ("surface", "complete", "auto")
 CACHE_SIZE = 8
 
 
-def plan(robot: Robot, start: np.ndarray, goal: np.ndarray, obstacles: Obstacles, options: PlanOptions | None = None) -> Plan:
+def plan(
+    robot: Robot,
+    start: np.ndarray | None,
+    goal: np.ndarray,
+    obstacles: Obstacles | Scene,
+    options: PlanOptions | None = None,
+    *,
+    start_configuration: np.ndarray | None = None,
+    allowed: AllowedPairs | None = None,
+) -> Plan:
     """A guaranteed failure-tolerant path from the task point ``start`` to ``goal`` (status
     ``guaranteed``), or the reason why not (``necessary_condition_failed``, ``no_failure_surface``),
-    by ``options.method``.  Raises :class:`InvalidInputError` for a robot without exactly one degree
-    of redundancy, obstacles of the wrong dimension or an unknown method,
+    by ``options.method``.
+
+    ``obstacles``: discs / balls or a :class:`~ftplan.solver.shapes.Scene` (planar arms: circles
+    and rectangles; spatial arms: spheres, boxes, cylinders, capsules); ``allowed``: name pairs
+    that may touch (a MoveIt allowed collision matrix, :class:`.common.Environment`).  Every proof
+    uses the clearance of :class:`.common.Environment` (obstacles and self-collision).
+    ``start_configuration`` (n,) [rad]: plan from this joint state instead of from ``start``
+    (pass ``start=None``; its task point is computed by forward kinematics); the necessary
+    condition is then checked for it alone.  Raises :class:`InvalidInputError` for a robot
+    without exactly one degree of redundancy, obstacles of the wrong dimension, an unknown method,
+    both or neither of ``start`` and ``start_configuration``, or a start configuration of the wrong
+    length, not finite, outside the joint limits or in collision (the message says which);
     :class:`UnreachableTargetError` for a start or goal outside the workspace and
     :class:`TimeBudgetExceededError` past ``options.time_limit_s``.  The result is deterministic
     (the same request gives the same plan, unless the time budget stops it) and is remembered for
@@ -70,27 +95,58 @@ def plan(robot: Robot, start: np.ndarray, goal: np.ndarray, obstacles: Obstacles
     options = options or PlanOptions()
     if robot.r != 1:
         raise InvalidInputError(f"failure-tolerant planning needs one degree of redundancy; this robot has r = {robot.r}")
-    if obstacles.dim != robot.dim and len(obstacles):
-        raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
+    env = Environment(robot, obstacles, allowed)
     if options.method not in METHODS:
         raise InvalidInputError(f"method must be 'surface', 'complete' or 'auto', got {options.method!r}")
+    theta0 = None if start_configuration is None else check_start_configuration(robot, start_configuration, env)
+    if (start is None) == (theta0 is None):
+        raise InvalidInputError("give exactly one of start (a task point) and start_configuration (a joint state)")
+    if theta0 is not None:
+        start = kinematics(robot).task_vector(theta0[None])[0]
     start = np.asarray(start, float)
     goal = np.asarray(goal, float)
     if options.method == "complete":
-        result = plan_complete(robot, start, goal, obstacles, options.resolution_deg, options.time_limit_s, options.step_deg)
+        if theta0 is not None:
+            raise InvalidInputError(
+                "the complete method plans from the start self-motion manifold; use method 'surface' with start_configuration"
+            )
+        result = plan_complete(robot, start, goal, env, options.resolution_deg, options.time_limit_s, options.step_deg)
     else:
-        result = _plan_surface_then_complete(robot, start, goal, obstacles, options)
-    _remember(_key(robot, start, goal, obstacles, options), result)
+        result = _plan_surface_then_complete(robot, start, goal, env, options, theta0)
+    _remember(_key(robot, start, goal, env, options, theta0), result)
     return result
 
 
-def _plan_surface_then_complete(robot: Robot, start: np.ndarray, goal: np.ndarray, obstacles: Obstacles, options: PlanOptions) -> Plan:
+def check_start_configuration(robot: Robot, theta: np.ndarray, env: Environment) -> np.ndarray:
+    """The start configuration (n,) [rad] as floats, or :class:`InvalidInputError` saying what is
+    wrong: the length, a non-finite entry, a joint outside its limits, or a collision (clearance
+    ``<= 0`` under :meth:`Environment.clearance`)."""
+    q = np.asarray(theta, dtype=float).reshape(-1)
+    if q.shape != (robot.n,):
+        raise InvalidInputError(f"start_configuration must have {robot.n} joint values (the robot's n), got {q.size}")
+    if not np.all(np.isfinite(q)):
+        raise InvalidInputError(f"start_configuration must be finite, got {q.tolist()}")
+    out = [i for i in range(robot.n) if robot.limited[i] and not (robot.lower[i] - 1e-9 <= q[i] <= robot.upper[i] + 1e-9)]
+    if out:
+        i = out[0]
+        raise InvalidInputError(
+            f"start_configuration joint {i} = {q[i]:.6g} rad is outside its limits [{robot.lower[i]:.6g}, {robot.upper[i]:.6g}]"
+        )
+    c = float(env.clearance(q[None])[0])
+    if not c > 0:
+        raise InvalidInputError(f"start_configuration is in collision (clearance {c:.6g} <= 0)")
+    return q
+
+
+def _plan_surface_then_complete(
+    robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions, theta0: np.ndarray | None = None
+) -> Plan:
     """The surface method; for ``method="auto"``, the complete search after ``no_failure_surface``
     (its answer when it is ``guaranteed`` or ``no_failure_surface``, carrying the surface attempt's
     figures in ``stats.surface``)."""
     deadline = time.perf_counter() + options.time_limit_s
-    surface_answer = plan_surface(robot, start, goal, obstacles, options, deadline)
-    if options.method != "auto" or surface_answer.status != STATUS_NO_SURFACE or not complete.supports(robot):
+    surface_answer = plan_surface(robot, start, goal, env, options, deadline, theta0)
+    if options.method != "auto" or surface_answer.status != STATUS_NO_SURFACE or theta0 is not None or not complete.supports(robot, env):
         return surface_answer
     remaining = deadline - time.perf_counter()
     if remaining <= 0:
@@ -100,7 +156,7 @@ def _plan_surface_then_complete(robot: Robot, start: np.ndarray, goal: np.ndarra
             stats=surface_answer.stats.to_dict(),
             timings_ms=dict(surface_answer.timings_ms),
         )
-    cp = plan_complete(robot, start, goal, obstacles, options.resolution_deg, remaining, options.step_deg)
+    cp = plan_complete(robot, start, goal, env, options.resolution_deg, remaining, options.step_deg)
     cp.stats.surface = surface_answer.stats.surface
     if cp.status in (STATUS_GUARANTEED, STATUS_NO_SURFACE):
         return cp
@@ -111,13 +167,50 @@ def recovery_path(plan: Plan, joint: int, at: float | None = None, configuration
     """The recovery after ``joint`` (0-based) locks at a point of the nominal path, given by ``at``
     (fraction in [0, 1] of its arc length) or by a ``configuration`` on it [rad]: a dense
     collision-free path with that joint constant to a goal configuration (:mod:`.recovery`).
-    Raises :class:`InvalidInputError` for a plan that is not guaranteed or a bad joint or point.
+    Raises :class:`InvalidInputError` for a plan that is not guaranteed or a bad joint or point,
+    and :class:`SolverFailedError` if a guaranteed plan ever fails to give a proven recovery (a
+    bug: the plan's proof covers every failure).
 
     A service that keeps no state re-plans before every recovery; plans are deterministic, so the
     re-plan (:func:`cached_plan`, usually a cache hit) gives the same path as the plan answer."""
-    if plan.complete is not None:
-        return recover_complete(plan, joint, at=at, configuration=configuration)
-    return recover_on_surface(plan, joint, at=at, configuration=configuration)
+    try:
+        if plan.complete is not None:
+            return recover_complete(plan, joint, at=at, configuration=configuration)
+        return recover_on_surface(plan, joint, at=at, configuration=configuration)
+    except FtplanError:
+        raise
+    except (ArithmeticError, IndexError, ValueError, np.linalg.LinAlgError) as exc:
+        raise SolverFailedError(
+            f"internal error: the recovery of joint {joint} failed ({type(exc).__name__}: {exc})", status="recovery"
+        ) from exc
+
+
+#: one failure of :func:`recovery_paths`: (joint, at) with ``at`` in [0, 1], or (joint, configuration (n,) [rad])
+Failure = tuple[int, "float | np.ndarray"]
+
+
+def recovery_paths(plan: Plan, failures: Sequence[Failure]) -> list[Recovery]:
+    """One :class:`Recovery` per failure, in order, on the one plan ``plan`` (a single planning
+    pass): each failure is ``(joint, at)`` (``at`` a number, the arc-length fraction) or ``(joint,
+    configuration)`` (a point of the nominal path, n values).  Each recovery equals
+    :func:`recovery_path` of the same failure.  Raises :class:`InvalidInputError` for a bad failure
+    (naming its index) and :class:`SolverFailedError` if a guaranteed plan fails to recover."""
+    out: list[Recovery] = []
+    for k, failure in enumerate(failures):
+        try:
+            joint, where = failure
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"failure {k} must be a (joint, at) or (joint, configuration) pair, got {failure!r}") from None
+        if isinstance(joint, bool) or not isinstance(joint, int | np.integer):
+            raise InvalidInputError(f"failure {k}: the joint must be an integer, got {joint!r}")
+        try:
+            if np.ndim(where) == 0:
+                out.append(recovery_path(plan, int(joint), at=float(where)))
+            else:
+                out.append(recovery_path(plan, int(joint), configuration=np.asarray(where, dtype=float)))
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"failure {k}: {exc.message}") from None
+    return out
 
 
 # ------------------------------------------------------------------------------- the cache
@@ -125,11 +218,13 @@ _CACHE: OrderedDict[Hashable, Plan] = OrderedDict()
 _CACHE_LOCK = threading.Lock()
 
 
-def _key(robot: Robot, start: np.ndarray, goal: np.ndarray, obstacles: Obstacles, options: PlanOptions) -> Hashable:
-    """The request key: robot, start, goal, obstacles and options, exactly (bytes of the arrays)."""
-    centers = np.asarray(obstacles.centers, float)
-    radii = np.asarray(obstacles.radii, float)
-    return (robot.key, start.tobytes(), goal.tobytes(), centers.shape, centers.tobytes(), radii.tobytes(), options)
+def _key(
+    robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions, theta0: np.ndarray | None = None
+) -> Hashable:
+    """The request key: robot, start (or start configuration), goal, obstacles with the allowed
+    pairs, and options, exactly (bytes of the arrays)."""
+    s = ("configuration", theta0.tobytes()) if theta0 is not None else start.tobytes()
+    return (robot.key, s, goal.tobytes(), env.key(), options)
 
 
 def _remember(key: Hashable, result: Plan) -> None:
@@ -141,20 +236,38 @@ def _remember(key: Hashable, result: Plan) -> None:
 
 
 def cached_plan(
-    robot: Robot, start: np.ndarray, goal: np.ndarray, obstacles: Obstacles, options: PlanOptions | None = None
+    robot: Robot,
+    start: np.ndarray | None,
+    goal: np.ndarray,
+    obstacles: Obstacles | Scene,
+    options: PlanOptions | None = None,
+    *,
+    start_configuration: np.ndarray | None = None,
+    allowed: AllowedPairs | None = None,
 ) -> Plan:
     """:func:`plan`, answered from the last :data:`CACHE_SIZE` plans when the same request (robot,
-    start, goal, obstacles, options, compared exactly) was planned before in this process.  Plans
-    are deterministic, so a hit is the plan a re-plan would give (its ``timings_ms`` are the
-    original's); the returned plan is shared: do not mutate it."""
+    start or start configuration, goal, obstacles, allowed pairs, options, compared exactly) was
+    planned before in this process.  Plans are deterministic, so a hit is the plan a re-plan would
+    give (its ``timings_ms`` are the original's); the returned plan is shared: do not mutate it."""
     options = options or PlanOptions()
-    key = _key(robot, np.asarray(start, float), np.asarray(goal, float), obstacles, options)
-    with _CACHE_LOCK:
-        hit = _CACHE.get(key)
-        if hit is not None:
-            _CACHE.move_to_end(key)
-            return hit
-    return plan(robot, start, goal, obstacles, options)
+    if start is not None and start_configuration is None:
+        env = Environment(robot, obstacles, allowed)
+        key = _key(robot, np.asarray(start, float), np.asarray(goal, float), env, options)
+        with _CACHE_LOCK:
+            hit = _CACHE.get(key)
+            if hit is not None:
+                _CACHE.move_to_end(key)
+                return hit
+    elif start is None and start_configuration is not None:
+        env = Environment(robot, obstacles, allowed)
+        theta0 = np.asarray(start_configuration, dtype=float).reshape(-1)
+        if theta0.shape == (robot.n,) and np.all(np.isfinite(theta0)):
+            with _CACHE_LOCK:
+                hit = _CACHE.get(_key(robot, np.zeros(0), np.asarray(goal, float), env, options, theta0))
+                if hit is not None:
+                    _CACHE.move_to_end(_key(robot, np.zeros(0), np.asarray(goal, float), env, options, theta0))
+                    return hit
+    return plan(robot, start, goal, obstacles, options, start_configuration=start_configuration, allowed=allowed)
 
 
 def clear_cache() -> None:
@@ -172,6 +285,8 @@ __all__ = [
     "STATUS_NC_FAILED",
     "STATUS_NO_SURFACE",
     "Arc",
+    "Environment",
+    "Failure",
     "CompleteData",
     "CompleteStats",
     "Grid",
@@ -196,4 +311,6 @@ __all__ = [
     "recover_complete",
     "recover_on_surface",
     "recovery_path",
+    "recovery_paths",
+    "check_start_configuration",
 ]

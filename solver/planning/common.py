@@ -1,4 +1,5 @@
-"""Helpers shared by the planners: clearances of configurations, the box lemma, polylines.
+"""Helpers shared by the planners: the one clearance of every proof (:class:`Environment`), the
+box lemma, polylines.
 
 The box lemma: ``lever_arms[i]`` bounds the distance from joint i's axis to any distal arm point,
 so a straight joint-space motion from a to b displaces no arm point by more than
@@ -13,9 +14,20 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..geometry import Obstacles, clearance
+from ..errors import InvalidInputError
+from ..geometry import MotionCheck, Obstacles, clearance, segment_clearance, segments_free_by
 from ..kinematics import joint_points, kinematics
 from ..robots import Robot
+from ..robots.base import CollisionModel
+from ..scene import AllowedPairs
+from ..shapes import Circle, Scene, Sphere, segment_segment_distance
+
+#: configurations per block of the self-collision distances
+_SELF_BLOCK = 8192
+#: refinement rounds of the scene's box and cylinder distance bounds: at most |b - a| / (16 * 4**2)
+#: below the true distance (``shapes.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
+#: bound keeps every proof sound and costs about 40 % less than the default four rounds
+SCENE_ROUNDS = 2
 
 
 def points_fn(robot: Robot) -> Callable[[np.ndarray], np.ndarray]:
@@ -29,12 +41,122 @@ def link_radii(robot: Robot) -> np.ndarray | None:
     return robot.segment_radii()
 
 
-def clearances(robot: Robot, thetas: np.ndarray, obstacles: Obstacles) -> np.ndarray:
-    """(K, n) configurations -> (K,) clearance [length] of the arm to the obstacles (> 0: free;
-    infinite without obstacles)."""
-    if len(obstacles) == 0:
-        return np.full(len(thetas), np.inf)
-    return clearance(joint_points(robot, thetas), obstacles, link_radii(robot))
+class Environment:
+    """A robot's collision model among the obstacles of a plan: the clearance of every proof.
+
+    ``obstacles``: discs / balls (:class:`~ftplan.solver.geometry.Obstacles`) or the shapes of a
+    :class:`~ftplan.solver.shapes.Scene` (a scene of circles or spheres only, without allowed
+    collisions, is taken as discs / balls); ``allowed``: pairs of names (a link of
+    :meth:`~ftplan.solver.robots.base.Robot.collision_model` and a scene object's name, or two
+    links) that may touch, as read from a MoveIt allowed collision matrix.
+
+    The clearance of a configuration theta [length] is
+
+        c(theta) = min(c_obs(theta), c_self(theta) / 2),
+
+    ``c_obs`` the clearance of the model's capsules to the obstacles (discs / balls: signed,
+    :func:`~ftplan.solver.geometry.clearance`; scenes: the certified lower bound
+    ``Scene.distance_lower_bound``) and ``c_self = min over the checked pairs (a, b) of
+    dist(segment_a, segment_b) - r_a - r_b`` (exact, ``segment_segment_distance``).  Positive
+    means free.  Why the half: the lever arms bound the displacement of every model point by
+    ``D = sum_i lever_i |dtheta_i|`` (``motion_bound``).  A distance from a moving set to a fixed
+    obstacle changes by at most D, so ``c_obs`` is 1-Lipschitz in D; a distance between two
+    moving sets changes by at most ``D + D = 2 D`` (each set moves by at most D), so ``c_self / 2``
+    is 1-Lipschitz in D.  The minimum of 1-Lipschitz functions is 1-Lipschitz, so the lemma of
+    ``geometry.segments_free_by`` (``c0 + c1 > D`` proves a piece free) and the box lemma hold for c
+    unchanged; c > 0 iff ``c_obs > 0`` and ``c_self > 0``, so "free" keeps its meaning.
+    """
+
+    def __init__(self, robot: Robot, obstacles: Obstacles | Scene, allowed: AllowedPairs | None = None) -> None:
+        if len(obstacles) and obstacles.dim != robot.dim:
+            raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
+        allowed = frozenset() if allowed is None else frozenset(allowed)
+        model: CollisionModel = robot.collision_model()
+        if isinstance(obstacles, Scene) and not allowed and all(isinstance(s, Circle | Sphere) for s in obstacles.shapes):
+            obstacles = Obstacles(
+                np.array([s.center for s in obstacles.shapes]).reshape(-1, robot.dim), np.array([s.radius for s in obstacles.shapes])
+            )
+        self.robot = robot
+        self.obstacles: Obstacles | Scene = obstacles
+        self.allowed: frozenset[tuple[str, str]] = allowed
+        self.radius = np.asarray(model.radius, dtype=float)
+        pairs = np.asarray(model.pairs, dtype=np.int64).reshape(-1, 2)
+        keep = [tuple(sorted((model.link[i], model.link[j]))) not in allowed for i, j in pairs]
+        self.pairs = pairs[np.asarray(keep, dtype=bool)] if len(pairs) else pairs
+        self.skip: np.ndarray | None = None
+        if isinstance(obstacles, Scene) and allowed:
+            skip = np.array([[tuple(sorted((lk, nm))) in allowed for nm in obstacles.names] for lk in model.link], dtype=bool)
+            self.skip = skip.reshape(len(model.link), len(obstacles)) if skip.any() else None
+        self._polyline = type(robot).collision_segments is Robot.collision_segments
+
+    def __len__(self) -> int:
+        """Obstacles plus checked self-collision pairs (0: every configuration is free)."""
+        return len(self.obstacles) + len(self.pairs)
+
+    @property
+    def dim(self) -> int:
+        return self.robot.dim
+
+    def discs(self) -> Obstacles | None:
+        """The obstacles as discs / balls when the clearance is theirs alone (no self pairs), else None."""
+        return self.obstacles if isinstance(self.obstacles, Obstacles) and not len(self.pairs) else None
+
+    def key(self) -> tuple:
+        """Exact identity of the obstacles and allowed pairs (for the plan cache)."""
+        obs = self.obstacles
+        if isinstance(obs, Obstacles):
+            return ("discs", obs.centers.shape, obs.centers.tobytes(), obs.radii.tobytes(), tuple(sorted(self.allowed)))
+        parts = []
+        for name, s in zip(obs.names, obs.shapes):
+            names = ("center", "radius", "half_extents", "length", "orientation", "angle")
+            fields = [np.asarray(getattr(s, f), float).tobytes() for f in names if hasattr(s, f)]
+            parts.append((type(s).__name__, name, *fields))
+        return ("scene", obs.dim, tuple(parts), tuple(sorted(self.allowed)))
+
+    def clearance(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) configurations [rad] -> (K,) clearance c [length] (class docstring; ``+inf`` with
+        nothing to check)."""
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        K = thetas.shape[0]
+        if len(self) == 0:
+            return np.full(K, np.inf)
+        obs = self.obstacles
+        if self._polyline and isinstance(obs, Obstacles) and not len(self.pairs):
+            return clearance(joint_points(self.robot, thetas), obs, link_radii(self.robot))  # the fast path
+        seg = self.robot.collision_segments(thetas)  # (K, E, 2, d)
+        a, b = seg[:, :, 0], seg[:, :, 1]
+        if isinstance(obs, Obstacles):
+            out = segment_clearance(a, b, obs, self.radius)
+        else:
+            out = obs.distance_lower_bound(a, b, self.radius, rounds=SCENE_ROUNDS, skip=self.skip)
+        if len(self.pairs):
+            out = np.minimum(out, 0.5 * self.self_clearance(seg))
+        return out
+
+    def self_clearance(self, seg: np.ndarray) -> np.ndarray:
+        """(K, E, 2, d) element segments -> (K,) ``min over pairs of dist - r_a - r_b`` (+inf without pairs)."""
+        K = seg.shape[0]
+        out = np.full(K, np.inf)
+        if not len(self.pairs):
+            return out
+        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        rr = self.radius[i] + self.radius[j]
+        for k0 in range(0, K, _SELF_BLOCK):
+            s = seg[k0 : k0 + _SELF_BLOCK]
+            d = segment_segment_distance(s[:, i, 0], s[:, i, 1], s[:, j, 0], s[:, j, 1])
+            out[k0 : k0 + _SELF_BLOCK] = np.min(d - rr, axis=1)
+        return out
+
+    def segments_free(self, theta_a: np.ndarray, theta_b: np.ndarray, max_step: float = math.radians(2.0)) -> MotionCheck:
+        """The sound motion check (:func:`ftplan.solver.geometry.segments_free_by`) of the straight
+        joint-space segments theta_a -> theta_b (S, n) [rad] under :meth:`clearance`."""
+        return segments_free_by(theta_a, theta_b, self.clearance, kinematics(self.robot).lever_arms, max_step=max_step)
+
+
+def clearances(robot: Robot, thetas: np.ndarray, env: Environment) -> np.ndarray:
+    """(K, n) configurations -> (K,) clearance [length] (> 0: free; infinite with nothing to check):
+    :meth:`Environment.clearance` of ``env`` (built for ``robot``)."""
+    return env.clearance(thetas)
 
 
 def box_free(robot: Robot, corners: np.ndarray, corner_clear: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ Method
    otherwise a breadth-first search over 26 neighbours (wrap-aware) gives a cell path.  The nominal
    path ``theta_s -> centres -> theta_g`` is shortened greedily by straight shortcuts that stay in F
    (checked exactly: every piece of the segment between grid planes lies in a cell of F), densified
-   to ``step_deg``, and re-checked with :func:`ftplan.solver.geometry.segments_free`.
+   to ``step_deg``, and re-checked with :meth:`ftplan.solver.planning.common.Environment.segments_free`.
 
 Why every failure, anywhere on the path, can be recovered (soundness between grid values)
 ------------------------------------------------------------------------------------------
@@ -77,11 +77,11 @@ import time
 import numpy as np
 
 from ..errors import InvalidInputError, SolverFailedError, TimeBudgetExceededError
-from ..geometry import Obstacles, segments_free
-from ..kinematics import joint_points, kinematics
+from ..geometry import Obstacles
+from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
-from .common import clearances, densify, link_radii
+from .common import Environment, clearances, densify
 from .grid import Grid, Transversal, bfs, label, make_grid, occupancy, shortcut, unwrap_cells
 from .steps import manifold
 from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, CompleteData, CompleteStats, Plan, PlanOptions, PlanStats, Status
@@ -201,24 +201,31 @@ def _chord_sag(robot: Robot, comps: list[np.ndarray], closed: list[bool], xp: np
     return float(d.max()) if len(d) else 0.0
 
 
-def supports(robot: Robot) -> bool:
-    """Whether :func:`plan_complete` handles this robot (planar 3R, tip position task)."""
-    return robot.dim == 2 and robot.n == 3 and robot.task == "position"
+def supports(robot: Robot, env: Environment | None = None) -> bool:
+    """Whether :func:`plan_complete` handles this robot (planar 3R, tip position task) among these
+    obstacles (discs only, no self-collision pairs: :meth:`Environment.discs`)."""
+    return robot.dim == 2 and robot.n == 3 and robot.task == "position" and (env is None or env.discs() is not None)
 
 
-def _check_robot(robot: Robot, obstacles: Obstacles) -> None:
+def _check_robot(robot: Robot, env: Environment) -> Obstacles:
+    """The discs of ``env`` after checking that the complete method handles the robot and them."""
     if robot.r != 1:
         raise InvalidInputError(f"failure-tolerant planning needs one degree of redundancy; this robot has r = {robot.r}")
     if not supports(robot):
         raise InvalidInputError("the complete method supports planar three-joint arms with a position task")
-    if len(obstacles) and obstacles.dim != robot.dim:
-        raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
+    discs = env.discs()
+    if discs is None:
+        raise InvalidInputError(
+            "the complete method handles circular obstacles only: its occupancy grid uses the closed-form distance of a "
+            "link to a disc; plan among rectangles with the surface method"
+        )
+    return discs
 
 
 def _result(
     robot: Robot,
     goal: np.ndarray,
-    obstacles: Obstacles,
+    env: Environment,
     options: PlanOptions,
     status: Status,
     reason: str,
@@ -231,9 +238,9 @@ def _result(
     slice, not a box around the path)."""
     if path is None:
         empty = np.zeros((0, robot.n))
-        return Plan(status, reason, None, None, empty, empty.copy(), None, None, stats, timings, robot, goal, obstacles, options)
+        return Plan(status, reason, None, None, empty, empty.copy(), None, None, stats, timings, robot, goal, env, options)
     return Plan(
-        status, reason, path[0].copy(), path[-1].copy(), path, path[-1:].copy(), None, None, stats, timings, robot, goal, obstacles, options,
+        status, reason, path[0].copy(), path[-1].copy(), path, path[-1:].copy(), None, None, stats, timings, robot, goal, env, options,
         complete=data,
     )
 
@@ -242,15 +249,17 @@ def plan_complete(
     robot: Robot,
     start: np.ndarray,
     goal: np.ndarray,
-    obstacles: Obstacles,
+    obstacles: Obstacles | Environment,
     resolution_deg: float = 2.0,
     time_limit_s: float = 10.0,
     step_deg: float = 2.0,
 ) -> Plan:
     """Resolution-complete failure-tolerant plan (module docstring).  Status ``guaranteed``
     (path, recovery data), ``necessary_condition_failed`` (no collision-free configuration on M_s
-    or on M_g) or ``no_failure_surface`` (no failure-tolerant path exists at this resolution)."""
-    _check_robot(robot, obstacles)
+    or on M_g) or ``no_failure_surface`` (no failure-tolerant path exists at this resolution).
+    ``obstacles``: discs, or an :class:`Environment` of discs without self-collision pairs."""
+    env = obstacles if isinstance(obstacles, Environment) else Environment(robot, obstacles)
+    discs = _check_robot(robot, env)
     if not (math.isfinite(resolution_deg) and 0.25 <= resolution_deg <= 30):
         raise InvalidInputError(f"resolution_deg must be in [0.25, 30], got {resolution_deg}")
     grid = make_grid(robot, resolution_deg)
@@ -288,17 +297,16 @@ def plan_complete(
 
     def done(status: Status, reason: str, path: np.ndarray | None = None, data: CompleteData | None = None) -> Plan:
         timings["total"] = (time.perf_counter() - t0) * 1e3
-        return _result(robot, goal, obstacles, options, status, reason, PlanStats("complete", complete=stats), timings, path, data)
+        return _result(robot, goal, env, options, status, reason, PlanStats("complete", complete=stats), timings, path, data)
 
     # collision-free samples of the manifolds (point check, as the surface method's step 2)
-    radii = link_radii(robot)
-    if not np.any(clearances(robot, S_s, obstacles) > 0):
+    if not np.any(clearances(robot, S_s, env) > 0):
         return done(STATUS_NC_FAILED, "no collision-free configuration on the start self-motion manifold")
-    if not np.any(clearances(robot, S_g, obstacles) > 0):
+    if not np.any(clearances(robot, S_g, env) > 0):
         return done(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold")
     check_time("manifolds")
 
-    free = occupancy(robot, grid, obstacles, margin)
+    free = occupancy(robot, grid, discs, margin)
     t2 = time.perf_counter()
     timings["occupancy"] = (t2 - t1) * 1e3
     stats.free_fraction = float(free.mean())
@@ -376,7 +384,7 @@ def plan_complete(
     V = np.vstack([theta_s, grid.centers(U), theta_g])
     V = shortcut(grid, F, V)
     path = densify(V, step_deg * DEG)
-    chk = segments_free(path[:-1], path[1:], lambda th: joint_points(robot, th), lever, obstacles, radii)
+    chk = env.segments_free(path[:-1], path[1:])
     if len(path) > 1 and not chk.free.all():  # pragma: no cover - F cells are free boxes
         raise SolverFailedError("internal error: the complete path is not proven collision-free", status="complete")
     stats.path_cells = int(len(cells))

@@ -22,10 +22,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import Obstacles
 from ..kinematics import kinematics
 from ..manifolds import DEG, SelfMotion
 from ..robots import Robot
+from .common import Environment
 from .surface import SurfaceFound, chords_free
 from .types import Arc, PlanOptions, Surface, SurfaceStats
 
@@ -85,7 +85,7 @@ def trivial_plan(
     starts: np.ndarray,
     arcs: list[Arc],
     mg: SelfMotion,
-    obstacles: Obstacles,
+    env: Environment,
     options: PlanOptions,
     stats: SurfaceStats,
 ) -> tuple[SurfaceFound | None, str]:
@@ -107,7 +107,7 @@ def trivial_plan(
         if not len(keep):
             continue
         tried += len(keep)
-        proven = chords_free(robot, S[keep], P[keep], mg.xp, obstacles)
+        proven = chords_free(robot, S[keep], P[keep], mg.xp, env)
         unproven = int(np.argmax(proven)) if proven.any() else len(keep)
         stats.paths_tried += unproven + (1 if proven.any() else 0)
         stats.pairs_tried += unproven + (1 if proven.any() else 0)

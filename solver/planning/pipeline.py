@@ -21,11 +21,11 @@ import time
 import numpy as np
 
 from ..errors import TimeBudgetExceededError
-from ..geometry import Obstacles
 from ..manifolds import SelfMotion
 from ..robots import Robot
 from . import near
-from .steps import candidate_pairs, manifolds, nc_figures, necessary_condition, obstacle_free_parts
+from .common import Environment
+from .steps import candidate_pairs, given_start_reason, manifold, manifolds, nc_figures, necessary_condition, obstacle_free_parts
 from .surface import SurfaceFound, sufficient_condition
 from .types import (
     STATUS_GUARANTEED,
@@ -68,7 +68,7 @@ def manifold_stats(ms: SelfMotion, mg: SelfMotion) -> SurfaceStats:
 def _result(
     robot: Robot,
     goal: np.ndarray,
-    obstacles: Obstacles,
+    env: Environment,
     options: PlanOptions,
     status: Status,
     reason: str,
@@ -81,7 +81,7 @@ def _result(
     pstats = PlanStats("surface", surface=stats)
     if found is None:
         empty = np.zeros((0, robot.n))
-        return Plan(status, reason, None, None, empty, empty.copy(), None, None, pstats, clock.ms, robot, goal, obstacles, options)
+        return Plan(status, reason, None, None, empty, empty.copy(), None, None, pstats, clock.ms, robot, goal, env, options)
     surface: Surface = found.surface
     theta_s = found.theta_s
     V = surface.vertices
@@ -91,24 +91,37 @@ def _result(
     stats.gamma_g_length_deg = found.arc.lap_length_deg(closing=False)
     stats.window_length_deg = found.window_length_deg
     return Plan(
-        status, reason, theta_s.copy(), path[-1].copy(), path, surface.nodes, box, surface, pstats, clock.ms, robot, goal, obstacles, options
+        status, reason, theta_s.copy(), path[-1].copy(), path, surface.nodes, box, surface, pstats, clock.ms, robot, goal, env, options
     )
 
 
 def plan_surface(
-    robot: Robot, start: np.ndarray, goal: np.ndarray, obstacles: Obstacles, options: PlanOptions, deadline: float
+    robot: Robot,
+    start: np.ndarray,
+    goal: np.ndarray,
+    env: Environment,
+    options: PlanOptions,
+    deadline: float,
+    start_configuration: np.ndarray | None = None,
 ) -> Plan:
     """The surface method: a guaranteed plan (status ``guaranteed``, with its surface), or
-    ``necessary_condition_failed`` / ``no_failure_surface`` with the reason.  Raises
+    ``necessary_condition_failed`` / ``no_failure_surface`` with the reason.  With a
+    ``start_configuration`` (validated, collision-free; ``start`` is its task point) M_s holds
+    that configuration only: the plan starts there and the necessary condition is checked for it
+    alone (the statistics count it as one M_s sample of length 0).  Raises
     :class:`UnreachableTargetError` for a start or goal outside the workspace and
     :class:`TimeBudgetExceededError` (carrying the partial ``stats`` and ``timings_ms``) when the
     pair search passes ``deadline`` (``time.perf_counter()`` seconds)."""
     clock = _Clock()
-    ms, mg = manifolds(robot, start, goal, options.step_deg)
+    ms: SelfMotion | None = None
+    if start_configuration is None:
+        ms, mg = manifolds(robot, start, goal, options.step_deg)
+    else:
+        mg = manifold(robot, goal, "goal", options.step_deg)
     clock.lap("manifolds")
-    parts = obstacle_free_parts(robot, ms, mg, obstacles)
+    parts = obstacle_free_parts(robot, ms, mg, env, start_configuration)
     clock.lap("obstacle_free")
-    stats = manifold_stats(ms, mg)
+    stats = manifold_stats(ms, mg) if ms is not None else SurfaceStats(Mg_length_deg=mg.total_length_deg, Ms_samples=1)
     stats.Ms_obstacle_free_fraction = parts.ms_free_fraction
     stats.Mg_obstacle_free_fraction = parts.mg_free_fraction
     starts, arcs = parts.starts, parts.arcs
@@ -121,12 +134,16 @@ def plan_surface(
     stats.Ms_nc_fraction, stats.nc_arcs, stats.gamma_g_nc_length_deg = fig.ms_nc_fraction, fig.nc_arcs, fig.gamma_g_nc_length_deg
 
     def finish(status: Status, reason: str, found: SurfaceFound | None = None) -> Plan:
-        return _result(robot, goal, obstacles, options, status, reason, stats, clock, found)
+        return _result(robot, goal, env, options, status, reason, stats, clock, found)
 
+    if not len(starts) and start_configuration is not None:
+        return finish(STATUS_NC_FAILED, "the given start configuration is in collision")
     if not len(starts):
         return finish(STATUS_NC_FAILED, "no collision-free configuration on the start self-motion manifold")
     if not arcs:
         return finish(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold")
+    if not nc.any() and start_configuration is not None:
+        return finish(STATUS_NC_FAILED, given_start_reason(robot, starts[0], arcs))
     if not nc.any():
         return finish(
             STATUS_NC_FAILED,
@@ -135,13 +152,13 @@ def plan_surface(
         )
     if near.may_apply(robot, start, goal, options.step_deg):
         trial = SurfaceStats()  # a trivial attempt that fails leaves the surface search's figures as they were
-        found, reason = near.trivial_plan(robot, starts[nc.any(axis=1)], arcs, mg, obstacles, options, trial)
+        found, reason = near.trivial_plan(robot, starts[nc.any(axis=1)], arcs, mg, env, options, trial)
         if found is not None:
             stats.pairs_tried, stats.paths_tried, stats.rejections = trial.pairs_tried, trial.paths_tried, trial.rejections
             return finish(STATUS_GUARANTEED, reason, found)
     pairs = candidate_pairs(robot, starts, arcs, nc)
     try:
-        found = sufficient_condition(robot, starts, arcs, pairs, mg.xp, obstacles, options, stats, deadline)
+        found = sufficient_condition(robot, starts, arcs, pairs, mg.xp, env, options, stats, deadline)
     except TimeBudgetExceededError as exc:
         clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
         exc.data.update(stats=stats.to_dict(), timings_ms=dict(clock.ms))

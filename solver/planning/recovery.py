@@ -10,7 +10,8 @@ collision-free path with that joint constant to a goal configuration (radians).
   cells of the failure cell's layer to a goal configuration with ``theta_j = v``.
 
 Every recovery is re-checked with the sound motion check
-:func:`ftplan.solver.geometry.segments_free` before it is returned.
+:meth:`ftplan.solver.planning.common.Environment.segments_free` (the plan's clearance) before it
+is returned.
 """
 
 from __future__ import annotations
@@ -20,10 +21,9 @@ import math
 import numpy as np
 
 from ..errors import InvalidInputError, SolverFailedError
-from ..geometry import segments_free
 from ..kinematics import kinematics
 from ..manifolds import DEG, polish
-from .common import densify, link_radii, nearest_on_path, point_on_path, points_fn
+from .common import densify, nearest_on_path, point_on_path
 from .grid import bfs, containing_cells, label, shortcut, unwrap_cells
 from .types import STATUS_GUARANTEED, Plan, Recovery, Surface
 
@@ -50,8 +50,7 @@ def _on_path(path: np.ndarray, q: np.ndarray) -> tuple[int, float]:
 def _proven(plan: Plan, dense: np.ndarray) -> None:
     """Raise unless the dense recovery path is proven collision-free (a defensive re-check: the
     plan's proof already covers it)."""
-    robot = plan.robot
-    chk = segments_free(dense[:-1], dense[1:], points_fn(robot), kinematics(robot).lever_arms, plan.obstacles, link_radii(robot))
+    chk = plan.environment.segments_free(dense[:-1], dense[1:])
     if len(dense) > 1 and not chk.free.all():
         raise SolverFailedError("internal error: the recovery path is not proven collision-free", status="recovery")
 

@@ -21,11 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import UnreachableTargetError
-from ..geometry import Obstacles
+from ..errors import InvalidInputError, UnreachableTargetError
 from ..manifolds import Component, SelfMotion, self_motion
 from ..robots import Robot, joint_difference
-from .common import clearances
+from .common import Environment, clearances
 from .types import Arc
 
 #: a candidate pair: (window length along gamma_g [rad], start sample index, arc index, window (lo, hi) in sample positions)
@@ -61,16 +60,24 @@ class FreeParts:
     mg_free_fraction: float
 
 
-def obstacle_free_parts(robot: Robot, ms: SelfMotion, mg: SelfMotion, obstacles: Obstacles) -> FreeParts:
-    """Step 2: the collision-free samples of M_s and the maximal collision-free arcs of M_g."""
-    S = np.concatenate([c.samples for c in ms.components])
-    cs = clearances(robot, S, obstacles)
+def obstacle_free_parts(
+    robot: Robot, ms: SelfMotion | None, mg: SelfMotion, env: Environment, start_configuration: np.ndarray | None = None
+) -> FreeParts:
+    """Step 2: the collision-free samples of M_s and the maximal collision-free arcs of M_g.  With a
+    ``start_configuration`` (n,) [rad] M_s is that configuration alone (``ms`` is not used)."""
+    if start_configuration is not None:
+        S = np.asarray(start_configuration, dtype=float).reshape(1, robot.n)
+    else:
+        if ms is None:
+            raise InvalidInputError("obstacle_free_parts needs the start self-motion manifold or a start configuration")
+        S = np.concatenate([c.samples for c in ms.components])
+    cs = clearances(robot, S, env)
     free_s = cs > 0
     arcs: list[Arc] = []
     n_free_g = n_g = 0
     for comp in mg.components:
         U = comp.unwrapped(robot)
-        cg = clearances(robot, comp.samples, obstacles)
+        cg = clearances(robot, comp.samples, env)
         free = cg > 0
         n_g += len(free)
         n_free_g += int(free.sum())
@@ -129,13 +136,20 @@ def lifts(robot: Robot, lo: float, hi: float, value: float, i: int) -> np.ndarra
 
 
 def necessary_condition(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.ndarray:
-    """(S, A) bool: start sample s meets every failure hyperplane on arc a (eq. (6) of 002).
+    """(S, A) bool: start sample s meets every failure hyperplane on arc a (eq. (6) of 002):
+    :func:`hyperplanes_met` for every joint."""
+    return hyperplanes_met(robot, starts, arcs).all(axis=2)
+
+
+def hyperplanes_met(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.ndarray:
+    """(S, A, n) bool: the failure hyperplane ``H_i(theta_s) = {theta_i = theta_s,i}`` of start
+    sample s meets arc a.
 
     On the sampled curve: joint i's hyperplane meets the arc iff ``theta_s,i`` (or a lift
     ``theta_s,i + 2 pi k`` for a continuous joint) lies within the arc's range of ``theta_i``
     (the polyline is continuous, so its range is exactly the set of values it crosses); for a
     window of one lap, the range is that of one lap."""
-    out = np.ones((len(starts), len(arcs)), dtype=bool)
+    out = np.ones((len(starts), len(arcs), robot.n), dtype=bool)
     two_pi = 2 * math.pi
     for a, arc in enumerate(arcs):
         lap = arc.samples[: arc.lap + (0 if not arc.closed_loop else 1)]
@@ -148,8 +162,26 @@ def necessary_condition(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np
                 ok = (v - lo[i]) % two_pi <= hi[i] - lo[i]
             else:
                 ok = (v >= lo[i]) & (v <= hi[i])
-            out[:, a] &= ok
+            out[:, a, i] = ok
     return out
+
+
+def given_start_reason(robot: Robot, theta_s: np.ndarray, arcs: list[Arc]) -> str:
+    """Why the necessary condition fails from the one given start configuration ``theta_s`` [rad]:
+    the joints whose failure hyperplane meets no free goal arc, or, when every such hyperplane
+    meets some arc, that no single arc meets them all."""
+    met = hyperplanes_met(robot, np.asarray(theta_s, float)[None], arcs)[0]  # (A, n)
+    never = [i for i in range(robot.n) if not met[:, i].any()]
+    if never:
+        locks = ", ".join(f"joint {j} locked at {float(theta_s[j]):.6g} rad" for j in never)
+        return (
+            f"from the given start configuration, {locks} cannot reach the goal: its failure hyperplane meets no "
+            "collision-free part of the goal self-motion manifold (002, eq. (6))"
+        )
+    return (
+        "from the given start configuration, every failure hyperplane meets a collision-free part of the goal "
+        "self-motion manifold, but no single collision-free part meets them all (002, eq. (6))"
+    )
 
 
 def crossings(robot: Robot, values: np.ndarray, level: float, i: int) -> list[tuple[float, int]]:

@@ -28,8 +28,9 @@ Each triangle of S lies in the box of its three corners; it is proven free by th
 test fails but no corner touches an obstacle (conservative advancement in two dimensions).  The far
 edge is joined to the manifold by the short locked-joint correction, proven free by
 :func:`corrections_free` (a clearance lower bound along each chord against the size of the
-corrections).  Paths are checked with :func:`ftplan.solver.geometry.segments_free` (the
-one-dimensional version of the same lemma).
+corrections).  Paths are checked with :meth:`ftplan.solver.planning.common.Environment.segments_free` (the
+one-dimensional version of the same lemma).  Every proof uses the one clearance of
+:class:`~ftplan.solver.planning.common.Environment` (obstacles, scenes and self-collision).
 """
 
 from __future__ import annotations
@@ -41,11 +42,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import TimeBudgetExceededError
-from ..geometry import Obstacles, segments_free
 from ..kinematics import kinematics
 from ..manifolds import DEG, polish
 from ..robots import Robot
-from .common import box_free, clearances, link_radii, points_fn
+from .common import Environment, box_free, clearances
 from .steps import Pair, crossings
 from .types import Arc, PlanOptions, Surface, SurfaceStats
 
@@ -144,14 +144,14 @@ def _quadratic_candidates(theta_s: np.ndarray, g: np.ndarray, U: np.ndarray, t: 
     return P[dense] if dense.any() else None
 
 
-def _paths_free(robot: Robot, P: np.ndarray, obstacles: Obstacles, step: float, C: np.ndarray | None = None) -> np.ndarray:
+def _paths_free(robot: Robot, P: np.ndarray, env: Environment, step: float, C: np.ndarray | None = None) -> np.ndarray:
     """(B, T, n) polylines -> (B,) proven free.  With the vertex clearances ``C`` (B, T) known, a
     segment is proven at once when ``c_a + c_b > sum_i lever_i |b_i - a_i|`` (the lemma of
     :func:`ftplan.solver.geometry.segments_free`); only the others are refined by conservative advancement."""
     B, T, n = P.shape
     if C is None:
-        C = clearances(robot, P.reshape(-1, n), obstacles).reshape(B, T)
-    if not np.all(np.isfinite(C)):  # no obstacles
+        C = clearances(robot, P.reshape(-1, n), env).reshape(B, T)
+    if np.all(C == np.inf):  # nothing to collide with
         return np.ones(B, dtype=bool)
     lever = kinematics(robot).lever_arms
     d = np.abs(np.diff(P, axis=1)) @ lever  # (B, T-1) motion bounds
@@ -161,12 +161,12 @@ def _paths_free(robot: Robot, P: np.ndarray, obstacles: Obstacles, step: float, 
     if len(todo):
         a = P[todo[:, 0], todo[:, 1]]
         b = P[todo[:, 0], todo[:, 1] + 1]
-        chk = segments_free(a, b, points_fn(robot), lever, obstacles, link_radii(robot), max_step=step)
+        chk = env.segments_free(a, b, max_step=step)
         ok[todo[:, 0], todo[:, 1]] = chk.free
     return ok.all(axis=1) & ~bad_vertex
 
 
-def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, obstacles: Obstacles, depth: int) -> tuple[bool, bool]:
+def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment, depth: int) -> tuple[bool, bool]:
     """Prove every triangle of the fan mesh free.  Returns (proven, point_sampled_ok) where the
     second says what a plain vertex check (all vertex clearances > 0) would have accepted."""
     K, T, n = V.shape
@@ -198,7 +198,7 @@ def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, obstacles: Obsta
         m12 = 0.5 * (tri[:, 1] + tri[:, 2])
         m20 = 0.5 * (tri[:, 2] + tri[:, 0])
         mids = np.concatenate([m01, m12, m20])
-        cm = clearances(robot, mids, obstacles)
+        cm = clearances(robot, mids, env)
         R = len(tri)
         c01, c12, c20 = cm[:R], cm[R : 2 * R], cm[2 * R :]
         p0, p1, p2 = tri[:, 0], tri[:, 1], tri[:, 2]
@@ -240,7 +240,7 @@ def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: 
     return Q
 
 
-def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, obstacles: Obstacles, cache: ChordCache | None = None) -> bool:
+def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, env: Environment, cache: ChordCache | None = None) -> bool:
     """Prove the final corrections free: from a point c of the far edge (the chord between two
     consecutive nodes) the recovery moves, with the locked joint fixed, to the manifold point q*
     next to it.  Sampling each chord at 9 points gives a lower bound of the clearance along it
@@ -249,7 +249,7 @@ def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, obstacles:
     corrections are free when that bound exceeds ``sum_i lever_i eps_i``."""
     if len(nodes) < 2:
         return True
-    if len(obstacles) == 0:
+    if len(env) == 0:
         return True
     if cache is not None:
         keys = [(a_.tobytes(), b_.tobytes()) for a_, b_ in zip(nodes[:-1], nodes[1:])]
@@ -259,21 +259,21 @@ def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, obstacles:
         todo = [i for i, v in enumerate(known) if v is None]
         if not todo:
             return True
-        ok = chords_free(robot, nodes[:-1][todo], nodes[1:][todo], xp, obstacles)
+        ok = chords_free(robot, nodes[:-1][todo], nodes[1:][todo], xp, env)
         for i, v in zip(todo, ok):
             cache[keys[i]] = bool(v)
         return bool(np.all(ok))
-    return bool(np.all(chords_free(robot, nodes[:-1], nodes[1:], xp, obstacles)))
+    return bool(np.all(chords_free(robot, nodes[:-1], nodes[1:], xp, env)))
 
 
-def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, obstacles: Obstacles) -> np.ndarray:
+def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env: Environment) -> np.ndarray:
     """Per chord (a_r, b_r): the correction proof of :func:`corrections_free`, (R,) bool."""
     lever = kinematics(robot).lever_arms
     R, n = a.shape
     u = np.linspace(0.0, 1.0, _CHORD_SAMPLES)
     chord = a[:, None, :] + u[None, :, None] * (b - a)[:, None, :]  # (R, M, n)
     flat = chord.reshape(-1, n)
-    cl = clearances(robot, flat, obstacles).reshape(R, -1)
+    cl = clearances(robot, flat, env).reshape(R, -1)
     delta = np.abs(np.diff(chord, axis=1)) @ lever  # (R, M-1)
     lower = np.min((cl[:, :-1] + cl[:, 1:] - delta) / 2, axis=1)
     ok = np.all(cl > 0, axis=1) & (lower > 0)
@@ -298,7 +298,7 @@ def failure_surface(
     nodes: np.ndarray,
     labels: np.ndarray,
     xp: np.ndarray,
-    obstacles: Obstacles,
+    env: Environment,
     options: PlanOptions,
     stats: SurfaceStats,
     cache: ChordCache | None = None,
@@ -314,16 +314,16 @@ def failure_surface(
     straight = np.ones(K, dtype=bool)
     stats.paths_tried += K
     # 0. goal-segment corrections (cached per chord across pairs), and a coarse look at the fan
-    if not corrections_free(robot, nodes, xp, obstacles, cache):
+    if not corrections_free(robot, nodes, xp, env, cache):
         stats.reject("goal_segment_not_proven")
         return None
     coarse = V[:, :: max(1, N // 12)]
-    Cc = clearances(robot, coarse.reshape(-1, n), obstacles).reshape(K, -1)
+    Cc = clearances(robot, coarse.reshape(-1, n), env).reshape(K, -1)
     if np.count_nonzero(~np.all(Cc > 0, axis=1)) > options.max_quadratic_share * K + 2:
         stats.reject("too_many_blocked_paths")
         return None
     # 1. vertex clearances: straight paths, then quadratic candidates for the blocked
-    C0 = clearances(robot, V.reshape(-1, n), obstacles).reshape(K, N + 1)
+    C0 = clearances(robot, V.reshape(-1, n), env).reshape(K, N + 1)
     vertex_ok = np.all(C0 > 0, axis=1)
     quad: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     if not vertex_ok.all():
@@ -339,7 +339,7 @@ def failure_surface(
             if P is None:
                 stats.reject("no_dense_quadratic")
                 return None
-            Cp = clearances(robot, P.reshape(-1, n), obstacles).reshape(P.shape[:2])
+            Cp = clearances(robot, P.reshape(-1, n), env).reshape(P.shape[:2])
             pv = np.all(Cp > 0, axis=1)
             stats.paths_tried += len(P)
             if not pv.any():
@@ -349,7 +349,7 @@ def failure_surface(
     # 2. sound checks of the straight paths with free vertices
     free = np.zeros(K, dtype=bool)
     if vertex_ok.any():
-        free[vertex_ok] = _paths_free(robot, V[vertex_ok], obstacles, step, C0[vertex_ok])
+        free[vertex_ok] = _paths_free(robot, V[vertex_ok], env, step, C0[vertex_ok])
     U_q = None
     for k in np.flatnonzero(~free):
         cands: tuple[np.ndarray, np.ndarray] | None = quad.get(int(k))
@@ -360,21 +360,21 @@ def failure_surface(
             P = _quadratic_candidates(theta_s, nodes[k], U_q, t, step)
             if P is None:
                 return None
-            Cp = clearances(robot, P.reshape(-1, n), obstacles).reshape(P.shape[:2])
+            Cp = clearances(robot, P.reshape(-1, n), env).reshape(P.shape[:2])
             pv = np.all(Cp > 0, axis=1)
             stats.paths_tried += len(P)
             cands = (P[pv], Cp[pv])
         if len(cands[0]) == 0:
             stats.reject("no_free_path")
             return None
-        ok = _paths_free(robot, cands[0], obstacles, step, cands[1])  # all candidates in one vectorized check
+        ok = _paths_free(robot, cands[0], env, step, cands[1])  # all candidates in one vectorized check
         if not ok.any():
             stats.reject("no_free_path")
             return None
         V[k] = cands[0][int(np.argmax(ok))]  # the first proven free, in candidate order
         straight[k] = False
-    C = clearances(robot, V.reshape(-1, n), obstacles).reshape(K, N + 1)
-    proven, point_ok = _triangles_free(robot, V, C, obstacles, options.subdivision_depth)
+    C = clearances(robot, V.reshape(-1, n), env).reshape(K, N + 1)
+    proven, point_ok = _triangles_free(robot, V, C, env, options.subdivision_depth)
     if not proven:
         if point_ok:
             stats.rejected_by_sound_check += 1
@@ -402,7 +402,7 @@ def sufficient_condition(
     arcs: list[Arc],
     pairs: list[Pair],
     xp: np.ndarray,
-    obstacles: Obstacles,
+    env: Environment,
     options: PlanOptions,
     stats: SurfaceStats,
     deadline: float,
@@ -441,7 +441,7 @@ def sufficient_condition(
             # the recovery argument needs one per joint (start and goal closer than one step)
             stats.reject("hyperplane_without_node")
             continue
-        surf = failure_surface(robot, theta_s, nodes[0], nodes[1], xp, obstacles, options, stats, chord_cache)
+        surf = failure_surface(robot, theta_s, nodes[0], nodes[1], xp, env, options, stats, chord_cache)
         if surf is not None:
             return SurfaceFound(surf, theta_s, arcs[a], L / DEG)
     return None

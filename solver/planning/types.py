@@ -11,9 +11,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..geometry import Obstacles
 from ..manifolds import DEG
 from ..robots import Robot
+from .common import Environment
 from .grid import Grid, Transversal
 
 Status = Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
@@ -231,7 +231,8 @@ class Plan:
     """Result of :func:`ftplan.solver.planning.plan` (radians; paths in one continuous chart:
     continuous joints may leave ``[-pi, pi)`` so that consecutive configurations stay close).
     ``surface`` is the proof of a guaranteed surface plan, ``complete`` that of a guaranteed
-    complete plan; ``timings_ms`` per step [ms].  Plans may be shared (cached): do not mutate."""
+    complete plan; ``timings_ms`` per step [ms]; ``environment``: the obstacles and the robot's
+    collision model the proofs used.  Plans may be shared (cached): do not mutate."""
 
     status: Status
     reason: str
@@ -245,7 +246,7 @@ class Plan:
     timings_ms: dict[str, float]
     robot: Robot = field(repr=False)
     goal: np.ndarray = field(repr=False)
-    obstacles: Obstacles = field(repr=False)
+    environment: Environment = field(repr=False)
     options: PlanOptions = field(repr=False, default_factory=PlanOptions)
     complete: CompleteData | None = field(repr=False, default=None)
 

@@ -14,7 +14,10 @@ the origin.  Everything the solver needs from a particular kind of robot goes th
   rotation, joint axes);
 - :meth:`joint_points`: numpy batch forward kinematics of the collision model (the polyline
   vertices) and :meth:`segment_radii` (capsule radius of each polyline segment);
-- :meth:`lever_arms`: bounds of the distance from joint i's axis to any arm point distal to it.
+- :meth:`lever_arms`: bounds of the distance from joint i's axis to any arm point distal to it;
+- :meth:`collision_model` and :meth:`collision_segments`: the capsule elements the planner's
+  clearance is computed on (by default the polyline segments with :meth:`segment_radii`, and no
+  self-collision pairs).
 
 Implementations: :class:`~ftplan.solver.robots.planar.PlanarRobot`,
 :class:`~ftplan.solver.robots.dh.DHRobot`.  A new kind of robot (e.g. a chain read from a URDF)
@@ -37,6 +40,20 @@ from ..units import MAX_LENGTH_RATIO, TWO_PI
 from .tasks import Chain, TaskKind, task_kind
 
 Task = Literal["position", "pose"]
+
+
+@dataclass(frozen=True)
+class CollisionModel:
+    """The arm's collision model: E capsule elements (core segment plus radius [length]).
+
+    link: the link name of each element (planar and DH robots: ``"link0"``, ``"link1"``, ... one
+        per polyline segment); radius: (E,) element radii >= 0; pairs: (Q, 2) int element pairs
+        ``(i, j)``, ``i < j``, checked for self-collision (planar and DH robots: none).
+    """
+
+    link: tuple[str, ...]
+    radius: np.ndarray
+    pairs: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,6 +148,21 @@ class Robot(ABC):
         if self.link_radii is not None:
             arms = arms + max(self.link_radii)
         return arms
+
+    def collision_model(self) -> CollisionModel:
+        """The capsule elements of :meth:`collision_segments`: by default one per polyline segment
+        of :meth:`joint_points`, named ``"link<i>"``, with :meth:`segment_radii` (0 without them),
+        and no self-collision pairs."""
+        E = self.joint_points(np.zeros((1, self.n))).shape[1] - 1
+        rho = self.segment_radii()
+        radius = np.zeros(E) if rho is None else np.asarray(rho, dtype=float).reshape(E)
+        return CollisionModel(tuple(f"link{i}" for i in range(E)), freeze(radius), freeze(np.zeros((0, 2), dtype=np.int64)))
+
+    def collision_segments(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) configurations [rad] -> (K, E, 2, dim) core-segment ends of the collision model's
+        elements; by default consecutive vertices of :meth:`joint_points`."""
+        P = self.joint_points(thetas)
+        return np.stack([P[:, :-1], P[:, 1:]], axis=2)
 
     def __hash__(self) -> int:
         return hash(self.key)

@@ -27,15 +27,18 @@ async def create_plan(req: S.PlanRequest, request: Request, solver: SolverDep, v
         if not req.options.include_surface:
             req = req.model_copy(update={"options": req.options.model_copy(update={"include_surface": True})})
         return await figure_response(media, lambda plan, fmt: figures.plan_joint_space(plan, None, fmt), await solver.run("plan", req))
-    obstacles = [o.model_dump() for o in req.obstacles]
+    # the workspace view draws circles; other shapes and MoveIt scenes are not drawn
+    obstacles = [o.model_dump() for o in req.obstacles if isinstance(o, S.CircleObstacle)]
 
     def draw(figure: dict, fmt: str) -> bytes:
-        return figures.plan_workspace(figure, obstacles, req.start, req.goal, fmt)
+        tips = figure["tip_path"]
+        start = req.start if req.start is not None else (tips[0] if tips else [float("nan")] * 2)
+        return figures.plan_workspace(figure, obstacles, start, req.goal, fmt)
 
     return await figure_response(media, draw, await solver.run("plan-workspace-figure", req))
 
 
-@router.post("/plans/recovery", operation_id="create_recovery", response_model=S.RecoveryResponse,
+@router.post("/plans/recovery", operation_id="create_recovery", response_model=S.RecoveryResponse | S.RecoveriesResponse,
              summary="The recovery path after a locked-joint failure on the nominal path", responses=responses(409))
 async def create_recovery(req: S.RecoveryRequest, solver: SolverDep):
     return json_response(await solver.run("recovery", req))
