@@ -102,16 +102,18 @@ class Environment:
         return self.obstacles if isinstance(self.obstacles, Obstacles) and not len(self.pairs) else None
 
     def key(self) -> tuple:
-        """Exact identity of the obstacles and allowed pairs (for the plan cache)."""
+        """Exact identity of the obstacles, the allowed pairs and the collision model's radii and
+        checked pairs (for the plan cache)."""
+        model = (self.radius.tobytes(), self.pairs.tobytes(), self._polyline)
         obs = self.obstacles
         if isinstance(obs, Obstacles):
-            return ("discs", obs.centers.shape, obs.centers.tobytes(), obs.radii.tobytes(), tuple(sorted(self.allowed)))
+            return ("discs", obs.centers.shape, obs.centers.tobytes(), obs.radii.tobytes(), tuple(sorted(self.allowed)), model)
         parts = []
         for name, s in zip(obs.names, obs.shapes):
             names = ("center", "radius", "half_extents", "length", "orientation", "angle")
             fields = [np.asarray(getattr(s, f), float).tobytes() for f in names if hasattr(s, f)]
             parts.append((type(s).__name__, name, *fields))
-        return ("scene", obs.dim, tuple(parts), tuple(sorted(self.allowed)))
+        return ("scene", obs.dim, tuple(parts), tuple(sorted(self.allowed)), model)
 
     def clearance(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) configurations [rad] -> (K,) clearance c [length] (class docstring; ``+inf`` with
