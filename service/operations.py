@@ -174,14 +174,15 @@ def _obstacles(robot: solver.Robot, req: S.PlanRequest) -> tuple[Obstacles | Sce
             raise InvalidInputError(f"the MoveIt scene is {scene.dim}-D but the robot's workspace is {d}-D")
         return scene, allowed
     obstacles = req.obstacles
-    if all(isinstance(o, S.CircleObstacle | S.SphereObstacle) for o in obstacles):
-        wrong = [k for k, o in enumerate(obstacles) if len(o.center) != d]
+    discs = [o for o in obstacles if isinstance(o, S.CircleObstacle | S.SphereObstacle)]
+    if len(discs) == len(obstacles):
+        wrong = [k for k, o in enumerate(discs) if len(o.center) != d]
         if wrong:
             kind = "circle" if d == 2 else "sphere"
             raise InvalidInputError(f"obstacles {wrong[:5]} do not match the robot's {d}-D workspace (use {kind}s)")
-        if not obstacles:
+        if not discs:
             return Obstacles.empty(d), None
-        return Obstacles(np.array([o.center for o in obstacles], float), np.array([o.radius for o in obstacles], float)), None
+        return Obstacles(np.array([o.center for o in discs], dtype=float), np.array([o.radius for o in discs], dtype=float)), None
     shapes: list[Shape] = []
     for k, o in enumerate(obstacles):
         if isinstance(o, S.CircleObstacle | S.SphereObstacle):
@@ -296,7 +297,7 @@ def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
     :func:`ftplan.solver.scene.load_scene_text`), with the object id of each, the allowed collision
     pairs and the frame (``ftplan scene``)."""
     scene, allowed = load_scene_text(text)
-    out: list[S.BoxObstacle | S.SphereObstacle | S.CylinderObstacle] = []
+    out: list[S.CircleObstacle | S.SphereObstacle | S.BoxObstacle | S.CylinderObstacle | S.CapsuleObstacle] = []
     for shape in scene.shapes:
         if isinstance(shape, Box):
             out.append(S.BoxObstacle(type="box", center=shape.center.tolist(), half_extents=shape.half_extents.tolist(),

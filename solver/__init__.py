@@ -34,11 +34,22 @@ from .geometry import Obstacles
 from .kinematics import Kinematics, joint_points, kinematics
 from .manifolds import Component, SelfMotion, self_motion
 from .measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspace_map
-from .planning import Plan, PlanOptions, Recovery, plan, recovery_path
+from .planning import Environment, Plan, PlanOptions, Recovery, plan, recovery_path, recovery_paths
 from .robots import PRESET_NOTES, PRESETS, DHLink, DHRobot, PlanarRobot, Robot, TaskKind, dh_robot, planar_robot, preset
+from .robots.base import CollisionModel
+from .shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Sphere
 
 __all__ = [
     "BoundingBox",
+    "Box",
+    "Capsule",
+    "Circle",
+    "CollisionModel",
+    "Cylinder",
+    "Environment",
+    "Rectangle",
+    "Scene",
+    "Sphere",
     "CacheInfo",
     "Component",
     "DHLink",
@@ -81,6 +92,7 @@ __all__ = [
     "rank_task_locations",
     "robot_cache",
     "recovery_path",
+    "recovery_paths",
     "self_motion",
     "trajectory",
     "workspace_map",

@@ -197,3 +197,88 @@ def test_trajectory_endpoint(client):
     assert np.all(Q[locked, 1] == t["locked_value"])
     bad = client.post("/v1/trajectories", json={**body, "start_configuration": [3.0, 3.0, 3.0]})
     assert "outside the joint constraints" in _is_problem(bad, 422)["detail"]
+
+
+# ------------------------------------------------------------------ scenes, joint states, batch recoveries
+_PI2 = 1.5707963267948966
+DH4 = {"type": "dh", "links": [{"a": 0.1, "alpha": _PI2, "d": 0.2}, {"a": 0.3, "alpha": 0.0, "d": 0.0},
+                               {"a": 0.1, "alpha": _PI2, "d": 0.0}, {"a": 0.3, "alpha": 0.0, "d": 0.0}],
+       "link_radii": [0.05] * 5}
+_Q45 = [0.0, 0.0, 0.3826834323650898, 0.9238795325112867]
+DH_PLAN = {
+    "robot": DH4, "start": [-0.0194307, -0.5254192, -0.0087716], "goal": [0.3661099, -0.2603138, 0.1872520],
+    "obstacles": [
+        {"type": "box", "center": [0.1, 0.1, -0.5], "half_extents": [0.25, 0.25, 0.05]},
+        {"type": "box", "center": [-0.4, -0.35, 0.3], "half_extents": [0.1, 0.1, 0.15], "orientation": _Q45},
+        {"type": "cylinder", "center": [0.45, 0.3, 0.0], "radius": 0.06, "length": 1.0,
+         "orientation": [0.3826834323650898, 0.0, 0.0, 0.9238795325112867]},
+    ],
+    "options": {"step_deg": 3.0, "max_pairs": 6, "method": "surface"},
+}
+MOVEIT = {"world": {"collision_objects": [
+    {"id": "crate", "header": {"frame_id": "world"},
+     "primitives": [{"type": 1, "dimensions": [0.2, 0.2, 0.3]}],
+     "primitive_poses": [{"position": {"x": -0.4, "y": -0.35, "z": 0.3}, "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}]},
+]}, "allowed_collision_matrix": {"entry_names": ["crate", "link0"],
+                                 "entry_values": [{"enabled": [False, True]}, {"enabled": [True, False]}]}}
+
+
+def test_plan_among_boxes_and_cylinders_and_batch_recoveries(client):
+    r = client.post("/v1/plans?time_limit_s=30", json=DH_PLAN)
+    assert r.status_code == 200, r.text
+    p = r.json()
+    assert p["status"] == "guaranteed"
+    failures = [{"joint": 0, "at": 0.2}, {"joint": 3, "configuration": p["path"][len(p["path"]) // 2]}]
+    batch = client.post("/v1/plans/recovery?time_limit_s=30", json={**DH_PLAN, "failures": failures})
+    assert batch.status_code == 200, batch.text
+    recs = batch.json()["recoveries"]
+    assert len(recs) == 2
+    for f, rec in zip(failures, recs):
+        single = client.post("/v1/plans/recovery?time_limit_s=30", json={**DH_PLAN, "failure": f}).json()
+        assert single == rec
+        path = np.array(rec["path"])
+        assert np.all(path[:, f["joint"]] == rec["locked_value"])
+
+
+def test_plan_from_a_start_configuration(client):
+    p = client.post("/v1/plans?time_limit_s=30", json=PLAN).json()
+    theta = p["start_configuration"]
+    req = {"robot": PLAN["robot"], "start_configuration": theta, "goal": PLAN["goal"]}
+    q = client.post("/v1/plans?time_limit_s=30", json=req)
+    assert q.status_code == 200, q.text
+    body = q.json()
+    assert body["status"] == "guaranteed" and body["path"][0] == theta
+
+
+def test_plan_among_rectangles_and_with_a_moveit_scene(client):
+    rect = {**PLAN, "obstacles": [{"type": "box", "center": [-150, 50], "half_extents": [20, 10], "angle": 0.3},
+                                  {"type": "circle", "center": [0, -200], "radius": 20}]}
+    r = client.post("/v1/plans?time_limit_s=30", json=rect)
+    assert r.status_code == 200 and r.json()["status"] in ("guaranteed", "no_failure_surface", "necessary_condition_failed")
+    m = client.post("/v1/plans?time_limit_s=30", json={**DH_PLAN, "obstacles": [], "moveit_scene": MOVEIT})
+    assert m.status_code == 200, m.text
+
+
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        ({"obstacles": [{"type": "box", "center": [0, 0, 2], "half_extents": [0.1, 0.1, 0.1], "orientation": [0, 0, 0, 0]}]}, "zero"),
+        ({"start_configuration": [0.1, 0.2, 0.3, 0.4]}, "exactly one"),
+        ({"start": None}, "exactly one"),
+        ({"obstacles": [{"type": "box", "center": [0, 0], "half_extents": [0.1, 0.1]}]}, "3-D workspace"),
+        ({"obstacles": [], "moveit_scene": {"world": {"collision_objects": [{"id": "m", "meshes": [{"triangles": []}]}]}}}, "mesh"),
+        ({"obstacles": [], "moveit_scene": {"world": {"collision_objects": [
+            {"id": "s", "primitives": [{"type": 2, "dimensions": [0.01]}] * 2001,
+             "primitive_poses": [{"position": {"x": 0.9, "y": 0, "z": 0}}] * 2001}]}}}, "at most 2000"),
+        ({"moveit_scene": MOVEIT}, "not both"),
+        ({"start": None, "start_configuration": [0.1, 0.2, 0.3]}, "4 joint values"),
+    ],
+)
+def test_scene_bad_input_is_problem_json(client, change, needle):
+    r = client.post("/v1/plans?time_limit_s=30", json={**DH_PLAN, **change})
+    assert needle in _is_problem(r, 422)["detail"]
+
+
+def test_recovery_failure_and_failures_exclusive(client):
+    body = {**PLAN, "failure": {"joint": 0, "at": 0.5}, "failures": [{"joint": 0, "at": 0.5}]}
+    assert "exactly one" in _is_problem(client.post("/v1/plans/recovery?time_limit_s=30", json=body), 422)["detail"]

@@ -114,3 +114,74 @@ def test_recovery_operation_with_start_at_the_goal(at):
         assert rec.locked_joint == joint and np.all(path[:, joint] == rec.locked_value)
         assert np.linalg.norm(tip(path[-1])[0] - np.array(base["goal"])) <= 1e-6 * 300
         assert np.min(np.linalg.norm(np.array(plan.path) - path[0], axis=1)) <= math.radians(2)
+
+
+# ------------------------------------------------------------------ scenes and joint states
+SCENE_YAML = """
+world:
+  collision_objects:
+    - id: table
+      header: {frame_id: world}
+      primitives:
+        - {type: BOX, dimensions: [1.0, 0.8, 0.1]}
+        - {type: CYLINDER, dimensions: [0.5, 0.05]}
+      primitive_poses:
+        - position: {x: 0.5, y: 0.0, z: 0.3}
+        - position: {x: 0.5, y: 0.3, z: 0.0}
+          orientation: {x: 0.0, y: 0.0, z: 0.0, w: 1.0}
+    - id: ball
+      header: {frame_id: world}
+      primitives: [{type: SPHERE, dimensions: [0.1]}]
+      primitive_poses: [{position: {x: -0.3, y: 0.2, z: 0.5}}]
+allowed_collision_matrix:
+  entry_names: [ball, table]
+  entry_values:
+    - enabled: [false, true]
+    - enabled: [true, false]
+"""
+
+
+def test_scene_command_prints_obstacles(tmp_path, capsys):
+    f = tmp_path / "cell.scene.yaml"
+    f.write_text(SCENE_YAML)
+    assert main(["scene", str(f)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    obs = out["obstacles"]
+    assert [o["type"] for o in obs] == ["box", "cylinder", "sphere"]
+    assert obs[0]["center"] == [0.5, 0.0, 0.3] and obs[0]["half_extents"] == [0.5, 0.4, 0.05]
+    assert obs[1]["radius"] == 0.05 and obs[1]["length"] == 0.5
+    assert obs[2]["radius"] == 0.1
+    assert out["names"] == ["table", "table", "ball"] and out["allowed_collisions"] == [["ball", "table"]]
+    # the printed obstacles are a plan request's obstacles
+    robot = {"type": "dh", "links": [{"a": 0.1, "alpha": 1.5707963267948966, "d": 0.2}, {"a": 0.3, "alpha": 0.0, "d": 0.0},
+                                     {"a": 0.1, "alpha": 1.5707963267948966, "d": 0.0}, {"a": 0.3, "alpha": 0.0, "d": 0.0}]}
+    from ftplan.service.schemas import PlanRequest
+
+    PlanRequest.model_validate({"robot": robot, "start": [0.3, 0.1, 0.2], "goal": [0.1, 0.3, 0.2], "obstacles": obs})
+
+
+def test_scene_command_bad_files(tmp_path, capsys):
+    assert main(["scene", str(tmp_path / "missing.yaml")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    f = tmp_path / "mesh.yaml"
+    f.write_text("world:\n  collision_objects:\n    - id: m\n      meshes: [{triangles: []}]\n")
+    assert main(["scene", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "mesh" in err and err.count("\n") == 1
+
+
+def test_plan_from_start_configuration_and_batch_recovery(capsys, monkeypatch):
+    code, out, _ = run(capsys, monkeypatch, "plan", REQ)
+    assert code == 0
+    theta = json.loads(out)["start_configuration"]
+    req = {k: v for k, v in REQ.items() if k != "start"} | {"start_configuration": theta}
+    code, out, err = run(capsys, monkeypatch, "plan", req)
+    assert code == 0, err
+    p = json.loads(out)
+    assert p["status"] == "guaranteed" and p["path"][0] == theta
+    code, out, err = run(capsys, monkeypatch, "recovery", {**req, "failures": [{"joint": 1, "at": 0.4}, {"joint": 2, "at": 0.9}]})
+    assert code == 0, err
+    recs = json.loads(out)["recoveries"]
+    assert [r["locked_joint"] for r in recs] == [1, 2]
+    code, _, err = run(capsys, monkeypatch, "plan", {**REQ, "start_configuration": theta})
+    assert code == 2 and "exactly one" in err

@@ -511,3 +511,49 @@ def test_performance_sanity_10k_segments():
         f"10k segments: {res.evaluations} evaluations, {dt:.2f} s, free {res.free.sum()}, "
         f"contact {res.contact.sum()}, undecided {res.undecided.sum()}"
     )
+
+
+# ----------------------------------------------------------------------------- capsule sets and scenes
+def test_segment_clearance_is_clearance_on_consecutive_points():
+    """segment_clearance on the polyline's consecutive points gives clearance's values bit for bit
+    (the disc fast path of the planner), and both agree with the brute-force reference."""
+    from ftplan.solver.geometry import segment_clearance
+
+    rng = np.random.default_rng(11)
+    th = rng.uniform(-np.pi, np.pi, (300, 3))
+    P = fk3(th)
+    obs = Obstacles(rng.uniform(-250, 250, (7, 2)), rng.uniform(5, 40, 7))
+    rho = np.array([3.0, 2.0, 1.0])
+    a = clearance(P, obs, rho)
+    b = segment_clearance(P[:, :-1], P[:, 1:], obs, rho)
+    assert np.array_equal(a, b)
+    assert np.allclose(a, ref_clearance(P, obs.centers, obs.radii, rho), atol=1e-9)
+
+
+def _rect_distance(x, center, half, angle):
+    """Point-to-rectangle distance by clamping in the rectangle's frame (independent)."""
+    c, s = np.cos(angle), np.sin(angle)
+    d = np.asarray(x) - np.asarray(center)
+    local = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+    return np.linalg.norm(local - np.clip(local, -np.asarray(half), np.asarray(half)), axis=-1)
+
+
+def test_segments_free_with_a_scene_of_rectangles_is_sound():
+    """segments_free among rectangles (a Scene): every segment proven free is free at dense
+    samples (points 0.5 apart along the links, 2000 configurations per segment)."""
+    from ftplan.solver.shapes import Rectangle, Scene
+
+    rects = [([150.0, 60.0], [25.0, 10.0], 0.5), ([-80.0, -160.0], [15.0, 40.0], -1.0)]
+    scene = Scene([Rectangle(c, h, a) for c, h, a in rects])
+    rng = np.random.default_rng(12)
+    ta = rng.uniform(-np.pi, np.pi, (60, 3))
+    tb = ta + rng.uniform(-0.8, 0.8, (60, 3))
+    chk = segments_free(ta, tb, fk3, LEVER3, scene, 2.0)
+    assert chk.free.any() and (~chk.free).any()
+    u = np.linspace(0, 1, 201)
+    for k in np.flatnonzero(chk.free):
+        th = ta[k] + np.linspace(0, 1, 2000)[:, None] * (tb[k] - ta[k])
+        P = fk3(th)
+        pts = P[:, :-1, None, :] + u[None, None, :, None] * (P[:, 1:] - P[:, :-1])[:, :, None, :]
+        for c, h, a in rects:
+            assert np.all(_rect_distance(pts, c, h, a) > 2.0)

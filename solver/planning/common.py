@@ -72,10 +72,9 @@ class Environment:
             raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
         allowed = frozenset() if allowed is None else frozenset(allowed)
         model: CollisionModel = robot.collision_model()
-        if isinstance(obstacles, Scene) and not allowed and all(isinstance(s, Circle | Sphere) for s in obstacles.shapes):
-            obstacles = Obstacles(
-                np.array([s.center for s in obstacles.shapes]).reshape(-1, robot.dim), np.array([s.radius for s in obstacles.shapes])
-            )
+        round_ = [s for s in obstacles.shapes if isinstance(s, Circle | Sphere)] if isinstance(obstacles, Scene) else []
+        if isinstance(obstacles, Scene) and not allowed and len(round_) == len(obstacles):
+            obstacles = Obstacles(np.array([s.center for s in round_]).reshape(-1, robot.dim), np.array([s.radius for s in round_]))
         self.robot = robot
         self.obstacles: Obstacles | Scene = obstacles
         self.allowed: frozenset[tuple[str, str]] = allowed

@@ -18,9 +18,10 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ..errors import InvalidInputError
 from ..geometry import Obstacles
 from ..manifolds import DEG
-from ..robots import Robot
+from ..robots import PlanarRobot, Robot
 
 #: closed-box membership tolerance [cell widths] when locating a configuration in the grid
 BOX_EPS = 1e-9
@@ -98,7 +99,9 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float, chu
     N0, N1, N2 = grid.N
     if len(obstacles) == 0:
         return np.ones(grid.N, dtype=bool)
-    L = np.asarray(robot.link_lengths, float)
+    if not isinstance(robot, PlanarRobot):
+        raise InvalidInputError("the occupancy grid is built for planar arms")
+    L = np.asarray(robot.link_lengths, dtype=float)
     rho = np.zeros(3) if robot.link_radii is None else np.asarray(robot.link_radii, float)
     C, R = obstacles.centers, obstacles.radii
     t = [grid.lo[i] + (np.arange(n) + 0.5) * grid.h[i] for i, n in enumerate(grid.N)]

@@ -138,7 +138,7 @@ def lifts(robot: Robot, lo: float, hi: float, value: float, i: int) -> np.ndarra
 def necessary_condition(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.ndarray:
     """(S, A) bool: start sample s meets every failure hyperplane on arc a (eq. (6) of 002):
     :func:`hyperplanes_met` for every joint."""
-    return hyperplanes_met(robot, starts, arcs).all(axis=2)
+    return np.asarray(hyperplanes_met(robot, starts, arcs).all(axis=2))
 
 
 def hyperplanes_met(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.ndarray:
