@@ -487,3 +487,18 @@ def test_self_collision_never_guaranteed_through_a_self_colliding_path():
                 rec = recovery_path(p, j, at=at)
                 assert np.all(self_distance(dense(rec.path, math.radians(0.25)), radius) > 0)
     assert seen_guaranteed
+
+
+def test_default_collision_model_is_the_polyline():
+    """Planar and DH robots: one element per polyline segment, named link0..., with the segment
+    radii (0 without them), no self-collision pairs; segments are consecutive joint points."""
+    q = np.random.default_rng(5).uniform(-np.pi, np.pi, (6, 4))
+    m = ARM.collision_model()
+    assert m.link == tuple(f"link{i}" for i in range(9)) and m.pairs.shape == (0, 2)
+    assert np.array_equal(m.radius, np.full(9, RHO))
+    seg = ARM.collision_segments(q)
+    P = dh_points(q)
+    assert seg.shape == (6, 9, 2, 3)
+    assert np.allclose(seg[:, :, 0], P[:, :-1], atol=1e-12) and np.allclose(seg[:, :, 1], P[:, 1:], atol=1e-12)
+    bare = planar_robot([1.0, 1.0, 1.0]).collision_model()
+    assert bare.link == ("link0", "link1", "link2") and np.array_equal(bare.radius, np.zeros(3)) and bare.pairs.shape == (0, 2)

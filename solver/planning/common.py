@@ -123,7 +123,7 @@ class Environment:
             return np.full(K, np.inf)
         obs = self.obstacles
         if self._polyline and isinstance(obs, Obstacles) and not len(self.pairs):
-            return clearance(joint_points(self.robot, thetas), obs, link_radii(self.robot))  # the fast path
+            return clearance(joint_points(self.robot, thetas), obs, self.radius)  # the fast path: polyline among discs
         seg = self.robot.collision_segments(thetas)  # (K, E, 2, d)
         a, b = seg[:, :, 0], seg[:, :, 1]
         if isinstance(obs, Obstacles):
