@@ -27,10 +27,15 @@ from ftplan.solver.shapes import Box, Circle, Cylinder, Rectangle, Scene
 from scipy.spatial.transform import Rotation
 
 TWO_PI = 2 * math.pi
-#: the spatial arm: standard DH (a, alpha, d), position task, n = 4, r = 1, capsule radius 0.05
+#: the spatial arm: standard DH (a, alpha, d), position task, n = 4, r = 1, capsule radius 0.05,
+#: joints 1 and 3 limited to +-2.5 and +-2.6 rad
 DH_LINKS = [(0.1, math.pi / 2, 0.2), (0.3, 0.0, 0.0), (0.1, math.pi / 2, 0.0), (0.3, 0.0, 0.0)]
 RHO = 0.05
-ARM = dh_robot([DHLink(a, al, d) for a, al, d in DH_LINKS], link_radii=[RHO] * 5, name="dh4-scene")
+DH_LOWER = np.array([-np.inf, -2.5, -np.inf, -2.6])
+DH_UPPER = -DH_LOWER
+ARM = dh_robot(
+    [DHLink(a, al, d) for a, al, d in DH_LINKS], link_radii=[RHO] * 5, joint_limits=[None, [-2.5, 2.5], None, [-2.6, 2.6]], name="dh4-scene"
+)
 _Q45 = [0.0, 0.0, math.sin(math.pi / 8), math.cos(math.pi / 8)]  # 45 degrees about z
 _QX45 = [math.sin(math.pi / 8), 0.0, 0.0, math.cos(math.pi / 8)]  # 45 degrees about x
 BOXES = [([0.1, 0.1, -0.5], [0.25, 0.25, 0.05], [0, 0, 0, 1]), ([-0.4, -0.35, 0.3], [0.1, 0.1, 0.15], _Q45)]
@@ -172,13 +177,13 @@ def test_dh_scene_plans_recover_from_every_failure(dh_plans):
     def tip(q):
         return dh_points(q)[0, -1]
 
-    lower, upper = np.full(4, -np.inf), np.full(4, np.inf)
     for p, goal in guaranteed:
+        assert np.all(p.path >= DH_LOWER - 1e-9) and np.all(p.path <= DH_UPPER + 1e-9)
         assert np.all(dh_clearance(dense(p.path, math.radians(0.25))) > 0)
         for j in range(ARM.n):
             for s in np.linspace(0.0, 1.0, 11):
                 rec = recovery_path(p, j, at=float(s))
-                _check_recovery(rec, p, j, float(s), tip, np.array(goal), dh_clearance, lower, upper)
+                _check_recovery(rec, p, j, float(s), tip, np.array(goal), dh_clearance, DH_LOWER, DH_UPPER)
 
 
 def test_batch_recoveries_equal_the_single_ones(dh_plans):
@@ -502,3 +507,17 @@ def test_default_collision_model_is_the_polyline():
     assert np.allclose(seg[:, :, 0], P[:, :-1], atol=1e-12) and np.allclose(seg[:, :, 1], P[:, 1:], atol=1e-12)
     bare = planar_robot([1.0, 1.0, 1.0]).collision_model()
     assert bare.link == ("link0", "link1", "link2") and np.array_equal(bare.radius, np.zeros(3)) and bare.pairs.shape == (0, 2)
+
+
+def test_a_recovery_bug_surfaces_as_solver_failed(dh_plans, monkeypatch):
+    """Should a recovery ever break on a guaranteed plan, the caller gets SolverFailedError (a
+    typed solver error naming the joint), never a bare exception."""
+    from ftplan.solver import SolverFailedError, planning
+
+    def broken(*_args, **_kw):
+        raise IndexError("index 7 is out of bounds")
+
+    monkeypatch.setattr(planning, "recover_on_surface", broken)
+    p = next(p for p in dh_plans if p.status == STATUS_GUARANTEED)
+    with pytest.raises(SolverFailedError, match="recovery of joint 2"):
+        recovery_paths(p, [(2, 0.5)])
