@@ -47,8 +47,9 @@ def _opt(v: float) -> float | None:
 
 
 def _check_target(robot: solver.Robot, target: list[float], what: str = "target") -> np.ndarray:
-    if len(target) != robot.m:
-        raise InvalidInputError(f"{what} has {len(target)} values but this robot's {robot.task} task has m = {robot.m}")
+    x_len = robot.task_kind.x_len
+    if len(target) != x_len:
+        raise InvalidInputError(f"{what} has {len(target)} values but this robot's {robot.task} task takes {x_len} (m = {robot.m})")
     return np.asarray(target, dtype=float)
 
 

@@ -82,7 +82,9 @@ class DHRobot(_Model):
     links: Annotated[list[DHLinkModel], Field(min_length=4, max_length=MAX_JOINTS)]
     tool: Annotated[list[Finite], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
     joint_limits: Annotated[list[JointLimit | None], Field(max_length=MAX_JOINTS)] | None = None
-    task: Literal["position", "pose"] = "position"
+    task: Literal["position", "pose", "axis"] = Field(
+        default="position", description='"axis": tool point and unit direction of the tool z-axis, [x, y, z, ux, uy, uz] (m = 5)'
+    )
     link_radii: Annotated[list[Annotated[Num, Field(allow_inf_nan=False, ge=0, le=MAX_COORD)]], Field(max_length=MAX_JOINTS + 1)] | None = (
         None
     )

@@ -191,8 +191,9 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
     """The procedure of 000, Sec. III, for critical points ``task_points`` (K, m)."""
     t0 = time.perf_counter()
     pts = np.atleast_2d(np.asarray(task_points, dtype=float))
-    if pts.shape[1] != robot.m:
-        raise InvalidInputError(f"task points need m = {robot.m} values each, got {pts.shape[1]}")
+    x_len = robot.task_kind.x_len
+    if pts.shape[1] != x_len:
+        raise InvalidInputError(f"task points need {x_len} values each (m = {robot.m}), got {pts.shape[1]}")
     if len(pts) == 0:
         raise InvalidInputError("at least one task point is needed")
     kin = kinematics(robot)

@@ -39,7 +39,9 @@ angle rows, so that ``lambda`` and ``eps`` do not depend on the length unit.
 - Desired task velocity: ``v = xd_ref + K_p e`` with the reference ``x_ref(s)`` on the straight
   task-space segment from the current task vector to the next critical point (for spatial pose
   tasks the rotation follows the geodesic ``R(s) = R_a exp(s [w])``, ``w = log(R_a^T R_b)``;
-  angular rows are world angular velocity, as in the geometric Jacobian), ``s`` a quintic time
+  angular rows are world angular velocity, as in the geometric Jacobian; for axis tasks the
+  direction follows the great circle and, the rotation rows of ``J`` being in the tool frame, the
+  feed-forward is the target rate of the error ``(de/dxp) dxp/ds``), ``s`` a quintic time
   scaling of the phase ``tau`` in [0, 1], and ``e`` the task error of
   :attr:`ftplan.solver.kinematics.Kinematics.residual` (``-de/dtheta = J`` at the solution).  The phase
   advances at ``kappa / T`` with ``kappa = 1 / (1 + (|e| / e_slow)^2)``, so the reference waits for
@@ -535,6 +537,15 @@ class _Segment:
     def at(self, s: float) -> np.ndarray:
         return self._seg.at(s)
 
+    def velocity(self, theta: np.ndarray, s: float) -> np.ndarray:
+        """``dx/ds`` in the Jacobian's coordinates at ``theta``: the constant ``d``, or, when the
+        Jacobian's rows depend on the configuration (axis task: rows in the tool frame), the target
+        rate of the error ``(de/dxp) dxp/ds`` (:attr:`ftplan.solver.kinematics.Kinematics.target_rate`)."""
+        rate = self._seg.rate(s)
+        if rate is None:
+            return self.d
+        return np.asarray(self.kin.target_rate(theta, self._seg.at(s), rate)).ravel()
+
 
 # --------------------------------------------------------------------------------------------
 # IK helpers: witnesses inside a box, configurations with a locked joint
@@ -858,7 +869,7 @@ class _Sim:
         pinv, _ = null_space_projector(J0)
         # duration: peak joint speed (1.875 x mean) at 0.8 of the limit on the path linearized at
         # the start, at most half the segment's time budget (the phase scaling slows it if needed)
-        T = max(0.1, 1.875 * float(np.max(np.abs(pinv @ segm.d))) / (0.8 * self.vmax))
+        T = max(0.1, 1.875 * float(np.max(np.abs(pinv @ segm.velocity(self.theta, 0.0)))) / (0.8 * self.vmax))
         T = min(T, 0.5 * budget)
         e_slow = self.opt.slow_error or 0.01 * max(robot.reach, 1e-9)
         barrier = _Barrier(self.lo, self.hi, self.opt.barrier_gain, self.opt.barrier_speed * self.vmax)
@@ -886,7 +897,7 @@ class _Sim:
                 if self.t - arrived_at > self.opt.settle_time:
                     return "stalled"
             kappa = 1.0 / (1.0 + (err / e_slow) ** 2)
-            v = segm.d * (dsdtau * kappa / T) + self.gain * e
+            v = segm.velocity(self.theta, s) * (dsdtau * kappa / T) + self.gain * e
             # no secondary motion while settling on the point: a null-space velocity at a finite
             # step drifts the task by O(|d2x/dtheta2| |N z dt|^2), which would set an error floor
             z = barrier(self.theta) if tau < 1.0 else None
@@ -996,9 +1007,10 @@ def trajectory(
     options = options or ControlOptions()
     kin = kinematics(robot)
     n, m = robot.n, robot.m
+    x_len = robot.task_kind.x_len
     pts = np.atleast_2d(np.asarray(task_points, dtype=float))
-    if pts.ndim != 2 or pts.shape[1] != m or len(pts) == 0:
-        raise InvalidInputError(f"task_points need at least one point of m = {m} values, got shape {list(pts.shape)}")
+    if pts.ndim != 2 or pts.shape[1] != x_len or len(pts) == 0:
+        raise InvalidInputError(f"task_points need at least one point of {x_len} values (m = {m}), got shape {list(pts.shape)}")
     if not np.all(np.isfinite(pts)):
         raise InvalidInputError("task_points must be finite")
     theta0 = np.asarray(start_configuration, dtype=float).reshape(-1)

@@ -70,9 +70,10 @@ class Kinematics:
         """Task vector -> the parameter ``xp`` of :attr:`residual` (validated)."""
         robot = self.robot
         x = np.asarray(x, dtype=float).reshape(-1)
-        if x.shape != (robot.m,):
+        x_len = self.task_kind.x_len
+        if x.shape != (x_len,):
             raise InvalidInputError(
-                f"target has {x.size} values but the {robot.task} task of this robot has m = {robot.m}"
+                f"target has {x.size} values but the {robot.task} task of this robot takes {x_len} (m = {robot.m})"
             )
         if not np.all(np.isfinite(x)):
             raise InvalidInputError(f"target must be finite, got {x.tolist()}")
@@ -139,6 +140,14 @@ class Kinematics:
         """(n,) :meth:`ftplan.solver.robots.base.Robot.lever_arms` (bounds on the distance from joint
         i's axis to any arm point distal to it)."""
         return self.robot.lever_arms()
+
+    @cached_property
+    def target_rate(self) -> ca.Function:
+        """(theta, xp, dxp) -> ``(de/dxp) dxp`` (m,): how fast the task error changes when the target
+        moves at ``dxp`` (the task velocity to follow a moving target, in the Jacobian's coordinates)."""
+        dxp = ca.SX.sym("dxp", self.xp_len)
+        rate = ca.jtimes(self._e, self._xp, dxp)
+        return ca.Function("target_rate", [self._q, self._xp, dxp], [rate], ["theta", "xp", "dxp"], ["rate"], _OPTS)
 
     @cached_property
     def newton_ik(self) -> ca.Function:

@@ -36,7 +36,7 @@ from ..errors import InvalidRobotError
 from ..units import MAX_LENGTH_RATIO, TWO_PI
 from .tasks import Chain, TaskKind, task_kind
 
-Task = Literal["position", "pose"]
+Task = Literal["position", "pose", "axis"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,9 +168,11 @@ def finite(values: Sequence[float], what: str) -> np.ndarray:
     return arr
 
 
-def check_task(task: str) -> None:
-    if task not in ("position", "pose"):
-        raise InvalidRobotError(f"task must be 'position' or 'pose', got {task!r}")
+def check_task(task: str, dim: int = 3) -> None:
+    """``"position"`` or ``"pose"``; a spatial arm (``dim = 3``) also ``"axis"``."""
+    allowed = ("position", "pose", "axis") if dim == 3 else ("position", "pose")
+    if task not in allowed:
+        raise InvalidRobotError(f"task must be one of {', '.join(map(repr, allowed))} for a {dim}-D arm, got {task!r}")
 
 
 def limits(n: int, joint_limits: Sequence[Sequence[float] | None] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

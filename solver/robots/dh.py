@@ -4,7 +4,8 @@ Standard convention (Corke's ``SerialLink``): ``A_i = Rz(theta_i + offset) Tz(d)
 Modified convention (Craig): ``A_i = Rx(alpha) Tx(a) Rz(theta_i + offset) Tz(d)``, where ``a`` and
 ``alpha`` are Craig's ``a_{i-1}``, ``alpha_{i-1}``.  The polyline of the arm has two vertices per
 link (after the ``d`` and after the ``a`` translation) and the tool point last.  Tasks: tool point
-position (m = 3) or tool pose (m = 6).
+position (m = 3), tool pose (m = 6) or tool point and tool z-axis direction (``"axis"``, m = 5; see
+:mod:`ftplan.solver.robots.tasks`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 from ..errors import InvalidRobotError
 from ..units import MAX_ANGLE, MAX_JOINTS, MAX_LENGTH
 from .base import Robot, Task, check_length_ratio, check_task, finite, freeze, limits, radii
-from .tasks import Chain
+from .tasks import Chain, task_kind
 
 Convention = Literal["standard", "modified"]
 
@@ -153,7 +154,8 @@ def dh_robot(
 ) -> DHRobot:
     """A spatial chain of revolute joints from DH parameters (standard or modified convention).
 
-    ``tool`` is the task point in the last link's frame.  Task ``position`` (m = 3) or ``pose`` (m = 6).
+    ``tool`` is the task point in the last link's frame.  Task ``position`` (m = 3), ``pose`` (m = 6)
+    or ``axis`` (m = 5: tool point and the direction of the last frame's z-axis).
     At most :data:`~ftplan.solver.units.MAX_JOINTS` joints; ``|a|, |d|, |tool_k| <= MAX_LENGTH``,
     ``|alpha|, |offset| <= MAX_ANGLE``; the longest non-zero of ``|a|``, ``|d|`` and ``|tool|`` at
     most :data:`~ftplan.solver.units.MAX_LENGTH_RATIO` (1e4) times the shortest.
@@ -162,7 +164,7 @@ def dh_robot(
     if convention not in ("standard", "modified"):
         raise InvalidRobotError(f"convention must be 'standard' or 'modified', got {convention!r}")
     check_task(task)
-    m = 3 if task == "position" else 6
+    m = task_kind(3, task).m
     if n <= m:
         raise InvalidRobotError(f"a spatial {task} task (m = {m}) needs more than {m} joints to be redundant, got {n}")
     if n > MAX_JOINTS:

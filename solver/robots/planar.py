@@ -83,7 +83,7 @@ def planar_robot(
     if np.any(lengths <= 0) or np.any(lengths > MAX_LENGTH):
         raise InvalidRobotError(f"link lengths must be in (0, {MAX_LENGTH:g}], got {list(link_lengths)}")
     check_length_ratio(lengths, "link_lengths")
-    check_task(task)
+    check_task(task, dim=2)
     m = 2 if task == "position" else 3
     if n <= m:
         raise InvalidRobotError(f"a planar {task} task (m = {m}) needs more than {m} joints to be redundant, got {n}")

@@ -8,6 +8,8 @@ planar pose        3    ``(x, y, phi)``, ``phi = sum(theta)`` the tip's absolute
 spatial position   3    ``(x, y, z)`` of the tool point
 spatial pose       6    ``(x, y, z, rx, ry, rz)``: tool point and rotation vector of the tool
                         frame (axis * angle, radians)
+spatial axis       5    ``(x, y, z, ux, uy, uz)``: tool point and the unit direction of the tool
+                        frame's z-axis (6 numbers, 2 degrees of freedom in the direction)
 =================  ===  ==============================================================
 
 Each kind builds, from the symbolic chain of a robot (:class:`Chain`), the task map, the task
@@ -16,6 +18,39 @@ error ``e(theta, xp)`` (zero exactly on the pre-image, ``de/dtheta = -J`` there)
 tasks where it is ``[p*, vec(R*)]`` (12 values, ``R*`` row-major), so that no rotation-vector
 singularity enters the symbolic graph; the spatial pose error is
 ``e = [p* - p ; 1/2 vee(R* R^T - R R*^T)]`` and its Jacobian the geometric one ``[J_v; J_w]``.
+A task vector has :attr:`TaskKind.x_len` numbers: ``m`` for every kind but the axis task (6, m = 5).
+
+Spatial axis task
+-----------------
+The tool frame ``R = [x y z]`` (columns, world coordinates) must have its z-axis along the target
+direction ``z*`` (normalised on input; a zero or non-finite direction is an
+:class:`~ftplan.solver.errors.InvalidInputError`), its tool point at ``p*``; the rotation about
+``z`` is free.  ``xp = [p*, z*]`` (6 values).  With ``u = (x . z*, y . z*)`` (the target direction's
+components in the tool's x-y plane) and ``c = z . z*``:
+
+.. math::  e = \\left[p^* - p \\;;\\; \\frac{2 u}{1 + c}\\right], \\qquad
+           J = \\left[J_v \\;;\\; y^T J_\\omega \\;;\\; -x^T J_\\omega\\right] \\quad (5 \\times n)
+
+- ``2 u / (1 + c)`` is the stereographic projection (from ``-z``, scaled by 2) of ``z*`` seen in the
+  tool frame: its norm is ``2 tan(a / 2)``, ``a`` the angle between ``z`` and ``z*``.  It vanishes
+  exactly when ``z = z*``; toward ``z = -z*`` it grows without bound (the pole), so the antipodal
+  direction, where the plain ``u`` would vanish too, is never a solution and repels the Newton
+  iterations.  No smooth 2-vector error on the sphere can avoid a second zero (a map S^2 -> R^2
+  with a simple zero has another one); this one puts it at infinity.
+- ``J``: joint i turns the distal frames with angular velocity ``z_i`` (the geometric ``J_w``
+  column), so ``dz/dtheta_i = z_i x z`` and its components in the tool's ``(x, y)`` basis are
+  ``x . (z_i x z) = y . z_i`` and ``y . (z_i x z) = -x . z_i``.  The angular velocity about ``z``
+  itself does not count: it turns the tool about its axis and leaves ``z`` (the task) unchanged,
+  which is why the direction has two rows, not three.  At the solution ``dx . z* = -y . w`` and
+  ``dy . z* = x . w`` (``w`` the angular velocity) and ``dc`` multiplies ``u = 0``, so
+  ``de/dtheta = -J`` and the Newton steps ``theta += J^+ e`` converge quadratically.  ``J`` does not
+  depend on the target; in the basis ``(a, b)`` of the plane orthogonal to ``z*`` its rotation rows
+  differ from ``(a . dz, b . dz)`` only by a fixed 2x2 rotation at the solution, so the singular values
+  (and 000's ``k_fm = sigma_5``) are the same.
+- Trajectory segments move the point straight and the direction along the great circle (slerp,
+  ``z(s) = cos(s alpha) z_a + sin(s alpha) (n x z_a)``, world angular velocity ``alpha n``);
+  since the rotation rows of ``J`` are in the moving tool frame, the task velocity in ``J``'s
+  coordinates is the target rate of the error ``(de/dxp) dxp/ds`` (:meth:`Segment.rate`).
 """
 
 from __future__ import annotations
@@ -27,7 +62,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, InvalidRobotError
 from ..units import MAX_ANGLE
 
 
@@ -111,6 +146,11 @@ class Segment:
             return self.xp_b
         return self.x_a + s * self.d
 
+    def rate(self, s: float) -> np.ndarray | None:
+        """``dxp/ds`` when the task velocity in the Jacobian's coordinates depends on the
+        configuration (then it is ``(de/dxp) dxp/ds``); None: it is the constant :attr:`d`."""
+        return None
+
 
 class _RotationSegment(Segment):
     """Spatial pose segment: the point moves straight, the frame turns about one fixed axis
@@ -147,6 +187,11 @@ class TaskKind:
     @property
     def m(self) -> int:
         return self.dim
+
+    @property
+    def x_len(self) -> int:
+        """Length of a task vector (``m`` except for the axis task)."""
+        return self.m
 
     @property
     def xp_len(self) -> int:
@@ -230,8 +275,114 @@ class SpatialPose(TaskKind):
         return _RotationSegment(self, x_a, x_b)
 
 
+#: a direction shorter than this is no direction (axis targets)
+MIN_AXIS_NORM = 1e-9
+
+
+def unit_axis(u: np.ndarray, what: str = "axis") -> np.ndarray:
+    """``u / |u|`` for a finite 3-vector with ``|u| >= MIN_AXIS_NORM``; InvalidInputError otherwise."""
+    u = np.asarray(u, dtype=float)
+    if u.shape != (3,) or not np.all(np.isfinite(u)):
+        raise InvalidInputError(f"the {what} must be 3 finite numbers, got {u.tolist()}")
+    nrm = float(np.linalg.norm(u))
+    if nrm < MIN_AXIS_NORM:
+        raise InvalidInputError(f"the {what} {u.tolist()} has norm {nrm:g} < {MIN_AXIS_NORM:g}: it has no direction")
+    return u / nrm
+
+
+def _perpendicular(z: np.ndarray) -> np.ndarray:
+    """A unit vector orthogonal to the unit vector ``z``."""
+    e = np.zeros(3)
+    e[int(np.argmin(np.abs(z)))] = 1.0
+    v = np.cross(z, e)
+    return v / np.linalg.norm(v)
+
+
+class _AxisSegment(Segment):
+    """Axis task segment: the point moves straight, the direction along the great circle from
+    ``z_a`` to ``z_b`` (slerp: ``z(s) = cos(s alpha) z_a + sin(s alpha) (n x z_a)``, ``n`` the unit
+    normal of the circle's plane, ``alpha`` the angle between the directions; for antipodal
+    directions any great circle).  ``d`` is the task velocity in the Jacobian's coordinates at the
+    start, when the tool frame is the target's (``[p_b - p_a, alpha (y . n), -alpha (x . n)]`` with the
+    tool frame ``(x, y)``); it depends on the tool frame, so the controller uses :meth:`rate`."""
+
+    def __init__(self, task: TaskKind, x_a: np.ndarray, x_b: np.ndarray) -> None:
+        self.x_a = np.asarray(x_a, float)
+        self.x_b = np.asarray(x_b, float)
+        self.xp_b = task.target_param(self.x_b)
+        self.p_a, self.p_b = self.x_a[:3], self.xp_b[:3]
+        self.z_a = unit_axis(self.x_a[3:6], "start axis")
+        z_b = self.xp_b[3:6]
+        cross = np.cross(self.z_a, z_b)
+        sin = float(np.linalg.norm(cross))
+        self.alpha = math.atan2(sin, float(self.z_a @ z_b))
+        self.n = cross / sin if sin > 1e-12 else _perpendicular(self.z_a)
+        x_t = _perpendicular(self.z_a)  # any tool frame with z = z_a: the rows' norms do not depend on it
+        y_t = np.cross(self.z_a, x_t)
+        w = self.alpha * self.n
+        self.d = np.concatenate([self.p_b - self.p_a, [float(y_t @ w), -float(x_t @ w)]])
+
+    def _z(self, s: float) -> np.ndarray:
+        a = s * self.alpha
+        return math.cos(a) * self.z_a + math.sin(a) * np.cross(self.n, self.z_a)
+
+    def at(self, s: float) -> np.ndarray:
+        if s >= 1.0:
+            return self.xp_b
+        return np.concatenate([self.p_a + s * (self.p_b - self.p_a), self._z(s)])
+
+    def rate(self, s: float) -> np.ndarray | None:
+        """``dxp/ds = [p_b - p_a, alpha n x z(s)]``."""
+        z = self._z(min(s, 1.0))
+        return np.concatenate([self.p_b - self.p_a, self.alpha * np.cross(self.n, z)])
+
+
+class SpatialAxis(TaskKind):
+    """Tool point and tool z-axis direction (m = 5, task vector ``[p, z]``, ``xp = [p*, z*]``);
+    the error and the Jacobian are in the module docstring."""
+
+    name = "axis"
+
+    def __init__(self) -> None:
+        super().__init__(3)
+
+    @property
+    def m(self) -> int:
+        return 5
+
+    @property
+    def x_len(self) -> int:
+        return 6
+
+    @property
+    def xp_len(self) -> int:
+        return 6
+
+    def build(self, chain: Chain, xp: Any) -> tuple[Any, Any, Any]:
+        if chain.R_tool is None or chain.z_axes is None:
+            raise InvalidInputError("a spatial axis task needs a chain with a tool frame and joint axes")
+        R = chain.R_tool
+        x, y, z = R[:, 0], R[:, 1], R[:, 2]
+        zs = xp[3:6]
+        u = ca.vertcat(ca.dot(x, zs), ca.dot(y, zs))
+        e = ca.vertcat(xp[:3] - chain.tip, 2 * u / (1 + ca.dot(z, zs)))
+        Jw = ca.horzcat(*chain.z_axes)
+        J = ca.vertcat(ca.jacobian(chain.tip, chain.q), y.T @ Jw, -x.T @ Jw)
+        return ca.vertcat(chain.tip, z), e, J
+
+    def target_param(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[:3], unit_axis(x[3:6], "target axis")])
+
+    def segment(self, x_a: np.ndarray, x_b: np.ndarray) -> Segment:
+        return _AxisSegment(self, x_a, x_b)
+
+
 def task_kind(dim: int, task: str) -> TaskKind:
-    """The task kind of a ``dim``-D (2 or 3) workspace: ``"position"`` or ``"pose"``."""
+    """The task kind of a ``dim``-D (2 or 3) workspace: ``"position"``, ``"pose"`` or (3-D only) ``"axis"``."""
     if task == "position":
         return TaskKind(dim)
+    if task == "axis":
+        if dim != 3:
+            raise InvalidRobotError("the axis task (tool point and tool z-axis) needs a spatial arm")
+        return SpatialAxis()
     return PlanarPose() if dim == 2 else SpatialPose()
