@@ -188,7 +188,7 @@ def witness(
 
 
 def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2.0) -> JointConstraints:
-    """The procedure of 000, Sec. III, for critical points ``task_points`` (K, m)."""
+    """The procedure of 000, Sec. III, for critical points ``task_points`` (K, x_len) (task vectors)."""
     t0 = time.perf_counter()
     pts = np.atleast_2d(np.asarray(task_points, dtype=float))
     x_len = robot.task_kind.x_len

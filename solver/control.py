@@ -977,7 +977,7 @@ def trajectory(
     max_time_per_segment: float = 10.0,
     options: ControlOptions | None = None,
 ) -> Trajectory:
-    """Simulate the controlled motion through the critical points ``task_points`` (K, m), in order.
+    """Simulate the controlled motion through the critical points ``task_points`` (K, x_len) (task vectors), in order.
 
     - ``constraints`` (n, 2) [rad], interval convention of :mod:`ftplan.solver.bounds` (a continuous joint
       may have ``hi - lo = 2 pi``: unconstrained), or None: computed by

@@ -1,7 +1,8 @@
 """Kinematics: CasADi forward kinematics and Jacobians (built once per robot, cached) and a
 vectorized numpy forward kinematics of all joint points over many configurations at once.
 
-Symbols: ``theta`` (n,) joint angles [rad]; ``x`` (m,) task vector (see :mod:`ftplan.solver.robots`);
+Symbols: ``theta`` (n,) joint angles [rad]; ``x`` task vector (m values; 6 for the axis task, m = 5:
+tool point and tool z-axis; see :mod:`ftplan.solver.robots.tasks`);
 ``J = dx/dtheta`` (m, n).  For pose tasks of spatial arms the Jacobian is the geometric one
 ``[J_v; J_w]`` (angular velocity rows), and the task error is
 ``e = [p* - p ; 1/2 vee(R* R^T - R R*^T)]``, which vanishes exactly when the tool pose equals the
@@ -114,7 +115,7 @@ class Kinematics:
         return np.concatenate(out) if out else np.zeros((0, 0))
 
     def task_vector(self, thetas: np.ndarray) -> np.ndarray:
-        """(K, n) -> (K, m) task vectors (rotation vectors for spatial pose tasks)."""
+        """(K, n) -> (K, x_len) task vectors (rotation vectors for spatial pose tasks, ``[p, z]`` for axis tasks)."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
         return self.task_kind.from_raw(self._rows_eval("_task_raw", th))
 

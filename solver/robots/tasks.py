@@ -36,7 +36,11 @@ components in the tool's x-y plane) and ``c = z . z*``:
   exactly when ``z = z*``; toward ``z = -z*`` it grows without bound (the pole), so the antipodal
   direction, where the plain ``u`` would vanish too, is never a solution and repels the Newton
   iterations.  No smooth 2-vector error on the sphere can avoid a second zero (a map S^2 -> R^2
-  with a simple zero has another one); this one puts it at infinity.
+  with a simple zero has another one); this one puts it at infinity.  At the pole itself the
+  floating-point quotient is rounding noise or 0/0 (``u`` and ``1 + c`` both ~1e-16), so in the
+  zone ``1 + c < 1e-6`` (within ~1.4e-3 rad of ``-z*``) the denominator is held at 1e-6 and the
+  constant 1e4 is added to the first component: there ``|u| <= sqrt(2e-6)``, the quotient is at
+  most 2830 and ``|e_rot| > 7000``, finite, never near zero.  Outside the zone nothing changes.
 - ``J``: joint i turns the distal frames with angular velocity ``z_i`` (the geometric ``J_w``
   column), so ``dz/dtheta_i = z_i x z`` and its components in the tool's ``(x, y)`` basis are
   ``x . (z_i x z) = y . z_i`` and ``y . (z_i x z) = -x . z_i``.  The angular velocity about ``z``
@@ -277,6 +281,10 @@ class SpatialPose(TaskKind):
 
 #: a direction shorter than this is no direction (axis targets)
 MIN_AXIS_NORM = 1e-9
+#: axis error: ``1 + z . z*`` below this is the zone around the pole ``z = -z*`` ...
+_POLE_ZONE = 1e-6
+#: ... where this constant is added to the first direction component (module docstring)
+_POLE_OFFSET = 1e4
 
 
 def unit_axis(u: np.ndarray, what: str = "axis") -> np.ndarray:
@@ -302,9 +310,10 @@ class _AxisSegment(Segment):
     """Axis task segment: the point moves straight, the direction along the great circle from
     ``z_a`` to ``z_b`` (slerp: ``z(s) = cos(s alpha) z_a + sin(s alpha) (n x z_a)``, ``n`` the unit
     normal of the circle's plane, ``alpha`` the angle between the directions; for antipodal
-    directions any great circle).  ``d`` is the task velocity in the Jacobian's coordinates at the
-    start, when the tool frame is the target's (``[p_b - p_a, alpha (y . n), -alpha (x . n)]`` with the
-    tool frame ``(x, y)``); it depends on the tool frame, so the controller uses :meth:`rate`."""
+    directions any great circle).  The direction rows of the task velocity in the Jacobian's
+    coordinates, ``alpha (y . n, -x . n)``, depend on the tool frame ``(x, y)`` of the configuration
+    (only their norm ``alpha`` does not): ``d`` gives them for one frame with ``z = z_a``, and the
+    controller uses :meth:`rate` with the actual configuration."""
 
     def __init__(self, task: TaskKind, x_a: np.ndarray, x_b: np.ndarray) -> None:
         self.x_a = np.asarray(x_a, float)
@@ -317,7 +326,7 @@ class _AxisSegment(Segment):
         sin = float(np.linalg.norm(cross))
         self.alpha = math.atan2(sin, float(self.z_a @ z_b))
         self.n = cross / sin if sin > 1e-12 else _perpendicular(self.z_a)
-        x_t = _perpendicular(self.z_a)  # any tool frame with z = z_a: the rows' norms do not depend on it
+        x_t = _perpendicular(self.z_a)
         y_t = np.cross(self.z_a, x_t)
         w = self.alpha * self.n
         self.d = np.concatenate([self.p_b - self.p_a, [float(y_t @ w), -float(x_t @ w)]])
@@ -365,7 +374,9 @@ class SpatialAxis(TaskKind):
         x, y, z = R[:, 0], R[:, 1], R[:, 2]
         zs = xp[3:6]
         u = ca.vertcat(ca.dot(x, zs), ca.dot(y, zs))
-        e = ca.vertcat(xp[:3] - chain.tip, 2 * u / (1 + ca.dot(z, zs)))
+        c1 = 1 + ca.dot(z, zs)
+        pole = ca.vertcat(ca.if_else(c1 < _POLE_ZONE, _POLE_OFFSET, 0.0), 0.0)
+        e = ca.vertcat(xp[:3] - chain.tip, 2 * u / ca.fmax(c1, _POLE_ZONE) + pole)
         Jw = ca.horzcat(*chain.z_axes)
         J = ca.vertcat(ca.jacobian(chain.tip, chain.q), y.T @ Jw, -x.T @ Jw)
         return ca.vertcat(chain.tip, z), e, J
