@@ -1,7 +1,8 @@
 """Kinematics: CasADi forward kinematics and Jacobians (built once per robot, cached) and a
 vectorized numpy forward kinematics of all joint points over many configurations at once.
 
-Symbols: ``theta`` (n,) joint angles [rad]; ``x`` (m,) task vector (see :mod:`ftplan.solver.robots`);
+Symbols: ``theta`` (n,) joint angles [rad]; ``x`` task vector (m values; 6 for the axis task, m = 5:
+tool point and tool z-axis; see :mod:`ftplan.solver.robots.tasks`);
 ``J = dx/dtheta`` (m, n).  For pose tasks of spatial arms the Jacobian is the geometric one
 ``[J_v; J_w]`` (angular velocity rows), and the task error is
 ``e = [p* - p ; 1/2 vee(R* R^T - R R*^T)]``, which vanishes exactly when the tool pose equals the
@@ -70,9 +71,10 @@ class Kinematics:
         """Task vector -> the parameter ``xp`` of :attr:`residual` (validated)."""
         robot = self.robot
         x = np.asarray(x, dtype=float).reshape(-1)
-        if x.shape != (robot.m,):
+        x_len = self.task_kind.x_len
+        if x.shape != (x_len,):
             raise InvalidInputError(
-                f"target has {x.size} values but the {robot.task} task of this robot has m = {robot.m}"
+                f"target has {x.size} values but the {robot.task} task of this robot takes {x_len} (m = {robot.m})"
             )
         if not np.all(np.isfinite(x)):
             raise InvalidInputError(f"target must be finite, got {x.tolist()}")
@@ -113,7 +115,7 @@ class Kinematics:
         return np.concatenate(out) if out else np.zeros((0, 0))
 
     def task_vector(self, thetas: np.ndarray) -> np.ndarray:
-        """(K, n) -> (K, m) task vectors (rotation vectors for spatial pose tasks)."""
+        """(K, n) -> (K, x_len) task vectors (rotation vectors for spatial pose tasks, ``[p, z]`` for axis tasks)."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
         return self.task_kind.from_raw(self._rows_eval("_task_raw", th))
 
@@ -139,6 +141,14 @@ class Kinematics:
         """(n,) :meth:`ftplan.solver.robots.base.Robot.lever_arms` (bounds on the distance from joint
         i's axis to any arm point distal to it)."""
         return self.robot.lever_arms()
+
+    @cached_property
+    def target_rate(self) -> ca.Function:
+        """(theta, xp, dxp) -> ``(de/dxp) dxp`` (m,): how fast the task error changes when the target
+        moves at ``dxp`` (the task velocity to follow a moving target, in the Jacobian's coordinates)."""
+        dxp = ca.SX.sym("dxp", self.xp_len)
+        rate = ca.jtimes(self._e, self._xp, dxp)
+        return ca.Function("target_rate", [self._q, self._xp, dxp], [rate], ["theta", "xp", "dxp"], ["rate"], _OPTS)
 
     @cached_property
     def newton_ik(self) -> ca.Function:
