@@ -20,9 +20,85 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterator, MutableMapping
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
 
 T = TypeVar("T")
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
+
+
+class LRU(Generic[K, V]):
+    """A bounded, thread-safe least-recently-used mapping: the one LRU of the solver (the robot
+    table below, the planner's plan cache, the controller's memo of results).
+
+    :meth:`get` marks a hit most recently used; :meth:`put` inserts and evicts the least recently
+    used entries beyond ``bound``; :meth:`peek` reads without touching the order.  Values are built
+    outside the lock by :meth:`get_or_build` (two threads may both build a missing value; the
+    last one stored wins, which is harmless for deterministic builders)."""
+
+    def __init__(self, bound: int) -> None:
+        if bound < 1:
+            raise ValueError(f"an LRU needs a bound >= 1, got {bound}")
+        self.bound = bound
+        self._entries: OrderedDict[K, V] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, key: K) -> V | None:
+        with self._lock:
+            value = self._entries.get(key)
+            if value is None:
+                self.misses += 1
+                return None
+            self._entries.move_to_end(key)
+            self.hits += 1
+            return value
+
+    def peek(self, key: K) -> V | None:
+        with self._lock:
+            return self._entries.get(key)
+
+    def put(self, key: K, value: V) -> None:
+        with self._lock:
+            self._entries[key] = value
+            self._entries.move_to_end(key)
+            while len(self._entries) > self.bound:
+                self._entries.popitem(last=False)
+
+    def get_or_build(self, key: K, build: Callable[[], V]) -> V:
+        value = self.get(key)
+        if value is None:
+            value = build()
+            self.put(key, value)
+        return value
+
+    def setdefault(self, key: K, make: Callable[[], V]) -> V:
+        """The value of ``key``, or ``make()`` stored under the lock (for cheap ``make``)."""
+        with self._lock:
+            value = self._entries.get(key)
+            if value is not None:
+                self._entries.move_to_end(key)
+                self.hits += 1
+                return value
+            self.misses += 1
+            value = make()
+            self._entries[key] = value
+            while len(self._entries) > self.bound:
+                self._entries.popitem(last=False)
+            return value
+
+    def items(self) -> list[tuple[K, V]]:
+        with self._lock:
+            return list(self._entries.items())
+
+    def clear(self) -> None:
+        with self._lock:
+            self._entries.clear()
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._entries)
 
 #: most robots whose compiled functions are kept
 MAX_ROBOTS = 64
@@ -73,47 +149,23 @@ class CacheInfo:
     misses: int
 
 
-class _Table:
-    def __init__(self, bound: int) -> None:
-        self.bound = bound
-        self.entries: OrderedDict[Hashable, RobotCache] = OrderedDict()
-        self.lock = threading.Lock()
-        self.hits = 0
-        self.misses = 0
-
-    def entry(self, key: Hashable) -> RobotCache:
-        with self.lock:
-            rc = self.entries.get(key)
-            if rc is not None:
-                self.entries.move_to_end(key)
-                self.hits += 1
-                return rc
-            self.misses += 1
-            rc = RobotCache(key)
-            self.entries[key] = rc
-            while len(self.entries) > self.bound:
-                self.entries.popitem(last=False)
-            return rc
-
-
-_TABLE = _Table(MAX_ROBOTS)
+_TABLE: LRU[Hashable, RobotCache] = LRU(MAX_ROBOTS)
 
 
 def robot_cache(robot: Any) -> RobotCache:
     """The cache entry of ``robot`` (anything with a hashable ``key``), marked most recently used."""
-    return _TABLE.entry(robot.key)
+    key = robot.key
+    return _TABLE.setdefault(key, lambda: RobotCache(key))
 
 
 def cache_info() -> CacheInfo:
     """Size, bound and lookup counts of the robot cache."""
-    with _TABLE.lock:
-        return CacheInfo(len(_TABLE.entries), _TABLE.bound, _TABLE.hits, _TABLE.misses)
+    return CacheInfo(len(_TABLE), _TABLE.bound, _TABLE.hits, _TABLE.misses)
 
 
 def clear_cache() -> None:
     """Forget every robot's compiled functions."""
-    with _TABLE.lock:
-        _TABLE.entries.clear()
+    _TABLE.clear()
 
 
 class SlotView(MutableMapping[Hashable, Any]):
@@ -127,8 +179,7 @@ class SlotView(MutableMapping[Hashable, Any]):
         self.name = name
 
     def _entry(self, key: Hashable) -> RobotCache | None:
-        with _TABLE.lock:
-            return _TABLE.entries.get(key)
+        return _TABLE.peek(key)
 
     def __getitem__(self, key: Hashable) -> Any:
         rc = self._entry(key)
@@ -138,7 +189,7 @@ class SlotView(MutableMapping[Hashable, Any]):
         return value
 
     def __setitem__(self, key: Hashable, value: Any) -> None:
-        _TABLE.entry(key).put(self.name, value)
+        _TABLE.setdefault(key, lambda: RobotCache(key)).put(self.name, value)
 
     def __delitem__(self, key: Hashable) -> None:
         rc = self._entry(key)
@@ -147,9 +198,7 @@ class SlotView(MutableMapping[Hashable, Any]):
         rc.drop(self.name)
 
     def _keys(self) -> list[Hashable]:
-        with _TABLE.lock:
-            entries = list(_TABLE.entries.items())
-        return [k for k, rc in entries if rc.peek(self.name) is not None]
+        return [k for k, rc in _TABLE.items() if rc.peek(self.name) is not None]
 
     def __iter__(self) -> Iterator[Hashable]:
         return iter(self._keys())

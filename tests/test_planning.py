@@ -304,4 +304,4 @@ def test_cached_plan_reuses_the_same_request_only():
     assert other is not first and len(other.path) != len(first.path)
     for k in range(planning.CACHE_SIZE + 2):
         planning.cached_plan(ROBOT, xs, g + np.array([0.0, k + 1.0]), Obstacles.empty(2), opts)
-    assert len(planning._CACHE) == planning.CACHE_SIZE
+    assert planning.cached_plans() == planning.CACHE_SIZE

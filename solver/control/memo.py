@@ -1,36 +1,28 @@
 """A memo of results: joint constraints and self-motion manifolds are expensive and reused across
 failure simulations.  It holds *results* per (robot, task points / target), not compiled functions
-(those are in the robot cache of :mod:`ftplan.solver.cache`), so it is a separate LRU of
-``_CACHE_SIZE`` entries, safe to use from several threads.
+(those are in the robot cache of :mod:`ftplan.solver.cache`), so it is a separate
+:class:`~ftplan.solver.cache.LRU` of :data:`MEMO_SIZE` entries, safe to use from several threads.
 """
 
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from typing import Any
 
 import numpy as np
 
+from ..cache import LRU
 from ..constraints import JointConstraints, joint_constraints
 from ..manifolds import SelfMotion, self_motion
 from ..robots import Robot
 
-_CACHE: OrderedDict = OrderedDict()
-_CACHE_LOCK = threading.Lock()
-_CACHE_SIZE = 64
+#: results kept (joint constraints and self-motion manifolds together)
+MEMO_SIZE = 64
+_MEMO: LRU[Hashable, Any] = LRU(MEMO_SIZE)
 
 
-def _cached(key: tuple, make):
-    with _CACHE_LOCK:
-        if key in _CACHE:
-            _CACHE.move_to_end(key)
-            return _CACHE[key]
-    value = make()
-    with _CACHE_LOCK:
-        _CACHE[key] = value
-        while len(_CACHE) > _CACHE_SIZE:
-            _CACHE.popitem(last=False)
-    return value
+def _cached(key: Hashable, make: Callable[[], Any]) -> Any:
+    return _MEMO.get_or_build(key, make)
 
 
 def cached_joint_constraints(robot: Robot, task_points: np.ndarray) -> JointConstraints:

@@ -19,13 +19,12 @@ several,
 
 from __future__ import annotations
 
-import threading
 import time
-from collections import OrderedDict
 from collections.abc import Hashable, Sequence
 
 import numpy as np
 
+from ..cache import LRU
 from ..errors import FtplanError, InvalidInputError, SolverFailedError, TimeBudgetExceededError
 from ..geometry import Obstacles
 from ..kinematics import kinematics
@@ -214,8 +213,7 @@ def recovery_paths(plan: Plan, failures: Sequence[Failure]) -> list[Recovery]:
 
 
 # ------------------------------------------------------------------------------- the cache
-_CACHE: OrderedDict[Hashable, Plan] = OrderedDict()
-_CACHE_LOCK = threading.Lock()
+_PLANS: LRU[Hashable, Plan] = LRU(CACHE_SIZE)
 
 
 def _key(
@@ -228,11 +226,7 @@ def _key(
 
 
 def _remember(key: Hashable, result: Plan) -> None:
-    with _CACHE_LOCK:
-        _CACHE[key] = result
-        _CACHE.move_to_end(key)
-        while len(_CACHE) > CACHE_SIZE:
-            _CACHE.popitem(last=False)
+    _PLANS.put(key, result)
 
 
 def cached_plan(
@@ -253,27 +247,27 @@ def cached_plan(
     if start is not None and start_configuration is None:
         env = Environment(robot, obstacles, allowed)
         key = _key(robot, np.asarray(start, float), np.asarray(goal, float), env, options)
-        with _CACHE_LOCK:
-            hit = _CACHE.get(key)
-            if hit is not None:
-                _CACHE.move_to_end(key)
-                return hit
+        hit = _PLANS.get(key)
+        if hit is not None:
+            return hit
     elif start is None and start_configuration is not None:
         env = Environment(robot, obstacles, allowed)
         theta0 = np.asarray(start_configuration, dtype=float).reshape(-1)
         if theta0.shape == (robot.n,) and np.all(np.isfinite(theta0)):
-            with _CACHE_LOCK:
-                hit = _CACHE.get(_key(robot, np.zeros(0), np.asarray(goal, float), env, options, theta0))
-                if hit is not None:
-                    _CACHE.move_to_end(_key(robot, np.zeros(0), np.asarray(goal, float), env, options, theta0))
-                    return hit
+            hit = _PLANS.get(_key(robot, np.zeros(0), np.asarray(goal, float), env, options, theta0))
+            if hit is not None:
+                return hit
     return plan(robot, start, goal, obstacles, options, start_configuration=start_configuration, allowed=allowed)
 
 
 def clear_cache() -> None:
     """Forget every cached plan."""
-    with _CACHE_LOCK:
-        _CACHE.clear()
+    _PLANS.clear()
+
+
+def cached_plans() -> int:
+    """How many plans :func:`cached_plan` holds (at most :data:`CACHE_SIZE`)."""
+    return len(_PLANS)
 
 
 __all__ = [
@@ -301,6 +295,7 @@ __all__ = [
     "SurfaceStats",
     "Transversal",
     "cached_plan",
+    "cached_plans",
     "clear_cache",
     "failure_surface",
     "minimal_windows",
