@@ -36,6 +36,7 @@ from .manifolds import Component, SelfMotion, self_motion
 from .measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspace_map
 from .planning import Plan, PlanOptions, Recovery, plan, recovery_path
 from .robots import PRESET_NOTES, PRESETS, DHLink, DHRobot, PlanarRobot, Robot, TaskKind, dh_robot, planar_robot, preset
+from .robots import urdf_robot
 
 __all__ = [
     "BoundingBox",
@@ -78,6 +79,7 @@ __all__ = [
     "plan",
     "planar_robot",
     "preset",
+    "urdf_robot",
     "rank_task_locations",
     "robot_cache",
     "recovery_path",

@@ -25,4 +25,4 @@ MAX_LENGTH_RATIO = 1e4
 #: largest |alpha|, |offset| of a DH link and norm of a target rotation vector [rad]
 MAX_ANGLE = 100.0
 #: names of the preset robots (:func:`ftplan.solver.robots.preset`)
-PRESET_NAMES = ("planar3", "planar3-100", "puma560", "panda")
+PRESET_NAMES = ("planar3", "planar3-100", "puma560", "panda", "panda-dh", "xarm7")

@@ -1,4 +1,4 @@
-"""Robots: the :class:`Robot` protocol and its implementations (planar chains, DH chains), presets.
+"""Robots: the :class:`Robot` protocol and its implementations (planar chains, DH chains, URDF chains), presets.
 
 A robot is an immutable description; its CasADi kinematics are built by
 :mod:`ftplan.solver.kinematics` (cached per robot).  Angles are radians everywhere.  See
@@ -12,6 +12,7 @@ from .dh import Convention, DHLink, DHRobot, dh_robot
 from .planar import PlanarRobot, planar_robot
 from .presets import PRESET_NOTES, PRESETS, PUMA560_TOOL_OFFSET, preset
 from .tasks import Chain, TaskKind, matrix_to_rotation_vector, rotation_vector_to_matrix, task_kind
+from .urdf import URDFRobot, urdf_robot
 
 __all__ = [
     "DEG",
@@ -27,6 +28,7 @@ __all__ = [
     "Robot",
     "Task",
     "TaskKind",
+    "URDFRobot",
     "dh_robot",
     "fold_into_limits",
     "joint_difference",
@@ -36,6 +38,7 @@ __all__ = [
     "preset",
     "rotation_vector_to_matrix",
     "task_kind",
+    "urdf_robot",
     "within_limits",
     "wrap_angle",
 ]

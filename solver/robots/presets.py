@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import lru_cache
+from pathlib import Path
 
 from ..errors import InvalidRobotError
 from ..units import DEG, PRESET_NAMES
 from .base import Robot
 from .dh import DHLink, dh_robot
 from .planar import planar_robot
+from .urdf import urdf_robot
+
+#: the shipped URDF/SRDF/mesh files (sources and licences in ``data/README.md``)
+DATA_DIR = Path(__file__).resolve().parent / "data"
 
 #: Corke's ``mdl_puma560`` (standard DH, SI units), joint limits of the same model (Wang & Chen 1991).
 _PUMA560_LINKS = (
@@ -54,8 +60,27 @@ def _puma560() -> Robot:
     )
 
 
+def _panda_dh() -> Robot:
+    return dh_robot(_PANDA_LINKS, convention="modified", tool=(0.0, 0.0, 0.107), joint_limits=_PANDA_LIMITS, task="pose", name="panda-dh")
+
+
+@lru_cache(maxsize=None)
+def _read(path: str) -> str:
+    return (DATA_DIR / path).read_text()
+
+
 def _panda() -> Robot:
-    return dh_robot(_PANDA_LINKS, convention="modified", tool=(0.0, 0.0, 0.107), joint_limits=_PANDA_LIMITS, task="pose", name="panda")
+    # panda_link8 is the flange (0.107 m along joint 7's axis, frame rotation as link 7's): the URDF
+    # link frames are Craig's DH frames of _PANDA_LINKS, so this preset's kinematics equal panda-dh's.
+    return urdf_robot(
+        _read("panda/panda_collision.urdf"), "panda_link0", "panda_link8", task="pose", srdf=_read("panda/panda.srdf"), name="panda", mesh_dir=str(DATA_DIR / "panda")
+    )
+
+
+def _xarm7() -> Robot:
+    return urdf_robot(
+        _read("xarm7/xarm7.urdf"), "link_base", "link_eef", task="pose", srdf=_read("xarm7/xarm7.srdf"), name="xarm7", mesh_dir=str(DATA_DIR / "xarm7")
+    )
 
 
 _BUILDERS: dict[str, Callable[[], Robot]] = {
@@ -63,6 +88,8 @@ _BUILDERS: dict[str, Callable[[], Robot]] = {
     "planar3-100": lambda: planar_robot([100.0, 100.0, 100.0], joint_limits=None, name="planar3-100"),
     "puma560": _puma560,
     "panda": _panda,
+    "panda-dh": _panda_dh,
+    "xarm7": _xarm7,
 }
 #: preset name -> builder, in the order of :data:`~ftplan.solver.units.PRESET_NAMES`
 PRESETS: dict[str, Callable[[], Robot]] = {name: _BUILDERS[name] for name in PRESET_NAMES}
@@ -72,7 +99,11 @@ PRESET_NOTES = {
     "planar3-100": "planar 3R, links 100, 100, 100, continuous joints (002), tip position task",
     "puma560": "PUMA 560 (Corke's standard DH and limits), joints 1-5, tool point 0.1 m along joint 6's "
     "axis past the wrist centre, position task: 2-D self-motion surfaces (000, Fig. 4)",
-    "panda": "Franka Emika Panda (modified DH, manufacturer's limits), flange pose task (r = 1)",
+    "panda": "Franka Emika Panda from franka_description's URDF (collision spheres and cylinders, SRDF pairs), "
+    "flange (panda_link8) pose task (r = 1); kinematics equal to panda-dh",
+    "panda-dh": "Franka Emika Panda (modified DH, manufacturer's limits), flange pose task (r = 1), no collision model",
+    "xarm7": "UFACTORY xArm 7 from xarm_description's URDF (collision meshes covered by capsules, SRDF pairs), "
+    "link_eef pose task (r = 1), the URDF's joint limits",
 }
 
 

@@ -1,0 +1,374 @@
+"""Serial chains read from a URDF, with a collision model of capsules and spheres.
+
+:func:`urdf_robot` reads the chain from ``base_link`` down to ``tip_link`` (parsed with yourdfpy;
+see :mod:`ftplan.solver.robots.urdf_parse`).  Each chain joint ``j`` has a constant origin
+transform ``O_j`` (URDF ``<origin xyz rpy>``: translation, then ``Rz(yaw) Ry(pitch) Rx(roll)``)
+and, for revolute and continuous joints, a rotation ``Rot(a_j, theta_i)`` about its unit axis
+``a_j`` (joint frame); fixed joints are folded in.  Forward kinematics::
+
+    T_tip(theta) = prod_j O_j Rot(a_j, theta_{i(j)})      (fixed joints: O_j only)
+    tool point   = T_tip (tool, 1)
+
+Tasks are those of :mod:`ftplan.solver.robots.tasks`: ``position`` (the tool point, m = 3) or
+``pose`` (tool point and rotation of the tip frame, m = 6).
+
+*Bodies.*  Body 0 is the base link with every link rigidly attached to it; body ``k`` is the child
+link of the k-th revolute joint with the links rigidly attached to it (chain links after fixed
+joints, and links hanging off the chain).  Every collision element is stored in its body's frame,
+so :meth:`URDFRobot.collision_segments` is one rigid transform per body.
+
+*Lever arms* (:meth:`URDFRobot.lever_arms`).  A point ``x`` of body ``b`` distal to joint ``i``
+moves with ``dx/dtheta_i = a_i x (x - o_i)`` (``o_i`` the joint origin, on its axis), so
+``|dx/dtheta_i| <= |x - o_i|`` at every configuration.  By the triangle inequality
+
+    |x - o_i| <= |o_b - o_i| + |x - o_b|
+              <= sum of the joint-origin offsets |xyz_j| between joint i and body b's joint
+                 + max(|p0|, |p1|) + r,
+
+where ``o_b`` is body b's frame origin and ``p0``, ``p1`` the element's core ends in that frame (on
+the capsule, ``|x - o_b| <= max over the core of |p| + r``, and the norm is convex along the core).
+Each term is configuration independent, so the maximum over the elements distal to joint ``i``
+(and over the polyline capsules of :meth:`URDFRobot.segment_radii`) bounds ``|dx/dtheta_i|`` for
+every configuration; :attr:`URDFRobot.reach` is the same bound measured from the base.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InvalidRobotError
+from ..units import MAX_JOINTS, MAX_LENGTH
+from . import collision_fit as cf
+from .base import Robot, Task, check_length_ratio, check_task, finite, freeze, limits
+from .collision_fit import point_segment_distance
+from .tasks import Chain
+from .urdf_parse import MAX_ELEMENTS, disabled_pairs, find_chain, link_elements, read_urdf
+from .urdf_parse import joint_limits as urdf_limits
+
+
+@dataclass(frozen=True)
+class CollisionModel:
+    """The collision elements of a robot (capsules; a sphere has equal core ends).
+
+    ``link`` (E,) the link each element belongs to, ``radius`` (E,) radii >= 0 [length], ``pairs``
+    (Q, 2) int element index pairs ``i < j`` checked for self-collision.
+    """
+
+    link: tuple[str, ...]
+    radius: np.ndarray
+    pairs: np.ndarray
+
+
+@dataclass(frozen=True)
+class ChainJoint:
+    """One joint of the chain: name, origin (4, 4) in the parent link, unit axis (None: fixed)."""
+
+    name: str
+    origin: np.ndarray
+    axis: np.ndarray | None
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _rot_batch(axis: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Rodrigues: (K,) angles about the unit ``axis`` -> (K, 3, 3)."""
+    K = _skew(axis)
+    s, c = np.sin(t)[:, None, None], np.cos(t)[:, None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+@dataclass(frozen=True, eq=False)
+class URDFRobot(Robot):
+    """A revolute chain read from a URDF (build it with :func:`urdf_robot`; see the module docstring).
+
+    ``joints`` the chain joints base to tip (fixed ones included), ``tool`` the task point in the tip
+    frame; the collision elements: ``element_link`` (E,) link names, ``element_body`` (E,) body index,
+    ``element_ends`` (E, 2, 3) core ends in the body frame, ``element_radius`` (E,), ``element_pairs``
+    (Q, 2) self-collision pairs.
+    """
+
+    joints: tuple[ChainJoint, ...] = ()
+    tool: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    base_link: str = ""
+    tip_link: str = ""
+    urdf_sha256: str = ""
+    element_link: tuple[str, ...] = ()
+    element_body: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    element_ends: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    element_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    element_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int))
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def kind(self) -> str:
+        return "urdf"
+
+    @property
+    def dim(self) -> int:
+        return 3
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the n revolute/continuous joints, base to tip."""
+        return tuple(j.name for j in self.joints if j.axis is not None)
+
+    @property
+    def reach(self) -> float:
+        """Upper bound of ``|x|`` for every point of the arm: the larger of (sum of the chain's
+        joint-origin offsets + ``|tool|``) and the bound of every collision element and polyline
+        capsule measured from the base along the chain (module docstring)."""
+        return self._derived["reach"]
+
+    def chain(self, q: Any) -> Chain:
+        R: Any = ca.DM.eye(3)
+        o: Any = ca.DM.zeros(3, 1)
+        pts = [o]
+        z_axes: list[Any] = []
+        i = 0
+        for j in self.joints:
+            o = o + R @ ca.DM(j.origin[:3, 3])
+            R = R @ ca.DM(j.origin[:3, :3])
+            pts.append(o)
+            if j.axis is not None:
+                a = ca.DM(j.axis)
+                z_axes.append(R @ a)
+                K = ca.DM(_skew(j.axis))
+                R = R @ (ca.DM.eye(3) + ca.sin(q[i]) * K + (1 - ca.cos(q[i])) * (K @ K))
+                i += 1
+        tip = o + R @ ca.DM(self.tool)
+        pts.append(tip)
+        return Chain(q, pts, self.axis_point_index(), tip, R, z_axes)
+
+    def axis_point_index(self) -> list[int]:
+        """Polyline vertex ``1 + j`` is chain joint j's origin, on its axis."""
+        return [1 + k for k, j in enumerate(self.joints) if j.axis is not None]
+
+    def _frames(self, thetas: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray]:
+        """Batch FK: joint origins (list of (K, 3)), body frames (list of (K, 4, 4)), tip R, tip o."""
+        th = np.atleast_2d(np.asarray(thetas, dtype=float))
+        K = th.shape[0]
+        R = np.broadcast_to(np.eye(3), (K, 3, 3)).copy()
+        o = np.zeros((K, 3))
+        origins: list[np.ndarray] = []
+
+        def frame() -> np.ndarray:
+            T = np.zeros((K, 4, 4))
+            T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, o, 1.0
+            return T
+
+        bodies = [frame()]
+        i = 0
+        for j in self.joints:
+            o = o + R @ j.origin[:3, 3]
+            R = R @ j.origin[:3, :3]
+            origins.append(o)
+            if j.axis is not None:
+                R = R @ _rot_batch(j.axis, th[:, i])
+                i += 1
+                bodies.append(frame())
+        return origins, bodies, R, o
+
+    def joint_points(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, 2 + J, 3): base, the J chain joint origins, tool point."""
+        origins, _, R, o = self._frames(thetas)
+        tip = o + R @ np.asarray(self.tool, dtype=float)
+        return np.stack([np.zeros_like(o), *origins, tip], axis=1)
+
+    def body_frames(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, n + 1, 4, 4) world transforms of the bodies (0: base)."""
+        return np.stack(self._frames(thetas)[1], axis=1)
+
+    # ------------------------------------------------------------------ collision model
+    def collision_model(self) -> CollisionModel:
+        return CollisionModel(self.element_link, self.element_radius, self.element_pairs)
+
+    def collision_segments(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, E, 2, 3) world coordinates of each element's core segment ends."""
+        T = self.body_frames(thetas)[:, self.element_body]  # (K, E, 4, 4)
+        return np.einsum("keij,epj->kepi", T[:, :, :3, :3], self.element_ends) + T[:, :, None, :3, 3]
+
+    def _polyline_local(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per polyline segment: its body (S,) and its two ends in that body's frame (S, 2, 3)."""
+        zero = np.zeros((1, self.n))
+        P, T = self.joint_points(zero)[0], self.body_frames(zero)[0]
+        body = np.zeros(len(P) - 1, dtype=int)
+        b = 0
+        for k, j in enumerate(self.joints):
+            if j.axis is not None:
+                b += 1
+            body[k + 1] = b  # segment k + 1 starts at joint k's origin, in joint k's child link
+        R, o = T[body, :3, :3], T[body, :3, 3]
+        ends = np.stack([P[:-1], P[1:]], axis=1) - o[:, None, :]
+        return body, np.einsum("sji,spj->spi", R, ends)
+
+    @cached_property
+    def _derived(self) -> dict[str, Any]:
+        """Segment radii, lever arms and reach (configuration independent; computed once)."""
+        seg_body, seg = self._polyline_local()
+        radii = np.zeros(len(seg_body))
+        for e in range(len(self.element_body)):
+            cand = np.flatnonzero(seg_body == self.element_body[e])
+            need = [float(point_segment_distance(self.element_ends[e], seg[s, 0], seg[s, 1]).max()) for s in cand]
+            s = int(cand[int(np.argmin(need))])
+            radii[s] = max(radii[s], min(need) + float(self.element_radius[e]))
+        # extent max |p| + r of each element and polyline capsule about its body origin
+        body = np.concatenate([self.element_body, seg_body]).astype(int)
+        ext = np.concatenate(
+            [np.linalg.norm(self.element_ends, axis=2).max(axis=1, initial=0.0) + self.element_radius, np.linalg.norm(seg, axis=2).max(axis=1) + radii]
+        )
+        # chain distance from the base (row 0) / joint i's origin (row i) to body b's origin
+        P = self.joint_points(np.zeros((1, self.n)))[0]
+        along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+        at = np.concatenate([[0], self.axis_point_index()]).astype(int)
+        D = np.full((self.n + 1, self.n + 1), -np.inf)
+        for i in range(self.n + 1):
+            for b in range(i, self.n + 1):  # body b >= i is distal to joint i (body i is joint i's child)
+                D[i, b] = along[at[b]] - along[at[i]]
+        tot = D[:, body] + ext
+        bound = np.max(np.where(np.isfinite(tot), tot, 0.0), axis=1)
+        offsets = sum(float(np.linalg.norm(j.origin[:3, 3])) for j in self.joints) + float(np.linalg.norm(self.tool))
+        return {"radii": freeze(radii), "lever": freeze(bound[1:]), "reach": max(offsets, float(bound[0]))}
+
+    def segment_radii(self) -> np.ndarray:
+        """Radius per polyline segment such that the segment's capsule contains every collision element
+        of its body assigned to it (each element goes to the segment of its body needing the least
+        radius ``max over its core ends of dist(end, segment) + r``; ends and segment are fixed in the
+        body frame and the distance to a segment is convex, so the capsule contains the element)."""
+        return self._derived["radii"]
+
+    def lever_arms(self) -> np.ndarray:
+        """(n,): bound on ``|dx/dtheta_i|`` for every point x of every element (and polyline capsule)
+        distal to joint i, at every configuration (derivation in the module docstring)."""
+        return self._derived["lever"]
+
+    def _parameters(self) -> dict[str, Any]:
+        return {
+            "base_link": self.base_link,
+            "tip_link": self.tip_link,
+            "joints": list(self.joint_names),
+            "tool": list(self.tool),
+            "urdf_sha256": self.urdf_sha256,
+            "collision_elements": len(self.element_link),
+            "self_collision_pairs": len(self.element_pairs),
+        }
+
+
+def urdf_robot(
+    urdf: str,
+    base_link: str,
+    tip_link: str,
+    task: Task = "position",
+    tool: Sequence[float] = (0.0, 0.0, 0.0),
+    joint_limits: Sequence[Sequence[float] | None] | None = None,
+    allowed_collisions: Sequence[Sequence[str]] = (),
+    srdf: str | None = None,
+    name: str = "urdf",
+    mesh_dir: str | None = None,
+) -> URDFRobot:
+    """A robot from a URDF text: the chain ``base_link`` -> ``tip_link`` (see the module docstring).
+
+    ``tool`` the task point in the tip link's frame; ``joint_limits`` None (the URDF's: revolute
+    ``<limit lower upper>`` [rad], continuous joints continuous) or one ``[lo, hi]``/None per moving
+    joint; ``allowed_collisions`` link-name pairs never checked against each other, as are the SRDF's
+    ``<disable_collisions>`` pairs; ``mesh_dir`` the folder that ``package://`` and relative mesh
+    names are resolved in (meshes are read from nowhere else).  Caps: URDF text <= 2 MB, <= 200
+    links, <= 32 chain joints (<= :data:`~ftplan.solver.units.MAX_JOINTS` moving ones), <= 2000
+    collision elements.  Errors: :class:`~ftplan.solver.errors.InvalidRobotError` saying what is wrong.
+    """
+    check_task(task)
+    robot = read_urdf(urdf)
+    ch = find_chain(robot, base_link, tip_link)
+    n = sum(a is not None for a in ch.axes)
+    m = 3 if task == "position" else 6
+    if n > MAX_JOINTS:
+        raise InvalidRobotError(f"the chain has {n} moving joints; at most {MAX_JOINTS} are supported")
+    if n <= m:
+        raise InvalidRobotError(f"a spatial {task} task (m = {m}) needs more than {m} joints to be redundant, got {n}")
+    tool_arr = finite(tool, "tool")
+    if tool_arr.shape != (3,) or np.any(np.abs(tool_arr) > MAX_LENGTH):
+        raise InvalidRobotError(f"tool must be [x, y, z] within +-{MAX_LENGTH:g}, got {list(tool)}")
+    offsets = [float(np.linalg.norm(O[:3, 3])) for O in ch.origins]
+    if max(offsets) > MAX_LENGTH:
+        raise InvalidRobotError(f"a joint origin of the chain is farther than {MAX_LENGTH:g} from its parent")
+    check_length_ratio(np.asarray(offsets + [float(np.linalg.norm(tool_arr))]), "joint origins and tool")
+    lower, upper, continuous = limits(n, joint_limits if joint_limits is not None else urdf_limits(ch))
+
+    # collision elements, in body frames
+    links, bodies, ends, rad = [], [], [], []
+    rel, body = np.eye(4), 0
+    for k, link in enumerate(ch.links):
+        if k > 0:
+            rel = np.eye(4) if ch.axes[k - 1] is not None else rel @ ch.origins[k - 1]
+            body += ch.axes[k - 1] is not None
+        for owner, el in link_elements(robot, ch, link, mesh_dir):
+            p0, p1, r = cf.transform(rel, el)
+            links.append(owner)
+            bodies.append(body)
+            ends.append([p0, p1])
+            rad.append(r)
+    if len(links) > MAX_ELEMENTS:
+        raise InvalidRobotError(f"the robot has {len(links)} collision elements; at most {MAX_ELEMENTS} are accepted")
+
+    # self-collision pairs
+    known = {lk.name for lk in robot.links}
+    allowed = disabled_pairs(srdf)
+    for pair in allowed_collisions:
+        if len(pair) != 2 or not all(isinstance(p, str) for p in pair):
+            raise InvalidRobotError(f"allowed_collisions holds link-name pairs, got {pair!r}")
+        allowed.add(frozenset(pair))
+    for pair in allowed:
+        unknown = sorted(set(pair) - known)
+        if unknown:
+            raise InvalidRobotError(f"allowed collision pair {sorted(pair)} names links not in the URDF: {unknown}")
+    b = np.asarray(bodies, dtype=int)
+    pairs = [
+        (i, j)
+        for i in range(len(links))
+        for j in range(i + 1, len(links))
+        if abs(b[i] - b[j]) > 1 and frozenset((links[i], links[j])) not in allowed
+    ]
+    digest = hashlib.sha256(urdf.encode()).hexdigest()
+    ends_arr = np.asarray(ends, dtype=float).reshape(-1, 2, 3)
+    rad_arr = np.asarray(rad, dtype=float)
+    pairs_arr = np.asarray(pairs, dtype=int).reshape(-1, 2)
+    model_digest = hashlib.sha256(ends_arr.tobytes() + rad_arr.tobytes() + pairs_arr.tobytes()).hexdigest()
+    key = (
+        "urdf",
+        digest,
+        base_link,
+        tip_link,
+        task,
+        tuple(float(v) for v in tool_arr),
+        tuple(lower),
+        tuple(upper),
+        tuple(continuous),
+        tuple(sorted(tuple(sorted(p)) for p in allowed)),
+        model_digest,
+    )
+    return URDFRobot(
+        name=name,
+        task=task,
+        lower=freeze(lower),
+        upper=freeze(upper),
+        continuous=freeze(continuous),
+        key=key,
+        joints=tuple(ChainJoint(j.name, freeze(O), None if a is None else freeze(a)) for j, O, a in zip(ch.joints, ch.origins, ch.axes)),
+        tool=(float(tool_arr[0]), float(tool_arr[1]), float(tool_arr[2])),
+        base_link=base_link,
+        tip_link=tip_link,
+        urdf_sha256=digest,
+        element_link=tuple(links),
+        element_body=freeze(b),
+        element_ends=freeze(ends_arr),
+        element_radius=freeze(rad_arr),
+        element_pairs=freeze(pairs_arr),
+    )

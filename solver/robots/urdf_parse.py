@@ -1,0 +1,262 @@
+"""Reading a URDF chain, its collision elements and an SRDF's disabled pairs (for :func:`~ftplan.solver.robots.urdf.urdf_robot`).
+
+The URDF is parsed by yourdfpy (pure Python; reads links, joints, origins, limits, primitive and
+mesh collision geometry); meshes are read by trimesh from ``mesh_dir`` only.  The SRDF (a tiny
+format: only ``<disable_collisions link1= link2=>`` is read) is parsed with the standard library.
+Documents with a DOCTYPE or ENTITY declaration are refused (no entity expansion).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidRobotError
+from . import collision_fit as cf
+
+#: caps of a URDF robot
+MAX_URDF_BYTES = 2_000_000
+MAX_LINKS = 200
+MAX_CHAIN_JOINTS = 32
+MAX_ELEMENTS = 2000
+MAX_MESH_BYTES = 50_000_000
+
+_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+
+def check_xml(text: str, what: str) -> ET.Element:
+    """Refuse DOCTYPE/ENTITY declarations and malformed XML; the parsed root."""
+    low = text.lower()
+    if "<!doctype" in low or "<!entity" in low:
+        raise InvalidRobotError(f"the {what} has a DOCTYPE or ENTITY declaration; these are refused (no entity expansion)")
+    try:
+        return ET.fromstring(text)
+    except ET.ParseError as e:
+        raise InvalidRobotError(f"the {what} is not well-formed XML: {e}") from None
+
+
+def read_urdf(text: str) -> Any:
+    """The yourdfpy robot model (``yourdfpy.Robot``) of a URDF text, within the caps."""
+    if not isinstance(text, str):
+        raise InvalidRobotError(f"urdf must be the URDF text (a str), got {type(text).__name__}")
+    if len(text.encode()) > MAX_URDF_BYTES:
+        raise InvalidRobotError(f"the URDF text has {len(text.encode())} bytes; at most {MAX_URDF_BYTES} are accepted")
+    root = check_xml(text, "URDF")
+    if root.tag != "robot":
+        raise InvalidRobotError(f"the URDF's root element must be <robot>, got <{root.tag}>")
+    import yourdfpy
+
+    try:
+        model = yourdfpy.URDF.load(
+            io.BytesIO(text.encode()), build_scene_graph=False, build_collision_scene_graph=False, load_meshes=False, load_collision_meshes=False
+        )
+    except Exception as e:  # yourdfpy raises KeyError/AttributeError/ValueError on missing or unknown parts
+        raise InvalidRobotError(f"the URDF could not be read ({type(e).__name__}: {e}); links need a name, joints a name, "
+                                "parent, child and type, <geometry> one of box, cylinder, sphere, mesh") from None
+    robot = model.robot
+    if len(robot.links) > MAX_LINKS:
+        raise InvalidRobotError(f"the URDF has {len(robot.links)} links; at most {MAX_LINKS} are accepted")
+    return robot
+
+
+def disabled_pairs(srdf: str | None) -> set[frozenset[str]]:
+    """Link pairs of the SRDF's ``<disable_collisions link1= link2=>`` elements."""
+    if srdf is None:
+        return set()
+    if not isinstance(srdf, str) or len(srdf.encode()) > MAX_URDF_BYTES:
+        raise InvalidRobotError(f"srdf must be the SRDF text (a str of at most {MAX_URDF_BYTES} bytes)")
+    root = check_xml(srdf, "SRDF")
+    out = set()
+    for el in root.iter("disable_collisions"):
+        a, b = el.get("link1"), el.get("link2")
+        if not a or not b:
+            raise InvalidRobotError("an SRDF <disable_collisions> needs link1 and link2 attributes")
+        out.add(frozenset((a, b)))
+    return out
+
+
+def _origin(T: np.ndarray | None, what: str) -> np.ndarray:
+    if T is None:
+        return np.eye(4)
+    T = np.asarray(T, dtype=float)
+    if not np.all(np.isfinite(T)):
+        raise InvalidRobotError(f"the origin of {what} has a non-finite value (NaN or inf in xyz/rpy)")
+    return T
+
+
+@dataclass
+class UrdfChain:
+    """The chain base -> tip: joints (yourdfpy joints with checked origins), links, joints by parent."""
+
+    joints: list[Any]
+    origins: list[np.ndarray]
+    axes: list[np.ndarray | None]
+    links: list[str]
+    children: dict[str, list[Any]]
+
+
+def find_chain(robot: Any, base: str, tip: str) -> UrdfChain:
+    """The joints from ``base`` down to ``tip`` (revolute/continuous: the arm's joints; fixed: folded)."""
+    names = [lk.name for lk in robot.links]
+    for what, link in (("base_link", base), ("tip_link", tip)):
+        if link not in names:
+            raise InvalidRobotError(f"{what} {link!r} is not a link of the URDF (links: {', '.join(names[:20])}{' ...' if len(names) > 20 else ''})")
+    parent_joint: dict[str, Any] = {}
+    children: dict[str, list[Any]] = {}
+    for j in robot.joints:
+        if j.type not in _JOINT_TYPES:
+            raise InvalidRobotError(f"joint {j.name!r} has type {j.type!r}; URDF joint types are {', '.join(_JOINT_TYPES)}")
+        if j.parent not in names or j.child not in names:
+            raise InvalidRobotError(f"joint {j.name!r} connects unknown links {j.parent!r} -> {j.child!r}")
+        if j.child in parent_joint:
+            raise InvalidRobotError(f"link {j.child!r} is the child of two joints ({parent_joint[j.child].name!r}, {j.name!r})")
+        parent_joint[j.child] = j
+        children.setdefault(j.parent, []).append(j)
+    path: list[Any] = []
+    link = tip
+    while link != base:
+        j = parent_joint.get(link)
+        if j is None or len(path) > len(robot.joints):
+            raise InvalidRobotError(f"tip_link {tip!r} is not below base_link {base!r} in the URDF's tree")
+        path.append(j)
+        link = j.parent
+    path.reverse()
+    if len(path) > MAX_CHAIN_JOINTS:
+        raise InvalidRobotError(f"the chain {base!r} -> {tip!r} has {len(path)} joints; at most {MAX_CHAIN_JOINTS} are accepted")
+    origins, axes = [], []
+    for j in path:
+        if j.type in ("prismatic", "floating", "planar"):
+            raise InvalidRobotError(f"joint {j.name!r} on the chain is {j.type}; only revolute, continuous and fixed joints are supported on the chain")
+        if j.mimic is not None and j.type != "fixed":
+            raise InvalidRobotError(f"joint {j.name!r} on the chain mimics {j.mimic.joint!r}; mimic joints are not supported on the chain")
+        origins.append(_origin(j.origin, f"joint {j.name!r}"))
+        if j.type == "fixed":
+            axes.append(None)
+            continue
+        a = np.asarray(j.axis, dtype=float)
+        nrm = float(np.linalg.norm(a)) if np.all(np.isfinite(a)) else math.nan
+        if not nrm > 1e-12:
+            raise InvalidRobotError(f"joint {j.name!r} has axis {a.tolist()}; it needs a finite non-zero vector")
+        axes.append(a / nrm)
+    if all(a is None for a in axes):
+        raise InvalidRobotError(f"the chain {base!r} -> {tip!r} has no revolute or continuous joint")
+    return UrdfChain(path, origins, axes, [base] + [j.child for j in path], children)
+
+
+def joint_limits(chain: UrdfChain) -> list[tuple[float, float] | None]:
+    """URDF limits of the chain's moving joints (continuous -> None)."""
+    out: list[tuple[float, float] | None] = []
+    for j, a in zip(chain.joints, chain.axes):
+        if a is None:
+            continue
+        if j.type == "continuous":
+            out.append(None)
+            continue
+        lim = j.limit
+        if lim is None or lim.lower is None or lim.upper is None:
+            raise InvalidRobotError(f"revolute joint {j.name!r} has no <limit lower= upper=>; give joint_limits or make it continuous")
+        out.append((float(lim.lower), float(lim.upper)))
+    return out
+
+
+def _mesh_file(filename: str, mesh_dir: str | None) -> Path:
+    hint = "; give mesh_dir (the folder holding the meshes) or primitive collision geometry (box, cylinder, sphere) instead"
+    if mesh_dir is None:
+        raise InvalidRobotError(f"collision mesh {filename!r} cannot be read: no mesh_dir given{hint}")
+    rel = filename
+    for prefix in ("package://", "file://"):
+        if rel.startswith(prefix):
+            rel = rel[len(prefix) :]
+    parts = [p for p in PurePosixPath(rel).parts if p not in ("/", "", ".")]
+    root = Path(mesh_dir).resolve()
+    if ".." not in parts:
+        for k in range(len(parts)):  # package name and leading folders may differ from mesh_dir's layout
+            cand = root.joinpath(*parts[k:])
+            if cand.is_file():
+                return cand
+    raise InvalidRobotError(f"collision mesh {filename!r} cannot be read: no such file under {str(root)!r}{hint}")
+
+
+def mesh_vertices(filename: str, scale: Any, mesh_dir: str | None) -> np.ndarray:
+    """Vertices (V, 3) of a collision mesh, scaled, in the mesh's frame."""
+    path = _mesh_file(filename, mesh_dir)
+    if path.stat().st_size > MAX_MESH_BYTES:
+        raise InvalidRobotError(f"collision mesh {filename!r} has more than {MAX_MESH_BYTES} bytes")
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(path), force="mesh", process=False)
+        V = np.asarray(mesh.vertices, dtype=float)
+    except Exception as e:  # trimesh raises many types on unreadable files
+        raise InvalidRobotError(f"collision mesh {filename!r} cannot be read ({type(e).__name__}: {e}); "
+                                "give primitive collision geometry (box, cylinder, sphere) instead") from None
+    if V.ndim != 2 or V.shape[0] == 0 or V.shape[1] != 3 or not np.all(np.isfinite(V)):
+        raise InvalidRobotError(f"collision mesh {filename!r} has no finite vertices; give primitive collision geometry instead")
+    if scale is not None:
+        s = np.broadcast_to(np.asarray(scale, dtype=float), (3,))
+        if not np.all(np.isfinite(s)):
+            raise InvalidRobotError(f"collision mesh {filename!r} has a non-finite scale")
+        V = V * s
+    return V
+
+
+def _geometry_element(link: str, c: Any, mesh_dir: str | None) -> cf.Element:
+    T = _origin(c.origin, f"a collision of link {link!r}")
+    g = c.geometry
+    what = f"a collision of link {link!r}"
+
+    def dims(*v: float) -> None:
+        if not all(math.isfinite(float(x)) and float(x) >= 0 for x in v):
+            raise InvalidRobotError(f"{what} has sizes {list(v)}; they must be finite and >= 0")
+
+    if g.sphere is not None:
+        dims(g.sphere.radius)
+        return cf.sphere(T, g.sphere.radius)
+    if g.cylinder is not None:
+        dims(g.cylinder.radius, g.cylinder.length)
+        return cf.cylinder(T, g.cylinder.radius, g.cylinder.length)
+    if g.box is not None:
+        size = np.asarray(g.box.size, dtype=float)
+        if size.shape != (3,):
+            raise InvalidRobotError(f"{what} is a box with size {size.tolist()}; it needs 3 values")
+        dims(*size)
+        return cf.box(T, size)
+    if g.mesh is not None:
+        return cf.transform(T, cf.points_capsule(mesh_vertices(g.mesh.filename, g.mesh.scale, mesh_dir)))
+    raise InvalidRobotError(f"{what} has no geometry")
+
+
+def link_elements(robot: Any, chain: UrdfChain, link: str, mesh_dir: str | None) -> list[tuple[str, cf.Element]]:
+    """Elements (owner link, element in ``link``'s frame) of ``link`` and every link hanging off it
+    through joints not on the chain: fixed ones rigidly, prismatic ones swept over their limits,
+    revolute/continuous ones covered by a sphere about the joint origin (collision_fit)."""
+    by_name = {lk.name: lk for lk in robot.links}
+    on_chain = set(chain.links)
+    out = [(link, _geometry_element(link, c, mesh_dir)) for c in by_name[link].collisions]
+    for j in chain.children.get(link, []):
+        if j.child in on_chain:
+            continue
+        O = _origin(j.origin, f"joint {j.name!r}")
+        for owner, el in link_elements(robot, chain, j.child, mesh_dir):
+            if j.type == "prismatic":
+                lim = j.limit
+                if lim is None or lim.lower is None or lim.upper is None:
+                    raise InvalidRobotError(f"prismatic joint {j.name!r} (off the chain) needs <limit lower= upper=> to bound its links")
+                a = np.asarray(j.axis, dtype=float)
+                if not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 0:
+                    raise InvalidRobotError(f"joint {j.name!r} has axis {a.tolist()}; it needs a finite non-zero vector")
+                el = cf.sweep_translation(el, a / np.linalg.norm(a), float(lim.lower), float(lim.upper))
+            elif j.type in ("revolute", "continuous"):
+                el = cf.sweep_rotation(el)
+            elif j.type != "fixed":
+                raise InvalidRobotError(f"joint {j.name!r} (off the chain) is {j.type}: its links are unbounded")
+            out.append((owner, cf.transform(O, el)))
+            if len(out) > MAX_ELEMENTS:
+                raise InvalidRobotError(f"the robot has more than {MAX_ELEMENTS} collision elements")
+    return out
