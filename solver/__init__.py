@@ -35,8 +35,7 @@ from .kinematics import Kinematics, joint_points, kinematics
 from .manifolds import Component, SelfMotion, self_motion
 from .measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspace_map
 from .planning import Plan, PlanOptions, Recovery, plan, recovery_path
-from .robots import PRESET_NOTES, PRESETS, DHLink, DHRobot, PlanarRobot, Robot, TaskKind, dh_robot, planar_robot, preset
-from .robots import urdf_robot
+from .robots import PRESET_NOTES, PRESETS, DHLink, DHRobot, PlanarRobot, Robot, TaskKind, dh_robot, planar_robot, preset, urdf_robot
 
 __all__ = [
     "BoundingBox",

@@ -16,7 +16,11 @@ box            core along the longest axis, length ``2 h_x``, radius      contai
                ``h_x >= h_y >= h_z``)
 mesh           core along the principal axis of the vertices, spanning    contains the
                their projections; radius the largest vertex distance      convex hull
-               to the core
+               to the core (one slab; :func:`mesh_capsules`)
+mesh, k slabs  the principal-axis span cut into k slabs; per slab the     contains the
+               capsule on the slab's piece of the axis containing the     surface (and the
+               vertices in the slab and the edges' crossings of its       solid of a closed
+               two planes                                                 mesh)
 =============  =========================================================  ===========
 
 Why they contain the geometry: a point ``(x, y, z)`` of the box (local axes sorted) has
@@ -82,6 +86,45 @@ def points_capsule(vertices: np.ndarray) -> Element:
     t = (V - c) @ a
     p0, p1 = c + t.min() * a, c + t.max() * a
     return (p0, p1, float(point_segment_distance(V, p0, p1).max()))
+
+
+def mesh_capsules(vertices: np.ndarray, faces: np.ndarray | None, slabs: int) -> list[Element]:
+    """Capsules covering a triangle mesh: its principal-axis span ``[t_0, t_k]`` cut into ``slabs`` slabs.
+
+    Slab ``s`` gets the capsule whose core is the axis piece ``{c + t a : t_s <= t <= t_{s+1}}``
+    (``c`` the vertices' centroid, ``a`` their principal axis) and whose radius is the largest distance
+    to that core of the slab's points: the vertices with ``t`` in the slab and the crossings of the
+    mesh edges with the planes ``t = t_s`` and ``t = t_{s+1}``.  The part of a triangle inside the slab
+    is the convex hull of such points, so the capsules cover the surface.  A point ``x`` inside a closed
+    mesh, at axial coordinate ``t`` in slab ``s``: the ray from ``c + t a`` through ``x`` (orthogonal to
+    ``a``) leaves the solid at a surface point ``y`` of the same slab farther from the core than ``x``,
+    so ``x`` is covered too.  ``slabs = 1`` or no faces: :func:`points_capsule` (the convex hull).
+    """
+    V = np.asarray(vertices, dtype=float)
+    if slabs <= 1 or faces is None or len(faces) == 0:
+        return [points_capsule(V)]
+    c = V.mean(axis=0)
+    _, _, vt = np.linalg.svd(V - c, full_matrices=False)
+    a = vt[0]
+    t = (V - c) @ a
+    F = np.asarray(faces, dtype=int)
+    edges = np.unique(np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    tu, tv = t[edges[:, 0]], t[edges[:, 1]]
+    cuts = np.linspace(t.min(), t.max(), slabs + 1)
+    crossings = []
+    for T in cuts:
+        hit = (np.minimum(tu, tv) < T) & (np.maximum(tu, tv) > T)
+        w = ((T - tu[hit]) / (tv[hit] - tu[hit]))[:, None]
+        crossings.append(V[edges[hit, 0]] + w * (V[edges[hit, 1]] - V[edges[hit, 0]]))
+    out: list[Element] = []
+    for s in range(slabs):
+        lo, hi = cuts[s], cuts[s + 1]
+        P = np.concatenate([V[(t >= lo) & (t <= hi)], crossings[s], crossings[s + 1]])
+        if len(P) == 0:
+            continue
+        p0, p1 = c + lo * a, c + hi * a
+        out.append((p0, p1, float(point_segment_distance(P, p0, p1).max())))
+    return out
 
 
 def point_segment_distance(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

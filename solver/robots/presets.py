@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from ..errors import InvalidRobotError
@@ -64,7 +64,7 @@ def _panda_dh() -> Robot:
     return dh_robot(_PANDA_LINKS, convention="modified", tool=(0.0, 0.0, 0.107), joint_limits=_PANDA_LIMITS, task="pose", name="panda-dh")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _read(path: str) -> str:
     return (DATA_DIR / path).read_text()
 
@@ -72,15 +72,13 @@ def _read(path: str) -> str:
 def _panda() -> Robot:
     # panda_link8 is the flange (0.107 m along joint 7's axis, frame rotation as link 7's): the URDF
     # link frames are Craig's DH frames of _PANDA_LINKS, so this preset's kinematics equal panda-dh's.
-    return urdf_robot(
-        _read("panda/panda_collision.urdf"), "panda_link0", "panda_link8", task="pose", srdf=_read("panda/panda.srdf"), name="panda", mesh_dir=str(DATA_DIR / "panda")
-    )
+    urdf, srdf = _read("panda/panda_collision.urdf"), _read("panda/panda.srdf")
+    return urdf_robot(urdf, "panda_link0", "panda_link8", task="pose", srdf=srdf, name="panda", mesh_dir=str(DATA_DIR / "panda"))
 
 
 def _xarm7() -> Robot:
-    return urdf_robot(
-        _read("xarm7/xarm7.urdf"), "link_base", "link_eef", task="pose", srdf=_read("xarm7/xarm7.srdf"), name="xarm7", mesh_dir=str(DATA_DIR / "xarm7")
-    )
+    urdf, srdf = _read("xarm7/xarm7.urdf"), _read("xarm7/xarm7.srdf")
+    return urdf_robot(urdf, "link_base", "link_eef", task="pose", srdf=srdf, name="xarm7", mesh_dir=str(DATA_DIR / "xarm7"))
 
 
 _BUILDERS: dict[str, Callable[[], Robot]] = {

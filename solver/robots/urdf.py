@@ -223,7 +223,10 @@ class URDFRobot(Robot):
         # extent max |p| + r of each element and polyline capsule about its body origin
         body = np.concatenate([self.element_body, seg_body]).astype(int)
         ext = np.concatenate(
-            [np.linalg.norm(self.element_ends, axis=2).max(axis=1, initial=0.0) + self.element_radius, np.linalg.norm(seg, axis=2).max(axis=1) + radii]
+            [
+                np.linalg.norm(self.element_ends, axis=2).max(axis=1, initial=0.0) + self.element_radius,
+                np.linalg.norm(seg, axis=2).max(axis=1) + radii,
+            ]
         )
         # chain distance from the base (row 0) / joint i's origin (row i) to body b's origin
         P = self.joint_points(np.zeros((1, self.n)))[0]
@@ -273,6 +276,7 @@ def urdf_robot(
     srdf: str | None = None,
     name: str = "urdf",
     mesh_dir: str | None = None,
+    mesh_slabs: int = 4,
 ) -> URDFRobot:
     """A robot from a URDF text: the chain ``base_link`` -> ``tip_link`` (see the module docstring).
 
@@ -280,11 +284,15 @@ def urdf_robot(
     ``<limit lower upper>`` [rad], continuous joints continuous) or one ``[lo, hi]``/None per moving
     joint; ``allowed_collisions`` link-name pairs never checked against each other, as are the SRDF's
     ``<disable_collisions>`` pairs; ``mesh_dir`` the folder that ``package://`` and relative mesh
-    names are resolved in (meshes are read from nowhere else).  Caps: URDF text <= 2 MB, <= 200
+    names are resolved in (meshes are read from nowhere else); ``mesh_slabs`` capsules cover each
+    mesh (:func:`~ftplan.solver.robots.collision_fit.mesh_capsules`; 1: one capsule containing its
+    convex hull).  Caps: URDF text <= 2 MB, <= 200
     links, <= 32 chain joints (<= :data:`~ftplan.solver.units.MAX_JOINTS` moving ones), <= 2000
     collision elements.  Errors: :class:`~ftplan.solver.errors.InvalidRobotError` saying what is wrong.
     """
     check_task(task)
+    if not isinstance(mesh_slabs, int) or not 1 <= mesh_slabs <= 32:
+        raise InvalidRobotError(f"mesh_slabs must be an integer in [1, 32], got {mesh_slabs!r}")
     robot = read_urdf(urdf)
     ch = find_chain(robot, base_link, tip_link)
     n = sum(a is not None for a in ch.axes)
@@ -309,7 +317,7 @@ def urdf_robot(
         if k > 0:
             rel = np.eye(4) if ch.axes[k - 1] is not None else rel @ ch.origins[k - 1]
             body += ch.axes[k - 1] is not None
-        for owner, el in link_elements(robot, ch, link, mesh_dir):
+        for owner, el in link_elements(robot, ch, link, mesh_dir, mesh_slabs):
             p0, p1, r = cf.transform(rel, el)
             links.append(owner)
             bodies.append(body)
@@ -325,10 +333,10 @@ def urdf_robot(
         if len(pair) != 2 or not all(isinstance(p, str) for p in pair):
             raise InvalidRobotError(f"allowed_collisions holds link-name pairs, got {pair!r}")
         allowed.add(frozenset(pair))
-    for pair in allowed:
-        unknown = sorted(set(pair) - known)
+    for fpair in allowed:
+        unknown = sorted(fpair - known)
         if unknown:
-            raise InvalidRobotError(f"allowed collision pair {sorted(pair)} names links not in the URDF: {unknown}")
+            raise InvalidRobotError(f"allowed collision pair {sorted(fpair)} names links not in the URDF: {unknown}")
     b = np.asarray(bodies, dtype=int)
     pairs = [
         (i, j)

@@ -57,8 +57,10 @@ def read_urdf(text: str) -> Any:
             io.BytesIO(text.encode()), build_scene_graph=False, build_collision_scene_graph=False, load_meshes=False, load_collision_meshes=False
         )
     except Exception as e:  # yourdfpy raises KeyError/AttributeError/ValueError on missing or unknown parts
-        raise InvalidRobotError(f"the URDF could not be read ({type(e).__name__}: {e}); links need a name, joints a name, "
-                                "parent, child and type, <geometry> one of box, cylinder, sphere, mesh") from None
+        raise InvalidRobotError(
+            f"the URDF could not be read ({type(e).__name__}: {e}); links need a name, joints a name, "
+            "parent, child and type, <geometry> one of box, cylinder, sphere, mesh"
+        ) from None
     robot = model.robot
     if len(robot.links) > MAX_LINKS:
         raise InvalidRobotError(f"the URDF has {len(robot.links)} links; at most {MAX_LINKS} are accepted")
@@ -106,7 +108,9 @@ def find_chain(robot: Any, base: str, tip: str) -> UrdfChain:
     names = [lk.name for lk in robot.links]
     for what, link in (("base_link", base), ("tip_link", tip)):
         if link not in names:
-            raise InvalidRobotError(f"{what} {link!r} is not a link of the URDF (links: {', '.join(names[:20])}{' ...' if len(names) > 20 else ''})")
+            raise InvalidRobotError(
+                f"{what} {link!r} is not a link of the URDF (links: {', '.join(names[:20])}{' ...' if len(names) > 20 else ''})"
+            )
     parent_joint: dict[str, Any] = {}
     children: dict[str, list[Any]] = {}
     for j in robot.joints:
@@ -129,10 +133,13 @@ def find_chain(robot: Any, base: str, tip: str) -> UrdfChain:
     path.reverse()
     if len(path) > MAX_CHAIN_JOINTS:
         raise InvalidRobotError(f"the chain {base!r} -> {tip!r} has {len(path)} joints; at most {MAX_CHAIN_JOINTS} are accepted")
-    origins, axes = [], []
+    origins: list[np.ndarray] = []
+    axes: list[np.ndarray | None] = []
     for j in path:
         if j.type in ("prismatic", "floating", "planar"):
-            raise InvalidRobotError(f"joint {j.name!r} on the chain is {j.type}; only revolute, continuous and fixed joints are supported on the chain")
+            raise InvalidRobotError(
+                f"joint {j.name!r} on the chain is {j.type}; only revolute, continuous and fixed joints are supported on the chain"
+            )
         if j.mimic is not None and j.type != "fixed":
             raise InvalidRobotError(f"joint {j.name!r} on the chain mimics {j.mimic.joint!r}; mimic joints are not supported on the chain")
         origins.append(_origin(j.origin, f"joint {j.name!r}"))
@@ -183,19 +190,22 @@ def _mesh_file(filename: str, mesh_dir: str | None) -> Path:
     raise InvalidRobotError(f"collision mesh {filename!r} cannot be read: no such file under {str(root)!r}{hint}")
 
 
-def mesh_vertices(filename: str, scale: Any, mesh_dir: str | None) -> np.ndarray:
-    """Vertices (V, 3) of a collision mesh, scaled, in the mesh's frame."""
+def mesh_geometry(filename: str, scale: Any, mesh_dir: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3), scaled, in the mesh's frame, and triangles (F, 3) of a collision mesh."""
     path = _mesh_file(filename, mesh_dir)
     if path.stat().st_size > MAX_MESH_BYTES:
         raise InvalidRobotError(f"collision mesh {filename!r} has more than {MAX_MESH_BYTES} bytes")
     import trimesh
 
     try:
-        mesh = trimesh.load(str(path), force="mesh", process=False)
+        mesh: Any = trimesh.load(str(path), force="mesh", process=False)  # a Trimesh with force="mesh"
         V = np.asarray(mesh.vertices, dtype=float)
+        F = np.asarray(mesh.faces).astype(int).reshape(-1, 3)
     except Exception as e:  # trimesh raises many types on unreadable files
-        raise InvalidRobotError(f"collision mesh {filename!r} cannot be read ({type(e).__name__}: {e}); "
-                                "give primitive collision geometry (box, cylinder, sphere) instead") from None
+        raise InvalidRobotError(
+            f"collision mesh {filename!r} cannot be read ({type(e).__name__}: {e}); "
+            "give primitive collision geometry (box, cylinder, sphere) instead"
+        ) from None
     if V.ndim != 2 or V.shape[0] == 0 or V.shape[1] != 3 or not np.all(np.isfinite(V)):
         raise InvalidRobotError(f"collision mesh {filename!r} has no finite vertices; give primitive collision geometry instead")
     if scale is not None:
@@ -203,10 +213,12 @@ def mesh_vertices(filename: str, scale: Any, mesh_dir: str | None) -> np.ndarray
         if not np.all(np.isfinite(s)):
             raise InvalidRobotError(f"collision mesh {filename!r} has a non-finite scale")
         V = V * s
-    return V
+    if len(F) and (F.min() < 0 or F.max() >= len(V)):
+        raise InvalidRobotError(f"collision mesh {filename!r} has triangles with invalid vertex indices")
+    return V, F
 
 
-def _geometry_element(link: str, c: Any, mesh_dir: str | None) -> cf.Element:
+def _geometry_elements(link: str, c: Any, mesh_dir: str | None, mesh_slabs: int) -> list[cf.Element]:
     T = _origin(c.origin, f"a collision of link {link!r}")
     g = c.geometry
     what = f"a collision of link {link!r}"
@@ -217,33 +229,35 @@ def _geometry_element(link: str, c: Any, mesh_dir: str | None) -> cf.Element:
 
     if g.sphere is not None:
         dims(g.sphere.radius)
-        return cf.sphere(T, g.sphere.radius)
+        return [cf.sphere(T, g.sphere.radius)]
     if g.cylinder is not None:
         dims(g.cylinder.radius, g.cylinder.length)
-        return cf.cylinder(T, g.cylinder.radius, g.cylinder.length)
+        return [cf.cylinder(T, g.cylinder.radius, g.cylinder.length)]
     if g.box is not None:
         size = np.asarray(g.box.size, dtype=float)
         if size.shape != (3,):
             raise InvalidRobotError(f"{what} is a box with size {size.tolist()}; it needs 3 values")
         dims(*size)
-        return cf.box(T, size)
+        return [cf.box(T, size)]
     if g.mesh is not None:
-        return cf.transform(T, cf.points_capsule(mesh_vertices(g.mesh.filename, g.mesh.scale, mesh_dir)))
+        V, F = mesh_geometry(g.mesh.filename, g.mesh.scale, mesh_dir)
+        return [cf.transform(T, el) for el in cf.mesh_capsules(V, F, mesh_slabs)]
     raise InvalidRobotError(f"{what} has no geometry")
 
 
-def link_elements(robot: Any, chain: UrdfChain, link: str, mesh_dir: str | None) -> list[tuple[str, cf.Element]]:
+def link_elements(robot: Any, chain: UrdfChain, link: str, mesh_dir: str | None, mesh_slabs: int) -> list[tuple[str, cf.Element]]:
     """Elements (owner link, element in ``link``'s frame) of ``link`` and every link hanging off it
     through joints not on the chain: fixed ones rigidly, prismatic ones swept over their limits,
-    revolute/continuous ones covered by a sphere about the joint origin (collision_fit)."""
+    revolute/continuous ones covered by a sphere about the joint origin (collision_fit); meshes
+    covered by ``mesh_slabs`` capsules each (:func:`~ftplan.solver.robots.collision_fit.mesh_capsules`)."""
     by_name = {lk.name: lk for lk in robot.links}
     on_chain = set(chain.links)
-    out = [(link, _geometry_element(link, c, mesh_dir)) for c in by_name[link].collisions]
+    out = [(link, el) for c in by_name[link].collisions for el in _geometry_elements(link, c, mesh_dir, mesh_slabs)]
     for j in chain.children.get(link, []):
         if j.child in on_chain:
             continue
         O = _origin(j.origin, f"joint {j.name!r}")
-        for owner, el in link_elements(robot, chain, j.child, mesh_dir):
+        for owner, el in link_elements(robot, chain, j.child, mesh_dir, mesh_slabs):
             if j.type == "prismatic":
                 lim = j.limit
                 if lim is None or lim.lower is None or lim.upper is None:
