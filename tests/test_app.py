@@ -43,7 +43,7 @@ def test_health(client):
 
 def test_robots(client):
     names = [r["name"] for r in client.get("/v1/robots").json()["robots"]]
-    assert names == ["panda", "planar3", "planar3-100", "puma560"]
+    assert names == ["panda", "panda-dh", "planar3", "planar3-100", "puma560", "xarm7"]
 
 
 def test_plan_and_recovery(client):

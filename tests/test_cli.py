@@ -193,7 +193,7 @@ def test_robots_in_process(capsys, monkeypatch):
     code, out, err = run(capsys, monkeypatch, ["robots"])
     assert code == 0
     robots = {r["name"]: r for r in json.loads(out)["robots"]}
-    assert set(robots) == {"planar3", "planar3-100", "puma560", "panda"}
+    assert set(robots) == {"planar3", "planar3-100", "puma560", "panda", "panda-dh", "xarm7"}
     assert robots["planar3-100"]["parameters"]["link_lengths"] == [100.0, 100.0, 100.0]
     assert robots["panda"]["parameters"]["n"] == 7 and robots["panda"]["parameters"]["m"] == 6
     assert robots["puma560"]["parameters"]["tool"] == [0.0, 0.0, 0.1]
@@ -319,7 +319,7 @@ def test_console_script_robots_and_error():
     p = subprocess.run([str(FTPLAN), "robots"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     names = sorted(r["name"] for r in json.loads(p.stdout)["robots"])
-    assert names == ["panda", "planar3", "planar3-100", "puma560"]
+    assert names == ["panda", "panda-dh", "planar3", "planar3-100", "puma560", "xarm7"]
     p = subprocess.run(
         [str(FTPLAN), "self-motion"],
         input='{"robot": {"preset": "planar3-100"}, "target": [400, 0]}',

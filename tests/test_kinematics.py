@@ -20,7 +20,7 @@ from ftplan.solver.robots import DHLink, dh_robot, planar_robot, preset
 from scipy.linalg import expm
 
 PI = math.pi
-PRESETS = ("planar3", "planar3-100", "puma560", "panda")
+PRESETS = ("planar3", "planar3-100", "puma560", "panda-dh")
 
 # Independent DH tables (a, alpha, d, offset), written out here.
 PUMA6_STD = [
@@ -120,7 +120,7 @@ def ref_table(robot):
     """The DH table written in this file for the robot (never read back from the module for presets)."""
     if robot.name == "puma560":
         return PUMA6_STD[:5]
-    if robot.name == "panda":
+    if robot.name == "panda-dh":
         return PANDA_MOD
     if robot.name.startswith("custom"):
         return CUSTOM_DH
@@ -128,7 +128,7 @@ def ref_table(robot):
 
 
 def ref_tool(robot):
-    return {"puma560": (0.0, 0.0, 0.1), "panda": PANDA_FLANGE}.get(robot.name, CUSTOM_TOOL)
+    return {"puma560": (0.0, 0.0, 0.1), "panda-dh": PANDA_FLANGE}.get(robot.name, CUSTOM_TOOL)
 
 
 def ref_pose(robot, theta):
@@ -204,7 +204,7 @@ def test_jacobian_against_finite_differences(robot):
 
 
 def test_jacobian_single_and_batch_agree():
-    kin = kinematics(preset("panda"))
+    kin = kinematics(preset("panda-dh"))
     TH = random_configs(kin.robot, 5, seed=11)
     batch = kin.jacobians(TH)
     for th, Jb in zip(TH, batch):
@@ -241,10 +241,10 @@ def test_planar_tip_closed_form(name):
 
 
 def dh_robots():
-    return [preset("puma560"), preset("panda"), custom_robot("standard", "position"), custom_robot("modified", "pose")]
+    return [preset("puma560"), preset("panda-dh"), custom_robot("standard", "position"), custom_robot("modified", "pose")]
 
 
-DH_IDS = ["puma560", "panda", "custom-std", "custom-mod"]
+DH_IDS = ["puma560", "panda-dh", "custom-std", "custom-mod"]
 
 
 @pytest.mark.parametrize("robot", dh_robots(), ids=DH_IDS)
@@ -261,7 +261,7 @@ def test_dh_tip_against_independent_dh(robot):
 
 def test_panda_hand_value_at_zero():
     # all joints zero: z up 0.333 + 0.316 + 0.384 - 0.107, x = 0.0825 - 0.0825 + 0.088; tool z points down
-    kin = kinematics(preset("panda"))
+    kin = kinematics(preset("panda-dh"))
     np.testing.assert_allclose(vec(kin.tip(np.zeros(7))), [0.088, 0.0, 0.333 + 0.316 + 0.384 - 0.107], atol=1e-12)
     x = kin.task_vector(np.zeros(7))[0]
     np.testing.assert_allclose(x[:3], [0.088, 0.0, 0.926], atol=1e-12)
@@ -269,7 +269,7 @@ def test_panda_hand_value_at_zero():
 
 def test_panda_task_vector_orientation_at_zero():
     # the flange is turned by pi about x at theta = 0: its rotation vector is (+-pi, 0, 0)
-    x = kinematics(preset("panda")).task_vector(np.zeros(7))[0]
+    x = kinematics(preset("panda-dh")).task_vector(np.zeros(7))[0]
     assert min(np.linalg.norm(x[3:] - [PI, 0, 0]), np.linalg.norm(x[3:] + [PI, 0, 0])) < 1e-9, x[3:]
 
 
@@ -317,7 +317,7 @@ def test_residual_planar_pose_hand_value():
 
 def test_residual_pose_hand_value():
     """Small rotation error about a known axis: the error's angular part is that rotation vector."""
-    robot = preset("panda")
+    robot = preset("panda-dh")
     kin = kinematics(robot)
     th = random_configs(robot, 1, seed=31)[0]
     p, R = ref_pose(robot, th)
@@ -453,7 +453,7 @@ def test_matrix_to_rotation_vector_batched():
 
 
 # ------------------------------------------------------------------------------ Newton IK
-@pytest.mark.parametrize("name", ["planar3-100", "panda"])
+@pytest.mark.parametrize("name", ["planar3-100", "panda-dh"])
 def test_newton_ik_converges_from_perturbed_start(name):
     robot = preset(name)
     kin = kinematics(robot)

@@ -93,7 +93,7 @@ def test_puma560():
 
 
 def test_panda():
-    r = preset("panda")
+    r = preset("panda-dh")
     assert r.kind == "dh" and r.convention == "modified" and r.task == "pose"
     assert (r.n, r.m, r.r) == (7, 6, 1)
     for lk, (a, alpha, d) in zip(r.links, PANDA_DH):
