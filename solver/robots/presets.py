@@ -64,11 +64,11 @@ def _panda_dh() -> Robot:
     return dh_robot(_PANDA_LINKS, convention="modified", tool=(0.0, 0.0, 0.107), joint_limits=_PANDA_LIMITS, task="pose", name="panda-dh")
 
 
-@cache
 def _read(path: str) -> str:
     return (DATA_DIR / path).read_text()
 
 
+@cache  # robots are immutable; reading the files and fitting the meshes is done once
 def _panda() -> Robot:
     # panda_link8 is the flange (0.107 m along joint 7's axis, frame rotation as link 7's): the URDF
     # link frames are Craig's DH frames of _PANDA_LINKS, so this preset's kinematics equal panda-dh's.
@@ -76,6 +76,7 @@ def _panda() -> Robot:
     return urdf_robot(urdf, "panda_link0", "panda_link8", task="pose", srdf=srdf, name="panda", mesh_dir=str(DATA_DIR / "panda"))
 
 
+@cache
 def _xarm7() -> Robot:
     urdf, srdf = _read("xarm7/xarm7.urdf"), _read("xarm7/xarm7.srdf")
     return urdf_robot(urdf, "link_base", "link_eef", task="pose", srdf=srdf, name="xarm7", mesh_dir=str(DATA_DIR / "xarm7"))
