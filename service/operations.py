@@ -21,10 +21,22 @@ from pydantic import BaseModel
 from . import schemas as S
 
 
-def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot) -> solver.Robot:
+def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
     """The solver's robot from its API description (raises InvalidRobotError)."""
     if isinstance(spec, S.PresetRobot):
         return solver.preset(spec.preset)
+    if isinstance(spec, S.URDFRobot):  # no mesh_dir: a request cannot make the server read its files
+        return solver.urdf_robot(
+            spec.urdf,
+            spec.base_link,
+            spec.tip_link,
+            task=spec.task,
+            tool=spec.tool,
+            joint_limits=spec.joint_limits,
+            allowed_collisions=[(a, b) for a, b in spec.allowed_collisions],
+            srdf=spec.srdf,
+            name="urdf",
+        )
     if isinstance(spec, S.PlanarRobot):
         return solver.planar_robot(
             spec.link_lengths, joint_limits=spec.joint_limits, task=spec.task, link_radii=spec.link_radii

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
+from ftplan.solver.units import MAX_JOINTS, PRESET_NAMES
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Strict, Tag
 
 #: a strict number: ints and floats, no strings or booleans (pydantic's strict float accepts ints)
@@ -17,13 +18,15 @@ Num = Annotated[float, Strict()]
 #: a strict integer: no strings, booleans or floats
 Int = Annotated[int, Strict()]
 
+#: the preset names, defined once in the solver (mypy cannot read a Literal built from a tuple)
+PresetName = Literal[PRESET_NAMES]  # type: ignore[valid-type]
+
 #: every length and coordinate is bounded so that no computation can overflow
 MAX_COORD = 1e6
 Finite = Annotated[Num, Field(allow_inf_nan=False, ge=-MAX_COORD, le=MAX_COORD)]
 Angle = Annotated[Num, Field(allow_inf_nan=False, ge=-100.0, le=100.0, description="radians")]
 Positive = Annotated[Num, Field(allow_inf_nan=False, ge=1e-6, le=MAX_COORD)]
 
-MAX_JOINTS = 12
 MAX_TASK_POINTS = 100
 MAX_CONFIGURATIONS = 10_000
 MAX_GRID = 200
@@ -50,7 +53,7 @@ JointLimit = Annotated[list[Angle], Field(min_length=2, max_length=2)]
 class PresetRobot(_Model):
     """A robot by preset name (see ``GET /v1/robots`` or ``ftplan robots``)."""
 
-    preset: Literal["planar3", "planar3-100", "puma560", "panda"]
+    preset: PresetName
 
 
 class PlanarRobot(_Model):
@@ -90,6 +93,30 @@ class DHRobot(_Model):
     )
 
 
+LinkName = Annotated[str, Field(min_length=1, max_length=200)]
+
+
+class URDFRobot(_Model):
+    """A chain read from a URDF: revolute and continuous joints from ``base_link`` to ``tip_link``
+    are the arm's joints (fixed joints folded in; links hanging off the chain move with their
+    parent); each link's ``<collision>`` primitives are its collision model, covered conservatively
+    by capsules.  Meshes cannot be read over HTTP: give primitives (or a spherized URDF) instead."""
+
+    type: Literal["urdf"]
+    urdf: Annotated[str, Field(min_length=1, max_length=2_000_000, description="the URDF text (XML)")]
+    base_link: LinkName
+    tip_link: LinkName
+    task: Literal["position", "pose", "axis"] = "position"
+    tool: Annotated[list[Finite], Field(min_length=3, max_length=3, description="tool point in the tip link's frame")] = [0.0, 0.0, 0.0]
+    joint_limits: Annotated[list[JointLimit | None], Field(max_length=MAX_JOINTS)] | None = Field(
+        default=None, description="override of the URDF's limits, one per chain joint ([lo, hi] radians or null: continuous)"
+    )
+    allowed_collisions: Annotated[list[Annotated[list[LinkName], Field(min_length=2, max_length=2)]], Field(max_length=5000)] = Field(
+        default=[], description="link pairs that may touch (not checked for self-collision)"
+    )
+    srdf: Annotated[str, Field(max_length=1_000_000, description="SRDF text; its disable_collisions pairs are allowed pairs")] | None = None
+
+
 def _robot_kind(v) -> str | None:
     if isinstance(v, dict):
         return "preset" if "preset" in v else v.get("type")
@@ -97,8 +124,11 @@ def _robot_kind(v) -> str | None:
 
 
 RobotSpec = Annotated[
-    Annotated[PresetRobot, Tag("preset")] | Annotated[PlanarRobot, Tag("planar")] | Annotated[DHRobot, Tag("dh")],
-    Discriminator(_robot_kind, custom_error_type="robot", custom_error_message='robot needs "preset", or "type": "planar" | "dh"'),
+    Annotated[PresetRobot, Tag("preset")]
+    | Annotated[PlanarRobot, Tag("planar")]
+    | Annotated[DHRobot, Tag("dh")]
+    | Annotated[URDFRobot, Tag("urdf")],
+    Discriminator(_robot_kind, custom_error_type="robot", custom_error_message='robot needs "preset", or "type": "planar" | "dh" | "urdf"'),
 ]
 
 TaskVector = Annotated[list[Finite], Field(min_length=2, max_length=6)]

@@ -35,7 +35,19 @@ from .kinematics import Kinematics, joint_points, kinematics
 from .manifolds import Component, SelfMotion, self_motion
 from .measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspace_map
 from .planning import Environment, Plan, PlanOptions, Recovery, plan, recovery_path, recovery_paths
-from .robots import PRESET_NOTES, PRESETS, DHLink, DHRobot, PlanarRobot, Robot, TaskKind, dh_robot, planar_robot, preset
+from .robots import (
+    PRESET_NOTES,
+    PRESETS,
+    DHLink,
+    DHRobot,
+    PlanarRobot,
+    Robot,
+    TaskKind,
+    dh_robot,
+    planar_robot,
+    preset,
+    urdf_robot,
+)
 from .robots.base import CollisionModel
 from .shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Sphere
 
@@ -89,6 +101,7 @@ __all__ = [
     "plan",
     "planar_robot",
     "preset",
+    "urdf_robot",
     "rank_task_locations",
     "robot_cache",
     "recovery_path",
