@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -34,7 +35,7 @@ def _arm6(limits=None):
 
 
 def _panda_axis():
-    p = preset("panda")
+    p = preset("panda-dh")  # the DH table of the Panda (the "panda" preset is its URDF)
     return dh_robot(p.links, convention=p.convention, tool=p.tool, joint_limits=list(zip(p.lower, p.upper)), task="axis")
 
 
@@ -355,3 +356,18 @@ def test_http_bad_axis_is_problem_json(client):
     _problem(planar, 422)
     short = client.post("/v1/self-motion", json={"robot": DH_AXIS, "target": x[:5].tolist()})
     assert "6" in _problem(short, 422)["detail"]
+
+
+def test_urdf_panda_axis_task_equals_the_dh_one():
+    """The axis task works for URDF robots through the same task kind: the Panda URDF's [p, z] and
+    its 5-row Jacobian equal the DH table's at random configurations."""
+    from ftplan.solver import urdf_robot
+    from ftplan.solver.kinematics import kinematics
+
+    data = Path(__file__).resolve().parents[1] / "solver" / "robots" / "data" / "panda"
+    urdf = urdf_robot((data / "panda_collision.urdf").read_text(), "panda_link0", "panda_link8", task="axis", mesh_dir=str(data))
+    dh = _panda_axis()
+    q = np.random.default_rng(5).uniform(-1.5, 1.5, (50, 7))
+    ku, kd = kinematics(urdf), kinematics(dh)
+    assert urdf.m == 5 and np.allclose(ku.task_vector(q), kd.task_vector(q), atol=1e-9)
+    assert np.allclose(ku.jacobians(q), kd.jacobians(q), atol=1e-9)
