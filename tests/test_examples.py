@@ -35,3 +35,10 @@ def test_http_client() -> None:
         out = run("examples/http_client.py", url)
     assert "status: guaranteed" in out
     assert out.count("locked at") == 3
+
+
+def test_urdf_arm_in_a_moveit_scene() -> None:
+    out = run("examples/urdf_arm_in_a_moveit_scene.py")
+    assert "from the ready pose: necessary_condition_failed" in out and "joint 3 locked" in out
+    assert "self-motion manifold: guaranteed" in out
+    assert out.count("half-way:") == 7 and "every recovery ends at the goal pose" in out
