@@ -217,12 +217,12 @@ _PLANS: LRU[Hashable, Plan] = LRU(CACHE_SIZE)
 
 
 def _key(
-    robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions, theta0: np.ndarray | None = None
+    robot: Robot, start: np.ndarray | None, goal: np.ndarray, env: Environment, options: PlanOptions, theta0: np.ndarray | None = None
 ) -> Hashable:
-    """The request key: robot, start (or start configuration), goal, obstacles with the allowed
-    pairs, and options, exactly (bytes of the arrays)."""
-    s = ("configuration", theta0.tobytes()) if theta0 is not None else start.tobytes()
-    return (robot.key, s, goal.tobytes(), env.key(), options)
+    """The request key: robot, start configuration (when given) or start task point, goal,
+    obstacles with the allowed pairs, and options, exactly (bytes of the float arrays)."""
+    s = ("configuration", theta0.tobytes()) if theta0 is not None else np.asarray(start, float).tobytes()
+    return (robot.key, s, np.asarray(goal, float).tobytes(), env.key(), options)
 
 
 def _remember(key: Hashable, result: Plan) -> None:
@@ -244,19 +244,12 @@ def cached_plan(
     planned before in this process.  Plans are deterministic, so a hit is the plan a re-plan would
     give (its ``timings_ms`` are the original's); the returned plan is shared: do not mutate it."""
     options = options or PlanOptions()
-    if start is not None and start_configuration is None:
-        env = Environment(robot, obstacles, allowed)
-        key = _key(robot, np.asarray(start, float), np.asarray(goal, float), env, options)
-        hit = _PLANS.get(key)
+    theta0 = None if start_configuration is None else np.asarray(start_configuration, dtype=float).reshape(-1)
+    # only a request plan() accepts can be in the cache; anything else goes to plan() for its error
+    if (start is None) != (theta0 is None) and (theta0 is None or (theta0.shape == (robot.n,) and np.all(np.isfinite(theta0)))):
+        hit = _PLANS.get(_key(robot, start, goal, Environment(robot, obstacles, allowed), options, theta0))
         if hit is not None:
             return hit
-    elif start is None and start_configuration is not None:
-        env = Environment(robot, obstacles, allowed)
-        theta0 = np.asarray(start_configuration, dtype=float).reshape(-1)
-        if theta0.shape == (robot.n,) and np.all(np.isfinite(theta0)):
-            hit = _PLANS.get(_key(robot, np.zeros(0), np.asarray(goal, float), env, options, theta0))
-            if hit is not None:
-                return hit
     return plan(robot, start, goal, obstacles, options, start_configuration=start_configuration, allowed=allowed)
 
 
