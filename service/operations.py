@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 from ftplan import solver
 from ftplan.solver import control
+from ftplan.solver.cells import generate_cell
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import STATUS_GUARANTEED, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
@@ -305,11 +306,8 @@ def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse | S.RecoveriesResp
     return S.RecoveriesResponse(recoveries=[_recovery_out(r) for r in recovery_paths(p, failures)])
 
 
-def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
-    """The ftplan obstacles of a MoveIt planning scene (YAML or JSON text,
-    :func:`ftplan.solver.scene.load_scene_text`), with the object id of each, the allowed collision
-    pairs and the frame (``ftplan scene``)."""
-    scene, allowed = load_scene_text(text)
+def _obstacles_out(scene: Scene) -> list[S.CircleObstacle | S.SphereObstacle | S.BoxObstacle | S.CylinderObstacle | S.CapsuleObstacle]:
+    """A scene of spheres, boxes and cylinders as API obstacles, in order."""
     out: list[S.CircleObstacle | S.SphereObstacle | S.BoxObstacle | S.CylinderObstacle | S.CapsuleObstacle] = []
     for shape in scene.shapes:
         if isinstance(shape, Box):
@@ -320,10 +318,30 @@ def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
                                           orientation=shape.orientation.tolist()))
         elif isinstance(shape, Sphere):
             out.append(S.SphereObstacle(type="sphere", center=shape.center.tolist(), radius=shape.radius))
-        else:  # pragma: no cover - scene_from_moveit makes boxes, spheres and cylinders only
-            raise InvalidInputError(f"unexpected shape {type(shape).__name__} in a MoveIt scene")
+        else:  # pragma: no cover - MoveIt scenes and generated cells hold boxes, spheres and cylinders only
+            raise InvalidInputError(f"unexpected shape {type(shape).__name__} in a scene")
+    return out
+
+
+def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
+    """The ftplan obstacles of a MoveIt planning scene (YAML or JSON text,
+    :func:`ftplan.solver.scene.load_scene_text`), with the object id of each, the allowed collision
+    pairs and the frame (``ftplan scene``)."""
+    scene, allowed = load_scene_text(text)
+    out = _obstacles_out(scene)
     return S.SceneObstaclesResponse(
         obstacles=out, names=list(scene.names), allowed_collisions=[list(p) for p in sorted(allowed)], frame=scene.frame
+    )
+
+
+def cell_op(req: S.CellRequest) -> S.CellResponse:
+    """A generated work cell (:func:`ftplan.solver.cells.generate_cell`) in API form."""
+    robot = build_robot(req.robot)
+    cell = generate_cell(robot, req.kind, req.seed, req.goals)
+    return S.CellResponse(
+        kind=cell.kind, seed=cell.seed, description=cell.description, obstacles=_obstacles_out(cell.scene),
+        names=list(cell.scene.names), start_configuration=cell.start_configuration.tolist(),
+        goal_configurations=_rows(cell.goal_configurations), goals=_rows(cell.goals),
     )
 
 
@@ -404,6 +422,7 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),
     "trajectory": (S.TrajectoryRequest, trajectory_op),
+    "cell": (S.CellRequest, cell_op),
 }
 
 

@@ -24,6 +24,7 @@ from ftplan.solver.planning import (
 from ftplan.solver.robots.base import CollisionModel
 from ftplan.solver.robots.planar import PlanarRobot
 from ftplan.solver.shapes import Box, Circle, Cylinder, Rectangle, Scene
+from independent import box_point_distance, cylinder_point_distance
 from scipy.spatial.transform import Rotation
 
 TWO_PI = 2 * math.pi
@@ -75,23 +76,6 @@ def dh_points(q: np.ndarray) -> np.ndarray:
         pts.append(T[:3, 3].copy())
         out[k] = pts
     return out
-
-
-def box_point_distance(x: np.ndarray, center, half, rot: np.ndarray) -> np.ndarray:
-    """Distance from points x (..., d) to a solid box: clamp the local coordinates to the box."""
-    local = (x - np.asarray(center)) @ rot  # rows: R^T (x - c)
-    nearest = np.clip(local, -np.asarray(half), np.asarray(half))
-    return np.linalg.norm(local - nearest, axis=-1)
-
-
-def cylinder_point_distance(x: np.ndarray, center, radius, length, rot: np.ndarray) -> np.ndarray:
-    """Distance from points x (..., 3) to a solid cylinder (axis = local z): clamp the radial and
-    the axial coordinate."""
-    local = (x - np.asarray(center)) @ rot
-    rr = np.linalg.norm(local[..., :2], axis=-1)
-    radial = np.maximum(rr - radius, 0.0)
-    axial = np.maximum(np.abs(local[..., 2]) - length / 2, 0.0)
-    return np.hypot(radial, axial)
 
 
 def _link_samples(P: np.ndarray, spacing: float) -> tuple[np.ndarray, float]:

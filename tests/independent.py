@@ -1,0 +1,49 @@
+"""Independent geometry for the tests: distances to boxes and cylinders by clamping, and the Panda's
+forward kinematics from the manufacturer's DH table (Craig's convention), written out here apart
+from the solver's URDF chain and CasADi code."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def box_point_distance(x: np.ndarray, center, half, rot: np.ndarray) -> np.ndarray:
+    """Distance from points x (..., d) to a solid box: clamp the local coordinates to the box."""
+    local = (x - np.asarray(center)) @ rot  # rows: R^T (x - c)
+    nearest = np.clip(local, -np.asarray(half), np.asarray(half))
+    return np.linalg.norm(local - nearest, axis=-1)
+
+
+def cylinder_point_distance(x: np.ndarray, center, radius, length, rot: np.ndarray) -> np.ndarray:
+    """Distance from points x (..., 3) to a solid cylinder (axis = local z): clamp the radial and
+    the axial coordinate."""
+    local = (x - np.asarray(center)) @ rot
+    rr = np.linalg.norm(local[..., :2], axis=-1)
+    radial = np.maximum(rr - radius, 0.0)
+    axial = np.maximum(np.abs(local[..., 2]) - length / 2, 0.0)
+    return np.hypot(radial, axial)
+
+
+#: the Panda's (a, d, alpha) per joint [m, m, rad], Craig's (modified) convention, and the flange offset [m]
+PANDA_DH = [(0.0, 0.333, 0.0), (0.0, 0.0, -math.pi / 2), (0.0, 0.316, math.pi / 2), (0.0825, 0.0, math.pi / 2),
+            (-0.0825, 0.384, -math.pi / 2), (0.0, 0.0, math.pi / 2), (0.088, 0.0, math.pi / 2)]
+PANDA_FLANGE = 0.107
+
+
+def panda_frames(q: np.ndarray) -> list[np.ndarray]:
+    """The frames (4, 4) of the Panda's links 1-7 and the flange at joint angles q (7,) [rad]."""
+    T = np.eye(4)
+    out = []
+    for (a, d, alpha), th in zip(PANDA_DH, q):
+        ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(th), math.sin(th)
+        T = T @ np.array([[ct, -st, 0, a], [st * ca, ct * ca, -sa, -d * sa], [st * sa, ct * sa, ca, d * ca], [0, 0, 0, 1]])
+        out.append(T)
+    out.append(T @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, PANDA_FLANGE], [0, 0, 0, 1.0]]))
+    return out
+
+
+def panda_flange(q: np.ndarray) -> np.ndarray:
+    """The flange frame (4, 4) of the Panda at q (7,) [rad]."""
+    return panda_frames(q)[-1]
