@@ -27,7 +27,7 @@ from . import openapi, problems
 from .deps import PREFIX, AuthGate, bearer
 from .middleware import BodyCap, Metrics, RequestContext, setup_logging
 from .problems import responses
-from .routes import analysis, cells, health, plans, robots, trajectories, version
+from .routes import analysis, cells, geometry, health, plans, robots, trajectories, version
 
 __all__ = ["create_app", "openapi_spec"]
 
@@ -75,7 +75,7 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
     problems.install(app)
 
     v1 = APIRouter(prefix=PREFIX, dependencies=[Security(bearer)], responses=responses(400, 401, 413, 500))
-    for router in (robots.router, analysis.router, plans.router, trajectories.router, cells.router, version.router):
+    for router in (robots.router, geometry.router, analysis.router, plans.router, trajectories.router, cells.router, version.router):
         v1.include_router(router)
     app.include_router(health.router, responses=responses(500))
     app.include_router(v1)
