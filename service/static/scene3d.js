@@ -96,14 +96,16 @@ export class View3D {
     this.scene.add(new THREE.HemisphereLight(0xffffff, 0x8090a0, 2.2));
     const sun = new THREE.DirectionalLight(0xffffff, 1.6); sun.position.set(2, -3, 4); this.scene.add(sun);
     this.materials = {
-      link: new THREE.MeshStandardMaterial({ color: COLORS.link, roughness: 0.6, transparent: true, opacity: 0.9 }),
-      locked: new THREE.MeshStandardMaterial({ color: COLORS.locked, roughness: 0.5 }),
+      link: new THREE.MeshStandardMaterial({ color: COLORS.link, roughness: 0.6, transparent: true, opacity: 0.6, depthWrite: false }),
+      locked: new THREE.MeshBasicMaterial({ color: COLORS.locked, depthTest: false }),
       obstacle: new THREE.MeshStandardMaterial({ color: COLORS.obstacle, roughness: 0.8, transparent: true, opacity: 0.45 }),
     };
     this.layers = {};
     for (const name of ["grid", "obstacles", "arm", "frames", "paths", "marks"]) {
       this.layers[name] = new THREE.Group(); this.scene.add(this.layers[name]);
     }
+    // frames, paths and joint marks are drawn last and over everything (they sit inside the arm)
+    this.onTop = ["frames", "paths", "marks"];
     this.capsules = [];
     this.setScale(1.0);
   }
@@ -120,8 +122,8 @@ export class View3D {
     const grid = new THREE.GridHelper(2 * L, 20, 0xb0b8c4, 0xd8dde4);
     grid.quaternion.setFromUnitVectors(Y, Z);
     this.layers.grid.add(grid, new THREE.AxesHelper(0.15 * L));
-    this.camera.position.set(1.6 * L, -1.4 * L, 1.1 * L);
-    this.controls.target.set(0.25 * L, 0, 0.3 * L);
+    this.camera.position.set(1.25 * L, -1.1 * L, 0.85 * L);
+    this.controls.target.set(0.35 * L, 0, 0.3 * L);
     this.controls.update();
     this.render();
   }
@@ -171,10 +173,15 @@ export class View3D {
     for (const [pts, color] of [[nominal, COLORS.nominal], [recovery, COLORS.recovery]]) {
       if (!pts || pts.length < 2) continue;
       const g = new THREE.BufferGeometry().setFromPoints(pts.map(v3));
-      this.layers.paths.add(new THREE.Line(g, new THREE.LineBasicMaterial({ color, linewidth: 2 })));
+      this.layers.paths.add(new THREE.Line(g, new THREE.LineBasicMaterial({ color })));
     }
     this.render();
   }
 
-  render() { this.renderer.render(this.scene, this.camera); }
+  render() {
+    for (const name of this.onTop) {
+      this.layers[name].traverse((m) => { if (m.material) { m.material.depthTest = false; m.renderOrder = 10; } });
+    }
+    this.renderer.render(this.scene, this.camera);
+  }
 }

@@ -12,7 +12,7 @@ const POSITION_TOL = 1e-3, ROTATION_TOL = 1e-3;
 
 const state = {
   robot: { preset: "panda" }, info: null, q: [], geo: null, obstacles: [], moveit: null, goal: null, cellGoals: [],
-  plan: null, planFrames: [], planGeo: [], recovery: null, recGeo: [], failIndex: 0, locked: null,
+  lastDrawn: null, plan: null, planFrames: [], planGeo: [], recovery: null, recGeo: [], failIndex: 0, locked: null,
   animating: false, recoveryDone: false, recoveryEnd: null, error: null,
 };
 window.ftplan3d = state;
@@ -92,7 +92,7 @@ async function drawCurrent() {
     while (pending) {
       const q = pending; pending = null;
       const [g] = await geometry([q]);
-      state.geo = g;
+      state.geo = g; state.lastDrawn = q;
       view.setArm(g, state.info.axis_point_index, null);
       drawFrames();
     }
