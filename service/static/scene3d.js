@@ -180,7 +180,8 @@ export class View3D {
 
   render() {
     for (const name of this.onTop) {
-      this.layers[name].traverse((m) => { if (m.material) { m.material.depthTest = false; m.renderOrder = 10; } });
+      // transparent: three.js draws transparent objects after the opaque ones, in renderOrder
+      this.layers[name].traverse((m) => { if (m.material) { m.material.depthTest = false; m.material.transparent = true; m.renderOrder = 10; } });
     }
     this.renderer.render(this.scene, this.camera);
   }

@@ -215,7 +215,9 @@ async function planIt() {
     const plan = await api("POST", "/v1/plans", body);
     state.plan = plan;
     const ok = plan.status === "guaranteed";
-    setStatus($("s-status"), `${plan.status}: ${plan.reason} (${plan.timings_ms.total.toFixed(0)} ms)`, ok);
+    const from = body.start && plan.start_configuration
+      ? `; the path starts at [${plan.start_configuration.map((v) => fmt(v)).join(", ")}] rad on the start's self-motion manifold` : "";
+    setStatus($("s-status"), `${plan.status}: ${plan.reason} (${plan.timings_ms.total.toFixed(0)} ms)${from}`, ok);
     if (!ok) return;
     state.planFrames = frames(plan.path);
     state.planGeo = await geometry(state.planFrames);
