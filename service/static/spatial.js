@@ -105,6 +105,10 @@ async function loadRobot() {
   const kind = $("s-robot").value;
   $("s-urdf-box").hidden = kind !== "urdf";
   resetPlan();
+  if (kind === "urdf" && !$("s-urdf").value.trim()) {
+    setStatus($("s-status"), "Paste a URDF (collision primitives), name its base and tip links, then press Load URDF.");
+    return;
+  }
   try {
     if (kind === "urdf") {
       state.robot = { type: "urdf", urdf: $("s-urdf").value, base_link: $("s-base").value.trim(), tip_link: $("s-tip").value.trim(), task: $("s-task").value };
@@ -120,6 +124,7 @@ async function loadRobot() {
     view.setScale(Math.min(info.reach, 1.2));
     setStatus($("s-status"), `${kind}: n = ${info.n} joints, ${info.task} task. Load a scene, set the start and a goal, then Plan.`);
     state.goal = null; $("s-goal").value = "";
+    state.cellGoals = []; $("s-cell-goal").innerHTML = ""; // a cell's goals are task vectors of the robot it was made for
     await drawCurrent();
   } catch (e) { state.info = null; setStatus($("s-status"), "Error: " + e.message, false); }
 }
@@ -185,7 +190,10 @@ function setGoal(x) {
   state.goal = x; $("s-goal").value = JSON.stringify(x.map((v) => +v.toFixed(6))); resetPlan(); drawFrames();
 }
 function readGoal() {
-  const x = JSON.parse($("s-goal").value);
+  const text = $("s-goal").value.trim();
+  if (!text) throw new Error("set a goal first: a task vector, a cell goal or \"Goal from this configuration\"");
+  let x;
+  try { x = JSON.parse(text); } catch (e) { throw new Error("the goal is a JSON list of numbers (the task vector): " + e.message); }
   if (!Array.isArray(x) || x.some((v) => typeof v !== "number")) throw new Error("the goal is a JSON list of numbers (the task vector)");
   state.goal = x; drawFrames();
   return x;
