@@ -38,6 +38,7 @@ from .complete import plan_complete
 from .grid import Grid, Transversal
 from .pipeline import plan_surface
 from .recovery import recover_complete, recover_on_surface
+from .redundant import plan_redundant
 from .steps import Pair, minimal_windows, necessary_condition, obstacle_free_parts
 from .surface import failure_surface
 from .types import (
@@ -92,11 +93,15 @@ def plan(
     (the same request gives the same plan, unless the time budget stops it) and is remembered for
     :func:`cached_plan`."""
     options = options or PlanOptions()
-    if robot.r != 1:
-        raise InvalidInputError(f"failure-tolerant planning needs one degree of redundancy; this robot has r = {robot.r}")
+    if robot.r < 1:
+        raise InvalidInputError(f"failure-tolerant planning needs a redundant robot; this robot has r = {robot.r}")
     env = Environment(robot, obstacles, allowed)
     if options.method not in METHODS:
         raise InvalidInputError(f"method must be 'surface', 'complete' or 'auto', got {options.method!r}")
+    if options.method == "complete" and robot.r != 1:
+        raise InvalidInputError(
+            f"the complete method needs one degree of redundancy (r = 1); this robot has r = {robot.r}: use method 'surface'"
+        )
     theta0 = None if start_configuration is None else check_start_configuration(robot, start_configuration, env)
     if (start is None) == (theta0 is None):
         raise InvalidInputError("give exactly one of start (a task point) and start_configuration (a joint state)")
@@ -144,6 +149,8 @@ def _plan_surface_then_complete(
     (its answer when it is ``guaranteed`` or ``no_failure_surface``, carrying the surface attempt's
     figures in ``stats.surface``)."""
     deadline = time.perf_counter() + options.time_limit_s
+    if robot.r >= 2:
+        return plan_redundant(robot, start, goal, env, options, deadline, theta0)
     surface_answer = plan_surface(robot, start, goal, env, options, deadline, theta0)
     if options.method != "auto" or surface_answer.status != STATUS_NO_SURFACE or theta0 is not None or not complete.supports(robot, env):
         return surface_answer

@@ -19,7 +19,10 @@ the level set ``{theta_j = v}`` of the piecewise-linear mesh therefore runs from
 paths, never reaches the apex ``theta_s`` (where ``theta_j = theta_s,j != v``), and leaves S through
 the far edge between ``g_{m-1}`` and ``g_m``.  There the manifold point with ``theta_j = v`` between
 the two nodes (locked-joint IK) is the goal configuration of the recovery
-(:mod:`ftplan.solver.planning.recovery` marches this level set triangle by triangle).
+(:mod:`ftplan.solver.planning.recovery` marches this level set triangle by triangle).  For r >= 2
+(the goal curve of :mod:`ftplan.solver.planning.goal_curve`, on an r-dimensional M_g) the
+locked-joint manifold point is no longer unique; the recovery takes the least-norm Newton
+correction with the locked joint fixed, and :func:`chords_free` proves exactly that correction.
 
 Soundness (nothing between samples may hide a contact)
 -------------------------------------------------------
@@ -223,13 +226,18 @@ def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment
 
 
 def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
-    """Batched Newton onto the manifold with joint j held fixed (square system for r = 1)."""
+    """Batched Newton onto the manifold with joint j held fixed: a square system for r = 1; for
+    r >= 2 the least-norm steps ``J_free^+ e`` (the correction the recovery makes, by the same
+    iteration in :func:`ftplan.solver.manifolds.polish`)."""
     kin = kinematics(robot)
     Q = np.array(Q, dtype=float)
     free = [i for i in range(robot.n) if i != j]
     for _ in range(iters):
         e = kin.residuals(Q, xp)
         J = kin.jacobians(Q)[:, :, free]
+        if robot.r >= 2:
+            Q[:, free] += np.einsum("kim,km->ki", np.linalg.pinv(J), e)
+            continue
         try:
             dq = np.linalg.solve(J, e[..., None])[..., 0]
         except np.linalg.LinAlgError:

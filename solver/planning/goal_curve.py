@@ -1,0 +1,284 @@
+"""The goal curve gamma_g for arms with two or more degrees of redundancy (r >= 2).
+
+002 ("A Computational Feasibility Study of Failure-Tolerant Path Planning") plans for r = 1, where
+the goal self-motion manifold M_g = f^{-1}(x_g) is a curve and its collision-free arcs are the
+candidate goal segments.  For r >= 2, M_g is an r-dimensional manifold; what the failure surface
+needs of a goal segment is only that it be a curve on M_g meeting every failure hyperplane
+``H_j(theta_s) = {theta_j = theta_s,j}`` of the chosen start configuration theta_s.  This module
+builds such a curve for one theta_s:
+
+1. Goal configurations (:func:`goal_configurations`).  For each joint j the NLP
+
+       min_theta |theta - theta_s|^2   s.t.   e(theta, x_g) = 0,   theta_j = theta_s,j,
+                                              theta^lo <= theta <= theta^hi
+
+   (IPOPT through ``casadi.nlpsol``; one solver per robot, kept in the robot cache, with the
+   parameters ``[xp; theta_s; e_j]``, the joint as a one-hot selector) gives the configuration
+   g_j of ``M_g ∩ H_j`` nearest to theta_s.  It is seeded from the locked-joint least-norm Newton
+   projection of theta_s onto M_g, from the g found for the other joints and from given goal
+   samples (each with theta_j set to theta_s,j).  Collision enters as a selection: of the NLP's
+   local minima and the seeds' locked-joint projections, the nearest one with positive clearance
+   (:meth:`Environment.clearance`) is g_j, polished by Newton with theta_j held fixed so that
+   ``theta_j = theta_s,j`` holds exactly and ``|e| <= 1e-9 reach``.
+2. Order (:func:`shortest_order`): the g_j are visited in the order that makes the open polygon
+   through them shortest (all orders for n <= 7, else nearest neighbour improved by 2-opt).
+3. Curve (:func:`connect`): consecutive g's are joined by null-space motion: the chord between
+   them is followed at steps of at most half a plan step, each point predicted from the last one
+   and projected back onto M_g by least-norm Newton steps ``theta += J^+ e`` (the motion that
+   changes the configuration least, i.e. along the null space).  Every sample lies on M_g, inside
+   the limits, with positive clearance, and consecutive samples are at most one step apart;
+   otherwise the connection fails (and the reason names the two joints).
+
+The samples form an :class:`~ftplan.solver.planning.types.Arc` in one chart (continuous joints
+lifted next to theta_s), on which every g_j lies exactly on H_j: the window search, the fan of
+monotonic paths and all its proofs of :mod:`ftplan.solver.planning.surface` apply unchanged.  The
+one step of the surface that assumes r = 1, the locked-joint projection of a far-edge point onto
+M_g (unique for r = 1), becomes the least-norm Newton projection with the locked joint fixed for
+r >= 2; the correction proof (:func:`ftplan.solver.planning.surface.chords_free`) bounds those
+corrections exactly as for r = 1, and every recovery is re-checked with the sound motion check
+before it is returned.
+
+Angles in radians, lengths in the robot's units.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..cache import robot_cache
+from ..kinematics import kinematics
+from ..manifolds import polish
+from ..robots import Robot, joint_difference, within_limits
+from .common import Environment
+from .types import Arc
+
+#: the robot-cache name of the hyperplane NLP
+NLP_NAME = "goal_hyperplane_nlp"
+#: largest n whose order is found by trying every permutation
+BRUTE_FORCE_N = 7
+#: Newton steps per sample of a connection
+_NEWTON_STEPS = 8
+
+
+def goal_solver(robot: Robot) -> Any:
+    """The IPOPT solver of step 1 (module docstring), parameters ``p = [xp; theta_s; sel]`` with
+    ``sel`` the one-hot selector of the locked joint (built once per robot, robot cache)."""
+
+    def build() -> Any:
+        kin = kinematics(robot)
+        th = ca.SX.sym("theta", robot.n)
+        xp = ca.SX.sym("xp", kin.xp_len)
+        ts = ca.SX.sym("theta_s", robot.n)
+        sel = ca.SX.sym("sel", robot.n)
+        g = ca.vertcat(kin.residual(th, xp), ca.dot(sel, th - ts))
+        nlp = {"x": th, "p": ca.vertcat(xp, ts, sel), "f": ca.sumsqr(th - ts), "g": g}
+        opts: dict[str, Any] = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": 1e-10,
+            "ipopt.constr_viol_tol": 1e-10,
+            "ipopt.max_iter": 100,
+        }
+        return ca.nlpsol("goal_hyperplane", "ipopt", nlp, opts)
+
+    return robot_cache(robot).get(NLP_NAME, build)
+
+
+def _bounds(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.where(robot.limited, robot.lower, -np.inf)
+    hi = np.where(robot.limited, robot.upper, np.inf)
+    return lo, hi
+
+
+def _locked(robot: Robot, q: np.ndarray, xp: np.ndarray, j: int, value: float) -> np.ndarray | None:
+    """q with ``theta_j = value`` polished onto M_g with joint j fixed (least-norm Newton), or None
+    when it does not converge to ``1e-9 reach``."""
+    kin = kinematics(robot)
+    q = np.array(q, dtype=float)
+    q[j] = value
+    q = polish(kin, q, xp, fixed=j, iters=20)
+    q[j] = value
+    err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
+    return q if np.isfinite(err) and err <= 1e-9 * max(robot.reach, 1.0) else None
+
+
+@dataclass
+class GoalConfigurations:
+    """Step 1's result: ``configs[j]`` the goal configuration on H_j (None when none was found),
+    and the NLP solves spent."""
+
+    configs: list[np.ndarray | None]
+    solves: int
+
+    @property
+    def missing(self) -> list[int]:
+        """Joints without a goal configuration."""
+        return [j for j, g in enumerate(self.configs) if g is None]
+
+
+def goal_configurations(
+    robot: Robot, theta_s: np.ndarray, xp: np.ndarray, env: Environment, samples: np.ndarray, seeds_per_joint: int = 3
+) -> GoalConfigurations:
+    """Step 1 (module docstring): per joint the nearest collision-free goal configuration with
+    ``theta_j = theta_s,j``; ``samples`` (S, n) configurations of M_g [rad] used as extra seeds
+    (the ``seeds_per_joint`` nearest to theta_s)."""
+    solver = goal_solver(robot)
+    n = robot.n
+    lo, hi = _bounds(robot)
+    lifted = theta_s + joint_difference(robot, theta_s, samples) if len(samples) else np.zeros((0, n))
+    order = np.argsort(np.linalg.norm(lifted - theta_s, axis=1), kind="stable")[:seeds_per_joint]
+    configs: list[np.ndarray | None] = [None] * n
+    solves = 0
+    for j in range(n):
+        sel = np.zeros(n)
+        sel[j] = 1.0
+        v = float(theta_s[j])
+        if not (lo[j] <= v <= hi[j]):
+            continue
+        seeds = [theta_s.copy()] + [g for g in configs if g is not None] + [lifted[i] for i in order]
+        cands: list[np.ndarray] = []
+        for k, s in enumerate(seeds):
+            s = np.array(s, dtype=float)
+            s[j] = v
+            base = _locked(robot, s, xp, j, v)
+            if base is not None:
+                cands.append(base)
+            if k > seeds_per_joint:  # the NLP from the first few seeds; the rest only projected
+                continue
+            x0 = np.clip(base if base is not None else s, lo, hi)
+            sol = solver(x0=x0, p=np.concatenate([xp, theta_s, sel]), lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
+            solves += 1
+            q = _locked(robot, np.asarray(sol["x"]).ravel(), xp, j, v)
+            if q is not None:
+                cands.append(q)
+        if not cands:
+            continue
+        Q = np.array(cands)
+        ok = within_limits(robot, Q, tol=0.0) & (env.clearance(Q) > 0)
+        if ok.any():
+            d = np.linalg.norm(Q - theta_s, axis=1)
+            d[~ok] = np.inf
+            configs[j] = Q[int(np.argmin(d))]
+    return GoalConfigurations(configs, solves)
+
+
+def shortest_order(points: np.ndarray) -> list[int]:
+    """Step 2: the visiting order of ``points`` (K, n) making the open polygon through them
+    shortest (every permutation for K <= :data:`BRUTE_FORCE_N`, else nearest neighbour + 2-opt)."""
+    K = len(points)
+    if K <= 2:
+        return list(range(K))
+    D = np.linalg.norm(points[:, None] - points[None], axis=2)
+    if K <= BRUTE_FORCE_N:
+        best, best_len = list(range(K)), math.inf
+        for perm in itertools.permutations(range(K)):
+            if perm[0] > perm[-1]:
+                continue  # the reverse of an order already seen
+            length = float(sum(D[a, b] for a, b in zip(perm[:-1], perm[1:])))
+            if length < best_len - 1e-12:
+                best, best_len = list(perm), length
+        return best
+    start = int(np.argmax(D.sum(axis=1)))
+    order = [start]
+    left = set(range(K)) - {start}
+    while left:
+        nxt = min(left, key=lambda b: (D[order[-1], b], b))
+        order.append(nxt)
+        left.remove(nxt)
+    improved = True
+    while improved:
+        improved = False
+        for a in range(K - 2):
+            for b in range(a + 2, K):
+                old = D[order[a], order[a + 1]] + (D[order[b], order[b + 1]] if b + 1 < K else 0.0)
+                new = D[order[a], order[b]] + (D[order[a + 1], order[b + 1]] if b + 1 < K else 0.0)
+                if new < old - 1e-12:
+                    order[a + 1 : b + 1] = order[a + 1 : b + 1][::-1]
+                    improved = True
+    return order
+
+
+def connect(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: float) -> np.ndarray | None:
+    """Step 3: samples (L, n) of a null-space motion on M_g from a to b (both on M_g), the chord
+    followed at pieces of at most ``step / 2`` [rad] with least-norm Newton corrections; the ends
+    are a and b exactly.  None when Newton does not converge, a sample leaves the limits, two
+    consecutive samples are more than ``step`` apart or the last one misses b by more than a step.
+    Clearances are checked by the caller."""
+    kin = kinematics(robot)
+    pieces = max(1, math.ceil(float(np.linalg.norm(b - a)) / (0.5 * step)))
+    out = [a.copy()]
+    q = a.copy()
+    delta = (b - a) / pieces
+    tol = 1e-9 * max(robot.reach, 1.0)
+    for _ in range(pieces - 1):
+        q = q + delta
+        for _ in range(_NEWTON_STEPS):
+            e, J = kin.res_jac(q, xp)
+            e = np.asarray(e).ravel()
+            if np.linalg.norm(e) < 1e-3 * tol:
+                break
+            q = q + np.linalg.lstsq(np.asarray(J), e, rcond=None)[0]
+        err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
+        if not np.isfinite(err) or err > tol or np.linalg.norm(q - out[-1]) > step:
+            return None
+        out.append(q.copy())
+        delta = (b - q) / max(1, pieces - len(out) + 1)
+    if np.linalg.norm(b - out[-1]) > step:
+        return None
+    out.append(b.copy())
+    S = np.array(out)
+    return S if bool(np.all(within_limits(robot, S, tol=0.0))) else None
+
+
+@dataclass
+class GoalCurve:
+    """Steps 2 and 3's result: the curve as an arc (None when some connection failed), the goal
+    configurations in curve order with their joints, and the reason of a failure."""
+
+    arc: Arc | None
+    nodes: np.ndarray
+    joints: list[list[int]]
+    reason: str = ""
+
+
+def goal_curve(robot: Robot, configs: list[np.ndarray], xp: np.ndarray, env: Environment, step: float) -> GoalCurve:
+    """Steps 2 and 3: the g's (one per joint, lifted next to theta_s; coinciding ones merged) in
+    their shortest order, joined by :func:`connect`; every sample must have positive clearance."""
+    pts: list[np.ndarray] = []
+    joints: list[list[int]] = []
+    for j, g in enumerate(configs):
+        for k, p in enumerate(pts):
+            if np.max(np.abs(p - g)) <= 1e-12:
+                joints[k].append(j)
+                break
+        else:
+            pts.append(g)
+            joints.append([j])
+    P = np.array(pts)
+    order = shortest_order(P)
+    P = P[order]
+    joints = [joints[i] for i in order]
+    if len(P) == 1:
+        S = P.copy()
+    else:
+        parts = []
+        for k in range(len(P) - 1):
+            seg = connect(robot, P[k], P[k + 1], xp, step)
+            if seg is None:
+                return GoalCurve(None, P, joints, f"the null-space motion on the goal manifold from the goal configuration of "
+                                 f"joint {joints[k][0]} to that of joint {joints[k + 1][0]} failed (Newton or joint limits)")
+            parts.append(seg if k == 0 else seg[1:])
+        S = np.concatenate(parts)
+    C = env.clearance(S)
+    if not np.all(C > 0):
+        i = int(np.argmin(C))
+        return GoalCurve(None, P, joints, f"the null-space motion on the goal manifold between the goal configurations is "
+                         f"blocked (clearance {float(C[i]):.3g} at sample {i})")
+    return GoalCurve(Arc(S, C, len(S), False), P, joints)

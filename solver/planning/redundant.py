@@ -1,0 +1,269 @@
+"""The surface method for arms with two or more degrees of redundancy (r >= 2).
+
+For one start configuration theta_s (given, or chosen on M_s) the goal curve gamma_g of
+:mod:`ftplan.solver.planning.goal_curve` takes the place of 002's goal segment ("A Computational
+Feasibility Study of Failure-Tolerant Path Planning", Sec. III-B): it is an :class:`Arc` on M_g
+meeting every failure hyperplane, so the pair search, the fan of monotonic paths and its proofs
+(:func:`ftplan.solver.planning.surface.sufficient_condition`) and the level-set recovery
+(:mod:`ftplan.solver.planning.recovery`) run on it unchanged.
+
+From a start task point, M_s is sampled by multi-start inverse kinematics (:data:`START_SAMPLES`
+seeds, Newton-projected onto M_s; tracing the whole r-dimensional M_s costs seconds), the collision-free samples are scored by the joint-space
+distance to the nearest goal sample (a short fan is likelier free) plus :data:`GAP_WEIGHT` times the
+largest per-joint distance of theta_s,j to the goal samples' values of joint j (a hyperplane far
+from every goal sample likely misses M_g) and the best
+:data:`MAX_STARTS`, at least 10 degrees apart, are tried in that order.
+
+Statuses.  ``necessary_condition_failed`` only where it is proven: joint j's failure hyperplane
+misses M_g because theta_s,j lies outside the projection of every component of M_g onto theta_j
+(from a start task point: the projections of M_s and M_g onto theta_j are disjoint), the
+projections being 000's bounding boxes from NLP extrema (:mod:`ftplan.solver.bounds`, on the
+components the tracer finds; r <= 2 only, where M_g can be traced).  Every other failure is
+``no_failure_surface`` with the reason (the joint without a goal configuration, the connection
+that failed, or the surface search's rejections).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..bounds import contains, intersect, manifold_boxes, union
+from ..errors import TimeBudgetExceededError, UnreachableTargetError
+from ..kinematics import kinematics
+from ..manifolds import DEG, SelfMotion, ik_solutions
+from ..robots import Robot, joint_difference
+from . import pipeline
+from .common import Environment
+from .goal_curve import goal_configurations, goal_curve
+from .steps import candidate_pairs, manifold
+from .surface import SurfaceFound, sufficient_condition
+from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, Plan, PlanOptions, Status, SurfaceStats
+
+#: start configurations tried at most from a start task point
+MAX_STARTS = 6
+#: goal samples (inverse-kinematics solutions) used as NLP seeds
+GOAL_SAMPLES = 64
+#: weight of the largest per-joint gap to the goal samples' values in a start sample's score
+GAP_WEIGHT = 5.0
+#: start samples (inverse-kinematics solutions) scored from a start task point
+START_SAMPLES = 256
+#: tracing step of the manifolds whose bounding boxes prove the necessary condition false [deg]
+PROOF_STEP_DEG = 5.0
+#: a start value closer than this to a projection of M_g [rad] does not count as outside it
+NC_TOLERANCE = 1e-6
+
+
+class _Clock(pipeline._Clock):
+    """Step timings [ms], accumulated over the start configurations tried."""
+
+    def lap(self, step: str) -> None:
+        now = time.perf_counter()
+        self.ms[step] += (now - self.last) * 1e3
+        self.last = now
+        self.ms["total"] = (now - self.t0) * 1e3
+
+
+def _goal_samples(robot: Robot, goal: np.ndarray, env: Environment) -> np.ndarray:
+    """Collision-free configurations of M_g (multi-start IK), the NLP's extra seeds."""
+    try:
+        Q = ik_solutions(robot, goal, GOAL_SAMPLES, seed=1)
+    except UnreachableTargetError:
+        Q = np.zeros((0, robot.n))
+    if not len(Q):
+        raise UnreachableTargetError(f"the goal {goal.tolist()} is not reachable within the joint limits", target=goal.tolist(), role="goal")
+    return Q[env.clearance(Q) > 0]
+
+
+def _start_candidates(robot: Robot, start: np.ndarray, env: Environment, targets: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """The start configurations to try (at most :data:`MAX_STARTS`, best first), the number of
+    M_s samples and of the collision-free ones."""
+    S = ik_solutions(robot, start, START_SAMPLES, seed=2)
+    if not len(S):
+        raise UnreachableTargetError(f"the start {start.tolist()} is not reachable within the joint limits", target=start.tolist(), role="start")
+    total = len(S)
+    S = S[env.clearance(S) > 0]
+    if not len(S) or not len(targets):
+        return S[:MAX_STARTS], total, len(S)
+    # per joint, how far theta_s,j is from the goal samples' values (H_j likely misses M_g when far),
+    # then the joint-space distance to the nearest goal sample
+    gap = np.abs(joint_difference(robot, S[:, None, :], targets[None, :, :])).min(axis=1).max(axis=1)
+    near = np.array([np.linalg.norm(joint_difference(robot, s, targets), axis=1).min() for s in S])
+    d = near + GAP_WEIGHT * gap
+    out: list[np.ndarray] = []
+    for i in np.argsort(d, kind="stable"):
+        if all(np.linalg.norm(joint_difference(robot, S[i], q)) >= 10 * DEG for q in out):
+            out.append(S[i])
+        if len(out) == MAX_STARTS:
+            break
+    return np.array(out), total, len(S)
+
+
+def _projections(robot: Robot, sm: SelfMotion) -> list[list[tuple[float, float]]]:
+    """Per joint, the union of the components' bounding intervals (000, :mod:`ftplan.solver.bounds`),
+    each end widened by :data:`NC_TOLERANCE` where the NLP refined the extremum and by the spiral's
+    turn spacing (three steps: every point of the traced surface lies within it of a sample, and
+    ``|d theta_j| <= |d theta|``) where it did not (e.g. at a singular extremum, where IPOPT's
+    constraint qualification fails and the best sample stands)."""
+    boxes = manifold_boxes(robot, sm)
+    out = []
+    for i in range(robot.n):
+        ivs = []
+        for b in boxes:
+            lo, hi = (float(v) for v in b.bounds[i])
+            if not b.full_circle[i]:
+                mn, mx = b.minima[i], b.maxima[i]
+                w = 3 * max(c.step for c in sm.components)
+                lo -= NC_TOLERANCE if mn is not None and mn.refined else w
+                hi += NC_TOLERANCE if mx is not None and mx.refined else w
+            ivs.append((lo, hi))
+        out.append(union(ivs, bool(robot.continuous[i])))
+    return out
+
+
+def _text(intervals: list[tuple[float, float]]) -> str:
+    return ", ".join(f"[{lo:.6g}, {hi:.6g}]" for lo, hi in intervals)
+
+
+def _proven_outside(robot: Robot, goal: np.ndarray, theta_s: np.ndarray, joints: list[int]) -> tuple[int, str] | None:
+    """A joint among ``joints`` whose start value lies outside the projection of M_g, with the
+    interval list as text, or None (nothing proven; r >= 3 is never traced)."""
+    if robot.r > 2:
+        return None
+    proj = _projections(robot, manifold(robot, goal, "goal", PROOF_STEP_DEG))
+    for j in joints:
+        cont = bool(robot.continuous[j])
+        if not any(contains(iv, float(theta_s[j]), cont) for iv in proj[j]):
+            return j, _text(proj[j])
+    return None
+
+
+def _disjoint_projection(robot: Robot, start: np.ndarray, goal: np.ndarray) -> tuple[int, str, str] | None:
+    """A joint whose projections of M_s and M_g are disjoint (with both as text), or None."""
+    if robot.r > 2:
+        return None
+    ps = _projections(robot, manifold(robot, start, "start", PROOF_STEP_DEG))
+    pg = _projections(robot, manifold(robot, goal, "goal", PROOF_STEP_DEG))
+    for j in range(robot.n):
+        if not intersect(ps[j], pg[j]):
+            return j, _text(ps[j]), _text(pg[j])
+    return None
+
+
+def _try_start(
+    robot: Robot,
+    theta_s: np.ndarray,
+    xp: np.ndarray,
+    env: Environment,
+    samples: np.ndarray,
+    options: PlanOptions,
+    stats: SurfaceStats,
+    deadline: float,
+    clock: _Clock,
+) -> tuple[SurfaceFound | None, str, list[int]]:
+    """One start configuration: goal configurations, goal curve, surface.  Returns the surface
+    found (or None), the reason, and the joints without a goal configuration."""
+    gc = goal_configurations(robot, theta_s, xp, env, samples)
+    missing = gc.missing
+    if missing:
+        clock.lap("obstacle_free")
+        names = ", ".join(f"joint {j} at {float(theta_s[j]):.6g} rad" for j in missing)
+        return None, f"no collision-free goal configuration found on the failure hyperplane of {names}", missing
+    stats.Ms_nc_fraction += 1.0
+    curve = goal_curve(robot, [g for g in gc.configs if g is not None], xp, env, options.step_deg * DEG)
+    clock.lap("obstacle_free")
+    if curve.arc is None:
+        return None, curve.reason, []
+    stats.nc_arcs = max(stats.nc_arcs, 1)
+    stats.gamma_g_nc_length_deg = stats.gamma_g_nc_length_deg or curve.arc.lap_length_deg(closing=False)
+    arcs = [curve.arc]
+    pairs = candidate_pairs(robot, theta_s[None], arcs, np.ones((1, 1), bool))
+    tried = stats.pairs_tried
+    found = sufficient_condition(robot, theta_s[None], arcs, pairs, xp, env, options, stats, deadline)
+    stats.pairs_tried += tried
+    clock.lap("sufficient")
+    if found is None:
+        why = ", ".join(f"{k}: {v}" for k, v in sorted(stats.rejections.items())) or "no window"
+        return None, f"no proven failure surface onto the goal curve ({len(pairs)} windows; rejections {why})", []
+    return found, "", []
+
+
+def plan_redundant(
+    robot: Robot,
+    start: np.ndarray,
+    goal: np.ndarray,
+    env: Environment,
+    options: PlanOptions,
+    deadline: float,
+    start_configuration: np.ndarray | None = None,
+) -> Plan:
+    """The surface method for r >= 2 (module docstring): ``guaranteed`` with its surface, or
+    ``necessary_condition_failed`` / ``no_failure_surface`` with the reason.  Raises
+    :class:`UnreachableTargetError` for a start or goal outside the workspace and
+    :class:`TimeBudgetExceededError` past ``deadline`` (``time.perf_counter()`` seconds)."""
+    clock = _Clock()
+    kin = kinematics(robot)
+    xp = kin.target_param(goal)
+    if start_configuration is None:
+        kin.target_param(start)
+    samples = _goal_samples(robot, goal, env)
+    if start_configuration is not None:
+        starts, ms_samples, ms_free = np.asarray(start_configuration, float)[None], 1, 1
+    else:
+        starts, ms_samples, ms_free = _start_candidates(robot, start, env, samples)
+    stats = SurfaceStats(Ms_samples=ms_samples, Ms_obstacle_free_fraction=ms_free / max(ms_samples, 1))
+    tried = 0
+    clock.lap("manifolds")
+
+    def finish(status: Status, reason: str, found: SurfaceFound | None = None) -> Plan:
+        stats.Ms_nc_fraction /= max(tried, 1)
+        return pipeline._result(robot, goal, env, options, status, reason, stats, clock, found)
+
+    if not len(starts):
+        return finish(STATUS_NO_SURFACE, "no collision-free start configuration found on the start self-motion manifold")
+    reasons: list[str] = []
+    all_missing = True
+    for theta_s in starts:
+        if time.perf_counter() > deadline:
+            clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
+            raise TimeBudgetExceededError(
+                f"planning ran past its time budget of {options.time_limit_s:g} s",
+                time_limit_s=options.time_limit_s,
+                stats=stats.to_dict(),
+                timings_ms=dict(clock.ms),
+            )
+        tried += 1
+        found, reason, missing = _try_start(robot, theta_s, xp, env, samples, options, stats, deadline, clock)
+        if found is not None:
+            return finish(
+                STATUS_GUARANTEED,
+                f"failure surface found: {len(found.surface.nodes)} monotonic paths from the start configuration to a goal "
+                f"curve on the {robot.r}-dimensional goal self-motion manifold, proven collision-free",
+                found,
+            )
+        reasons.append(reason)
+        all_missing &= bool(missing)
+        if start_configuration is not None and missing:
+            proof = _proven_outside(robot, goal, theta_s, missing)
+            clock.lap("necessary")
+            if proof is not None:
+                j, ivs = proof
+                return finish(
+                    STATUS_NC_FAILED,
+                    f"from the given start configuration, joint {j} locked at {float(theta_s[j]):.6g} rad cannot reach the goal: "
+                    f"the projection of the goal self-motion manifold onto joint {j} is {ivs} (000's bounding boxes)",
+                )
+    if start_configuration is None and all_missing:
+        disjoint = _disjoint_projection(robot, start, goal)
+        clock.lap("necessary")
+        if disjoint is not None:
+            j, s_iv, g_iv = disjoint
+            return finish(
+                STATUS_NC_FAILED,
+                f"joint {j} takes the values {s_iv} on the start self-motion manifold and {g_iv} on the goal self-motion "
+                "manifold (000's bounding boxes): locked anywhere on M_s it cannot reach the goal",
+            )
+    head = reasons[0] if len(reasons) == 1 else f"{len(reasons)} start configurations tried; the first: {reasons[0]}"
+    return finish(STATUS_NO_SURFACE, head)
+
