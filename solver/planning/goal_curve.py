@@ -21,7 +21,9 @@ builds such a curve for one theta_s:
    (:meth:`Environment.clearance`) is g_j, polished by Newton with theta_j held fixed so that
    ``theta_j = theta_s,j`` holds exactly and ``|e| <= 1e-9 reach``.
 2. Order (:func:`shortest_order`): the g_j are visited in the order that makes the open polygon
-   through them shortest (all orders for n <= 7, else nearest neighbour improved by 2-opt).
+   through them shortest (all orders for n <= 7, else nearest neighbour improved by 2-opt); when a
+   connection fails, the next shortest orders are tried.  Two g's that coincide (a point on two
+   hyperplanes) are separated first: every node of 002's window carries one hyperplane label.
 3. Curve (:func:`connect`): consecutive g's are joined by null-space motion: the chord between
    them is followed at steps of at most half a plan step, each point predicted from the last one
    and projected back onto M_g by least-norm Newton steps ``theta += J^+ e`` (the motion that
@@ -239,46 +241,89 @@ def connect(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: fl
 
 @dataclass
 class GoalCurve:
-    """Steps 2 and 3's result: the curve as an arc (None when some connection failed), the goal
+    """Steps 2 and 3's result: the curve as an arc (None when every order tried failed), the goal
     configurations in curve order with their joints, and the reason of a failure."""
 
     arc: Arc | None
     nodes: np.ndarray
-    joints: list[list[int]]
+    joints: list[int]
     reason: str = ""
 
 
+def _separate(robot: Robot, g: np.ndarray, others: list[np.ndarray], j: int, xp: np.ndarray, step: float) -> np.ndarray | None:
+    """A configuration of ``M_g ∩ H_j`` about ``step / 4`` from g (which coincides with another
+    goal configuration): g moved along a null direction of ``[J; e_j^T]`` and projected back with
+    joint j fixed.  Each window node carries one hyperplane label, so two hyperplanes need two
+    nodes.  None when no such point is found at least ``1e-6`` rad from every one of ``others``."""
+    kin = kinematics(robot)
+    A = np.vstack([np.asarray(kin.jac(g)), np.eye(robot.n)[j]])
+    basis = np.linalg.svd(A)[2][np.linalg.matrix_rank(A):]
+    for d in basis:
+        for sign in (1.0, -1.0):
+            q = _locked(robot, g + sign * 0.25 * step * d, xp, j, float(g[j]))
+            if q is not None and all(np.max(np.abs(q - o)) > 1e-6 for o in others) and bool(within_limits(robot, q[None], tol=0.0)[0]):
+                return q
+    return None
+
+
+def _orders(points: np.ndarray, count: int) -> list[list[int]]:
+    """The shortest order (:func:`shortest_order`), then up to ``count - 1`` alternatives: the
+    shortest orders among those starting or ending elsewhere (for a connection that fails)."""
+    best = shortest_order(points)
+    out = [best]
+    K = len(points)
+    if K <= 2 or K > BRUTE_FORCE_N:
+        return out
+    D = np.linalg.norm(points[:, None] - points[None], axis=2)
+    ranked = sorted(
+        (float(sum(D[a, b] for a, b in zip(p[:-1], p[1:]))), p) for p in itertools.permutations(range(K)) if p[0] < p[-1]
+    )
+    for _, p in ranked:
+        if len(out) >= count:
+            break
+        if list(p) not in out:
+            out.append(list(p))
+    return out
+
+
+#: visiting orders tried when a connection fails
+ORDERS_TRIED = 3
+
+
 def goal_curve(robot: Robot, configs: list[np.ndarray], xp: np.ndarray, env: Environment, step: float) -> GoalCurve:
-    """Steps 2 and 3: the g's (one per joint, lifted next to theta_s; coinciding ones merged) in
-    their shortest order, joined by :func:`connect`; every sample must have positive clearance."""
+    """Steps 2 and 3: the g's (one per joint, lifted next to theta_s; a g that coincides with an
+    earlier one is moved by :func:`_separate`) in their shortest order, joined by :func:`connect`
+    (the next shortest orders when a connection fails); every sample must have positive clearance."""
     pts: list[np.ndarray] = []
-    joints: list[list[int]] = []
+    joints: list[int] = []
     for j, g in enumerate(configs):
-        for k, p in enumerate(pts):
-            if np.max(np.abs(p - g)) <= 1e-12:
-                joints[k].append(j)
-                break
-        else:
-            pts.append(g)
-            joints.append([j])
-    P = np.array(pts)
-    order = shortest_order(P)
-    P = P[order]
-    joints = [joints[i] for i in order]
-    if len(P) == 1:
-        S = P.copy()
-    else:
+        if any(np.max(np.abs(p - g)) <= 1e-6 for p in pts):
+            moved = _separate(robot, g, pts, j, xp, step)
+            if moved is None or not env.clearance(moved[None])[0] > 0:
+                return GoalCurve(None, np.array(pts), joints, f"the goal configuration of joint {j} coincides with another one "
+                                 "and no free configuration of that failure hyperplane was found next to it")
+            g = moved
+        pts.append(g)
+        joints.append(j)
+    P0 = np.array(pts)
+    reason = ""
+    for order in _orders(P0, ORDERS_TRIED):
+        P = P0[order]
+        js = [joints[i] for i in order]
         parts = []
         for k in range(len(P) - 1):
             seg = connect(robot, P[k], P[k + 1], xp, step)
             if seg is None:
-                return GoalCurve(None, P, joints, f"the null-space motion on the goal manifold from the goal configuration of "
-                                 f"joint {joints[k][0]} to that of joint {joints[k + 1][0]} failed (Newton or joint limits)")
+                reason = (f"the null-space motion on the goal manifold from the goal configuration of joint {js[k]} to that of "
+                          f"joint {js[k + 1]} failed (Newton or joint limits)")
+                break
             parts.append(seg if k == 0 else seg[1:])
-        S = np.concatenate(parts)
-    C = env.clearance(S)
-    if not np.all(C > 0):
-        i = int(np.argmin(C))
-        return GoalCurve(None, P, joints, f"the null-space motion on the goal manifold between the goal configurations is "
-                         f"blocked (clearance {float(C[i]):.3g} at sample {i})")
-    return GoalCurve(Arc(S, C, len(S), False), P, joints)
+        else:
+            S = np.concatenate(parts) if parts else P.copy()
+            C = env.clearance(S)
+            if np.all(C > 0):
+                return GoalCurve(Arc(S, C, len(S), False), P, js)
+            i = int(np.argmin(C))
+            reason = (f"the null-space motion on the goal manifold between the goal configurations is blocked (clearance "
+                      f"{float(C[i]):.3g} at sample {i})")
+    return GoalCurve(None, P0, joints, reason)

@@ -46,7 +46,7 @@ import numpy as np
 
 from ..errors import TimeBudgetExceededError
 from ..kinematics import kinematics
-from ..manifolds import DEG, polish
+from ..manifolds import DEG, polish, task_tolerance
 from ..robots import Robot
 from .common import Environment, box_free, clearances
 from .steps import Pair, crossings
@@ -83,6 +83,7 @@ def node_configs(
         shift[i] = -2 * math.pi * k
         cross_nodes += [(p, i) for p, kk in cands if kk == k]
     Us = U + shift
+    per_joint = np.bincount([i for _, i in cross_nodes], minlength=robot.n)
     positions: list[tuple[float, int]] = [(float(p), -1) for p in range(math.ceil(lo), math.floor(hi) + 1)]
     positions += cross_nodes
     positions.sort()
@@ -107,7 +108,9 @@ def node_configs(
         if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
             return None
         if nodes and np.max(np.abs(q - nodes[-1])) < 1e-12:
-            if lab >= 0:
+            # one label per node: the later crossing's (r = 1); for r >= 2, where the goal curve may
+            # run inside a hyperplane, the joint with fewer crossing nodes keeps it
+            if lab >= 0 and (robot.r == 1 or labels[-1] < 0 or per_joint[lab] < per_joint[labels[-1]]):
                 labels[-1] = lab
             continue
         nodes.append(q)
@@ -236,7 +239,9 @@ def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: 
         e = kin.residuals(Q, xp)
         J = kin.jacobians(Q)[:, :, free]
         if robot.r >= 2:
-            Q[:, free] += np.einsum("kim,km->ki", np.linalg.pinv(J), e)
+            if np.max(np.abs(e), initial=0.0) < 1e-3 * task_tolerance(robot):
+                break
+            Q[:, free] += _least_norm_steps(J, e)
             continue
         try:
             dq = np.linalg.solve(J, e[..., None])[..., 0]
@@ -246,6 +251,16 @@ def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: 
             )
         Q[:, free] += dq
     return Q
+
+
+def _least_norm_steps(J: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """(K, m, p) Jacobians with m < p and (K, m) errors -> the least-norm steps ``J^+ e``, (K, p):
+    ``J^T (J J^T)^{-1} e`` (full row rank), the pseudo-inverse where ``J J^T`` is singular."""
+    try:
+        y = np.linalg.solve(J @ J.transpose(0, 2, 1), e[..., None])[..., 0]
+        return np.einsum("kmi,km->ki", J, y)
+    except np.linalg.LinAlgError:
+        return np.einsum("kim,km->ki", np.linalg.pinv(J), e)
 
 
 def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, env: Environment, cache: ChordCache | None = None) -> bool:
