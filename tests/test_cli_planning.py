@@ -78,7 +78,8 @@ def test_recovery_contract(capsys, monkeypatch, joint):
         ({**REQ, "obstacles": [{"type": "sphere", "center": [0, 0, 0], "radius": 1}]}, "obstacles"),
         ({**REQ, "obstacles": [{"type": "circle", "center": [0, 0], "radius": -1}]}, "radius"),
         ({**REQ, "options": {"step_deg": 0.01}}, "step_deg"),
-        ({**REQ, "robot": {"preset": "puma560"}, "start": [0.4, 0.2, 0.3], "goal": [0.45, 0.1, 0.25], "obstacles": []}, "redundancy"),
+        ({**REQ, "robot": {"preset": "puma560"}, "start": [0.4, 0.2, 0.3], "goal": [0.45, 0.1, 0.25], "obstacles": [],
+          "options": {"method": "complete"}}, "redundancy"),
     ],
 )
 def test_plan_bad_input(capsys, monkeypatch, payload, needle):

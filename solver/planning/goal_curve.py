@@ -13,10 +13,11 @@ builds such a curve for one theta_s:
                                               theta^lo <= theta <= theta^hi
 
    (IPOPT through ``casadi.nlpsol``; one solver per robot, kept in the robot cache, with the
-   parameters ``[xp; theta_s; e_j]``, the joint as a one-hot selector) gives the configuration
-   g_j of ``M_g ∩ H_j`` nearest to theta_s.  It is seeded from the locked-joint least-norm Newton
-   projection of theta_s onto M_g, from the g found for the other joints and from given goal
-   samples (each with theta_j set to theta_s,j).  Collision enters as a selection: of the NLP's
+   parameters ``[xp; theta_s; e_j]``, the joint as a one-hot selector) gives a configuration
+   g_j of ``M_g ∩ H_j`` nearest to theta_s (a local minimum: several seeds).  It is seeded from
+   the locked-joint least-norm Newton projection of theta_s onto M_g and from the given goal
+   samples' projections onto ``M_g ∩ H_j`` nearest to theta_s (batched locked-joint Newton); the g
+   found for the other joints are projected onto H_j as further candidates.  Collision enters as a selection: of the NLP's
    local minima and the seeds' locked-joint projections, the nearest one with positive clearance
    (:meth:`Environment.clearance`) is g_j, polished by Newton with theta_j held fixed so that
    ``theta_j = theta_s,j`` holds exactly and ``|e| <= 1e-9 reach``.
@@ -58,6 +59,7 @@ from ..kinematics import kinematics
 from ..manifolds import polish
 from ..robots import Robot, joint_difference, within_limits
 from .common import Environment
+from .surface import locked_project
 from .types import Arc
 
 #: the robot-cache name of the hyperplane NLP
@@ -135,7 +137,6 @@ def goal_configurations(
     n = robot.n
     lo, hi = _bounds(robot)
     lifted = theta_s + joint_difference(robot, theta_s, samples) if len(samples) else np.zeros((0, n))
-    order = np.argsort(np.linalg.norm(lifted - theta_s, axis=1), kind="stable")[:seeds_per_joint]
     configs: list[np.ndarray | None] = [None] * n
     solves = 0
     for j in range(n):
@@ -144,7 +145,16 @@ def goal_configurations(
         v = float(theta_s[j])
         if not (lo[j] <= v <= hi[j]):
             continue
-        seeds = [theta_s.copy()] + [g for g in configs if g is not None] + [lifted[i] for i in order]
+        # every sample projected onto M_g ∩ H_j (batched locked-joint Newton); the nearest seed the NLP
+        seeds = [theta_s.copy()]
+        if len(lifted):
+            P = lifted.copy()
+            P[:, j] = v
+            P = locked_project(robot, P, xp, j, iters=12)
+            err = np.linalg.norm(kinematics(robot).residuals(P, xp), axis=1)
+            P = P[np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0))]
+            seeds += [P[i] for i in np.argsort(np.linalg.norm(P - theta_s, axis=1), kind="stable")[:seeds_per_joint]]
+        seeds += [g for g in configs if g is not None]
         cands: list[np.ndarray] = []
         for k, s in enumerate(seeds):
             s = np.array(s, dtype=float)
@@ -152,7 +162,7 @@ def goal_configurations(
             base = _locked(robot, s, xp, j, v)
             if base is not None:
                 cands.append(base)
-            if k > seeds_per_joint:  # the NLP from the first few seeds; the rest only projected
+            if k > seeds_per_joint:  # the NLP from theta_s and the samples; the other g's only projected
                 continue
             x0 = np.clip(base if base is not None else s, lo, hi)
             sol = solver(x0=x0, p=np.concatenate([xp, theta_s, sel]), lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)

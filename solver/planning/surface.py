@@ -228,7 +228,7 @@ def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment
     return False, point_ok
 
 
-def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
+def locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
     """Batched Newton onto the manifold with joint j held fixed: a square system for r = 1; for
     r >= 2 the least-norm steps ``J_free^+ e`` (the correction the recovery makes, by the same
     iteration in :func:`ftplan.solver.manifolds.polish`)."""
@@ -307,7 +307,7 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
     eps = np.zeros((len(idx), n))
     conv = np.ones(len(idx), dtype=bool)
     for j in range(n):
-        Qj = _locked_project(robot, sub, xp, j, iters=12)
+        Qj = locked_project(robot, sub, xp, j, iters=12)
         err = np.linalg.norm(kinematics(robot).residuals(Qj, xp), axis=1).reshape(len(idx), -1)
         conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
         eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))

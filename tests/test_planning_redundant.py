@@ -1,0 +1,289 @@
+"""Failure-tolerant planning for r >= 2 (the goal curve on an r-dimensional goal manifold): every
+guaranteed plan's recoveries checked by forward kinematics and distances written here, the
+necessary condition against dense sampling and closed forms, the hyperplane NLP against dense
+sampling of M_g, and the HTTP API end to end."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from ftplan.service.app import create_app
+from ftplan.service.schemas import PlanResponse
+from ftplan.service.settings import Settings
+from ftplan.solver.errors import InvalidInputError
+from ftplan.solver.geometry import Obstacles
+from ftplan.solver.kinematics import kinematics
+from ftplan.solver.manifolds import ik_solutions
+from ftplan.solver.planning import PlanOptions, plan, recovery_path
+from ftplan.solver.planning.common import Environment
+from ftplan.solver.planning.goal_curve import goal_configurations
+from ftplan.solver.robots import dh_robot, planar_robot, preset
+
+L4 = 75.0
+R4 = planar_robot([L4] * 4)
+FAR = Obstacles(np.array([[0.0, -200.0], [-200.0, 0.0]]), np.array([30.0, 30.0]))
+MID = Obstacles(np.array([[150.0, 120.0], [-100.0, 150.0]]), np.array([25.0, 30.0]))
+NONE2 = Obstacles(np.zeros((0, 2)), np.zeros(0))
+SURFACE = PlanOptions(method="surface")
+AT = np.linspace(0.0, 1.0, 11)
+#: joint-space step of the dense checks [rad]
+FINE = math.radians(0.1)
+
+
+# ------------------------------------------------------------------ references written here
+def planar_points(theta):
+    """(..., 5, 2) base, joints and tip of the 4R arm: cumulative angles times the link lengths."""
+    phi = np.cumsum(theta, axis=-1)
+    steps = L4 * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+    zero = np.zeros((*steps.shape[:-2], 1, 2))
+    return np.concatenate([zero, np.cumsum(steps, axis=-2)], axis=-2)
+
+
+def polyline_clearance(points, centers, radii):
+    """(K, P, d) polylines -> (K,) least distance of a segment to a ball's centre minus its radius."""
+    points = np.asarray(points, float).reshape(-1, *np.shape(points)[-2:])
+    a, b = points[:, :-1, None, :], points[:, 1:, None, :]
+    c = np.asarray(centers, float)[None, None]
+    ab = b - a
+    u = np.clip(np.sum((c - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-300), 0.0, 1.0)
+    dist = np.linalg.norm(a + u[..., None] * ab - c, axis=-1)  # (K, segments, balls)
+    return (dist - np.asarray(radii, float)).min(axis=(1, 2))
+
+
+def fine(path):
+    """The polyline cut so that no joint moves more than FINE between consecutive configurations."""
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        m = max(1, math.ceil(np.max(np.abs(b - a)) / FINE))
+        out.append(a + np.linspace(0, 1, m + 1)[1:, None] * (b - a))
+    return np.concatenate(out)
+
+
+def at_fraction(path, s):
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    t = s * cum[-1]
+    i = min(int(np.searchsorted(cum, t, side="right")) - 1, len(seg) - 1)
+    u = 0.0 if seg[i] == 0 else (t - cum[i]) / seg[i]
+    return path[i] + u * (path[i + 1] - path[i])
+
+
+def _rz(t):
+    """(K,) angles -> (K, 4, 4) rotations about z."""
+    c, s = np.cos(t), np.sin(t)
+    T = np.broadcast_to(np.eye(4), (len(t), 4, 4)).copy()
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    return T
+
+
+def _rx(t):
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
+
+
+def _tr(x, y, z):
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def dh_points(robot, thetas):
+    """Modified-DH product for (K, n) configurations: the polylines (K, 2n + 2, 3) (origin, after
+    each Rx Tx and each Rz Tz, tool point) and the tool frames' z-axes (K, 3)."""
+    Q = np.atleast_2d(thetas)
+    T = np.broadcast_to(np.eye(4), (len(Q), 4, 4)).copy()
+    pts = [T[:, :3, 3].copy()]
+    for i, lk in enumerate(robot.links):
+        T = T @ _rx(lk.alpha) @ _tr(lk.a, 0, 0)
+        pts.append(T[:, :3, 3].copy())
+        T = T @ _rz(Q[:, i] + lk.offset) @ _tr(0, 0, lk.d)
+        pts.append(T[:, :3, 3].copy())
+    pts.append(np.einsum("kij,j->ki", T[:, :3, :3], np.asarray(robot.tool)) + T[:, :3, 3])
+    return np.stack(pts, axis=1), T[:, :3, 2]
+
+
+def check_recoveries(p, fk_task, clear, goal, tol):
+    """Every joint, 11 failure points: starts at the failure point, locked joint constant, inside
+    the limits, free at FINE steps (``clear`` (K, n) -> (K,) > 0), ends at the goal task
+    (``fk_task`` (K, n) -> (K, x) within tol)."""
+    robot = p.robot
+    assert np.all(clear(fine(p.path)) > 0)
+    assert np.linalg.norm(fk_task(p.path[-1:])[0] - goal) < tol
+    lim = np.asarray(robot.limited)
+    for j in range(robot.n):
+        for s in AT:
+            rec = recovery_path(p, j, at=float(s))
+            path = rec.path
+            assert np.max(np.abs(path[0] - at_fraction(p.path, s))) < 1e-9
+            assert np.all(path[:, j] == rec.locked_value)
+            assert np.all(path[:, lim] >= np.asarray(robot.lower)[lim] - 1e-9)
+            assert np.all(path[:, lim] <= np.asarray(robot.upper)[lim] + 1e-9)
+            assert np.all(clear(fine(path)) > 0), (j, s)
+            assert np.linalg.norm(fk_task(path[-1:])[0] - goal) < tol, (j, s)
+
+
+# ------------------------------------------------------------------ planar 4R
+@pytest.mark.parametrize(
+    "obstacles, start, goal",
+    [(FAR, (200.0, 50.0), (50.0, 200.0)), (MID, (100.0, 100.0), (150.0, 50.0)), (NONE2, (180.0, -60.0), (120.0, 150.0))],
+)
+def test_4r_guaranteed_plans_recover_from_every_failure(obstacles, start, goal):
+    p = plan(R4, np.array(start), np.array(goal), obstacles, SURFACE)
+    assert p.status == "guaranteed", p.reason
+    assert np.linalg.norm(planar_points(p.path[0])[-1] - start) < 1e-6
+    c, rad = obstacles.centers, obstacles.radii
+
+    def clear(Q):
+        return polyline_clearance(planar_points(Q), c, rad) if len(c) else np.ones(len(Q))
+
+    check_recoveries(p, lambda Q: planar_points(Q)[:, -1], clear, np.array(goal), 1e-6)
+
+
+def test_4r_from_a_start_configuration():
+    theta = np.array([-0.5, 0.4, 0.6, 0.3])
+    goal = np.array([200.0, -50.0])
+    p = plan(R4, None, goal, MID, SURFACE, start_configuration=theta)
+    assert p.status == "guaranteed", p.reason
+    assert np.array_equal(p.path[0], theta)
+    check_recoveries(p, lambda Q: planar_points(Q)[:, -1], lambda Q: polyline_clearance(planar_points(Q), MID.centers, MID.radii), goal, 1e-6)
+
+
+def dense_goal_manifold(x, step_deg=0.5):
+    """Points of the 4R's M_g = f^{-1}(x): theta_0, theta_1 on a grid, the last two joints from the
+    closed-form two-link inverse kinematics (both elbows)."""
+    g = np.radians(np.arange(-180.0, 180.0, step_deg))
+    t0, t1 = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
+    p2 = L4 * np.stack([np.cos(t0) + np.cos(t0 + t1), np.sin(t0) + np.sin(t0 + t1)], axis=1)
+    d = x - p2
+    dist2 = np.sum(d**2, axis=1)
+    c3 = (dist2 - 2 * L4**2) / (2 * L4**2)
+    ok = np.abs(c3) <= 1
+    out = []
+    for sign in (1.0, -1.0):
+        t3 = sign * np.arccos(np.clip(c3[ok], -1, 1))
+        phi2 = np.arctan2(d[ok, 1], d[ok, 0]) - np.arctan2(L4 * np.sin(t3), L4 + L4 * np.cos(t3))
+        t2 = phi2 - t0[ok] - t1[ok]
+        out.append(np.stack([t0[ok], t1[ok], t2, t3], axis=1))
+    Q = np.concatenate(out)
+    return (Q + np.pi) % (2 * np.pi) - np.pi
+
+
+def wrapped(d):
+    return (d + np.pi) % (2 * np.pi) - np.pi
+
+
+def test_goal_configurations_against_dense_sampling():
+    goal = np.array([120.0, 150.0])
+    theta_s = np.array([-0.4, 0.9, 0.2, -0.5])
+    xp = kinematics(R4).target_param(goal)
+    env = Environment(R4, NONE2)
+    gc = goal_configurations(R4, theta_s, xp, env, ik_solutions(R4, goal, 64, seed=1))
+    Q = dense_goal_manifold(goal)
+    for j, g in enumerate(gc.configs):
+        assert g is not None
+        assert np.linalg.norm(planar_points(g)[-1] - goal) < 1e-8
+        assert g[j] == theta_s[j]
+        on = np.abs(wrapped(Q[:, j] - theta_s[j])) < math.radians(0.5)
+        assert on.sum() > 100
+        nearest = np.linalg.norm(wrapped(Q[on] - theta_s), axis=1).min()
+        assert np.linalg.norm(g - theta_s) <= nearest + 0.03, (j, np.linalg.norm(g - theta_s), nearest)
+
+
+def test_4r_necessary_condition_failed_from_a_start_configuration():
+    goal = np.array([0.0, 250.0])
+    theta = np.array([-0.5, 0.3, 0.3, 0.3])
+    p = plan(R4, None, goal, NONE2, SURFACE, start_configuration=theta)
+    assert p.status == "necessary_condition_failed"
+    assert "joint 0" in p.reason and "-0.5" in p.reason
+    # closed form: with theta_0 = v locked, the last three links must reach x_g - l u(v)
+    assert np.linalg.norm(goal - L4 * np.array([math.cos(-0.5), math.sin(-0.5)])) > 3 * L4
+    # dense sampling of M_g: no point near the hyperplane theta_0 = -0.5
+    Q = dense_goal_manifold(goal)
+    assert np.min(np.abs(wrapped(Q[:, 0] + 0.5))) > 0.05
+
+
+def test_4r_necessary_condition_failed_from_a_start_point():
+    start, goal = np.array([250.0, 0.0]), np.array([-250.0, 0.0])
+    p = plan(R4, start, goal, NONE2, SURFACE)
+    assert p.status == "necessary_condition_failed", p.reason
+    assert "joint 0" in p.reason
+    v = np.radians(np.arange(-180, 180, 0.05))
+    u = L4 * np.stack([np.cos(v), np.sin(v)], axis=1)
+    both = (np.linalg.norm(start - u, axis=1) <= 3 * L4) & (np.linalg.norm(goal - u, axis=1) <= 3 * L4)
+    assert not both.any()
+
+
+def test_complete_method_needs_r1():
+    with pytest.raises(InvalidInputError, match="r = 1"):
+        plan(R4, np.array([200.0, 50.0]), np.array([50.0, 200.0]), NONE2, PlanOptions(method="complete"))
+
+
+# ------------------------------------------------------------------ the Panda
+PANDA = preset("panda-dh")
+Q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+SPHERE = Obstacles(np.array([[0.3, -0.5, 0.3]]), np.array([0.1]))
+
+
+def panda(task):
+    p = PANDA
+    return dh_robot(p.links, convention=p.convention, tool=p.tool, joint_limits=list(zip(p.lower, p.upper)), task=task)
+
+
+@pytest.mark.parametrize(
+    "task, q1",
+    [("position", [0.8, 0.1, 0.0, -1.6, 0.0, 1.8, 0.8]), ("axis", [0.5, -0.1, 0.0, -2.1, 0.0, 2.0, 0.8])],
+)
+def test_panda_guaranteed_recoveries(task, q1):
+    robot = panda(task)
+    pts, z = dh_points(robot, np.array(q1))
+    goal = pts[0, -1] if task == "position" else np.concatenate([pts[0, -1], z[0]])
+
+    def fk(Q):
+        pq, zq = dh_points(robot, Q)
+        return pq[:, -1] if task == "position" else np.concatenate([pq[:, -1], zq], axis=1)
+
+    def clear(Q):
+        return polyline_clearance(dh_points(robot, Q)[0], SPHERE.centers, SPHERE.radii)
+
+    assert clear(Q0[None])[0] > 0
+    p = plan(robot, None, goal, SPHERE, SURFACE, start_configuration=Q0)
+    assert p.status == "guaranteed", p.reason
+    check_recoveries(p, fk, clear, goal, 1e-6)
+
+
+# ------------------------------------------------------------------ HTTP
+@pytest.fixture(scope="module")
+def client():
+    app = create_app(Settings(workers=1, max_queue=2, warm_workers=False, max_time_limit_s=60, default_time_limit_s=60))
+    with TestClient(app) as c:
+        yield c
+
+
+def test_http_plans_for_r2_and_r4(client):
+    circles = [{"type": "circle", "center": c.tolist(), "radius": float(r)} for c, r in zip(MID.centers, MID.radii)]
+    req = {"robot": {"type": "planar", "link_lengths": [L4] * 4}, "start": [100.0, 100.0], "goal": [150.0, 50.0], "obstacles": circles}
+    resp = client.post("/v1/plans", json=req)
+    assert resp.status_code == 200, resp.text
+    body = PlanResponse.model_validate(resp.json())
+    assert body.status == "guaranteed"
+    rec = client.post("/v1/plans/recovery", json={**req, "failure": {"joint": 1, "at": 0.5}})
+    assert rec.status_code == 200, rec.text
+    path = np.array(rec.json()["path"])
+    assert np.all(path[:, 1] == rec.json()["locked_value"])
+    assert np.linalg.norm(planar_points(path[-1])[-1] - req["goal"]) < 1e-6
+
+    p = PANDA
+    robot = {"type": "dh", "convention": "modified", "links": [{"a": lk.a, "alpha": lk.alpha, "d": lk.d} for lk in p.links],
+             "tool": list(p.tool), "joint_limits": [[lo, hi] for lo, hi in zip(p.lower, p.upper)], "task": "position"}
+    goal = dh_points(panda("position"), np.array([0.8, 0.1, 0.0, -1.6, 0.0, 1.8, 0.8]))[0][0, -1]
+    sphere = [{"type": "sphere", "center": SPHERE.centers[0].tolist(), "radius": float(SPHERE.radii[0])}]
+    resp = client.post("/v1/plans", json={"robot": robot, "start_configuration": Q0.tolist(), "goal": goal.tolist(), "obstacles": sphere})
+    assert resp.status_code == 200, resp.text
+    body = PlanResponse.model_validate(resp.json())
+    assert body.status == "guaranteed"
+    bad = client.post("/v1/plans", json={"robot": robot, "start_configuration": Q0.tolist(), "goal": goal.tolist(),
+                                          "options": {"method": "complete"}})
+    assert bad.status_code == 422 and bad.headers["content-type"].startswith("application/problem+json")
