@@ -1,14 +1,16 @@
-"""Failure-tolerant path planning among obstacles for arms with one degree of redundancy.
+"""Failure-tolerant path planning among obstacles for redundant arms (r = n - m >= 1).
 
 Two methods, chosen by :attr:`PlanOptions.method`:
 
 - ``"surface"``: 002's pipeline ("A Computational Feasibility Study of Failure-Tolerant Path
   Planning", Sec. III): :mod:`.steps` (manifolds, obstacle-free parts, necessary condition, the
   candidate pairs), :mod:`.surface` (the failure surface, the sufficient condition and its proofs),
-  :mod:`.near` (start and goal closer than one step), run in order by :mod:`.pipeline`;
-- ``"complete"``: the resolution-complete grid method (:mod:`.complete`, on :mod:`.grid`);
+  :mod:`.near` (start and goal closer than one step), run in order by :mod:`.pipeline` (r = 1);
+  for r >= 2 the same surface on a goal curve of the r-dimensional goal manifold
+  (:mod:`.goal_curve`, run by :mod:`.redundant`);
+- ``"complete"``: the resolution-complete grid method (:mod:`.complete`, on :mod:`.grid`; r = 1);
 - ``"auto"``: the surface first, the complete search when no surface is found although the
-  necessary condition holds (planar three-joint arms).
+  necessary condition holds (planar three-joint arms); for r >= 2 the surface method.
 
 :func:`plan` dispatches (obstacles: discs or a scene; from a task point or a joint state),
 :func:`recovery_path` recovers from a locked joint (:mod:`.recovery`), :func:`recovery_paths` from
@@ -84,8 +86,10 @@ def plan(
     uses the clearance of :class:`.common.Environment` (obstacles and self-collision).
     ``start_configuration`` (n,) [rad]: plan from this joint state instead of from ``start``
     (pass ``start=None``; its task point is computed by forward kinematics); the necessary
-    condition is then checked for it alone.  Raises :class:`InvalidInputError` for a robot
-    without exactly one degree of redundancy, obstacles of the wrong dimension, an unknown method,
+    condition is then checked for it alone.  For r >= 2 the surface is built on a goal curve of the
+    r-dimensional goal manifold (:mod:`.redundant`, :mod:`.goal_curve`); ``"auto"`` is the surface
+    method there.  Raises :class:`InvalidInputError` for the complete method on a robot with
+    r != 1, obstacles of the wrong dimension, an unknown method,
     both or neither of ``start`` and ``start_configuration``, or a start configuration of the wrong
     length, not finite, outside the joint limits or in collision (the message says which);
     :class:`UnreachableTargetError` for a start or goal outside the workspace and
