@@ -128,7 +128,12 @@ def check_recoveries(p, fk_task, clear, goal, tol):
 # ------------------------------------------------------------------ planar 4R
 @pytest.mark.parametrize(
     "obstacles, start, goal",
-    [(FAR, (200.0, 50.0), (50.0, 200.0)), (MID, (100.0, 100.0), (150.0, 50.0)), (NONE2, (180.0, -60.0), (120.0, 150.0))],
+    [
+        (FAR, (200.0, 50.0), (50.0, 200.0)),
+        (MID, (100.0, 100.0), (150.0, 50.0)),
+        (NONE2, (180.0, -60.0), (120.0, 150.0)),
+        (MID, (100.0, 100.0), (101.0, 100.5)),  # closer than one step: the trivial plan
+    ],
 )
 def test_4r_guaranteed_plans_recover_from_every_failure(obstacles, start, goal):
     p = plan(R4, np.array(start), np.array(goal), obstacles, SURFACE)

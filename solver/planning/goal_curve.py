@@ -26,9 +26,9 @@ builds such a curve for one theta_s:
    connection fails, the next shortest orders are tried.  Two g's that coincide (a point on two
    hyperplanes) are separated first: every node of 002's window carries one hyperplane label.
 3. Curve (:func:`connect`): consecutive g's are joined by null-space motion: the chord between
-   them is followed at steps of at most half a plan step, each point predicted from the last one
-   and projected back onto M_g by least-norm Newton steps ``theta += J^+ e`` (the motion that
-   changes the configuration least, i.e. along the null space).  Every sample lies on M_g, inside
+   them is followed at steps of at most half a plan step (a tenth when every order fails so), each point
+   predicted from the last one and projected back onto M_g by least-norm Newton steps
+   ``theta += J^+ e`` (the motion that changes the configuration least, i.e. along the null space).  Every sample lies on M_g, inside
    the limits, with positive clearance, and consecutive samples are at most one step apart;
    otherwise the connection fails (and the reason names the two joints).
 
@@ -217,14 +217,14 @@ def shortest_order(points: np.ndarray) -> list[int]:
     return order
 
 
-def connect(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: float) -> np.ndarray | None:
+def connect(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: float, piece: float = 0.5) -> np.ndarray | None:
     """Step 3: samples (L, n) of a null-space motion on M_g from a to b (both on M_g), the chord
-    followed at pieces of at most ``step / 2`` [rad] with least-norm Newton corrections; the ends
-    are a and b exactly.  None when Newton does not converge, a sample leaves the limits, two
+    followed at pieces of at most ``piece * step`` [rad] with least-norm Newton corrections; the
+    ends are a and b exactly.  None when Newton does not converge, a sample leaves the limits, two
     consecutive samples are more than ``step`` apart or the last one misses b by more than a step.
     Clearances are checked by the caller."""
     kin = kinematics(robot)
-    pieces = max(1, math.ceil(float(np.linalg.norm(b - a)) / (0.5 * step)))
+    pieces = max(1, math.ceil(float(np.linalg.norm(b - a)) / (piece * step)))
     out = [a.copy()]
     q = a.copy()
     delta = (b - a) / pieces
@@ -296,6 +296,8 @@ def _orders(points: np.ndarray, count: int) -> list[list[int]]:
     return out
 
 
+#: piece of a retried connection [plan steps]
+FINE_PIECE = 0.1
 #: visiting orders tried when a connection fails
 ORDERS_TRIED = 3
 
@@ -303,7 +305,8 @@ ORDERS_TRIED = 3
 def goal_curve(robot: Robot, configs: list[np.ndarray], xp: np.ndarray, env: Environment, step: float) -> GoalCurve:
     """Steps 2 and 3: the g's (one per joint, lifted next to theta_s; a g that coincides with an
     earlier one is moved by :func:`_separate`) in their shortest order, joined by :func:`connect`
-    (the next shortest orders when a connection fails); every sample must have positive clearance."""
+    (the next shortest orders when a connection fails, then the same orders at finer pieces);
+    every sample must have positive clearance."""
     pts: list[np.ndarray] = []
     joints: list[int] = []
     for j, g in enumerate(configs):
@@ -317,12 +320,12 @@ def goal_curve(robot: Robot, configs: list[np.ndarray], xp: np.ndarray, env: Env
         joints.append(j)
     P0 = np.array(pts)
     reason = ""
-    for order in _orders(P0, ORDERS_TRIED):
+    for piece, order in itertools.product((0.5, FINE_PIECE), _orders(P0, ORDERS_TRIED)):
         P = P0[order]
         js = [joints[i] for i in order]
         parts = []
         for k in range(len(P) - 1):
-            seg = connect(robot, P[k], P[k + 1], xp, step)
+            seg = connect(robot, P[k], P[k + 1], xp, step, piece)
             if seg is None:
                 reason = (f"the null-space motion on the goal manifold from the goal configuration of joint {js[k]} to that of "
                           f"joint {js[k + 1]} failed (Newton or joint limits)")

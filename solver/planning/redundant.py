@@ -34,12 +34,12 @@ from ..errors import TimeBudgetExceededError, UnreachableTargetError
 from ..kinematics import kinematics
 from ..manifolds import DEG, SelfMotion, ik_solutions
 from ..robots import Robot, joint_difference
-from . import pipeline
+from . import near, pipeline
 from .common import Environment
 from .goal_curve import goal_configurations, goal_curve
 from .steps import candidate_pairs, manifold
-from .surface import SurfaceFound, sufficient_condition
-from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, Plan, PlanOptions, Status, SurfaceStats
+from .surface import SurfaceFound, chords_free, sufficient_condition
+from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, Arc, Plan, PlanOptions, Status, Surface, SurfaceStats
 
 #: start configurations tried at most from a start task point
 MAX_STARTS = 6
@@ -154,6 +154,8 @@ def _disjoint_projection(robot: Robot, start: np.ndarray, goal: np.ndarray) -> t
 def _try_start(
     robot: Robot,
     theta_s: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
     xp: np.ndarray,
     env: Environment,
     samples: np.ndarray,
@@ -164,6 +166,10 @@ def _try_start(
 ) -> tuple[SurfaceFound | None, str, list[int]]:
     """One start configuration: goal configurations, goal curve, surface.  Returns the surface
     found (or None), the reason, and the joints without a goal configuration."""
+    if near.may_apply(robot, start, goal, options.step_deg):
+        trivial = _trivial(robot, theta_s, xp, env, options, stats)
+        if trivial is not None:
+            return trivial, "", []
     gc = goal_configurations(robot, theta_s, xp, env, samples)
     missing = gc.missing
     if missing:
@@ -180,13 +186,40 @@ def _try_start(
     arcs = [curve.arc]
     pairs = candidate_pairs(robot, theta_s[None], arcs, np.ones((1, 1), bool))
     tried = stats.pairs_tried
-    found = sufficient_condition(robot, theta_s[None], arcs, pairs, xp, env, options, stats, deadline)
+    try:
+        found = sufficient_condition(robot, theta_s[None], arcs, pairs, xp, env, options, stats, deadline)
+    except TimeBudgetExceededError as exc:
+        stats.pairs_tried += tried
+        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
+        exc.data.update(stats=stats.to_dict(), timings_ms=dict(clock.ms))
+        raise
     stats.pairs_tried += tried
     clock.lap("sufficient")
     if found is None:
         why = ", ".join(f"{k}: {v}" for k, v in sorted(stats.rejections.items())) or "no window"
         return None, f"no proven failure surface onto the goal curve ({len(pairs)} windows; rejections {why})", []
     return found, "", []
+
+
+def _trivial(
+    robot: Robot, theta_s: np.ndarray, xp: np.ndarray, env: Environment, options: PlanOptions, stats: SurfaceStats
+) -> SurfaceFound | None:
+    """Start and goal closer than one step: the chord from theta_s to its least-norm projection onto
+    M_g as a one-path surface, when every locked-joint correction from it is proven free
+    (:mod:`ftplan.solver.planning.near`, whose argument holds for any r)."""
+    h = options.step_deg * DEG
+    P = near.projections(robot, theta_s[None], xp)
+    gap = float(np.linalg.norm(P[0] - theta_s))
+    if not (np.isfinite(gap) and gap < h):
+        return None
+    stats.paths_tried += 1
+    stats.pairs_tried += 1
+    if not chords_free(robot, theta_s[None], P, xp, env)[0]:
+        stats.reject("near_corrections_not_proven")
+        return None
+    g = P[0]
+    surface = Surface(np.stack([theta_s, g])[None], np.ones(1, bool), g[None].copy(), np.full(1, -1), 0, trivial=True)
+    return SurfaceFound(surface, theta_s.copy(), Arc(g[None].copy(), env.clearance(g[None]), 1, False), gap / DEG)
 
 
 def plan_redundant(
@@ -234,7 +267,14 @@ def plan_redundant(
                 timings_ms=dict(clock.ms),
             )
         tried += 1
-        found, reason, missing = _try_start(robot, theta_s, xp, env, samples, options, stats, deadline, clock)
+        found, reason, missing = _try_start(robot, theta_s, start, goal, xp, env, samples, options, stats, deadline, clock)
+        if found is not None and found.surface.trivial:
+            return finish(
+                STATUS_GUARANTEED,
+                f"start and goal are closer than one step: the straight path from the start configuration to the goal self-motion "
+                f"manifold ({found.window_length_deg * DEG:.3g} rad), every locked-joint correction from it proven collision-free",
+                found,
+            )
         if found is not None:
             return finish(
                 STATUS_GUARANTEED,
