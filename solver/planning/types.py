@@ -95,7 +95,13 @@ class SurfaceStats:
     (start samples along M_s, then arcs; 0 when none); ``gamma_g_length_deg`` /
     ``window_length_deg`` / ``straight_path_share``: of the surface found (0, 0, None without one);
     ``paths_tried``, ``pairs_tried``; ``rejected_by_sound_check``: surfaces a plain vertex check
-    would have accepted; ``rejections``: reason -> count of rejected (theta_s, window) pairs."""
+    would have accepted; ``rejections``: reason -> count of rejected (theta_s, window) pairs.
+
+    For r >= 2 (:mod:`ftplan.solver.planning.redundant`) M_s and M_g are sampled, not traced:
+    ``Ms_samples`` counts the start samples drawn (1 for a start configuration), the lengths of
+    M_s and M_g and ``Mg_obstacle_free_fraction`` stay 0, ``Ms_nc_fraction`` is the share of the
+    start configurations tried that have a goal configuration on every failure hyperplane, and
+    ``gamma_g_*`` describe the goal curve of :mod:`ftplan.solver.planning.goal_curve`."""
 
     Ms_length_deg: float = 0.0
     Mg_length_deg: float = 0.0
