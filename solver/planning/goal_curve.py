@@ -38,8 +38,8 @@ monotonic paths and all its proofs of :mod:`ftplan.solver.planning.surface` appl
 one step of the surface that assumes r = 1, the locked-joint projection of a far-edge point onto
 M_g (unique for r = 1), becomes the least-norm Newton projection with the locked joint fixed for
 r >= 2; the correction proof (:func:`ftplan.solver.planning.surface.chords_free`) bounds those
-corrections exactly as for r = 1, and every recovery is re-checked with the sound motion check
-before it is returned.
+corrections as for r = 1 and, since they may move every other joint, also keeps them inside the
+joint limits; every recovery is re-checked (sound motion check, joint limits) before it is returned.
 
 Angles in radians, lengths in the robot's units.
 """

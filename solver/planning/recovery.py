@@ -11,7 +11,7 @@ collision-free path with that joint constant to a goal configuration (radians).
 
 Every recovery is re-checked with the sound motion check
 :meth:`ftplan.solver.planning.common.Environment.segments_free` (the plan's clearance) before it
-is returned.
+is returned, and a surface recovery also against the joint limits.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import InvalidInputError, SolverFailedError
 from ..kinematics import kinematics
 from ..manifolds import DEG, polish
+from ..robots import within_limits
 from .common import densify, nearest_on_path, point_on_path
 from .grid import bfs, containing_cells, label, shortcut, unwrap_cells
 from .types import STATUS_GUARANTEED, Plan, Recovery, Surface
@@ -53,6 +54,12 @@ def _proven(plan: Plan, dense: np.ndarray) -> None:
     chk = plan.environment.segments_free(dense[:-1], dense[1:])
     if len(dense) > 1 and not chk.free.all():
         raise SolverFailedError("internal error: the recovery path is not proven collision-free", status="recovery")
+
+
+def _in_limits(plan: Plan, dense: np.ndarray) -> None:
+    """Raise unless every configuration of the recovery lies within the joint limits (1e-9 rad)."""
+    if not np.all(within_limits(plan.robot, dense)):
+        raise SolverFailedError("internal error: the recovery path leaves the joint limits", status="recovery")
 
 
 def _correction(plan: Plan, end: np.ndarray, joint: int, v: float) -> tuple[np.ndarray, float]:
@@ -106,6 +113,7 @@ def recover_on_surface(plan: Plan, joint: int, at: float | None = None, configur
     dense = densify(pts[keep], plan.options.step_deg * DEG)
     dense[:, joint] = v
     _proven(plan, dense)
+    _in_limits(plan, dense)
     return Recovery(joint, v, dense, err)
 
 
@@ -119,6 +127,7 @@ def _recover_trivial(plan: Plan, joint: int, p: np.ndarray, v: float) -> Recover
     dense = densify(pts, plan.options.step_deg * DEG)
     dense[:, joint] = v
     _proven(plan, dense)
+    _in_limits(plan, dense)
     return Recovery(joint, v, dense, err)
 
 

@@ -312,6 +312,14 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
         conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
         eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
     ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
+    if robot.r >= 2 and np.any(robot.limited):
+        # every correction stays within 2 eps of its chord point, so inside the limits when the
+        # chord's range widened by 2 eps is (r = 1 keeps its proof as it was)
+        lim = np.asarray(robot.limited)
+        lo = np.minimum(a[idx], b[idx]) - 2 * eps
+        hi = np.maximum(a[idx], b[idx]) + 2 * eps
+        inside = (lo >= robot.lower - 1e-9) & (hi <= robot.upper + 1e-9)
+        ok[idx] &= np.all(inside | ~lim, axis=1)
     return ok
 
 
