@@ -307,6 +307,7 @@ __all__ = [
     "obstacle_free_parts",
     "plan",
     "plan_complete",
+    "plan_redundant",
     "recover_complete",
     "recover_on_surface",
     "recovery_path",
