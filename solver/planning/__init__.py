@@ -1,14 +1,16 @@
-"""Failure-tolerant path planning among obstacles for arms with one degree of redundancy.
+"""Failure-tolerant path planning among obstacles for redundant arms (r = n - m >= 1).
 
 Two methods, chosen by :attr:`PlanOptions.method`:
 
 - ``"surface"``: 002's pipeline ("A Computational Feasibility Study of Failure-Tolerant Path
   Planning", Sec. III): :mod:`.steps` (manifolds, obstacle-free parts, necessary condition, the
   candidate pairs), :mod:`.surface` (the failure surface, the sufficient condition and its proofs),
-  :mod:`.near` (start and goal closer than one step), run in order by :mod:`.pipeline`;
-- ``"complete"``: the resolution-complete grid method (:mod:`.complete`, on :mod:`.grid`);
+  :mod:`.near` (start and goal closer than one step), run in order by :mod:`.pipeline` (r = 1);
+  for r >= 2 the same surface on a goal curve of the r-dimensional goal manifold
+  (:mod:`.goal_curve`, run by :mod:`.redundant`);
+- ``"complete"``: the resolution-complete grid method (:mod:`.complete`, on :mod:`.grid`; r = 1);
 - ``"auto"``: the surface first, the complete search when no surface is found although the
-  necessary condition holds (planar three-joint arms).
+  necessary condition holds (planar three-joint arms); for r >= 2 the surface method.
 
 :func:`plan` dispatches (obstacles: discs or a scene; from a task point or a joint state),
 :func:`recovery_path` recovers from a locked joint (:mod:`.recovery`), :func:`recovery_paths` from
@@ -38,6 +40,7 @@ from .complete import plan_complete
 from .grid import Grid, Transversal
 from .pipeline import plan_surface
 from .recovery import recover_complete, recover_on_surface
+from .redundant import plan_redundant
 from .steps import Pair, minimal_windows, necessary_condition, obstacle_free_parts
 from .surface import failure_surface
 from .types import (
@@ -83,8 +86,10 @@ def plan(
     uses the clearance of :class:`.common.Environment` (obstacles and self-collision).
     ``start_configuration`` (n,) [rad]: plan from this joint state instead of from ``start``
     (pass ``start=None``; its task point is computed by forward kinematics); the necessary
-    condition is then checked for it alone.  Raises :class:`InvalidInputError` for a robot
-    without exactly one degree of redundancy, obstacles of the wrong dimension, an unknown method,
+    condition is then checked for it alone.  For r >= 2 the surface is built on a goal curve of the
+    r-dimensional goal manifold (:mod:`.redundant`, :mod:`.goal_curve`); ``"auto"`` is the surface
+    method there.  Raises :class:`InvalidInputError` for the complete method on a robot with
+    r != 1, obstacles of the wrong dimension, an unknown method,
     both or neither of ``start`` and ``start_configuration``, or a start configuration of the wrong
     length, not finite, outside the joint limits or in collision (the message says which);
     :class:`UnreachableTargetError` for a start or goal outside the workspace and
@@ -92,11 +97,15 @@ def plan(
     (the same request gives the same plan, unless the time budget stops it) and is remembered for
     :func:`cached_plan`."""
     options = options or PlanOptions()
-    if robot.r != 1:
-        raise InvalidInputError(f"failure-tolerant planning needs one degree of redundancy; this robot has r = {robot.r}")
+    if robot.r < 1:
+        raise InvalidInputError(f"failure-tolerant planning needs a redundant robot; this robot has r = {robot.r}")
     env = Environment(robot, obstacles, allowed)
     if options.method not in METHODS:
         raise InvalidInputError(f"method must be 'surface', 'complete' or 'auto', got {options.method!r}")
+    if options.method == "complete" and robot.r != 1:
+        raise InvalidInputError(
+            f"the complete method needs one degree of redundancy (r = 1); this robot has r = {robot.r}: use method 'surface'"
+        )
     theta0 = None if start_configuration is None else check_start_configuration(robot, start_configuration, env)
     if (start is None) == (theta0 is None):
         raise InvalidInputError("give exactly one of start (a task point) and start_configuration (a joint state)")
@@ -144,6 +153,8 @@ def _plan_surface_then_complete(
     (its answer when it is ``guaranteed`` or ``no_failure_surface``, carrying the surface attempt's
     figures in ``stats.surface``)."""
     deadline = time.perf_counter() + options.time_limit_s
+    if robot.r >= 2:
+        return plan_redundant(robot, start, goal, env, options, deadline, theta0)
     surface_answer = plan_surface(robot, start, goal, env, options, deadline, theta0)
     if options.method != "auto" or surface_answer.status != STATUS_NO_SURFACE or theta0 is not None or not complete.supports(robot, env):
         return surface_answer
@@ -296,6 +307,7 @@ __all__ = [
     "obstacle_free_parts",
     "plan",
     "plan_complete",
+    "plan_redundant",
     "recover_complete",
     "recover_on_surface",
     "recovery_path",

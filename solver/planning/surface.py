@@ -19,7 +19,10 @@ the level set ``{theta_j = v}`` of the piecewise-linear mesh therefore runs from
 paths, never reaches the apex ``theta_s`` (where ``theta_j = theta_s,j != v``), and leaves S through
 the far edge between ``g_{m-1}`` and ``g_m``.  There the manifold point with ``theta_j = v`` between
 the two nodes (locked-joint IK) is the goal configuration of the recovery
-(:mod:`ftplan.solver.planning.recovery` marches this level set triangle by triangle).
+(:mod:`ftplan.solver.planning.recovery` marches this level set triangle by triangle).  For r >= 2
+(the goal curve of :mod:`ftplan.solver.planning.goal_curve`, on an r-dimensional M_g) the
+locked-joint manifold point is no longer unique; the recovery takes the least-norm Newton
+correction with the locked joint fixed, and :func:`chords_free` proves exactly that correction.
 
 Soundness (nothing between samples may hide a contact)
 -------------------------------------------------------
@@ -43,7 +46,7 @@ import numpy as np
 
 from ..errors import TimeBudgetExceededError
 from ..kinematics import kinematics
-from ..manifolds import DEG, polish
+from ..manifolds import DEG, polish, task_tolerance
 from ..robots import Robot
 from .common import Environment, box_free, clearances
 from .steps import Pair, crossings
@@ -80,6 +83,7 @@ def node_configs(
         shift[i] = -2 * math.pi * k
         cross_nodes += [(p, i) for p, kk in cands if kk == k]
     Us = U + shift
+    per_joint = np.bincount([i for _, i in cross_nodes], minlength=robot.n)
     positions: list[tuple[float, int]] = [(float(p), -1) for p in range(math.ceil(lo), math.floor(hi) + 1)]
     positions += cross_nodes
     positions.sort()
@@ -104,7 +108,9 @@ def node_configs(
         if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
             return None
         if nodes and np.max(np.abs(q - nodes[-1])) < 1e-12:
-            if lab >= 0:
+            # one label per node: the later crossing's (r = 1); for r >= 2, where the goal curve may
+            # run inside a hyperplane, the joint with fewer crossing nodes keeps it
+            if lab >= 0 and (robot.r == 1 or labels[-1] < 0 or per_joint[lab] < per_joint[labels[-1]]):
                 labels[-1] = lab
             continue
         nodes.append(q)
@@ -222,14 +228,21 @@ def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment
     return False, point_ok
 
 
-def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
-    """Batched Newton onto the manifold with joint j held fixed (square system for r = 1)."""
+def locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
+    """Batched Newton onto the manifold with joint j held fixed: a square system for r = 1; for
+    r >= 2 the least-norm steps ``J_free^+ e`` (the correction the recovery makes, by the same
+    iteration in :func:`ftplan.solver.manifolds.polish`)."""
     kin = kinematics(robot)
     Q = np.array(Q, dtype=float)
     free = [i for i in range(robot.n) if i != j]
     for _ in range(iters):
         e = kin.residuals(Q, xp)
         J = kin.jacobians(Q)[:, :, free]
+        if robot.r >= 2:
+            if np.max(np.abs(e), initial=0.0) < 1e-3 * task_tolerance(robot):
+                break
+            Q[:, free] += _least_norm_steps(J, e)
+            continue
         try:
             dq = np.linalg.solve(J, e[..., None])[..., 0]
         except np.linalg.LinAlgError:
@@ -238,6 +251,16 @@ def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: 
             )
         Q[:, free] += dq
     return Q
+
+
+def _least_norm_steps(J: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """(K, m, p) Jacobians with m < p and (K, m) errors -> the least-norm steps ``J^+ e``, (K, p):
+    ``J^T (J J^T)^{-1} e`` (full row rank), the pseudo-inverse where ``J J^T`` is singular."""
+    try:
+        y = np.linalg.solve(J @ J.transpose(0, 2, 1), e[..., None])[..., 0]
+        return np.einsum("kmi,km->ki", J, y)
+    except np.linalg.LinAlgError:
+        return np.einsum("kim,km->ki", np.linalg.pinv(J), e)
 
 
 def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, env: Environment, cache: ChordCache | None = None) -> bool:
@@ -284,11 +307,19 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
     eps = np.zeros((len(idx), n))
     conv = np.ones(len(idx), dtype=bool)
     for j in range(n):
-        Qj = _locked_project(robot, sub, xp, j, iters=12)
+        Qj = locked_project(robot, sub, xp, j, iters=12)
         err = np.linalg.norm(kinematics(robot).residuals(Qj, xp), axis=1).reshape(len(idx), -1)
         conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
         eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
     ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
+    if robot.r >= 2 and np.any(robot.limited):
+        # every correction stays within 2 eps of its chord point, so inside the limits when the
+        # chord's range widened by 2 eps is (r = 1 keeps its proof as it was)
+        lim = np.asarray(robot.limited)
+        lo = np.minimum(a[idx], b[idx]) - 2 * eps
+        hi = np.maximum(a[idx], b[idx]) + 2 * eps
+        inside = (lo >= robot.lower - 1e-9) & (hi <= robot.upper + 1e-9)
+        ok[idx] &= np.all(inside | ~lim, axis=1)
     return ok
 
 
