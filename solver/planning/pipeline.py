@@ -42,7 +42,7 @@ from .types import (
 STEPS = ("manifolds", "obstacle_free", "necessary", "sufficient", "total")
 
 
-class _Clock:
+class Clock:
     """Step timings [ms] since the start of the plan."""
 
     def __init__(self) -> None:
@@ -73,7 +73,7 @@ def _result(
     status: Status,
     reason: str,
     stats: SurfaceStats,
-    clock: _Clock,
+    clock: Clock,
     found: SurfaceFound | None = None,
 ) -> Plan:
     """The plan of a finished pipeline (``found``: the surface of a guaranteed plan)."""
@@ -112,7 +112,7 @@ def plan_surface(
     :class:`UnreachableTargetError` for a start or goal outside the workspace and
     :class:`TimeBudgetExceededError` (carrying the partial ``stats`` and ``timings_ms``) when the
     pair search passes ``deadline`` (``time.perf_counter()`` seconds)."""
-    clock = _Clock()
+    clock = Clock()
     ms: SelfMotion | None = None
     if start_configuration is None:
         ms, mg = manifolds(robot, start, goal, options.step_deg)

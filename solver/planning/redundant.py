@@ -55,7 +55,7 @@ PROOF_STEP_DEG = 5.0
 NC_TOLERANCE = 1e-6
 
 
-class _Clock(pipeline._Clock):
+class AccumulatingClock(pipeline.Clock):
     """Step timings [ms], accumulated over the start configurations tried."""
 
     def lap(self, step: str) -> None:
@@ -162,7 +162,7 @@ def _try_start(
     options: PlanOptions,
     stats: SurfaceStats,
     deadline: float,
-    clock: _Clock,
+    clock: AccumulatingClock,
 ) -> tuple[SurfaceFound | None, str, list[int]]:
     """One start configuration: goal configurations, goal curve, surface.  Returns the surface
     found (or None), the reason, and the joints without a goal configuration."""
@@ -235,7 +235,7 @@ def plan_redundant(
     ``necessary_condition_failed`` / ``no_failure_surface`` with the reason.  Raises
     :class:`UnreachableTargetError` for a start or goal outside the workspace and
     :class:`TimeBudgetExceededError` past ``deadline`` (``time.perf_counter()`` seconds)."""
-    clock = _Clock()
+    clock = AccumulatingClock()
     kin = kinematics(robot)
     xp = kin.target_param(goal)
     if start_configuration is None:
