@@ -1,0 +1,169 @@
+"""The Panda (URDF, collision capsules, SRDF allowed pairs) planning in generated work cells
+(:mod:`ftplan.solver.cells`: table, shelf, bin, wall) for the position task (m = 3, r = 4) and the
+axis task (m = 5, r = 2), optionally the pose task (m = 6, r = 1, 002's pipeline) beside them.
+
+Every row is one call of :func:`ftplan.solver.plan` (method ``surface``) for one (task, kind,
+seed, goal) and one start: the cell's start configuration (``start_configuration``), or its
+task point (the forward kinematics of that configuration for the task, ``start``; M_s then
+sampled by the planner).  The goals are the cell's goal configurations' task vectors, so every
+goal is reachable and free.  Printed: per task and start, the share of cases not proven to fail
+(status other than ``necessary_condition_failed``), the share guaranteed, median and p90 of the
+total and of each step, the command and the machine.
+
+    .venv/bin/python benchmarks/panda_redundant_cells.py --seeds 0,1 --goals 2 --out docs/study/panda-redundant
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _common import machine  # noqa: E402
+
+STEPS = ("manifolds", "obstacle_free", "necessary", "sufficient", "total")
+KINDS = ("table", "shelf", "bin", "wall")
+STARTS = ("configuration", "task point")
+
+
+@lru_cache(maxsize=None)
+def panda(task: str):
+    """The Panda from its collision URDF and SRDF for ``task`` (one per process)."""
+    from ftplan.solver import urdf_robot
+    from ftplan.solver.robots.presets import DATA_DIR
+
+    text = (DATA_DIR / "panda/panda_collision.urdf").read_text()
+    srdf = (DATA_DIR / "panda/panda.srdf").read_text()
+    return urdf_robot(text, "panda_link0", "panda_link8", task=task, srdf=srdf, mesh_dir=str(DATA_DIR / "panda"))
+
+
+def run_one(args: tuple[str, str, int, int, str, int, float]) -> dict:
+    task, kind, seed, gi, start_kind, goals, budget = args
+    from ftplan.solver.cells import generate_cell
+    from ftplan.solver.errors import FtplanError, TimeBudgetExceededError
+    from ftplan.solver.kinematics import kinematics
+    from ftplan.solver.planning import PlanOptions, plan
+
+    robot = panda(task)
+    cell = generate_cell(robot, kind, seed=seed, goals=goals)
+    row = {"task": task, "kind": kind, "seed": seed, "goal": gi, "start": start_kind, "r": robot.r}
+    if gi >= len(cell.goals):
+        return {**row, "status": "no_goal", "timings_ms": {}, "wall_ms": 0.0, "reason": "the cell has fewer goals"}
+    opts = PlanOptions(method="surface", time_limit_s=budget)
+    q0 = cell.start_configuration
+    t0 = time.perf_counter()
+    try:
+        if start_kind == "configuration":
+            p = plan(robot, None, cell.goals[gi], cell.scene, opts, start_configuration=q0)
+        else:
+            p = plan(robot, kinematics(robot).task_vector(q0[None])[0], cell.goals[gi], cell.scene, opts)
+        status, timings, reason = p.status, dict(p.timings_ms), p.reason
+    except TimeBudgetExceededError as e:
+        status, timings, reason = "time_budget", dict(e.data.get("timings_ms", {})), e.message
+    except FtplanError as e:
+        status, timings, reason = "error", {}, f"{type(e).__name__}: {e.message}"
+    return {**row, "status": status, "timings_ms": timings, "wall_ms": (time.perf_counter() - t0) * 1e3, "reason": reason[:300]}
+
+
+def _pct(k: int, n: int) -> str:
+    return f"{100.0 * k / n:.0f}" if n else "-"
+
+
+def _q(v: list[float], p: float) -> str:
+    return f"{float(np.percentile(v, p)):.0f}" if v else "-"
+
+
+def table(rows: list[dict], tasks: list[str]) -> list[str]:
+    out = ["| task (r) | start | n | not proven to fail (%) | guaranteed (%) | NC failed | no surface | time budget | error |"
+           " total median / p90 (ms) | median / p90 per step (ms): manifolds; obstacle-free; NC; sufficient |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for task in tasks:
+        for start in STARTS:
+            rs = [r for r in rows if r["task"] == task and r["start"] == start and r["status"] != "no_goal"]
+            if not rs:
+                continue
+            n = len(rs)
+            count = {s: sum(r["status"] == s for r in rs) for s in
+                     ("guaranteed", "necessary_condition_failed", "no_failure_surface", "time_budget", "error")}
+            tot = [r["timings_ms"].get("total", r["wall_ms"]) for r in rs]
+            timed = [r for r in rs if r["timings_ms"]]
+            steps = "; ".join(
+                f"{_q([r['timings_ms'].get(s, 0.0) for r in timed], 50)} / {_q([r['timings_ms'].get(s, 0.0) for r in timed], 90)}"
+                for s in STEPS[:-1])
+            out.append(f"| {task} ({rs[0]['r']}) | {start} | {n} | {_pct(n - count['necessary_condition_failed'] - count['error'], n)} | "
+                       f"{_pct(count['guaranteed'], n)} | {count['necessary_condition_failed']} | {count['no_failure_surface']} | "
+                       f"{count['time_budget']} | {count['error']} | {_q(tot, 50)} / {_q(tot, 90)} | {steps} |")
+    return out
+
+
+def by_kind(rows: list[dict], tasks: list[str]) -> list[str]:
+    out = ["| task | start | " + " | ".join(KINDS) + " |", "|---|---|" + "---|" * len(KINDS)]
+    for task in tasks:
+        for start in STARTS:
+            cells = []
+            for kind in KINDS:
+                rs = [r for r in rows if r["task"] == task and r["start"] == start and r["kind"] == kind and r["status"] != "no_goal"]
+                g = sum(r["status"] == "guaranteed" for r in rs)
+                cells.append(f"{g}/{len(rs)}" if rs else "-")
+            if any(c != "-" for c in cells):
+                out.append(f"| {task} | {start} | " + " | ".join(cells) + " |")
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--tasks", default="position,axis", help="comma list of position, axis, pose")
+    ap.add_argument("--kinds", default=",".join(KINDS))
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--goals", type=int, default=2, help="goals per cell")
+    ap.add_argument("--starts", default="configuration,task point")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--time-limit", type=float, default=30.0)
+    ap.add_argument("--out", default=None, help="folder for report.md and rows.json")
+    a = ap.parse_args()
+    tasks = a.tasks.split(",")
+    jobs = [(t, k, int(s), g, st, a.goals, a.time_limit) for t in tasks for k in a.kinds.split(",") for s in a.seeds.split(",")
+            for g in range(a.goals) for st in a.starts.split(",") if not (t == "pose" and st == "task point")]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(a.workers) as ex:
+        rows = list(ex.map(run_one, jobs))
+    wall = time.perf_counter() - t0
+    lines = [
+        "# The Panda in generated cells: position task (r = 4) and axis task (r = 2)",
+        "",
+        f"command: `{' '.join(['python'] + sys.argv)}`  ",
+        f"machine: {machine()}  ",
+        f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; wall {wall:.0f} s on {a.workers} worker processes "
+        "(the machine was shared with other jobs: compare medians, not single times)",
+        "",
+        f"Cells `generate_cell(robot, kind, seed, goals={a.goals})` for kinds {a.kinds}, seeds {a.seeds}; method `surface`, "
+        f"step 2 deg, time budget {a.time_limit:g} s per plan. \"Not proven to fail\": status other than "
+        "`necessary_condition_failed` (for r >= 2 said only where a failure hyperplane provably misses M_g, r <= 2).",
+        "",
+        *table(rows, tasks),
+        "",
+        "Guaranteed per cell kind:",
+        "",
+        *by_kind(rows, tasks),
+        "",
+    ]
+    text = "\n".join(lines)
+    print(text)
+    if a.out:
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "report.md").write_text(text)
+        (out / "rows.json").write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
