@@ -26,9 +26,10 @@ builds such a curve for one theta_s:
    connection fails, the next shortest orders are tried.  Two g's that coincide (a point on two
    hyperplanes) are separated first: every node of 002's window carries one hyperplane label.
 3. Curve (:func:`connect`): consecutive g's are joined by null-space motion: the chord between
-   them is followed at steps of at most half a plan step (a tenth when every order fails so), each point
-   predicted from the last one and projected back onto M_g by least-norm Newton steps
-   ``theta += J^+ e`` (the motion that changes the configuration least, i.e. along the null space).  Every sample lies on M_g, inside
+   them is cut at steps of at most half a plan step (a tenth when every order fails so) and its
+   points are projected onto M_g by least-norm Newton steps ``theta += J^+ e`` (the motion that
+   changes the configuration least, i.e. along the null space): all at once (batched), or, when
+   that is not a valid connection, one after the other, each predicted from the last one.  Every sample lies on M_g, inside
    the limits, with positive clearance, and consecutive samples are at most one step apart;
    otherwise the connection fails (and the reason names the two joints).
 
@@ -66,8 +67,10 @@ from .types import Arc
 NLP_NAME = "goal_hyperplane_nlp"
 #: largest n whose order is found by trying every permutation
 BRUTE_FORCE_N = 7
-#: Newton steps per sample of a connection
+#: Newton steps per sample of a connection followed point by point
 _NEWTON_STEPS = 8
+#: Newton steps of the batched projection of a connection's chord points
+_BATCH_NEWTON_STEPS = 20
 
 
 def goal_solver(robot: Robot) -> Any:
@@ -217,14 +220,58 @@ def shortest_order(points: np.ndarray) -> list[int]:
     return order
 
 
+def _least_norm(J: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """(K, m, n) Jacobians, (K, m) errors -> the least-norm Newton steps ``J^+ e`` (K, n):
+    ``J^T (J J^T)^{-1} e`` for full row rank, the pseudo-inverse where ``J J^T`` is singular."""
+    try:
+        return np.einsum("kmi,km->ki", J, np.linalg.solve(J @ J.transpose(0, 2, 1), e[..., None])[..., 0])
+    except np.linalg.LinAlgError:
+        return np.einsum("kim,km->ki", np.linalg.pinv(J), e)
+
+
+def _valid(robot: Robot, S: np.ndarray, xp: np.ndarray, step: float) -> bool:
+    """A connection's samples ``S`` (L, n), ends included: every sample on M_g (``|e| <= 1e-9
+    reach``), consecutive samples at most ``step`` apart, all inside the joint limits."""
+    err = np.linalg.norm(kinematics(robot).residuals(S, xp), axis=1)
+    return bool(
+        np.all(np.isfinite(err))
+        and np.all(err <= 1e-9 * max(robot.reach, 1.0))
+        and np.all(np.linalg.norm(np.diff(S, axis=0), axis=1) <= step)
+        and np.all(within_limits(robot, S, tol=0.0))
+    )
+
+
+def _connect_batched(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: float, pieces: int) -> np.ndarray | None:
+    """The chord's interior points ``a + (k / pieces)(b - a)`` all projected onto M_g at once by
+    least-norm Newton steps (one batched residual and Jacobian evaluation per iteration), or None
+    when the result is not a valid connection (:func:`_valid`)."""
+    kin = kinematics(robot)
+    tol = 1e-9 * max(robot.reach, 1.0)
+    Q = a + (np.arange(1, pieces) / pieces)[:, None] * (b - a)
+    for _ in range(_BATCH_NEWTON_STEPS if len(Q) else 0):
+        e = kin.residuals(Q, xp)
+        if not np.all(np.isfinite(e)):
+            return None
+        if np.max(np.linalg.norm(e, axis=1), initial=0.0) < 1e-3 * tol:
+            break
+        Q = Q + _least_norm(kin.jacobians(Q), e)
+    S = np.concatenate([a[None], Q, b[None]])
+    return S if _valid(robot, S, xp, step) else None
+
+
 def connect(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: float, piece: float = 0.5) -> np.ndarray | None:
     """Step 3: samples (L, n) of a null-space motion on M_g from a to b (both on M_g), the chord
-    followed at pieces of at most ``piece * step`` [rad] with least-norm Newton corrections; the
-    ends are a and b exactly.  None when Newton does not converge, a sample leaves the limits, two
-    consecutive samples are more than ``step`` apart or the last one misses b by more than a step.
-    Clearances are checked by the caller."""
+    cut into pieces of at most ``piece * step`` [rad] and its points moved onto M_g by least-norm
+    Newton corrections; the ends are a and b exactly.  First every chord point is projected at
+    once (:func:`_connect_batched`); when that is not a valid connection the chord is followed
+    point by point, each predicted from the last projected one.  None when Newton does not
+    converge, a sample leaves the limits, two consecutive samples are more than ``step`` apart or
+    the last one misses b by more than a step.  Clearances are checked by the caller."""
     kin = kinematics(robot)
     pieces = max(1, math.ceil(float(np.linalg.norm(b - a)) / (piece * step)))
+    fast = _connect_batched(robot, a, b, xp, step, pieces)
+    if fast is not None:
+        return fast
     out = [a.copy()]
     q = a.copy()
     delta = (b - a) / pieces
