@@ -18,11 +18,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +34,7 @@ KINDS = ("table", "shelf", "bin", "wall")
 STARTS = ("configuration", "task point")
 
 
-@lru_cache(maxsize=None)
+@cache
 def panda(task: str):
     """The Panda from its collision URDF and SRDF for ``task`` (one per process)."""
     from ftplan.solver import urdf_robot
@@ -133,6 +132,7 @@ def main() -> None:
     tasks = a.tasks.split(",")
     jobs = [(t, k, int(s), g, st, a.goals, a.time_limit) for t in tasks for k in a.kinds.split(",") for s in a.seeds.split(",")
             for g in range(a.goals) for st in a.starts.split(",") if not (t == "pose" and st == "task point")]
+    load = os.getloadavg()
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.workers) as ex:
         rows = list(ex.map(run_one, jobs))
@@ -141,7 +141,7 @@ def main() -> None:
         "# The Panda in generated cells: position task (r = 4) and axis task (r = 2)",
         "",
         f"command: `{' '.join(['python'] + sys.argv)}`  ",
-        f"machine: {machine()}  ",
+        f"machine: {machine()}; load average at start {load[0]:.1f}, at end {os.getloadavg()[0]:.1f}  ",
         f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; wall {wall:.0f} s on {a.workers} worker processes "
         "(the machine was shared with other jobs: compare medians, not single times)",
         "",

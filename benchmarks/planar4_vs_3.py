@@ -39,7 +39,7 @@ def _arm(name: str):
 
 def run_one(args: tuple[str, int, int, float]) -> dict:
     arm, count, index, budget = args
-    from ftplan.solver.errors import TimeBudgetExceededError
+    from ftplan.solver.errors import FtplanError, TimeBudgetExceededError
     from ftplan.solver.planning import PlanOptions, plan
     from ftplan.solver.study.scenarios import scenario
 
@@ -50,9 +50,17 @@ def run_one(args: tuple[str, int, int, float]) -> dict:
         p = plan(robot, sc.start, sc.goal, sc.obstacles, PlanOptions(method="surface", time_limit_s=budget))
         status, timings, reason = p.status, dict(p.timings_ms), p.reason
     except TimeBudgetExceededError as e:
-        status, timings, reason = "time_budget", {}, e.message
+        status, timings, reason = "time_budget", dict(e.data.get("timings_ms", {})), e.message
+    except FtplanError as e:  # e.g. a goal on the reach circle that IK cannot hold: counted, not fatal
+        status, timings, reason = "error", {}, f"{type(e).__name__}: {e.message}"
     return {"arm": arm, "count": count, "index": index, "status": status, "timings_ms": timings,
             "wall_ms": (time.perf_counter() - t0) * 1e3, "reason": reason[:200]}
+
+
+def _warm_up() -> None:
+    """Build each arm's CasADi functions and IPOPT solver in this worker before the timed rows."""
+    for arm in ("3R", "4R"):
+        run_one((arm, 0, 0, 60.0))
 
 
 def _pct(k: int, n: int) -> str:
@@ -60,21 +68,22 @@ def _pct(k: int, n: int) -> str:
 
 
 def table(rows: list[dict], counts: list[int]) -> list[str]:
-    out = ["| obstacles | arm | n | NC met (%) | guaranteed (%) | guaranteed of NC (%) | no surface | time budget |"
+    out = ["| obstacles | arm | n | NC met (%) | guaranteed (%) | guaranteed of NC (%) | no surface | time budget | error |"
            " median total (ms) | p90 total (ms) | median per step (ms): manifolds / obstacle-free / NC / sufficient |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in counts:
         for arm in ("3R", "4R"):
             rs = [r for r in rows if r["arm"] == arm and r["count"] == c]
             n = len(rs)
-            nc = [r for r in rs if r["status"] != "necessary_condition_failed"]
+            nc = [r for r in rs if r["status"] not in ("necessary_condition_failed", "error")]
             g = sum(r["status"] == "guaranteed" for r in rs)
             ns = sum(r["status"] == "no_failure_surface" for r in rs)
             tb = sum(r["status"] == "time_budget" for r in rs)
+            err = sum(r["status"] == "error" for r in rs)
             tot = [r["timings_ms"].get("total", r["wall_ms"]) for r in rs]
             med = {s: statistics.median([r["timings_ms"].get(s, 0.0) for r in rs if r["timings_ms"]] or [float("nan")]) for s in STEPS}
             p90 = float(np.percentile(tot, 90)) if tot else float("nan")
-            out.append(f"| {c} | {arm} | {n} | {_pct(len(nc), n)} | {_pct(g, n)} | {_pct(g, len(nc))} | {ns} | {tb} | "
+            out.append(f"| {c} | {arm} | {n} | {_pct(len(nc), n)} | {_pct(g, n)} | {_pct(g, len(nc))} | {ns} | {tb} | {err} | "
                        f"{statistics.median(tot):.1f} | {p90:.1f} | {med['manifolds']:.1f} / {med['obstacle_free']:.1f} / "
                        f"{med['necessary']:.1f} / {med['sufficient']:.1f} |")
     return out
@@ -90,15 +99,16 @@ def main() -> None:
     a = ap.parse_args()
     counts = [int(c) for c in a.counts.split(",")]
     jobs = [(arm, c, i, a.time_limit) for i in range(a.per_count) for c in counts for arm in ("3R", "4R")]
+    load = os.getloadavg()
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(a.workers) as ex:
+    with ProcessPoolExecutor(a.workers, initializer=_warm_up) as ex:
         rows = list(ex.map(run_one, jobs, chunksize=4))
     wall = time.perf_counter() - t0
     lines = [
         "# Planar 4R (links 75 x 4, r = 2) beside planar 3R (links 100 x 3, r = 1) on the 002 protocol",
         "",
         f"command: `{' '.join(['python'] + sys.argv)}`  ",
-        f"machine: {machine()}  ",
+        f"machine: {machine()}; load average at start {load[0]:.1f}, at end {os.getloadavg()[0]:.1f}  ",
         f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; wall {wall:.0f} s on {a.workers} worker processes "
         "(the machine was shared: times are medians, compare ratios)",
         "",
