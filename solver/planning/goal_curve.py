@@ -57,7 +57,6 @@ import numpy as np
 
 from ..cache import robot_cache
 from ..kinematics import kinematics
-from ..manifolds import polish
 from ..robots import Robot, joint_difference, within_limits
 from .common import Environment
 from .surface import locked_project
@@ -107,13 +106,22 @@ def _bounds(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
 def _locked(robot: Robot, q: np.ndarray, xp: np.ndarray, j: int, value: float) -> np.ndarray | None:
     """q with ``theta_j = value`` polished onto M_g with joint j fixed (least-norm Newton), or None
     when it does not converge to ``1e-9 reach``."""
-    kin = kinematics(robot)
-    q = np.array(q, dtype=float)
-    q[j] = value
-    q = polish(kin, q, xp, fixed=j, iters=20)
-    q[j] = value
-    err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
-    return q if np.isfinite(err) and err <= 1e-9 * max(robot.reach, 1.0) else None
+    return _locked_rows(robot, np.asarray(q, dtype=float)[None], xp, j, value)[0]
+
+
+def _locked_rows(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, value: float) -> list[np.ndarray | None]:
+    """:func:`_locked` for the rows of ``Q`` (K, n) at once (batched least-norm Newton with joint j
+    fixed, :func:`ftplan.solver.planning.surface.locked_project`): per row the polished
+    configuration with ``theta_j = value`` exactly, or None where ``|e| > 1e-9 reach``."""
+    if not len(Q):
+        return []
+    P = np.array(Q, dtype=float)
+    P[:, j] = value
+    P = locked_project(robot, P, xp, j, iters=20)
+    P[:, j] = value
+    err = np.linalg.norm(kinematics(robot).residuals(P, xp), axis=1)
+    ok = np.isfinite(err) & (err <= 1e-9 * max(robot.reach, 1.0))
+    return [P[i] if ok[i] else None for i in range(len(P))]
 
 
 @dataclass
@@ -158,21 +166,23 @@ def goal_configurations(
             P = P[np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0))]
             seeds += [P[i] for i in np.argsort(np.linalg.norm(P - theta_s, axis=1), kind="stable")[:seeds_per_joint]]
         seeds += [g for g in configs if g is not None]
-        cands: list[np.ndarray] = []
-        for k, s in enumerate(seeds):
-            s = np.array(s, dtype=float)
-            s[j] = v
-            base = _locked(robot, s, xp, j, v)
-            if base is not None:
-                cands.append(base)
-            if k > seeds_per_joint:  # the NLP from theta_s and the samples; the other g's only projected
-                continue
+        S = np.array(seeds, dtype=float)
+        S[:, j] = v
+        bases = _locked_rows(robot, S, xp, j, v)
+        cands = [b for b in bases if b is not None]
+        # the NLP from theta_s and the samples (the other g's are only projected); a start equal
+        # to an earlier one would give the same local minimum
+        starts: list[np.ndarray] = []
+        for base, s in zip(bases[: seeds_per_joint + 1], S):
             x0 = np.clip(base if base is not None else s, lo, hi)
+            if not any(np.array_equal(x0, y) for y in starts):
+                starts.append(x0)
+        sols = []
+        for x0 in starts:
             sol = solver(x0=x0, p=np.concatenate([xp, theta_s, sel]), lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
-            solves += 1
-            q = _locked(robot, np.asarray(sol["x"]).ravel(), xp, j, v)
-            if q is not None:
-                cands.append(q)
+            sols.append(np.asarray(sol["x"]).ravel())
+        solves += len(starts)
+        cands += [q for q in _locked_rows(robot, np.array(sols), xp, j, v) if q is not None]
         if not cands:
             continue
         Q = np.array(cands)
