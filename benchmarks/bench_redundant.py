@@ -2,7 +2,8 @@
 scenarios ("A Computational Feasibility Study of Failure-Tolerant Path Planning", Sec. IV) at 0
 and 20 obstacles, and the Panda (URDF, collision capsules) from the start configuration of
 generated table cells for the position task (r = 4) and the axis task (r = 2).  Median and p90
-of the total and of each step, in one process (one core), after one warm-up plan per robot.
+of the total and of each step, in one process (one core), after one warm-up plan per robot; the
+steps are wall times, ``cpu`` the process time of the whole plan (steadier on a shared machine).
 
     .venv/bin/python benchmarks/bench_redundant.py [--per-count 30] [--cells 6] [--profile DIR]
 
@@ -18,6 +19,7 @@ import io
 import pstats
 import statistics
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -61,13 +63,16 @@ def panda_cases(task: str, n: int) -> list[Callable[[], object]]:
 
 def run(name: str, cases: list[Callable[[], object]], profile: Path | None) -> None:
     cases[0]()  # warm-up: CasADi functions and IPOPT solvers built once per robot
-    prof = cProfile.Profile() if profile else None
+    prof = cProfile.Profile(time.process_time) if profile else None  # CPU time: steadier on a shared machine
     times: dict[str, list[float]] = {s: [] for s in STEPS}
+    cpu: list[float] = []
     status = []
     for c in cases:
         if prof:
             prof.enable()
+        t0 = time.process_time()
         p = c()
+        cpu.append((time.process_time() - t0) * 1e3)
         if prof:
             prof.disable()
         status.append(p.status)
@@ -75,7 +80,8 @@ def run(name: str, cases: list[Callable[[], object]], profile: Path | None) -> N
             times[s].append(p.timings_ms.get(s, 0.0))
     g = status.count("guaranteed")
     cells = "  ".join(f"{s} {statistics.median(times[s]):7.1f}/{np.percentile(times[s], 90):7.1f}" for s in STEPS)
-    print(f"{name:<22} n={len(cases):3d} guaranteed {g:3d}  median/p90 [ms]: {cells}")
+    print(f"{name:<22} n={len(cases):3d} guaranteed {g:3d}  median/p90 [ms]: {cells}  "
+          f"cpu {statistics.median(cpu):7.1f}/{np.percentile(cpu, 90):7.1f}")
     if prof and profile:
         buf = io.StringIO()
         pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(25)
