@@ -88,9 +88,9 @@ def _start_candidates(robot: Robot, start: np.ndarray, env: Environment, targets
         return S[:MAX_STARTS], total, len(S)
     # per joint, how far theta_s,j is from the goal samples' values (H_j likely misses M_g when far),
     # then the joint-space distance to the nearest goal sample
-    gap = np.abs(joint_difference(robot, S[:, None, :], targets[None, :, :])).min(axis=1).max(axis=1)
-    near = np.array([np.linalg.norm(joint_difference(robot, s, targets), axis=1).min() for s in S])
-    d = near + GAP_WEIGHT * gap
+    diff = joint_difference(robot, S[:, None, :], targets[None, :, :])  # (S, T, n)
+    gap = np.abs(diff).min(axis=1).max(axis=1)
+    d = np.linalg.norm(diff, axis=2).min(axis=1) + GAP_WEIGHT * gap
     out: list[np.ndarray] = []
     for i in np.argsort(d, kind="stable"):
         if all(np.linalg.norm(joint_difference(robot, S[i], q)) >= 10 * DEG for q in out):
