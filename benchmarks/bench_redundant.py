@@ -21,6 +21,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import header  # noqa: E402
 from ftplan.solver import planar_robot, urdf_robot  # noqa: E402
 from ftplan.solver.cells import generate_cell  # noqa: E402
-from ftplan.solver.planning import PlanOptions, plan  # noqa: E402
+from ftplan.solver.planning import Plan, PlanOptions, plan  # noqa: E402
 from ftplan.solver.robots.presets import DATA_DIR  # noqa: E402
 from ftplan.solver.study.scenarios import scenario  # noqa: E402
 
@@ -43,25 +44,19 @@ def panda(task: str):
     return urdf_robot(text, "panda_link0", "panda_link8", task=task, srdf=srdf, mesh_dir=str(DATA_DIR / "panda"))
 
 
-def four_r_cases(count: int, n: int) -> list[Callable[[], object]]:
+def four_r_cases(count: int, n: int) -> list[Callable[[], Plan]]:
     robot = planar_robot([75.0] * 4, joint_limits=None, name="planar4-75")
-    out = []
-    for i in range(n):
-        sc = scenario(0, count, i)
-        out.append(lambda sc=sc: plan(robot, sc.start, sc.goal, sc.obstacles, OPTS))
-    return out
+    scs = [scenario(0, count, i) for i in range(n)]
+    return [partial(plan, robot, sc.start, sc.goal, sc.obstacles, OPTS) for sc in scs]
 
 
-def panda_cases(task: str, n: int) -> list[Callable[[], object]]:
+def panda_cases(task: str, n: int) -> list[Callable[[], Plan]]:
     robot = panda(task)
-    out = []
-    for seed in range(n):
-        cell = generate_cell(robot, "table", seed=seed, goals=1)
-        out.append(lambda c=cell: plan(robot, None, c.goals[0], c.scene, OPTS, start_configuration=c.start_configuration))
-    return out
+    cells = [generate_cell(robot, "table", seed=seed, goals=1) for seed in range(n)]
+    return [partial(plan, robot, None, c.goals[0], c.scene, OPTS, start_configuration=c.start_configuration) for c in cells]
 
 
-def run(name: str, cases: list[Callable[[], object]], profile: Path | None) -> None:
+def run(name: str, cases: list[Callable[[], Plan]], profile: Path | None) -> None:
     cases[0]()  # warm-up: CasADi functions and IPOPT solvers built once per robot
     prof = cProfile.Profile(time.process_time) if profile else None  # CPU time: steadier on a shared machine
     times: dict[str, list[float]] = {s: [] for s in STEPS}

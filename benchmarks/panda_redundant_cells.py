@@ -127,7 +127,7 @@ def main() -> None:
     ap.add_argument("--starts", default="configuration,task point")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--time-limit", type=float, default=30.0)
-    ap.add_argument("--out", default=None, help="folder for report.md and rows.json")
+    ap.add_argument("--out", default=None, help="folder for results.md (the tables) and rows.json")
     a = ap.parse_args()
     tasks = a.tasks.split(",")
     jobs = [(t, k, int(s), g, st, a.goals, a.time_limit) for t in tasks for k in a.kinds.split(",") for s in a.seeds.split(",")
@@ -161,7 +161,7 @@ def main() -> None:
     if a.out:
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "report.md").write_text(text)
+        (out / "results.md").write_text(text)
         (out / "rows.json").write_text(json.dumps(rows, indent=1))
 
 
