@@ -1,7 +1,8 @@
 """Planner benchmark for r >= 2: the planar 4R arm (links 75 x 4, continuous joints, r = 2) on 002
 scenarios ("A Computational Feasibility Study of Failure-Tolerant Path Planning", Sec. IV) at 0
 and 20 obstacles, and the Panda (URDF, collision capsules) from the start configuration of
-generated table cells for the position task (r = 4) and the axis task (r = 2).  Median and p90
+generated table cells for the position task (r = 4) and the axis task (r = 2), and the guaranteed
+modified-DH Panda plans of the tests (one ball; five repeats of one request).  Median and p90
 of the total and of each step, in one process (one core), after one warm-up plan per robot; the
 steps are wall times, ``cpu`` the process time of the whole plan (steadier on a shared machine).
 
@@ -30,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import header  # noqa: E402
 from ftplan.solver import planar_robot, urdf_robot  # noqa: E402
 from ftplan.solver.cells import generate_cell  # noqa: E402
+from ftplan.solver.geometry import Obstacles  # noqa: E402
 from ftplan.solver.planning import Plan, PlanOptions, plan  # noqa: E402
 from ftplan.solver.robots.presets import DATA_DIR  # noqa: E402
 from ftplan.solver.study.scenarios import scenario  # noqa: E402
@@ -54,6 +56,21 @@ def panda_cases(task: str, n: int) -> list[Callable[[], Plan]]:
     robot = panda(task)
     cells = [generate_cell(robot, "table", seed=seed, goals=1) for seed in range(n)]
     return [partial(plan, robot, None, c.goals[0], c.scene, OPTS, start_configuration=c.start_configuration) for c in cells]
+
+
+def panda_sphere_cases(task: str) -> list[Callable[[], Plan]]:
+    """The guaranteed Panda plans of tests/test_planning_redundant.py (modified-DH Panda, one ball
+    of radius 0.1 m): from Q0 to the task point of q1."""
+    from ftplan.solver import dh_robot, preset
+    from ftplan.solver.kinematics import kinematics
+
+    p = preset("panda-dh")
+    robot = dh_robot(p.links, convention=p.convention, tool=p.tool, joint_limits=list(zip(p.lower, p.upper)), task=task)
+    q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    q1 = np.array([0.8, 0.1, 0.0, -1.6, 0.0, 1.8, 0.8]) if task == "position" else np.array([0.5, -0.1, 0.0, -2.1, 0.0, 2.0, 0.8])
+    goal = kinematics(robot).task_vector(q1[None])[0]
+    ball = Obstacles(np.array([[0.3, -0.5, 0.3]]), np.array([0.1]))
+    return [partial(plan, robot, None, goal, ball, OPTS, start_configuration=q0)] * 5
 
 
 def run(name: str, cases: list[Callable[[], Plan]], profile: Path | None) -> None:
@@ -88,7 +105,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--per-count", type=int, default=30, help="4R scenarios per obstacle count")
     ap.add_argument("--cells", type=int, default=6, help="Panda table cells (seeds) per task")
-    ap.add_argument("--only", default="4R-0,4R-20,panda-position,panda-axis")
+    ap.add_argument("--only", default="4R-0,4R-20,panda-position,panda-axis,panda-position-ball,panda-axis-ball")
     ap.add_argument("--profile", type=Path, default=None)
     a = ap.parse_args()
     header("ftplan planner, r >= 2 (planar 4R on 002 scenarios; Panda in table cells from the start configuration)")
@@ -97,6 +114,8 @@ def main() -> None:
         "4R-20": lambda: four_r_cases(20, a.per_count),
         "panda-position": lambda: panda_cases("position", a.cells),
         "panda-axis": lambda: panda_cases("axis", a.cells),
+        "panda-position-ball": lambda: panda_sphere_cases("position"),
+        "panda-axis-ball": lambda: panda_sphere_cases("axis"),
     }
     for name in a.only.split(","):
         run(name, make[name](), a.profile)

@@ -377,20 +377,31 @@ def goal_curve(robot: Robot, configs: list[np.ndarray], xp: np.ndarray, env: Env
         joints.append(j)
     P0 = np.array(pts)
     reason = ""
+    # the orders share connections: each (from, to, piece) is computed once, with its clearances
+    # (connect is deterministic and a clearance does not depend on its batch: the memo changes no result)
+    memo: dict[tuple[int, int, float], tuple[np.ndarray, np.ndarray] | None] = {}
+
+    def joined(a: int, b: int, piece: float) -> tuple[np.ndarray, np.ndarray] | None:
+        if (a, b, piece) not in memo:
+            seg = connect(robot, P0[a], P0[b], xp, step, piece)
+            memo[a, b, piece] = None if seg is None else (seg, env.clearance(seg))
+        return memo[a, b, piece]
+
     for piece, order in itertools.product((0.5, FINE_PIECE), _orders(P0, ORDERS_TRIED)):
         P = P0[order]
         js = [joints[i] for i in order]
-        parts = []
+        parts, clear = [], []
         for k in range(len(P) - 1):
-            seg = connect(robot, P[k], P[k + 1], xp, step, piece)
-            if seg is None:
+            got = joined(order[k], order[k + 1], piece)
+            if got is None:
                 reason = (f"the null-space motion on the goal manifold from the goal configuration of joint {js[k]} to that of "
                           f"joint {js[k + 1]} failed (Newton or joint limits)")
                 break
-            parts.append(seg if k == 0 else seg[1:])
+            parts.append(got[0] if k == 0 else got[0][1:])
+            clear.append(got[1] if k == 0 else got[1][1:])
         else:
             S = np.concatenate(parts) if parts else P.copy()
-            C = env.clearance(S)
+            C = np.concatenate(clear) if clear else env.clearance(S)
             if np.all(C > 0):
                 return GoalCurve(Arc(S, C, len(S), False), P, js)
             i = int(np.argmin(C))
