@@ -68,6 +68,8 @@ NLP_NAME = "goal_hyperplane_nlp"
 BRUTE_FORCE_N = 7
 #: Newton steps per sample of a connection followed point by point
 _NEWTON_STEPS = 8
+#: locked-joint Newton steps per round of :func:`_project_rows`
+_ROUND = 3
 #: Newton steps of the batched projection of a connection's chord points
 _BATCH_NEWTON_STEPS = 20
 
@@ -117,11 +119,31 @@ def _locked_rows(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, value: flo
         return []
     P = np.array(Q, dtype=float)
     P[:, j] = value
-    P = locked_project(robot, P, xp, j, iters=20)
+    P, err = _project_rows(robot, P, xp, j, 20)
     P[:, j] = value
-    err = np.linalg.norm(kinematics(robot).residuals(P, xp), axis=1)
     ok = np.isfinite(err) & (err <= 1e-9 * max(robot.reach, 1.0))
     return [P[i] if ok[i] else None for i in range(len(P))]
+
+
+def _project_rows(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int) -> tuple[np.ndarray, np.ndarray]:
+    """Up to ``iters`` locked-joint least-norm Newton steps on each row of ``Q`` (K, n)
+    (:func:`ftplan.solver.planning.surface.locked_project`), in rounds of
+    :data:`_ROUND` steps on the rows not yet converged (``|e| < 1e-3 * 1e-9 reach``), so that one
+    row that does not converge does not keep the others iterating.  Returns the rows and their
+    residual norms."""
+    kin = kinematics(robot)
+    P = np.array(Q, dtype=float)
+    err = np.linalg.norm(kin.residuals(P, xp), axis=1)
+    done = 0
+    while done < iters:
+        active = ~(err < 1e-12 * max(robot.reach, 1.0))
+        if not active.any():
+            break
+        k = min(_ROUND, iters - done)
+        P[active] = locked_project(robot, P[active], xp, j, iters=k)
+        err[active] = np.linalg.norm(kin.residuals(P[active], xp), axis=1)
+        done += k
+    return P, err
 
 
 @dataclass
@@ -161,8 +183,7 @@ def goal_configurations(
         if len(lifted):
             P = lifted.copy()
             P[:, j] = v
-            P = locked_project(robot, P, xp, j, iters=12)
-            err = np.linalg.norm(kinematics(robot).residuals(P, xp), axis=1)
+            P, err = _project_rows(robot, P, xp, j, 12)
             P = P[np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0))]
             seeds += [P[i] for i in np.argsort(np.linalg.norm(P - theta_s, axis=1), kind="stable")[:seeds_per_joint]]
         seeds += [g for g in configs if g is not None]
