@@ -141,8 +141,22 @@ def segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, radii=
     return _segment_clearance(a, b, obstacles, _link_radii_array(radii, a.shape[1]), _CHUNK_ELEMS)
 
 
+def _dot_last(X: list[np.ndarray], Y: list[np.ndarray]) -> np.ndarray:
+    """``sum_c X[c] * Y[c]`` over the d coordinate arrays, added in order (x0 y0 + x1 y1) + x2 y2:
+    the order numpy's ``sum(X * Y, axis=-1)`` adds a length-d last axis in, so both agree bit for bit."""
+    s = X[0] * Y[0]
+    for c in range(1, len(X)):
+        s = s + X[c] * Y[c]
+    return s
+
+
 def _segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: np.ndarray, chunk_elems: int) -> np.ndarray:
-    """The chunked kernel of :func:`segment_clearance` (rho: (L,) radii)."""
+    """The chunked kernel of :func:`segment_clearance` (rho: (L,) radii).
+
+    Coordinates are kept as d separate (k, L', p) arrays (no reductions over a short last axis).
+    With one obstacle radius r and one capsule radius rho for all, the minimum is taken over the
+    squared distances: ``sqrt`` and the subtractions are correctly rounded, hence monotonic, so
+    ``min sqrt(s) - r - rho = sqrt(min s) - r - rho`` exactly."""
     K, Lp, d = a.shape
     out = np.full(K, np.inf)
     if len(obstacles) and obstacles.dim != d:
@@ -157,25 +171,29 @@ def _segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: 
     centers = obstacles.centers
     radii = obstacles.radii
     P = centers.shape[0]
+    uniform = bool(np.all(radii == radii[0]) and np.all(rho == rho[0]))
     chunk_elems = max(int(chunk_elems), 1)
     pc = int(max(1, min(P, chunk_elems // max(Lp * d, 1))))
     kc = int(max(1, min(K, chunk_elems // max(Lp * pc * d, 1))))
 
     for k0 in range(0, K, kc):
         k1 = min(K, k0 + kc)
-        A = a[k0:k1, :, None, :]  # (k, L', 1, d)
-        AB = ab[k0:k1, :, None, :]  # (k, L', 1, d)
+        A = [a[k0:k1, :, c, None] for c in range(d)]  # d x (k, L', 1)
+        AB = [ab[k0:k1, :, c, None] for c in range(d)]
         inv = inv_ab2[k0:k1, :, None]  # (k, L', 1)
         best = out[k0:k1]
         for p0 in range(0, P, pc):
             p1 = min(P, p0 + pc)
-            AC = centers[None, None, p0:p1, :] - A  # (k, L', p, d)
+            AC = [centers[None, None, p0:p1, c] - A[c] for c in range(d)]  # d x (k, L', p)
             # parameter of the closest point of the segment to the center, in [0, 1]
-            t = np.clip(np.sum(AC * AB, axis=-1) * inv, 0.0, 1.0)  # (k, L', p)
-            diff = AC - t[..., None] * AB  # center minus closest point
-            dist = np.sqrt(np.sum(diff * diff, axis=-1))  # (k, L', p)
-            val = dist - radii[None, None, p0:p1] - rho[None, :, None]
-            np.minimum(best, val.min(axis=(1, 2)), out=best)
+            t = np.clip(_dot_last(AC, AB) * inv, 0.0, 1.0)  # (k, L', p)
+            diff = [AC[c] - t * AB[c] for c in range(d)]  # center minus closest point
+            sq = _dot_last(diff, diff)  # squared distances (k, L', p)
+            if uniform:
+                np.minimum(best, np.sqrt(sq.min(axis=(1, 2))) - radii[0] - rho[0], out=best)
+            else:
+                val = np.sqrt(sq) - radii[None, None, p0:p1] - rho[None, :, None]
+                np.minimum(best, val.min(axis=(1, 2)), out=best)
     return out
 
 

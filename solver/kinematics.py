@@ -135,6 +135,25 @@ class Kinematics:
             out.append(raw.reshape(m, size, n).transpose(1, 0, 2)[: blk.shape[0]])
         return np.concatenate(out)
 
+    def residuals_jacobians(self, thetas: np.ndarray, xp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(K, n) -> task errors (K, m) and Jacobians (K, m, n) in one evaluation of ``res_jac``
+        (the same values, bit for bit, as :meth:`residuals` and :meth:`jacobians`)."""
+        th = np.atleast_2d(np.asarray(thetas, dtype=float))
+        m, n = self.robot.m, self.robot.n
+        es, Js = [], []
+        for i in range(0, th.shape[0], 4096):
+            blk = th[i : i + 4096]
+            K = blk.shape[0]
+            size = max(16, 1 << max(K - 1, 0).bit_length())
+            pad = np.zeros((size, n))
+            pad[:K] = blk
+            e, J = self.mapped("res_jac", size)(pad.T, xp)
+            es.append(np.asarray(e)[:, :K].T)
+            Js.append(np.asarray(J).reshape(m, size, n).transpose(1, 0, 2)[:K])
+        if not es:
+            return np.zeros((0, m)), np.zeros((0, m, n))
+        return np.concatenate(es), np.concatenate(Js)
+
     # ---------------------------------------------------------------- derived functions
     @cached_property
     def lever_arms(self) -> np.ndarray:

@@ -243,6 +243,23 @@ def test_chunking_matches_unchunked_bruteforce(d):
     np.testing.assert_allclose(clearance(pts, ob, rho), ref, rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("d", [2, 3])
+def test_clearance_with_one_radius_for_all_vs_bruteforce(d):
+    # one obstacle radius and one capsule radius: the kernel minimises squared distances first
+    rng = np.random.default_rng(60 + d)
+    K, L, P = 300, 3, 17
+    pts = np.cumsum(rng.uniform(-50, 50, (K, L + 1, d)), axis=1)
+    pts[:5, 2] = pts[:5, 1]  # some zero-length links
+    centers = rng.uniform(-120, 120, (P, d))
+    for radius, rho in ((20.0, 0.0), (7.5, 2.0)):
+        ob = Obstacles(centers, np.full(P, radius))
+        ref = ref_clearance(pts, centers, np.full(P, radius), np.full(L, rho))
+        results = [_clearance_chunked(pts, ob, np.full(L, rho), chunk_elems=ce) for ce in (1, 100, 10**9)]
+        for r in results:
+            assert np.array_equal(r, results[0])
+        np.testing.assert_allclose(results[0], ref, rtol=0, atol=1e-9)
+
+
 def test_clearance_large_batch_memory():
     rng = np.random.default_rng(5)
     K, L, P = 100_000, 3, 20  # unchunked (K, L, P, 2) temporaries would be 96 MB each

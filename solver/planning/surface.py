@@ -222,22 +222,32 @@ def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment
     return False, point_ok
 
 
-def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
-    """Batched Newton onto the manifold with joint j held fixed (square system for r = 1)."""
+def _locked_solve(J: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """The Newton steps ``J dq = e`` of one batch (K, n-1, n-1): a singular matrix anywhere makes
+    the batch a least-squares step (one configuration) or NaN (several)."""
+    try:
+        return np.linalg.solve(J, e[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        if len(J) == 1:
+            return np.linalg.lstsq(J.reshape(-1, J.shape[-1]), e.reshape(-1), rcond=None)[0][None]
+        return np.full(J.shape[:2], np.nan)
+
+
+def _locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: list[int], iters: int) -> np.ndarray:
+    """Batched Newton onto the manifold with joint j held fixed (a square system for r = 1), for each
+    j of ``joints``: ``Q`` (K, n) -> (len(joints), K, n).  Every iteration evaluates the task errors
+    and Jacobians of all the batches in one call; the Newton steps are solved per joint's batch."""
     kin = kinematics(robot)
-    Q = np.array(Q, dtype=float)
-    free = [i for i in range(robot.n) if i != j]
+    K, n = Q.shape
+    out = np.repeat(np.array(Q, dtype=float)[None], len(joints), axis=0)  # (B, K, n)
+    frees = [[i for i in range(n) if i != j] for j in joints]
     for _ in range(iters):
-        e = kin.residuals(Q, xp)
-        J = kin.jacobians(Q)[:, :, free]
-        try:
-            dq = np.linalg.solve(J, e[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            dq = np.linalg.lstsq(J.reshape(-1, J.shape[-1]), e.reshape(-1), rcond=None)[0] if len(Q) == 1 else np.full(
-                (len(Q), len(free)), np.nan
-            )
-        Q[:, free] += dq
-    return Q
+        e, J = kin.residuals_jacobians(out.reshape(-1, n), xp)
+        e = e.reshape(len(joints), K, -1)
+        J = J.reshape(len(joints), K, J.shape[1], n)
+        for b, free in enumerate(frees):
+            out[b][:, free] += _locked_solve(J[b][:, :, free], e[b])
+    return out
 
 
 def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, env: Environment, cache: ChordCache | None = None) -> bool:
@@ -283,9 +293,10 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
     sub = chord[idx].reshape(-1, n)
     eps = np.zeros((len(idx), n))
     conv = np.ones(len(idx), dtype=bool)
+    Qall = _locked_project(robot, sub, xp, list(range(n)), iters=12)  # (n, len(sub), n)
+    errs = np.linalg.norm(kinematics(robot).residuals(Qall.reshape(-1, n), xp), axis=1).reshape(n, len(idx), -1)
     for j in range(n):
-        Qj = _locked_project(robot, sub, xp, j, iters=12)
-        err = np.linalg.norm(kinematics(robot).residuals(Qj, xp), axis=1).reshape(len(idx), -1)
+        Qj, err = Qall[j], errs[j]
         conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
         eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
     ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
