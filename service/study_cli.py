@@ -35,6 +35,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ftplan.solver import study
+from ftplan.solver.compiled import status as compiled_status
+from ftplan.solver.kinematics import kinematics
 
 from .report import git_commit, machine, options_text, render_report
 
@@ -317,6 +319,10 @@ def run_study(
         executor = f"process pool, {pool_workers} workers (spawn)"
         cs = chunk_size or 10
     executor += f", chunks of {cs}"
+    # the compiled kinematics kernels (ftplan.solver.compiled) on disk before the workers start, so
+    # every worker loads them at once; the pure path when code generation is off or no compiler is found
+    kinematics(study.study_robot(joints)).warm()
+    executor += f"; kinematics {compiled_status()}"
     chunks = [todo[i : i + cs] for i in range(0, len(todo), cs)]
     run_args = (int(seed), joints, asdict(options))
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -24,6 +24,9 @@ import casadi as ca
 import numpy as np
 
 from .cache import SlotView, robot_cache
+from .compiled import Kernel
+from .compiled import enabled as compiled_enabled
+from .compiled import kernel as compiled_kernel
 from .errors import InvalidInputError, UnreachableTargetError
 from .robots import Robot
 from .robots.tasks import matrix_to_rotation_vector, rotation_vector_to_matrix
@@ -31,6 +34,10 @@ from .robots.tasks import matrix_to_rotation_vector, rotation_vector_to_matrix
 __all__ = ["Kinematics", "joint_points", "kinematics", "matrix_to_rotation_vector", "rotation_vector_to_matrix"]
 
 _OPTS = {"cse": True}
+#: steps per call of the 1-D tracer (:meth:`Kinematics.trace_chunk`)
+TRACE_CHUNK = 128
+#: steps per call of the 2-D spiral (:meth:`Kinematics.spiral_chunk`)
+SPIRAL_CHUNK = 256
 
 
 class Kinematics:
@@ -65,6 +72,7 @@ class Kinematics:
         self._pos_dim = robot.dim
         self._lock = threading.Lock()
         self._maps: dict[tuple[str, int], ca.Function] = {}
+        self._kernels: dict[str, Kernel] = {}
 
     # ---------------------------------------------------------------- numeric helpers
     def target_param(self, x: np.ndarray) -> np.ndarray:
@@ -95,64 +103,95 @@ class Kinematics:
                 self._maps[key] = f
         return f
 
-    def _batched(self, name: str, th: np.ndarray, *args) -> tuple[np.ndarray, int]:
-        """Evaluate a function over the rows of ``th`` (K, n) with a map padded to a power of two
-        (so only a few map sizes are ever built).  Returns the raw horizontally stacked output
-        (rows, cols * size) and the padded size."""
-        K = th.shape[0]
-        size = max(16, 1 << max(K - 1, 0).bit_length())
-        pad = np.zeros((size, th.shape[1]))
-        pad[:K] = th
-        return np.asarray(self.mapped(name, size)(pad.T, *args)), size
+    # ------------------------------------------------- numeric evaluation (compiled or pure)
+    def _function(self, name: str) -> ca.Function:
+        """The function a numeric evaluation runs: an attribute, or ``"trace:N"`` / ``"spiral:N"``
+        (:meth:`trace_chunk`, :meth:`spiral_chunk`)."""
+        if ":" in name:
+            kind, N = name.split(":")
+            return self.trace_chunk(int(N)) if kind == "trace" else self.spiral_chunk(int(N))
+        f: ca.Function = getattr(self, name)
+        return f
 
-    def _rows_eval(self, name: str, th: np.ndarray, *args) -> np.ndarray:
-        """(K, n) -> (K, rows) for a function with a column-vector output, in blocks of 4096."""
-        out = []
-        for i in range(0, th.shape[0], 4096):
-            blk = th[i : i + 4096]
-            raw, _ = self._batched(name, blk, *args)
-            out.append(raw[:, : blk.shape[0]].T)
-        return np.concatenate(out) if out else np.zeros((0, 0))
+    def kernel(self, name: str, wait: bool = False) -> Kernel | None:
+        """The compiled kernel of :meth:`_function` ``(name)`` (:mod:`ftplan.solver.compiled`), or
+        None while the pure CasADi function runs (disabled, not compiled yet, or failed)."""
+        if not compiled_enabled():
+            return None
+        k = self._kernels.get(name)
+        if k is None:
+            k = compiled_kernel(self._function(name), wait=wait)
+            if k is not None:
+                self._kernels[name] = k
+        return k
 
-    def task_vector(self, thetas: np.ndarray) -> np.ndarray:
-        """(K, n) -> (K, x_len) task vectors (rotation vectors for spatial pose tasks, ``[p, z]`` for axis tasks)."""
+    def warm(self, names: tuple[str, ...] = ("res_jac", "residual", "jac", "newton_ik", "_task_raw")) -> None:
+        """Compile (or load) the kernels of ``names`` now, in this thread (no-op on the pure path);
+        a 1-D tracer also gets its chunk of :data:`TRACE_CHUNK` steps."""
+        extra = (f"trace:{TRACE_CHUNK}",) if self.robot.r == 1 else ()
+        for name in names + extra:
+            self.kernel(name, wait=True)
+
+    def evaluate(self, name: str, thetas: np.ndarray, *params) -> list[np.ndarray]:
+        """Outputs of function ``name`` at each row of ``thetas`` (K, n) with the same ``params``:
+        one (K, rows, cols) array per output.  Compiled kernel when ready, else CasADi maps padded
+        to a power of two (so only a few map sizes are ever built), in blocks of 4096; the values
+        are the same either way."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        return self.task_kind.from_raw(self._rows_eval("_task_raw", th))
-
-    def residuals(self, thetas: np.ndarray, xp: np.ndarray) -> np.ndarray:
-        """(K, n) -> (K, m) task errors."""
-        th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        return self._rows_eval("residual", th, xp)
-
-    def jacobians(self, thetas: np.ndarray) -> np.ndarray:
-        """(K, n) -> (K, m, n) Jacobians."""
-        th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        m, n = self.robot.m, self.robot.n
-        out = []
-        for i in range(0, th.shape[0], 4096):
-            blk = th[i : i + 4096]
-            raw, size = self._batched("jac", blk)  # (m, n * size)
-            out.append(raw.reshape(m, size, n).transpose(1, 0, 2)[: blk.shape[0]])
-        return np.concatenate(out)
-
-    def residuals_jacobians(self, thetas: np.ndarray, xp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(K, n) -> task errors (K, m) and Jacobians (K, m, n) in one evaluation of ``res_jac``
-        (the same values, bit for bit, as :meth:`residuals` and :meth:`jacobians`)."""
-        th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        m, n = self.robot.m, self.robot.n
-        es, Js = [], []
+        f = self._function(name)
+        shapes = [(f.size1_out(j), f.size2_out(j)) for j in range(f.n_out())]
+        if th.shape[0] == 0:
+            return [np.zeros((0, r, c)) for r, c in shapes]
+        k = self.kernel(name)
+        if k is not None:
+            return k.batch(th, *[np.asarray(p, dtype=float).reshape(-1) for p in params])
+        outs: list[list[np.ndarray]] = [[] for _ in shapes]
         for i in range(0, th.shape[0], 4096):
             blk = th[i : i + 4096]
             K = blk.shape[0]
             size = max(16, 1 << max(K - 1, 0).bit_length())
-            pad = np.zeros((size, n))
+            pad = np.zeros((size, th.shape[1]))
             pad[:K] = blk
-            e, J = self.mapped("res_jac", size)(pad.T, xp)
-            es.append(np.asarray(e)[:, :K].T)
-            Js.append(np.asarray(J).reshape(m, size, n).transpose(1, 0, 2)[:K])
-        if not es:
-            return np.zeros((0, m)), np.zeros((0, m, n))
-        return np.concatenate(es), np.concatenate(Js)
+            raw = self.mapped(name, size)(pad.T, *params)
+            raw = raw if isinstance(raw, tuple | list) else [raw]
+            for j, (r, c) in enumerate(shapes):
+                outs[j].append(np.asarray(raw[j]).reshape(r, size, c).transpose(1, 0, 2)[:K])
+        return [np.concatenate(o) for o in outs]
+
+    def at(self, name: str, *args) -> list[np.ndarray]:
+        """Outputs (dense arrays, as ``np.asarray`` of the CasADi result) of function ``name`` at one
+        point: ``args`` its inputs (the compiled kernel when ready)."""
+        k = self.kernel(name)
+        if k is not None:
+            return [o[0] for o in k.batch(*[np.asarray(a, dtype=float).reshape(-1) for a in args])]
+        raw = self._function(name)(*args)
+        return [np.asarray(o) for o in (raw if isinstance(raw, tuple | list) else [raw])]
+
+    def task_vector(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, x_len) task vectors (rotation vectors for spatial pose tasks, ``[p, z]`` for axis tasks)."""
+        return self.task_kind.from_raw(self.evaluate("_task_raw", thetas)[0][:, :, 0])
+
+    def residuals(self, thetas: np.ndarray, xp: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, m) task errors."""
+        return self.evaluate("residual", thetas, xp)[0][:, :, 0]
+
+    def jacobians(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, m, n) Jacobians."""
+        return self.evaluate("jac", thetas)[0]
+
+    def residuals_jacobians(self, thetas: np.ndarray, xp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(K, n) -> task errors (K, m) and Jacobians (K, m, n) in one evaluation of ``res_jac``
+        (the same values as :meth:`residuals` and :meth:`jacobians`)."""
+        e, J = self.evaluate("res_jac", thetas, xp)
+        return e[:, :, 0], J
+
+    def newton_ik_many(self, starts: np.ndarray, xp: np.ndarray) -> np.ndarray:
+        """:attr:`newton_ik` from each row of ``starts`` (K, n) -> (K, n)."""
+        starts = np.atleast_2d(np.asarray(starts, dtype=float))
+        k = self.kernel("newton_ik")
+        if k is not None:
+            return k.batch(starts, np.asarray(xp, dtype=float).reshape(-1))[0][:, :, 0]
+        return np.asarray(self.mapped("newton_ik", starts.shape[0])(starts.T, xp)).T
 
     # ---------------------------------------------------------------- derived functions
     @cached_property

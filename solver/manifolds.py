@@ -38,16 +38,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InvalidInputError, SolverFailedError, UnreachableTargetError
-from .kinematics import Kinematics, kinematics
+from .kinematics import SPIRAL_CHUNK, TRACE_CHUNK, Kinematics, kinematics
 from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits, wrap_angle
 from .units import DEFAULT_STEP_DEG, DEG, TWO_PI
 
 __all__ = ["DEG", "Component", "SelfMotion", "ik_solutions", "random_configurations", "self_motion", "task_tolerance"]
 
-#: steps per ``mapaccum`` chunk
 #: a spiral turn with at most this fraction of samples in unvisited cells adds nothing new
 _SPIRAL_NEW_FRACTION = 0.01
-_CHUNK = 128
+#: steps per ``mapaccum`` chunk, and the names of the chunk functions (:meth:`Kinematics.at`)
+_CHUNK = TRACE_CHUNK
+_TRACE = f"trace:{TRACE_CHUNK}"
+_SPIRAL = f"spiral:{SPIRAL_CHUNK}"
 #: cosine of the largest turn between consecutive chords accepted without retracing finer
 _MAX_TURN_COS = math.cos(math.radians(30.0))
 #: smallest step the tracer refines to [rad]
@@ -148,7 +150,7 @@ def ik_solutions(
     xp = kin.target_param(target)
     rng = np.random.default_rng(seed)
     starts = random_configurations(robot, count, rng)
-    sols = np.asarray(kin.mapped("newton_ik", count)(starts.T, xp)).T
+    sols = kin.newton_ik_many(starts, xp)
     if not np.any(np.isfinite(sols)):
         raise SolverFailedError(
             "the kinematics produced NaN for every inverse-kinematics seed", status="nan", target=np.asarray(target).tolist()
@@ -165,7 +167,7 @@ def _polish(kin: Kinematics, theta: np.ndarray, xp: np.ndarray, fixed: int | Non
     n = len(th)
     free = [j for j in range(n) if j != fixed]
     for _ in range(iters):
-        e, J = kin.res_jac(th, xp)
+        e, J = kin.at("res_jac", th, xp)
         e = np.asarray(e).ravel()
         J = np.asarray(J)
         if np.linalg.norm(e) < 1e-3 * task_tolerance(kin.robot):
@@ -208,12 +210,11 @@ def _trace_direction(
     it stopped: ``"closed"``, ``"limit"``, ``"singular"`` or ``"max_steps"``."""
     robot = kin.robot
     n = robot.n
-    chunk = kin.trace_chunk(_CHUNK)
     state = np.concatenate([theta0, t0])
     out = [theta0[None, :]]
     steps = 0
     while steps < max_steps:
-        S = np.asarray(chunk(state, xp, h))
+        S = kin.at(_TRACE, state, xp, h)[0]
         th = S[:n].T
         steps += _CHUNK
         bad = ~np.all(np.isfinite(S), axis=0)
@@ -270,7 +271,7 @@ def _limit_point(kin: Kinematics, inside: np.ndarray, outside: np.ndarray, xp: n
     guess = inside + alphas[j] * delta
     guess[j] = robot.upper[j] if outside[j] > robot.upper[j] else robot.lower[j]
     p = _polish(kin, guess, xp, fixed=j)
-    err = np.linalg.norm(np.asarray(kin.residual(p, xp)).ravel())
+    err = np.linalg.norm(kin.at("residual", p, xp)[0].ravel())
     if not np.isfinite(err) or err > 1e3 * task_tolerance(robot) or not within_limits(robot, p, tol=1e-9):
         return None
     if np.linalg.norm(p - inside) > 2 * np.linalg.norm(delta) + 1e-12:
@@ -280,7 +281,7 @@ def _limit_point(kin: Kinematics, inside: np.ndarray, outside: np.ndarray, xp: n
 
 def _trace_component(kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float, max_steps: int) -> Component:
     robot = kin.robot
-    J = np.asarray(kin.jac(seed))
+    J = kin.at("jac", seed)[0]
     t0 = _null_vector(J)
     fwd, why = _trace_direction(kin, seed, t0, xp, h, max_steps)
     if why == "closed" and len(fwd) < _MIN_LOOP_SAMPLES and h > _MIN_STEP:
@@ -354,10 +355,9 @@ def _spiral_component(
     robot = kin.robot
     n = robot.n
     gamma = spacing / TWO_PI
-    B = _null_basis(np.asarray(kin.jac(seed)), 2)
+    B = _null_basis(kin.at("jac", seed)[0], 2)
     phi0 = TWO_PI  # start one turn out (r = spacing) so the first heading is well defined
     state = np.concatenate([seed, B.reshape(-1, order="F"), [phi0]])
-    chunk = kin.spiral_chunk(256)
     out = [seed[None, :]]
     visited = np.zeros(0, dtype=np.int64)  # sorted keys of visited cells
     turn_keys: list[np.ndarray] = []
@@ -368,7 +368,7 @@ def _spiral_component(
     steps = 0
     done = False
     while steps < max_steps and not done:
-        S = np.asarray(chunk(state, xp, h, gamma))
+        S = kin.at(_SPIRAL, state, xp, h, gamma)[0]
         steps += S.shape[1]
         finite = np.all(np.isfinite(S), axis=0)
         if not np.all(finite):
@@ -474,7 +474,7 @@ def _connected_on_surface(
         else:
             stall = 0
         best = min(best, dk)
-        e, J = kin.res_jac(th, xp)
+        e, J = kin.at("res_jac", th, xp)
         J = np.asarray(J)
         N = _null_basis(J, robot.r)
         g = N @ (N.T @ joint_difference(robot, th, samples[k]))
@@ -515,7 +515,7 @@ def _probe(kin: Kinematics, p: np.ndarray, xp: np.ndarray, rho: float) -> np.nda
     and the point is on the sphere to 1e-9 rad.
     """
     robot = kin.robot
-    J = np.asarray(kin.jac(p))
+    J = kin.at("jac", p)[0]
     _, sv, Vt = np.linalg.svd(J)
     big = int(np.count_nonzero(sv >= _NEAR_SINGULAR * sv[0])) if sv[0] > 0 else 0
     null = Vt[big:]
@@ -527,7 +527,7 @@ def _probe(kin: Kinematics, p: np.ndarray, xp: np.ndarray, rho: float) -> np.nda
     for u in dirs:
         th = p + rho * u
         for _ in range(30):
-            e, Jt = kin.res_jac(th, xp)
+            e, Jt = kin.at("res_jac", th, xp)
             e = np.asarray(e).ravel()
             d = th - p
             gap = rho * rho - float(d @ d)
@@ -542,7 +542,7 @@ def _probe(kin: Kinematics, p: np.ndarray, xp: np.ndarray, rho: float) -> np.nda
 
 
 def _point_component(kin: Kinematics, p: np.ndarray, xp: np.ndarray, h: float) -> Component:
-    err = float(np.linalg.norm(np.asarray(kin.residual(p, xp)).ravel()))
+    err = float(np.linalg.norm(kin.at("residual", p, xp)[0].ravel()))
     return Component(samples=normalize(kin.robot, p)[None, :], closed=False, length_deg=0.0, max_error=err, dimension=0, step=h)
 
 
@@ -559,7 +559,7 @@ def _singular_seed(kin: Kinematics, s: np.ndarray, xp: np.ndarray, h: float, tar
     found = _probe(kin, p, xp, _PROBE_RADIUS)
     if len(found) == 0:
         return p, _point_component(kin, p, xp, h)
-    ranks = [_rank(robot, np.asarray(kin.jac(q))) for q in found]
+    ranks = [_rank(robot, kin.at("jac", q)[0]) for q in found]
     if any(robot.n - k == robot.r for k in ranks):
         # a singular point of a regular pre-image (e.g. where two branches cross): trace through it,
         # from a regular neighbour inside the limits if there is one
@@ -648,7 +648,7 @@ def self_motion(
     while len(pending):
         s = _polish(kin, pending[0], xp)
         point = None
-        if _near_singular(np.asarray(kin.jac(s))):
+        if _near_singular(kin.at("jac", s)[0]):
             s, point = _singular_seed(kin, s, xp, h, target)
         if point is not None:
             comp = point

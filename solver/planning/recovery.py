@@ -65,7 +65,7 @@ def _correction(plan: Plan, end: np.ndarray, joint: int, v: float) -> tuple[np.n
     end[joint] = v
     q = polish(kin, end, xp, fixed=joint, iters=20)
     q[joint] = v
-    err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
+    err = float(np.linalg.norm(kin.at("residual", q, xp)[0].ravel()))
     if not np.isfinite(err) or err > 1e-6 * robot.reach or np.max(np.abs(q - end)) > 0.5:
         raise SolverFailedError(f"the locked-joint correction onto the goal manifold did not converge (error {err:.3g})", status="newton")
     return q, err
@@ -228,7 +228,7 @@ def recover_complete(plan: Plan, joint: int, at: float | None = None, configurat
     xp = data.xp
     grid = data.grid
     tol_goal = 1e-6 * robot.reach
-    err0 = float(np.linalg.norm(np.asarray(kin.residual(p, xp)).ravel()))
+    err0 = float(np.linalg.norm(kin.at("residual", p, xp)[0].ravel()))
     if err0 <= 1e-9 * robot.reach:  # failed at the goal
         return Recovery(j, v, p[None].copy(), err0)
     # the cell of F holding p
@@ -260,7 +260,7 @@ def recover_complete(plan: Plan, joint: int, at: float | None = None, configurat
             q0[j] = v
             qg = polish(kin, q0, xp, fixed=j, iters=30)
             qg[j] = v
-            err = float(np.linalg.norm(np.asarray(kin.residual(qg, xp)).ravel()))
+            err = float(np.linalg.norm(kin.at("residual", qg, xp)[0].ravel()))
             if not np.isfinite(err) or err > tol_goal:
                 continue
             cc = containing_cells(grid, qg)
@@ -298,6 +298,6 @@ def recover_complete(plan: Plan, joint: int, at: float | None = None, configurat
     dense = densify(V, plan.options.step_deg * DEG)
     dense[:, j] = v
     dense[-1] = g
-    err = float(np.linalg.norm(np.asarray(kin.residual(dense[-1], xp)).ravel()))
+    err = float(np.linalg.norm(kin.at("residual", dense[-1], xp)[0].ravel()))
     _proven(plan, dense)
     return Recovery(j, v, dense, err)

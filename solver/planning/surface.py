@@ -100,7 +100,7 @@ def node_configs(
                 q = polish(kin, q, xp, fixed=lab)
             else:
                 q = polish(kin, q, xp)
-        err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
+        err = float(np.linalg.norm(kin.at("residual", q, xp)[0].ravel()))
         if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
             return None
         if nodes and np.max(np.abs(q - nodes[-1])) < 1e-12:

@@ -1,0 +1,241 @@
+"""Compiled kinematics kernels: CasADi functions as C code, compiled once with the system C
+compiler and called through ``ctypes`` on numpy buffers.
+
+Why: the planner evaluates small CasADi functions (3 x 3 Newton steps, task errors and Jacobians)
+tens of thousands of times per plan; CasADi's virtual machine and its numpy <-> ``DM`` conversions
+cost far more than the arithmetic.  The C code CasADi generates performs the same IEEE operations
+in the same order as its virtual machine (compiled with ``-ffp-contract=off``: no fused
+multiply-adds), so a compiled kernel returns the same bits; the tests compare both paths.
+
+- :func:`kernel` returns the :class:`Kernel` of a ``casadi.Function`` (all inputs dense): compiled
+  and loaded from the disk cache when it is there, else compiled in a background thread while the
+  caller goes on with the pure function (``None`` until the kernel is ready; ``wait=True`` compiles
+  in the caller's thread).
+- Cache: ``$FTPLAN_CACHE_DIR`` or ``$XDG_CACHE_HOME/ftplan`` or ``~/.cache/ftplan``, under
+  ``kernels/``; a kernel's file name is the SHA-256 of the CasADi version, the compiler command and
+  the function's serialization (which holds the robot's whole kinematics: a robot key that cannot
+  go stale).
+- The pure path runs when ``FTPLAN_NO_CODEGEN=1``, when no C compiler is found (``$CC`` or ``cc``)
+  or when a compilation fails; :func:`status` says which path runs and why.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
+from functools import partial
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["Kernel", "cache_dir", "enabled", "kernel", "status"]
+
+_FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
+_BATCH_C = """
+int ftplan_batch(const casadi_real** base_arg, casadi_real** base_res, const casadi_real** arg, casadi_real** res,
+                 const casadi_int* astride, const casadi_int* rstride, casadi_int n_in, casadi_int n_out, casadi_int K,
+                 casadi_int* iw, casadi_real* w) {
+  casadi_int i, k;
+  for (k = 0; k < K; ++k) {
+    for (i = 0; i < n_in; ++i) arg[i] = base_arg[i] ? base_arg[i] + k * astride[i] : 0;
+    for (i = 0; i < n_out; ++i) res[i] = base_res[i] + k * rstride[i];
+    if (%(name)s(arg, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+"""
+
+_LOCK = threading.Lock()
+_KERNELS: dict[str, Future | Kernel | None] = {}
+_POOL: ThreadPoolExecutor | None = None
+_FAILED: list[str] = []
+_WHICH: dict[str, str | None] = {}
+_KEYS: dict[int, tuple[ca.Function, str]] = {}
+
+
+def enabled() -> bool:
+    """Whether compiled kernels may be used: ``FTPLAN_NO_CODEGEN`` unset (or 0) and a C compiler found."""
+    return os.environ.get("FTPLAN_NO_CODEGEN", "0") in ("", "0") and _compiler() is not None
+
+
+def _compiler() -> str | None:
+    cc = os.environ.get("CC", "cc")
+    if cc not in _WHICH:
+        _WHICH[cc] = shutil.which(cc)
+    return _WHICH[cc]
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept (module docstring)."""
+    root = os.environ.get("FTPLAN_CACHE_DIR") or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "ftplan")
+    return Path(root) / "kernels"
+
+
+def status() -> str:
+    """Which code path the kinematics kernels take, and why (for the benchmarks' output)."""
+    if os.environ.get("FTPLAN_NO_CODEGEN", "0") not in ("", "0"):
+        return "pure (FTPLAN_NO_CODEGEN set)"
+    cc = _compiler()
+    if cc is None:
+        return "pure (no C compiler found)"
+    with _LOCK:
+        ready = sum(isinstance(v, Kernel) for v in _KERNELS.values())
+    failed = f"; {len(_FAILED)} failed: {_FAILED[0]}" if _FAILED else ""
+    return f"compiled ({cc} {' '.join(_FLAGS[:3])}; {ready} kernels loaded from {cache_dir()}{failed})"
+
+
+class Kernel:
+    """A compiled ``casadi.Function`` called on numpy arrays (same values as the function).
+
+    :meth:`batch` evaluates it for K configurations at once: ``inputs[i]`` is (K, nnz_i) (one row
+    per call) or (nnz_i,) (the same for every call); returns one (K, rows_j, cols_j) dense array per
+    output."""
+
+    def __init__(self, fn: ca.Function, path: Path) -> None:
+        self.name = fn.name()
+        self.lib = ctypes.CDLL(str(path))
+        self._f = getattr(self.lib, self.name)
+        self._batch = self.lib.ftplan_batch
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        getattr(self.lib, f"{self.name}_work")(*[ctypes.byref(s) for s in sz])
+        self.sz_arg, self.sz_res, self.sz_iw, self.sz_w = (max(1, int(s.value)) for s in sz)
+        self.n_in, self.n_out = fn.n_in(), fn.n_out()
+        self.in_nnz = [fn.sparsity_in(i).nnz() for i in range(self.n_in)]
+        self.out_shape = [(fn.sparsity_out(j).size1(), fn.sparsity_out(j).size2()) for j in range(self.n_out)]
+        self.out_nnz = [fn.sparsity_out(j).nnz() for j in range(self.n_out)]
+        self.out_dense = [fn.sparsity_out(j).is_dense() for j in range(self.n_out)]
+        self.out_rc = []
+        for j in range(self.n_out):
+            r, c = fn.sparsity_out(j).get_triplet()
+            self.out_rc.append((np.asarray(r, dtype=np.intp), np.asarray(c, dtype=np.intp)))
+        self._local = threading.local()
+
+    def _work(self) -> tuple:
+        wk = getattr(self._local, "work", None)
+        if wk is None:
+            wk = (
+                (ctypes.c_void_p * self.sz_arg)(),
+                (ctypes.c_void_p * self.sz_res)(),
+                np.zeros(self.sz_iw, dtype=np.int64),
+                np.zeros(self.sz_w, dtype=np.float64),
+            )
+            self._local.work = wk
+        return wk
+
+    def batch(self, *inputs: np.ndarray | float) -> list[np.ndarray]:
+        arrs = [np.ascontiguousarray(np.asarray(x, dtype=np.float64)) for x in inputs]
+        K = max([a.shape[0] for a in arrs if a.ndim == 2] or [1])
+        base_arg = (ctypes.c_void_p * self.n_in)()
+        astride = np.zeros(self.n_in, dtype=np.int64)
+        for i, a in enumerate(arrs):
+            if a.ndim == 2:
+                if a.shape != (K, self.in_nnz[i]):
+                    raise ValueError(f"{self.name}: input {i} has shape {a.shape}, expected ({K}, {self.in_nnz[i]})")
+                astride[i] = self.in_nnz[i]
+            elif a.size != self.in_nnz[i]:
+                if a.size == 0 or self.in_nnz[i] % a.size:
+                    raise ValueError(f"{self.name}: input {i} has {a.size} values, expected {self.in_nnz[i]}")
+                # CasADi repeats an (r, c) argument of an (r, c N) input horizontally (mapaccum's parameters)
+                a = arrs[i] = np.tile(a.reshape(-1), self.in_nnz[i] // a.size)
+            base_arg[i] = a.ctypes.data
+        outs = [np.zeros((K, nz)) for nz in self.out_nnz]
+        base_res = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
+        rstride = np.array(self.out_nnz, dtype=np.int64)
+        arg, res, iw, w = self._work()
+        rc = self._batch(
+            base_arg, base_res, arg, res, astride.ctypes.data_as(ctypes.c_void_p), rstride.ctypes.data_as(ctypes.c_void_p),
+            ctypes.c_longlong(self.n_in), ctypes.c_longlong(self.n_out), ctypes.c_longlong(K),
+            iw.ctypes.data_as(ctypes.c_void_p), w.ctypes.data_as(ctypes.c_void_p),
+        )
+        if rc:
+            raise RuntimeError(f"compiled kernel {self.name} failed")
+        dense = []
+        for j, o in enumerate(outs):
+            r, c = self.out_shape[j]
+            if self.out_dense[j]:
+                dense.append(o.reshape(K, c, r).transpose(0, 2, 1))  # column-major nonzeros
+            else:
+                d = np.zeros((K, r, c))
+                rows, cols = self.out_rc[j]
+                d[:, rows, cols] = o
+                dense.append(d)
+        return dense
+
+
+def _key(fn: ca.Function) -> str:
+    """The kernel's cache key (module docstring), remembered per function object."""
+    got = _KEYS.get(id(fn))
+    if got is not None and got[0] is fn:
+        return got[1]
+    h = hashlib.sha256()
+    version = str(getattr(ca, "__version__", ""))
+    for part in (version, _compiler() or "", " ".join(_FLAGS), _BATCH_C, fn.serialize()):
+        h.update(part.encode())
+        h.update(b"\0")
+    key = h.hexdigest()[:32]
+    with _LOCK:
+        _KEYS[id(fn)] = (fn, key)  # holding fn keeps its id from being reused
+    return key
+
+
+def _build(fn: ca.Function, path: Path) -> Kernel | None:
+    try:
+        if not path.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+                src = Path(tmp) / f"{fn.name()}.c"
+                gen = ca.CodeGenerator(src.name, {"with_header": False})
+                gen.add(fn)
+                gen.generate(tmp + os.sep)
+                src.write_text(src.read_text() + _BATCH_C % {"name": fn.name()})
+                out = Path(tmp) / "kernel.so"
+                subprocess.run([_compiler() or "cc", *_FLAGS, str(src), "-o", str(out), "-lm"], check=True, capture_output=True, timeout=600)
+                os.replace(out, path)  # atomic: concurrent builders of one kernel write the same bytes
+        return Kernel(fn, path)
+    except (OSError, subprocess.SubprocessError, AttributeError, RuntimeError) as exc:
+        with _LOCK:
+            _FAILED.append(f"{fn.name()}: {type(exc).__name__}: {str(exc)[:200]}")
+        return None
+
+
+def _done(slot: str, fut: Future) -> None:
+    with _LOCK:
+        _KERNELS[slot] = fut.result()
+
+
+def kernel(fn: ca.Function, wait: bool = False) -> Kernel | None:
+    """The compiled kernel of ``fn``, or None (pure path: disabled, not ready yet, or failed).
+
+    The first request starts the compilation (in a background thread unless ``wait``; a kernel in
+    the disk cache is loaded at once)."""
+    global _POOL
+    if not enabled():
+        return None
+    path = cache_dir() / f"{fn.name()}-{_key(fn)}.so"
+    slot = str(path)
+    with _LOCK:
+        got = _KERNELS.get(slot, False)
+    if isinstance(got, Kernel) or got is None:
+        return got
+    if isinstance(got, Future):
+        return got.result() if wait else None
+    if wait or path.exists():
+        k = _build(fn, path)
+        with _LOCK:
+            _KERNELS[slot] = k
+        return k
+    with _LOCK:
+        if slot not in _KERNELS:
+            if _POOL is None:
+                _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ftplan-cc")
+            fut = _POOL.submit(_build, fn, path)
+            _KERNELS[slot] = fut
+            fut.add_done_callback(partial(_done, slot))
+    return None

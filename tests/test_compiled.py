@@ -1,0 +1,106 @@
+"""Compiled kinematics kernels (ftplan.solver.compiled): the same bits as CasADi's own evaluation,
+the pure path when switched off, the disk cache."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+from ftplan.solver import compiled, preset, self_motion
+from ftplan.solver.kinematics import Kinematics, kinematics
+
+needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler: only the pure path exists here")
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("FTPLAN_NO_CODEGEN", raising=False)
+    return tmp_path / "kernels"
+
+
+def _both(monkeypatch, fn):
+    """fn() on the compiled path, then on the pure path (FTPLAN_NO_CODEGEN=1)."""
+    fast = fn()
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
+    pure = fn()
+    monkeypatch.delenv("FTPLAN_NO_CODEGEN")
+    return fast, pure
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["planar3-100", "puma560"])
+def test_kernels_give_casadis_bits(name, cache, monkeypatch):
+    robot = preset(name)
+    kin = Kinematics(robot)  # a fresh instance: nothing compiled yet
+    for f in ("res_jac", "residual", "jac", "_task_raw"):
+        assert kin.kernel(f, wait=True) is not None
+    rng = np.random.default_rng(1)
+    Q = rng.uniform(-np.pi, np.pi, (37, robot.n))
+    xp = kin.target_param(kin.task_vector(Q[:1])[0])
+
+    def run():
+        e, J = kin.residuals_jacobians(Q, xp)
+        one = kin.at("res_jac", Q[3], xp)
+        return [e, J, kin.residuals(Q, xp), kin.jacobians(Q), kin.task_vector(Q), one[0], one[1], kin.at("jac", Q[5])[0]]
+
+    fast, pure = _both(monkeypatch, run)
+    for a, b in zip(fast, pure):
+        assert a.shape == b.shape and a.tobytes() == b.tobytes()
+    # the Jacobian is the derivative of the task error (central differences; the error is x* - f)
+    h = 1e-6
+    for k in range(3):
+        for i in range(robot.n):
+            d = np.zeros(robot.n)
+            d[i] = h
+            fd = (kin.at("residual", Q[k] - d, xp)[0] - kin.at("residual", Q[k] + d, xp)[0]).ravel() / (2 * h)
+            np.testing.assert_allclose(fast[1][k][:, i], fd, atol=1e-5 * max(robot.reach, 1))
+
+
+@needs_cc
+def test_traced_manifold_and_ik_identical_on_both_paths(cache, monkeypatch):
+    robot = preset("planar3-100")
+    kin = kinematics(robot)
+    kin.warm()
+    assert kin.kernel("trace:128") is not None and kin.kernel("newton_ik") is not None
+    x = np.array([120.0, 35.0])
+    starts = np.random.default_rng(2).uniform(-np.pi, np.pi, (20, 3))
+    fast, pure = _both(monkeypatch, lambda: (self_motion(robot, x), kin.newton_ik_many(starts, kin.target_param(x))))
+    assert len(fast[0].components) == len(pure[0].components)
+    for a, b in zip(fast[0].components, pure[0].components):
+        assert a.samples.tobytes() == b.samples.tobytes() and a.closed == b.closed
+    assert fast[1].tobytes() == pure[1].tobytes()
+    # the samples are on the manifold: forward kinematics at the target (independent of the tracer)
+    for c in fast[0].components:
+        pts = robot.joint_points(c.samples)[:, -1]
+        assert np.max(np.linalg.norm(pts - x, axis=1)) < 1e-6
+
+
+def test_switched_off_means_pure(cache, monkeypatch):
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
+    kin = Kinematics(preset("planar3-100"))
+    assert kin.kernel("res_jac", wait=True) is None
+    assert compiled.status().startswith("pure")
+    assert not cache.exists() or not any(cache.iterdir())
+
+
+def test_no_compiler_means_pure(cache, monkeypatch):
+    monkeypatch.setenv("CC", "/nonexistent/cc-for-ftplan-tests")
+    kin = Kinematics(preset("planar3-100"))
+    assert kin.kernel("res_jac", wait=True) is None
+    assert compiled.status() == "pure (no C compiler found)"
+    e = kin.residuals(np.zeros((2, 3)), kin.target_param(np.array([300.0, 0.0])))
+    np.testing.assert_allclose(e, 0.0, atol=1e-9)  # stretched out along x: the tip is at (300, 0)
+
+
+@needs_cc
+def test_disk_cache_reused(cache):
+    fn = Kinematics(preset("planar3-100")).res_jac
+    k1 = compiled.kernel(fn, wait=True)
+    files = sorted(cache.iterdir())
+    assert k1 is not None and len(files) == 1 and files[0].suffix == ".so"
+    mtime = files[0].stat().st_mtime_ns
+    fn2 = Kinematics(preset("planar3-100")).res_jac  # the same function built again: the same key
+    k2 = compiled.kernel(fn2)
+    assert k2 is not None and sorted(cache.iterdir()) == files and files[0].stat().st_mtime_ns == mtime
