@@ -101,8 +101,10 @@ class Kernel:
     def __init__(self, fn: ca.Function, path: Path) -> None:
         self.name = fn.name()
         self.lib = ctypes.CDLL(str(path))
-        self._f = getattr(self.lib, self.name)
         self._batch = self.lib.ftplan_batch
+        vp, ll = ctypes.c_void_p, ctypes.c_longlong
+        self._batch.argtypes = [vp, vp, vp, vp, vp, vp, ll, ll, ll, vp, vp]
+        self._batch.restype = ctypes.c_int
         sz = [ctypes.c_longlong() for _ in range(4)]
         getattr(self.lib, f"{self.name}_work")(*[ctypes.byref(s) for s in sz])
         self.sz_arg, self.sz_res, self.sz_iw, self.sz_w = (max(1, int(s.value)) for s in sz)
@@ -115,6 +117,7 @@ class Kernel:
         for j in range(self.n_out):
             r, c = fn.sparsity_out(j).get_triplet()
             self.out_rc.append((np.asarray(r, dtype=np.intp), np.asarray(c, dtype=np.intp)))
+        self._rstride = np.array(self.out_nnz, dtype=np.int64)
         self._local = threading.local()
 
     def _work(self) -> tuple:
@@ -147,12 +150,10 @@ class Kernel:
             base_arg[i] = a.ctypes.data
         outs = [np.zeros((K, nz)) for nz in self.out_nnz]
         base_res = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
-        rstride = np.array(self.out_nnz, dtype=np.int64)
         arg, res, iw, w = self._work()
         rc = self._batch(
-            base_arg, base_res, arg, res, astride.ctypes.data_as(ctypes.c_void_p), rstride.ctypes.data_as(ctypes.c_void_p),
-            ctypes.c_longlong(self.n_in), ctypes.c_longlong(self.n_out), ctypes.c_longlong(K),
-            iw.ctypes.data_as(ctypes.c_void_p), w.ctypes.data_as(ctypes.c_void_p),
+            ctypes.addressof(base_arg), ctypes.addressof(base_res), ctypes.addressof(arg), ctypes.addressof(res),
+            astride.ctypes.data, self._rstride.ctypes.data, self.n_in, self.n_out, K, iw.ctypes.data, w.ctypes.data,
         )
         if rc:
             raise RuntimeError(f"compiled kernel {self.name} failed")

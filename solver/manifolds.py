@@ -178,6 +178,38 @@ def _polish(kin: Kinematics, theta: np.ndarray, xp: np.ndarray, fixed: int | Non
     return th
 
 
+def polish_many(
+    kin: Kinematics, Q: np.ndarray, xp: np.ndarray, fixed: list[int | None], iters: int = 8
+) -> tuple[np.ndarray, list[Exception | None]]:
+    """:func:`_polish` of each row of ``Q`` (K, n) with its own ``fixed`` joint, the task errors and
+    Jacobians of the rows still moving evaluated in one call per iteration; each row takes exactly
+    the steps :func:`_polish` takes.  Returns the rows and, per row, the exception its least-squares
+    step raised (that row then stops; None: none)."""
+    out = np.array(Q, dtype=float)
+    n = out.shape[1]
+    frees = [[j for j in range(n) if j != f] for f in fixed]
+    errors: list[Exception | None] = [None] * len(out)
+    active = np.ones(len(out), dtype=bool)
+    tol = 1e-3 * task_tolerance(kin.robot)
+    for _ in range(iters):
+        rows = np.flatnonzero(active)
+        if not len(rows):
+            break
+        E, J = kin.residuals_jacobians(out[rows], xp)
+        for r, e, Jr in zip(rows, E, J):
+            e = np.ascontiguousarray(e)
+            if np.linalg.norm(e) < tol:
+                active[r] = False
+                continue
+            try:
+                dq = np.linalg.lstsq(Jr[:, frees[r]], e, rcond=None)[0]
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                errors[r], active[r] = exc, False
+                continue
+            out[r, frees[r]] += dq
+    return out, errors
+
+
 def _null_vector(J: np.ndarray) -> np.ndarray:
     """Unit vector spanning the null space of an (n-1, n) Jacobian (last right singular vector)."""
     return np.linalg.svd(J)[2][-1]

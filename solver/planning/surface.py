@@ -43,7 +43,7 @@ import numpy as np
 
 from ..errors import TimeBudgetExceededError
 from ..kinematics import kinematics
-from ..manifolds import DEG, polish
+from ..manifolds import DEG, polish_many
 from ..robots import Robot
 from .common import Environment, box_free, clearances
 from .steps import Pair, crossings
@@ -83,24 +83,36 @@ def node_configs(
     positions: list[tuple[float, int]] = [(float(p), -1) for p in range(math.ceil(lo), math.floor(hi) + 1)]
     positions += cross_nodes
     positions.sort()
-    nodes: list[np.ndarray] = []
-    labels: list[int] = []
+    # start points of the nodes, polished all at once (a sample itself is not polished)
+    starts, fixed, moving = [], [], []
     for p, lab in positions:
         a = int(math.floor(p))
         f = p - a
         if f < 1e-12 or a + 1 >= len(Us):
             q = Us[min(a, len(Us) - 1)].copy()
-            if lab >= 0:
-                q[lab] = theta_s[lab]
-                q = polish(kin, q, xp, fixed=lab)
         else:
             q = Us[a] + f * (Us[a + 1] - Us[a])
-            if lab >= 0:
-                q[lab] = theta_s[lab]
-                q = polish(kin, q, xp, fixed=lab)
-            else:
-                q = polish(kin, q, xp)
-        err = float(np.linalg.norm(kin.at("residual", q, xp)[0].ravel()))
+        if lab >= 0:
+            q[lab] = theta_s[lab]
+        starts.append(q)
+        fixed.append(lab if lab >= 0 else None)
+        moving.append(lab >= 0 or not (f < 1e-12 or a + 1 >= len(Us)))
+    Q = np.array(starts).reshape(-1, robot.n)
+    errors: list[Exception | None] = [None] * len(Q)
+    idx = np.flatnonzero(moving)
+    if len(idx):
+        Q[idx], errs = polish_many(kin, Q[idx], xp, [fixed[i] for i in idx])
+        for r, e in zip(idx.tolist(), errs):
+            errors[r] = e
+    res = kin.residuals(Q, xp)
+    nodes: list[np.ndarray] = []
+    labels: list[int] = []
+    for k, (_, lab) in enumerate(positions):
+        failed = errors[k]
+        if failed is not None:
+            raise failed  # as the one-by-one projection raised it, at the first node it reached
+        q = Q[k]
+        err = float(np.linalg.norm(np.ascontiguousarray(res[k])))
         if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
             return None
         if nodes and np.max(np.abs(q - nodes[-1])) < 1e-12:
