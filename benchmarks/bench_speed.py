@@ -71,9 +71,12 @@ def worker(task: dict) -> dict:
     plan(planar, np.array([150.0, 0.0]), np.array([100.0, 100.0]), Obstacles.empty(2))  # warm-up
     if kind == "complete":
         plan(planar, np.array([150.0, 0.0]), np.array([100.0, 100.0]), Obstacles.empty(2), PlanOptions(method="complete"))
-    if kind in ("panda_plan", "panda_trace"):  # every CasADi function and NLP built before the measurement
+    if kind == "panda_plan":  # every CasADi function built before the measurement
         for _, robot, start, goal, obs, allowed in panda_cases():
             plan(robot, start, goal, obs, PlanOptions(time_limit_s=60), allowed=allowed)
+    if kind == "panda_trace":
+        for _, robot, start, _, _, _ in panda_cases():
+            self_motion(robot, start)
     rows: list[dict] = []
     if kind in ("planar", "complete", "obstacles", "step"):
         method = "complete" if kind == "complete" else "surface"
