@@ -46,7 +46,7 @@ import numpy as np
 
 from ..errors import TimeBudgetExceededError
 from ..kinematics import kinematics
-from ..manifolds import DEG, polish, task_tolerance
+from ..manifolds import DEG, polish_many, task_tolerance
 from ..robots import Robot
 from .common import Environment, box_free, clearances
 from .steps import Pair, crossings
@@ -87,24 +87,36 @@ def node_configs(
     positions: list[tuple[float, int]] = [(float(p), -1) for p in range(math.ceil(lo), math.floor(hi) + 1)]
     positions += cross_nodes
     positions.sort()
-    nodes: list[np.ndarray] = []
-    labels: list[int] = []
+    # start points of the nodes, polished all at once (a sample itself is not polished)
+    starts, fixed, moving = [], [], []
     for p, lab in positions:
         a = int(math.floor(p))
         f = p - a
         if f < 1e-12 or a + 1 >= len(Us):
             q = Us[min(a, len(Us) - 1)].copy()
-            if lab >= 0:
-                q[lab] = theta_s[lab]
-                q = polish(kin, q, xp, fixed=lab)
         else:
             q = Us[a] + f * (Us[a + 1] - Us[a])
-            if lab >= 0:
-                q[lab] = theta_s[lab]
-                q = polish(kin, q, xp, fixed=lab)
-            else:
-                q = polish(kin, q, xp)
-        err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
+        if lab >= 0:
+            q[lab] = theta_s[lab]
+        starts.append(q)
+        fixed.append(lab if lab >= 0 else None)
+        moving.append(lab >= 0 or not (f < 1e-12 or a + 1 >= len(Us)))
+    Q = np.array(starts).reshape(-1, robot.n)
+    errors: list[Exception | None] = [None] * len(Q)
+    idx = np.flatnonzero(moving)
+    if len(idx):
+        Q[idx], errs = polish_many(kin, Q[idx], xp, [fixed[i] for i in idx])
+        for r, e in zip(idx.tolist(), errs):
+            errors[r] = e
+    res = kin.residuals(Q, xp)
+    nodes: list[np.ndarray] = []
+    labels: list[int] = []
+    for k, (_, lab) in enumerate(positions):
+        failed = errors[k]
+        if failed is not None:
+            raise failed  # as the one-by-one projection raised it, at the first node it reached
+        q = Q[k]
+        err = float(np.linalg.norm(np.ascontiguousarray(res[k])))
         if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
             return None
         if nodes and np.max(np.abs(q - nodes[-1])) < 1e-12:
@@ -228,29 +240,50 @@ def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment
     return False, point_ok
 
 
-def locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
-    """Batched Newton onto the manifold with joint j held fixed: a square system for r = 1; for
-    r >= 2 the least-norm steps ``J_free^+ e`` (the correction the recovery makes, by the same
-    iteration in :func:`ftplan.solver.manifolds.polish`)."""
+def _locked_solve(J: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """The Newton steps ``J dq = e`` of one batch (K, n-1, n-1): a singular matrix anywhere makes
+    the batch a least-squares step (one configuration) or NaN (several)."""
+    try:
+        return np.linalg.solve(J, e[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        if len(J) == 1:
+            return np.linalg.lstsq(J.reshape(-1, J.shape[-1]), e.reshape(-1), rcond=None)[0][None]
+        return np.full(J.shape[:2], np.nan)
+
+
+def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: list[int], iters: int) -> np.ndarray:
+    """Batched Newton onto the manifold with joint j held fixed, for each j of ``joints``: ``Q``
+    (K, n) -> (len(joints), K, n).  For r = 1 a square system per step; for r >= 2 the least-norm
+    steps ``J_free^+ e`` (the correction the recovery makes, by the same iteration as
+    :func:`ftplan.solver.manifolds.polish`), a joint's batch stopping once all its errors are below
+    ``1e-3`` of the task tolerance.  Every iteration evaluates the task errors and Jacobians of all
+    the batches in one call; the steps are solved per joint's batch."""
     kin = kinematics(robot)
-    Q = np.array(Q, dtype=float)
-    free = [i for i in range(robot.n) if i != j]
+    K, n = Q.shape
+    out = np.repeat(np.array(Q, dtype=float)[None], len(joints), axis=0)  # (B, K, n)
+    frees = [[i for i in range(n) if i != j] for j in joints]
+    done = np.zeros(len(joints), dtype=bool)
+    tol = 1e-3 * task_tolerance(robot)
     for _ in range(iters):
-        e = kin.residuals(Q, xp)
-        J = kin.jacobians(Q)[:, :, free]
-        if robot.r >= 2:
-            if np.max(np.abs(e), initial=0.0) < 1e-3 * task_tolerance(robot):
-                break
-            Q[:, free] += _least_norm_steps(J, e)
-            continue
-        try:
-            dq = np.linalg.solve(J, e[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            dq = np.linalg.lstsq(J.reshape(-1, J.shape[-1]), e.reshape(-1), rcond=None)[0] if len(Q) == 1 else np.full(
-                (len(Q), len(free)), np.nan
-            )
-        Q[:, free] += dq
-    return Q
+        e, J = kin.residuals_jacobians(out.reshape(-1, n), xp)
+        e = e.reshape(len(joints), K, -1)
+        J = J.reshape(len(joints), K, J.shape[1], n)
+        for b, free in enumerate(frees):
+            if robot.r >= 2:
+                if done[b] or np.max(np.abs(e[b]), initial=0.0) < tol:
+                    done[b] = True
+                    continue
+                out[b][:, free] += _least_norm_steps(J[b][:, :, free], e[b])
+            else:
+                out[b][:, free] += _locked_solve(J[b][:, :, free], e[b])
+        if done.all():
+            break
+    return out
+
+
+def locked_project(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int = 6) -> np.ndarray:
+    """:func:`locked_project_many` for the one joint ``j``: (K, n) -> (K, n)."""
+    return locked_project_many(robot, np.asarray(Q, dtype=float), xp, [j], iters)[0]
 
 
 def _least_norm_steps(J: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -306,9 +339,10 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
     sub = chord[idx].reshape(-1, n)
     eps = np.zeros((len(idx), n))
     conv = np.ones(len(idx), dtype=bool)
+    Qall = locked_project_many(robot, sub, xp, list(range(n)), iters=12)  # (n, len(sub), n)
+    errs = np.linalg.norm(kinematics(robot).residuals(Qall.reshape(-1, n), xp), axis=1).reshape(n, len(idx), -1)
     for j in range(n):
-        Qj = locked_project(robot, sub, xp, j, iters=12)
-        err = np.linalg.norm(kinematics(robot).residuals(Qj, xp), axis=1).reshape(len(idx), -1)
+        Qj, err = Qall[j], errs[j]
         conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
         eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
     ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
