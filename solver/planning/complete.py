@@ -12,11 +12,12 @@ Method
    joint: ``N_i = round(360 / resolution)`` cells round the circle, indices taken modulo ``N_i``; a
    limited joint: its interval cut into ``ceil(width / resolution)`` equal cells).  A cell is the
    *closed* box ``prod_i [lo_i + k_i h_i, lo_i + (k_i + 1) h_i]``.
-2. **Occupancy.**  A cell is *free* iff the clearance at its centre exceeds the displacement margin
-   ``sum_i lever_i h_i / 2`` (:attr:`ftplan.solver.kinematics.Kinematics.lever_arms`).  Every point of the
-   closed box is reached from the centre by a straight motion of at most ``h_i / 2`` per joint, which
-   moves no arm point further than the margin (the lemma of :func:`ftplan.solver.geometry.motion_bound`), so
-   a free cell is collision-free *as a whole*.  Computed separably (link 1 per ``theta_0``, link 2 per
+2. **Occupancy.**  A cell is *free* iff the clearance of each link at the cell's centre exceeds that
+   link's displacement margin (:func:`ftplan.solver.planning.grid.link_margins`; each at most the
+   uniform ``sum_i lever_i h_i / 2`` of :attr:`ftplan.solver.kinematics.Kinematics.lever_arms`).
+   Every point of the closed box is reached from the centre by a straight motion of at most ``h_i / 2``
+   per joint, which moves no point of link k further than link k's margin (the lemma of
+   :func:`ftplan.solver.geometry.motion_bound`, per link), so a free cell is collision-free *as a whole*.  Computed separably (link 1 per ``theta_0``, link 2 per
    ``(theta_0, theta_1)``, link 3 per cell only against obstacles within its reach of the elbow).
 3. **Failure slices.**  For every joint j and every cell layer m of joint j (the slab
    ``theta_j in [lo_j + m h_j, lo_j + (m+1) h_j]``), the free cells of the layer are labelled into
@@ -61,7 +62,7 @@ unproven path.
 
 Completeness and its limits.  If some path of cells of F joins a start cell to a goal cell, the
 search finds one.  What the method cannot see: cells lost to the margin (clearance between 0 and the
-margin at the centre: at 2 degrees the margin of ``planar3-100`` is 10.5 length units, so an obstacle
+margin at the centre: at 2 degrees link 3's margin of ``planar3-100`` is 7 to 10.5 length units, so an obstacle
 closer than that to the start or goal point, or to the arm all along every way, hides the answer;
 the adaptive triangles of the surface method see closer), layers where M_g turns in ``theta_j``
 without crossing the slab (no transversal), and transversals touching a blocked cell of the
@@ -82,7 +83,7 @@ from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
 from .common import Environment, clearances, densify
-from .grid import Grid, Transversal, bfs, label, make_grid, occupancy, shortcut, unwrap_cells
+from .grid import Grid, Transversal, bfs, label, link_margins, make_grid, occupancy, shortcut, unwrap_cells
 from .steps import manifold
 from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, CompleteData, CompleteStats, Plan, PlanOptions, PlanStats, Status
 
@@ -291,8 +292,8 @@ def plan_complete(
     g_closed = [c.closed for c in mg.components]
     t1 = time.perf_counter()
     timings["manifolds"] = (t1 - t0) * 1e3
-    lever = kin.lever_arms
-    margin = float(np.sum(lever * grid.h) / 2)
+    margins = link_margins(robot, grid)
+    margin = float(np.max(margins[2]))  # the largest (link 3's): what the stats report
     stats = CompleteStats(float(resolution_deg), tuple(grid.N), margin)
 
     def done(status: Status, reason: str, path: np.ndarray | None = None, data: CompleteData | None = None) -> Plan:
@@ -306,7 +307,7 @@ def plan_complete(
         return done(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold")
     check_time("manifolds")
 
-    free = occupancy(robot, grid, discs, margin)
+    free = occupancy(robot, grid, discs, margins)
     t2 = time.perf_counter()
     timings["occupancy"] = (t2 - t1) * 1e3
     stats.free_fraction = float(free.mean())

@@ -6,6 +6,10 @@ continuous joint are taken modulo ``N_i``.  A cell is *free* when the clearance 
 exceeds the displacement margin ``sum_i lever_i h_i / 2`` (length units): every point of the box is
 reached from the centre by a straight motion of at most ``h_i / 2`` per joint, which moves no arm
 point further than that margin, so the whole box is collision-free.
+
+:func:`link_margins` gives tighter margins, one per link and cell (the same argument per link: a
+point of link k moves at ``|dp/dt| <= sum_i |delta_i| |p - J_i|`` along the straight motion, with
+``|p - J_i|`` bounded over the cell), which :func:`occupancy` accepts in place of the one number.
 """
 
 from __future__ import annotations
@@ -89,8 +93,43 @@ def _seg_clear(ax, ay, bx, by, cx, cy):
     return np.sqrt(dx * dx + dy * dy)
 
 
-def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float, chunk: int = 4_000_000) -> np.ndarray:
-    """(N0, N1, N2) bool: clearance at the cell centre > ``margin`` (a planar 3R arm).
+#: per-link margins of a planar 3R grid [length]: link 1 (scalar), links 2 and 3 per theta_1 cell (N1,)
+LinkMargins = tuple[float, np.ndarray, np.ndarray]
+
+
+def _link_lengths(robot: Robot) -> np.ndarray:
+    """Link lengths of the planar chain, from the robot protocol (the polyline at theta = 0)."""
+    return np.linalg.norm(np.diff(robot.joint_points(np.zeros((1, 3)))[0], axis=0), axis=1)
+
+
+def link_margins(robot: Robot, grid: Grid) -> LinkMargins:
+    """Per-link displacement margins of the cells of a planar 3R arm [length] (module docstring).
+
+    With joint points ``J_0 = 0, J_1 = p1, J_2 = p2`` and links ``L_0, L_1, L_2``: a point of link 1
+    is within ``L_0`` of ``J_0``; of link 2 within ``max(L_0, |p2|)`` of ``J_0`` and ``L_1`` of
+    ``J_1``; of link 3 within ``|p2| + L_2`` of ``J_0``, ``L_1 + L_2`` of ``J_1`` and ``L_2`` of
+    ``J_2``.  ``|p2|^2 = L_0^2 + L_1^2 + 2 L_0 L_1 cos theta_1`` is bounded by its largest value over
+    the cell's ``theta_1`` interval.  Margin of link k = ``sum_i (h_i / 2) * bound_i``; each is at
+    most the uniform margin ``sum_i lever_i h_i / 2``."""
+    L = _link_lengths(robot)
+    h = grid.h
+    t1 = grid.lo[1] + (np.arange(grid.N[1]) + 0.5) * h[1]
+    a, b = t1 - h[1] / 2, t1 + h[1] / 2
+    two_pi = 2 * math.pi
+    has_zero = np.ceil(a / two_pi) <= np.floor(b / two_pi)
+    cmax = np.where(has_zero, 1.0, np.maximum(np.cos(a), np.cos(b)))
+    p2 = np.sqrt(np.maximum(L[0] ** 2 + L[1] ** 2 + 2 * L[0] * L[1] * cmax, 0.0))
+    m1 = float(L[0] * h[0] / 2)
+    m2 = np.maximum(L[0], p2) * h[0] / 2 + L[1] * h[1] / 2
+    m3 = (p2 + L[2]) * h[0] / 2 + (L[1] + L[2]) * h[1] / 2 + L[2] * h[2] / 2
+    return m1, m2, m3
+
+
+def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | LinkMargins, chunk: int = 4_000_000) -> np.ndarray:
+    """(N0, N1, N2) bool: clearance at the cell centre > ``margin`` (a planar 3R arm); ``margin``
+    is one number for every link, or :data:`LinkMargins` (link k's clearance against its own
+    margin; margins may be negative, as long as every disc radius plus the link radius exceeds
+    minus link 3's margin).
 
     Separable: link 1 depends on ``theta_0`` only, link 2 on ``(theta_0, theta_1)``; link 3 is
     evaluated per cell only for elbow positions whose links 1-2 are clear and only against the
@@ -98,8 +137,11 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float, chu
     N0, N1, N2 = grid.N
     if len(obstacles) == 0:
         return np.ones(grid.N, dtype=bool)
-    # link lengths and radii of the planar chain, from the robot protocol (the polyline at theta = 0)
-    L = np.linalg.norm(np.diff(robot.joint_points(np.zeros((1, 3)))[0], axis=0), axis=1)
+    if isinstance(margin, tuple):
+        m1, m2, m3 = float(margin[0]), np.asarray(margin[1], float), np.asarray(margin[2], float)
+    else:
+        m1, m2, m3 = float(margin), np.full(N1, float(margin)), np.full(N1, float(margin))
+    L = _link_lengths(robot)
     radii = robot.segment_radii()
     rho = np.zeros(3) if radii is None else np.asarray(radii, dtype=float)
     C, R = obstacles.centers, obstacles.radii
@@ -108,13 +150,13 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float, chu
     # link 1: base -> p1(theta_0)
     p1x, p1y = L[0] * np.cos(t[0]), L[0] * np.sin(t[0])
     d1 = _seg_clear(0.0, 0.0, p1x[:, None], p1y[:, None], cx[None], cy[None]) - R[None] - rho[0]
-    ok1 = d1.min(axis=1) > margin  # (N0,)
+    ok1 = d1.min(axis=1) > m1  # (N0,)
     # link 2: p1 -> p2(theta_0, theta_1)
     phi2 = t[0][:, None] + t[1][None, :]
     p2x = p1x[:, None] + L[1] * np.cos(phi2)
     p2y = p1y[:, None] + L[1] * np.sin(phi2)
     d2 = _seg_clear(p1x[:, None, None], p1y[:, None, None], p2x[..., None], p2y[..., None], cx, cy) - R - rho[1]
-    ok2 = (d2.min(axis=2) > margin) & ok1[:, None]  # (N0, N1)
+    ok2 = (d2.min(axis=2) > m2[None, :]) & ok1[:, None]  # (N0, N1)
     free = np.zeros(grid.N, dtype=bool)
     pairs = np.flatnonzero(ok2.ravel())
     if not len(pairs):
@@ -123,10 +165,10 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float, chu
     # link 3 from the elbow p2, direction phi2 + theta_2: only obstacles it can reach matter
     acx, acy = cx[None] - ex[:, None], cy[None] - ey[:, None]
     rho_c = np.hypot(acx, acy)  # elbow-centre distances (pairs, P)
-    Reff = R[None] + rho[2] + margin  # blocked iff dist(centre, link 3) <= Reff
+    Reff = R[None] + rho[2] + m3[pairs % N1][:, None]  # blocked iff dist(centre, link 3) <= Reff
     pp, oo = np.nonzero(rho_c <= Reff + L[2])
     r_ = rho_c[pp, oo]
-    Rr = Reff[0, oo]
+    Rr = Reff[pp, oo]
     alpha = np.arctan2(acy[pp, oo], acx[pp, oo])
     # half-width of the blocked cone of directions (exact point-segment distance <= Reff):
     # the elbow inside the disc -> every direction; the tangent point within reach -> the

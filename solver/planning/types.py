@@ -157,7 +157,8 @@ class SurfaceStats:
 
 @dataclass
 class CompleteStats:
-    """Figures of the complete method: cell size [deg], grid shape, displacement margin [length],
+    """Figures of the complete method: cell size [deg], grid shape, the largest displacement margin
+    of a link over the cells [length] (link 3's, :func:`ftplan.solver.planning.grid.link_margins`),
     shares of free cells and of F, goal transversals kept, start/goal/path cell counts, and the
     largest chord sag of the traced goal manifold [rad] (None before it is measured)."""
 
