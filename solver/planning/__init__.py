@@ -7,8 +7,9 @@ Two methods, chosen by :attr:`PlanOptions.method`:
   candidate pairs), :mod:`.surface` (the failure surface, the sufficient condition and its proofs),
   :mod:`.near` (start and goal closer than one step), run in order by :mod:`.pipeline`;
 - ``"complete"``: the resolution-complete grid method (:mod:`.complete`, on :mod:`.grid`);
-- ``"auto"``: the surface first, the complete search when no surface is found although the
-  necessary condition holds (planar three-joint arms).
+- ``"auto"``: the surface first; when no surface is found although the necessary condition holds
+  (planar three-joint arms among discs), the complete search, finer grids and the infeasibility
+  certificate (:mod:`.auto`, :mod:`.infeasible`).
 
 :func:`plan` dispatches (obstacles: discs or a scene; from a task point or a joint state),
 :func:`recovery_path` recovers from a locked joint (:mod:`.recovery`), :func:`recovery_paths` from
@@ -25,14 +26,14 @@ from collections.abc import Hashable, Sequence
 import numpy as np
 
 from ..cache import LRU
-from ..errors import FtplanError, InvalidInputError, SolverFailedError, TimeBudgetExceededError
+from ..errors import FtplanError, InvalidInputError, SolverFailedError
 from ..geometry import Obstacles
 from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
 from ..scene import AllowedPairs
 from ..shapes import Scene
-from . import complete
+from .auto import plan_auto
 from .common import Environment
 from .complete import plan_complete
 from .grid import Grid, Transversal
@@ -48,6 +49,7 @@ from .types import (
     Arc,
     CompleteData,
     CompleteStats,
+    Infeasibility,
     Method,
     Plan,
     PlanOptions,
@@ -140,26 +142,12 @@ def check_start_configuration(robot: Robot, theta: np.ndarray, env: Environment)
 def _plan_surface_then_complete(
     robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions, theta0: np.ndarray | None = None
 ) -> Plan:
-    """The surface method; for ``method="auto"``, the complete search after ``no_failure_surface``
-    (its answer when it is ``guaranteed`` or ``no_failure_surface``, carrying the surface attempt's
-    figures in ``stats.surface``)."""
-    deadline = time.perf_counter() + options.time_limit_s
-    surface_answer = plan_surface(robot, start, goal, env, options, deadline, theta0)
-    if options.method != "auto" or surface_answer.status != STATUS_NO_SURFACE or theta0 is not None or not complete.supports(robot, env):
-        return surface_answer
-    remaining = deadline - time.perf_counter()
-    if remaining <= 0:
-        raise TimeBudgetExceededError(
-            f"planning ran past its time budget of {options.time_limit_s:g} s before the complete search",
-            time_limit_s=options.time_limit_s,
-            stats=surface_answer.stats.to_dict(),
-            timings_ms=dict(surface_answer.timings_ms),
-        )
-    cp = plan_complete(robot, start, goal, env, options.resolution_deg, remaining, options.step_deg)
-    cp.stats.surface = surface_answer.stats.surface
-    if cp.status in (STATUS_GUARANTEED, STATUS_NO_SURFACE):
-        return cp
-    return surface_answer
+    """The surface method; for ``method="auto"`` from a task point, :func:`.auto.plan_auto` (the
+    complete search, finer grids and the infeasibility certificate after ``no_failure_surface``,
+    carrying the surface attempt's figures in ``stats.surface``)."""
+    if options.method == "auto" and theta0 is None:
+        return plan_auto(robot, start, goal, env, options)
+    return plan_surface(robot, start, goal, env, options, time.perf_counter() + options.time_limit_s, theta0)
 
 
 def recovery_path(plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None) -> Recovery:
@@ -277,6 +265,7 @@ __all__ = [
     "CompleteData",
     "CompleteStats",
     "Grid",
+    "Infeasibility",
     "Method",
     "Pair",
     "Plan",

@@ -17,8 +17,9 @@ Method
    uniform ``sum_i lever_i h_i / 2`` of :attr:`ftplan.solver.kinematics.Kinematics.lever_arms`).
    Every point of the closed box is reached from the centre by a straight motion of at most ``h_i / 2``
    per joint, which moves no point of link k further than link k's margin (the lemma of
-   :func:`ftplan.solver.geometry.motion_bound`, per link), so a free cell is collision-free *as a whole*.  Computed separably (link 1 per ``theta_0``, link 2 per
-   ``(theta_0, theta_1)``, link 3 per cell only against obstacles within its reach of the elbow).
+   :func:`ftplan.solver.geometry.motion_bound`, per link), so a free cell is collision-free *as a
+   whole*.  Computed separably (link 1 per ``theta_0``, link 2 per ``(theta_0, theta_1)``, link 3
+   per cell only against obstacles within its reach of the elbow).
 3. **Failure slices.**  For every joint j and every cell layer m of joint j (the slab
    ``theta_j in [lo_j + m h_j, lo_j + (m+1) h_j]``), the free cells of the layer are labelled into
    8-connected components of the other two joints (one ``scipy.ndimage.label`` call per joint labels

@@ -44,7 +44,6 @@ certificate misses at one resolution may be proven at a finer one.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -55,26 +54,11 @@ from .common import Environment
 from .complete import _chord_cells, _chord_sag, supports, unwrapped, wrap_diff
 from .grid import Grid, label, link_margins, make_grid, occupancy
 from .steps import manifold
+from .types import Infeasibility
 
 #: the certificate's two kinds: every start cell fails the slice test of some joint, or PF does not connect start and goal
 KIND_START_SLICE = "start_slice"
 KIND_DISCONNECTED = "disconnected"
-
-
-@dataclass(frozen=True)
-class Infeasibility:
-    """A proof that no failure-tolerant path exists (module docstring): the grid it used
-    (``resolution_deg`` [deg], the largest link displacement margin ``margin`` [length]), its ``kind``
-    (:data:`KIND_START_SLICE` or :data:`KIND_DISCONNECTED`), for the slice kind the joints that
-    refute the start cells with the share of the possibly-free start cells each refutes
-    (``joint_shares``, 0-based joint -> share in [0, 1]; a cell may be refuted by several joints),
-    and a sentence saying so (``reason``)."""
-
-    resolution_deg: float
-    margin: float
-    kind: str
-    joint_shares: dict[int, float]
-    reason: str
 
 
 def _manifold_cells(robot: Robot, grid: Grid, x: np.ndarray, role: str, trace_deg: float) -> np.ndarray:
@@ -99,7 +83,7 @@ def _manifold_cells(robot: Robot, grid: Grid, x: np.ndarray, role: str, trace_de
 def certify_infeasible(
     robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, resolution_deg: float = 2.0, deadline: float | None = None
 ) -> Infeasibility | None:
-    """An :class:`Infeasibility` when the grid of ``resolution_deg`` [deg] proves that no
+    """An :class:`~ftplan.solver.planning.types.Infeasibility` when the grid of ``resolution_deg`` [deg] proves that no
     failure-tolerant path from task point ``start`` to ``goal`` exists (module docstring), else
     None (also for a robot or obstacles :func:`.complete.supports` does not handle, and for a
     resolution whose margin reaches the smallest disc radius).  Raises

@@ -191,24 +191,55 @@ class CompleteStats:
         return out
 
 
+@dataclass(frozen=True)
+class Infeasibility:
+    """A proof that no failure-tolerant path exists (:mod:`ftplan.solver.planning.infeasible`): the
+    grid it used (``resolution_deg`` [deg], the largest link displacement margin ``margin``
+    [length]), its ``kind`` (``"start_slice"``: every start cell fails the slice test of some
+    joint; ``"disconnected"``: the possibly failure tolerant cells do not join start and goal), for
+    the slice kind the share of the possibly-free start cells each refuting joint refutes
+    (``joint_shares``, 0-based joint -> share in [0, 1]; a cell may be refuted by several joints),
+    and a sentence saying so (``reason``)."""
+
+    resolution_deg: float
+    margin: float
+    kind: str
+    joint_shares: dict[int, float]
+    reason: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "resolution_deg": self.resolution_deg,
+            "margin": self.margin,
+            "kind": self.kind,
+            "joint_shares": {str(j): s for j, s in sorted(self.joint_shares.items())},
+        }
+
+
 @dataclass
 class PlanStats:
     """Statistics of a plan: the method that produced it, the surface pipeline's figures (for a
     complete plan after ``method="auto"``: those of the surface attempt; None for
-    ``method="complete"``) and the complete method's figures (None for a surface plan)."""
+    ``method="complete"``) and the complete method's figures (None for a surface plan);
+    ``infeasibility``: the proof that no failure-tolerant path exists, when ``method="auto"`` found
+    one (the status stays ``no_failure_surface``)."""
 
     method: Method
     surface: SurfaceStats | None = None
     complete: CompleteStats | None = None
+    infeasibility: Infeasibility | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The service's ``stats`` object: the surface figures for a surface plan; the complete
-        figures, plus ``surface_stats`` after a surface attempt, for a complete plan."""
+        figures, plus ``surface_stats`` after a surface attempt and ``proven_infeasible`` after an
+        infeasibility proof, for a complete plan."""
         if self.method == "surface":
             return self.surface.to_dict() if self.surface is not None else {"method": "surface"}
         out: dict[str, Any] = self.complete.to_dict() if self.complete is not None else {"method": "complete"}
         if self.surface is not None:
             out["surface_stats"] = self.surface.to_dict()
+        if self.infeasibility is not None:
+            out["proven_infeasible"] = self.infeasibility.to_dict()
         return out
 
 

@@ -1,0 +1,175 @@
+"""``method="auto"``: the surface method, then the complete search, finer grids and the
+infeasibility certificate, cheapest first, within one time budget (planar three-joint arms among
+discs; other robots get the surface method's answer).
+
+Order
+-----
+1. The surface method of 002 ("A Computational Feasibility Study of Failure-Tolerant Path
+   Planning") with at most :data:`SURFACE_SHARE` of the budget when a complete search can follow
+   (its answer when it is ``guaranteed`` or ``necessary_condition_failed``).
+2. The complete method (:mod:`.complete`) at ``options.resolution_deg``.
+3. The infeasibility certificate (:mod:`.infeasible`) on the same grid.
+4. For each finer resolution of :data:`REFINE` (times ``options.resolution_deg``): the complete
+   method, then the certificate, each only when its predicted time (the first complete run's,
+   scaled by the number of cells, and by :data:`CERTIFICATE_COST` for the certificate) fits the
+   remaining budget, and the complete method only when the grid can see
+   the start and goal points at all (link 3's smallest margin is below their clearance: every
+   configuration of M_s or M_g has the tool point's clearance, so a coarser grid has no free cell
+   on that manifold).
+
+The first ``guaranteed`` answer is returned with its proof (unchanged: each step proves its own
+plan); a certificate gives ``no_failure_surface`` with ``stats.infeasibility`` and a reason starting
+"proven infeasible".  Otherwise the answer is the finest complete method's ``no_failure_surface``
+with what kept it undecided: the margin (a task point closer to an obstacle than the finest grid's
+margin), the resolution, or the budget.  Angles in radians, lengths in the robot's units.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from ..errors import TimeBudgetExceededError
+from ..robots import Robot
+from . import complete
+from .common import Environment
+from .grid import link_margins, make_grid
+from .infeasible import certify_infeasible
+from .pipeline import plan_surface
+from .types import STATUS_GUARANTEED, STATUS_NO_SURFACE, Plan, PlanOptions, SurfaceStats
+
+#: share of the budget the surface method may use when a complete search can follow
+SURFACE_SHARE = 0.5
+#: finer grids tried after the first, as factors of ``options.resolution_deg``
+REFINE = (0.75, 0.625)
+#: predicted time of the certificate as a share of the complete method's on the same grid (measured
+#: on the 002 scenarios: 0.5 to 1; the certificate stops itself at the deadline when it runs longer)
+CERTIFICATE_COST = 0.5
+
+
+def _tip_clearance(env: Environment, x: np.ndarray) -> float:
+    """Clearance [length] of the tool point at task point x (planar, discs; link 3's radius
+    included): an upper bound on the clearance of every configuration with that tool point."""
+    discs = env.discs()
+    if discs is None or not len(discs):
+        return math.inf
+    rho = env.robot.segment_radii()
+    r3 = 0.0 if rho is None else float(np.asarray(rho)[-1])
+    return float(np.min(np.linalg.norm(discs.centers - x[None], axis=1) - discs.radii) - r3)
+
+
+def _cells(robot: Robot, resolution_deg: float) -> int:
+    return math.prod(make_grid(robot, resolution_deg).N)
+
+
+def plan_auto(robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions) -> Plan:
+    """The answer of ``method="auto"`` from the task point ``start`` (module docstring).  Raises
+    :class:`TimeBudgetExceededError` when the budget ends before any answer (the surface method
+    before its necessary condition, or the first complete search)."""
+    t0 = time.perf_counter()
+    deadline = t0 + options.time_limit_s
+    if not complete.supports(robot, env):
+        return plan_surface(robot, start, goal, env, options, deadline)
+    surface_stop: TimeBudgetExceededError | None = None
+    surface_stats: SurfaceStats | None = None
+    surface_answer: Plan | None = None
+    try:
+        answer = plan_surface(robot, start, goal, env, options, t0 + SURFACE_SHARE * options.time_limit_s)
+    except TimeBudgetExceededError as exc:
+        stats = exc.data.get("stats")
+        surface_stats = SurfaceStats.from_dict(stats) if isinstance(stats, dict) else None
+        if surface_stats is None or not surface_stats.nc_holds:
+            raise
+        surface_stop = exc
+    else:
+        if answer.status != STATUS_NO_SURFACE:
+            return answer
+        surface_answer, surface_stats = answer, answer.stats.surface
+
+    def remaining() -> float:
+        return deadline - time.perf_counter()
+
+    if remaining() <= 0:
+        raise TimeBudgetExceededError(
+            f"planning ran past its time budget of {options.time_limit_s:g} s before the complete search",
+            time_limit_s=options.time_limit_s,
+            stats=surface_stats.to_dict() if surface_stats is not None else {},
+        )
+
+    def run_complete(res: float) -> Plan:
+        cp = complete.plan_complete(robot, start, goal, env, res, remaining(), options.step_deg)
+        cp.stats.surface = surface_stats
+        return cp
+
+    def proven(cp: Plan, res: float) -> Plan | None:
+        cert = certify_infeasible(robot, start, goal, env, res, deadline)
+        if cert is None:
+            return None
+        cp.stats.infeasibility = cert
+        return dataclasses.replace(cp, reason=cert.reason)
+
+    res = float(options.resolution_deg)
+    tc = time.perf_counter()
+    best = run_complete(res)
+    cost = time.perf_counter() - tc
+    if best.status == STATUS_GUARANTEED:
+        return best
+    if best.status != STATUS_NO_SURFACE:  # the complete method's sampled free check saw no free configuration
+        if surface_answer is not None:
+            return surface_answer
+        raise surface_stop if surface_stop is not None else TimeBudgetExceededError("planning ran past its time budget")
+    seen = min(_tip_clearance(env, start), _tip_clearance(env, goal))
+    stop = ""
+    grids = [res] + [res * f for f in REFINE]
+    for k, r in enumerate(grids):
+        scale = _cells(robot, r) / _cells(robot, res)
+        if k > 0:
+            if _cells(robot, r) > complete.MAX_CELLS:
+                break
+            # a grid whose margin hides the start or goal point cannot guarantee: only its certificate may decide
+            if float(np.min(link_margins(robot, make_grid(robot, r))[2])) < seen:
+                if cost * scale > remaining():
+                    stop = "budget"
+                    break
+                try:
+                    cp = run_complete(r)
+                except TimeBudgetExceededError:
+                    stop = "budget"
+                    break
+                if cp.status == STATUS_GUARANTEED:
+                    return cp
+                if cp.status == STATUS_NO_SURFACE:
+                    best = cp
+        if CERTIFICATE_COST * cost * scale > remaining():
+            stop = "budget"
+            break
+        try:
+            certified = proven(best, r)
+        except TimeBudgetExceededError:
+            stop = "budget"
+            break
+        if certified is not None:
+            return certified
+    return dataclasses.replace(best, reason=best.reason + "; " + _undecided(robot, best, seen, stop, surface_stop))
+
+
+def _undecided(robot: Robot, best: Plan, seen: float, stop: str, surface_stop: TimeBudgetExceededError | None) -> str:
+    """Why the answer stays open: the margin, the resolution or the budget (module docstring)."""
+    res = best.stats.complete.resolution_deg if best.stats.complete is not None else math.nan
+    m3 = link_margins(robot, make_grid(robot, res))[2]
+    parts = []
+    if surface_stop is not None:
+        parts.append("the surface search stopped at its share of the time budget")
+    if seen <= float(np.min(m3)):
+        parts.append(
+            f"undecided (margin): the start or goal point is {seen:.3g} from an obstacle, within the {res:g} degree grid's "
+            f"margin ({float(np.min(m3)):.3g} to {float(np.max(m3)):.3g}), so no cell on its self-motion manifold is proven free"
+        )
+    elif stop == "budget":
+        parts.append("undecided (budget): finer grids and the infeasibility certificate did not fit the time budget")
+    else:
+        parts.append("undecided (resolution): not proven infeasible either; a finer grid may decide it")
+    return "; ".join(parts)
