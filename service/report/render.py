@@ -8,12 +8,14 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE
 from ftplan.solver.study import (
     PAPER_SOURCE,
     PAPER_SUMMARY,
     PAPER_TABLE_I,
     PAPER_TABLE_II,
     PAPER_TABLE_III,
+    STATUS_ERROR,
     STATUSES,
     aggregate,
     differences,
@@ -100,6 +102,15 @@ def _outcomes(agg: dict) -> list[str]:
         )
     )
     L.append("")
+    if agg.get("proven_infeasible"):
+        nc = agg["n"] - agg["statuses"][STATUS_NC_FAILED] - agg["statuses"][STATUS_ERROR]
+        gu, inf = agg["statuses"][STATUS_GUARANTEED], agg["proven_infeasible"]
+        L += [
+            f"Of the {agg['statuses'][STATUS_NO_SURFACE]} no-surface answers, {inf} are proven infeasible (no failure-tolerant "
+            f"path exists: solver/planning/infeasible.py).  Guaranteed: {gu} of {nc} cases meeting the necessary condition "
+            f"({100 * gu / max(nc, 1):.2f} %), {gu} of the {nc - inf} not proven infeasible ({100 * gu / max(nc - inf, 1):.2f} %).",
+            "",
+        ]
     if agg["errors"]:
         L += [f"Scenarios stopped by an exception ({len(agg['errors'])}; first 10):", ""]
         L += [f"- `{i}` {s}: {m}" for i, s, m in agg["errors"][:10]]

@@ -190,5 +190,6 @@ def aggregate(rows: Sequence[dict]) -> dict:
         "sound_check": sound,
         "pairs": pairs,
         "statuses": statuses,
+        "proven_infeasible": int(sum(1 for r in rows if r.get("proven_infeasible"))),
         "errors": errors,
     }

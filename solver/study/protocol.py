@@ -54,7 +54,11 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
     ``cpu_ms`` the CPU time of the calling thread (unlike wall times, not inflated by other load);
     ``nc_satisfied`` (the plan's status, or for a stopped plan whether its partial
     :class:`~ftplan.solver.planning.PlanStats` meet the necessary condition), ``nc_arcs`` and
-    ``gamma_g_nc_length_deg`` (first NC pair in scan order) from :class:`~ftplan.solver.planning.SurfaceStats`."""
+    ``gamma_g_nc_length_deg`` (first NC pair in scan order) from :class:`~ftplan.solver.planning.SurfaceStats`;
+    ``proven_infeasible``: the plan carries a proof that no failure-tolerant path exists
+    (``stats.infeasibility``, method "auto"; None for a stopped plan); ``message`` for a
+    ``no_failure_surface`` plan: its reason (what kept it undecided, or the infeasibility proof).
+    ``nc_satisfied`` stays 002's eq. (6): a proven-infeasible case meets it."""
     row: dict = {c: None for c in COLUMN_NAMES}
     row.update(
         id=sc.id,
@@ -99,6 +103,9 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
     try:
         row["status"] = p.status
         row["nc_satisfied"] = p.status != planning.STATUS_NC_FAILED
+        row["proven_infeasible"] = p.stats.infeasibility is not None
+        if p.status == planning.STATUS_NO_SURFACE:
+            row["message"] = p.reason.replace("\n", " ")[:500]
         _fill_from_stats(row, p.stats, p.timings_ms)
         guaranteed = p.status == planning.STATUS_GUARANTEED
         st = p.stats.surface if p.stats.method == "surface" else None

@@ -54,6 +54,7 @@ COLUMNS: list[tuple[str, type]] = [
     ("rejections", str),
     ("cpu_ms", float),
     ("method", str),
+    ("proven_infeasible", bool),
 ]
 COLUMN_NAMES = [c for c, _ in COLUMNS]
 #: columns that depend on the machine and its load, not on the scenario
