@@ -6,16 +6,16 @@ Order
 -----
 1. The surface method of 002 ("A Computational Feasibility Study of Failure-Tolerant Path
    Planning") with at most :data:`SURFACE_SHARE` of the budget when a complete search can follow
-   (its answer when it is ``guaranteed`` or ``necessary_condition_failed``).
+   (its answer when it is ``guaranteed`` or ``necessary_condition_failed``; on the 002 scenarios
+   all but one of its guarantees take less than 3 s).
 2. The complete method (:mod:`.complete`) at ``options.resolution_deg``.
-3. The infeasibility certificate (:mod:`.infeasible`) on the same grid.
-4. For each finer resolution of :data:`REFINE` (times ``options.resolution_deg``): the complete
-   method, then the certificate, each only when its predicted time (the first complete run's,
-   scaled by the number of cells, and by :data:`CERTIFICATE_COST` for the certificate) fits the
-   remaining budget, and the complete method only when the grid can see
-   the start and goal points at all (link 3's smallest margin is below their clearance: every
-   configuration of M_s or M_g has the tool point's clearance, so a coarser grid has no free cell
-   on that manifold).
+3. :data:`STEPS`: the complete method on finer grids and the infeasibility certificate
+   (:mod:`.infeasible`), each only when its predicted time (the first complete run's, scaled by
+   the number of cells, and by :data:`CERTIFICATE_COST` for the certificate) fits the remaining
+   budget (a step that does not fit is left out and a cheaper later one may still run), and the
+   complete method only when the grid can see the start and goal points at all: link 3's smallest
+   margin must be below their clearance (every configuration of M_s or M_g has the tool point's
+   clearance, so a coarser grid has no free cell on that manifold).
 
 The first ``guaranteed`` answer is returned with its proof (unchanged: each step proves its own
 plan); a certificate gives ``no_failure_surface`` with ``stats.infeasibility`` and a reason starting
@@ -42,12 +42,15 @@ from .pipeline import plan_surface
 from .types import STATUS_GUARANTEED, STATUS_NO_SURFACE, Plan, PlanOptions, SurfaceStats
 
 #: share of the budget the surface method may use when a complete search can follow
-SURFACE_SHARE = 0.5
-#: finer grids tried after the first, as factors of ``options.resolution_deg``
-REFINE = (0.75, 0.625)
+SURFACE_SHARE = 0.3
+#: the steps after the first complete search: (kind, grid as a factor of ``options.resolution_deg``),
+#: finer complete searches first (they may guarantee), certificates between (they may prove infeasibility)
+STEPS = (("complete", 0.75), ("certificate", 1.0), ("complete", 0.625), ("certificate", 0.75), ("certificate", 0.625))
+#: the finest grid the complete method builds [deg]
+MIN_RESOLUTION_DEG = 0.25
 #: predicted time of the certificate as a share of the complete method's on the same grid (measured
-#: on the 002 scenarios: 0.5 to 1; the certificate stops itself at the deadline when it runs longer)
-CERTIFICATE_COST = 0.5
+#: on the 002 scenarios: 0.5 to 1.5; the certificate stops itself at the deadline when it runs longer)
+CERTIFICATE_COST = 1.0
 
 
 def _tip_clearance(env: Environment, x: np.ndarray) -> float:
@@ -122,37 +125,33 @@ def plan_auto(robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environmen
             return surface_answer
         raise surface_stop if surface_stop is not None else TimeBudgetExceededError("planning ran past its time budget")
     seen = min(_tip_clearance(env, start), _tip_clearance(env, goal))
-    stop = ""
-    grids = [res] + [res * f for f in REFINE]
-    for k, r in enumerate(grids):
-        scale = _cells(robot, r) / _cells(robot, res)
-        if k > 0:
-            if _cells(robot, r) > complete.MAX_CELLS:
-                break
-            # a grid whose margin hides the start or goal point cannot guarantee: only its certificate may decide
-            if float(np.min(link_margins(robot, make_grid(robot, r))[2])) < seen:
-                if cost * scale > remaining():
-                    stop = "budget"
-                    break
-                try:
-                    cp = run_complete(r)
-                except TimeBudgetExceededError:
-                    stop = "budget"
-                    break
+    skipped = False  # a step left out because its predicted time did not fit
+    for kind, factor in STEPS:
+        r = res * factor
+        if r < MIN_RESOLUTION_DEG or _cells(robot, r) > complete.MAX_CELLS:
+            continue
+        predicted = (1.0 if kind == "complete" else CERTIFICATE_COST) * cost * _cells(robot, r) / _cells(robot, res)
+        # a grid whose margin hides the start or goal point cannot guarantee: only a certificate may decide there
+        if kind == "complete" and float(np.min(link_margins(robot, make_grid(robot, r))[2])) >= seen:
+            continue
+        if predicted > remaining():
+            skipped = True
+            continue
+        try:
+            if kind == "complete":
+                cp = run_complete(r)
                 if cp.status == STATUS_GUARANTEED:
                     return cp
                 if cp.status == STATUS_NO_SURFACE:
                     best = cp
-        if CERTIFICATE_COST * cost * scale > remaining():
-            stop = "budget"
-            break
-        try:
-            certified = proven(best, r)
+            else:
+                certified = proven(best, r)
+                if certified is not None:
+                    return certified
         except TimeBudgetExceededError:
-            stop = "budget"
+            skipped = True
             break
-        if certified is not None:
-            return certified
+    stop = "budget" if skipped else ""
     return dataclasses.replace(best, reason=best.reason + "; " + _undecided(robot, best, seen, stop, surface_stop))
 
 
@@ -169,7 +168,7 @@ def _undecided(robot: Robot, best: Plan, seen: float, stop: str, surface_stop: T
             f"margin ({float(np.min(m3)):.3g} to {float(np.max(m3)):.3g}), so no cell on its self-motion manifold is proven free"
         )
     elif stop == "budget":
-        parts.append("undecided (budget): finer grids and the infeasibility certificate did not fit the time budget")
+        parts.append("undecided (budget): finer grids or infeasibility certificates did not fit the time budget")
     else:
         parts.append("undecided (resolution): not proven infeasible either; a finer grid may decide it")
     return "; ".join(parts)
