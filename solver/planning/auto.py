@@ -7,7 +7,7 @@ Order
 1. The surface method of 002 ("A Computational Feasibility Study of Failure-Tolerant Path
    Planning") with at most :data:`SURFACE_SHARE` of the budget when a complete search can follow
    (its answer when it is ``guaranteed`` or ``necessary_condition_failed``; on the 002 scenarios
-   all but one of its guarantees take less than 3 s).
+   all but one of its guarantees take less than 3 s on a loaded machine).
 2. The complete method (:mod:`.complete`) at ``options.resolution_deg``.
 3. :data:`STEPS`: the complete method on finer grids and the infeasibility certificate
    (:mod:`.infeasible`), each only when its predicted time (the first complete run's, scaled by
@@ -42,7 +42,7 @@ from .pipeline import plan_surface
 from .types import STATUS_GUARANTEED, STATUS_NO_SURFACE, Plan, PlanOptions, SurfaceStats
 
 #: share of the budget the surface method may use when a complete search can follow
-SURFACE_SHARE = 0.3
+SURFACE_SHARE = 0.4
 #: the steps after the first complete search: (kind, grid as a factor of ``options.resolution_deg``),
 #: finer complete searches first (they may guarantee), certificates between (they may prove infeasibility)
 STEPS = (("complete", 0.75), ("certificate", 1.0), ("complete", 0.625), ("certificate", 0.75), ("certificate", 0.625))
