@@ -94,7 +94,7 @@ MAX_CELLS = 25_000_000
 
 
 # ------------------------------------------------------------------- goal transversals
-def _chord_cells(grid: Grid, P: np.ndarray, Q: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def chord_cells(grid: Grid, P: np.ndarray, Q: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cells (unwrapped indices) whose boxes meet the chords' boxes widened by ``tol`` [rad];
     returns (cells (k, n), chord id (k,))."""
     lo = np.floor(grid.coords(np.minimum(P, Q) - tol)).astype(np.int64)
@@ -127,7 +127,7 @@ def _goal_transversals(robot: Robot, grid: Grid, comps: list[np.ndarray], closed
             ext = U
         L = len(ext)
         # the cells every chord may touch, grouped by chord
-        cells, cid = _chord_cells(grid, ext[:-1], ext[1:], tol)
+        cells, cid = chord_cells(grid, ext[:-1], ext[1:], tol)
         order = np.argsort(cid, kind="stable")
         cells, cid = cells[order], cid[order]
         ptr = np.searchsorted(cid, np.arange(L))
@@ -184,7 +184,7 @@ def _project(kin, Q: np.ndarray, xp: np.ndarray, iters: int = 5) -> np.ndarray:
     return Q
 
 
-def _chord_sag(robot: Robot, comps: list[np.ndarray], closed: list[bool], xp: np.ndarray) -> float:
+def chord_sag(robot: Robot, comps: list[np.ndarray], closed: list[bool], xp: np.ndarray) -> float:
     """Largest distance from a chord midpoint of the traced polyline to the manifold (the chord's
     sag, measured by projecting the midpoints)."""
     kin = kinematics(robot)
@@ -314,7 +314,7 @@ def plan_complete(
     stats.free_fraction = float(free.mean())
     check_time("occupancy")
 
-    sag = _chord_sag(robot, g_comps, g_closed, kin.target_param(goal))
+    sag = chord_sag(robot, g_comps, g_closed, kin.target_param(goal))
     trans = _goal_transversals(robot, grid, g_comps, g_closed, sag)
     F = free.copy()
     valid: list[Transversal] = []

@@ -51,7 +51,7 @@ from ..errors import TimeBudgetExceededError
 from ..kinematics import kinematics
 from ..robots import Robot
 from .common import Environment
-from .complete import _chord_cells, _chord_sag, supports, unwrapped, wrap_diff
+from .complete import chord_cells, chord_sag, supports, unwrapped, wrap_diff
 from .grid import Grid, label, link_margins, make_grid, occupancy
 from .steps import manifold
 from .types import Infeasibility
@@ -67,14 +67,14 @@ def _manifold_cells(robot: Robot, grid: Grid, x: np.ndarray, role: str, trace_de
     ms = manifold(robot, x, role, trace_deg)
     comps = [unwrapped(robot, c.samples) for c in ms.components]
     closed = [c.closed for c in ms.components]
-    sag = _chord_sag(robot, comps, closed, kinematics(robot).target_param(x))
+    sag = chord_sag(robot, comps, closed, kinematics(robot).target_param(x))
     tol = np.full(robot.n, 2 * sag + 1e-9)
     out = []
     for U, is_closed in zip(comps, closed):
         V = np.vstack([U, U[-1] + wrap_diff(robot, U[-1], U[0])]) if is_closed and len(U) > 1 else U
         if len(V) < 2:
             V = np.vstack([V, V])
-        cells, _ = _chord_cells(grid, V[:-1], V[1:], tol)
+        cells, _ = chord_cells(grid, V[:-1], V[1:], tol)
         w, ok = grid.wrapped(cells)
         out.append(w[ok])
     return np.unique(np.concatenate(out), axis=0) if out else np.zeros((0, robot.n), np.int64)
