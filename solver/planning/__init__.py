@@ -9,8 +9,9 @@ Two methods, chosen by :attr:`PlanOptions.method`:
   for r >= 2 the same surface on a goal curve of the r-dimensional goal manifold
   (:mod:`.goal_curve`, run by :mod:`.redundant`);
 - ``"complete"``: the resolution-complete grid method (:mod:`.complete`, on :mod:`.grid`; r = 1);
-- ``"auto"``: the surface first, the complete search when no surface is found although the
-  necessary condition holds (planar three-joint arms); for r >= 2 the surface method.
+- ``"auto"``: the surface first; when no surface is found although the necessary condition holds
+  (planar three-joint arms among discs), the complete search, finer grids and the infeasibility
+  certificate (:mod:`.auto`, :mod:`.infeasible`); for r >= 2 the surface method.
 
 :func:`plan` dispatches (obstacles: discs or a scene; from a task point or a joint state),
 :func:`recovery_path` recovers from a locked joint (:mod:`.recovery`), :func:`recovery_paths` from
@@ -27,14 +28,14 @@ from collections.abc import Hashable, Sequence
 import numpy as np
 
 from ..cache import LRU
-from ..errors import FtplanError, InvalidInputError, SolverFailedError, TimeBudgetExceededError
+from ..errors import FtplanError, InvalidInputError, SolverFailedError
 from ..geometry import Obstacles
 from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
 from ..scene import AllowedPairs
 from ..shapes import Scene
-from . import complete
+from .auto import plan_auto
 from .common import Environment
 from .complete import plan_complete
 from .grid import Grid, Transversal
@@ -51,6 +52,7 @@ from .types import (
     Arc,
     CompleteData,
     CompleteStats,
+    Infeasibility,
     Method,
     Plan,
     PlanOptions,
@@ -149,28 +151,15 @@ def check_start_configuration(robot: Robot, theta: np.ndarray, env: Environment)
 def _plan_surface_then_complete(
     robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions, theta0: np.ndarray | None = None
 ) -> Plan:
-    """The surface method; for ``method="auto"``, the complete search after ``no_failure_surface``
-    (its answer when it is ``guaranteed`` or ``no_failure_surface``, carrying the surface attempt's
-    figures in ``stats.surface``)."""
-    deadline = time.perf_counter() + options.time_limit_s
+    """The surface method (r >= 2: :func:`.redundant.plan_redundant`); for ``method="auto"`` from
+    a task point, :func:`.auto.plan_auto` (the complete search, finer grids and the infeasibility
+    certificate after ``no_failure_surface``, carrying the surface attempt's figures in
+    ``stats.surface``)."""
     if robot.r >= 2:
-        return plan_redundant(robot, start, goal, env, options, deadline, theta0)
-    surface_answer = plan_surface(robot, start, goal, env, options, deadline, theta0)
-    if options.method != "auto" or surface_answer.status != STATUS_NO_SURFACE or theta0 is not None or not complete.supports(robot, env):
-        return surface_answer
-    remaining = deadline - time.perf_counter()
-    if remaining <= 0:
-        raise TimeBudgetExceededError(
-            f"planning ran past its time budget of {options.time_limit_s:g} s before the complete search",
-            time_limit_s=options.time_limit_s,
-            stats=surface_answer.stats.to_dict(),
-            timings_ms=dict(surface_answer.timings_ms),
-        )
-    cp = plan_complete(robot, start, goal, env, options.resolution_deg, remaining, options.step_deg)
-    cp.stats.surface = surface_answer.stats.surface
-    if cp.status in (STATUS_GUARANTEED, STATUS_NO_SURFACE):
-        return cp
-    return surface_answer
+        return plan_redundant(robot, start, goal, env, options, time.perf_counter() + options.time_limit_s, theta0)
+    if options.method == "auto" and theta0 is None:
+        return plan_auto(robot, start, goal, env, options)
+    return plan_surface(robot, start, goal, env, options, time.perf_counter() + options.time_limit_s, theta0)
 
 
 def recovery_path(plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None) -> Recovery:
@@ -288,6 +277,7 @@ __all__ = [
     "CompleteData",
     "CompleteStats",
     "Grid",
+    "Infeasibility",
     "Method",
     "Pair",
     "Plan",

@@ -12,12 +12,14 @@ Method
    joint: ``N_i = round(360 / resolution)`` cells round the circle, indices taken modulo ``N_i``; a
    limited joint: its interval cut into ``ceil(width / resolution)`` equal cells).  A cell is the
    *closed* box ``prod_i [lo_i + k_i h_i, lo_i + (k_i + 1) h_i]``.
-2. **Occupancy.**  A cell is *free* iff the clearance at its centre exceeds the displacement margin
-   ``sum_i lever_i h_i / 2`` (:attr:`ftplan.solver.kinematics.Kinematics.lever_arms`).  Every point of the
-   closed box is reached from the centre by a straight motion of at most ``h_i / 2`` per joint, which
-   moves no arm point further than the margin (the lemma of :func:`ftplan.solver.geometry.motion_bound`), so
-   a free cell is collision-free *as a whole*.  Computed separably (link 1 per ``theta_0``, link 2 per
-   ``(theta_0, theta_1)``, link 3 per cell only against obstacles within its reach of the elbow).
+2. **Occupancy.**  A cell is *free* iff the clearance of each link at the cell's centre exceeds that
+   link's displacement margin (:func:`ftplan.solver.planning.grid.link_margins`; each at most the
+   uniform ``sum_i lever_i h_i / 2`` of :attr:`ftplan.solver.kinematics.Kinematics.lever_arms`).
+   Every point of the closed box is reached from the centre by a straight motion of at most ``h_i / 2``
+   per joint, which moves no point of link k further than link k's margin (the lemma of
+   :func:`ftplan.solver.geometry.motion_bound`, per link), so a free cell is collision-free *as a
+   whole*.  Computed separably (link 1 per ``theta_0``, link 2 per ``(theta_0, theta_1)``, link 3
+   per cell only against obstacles within its reach of the elbow).
 3. **Failure slices.**  For every joint j and every cell layer m of joint j (the slab
    ``theta_j in [lo_j + m h_j, lo_j + (m+1) h_j]``), the free cells of the layer are labelled into
    8-connected components of the other two joints (one ``scipy.ndimage.label`` call per joint labels
@@ -61,7 +63,7 @@ unproven path.
 
 Completeness and its limits.  If some path of cells of F joins a start cell to a goal cell, the
 search finds one.  What the method cannot see: cells lost to the margin (clearance between 0 and the
-margin at the centre: at 2 degrees the margin of ``planar3-100`` is 10.5 length units, so an obstacle
+margin at the centre: at 2 degrees link 3's margin of ``planar3-100`` is 7 to 10.5 length units, so an obstacle
 closer than that to the start or goal point, or to the arm all along every way, hides the answer;
 the adaptive triangles of the surface method see closer), layers where M_g turns in ``theta_j``
 without crossing the slab (no transversal), and transversals touching a blocked cell of the
@@ -82,7 +84,7 @@ from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
 from .common import Environment, clearances, densify
-from .grid import Grid, Transversal, bfs, label, make_grid, occupancy, shortcut, unwrap_cells
+from .grid import Grid, Transversal, bfs, label, link_margins, make_grid, occupancy, shortcut, unwrap_cells
 from .steps import manifold
 from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, CompleteData, CompleteStats, Plan, PlanOptions, PlanStats, Status
 
@@ -92,7 +94,7 @@ MAX_CELLS = 25_000_000
 
 
 # ------------------------------------------------------------------- goal transversals
-def _chord_cells(grid: Grid, P: np.ndarray, Q: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def chord_cells(grid: Grid, P: np.ndarray, Q: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cells (unwrapped indices) whose boxes meet the chords' boxes widened by ``tol`` [rad];
     returns (cells (k, n), chord id (k,))."""
     lo = np.floor(grid.coords(np.minimum(P, Q) - tol)).astype(np.int64)
@@ -125,7 +127,7 @@ def _goal_transversals(robot: Robot, grid: Grid, comps: list[np.ndarray], closed
             ext = U
         L = len(ext)
         # the cells every chord may touch, grouped by chord
-        cells, cid = _chord_cells(grid, ext[:-1], ext[1:], tol)
+        cells, cid = chord_cells(grid, ext[:-1], ext[1:], tol)
         order = np.argsort(cid, kind="stable")
         cells, cid = cells[order], cid[order]
         ptr = np.searchsorted(cid, np.arange(L))
@@ -182,7 +184,7 @@ def _project(kin, Q: np.ndarray, xp: np.ndarray, iters: int = 5) -> np.ndarray:
     return Q
 
 
-def _chord_sag(robot: Robot, comps: list[np.ndarray], closed: list[bool], xp: np.ndarray) -> float:
+def chord_sag(robot: Robot, comps: list[np.ndarray], closed: list[bool], xp: np.ndarray) -> float:
     """Largest distance from a chord midpoint of the traced polyline to the manifold (the chord's
     sag, measured by projecting the midpoints)."""
     kin = kinematics(robot)
@@ -291,8 +293,8 @@ def plan_complete(
     g_closed = [c.closed for c in mg.components]
     t1 = time.perf_counter()
     timings["manifolds"] = (t1 - t0) * 1e3
-    lever = kin.lever_arms
-    margin = float(np.sum(lever * grid.h) / 2)
+    margins = link_margins(robot, grid)
+    margin = float(np.max(margins[2]))  # the largest (link 3's): what the stats report
     stats = CompleteStats(float(resolution_deg), tuple(grid.N), margin)
 
     def done(status: Status, reason: str, path: np.ndarray | None = None, data: CompleteData | None = None) -> Plan:
@@ -306,13 +308,13 @@ def plan_complete(
         return done(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold")
     check_time("manifolds")
 
-    free = occupancy(robot, grid, discs, margin)
+    free = occupancy(robot, grid, discs, margins)
     t2 = time.perf_counter()
     timings["occupancy"] = (t2 - t1) * 1e3
     stats.free_fraction = float(free.mean())
     check_time("occupancy")
 
-    sag = _chord_sag(robot, g_comps, g_closed, kin.target_param(goal))
+    sag = chord_sag(robot, g_comps, g_closed, kin.target_param(goal))
     trans = _goal_transversals(robot, grid, g_comps, g_closed, sag)
     F = free.copy()
     valid: list[Transversal] = []
