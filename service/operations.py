@@ -13,7 +13,7 @@ from ftplan import solver
 from ftplan.solver import control
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
-from ftplan.solver.planning import STATUS_GUARANTEED, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
+from ftplan.solver.planning import STATUS_GUARANTEED, Diagnosis, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
 from ftplan.solver.scene import AllowedPairs, load_scene_text, scene_from_moveit
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
@@ -249,6 +249,20 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
         surface=surface,
         stats=p.stats.to_dict(),
         timings_ms=p.timings_ms,
+        diagnosis=_diagnosis_out(p.diagnosis),
+    )
+
+
+def _diagnosis_out(d: Diagnosis | None) -> S.DiagnosisOut | None:
+    if d is None:
+        return None
+    return S.DiagnosisOut(
+        step=d.step,
+        start_configuration=None if d.start_configuration is None else d.start_configuration.tolist(),
+        failed_joints=[S.FailedJointOut(joint=f.joint, locked_value_rad=f.locked_value_rad, reason=f.reason) for f in d.failed_joints],
+        blocking_obstacles=list(d.blocking_obstacles),
+        self_collision=d.self_collision,
+        rejection=d.rejection,
     )
 
 

@@ -332,6 +332,39 @@ class SurfaceOut(BaseModel):
     nominal: int
 
 
+class FailedJointOut(BaseModel):
+    """A single locked-joint failure that loses the goal from the diagnosed start configuration."""
+
+    joint: int = Field(description="0-based index of the joint")
+    locked_value_rad: float = Field(description="the joint's value in the diagnosed start configuration, radians")
+    reason: Literal["unreachable", "in_collision", "other_segment"] = Field(
+        description="unreachable: the failure hyperplane meets no part of the goal self-motion manifold within the joint "
+        "limits; in_collision: only parts in collision; other_segment: only collision-free parts other than the one the "
+        "other hyperplanes meet (002, eq. (6))"
+    )
+
+
+class DiagnosisOut(BaseModel):
+    """Why the plan is not guaranteed, in fields (the ``reason`` sentence says the same)."""
+
+    step: Literal["obstacle_free", "necessary", "sufficient", "complete"] = Field(
+        description="where the planner stopped: obstacle_free (a self-motion manifold without a collision-free configuration), "
+        "necessary (002's necessary condition), sufficient (no failure surface proven), complete (no path at the grid resolution)"
+    )
+    start_configuration: list[float] | None = Field(
+        description="radians: the start configuration that came closest to the necessary condition (step necessary) or of the "
+        "last candidate surface (sufficient; complete: of the surface attempt)"
+    )
+    failed_joints: list[FailedJointOut] = Field(description="the single joint failures that lose the goal from that configuration")
+    blocking_obstacles: list[int] = Field(
+        description="indices of the obstacles (of the request's obstacles or MoveIt scene primitives) that block: those hit by "
+        "the manifold's samples or at the crossings of in_collision joints, or the nearest at the least clear configuration "
+        "of the last candidate surface"
+    )
+    self_collision: bool = Field(description="the arm's own links collide there")
+    rejection: str | None = Field(description="step sufficient: why the last candidate surface was rejected")
+
+
 class PlanResponse(BaseModel):
     status: Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
     method: Literal["surface", "complete"] = Field(description="the method that produced this answer")
@@ -344,6 +377,7 @@ class PlanResponse(BaseModel):
     surface: SurfaceOut | None
     stats: dict
     timings_ms: dict[str, float]
+    diagnosis: DiagnosisOut | None = Field(default=None, description="why the plan is not guaranteed (null when it is)")
 
 
 class PlanWorkspaceFigure(BaseModel):

@@ -35,6 +35,7 @@ from ..shapes import Scene
 from . import complete
 from .common import Environment
 from .complete import plan_complete
+from .diagnosis import complete_diagnosis, with_diagnosis
 from .grid import Grid, Transversal
 from .pipeline import plan_surface
 from .recovery import recover_complete, recover_on_surface
@@ -48,6 +49,10 @@ from .types import (
     Arc,
     CompleteData,
     CompleteStats,
+    Diagnosis,
+    DiagnosisStep,
+    FailedJoint,
+    LockReason,
     Method,
     Plan,
     PlanOptions,
@@ -110,6 +115,9 @@ def plan(
                 "the complete method plans from the start self-motion manifold; use method 'surface' with start_configuration"
             )
         result = plan_complete(robot, start, goal, env, options.resolution_deg, options.time_limit_s, options.step_deg)
+        if result.status != STATUS_GUARANTEED:
+            result.diagnosis = complete_diagnosis(robot, start, goal, env, options, result.status, None)
+            result.reason = with_diagnosis(result.reason, result.diagnosis)
     else:
         result = _plan_surface_then_complete(robot, start, goal, env, options, theta0)
     _remember(_key(robot, start, goal, env, options, theta0), result)
@@ -157,6 +165,9 @@ def _plan_surface_then_complete(
         )
     cp = plan_complete(robot, start, goal, env, options.resolution_deg, remaining, options.step_deg)
     cp.stats.surface = surface_answer.stats.surface
+    if cp.status == STATUS_NO_SURFACE:
+        cp.diagnosis = complete_diagnosis(robot, start, goal, env, options, cp.status, surface_answer.diagnosis)
+        cp.reason = with_diagnosis(cp.reason, cp.diagnosis)
     if cp.status in (STATUS_GUARANTEED, STATUS_NO_SURFACE):
         return cp
     return surface_answer
@@ -276,6 +287,10 @@ __all__ = [
     "Failure",
     "CompleteData",
     "CompleteStats",
+    "Diagnosis",
+    "DiagnosisStep",
+    "FailedJoint",
+    "LockReason",
     "Grid",
     "Method",
     "Pair",

@@ -25,12 +25,14 @@ from ..manifolds import SelfMotion
 from ..robots import Robot
 from . import near
 from .common import Environment
+from .diagnosis import necessary_diagnosis, no_free_diagnosis, surface_diagnosis, with_diagnosis
 from .steps import candidate_pairs, given_start_reason, manifold, manifolds, nc_figures, necessary_condition, obstacle_free_parts
 from .surface import SurfaceFound, sufficient_condition
 from .types import (
     STATUS_GUARANTEED,
     STATUS_NC_FAILED,
     STATUS_NO_SURFACE,
+    Diagnosis,
     Plan,
     PlanOptions,
     PlanStats,
@@ -75,13 +77,19 @@ def _result(
     stats: SurfaceStats,
     clock: _Clock,
     found: SurfaceFound | None = None,
+    diagnosis: Diagnosis | None = None,
 ) -> Plan:
-    """The plan of a finished pipeline (``found``: the surface of a guaranteed plan)."""
+    """The plan of a finished pipeline (``found``: the surface of a guaranteed plan; ``diagnosis``:
+    why a plan is not guaranteed, its clause appended to ``reason``)."""
     clock.lap("sufficient")
     pstats = PlanStats("surface", surface=stats)
     if found is None:
         empty = np.zeros((0, robot.n))
-        return Plan(status, reason, None, None, empty, empty.copy(), None, None, pstats, clock.ms, robot, goal, env, options)
+        if diagnosis is not None:
+            reason = with_diagnosis(reason, diagnosis)
+        return Plan(
+            status, reason, None, None, empty, empty.copy(), None, None, pstats, clock.ms, robot, goal, env, options, diagnosis=diagnosis
+        )
     surface: Surface = found.surface
     theta_s = found.theta_s
     V = surface.vertices
@@ -133,22 +141,25 @@ def plan_surface(
     fig = nc_figures(nc, arcs, stats.Ms_samples)
     stats.Ms_nc_fraction, stats.nc_arcs, stats.gamma_g_nc_length_deg = fig.ms_nc_fraction, fig.nc_arcs, fig.gamma_g_nc_length_deg
 
-    def finish(status: Status, reason: str, found: SurfaceFound | None = None) -> Plan:
-        return _result(robot, goal, env, options, status, reason, stats, clock, found)
+    def finish(status: Status, reason: str, found: SurfaceFound | None = None, diagnosis: Diagnosis | None = None) -> Plan:
+        return _result(robot, goal, env, options, status, reason, stats, clock, found, diagnosis)
 
-    if not len(starts) and start_configuration is not None:
-        return finish(STATUS_NC_FAILED, "the given start configuration is in collision")
     if not len(starts):
-        return finish(STATUS_NC_FAILED, "no collision-free configuration on the start self-motion manifold")
+        given = start_configuration is not None
+        S_all = np.asarray(start_configuration, float)[None] if ms is None else np.concatenate([c.samples for c in ms.components])
+        why = "the given start configuration is in collision" if given else "no collision-free configuration on the start self-motion manifold"
+        return finish(STATUS_NC_FAILED, why, diagnosis=no_free_diagnosis(env, S_all))
     if not arcs:
-        return finish(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold")
+        d = no_free_diagnosis(env, np.concatenate([c.samples for c in mg.components]), starts[0].copy() if len(starts) == 1 else None)
+        return finish(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold", diagnosis=d)
     if not nc.any() and start_configuration is not None:
-        return finish(STATUS_NC_FAILED, given_start_reason(robot, starts[0], arcs))
+        return finish(STATUS_NC_FAILED, given_start_reason(robot, starts[0], arcs), diagnosis=necessary_diagnosis(robot, starts, arcs, mg, env))
     if not nc.any():
         return finish(
             STATUS_NC_FAILED,
             "no collision-free start configuration has every failure hyperplane meeting a collision-free "
             "part of the goal self-motion manifold (002, eq. (6))",
+            diagnosis=necessary_diagnosis(robot, starts, arcs, mg, env),
         )
     if near.may_apply(robot, start, goal, options.step_deg):
         trial = SurfaceStats()  # a trivial attempt that fails leaves the surface search's figures as they were
@@ -174,4 +185,5 @@ def plan_surface(
         STATUS_NO_SURFACE,
         f"the necessary condition holds but none of the {stats.pairs_tried} (start, goal segment) pairs tried "
         f"(of {len(pairs)} candidates) gives a collision-free monotonic failure surface",
+        diagnosis=surface_diagnosis(robot, starts, arcs, pairs, mg.xp, env, options),
     )

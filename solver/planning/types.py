@@ -18,6 +18,12 @@ from .grid import Grid, Transversal
 
 Status = Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
 Method = Literal["surface", "complete"]
+#: the pipeline step at which a plan that is not guaranteed stopped (002, Sec. III-B)
+DiagnosisStep = Literal["obstacle_free", "necessary", "sufficient", "complete"]
+#: why a locked joint loses the goal: its failure hyperplane meets no part of the goal self-motion
+#: manifold within the joint limits ("unreachable"), only parts in collision ("in_collision"), or
+#: only other collision-free parts than the one the other hyperplanes meet ("other_segment")
+LockReason = Literal["unreachable", "in_collision", "other_segment"]
 
 #: a failure-tolerant path with its proof (a failure surface, or the complete method's cells)
 STATUS_GUARANTEED: Status = "guaranteed"
@@ -49,6 +55,9 @@ class PlanOptions:
     max_quadratic_share: float = 0.25
     method: str = "auto"
     resolution_deg: float = 2.0
+    #: plan from a given start configuration through the suggested repositioning self-motion
+    #: (:mod:`ftplan.solver.planning.reposition`) when the necessary condition fails there
+    reposition: bool = False
 
 
 @dataclass
@@ -211,6 +220,41 @@ class PlanStats:
         return out
 
 
+# -------------------------------------------------------------------------------- diagnosis
+@dataclass(frozen=True)
+class FailedJoint:
+    """A single locked-joint failure that loses the goal: joint ``joint`` (0-based) locked at
+    ``locked_value_rad`` [rad] (its value in the diagnosed start configuration), and why
+    (:data:`LockReason`)."""
+
+    joint: int
+    locked_value_rad: float
+    reason: LockReason
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """Why a plan is not guaranteed, in fields (the plan's ``reason`` says the same in a sentence).
+
+    ``step``: where the pipeline stopped; ``start_configuration`` [rad]: the start configuration
+    that came closest to 002's necessary condition (eq. (6): every failure hyperplane
+    ``H_j(theta_s) = {theta_j = theta_s,j}`` meets one collision-free part of the goal self-motion
+    manifold), i.e. the one whose hyperplanes meet the most joints on one part (None when no start
+    configuration is collision-free); ``failed_joints``: the joints whose hyperplane misses that
+    part; ``blocking_obstacles``: indices of the obstacles that block (the collision-free parts,
+    the crossings of an ``in_collision`` joint, or the last candidate surface: the obstacle nearest
+    to the arm at the least clear configuration of that surface's straight fan); ``self_collision``:
+    the arm's own links block there; ``rejection``: for ``step="sufficient"``, why the last
+    candidate surface was rejected (a key of ``SurfaceStats.rejections``)."""
+
+    step: DiagnosisStep
+    start_configuration: np.ndarray | None = None
+    failed_joints: tuple[FailedJoint, ...] = ()
+    blocking_obstacles: tuple[int, ...] = ()
+    self_collision: bool = False
+    rejection: str | None = None
+
+
 # ---------------------------------------------------------------------------------- results
 @dataclass
 class CompleteData:
@@ -249,6 +293,8 @@ class Plan:
     environment: Environment = field(repr=False)
     options: PlanOptions = field(repr=False, default_factory=PlanOptions)
     complete: CompleteData | None = field(repr=False, default=None)
+    #: why a plan that is not guaranteed is not (None for a guaranteed plan)
+    diagnosis: Diagnosis | None = None
 
 
 @dataclass

@@ -1,0 +1,239 @@
+"""Why a plan is not guaranteed: the :class:`~ftplan.solver.planning.types.Diagnosis` of a plan
+that stops at 002's necessary condition or finds no failure surface ("A Computational Feasibility
+Study of Failure-Tolerant Path Planning", Sec. III).
+
+The necessary condition (eq. (6)) asks that every failure hyperplane ``H_j(theta_s) = {theta_j =
+theta_s,j}`` of a start configuration meet one collision-free part ``gamma_g`` of the goal
+self-motion manifold ``M_g``.  When it fails, the diagnosis takes the start configuration and the
+part with the most hyperplanes met (the closest), and classifies each joint j whose hyperplane
+misses that part:
+
+- ``unreachable``: ``H_j`` meets no component of ``M_g`` at all (ignoring obstacles): with joint j
+  locked at ``theta_s,j`` the goal cannot be reached within the joint limits;
+- ``in_collision``: ``H_j`` meets ``M_g`` only where the arm collides (the obstacles hit at the
+  crossings are the blocking ones);
+- ``other_segment``: ``H_j`` meets another collision-free part, but not the one the others meet.
+
+When the condition holds but no failure surface is proven, the last candidate pair is built again
+(the planner is deterministic) for its rejection reason, and the obstacle nearest to the arm at the
+least clear configuration of its straight fan is named.  Angles in radians.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from ..geometry import Obstacles
+from ..manifolds import DEG, SelfMotion
+from ..robots import Robot, joint_difference
+from ..shapes import Scene
+from .common import Environment
+from .steps import Pair, crossings, hyperplanes_met, manifolds
+from .surface import MIN_WINDOW_RAD, failure_surface, node_configs
+from .types import Arc, Diagnosis, FailedJoint, LockReason, PlanOptions, SurfaceStats
+
+
+# --------------------------------------------------------------------------- obstacles
+def obstacle_clearances(env: Environment, thetas: np.ndarray) -> np.ndarray:
+    """(K, n) configurations [rad] -> (K, P) clearance [length] of the arm to each obstacle alone
+    (the obstacle part of :meth:`Environment.clearance`, one obstacle at a time)."""
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+    P = len(env.obstacles)
+    out = np.full((len(thetas), P), np.inf)
+    for k in range(P):
+        one = copy.copy(env)
+        one.pairs = env.pairs[:0]
+        obs = env.obstacles
+        if isinstance(obs, Obstacles):
+            one.obstacles = Obstacles(obs.centers[k : k + 1], obs.radii[k : k + 1])
+        else:
+            one.obstacles = Scene([obs.shapes[k]], [obs.names[k]], dim=obs.dim)
+            one.skip = None if env.skip is None else env.skip[:, k : k + 1]
+        out[:, k] = one.clearance(thetas)
+    return out
+
+
+def self_colliding(env: Environment, thetas: np.ndarray) -> np.ndarray:
+    """(K,) bool: the arm touches itself (a checked link pair at distance <= 0)."""
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+    if not len(env.pairs):
+        return np.zeros(len(thetas), dtype=bool)
+    return np.asarray(env.self_clearance(env.robot.collision_segments(thetas)) <= 0)
+
+
+def colliding_obstacles(env: Environment, thetas: np.ndarray) -> tuple[tuple[int, ...], bool]:
+    """The obstacles that some of the configurations ``thetas`` hit (clearance <= 0), those hit by
+    the most configurations first (then by index), and whether some configuration self-collides."""
+    if not len(np.atleast_2d(thetas)):
+        return (), False
+    hit = obstacle_clearances(env, thetas) <= 0
+    counts = hit.sum(axis=0)
+    order = sorted((k for k in range(len(counts)) if counts[k] > 0), key=lambda k: (-int(counts[k]), k))
+    return tuple(order), bool(self_colliding(env, thetas).any())
+
+
+def nearest_obstacles(env: Environment, thetas: np.ndarray) -> tuple[tuple[int, ...], bool]:
+    """At the least clear of the configurations ``thetas`` (smallest :meth:`Environment.clearance`):
+    the obstacles it hits, or the nearest obstacle when it hits none; and whether it self-collides."""
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+    if not len(thetas) or len(env) == 0:
+        return (), False
+    q = thetas[int(np.argmin(env.clearance(thetas)))][None]
+    oc = obstacle_clearances(env, q)[0]
+    hit = tuple(int(k) for k in np.flatnonzero(oc <= 0))
+    if not hit and len(oc):
+        hit = (int(np.argmin(oc)),)
+    return hit, bool(self_colliding(env, q)[0])
+
+
+# ------------------------------------------------------------------ the necessary condition
+def component_arcs(robot: Robot, mg: SelfMotion) -> list[Arc]:
+    """Every component of ``M_g`` as one arc (collisions ignored; a closed loop with its closing
+    sample), for the hyperplane test of :func:`~ftplan.solver.planning.steps.hyperplanes_met`."""
+    out = []
+    for comp in mg.components:
+        U = comp.unwrapped(robot)
+        if comp.closed and len(U) > 1:
+            U = np.concatenate([U, U[-1:] + joint_difference(robot, comp.samples[-1], comp.samples[0])])
+        out.append(Arc(U, np.zeros(len(U)), len(U), False))
+    return out
+
+
+def _crossing_samples(robot: Robot, arcs: list[Arc], j: int, level: float) -> np.ndarray:
+    """The samples next to the crossings of ``theta_j = level`` (mod 2 pi) along the arcs."""
+    out = []
+    for arc in arcs:
+        for p, _ in crossings(robot, arc.samples[:, j], level, j):
+            out += [arc.samples[int(np.floor(p))], arc.samples[min(int(np.ceil(p)), len(arc.samples) - 1)]]
+    return np.array(out).reshape(-1, robot.n)
+
+
+def necessary_diagnosis(robot: Robot, starts: np.ndarray, arcs: list[Arc], mg: SelfMotion, env: Environment) -> Diagnosis:
+    """The diagnosis of a failed necessary condition: the collision-free start configuration
+    ``starts[s]`` and free goal arc ``arcs[a]`` with the most hyperplanes met (the first such pair
+    in start order), the joints missed there with their :data:`LockReason`, and the obstacles hit
+    at the crossings of the ``in_collision`` joints."""
+    met = hyperplanes_met(robot, starts, arcs)  # (S, A, n)
+    counts = met.sum(axis=2)
+    s, a = np.unravel_index(int(np.argmax(counts)), counts.shape)
+    theta_s = starts[s]
+    whole = component_arcs(robot, mg)
+    on_manifold = hyperplanes_met(robot, theta_s[None], whole)[0].any(axis=0)  # (n,)
+    on_free = met[s].any(axis=0)
+    failed: list[FailedJoint] = []
+    blocking: list[int] = []
+    self_hit = False
+    for j in np.flatnonzero(~met[s, a]):
+        reason: LockReason = "unreachable" if not on_manifold[j] else ("in_collision" if not on_free[j] else "other_segment")
+        failed.append(FailedJoint(int(j), float(theta_s[j]), reason))
+        if reason == "in_collision":
+            obs, sc = colliding_obstacles(env, _crossing_samples(robot, whole, int(j), float(theta_s[j])))
+            blocking += [k for k in obs if k not in blocking]
+            self_hit |= sc
+    return Diagnosis("necessary", theta_s.copy(), tuple(failed), tuple(blocking), self_hit)
+
+
+def no_free_diagnosis(env: Environment, samples: np.ndarray, start_configuration: np.ndarray | None = None) -> Diagnosis:
+    """The diagnosis of a manifold without a collision-free sample: the obstacles its samples hit."""
+    obs, sc = colliding_obstacles(env, samples)
+    return Diagnosis("obstacle_free", start_configuration, (), obs, sc)
+
+
+# ------------------------------------------------------------------ the sufficient condition
+def last_tried(pairs: list[Pair], max_pairs: int) -> Pair | None:
+    """The last pair :func:`~ftplan.solver.planning.surface.sufficient_condition` tried (the same
+    cap and the same skipping of repeated pairs), or None when it tried none."""
+    last, key0, tried = None, None, 0
+    for p in pairs:
+        if tried >= max_pairs:
+            break
+        key = (p[1], p[2], round(p[3][0], 9), round(p[3][1], 9))
+        if key == key0:
+            continue
+        key0, tried, last = key, tried + 1, p
+    return last
+
+
+def surface_diagnosis(
+    robot: Robot, starts: np.ndarray, arcs: list[Arc], pairs: list[Pair], xp: np.ndarray, env: Environment, options: PlanOptions
+) -> Diagnosis:
+    """The diagnosis of ``no_failure_surface``: the last candidate pair built again, its rejection
+    reason, and the obstacle(s) at the least clear configuration of its straight fan (the goal
+    segment's nodes for a rejected goal segment)."""
+    pair = last_tried(pairs, options.max_pairs)
+    if pair is None:
+        return Diagnosis("sufficient")
+    L, s, a, w = pair
+    theta_s = starts[s]
+    if L < MIN_WINDOW_RAD:
+        return Diagnosis("sufficient", theta_s.copy(), rejection="window_degenerate")
+    built = node_configs(robot, arcs[a], theta_s, w, xp)
+    if built is None:
+        return Diagnosis("sufficient", theta_s.copy(), rejection="goal_segment_not_proven")
+    nodes, labels = built
+    if not np.all(np.isin(np.arange(robot.n), labels)):
+        return Diagnosis("sufficient", theta_s.copy(), rejection="hyperplane_without_node")
+    trial = SurfaceStats()
+    failure_surface(robot, theta_s, nodes, labels, xp, env, options, trial)
+    rejection = next(iter(trial.rejections), None)
+    if rejection == "goal_segment_not_proven":
+        where = nodes
+    else:
+        step = options.step_deg * DEG
+        N = max(1, int(np.ceil(np.linalg.norm(nodes - theta_s, axis=1).max() / step)))
+        t = np.linspace(0.0, 1.0, N + 1)
+        where = (theta_s + t[None, :, None] * (nodes - theta_s)[:, None, :]).reshape(-1, robot.n)
+    obs, sc = nearest_obstacles(env, where)
+    return Diagnosis("sufficient", theta_s.copy(), (), obs, sc, rejection)
+
+
+# ---------------------------------------------------------------------------- the sentence
+_WHY = {
+    "unreachable": "cannot reach the goal within the joint limits",
+    "in_collision": "reaches the goal only in collision",
+    "other_segment": "reaches another collision-free part of the goal self-motion manifold only",
+}
+
+
+def describe(d: Diagnosis) -> str:
+    """The diagnosis as a clause for the plan's reason (the same joints, values and obstacles)."""
+    parts = []
+    if d.start_configuration is not None:
+        q = "[" + ", ".join(f"{v:.4g}" for v in d.start_configuration) + "] rad"
+        lead = {"necessary": "closest start configuration ", "sufficient": "last candidate's start configuration "}
+        parts.append(lead.get(d.step, "the surface attempt's last start configuration ") + q)
+    for f in d.failed_joints:
+        parts.append(f"joint {f.joint} locked at {f.locked_value_rad:.6g} rad {_WHY[f.reason]}")
+    if d.rejection is not None:
+        parts.append(f"last candidate surface rejected: {d.rejection.replace('_', ' ')}")
+    if d.blocking_obstacles:
+        parts.append("blocking obstacle(s) " + ", ".join(str(k) for k in d.blocking_obstacles))
+    if d.self_collision:
+        parts.append("the arm's own links collide")
+    return "; ".join(parts)
+
+
+def with_diagnosis(reason: str, d: Diagnosis) -> str:
+    """``reason`` followed by the diagnosis clause (when it says anything)."""
+    clause = describe(d)
+    return f"{reason} ({clause})" if clause else reason
+
+
+def complete_diagnosis(
+    robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions, status: str, surface: Diagnosis | None
+) -> Diagnosis:
+    """The diagnosis of a complete-method answer that is not guaranteed: a manifold without a
+    collision-free sample (``necessary_condition_failed``, built again from the manifolds), or
+    ``step="complete"`` for no path at the grid's resolution, carrying the surface attempt's start
+    configuration, obstacles and rejection when ``method="auto"`` ran one (``surface``)."""
+    if status == "necessary_condition_failed":
+        ms, mg = manifolds(robot, start, goal, options.step_deg)
+        S = np.concatenate([c.samples for c in ms.components])
+        if not np.any(env.clearance(S) > 0):
+            return no_free_diagnosis(env, S)
+        return no_free_diagnosis(env, np.concatenate([c.samples for c in mg.components]))
+    if surface is None:
+        return Diagnosis("complete")
+    return Diagnosis("complete", surface.start_configuration, (), surface.blocking_obstacles, surface.self_collision, surface.rejection)
