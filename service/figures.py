@@ -133,3 +133,31 @@ def self_motion(resp: dict, fmt: str = "svg") -> bytes:
     ax.set_title("self-motion manifold (theta2-theta3) and bounding boxes")
     ax.legend(fontsize=7)
     return _render(fig, fmt)
+
+
+def ft_workspace(resp: dict, fmt: str = "svg") -> bytes:
+    """The failure-tolerant workspace on its grid (002, Sec. III-A): unreachable, reachable but
+    lost by some single locked joint, and failure tolerant (every locked joint keeps the goal).
+    Planar arms: one image; spatial arms: one panel per z slice."""
+    from matplotlib.colors import ListedColormap
+
+    reach = np.asarray(resp["reachable"], float)
+    tol = np.asarray(resp["tolerant"], float)
+    klass = reach + tol  # 0 unreachable, 1 reachable only, 2 failure tolerant
+    x, y, z = np.asarray(resp["x"]), np.asarray(resp["y"]), list(resp.get("z") or [])
+    panels = len(klass)
+    cols = min(panels, 3)
+    rows = math.ceil(panels / cols)
+    fig = Figure(figsize=(4.2 * cols, 3.9 * rows + 0.4))
+    cmap = ListedColormap(["0.92", "tab:orange", "tab:green"])
+    extent = (x.min(), x.max(), y.min(), y.max()) if len(x) > 1 and len(y) > 1 else None
+    for k in range(panels):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        ax.imshow(klass[k], origin="lower", extent=extent, aspect="equal", cmap=cmap, vmin=0, vmax=2, interpolation="nearest")
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        if z:
+            ax.set_title(f"z = {z[k]:.3g}", fontsize=9)
+    fig.suptitle("failure-tolerant workspace (green: every single locked joint still reaches the goal; "
+                 "orange: reachable, lost by some locked joint)", fontsize=8)
+    return _render(fig, fmt)

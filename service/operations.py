@@ -14,6 +14,8 @@ from ftplan.solver import control
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import STATUS_GUARANTEED, Diagnosis, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
+from ftplan.solver.planning.common import Environment
+from ftplan.solver.planning.workspace import failure_tolerant_workspace, grid_points
 from ftplan.solver.scene import AllowedPairs, load_scene_text, scene_from_moveit
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
@@ -173,7 +175,7 @@ def _shape(robot: solver.Robot, k: int, o: S.BoxObstacle | S.CylinderObstacle | 
         raise InvalidInputError(f"obstacle {k} ({o.type}): {exc.message}") from None
 
 
-def _obstacles(robot: solver.Robot, req: S.PlanRequest) -> tuple[Obstacles | Scene, AllowedPairs | None]:
+def _obstacles(robot: solver.Robot, req: S.PlanRequest | S.FTWorkspaceRequest) -> tuple[Obstacles | Scene, AllowedPairs | None]:
     """The request's obstacles: discs / balls as before when they are all circles or spheres, a
     scene otherwise or for a MoveIt scene (with its allowed collision pairs)."""
     d = robot.dim
@@ -205,6 +207,46 @@ def _obstacles(robot: solver.Robot, req: S.PlanRequest) -> tuple[Obstacles | Sce
         else:
             shapes.append(_shape(robot, k, o))
     return Scene(shapes, dim=d), None
+
+
+def failure_tolerant_workspace_op(req: S.FTWorkspaceRequest) -> S.FTWorkspaceResponse:
+    """The failure-tolerant workspace of the request's start on its grid (:mod:`ftplan.solver.planning.workspace`)."""
+    robot = build_robot(req.robot)
+    d = robot.dim
+    if (req.z_range is None) != (d == 2):
+        raise InvalidInputError("a planar arm's grid takes x_range and y_range; a spatial arm's also z_range")
+    if d == 2 and req.nz != 1:
+        raise InvalidInputError("nz is for spatial arms")
+    if (req.start is None) == (req.start_configuration is None):
+        raise InvalidInputError("give exactly one of start (a task point) and start_configuration (a joint state)")
+    start = None if req.start is None else _check_target(robot, req.start, "start")
+    theta0 = None
+    if start is not None:
+        ref = start
+    else:
+        if len(req.start_configuration or []) != robot.n:
+            raise InvalidInputError(f"start_configuration needs n = {robot.n} joint values")
+        theta0 = np.asarray(req.start_configuration, float)
+        ref = solver.kinematics(robot).task_vector(theta0[None])[0]
+    rest = np.asarray(ref[d:] if req.orientation is None else req.orientation, float)
+    ranges = [tuple(req.x_range), tuple(req.y_range)] + ([] if req.z_range is None else [tuple(req.z_range)])
+    counts = [req.nx, req.ny] + ([] if d == 2 else [req.nz])
+    axes, pts = grid_points(robot, [(float(a), float(b)) for a, b in ranges], counts, rest)
+    obstacles, allowed = _obstacles(robot, req)
+    env = Environment(robot, obstacles, allowed)
+    o = req.options
+    w = failure_tolerant_workspace(robot, pts, env, start, theta0, step_deg=o.step_deg, seeds=o.seeds, time_limit_s=o.time_limit_s)
+    shape = (req.nx, req.ny, 1 if d == 2 else req.nz)
+
+    def grid(a: np.ndarray) -> list:
+        g = np.asarray(a).reshape(shape + a.shape[1:])
+        return np.moveaxis(np.moveaxis(g, 2, 0), 2, 1).tolist()  # (nx, ny, nz, ...) -> (nz, ny, nx, ...)
+
+    return S.FTWorkspaceResponse(
+        x=axes[0].tolist(), y=axes[1].tolist(), z=[] if d == 2 else axes[2].tolist(), orientation=rest.tolist(),
+        reachable=grid(w.reachable), tolerant=grid(w.tolerant), necessary=None if w.necessary is None else grid(w.necessary),
+        per_joint=grid(w.per_joint), method=w.method, start_configurations=len(w.starts), timing_ms=w.timing_ms,
+    )
 
 
 def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
@@ -414,6 +456,7 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "failure-tolerance": (S.FailureToleranceRequest, failure_tolerance),
     "joint-constraints": (S.JointConstraintsRequest, joint_constraints),
     "workspace-map": (S.WorkspaceMapRequest, workspace_map),
+    "failure-tolerant-workspace": (S.FTWorkspaceRequest, failure_tolerant_workspace_op),
     "plan": (S.PlanRequest, plan_op),
     "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),

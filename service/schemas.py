@@ -380,6 +380,61 @@ class PlanResponse(BaseModel):
     diagnosis: DiagnosisOut | None = Field(default=None, description="why the plan is not guaranteed (null when it is)")
 
 
+# ---------------------------------------------------------------- failure-tolerant workspace
+Range = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+
+
+class FTWorkspaceOptions(_Model):
+    step_deg: StepDeg = 2.0
+    time_limit_s: Annotated[Num, Field(allow_inf_nan=False, gt=0, le=600, description="seconds")] = 60.0
+    seeds: Annotated[Int, Field(ge=1, le=64, description="random Newton seeds per locked joint (r >= 2)")] = 16
+
+
+class FTWorkspaceRequest(_Model):
+    """A grid of goal positions, each tested against 002's necessary condition from the start: does
+    every single locked joint (at its start value) still reach it, within the limits and free of the
+    obstacles?  At most 2500 points for a planar arm, 500 for a spatial one."""
+
+    robot: RobotSpec
+    start: TaskVector | None = Field(default=None, description="start task point: the union over its self-motion manifold")
+    start_configuration: Configuration | None = Field(default=None, description="start joint state, radians")
+    x_range: Range
+    y_range: Range
+    z_range: Range | None = Field(default=None, description="spatial arms only")
+    nx: Annotated[Int, Field(ge=1, le=MAX_GRID)] = 21
+    ny: Annotated[Int, Field(ge=1, le=MAX_GRID)] = 21
+    nz: Annotated[Int, Field(ge=1, le=12, description="z slices (spatial arms)")] = 1
+    orientation: Annotated[list[Finite], Field(max_length=4)] | None = Field(
+        default=None,
+        description="the goal's task entries after the position (planar pose: the angle; spatial pose: a rotation vector; "
+        "axis task: the unit tool axis); default: those of the start",
+    )
+    obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
+    moveit_scene: dict | None = Field(default=None, description="a moveit_msgs/PlanningScene instead of obstacles")
+    options: FTWorkspaceOptions = FTWorkspaceOptions()
+
+
+class FTWorkspaceResponse(BaseModel):
+    x: list[float]
+    y: list[float]
+    z: list[float] = Field(description="the z slices of a spatial arm; empty for a planar arm")
+    orientation: list[float] = Field(description="the task entries after the position used for every point")
+    reachable: list[list[list[bool]]] = Field(description="[iz][iy][ix]: a configuration reaches the point (obstacles ignored)")
+    tolerant: list[list[list[bool]]] = Field(
+        description="[iz][iy][ix]: every single locked joint still reaches it (the failure-tolerant workspace)"
+    )
+    necessary: list[list[list[bool]]] | None = Field(
+        description="[iz][iy][ix]: 002's eq. (6), one collision-free part of the goal manifold meets every failure hyperplane (r = 1 only)"
+    )
+    per_joint: list[list[list[list[bool]]]] = Field(description="[iz][iy][ix][j]: joint j locked keeps the point, from the best start")
+    method: Literal["crossings", "locked_ik"] = Field(
+        description="crossings: failure hyperplanes against the traced goal manifold (r = 1); locked_ik: locked-joint Newton "
+        "from several seeds (r >= 2; an inner estimate)"
+    )
+    start_configurations: int = Field(description="collision-free start configurations used")
+    timing_ms: float
+
+
 class PlanWorkspaceFigure(BaseModel):
     """What the workspace figure of a planar plan needs, computed in the worker (not part of the
     HTTP API: the API answers the figure itself)."""

@@ -1,4 +1,5 @@
-"""Analysis of one arm: failure tolerance k_fm, self-motion manifolds, workspace maps, joint constraints (000)."""
+"""Analysis of one arm: failure tolerance k_fm, self-motion manifolds, workspace maps, joint constraints (000),
+the failure-tolerant workspace of a start (002)."""
 
 from __future__ import annotations
 
@@ -35,3 +36,10 @@ async def workspace_map(req: S.WorkspaceMapRequest, request: Request, solver: So
              summary="Joint constraints for critical task points (000, Sec. III)")
 async def joint_constraints(req: S.JointConstraintsRequest, solver: SolverDep):
     return json_response(await solver.run("joint-constraints", req))
+
+
+@router.post("/failure-tolerant-workspace", operation_id="compute_failure_tolerant_workspace", response_model=S.FTWorkspaceResponse,
+             summary="Where a goal satisfies 002's necessary condition from a start (every single locked joint still reaches it)",
+             responses={200: IMAGE_CONTENT})
+async def failure_tolerant_workspace(req: S.FTWorkspaceRequest, request: Request, solver: SolverDep):
+    return await json_or_figure(request, await solver.run("failure-tolerant-workspace", req), figures.ft_workspace)
