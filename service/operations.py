@@ -6,6 +6,7 @@ The command line and the HTTP app both call these, so they cannot drift apart.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -15,6 +16,7 @@ from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import STATUS_GUARANTEED, Diagnosis, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
 from ftplan.solver.planning.common import Environment
+from ftplan.solver.planning.locations import rank_locations
 from ftplan.solver.planning.workspace import failure_tolerant_workspace, grid_points
 from ftplan.solver.scene import AllowedPairs, load_scene_text, scene_from_moveit
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
@@ -175,7 +177,9 @@ def _shape(robot: solver.Robot, k: int, o: S.BoxObstacle | S.CylinderObstacle | 
         raise InvalidInputError(f"obstacle {k} ({o.type}): {exc.message}") from None
 
 
-def _obstacles(robot: solver.Robot, req: S.PlanRequest | S.FTWorkspaceRequest) -> tuple[Obstacles | Scene, AllowedPairs | None]:
+def _obstacles(
+    robot: solver.Robot, req: S.PlanRequest | S.FTWorkspaceRequest | S.TaskLocationsRequest
+) -> tuple[Obstacles | Scene, AllowedPairs | None]:
     """The request's obstacles: discs / balls as before when they are all circles or spheres, a
     scene otherwise or for a MoveIt scene (with its allowed collision pairs)."""
     d = robot.dim
@@ -246,6 +250,30 @@ def failure_tolerant_workspace_op(req: S.FTWorkspaceRequest) -> S.FTWorkspaceRes
         x=axes[0].tolist(), y=axes[1].tolist(), z=[] if d == 2 else axes[2].tolist(), orientation=rest.tolist(),
         reachable=grid(w.reachable), tolerant=grid(w.tolerant), necessary=None if w.necessary is None else grid(w.necessary),
         per_joint=grid(w.per_joint), method=w.method, start_configurations=len(w.starts), timing_ms=w.timing_ms,
+    )
+
+
+def rank_task_locations_op(req: S.TaskLocationsRequest) -> S.TaskLocationsResponse:
+    """The request's candidates ranked by failure tolerance (:func:`ftplan.solver.planning.locations.rank_locations`)."""
+    t0 = time.perf_counter()
+    robot = build_robot(req.robot)
+    if req.start is not None and req.start_configuration is not None:
+        raise InvalidInputError("give at most one of start (a task point) and start_configuration (a joint state)")
+    pts = np.array([_check_target(robot, p, f"candidate {k}") for k, p in enumerate(req.candidates)])
+    start = None if req.start is None else _check_target(robot, req.start, "start")
+    theta0 = None
+    if req.start_configuration is not None:
+        if len(req.start_configuration) != robot.n:
+            raise InvalidInputError(f"start_configuration needs n = {robot.n} joint values")
+        theta0 = np.asarray(req.start_configuration, float)
+    obstacles, allowed = _obstacles(robot, req)
+    o = req.options
+    ranked = rank_locations(robot, pts, Environment(robot, obstacles, allowed), start, theta0, step_deg=o.step_deg,
+                            ik_samples=req.ik_samples, time_limit_s=o.time_limit_s)
+    return S.TaskLocationsResponse(
+        ranking=[S.RankedLocationOut(index=r.index, reachable=r.reachable, best_k_fm=r.best_k_fm, worst_k_fm=r.worst_k_fm,
+                                     samples=r.samples, tolerant=r.tolerant) for r in ranked],
+        timing_ms=(time.perf_counter() - t0) * 1e3,
     )
 
 
@@ -457,6 +485,7 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "joint-constraints": (S.JointConstraintsRequest, joint_constraints),
     "workspace-map": (S.WorkspaceMapRequest, workspace_map),
     "failure-tolerant-workspace": (S.FTWorkspaceRequest, failure_tolerant_workspace_op),
+    "rank-task-locations": (S.TaskLocationsRequest, rank_task_locations_op),
     "plan": (S.PlanRequest, plan_op),
     "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),

@@ -435,6 +435,38 @@ class FTWorkspaceResponse(BaseModel):
     timing_ms: float
 
 
+# ------------------------------------------------------------------- task location ranking
+class TaskLocationsRequest(_Model):
+    """Candidate goal locations to rank by failure tolerance (000, Sec. III), optionally from a start."""
+
+    robot: RobotSpec
+    candidates: Annotated[list[TaskVector], Field(min_length=1, max_length=MAX_TASK_POINTS)]
+    start: TaskVector | None = Field(
+        default=None, description="optional start task point: candidates in its failure-tolerant workspace rank first"
+    )
+    start_configuration: Configuration | None = Field(default=None, description="optional start joint state (radians), instead of start")
+    obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
+    moveit_scene: dict | None = None
+    options: FTWorkspaceOptions = FTWorkspaceOptions()
+    ik_samples: Annotated[Int, Field(ge=8, le=2048, description="inverse-kinematics samples of a pre-image for r > 2")] = 256
+
+
+class RankedLocationOut(BaseModel):
+    index: int = Field(description="index of the candidate in the request")
+    reachable: bool
+    best_k_fm: float | None = Field(description="best k_fm over the candidate's pre-image samples (000, eq. 5)")
+    worst_k_fm: float | None
+    samples: int = Field(description="pre-image configurations evaluated (the traced manifold; r > 2: IK samples)")
+    tolerant: bool | None = Field(description="inside the start's failure-tolerant workspace (null without a start)")
+
+
+class TaskLocationsResponse(BaseModel):
+    ranking: list[RankedLocationOut] = Field(
+        description="best first: reachable, then inside the start's failure-tolerant workspace, then by best k_fm"
+    )
+    timing_ms: float
+
+
 class PlanWorkspaceFigure(BaseModel):
     """What the workspace figure of a planar plan needs, computed in the worker (not part of the
     HTTP API: the API answers the figure itself)."""

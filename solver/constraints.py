@@ -31,7 +31,7 @@ from .bounds import BoundingBox, as_arcs, intersect, manifold_boxes, union
 from .cache import SlotView, robot_cache
 from .errors import InvalidInputError, UnreachableTargetError
 from .kinematics import kinematics
-from .manifolds import SelfMotion, self_motion
+from .manifolds import SelfMotion, ik_solutions, self_motion
 from .measures import failure_tolerance
 from .robots import Robot
 from .units import TWO_PI
@@ -253,12 +253,30 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
     )
 
 
-def rank_task_locations(robot: Robot, candidates: np.ndarray, step_deg: float = 2.0) -> list[tuple[int, float, float]]:
+def preimage_samples(robot: Robot, x: np.ndarray, step_deg: float = 2.0, ik_samples: int = 256, seed: int = 0) -> np.ndarray:
+    """Configurations reaching the task point x within the limits: the traced self-motion manifold
+    (r = 1, 2: every component, step ``step_deg`` [deg]) or, for r > 2 where no tracing exists,
+    ``ik_samples`` multi-start inverse-kinematics solutions (a sample of the pre-image, not all of
+    it).  Raises :class:`UnreachableTargetError` when none is found."""
+    if robot.r in (1, 2):
+        sm = self_motion(robot, x, step_deg=step_deg)
+        return np.concatenate([c.samples for c in sm.components])
+    sols = ik_solutions(robot, x, count=ik_samples, seed=seed)
+    if not len(sols):
+        raise UnreachableTargetError(f"target {np.asarray(x).tolist()} has no inverse-kinematics solution within the joint limits "
+                                     f"({ik_samples} multi-start Newton seeds failed)", target=np.asarray(x).tolist())
+    return sols
+
+
+def rank_task_locations(
+    robot: Robot, candidates: np.ndarray, step_deg: float = 2.0, ik_samples: int = 256
+) -> list[tuple[int, float, float]]:
     """Candidate task locations sorted by failure tolerance: ``(index, best k_fm, worst k_fm)``,
-    best first (000, Sec. III: critical tasks go where ``k_fm`` over the manifold is high)."""
+    best first (000, Sec. III: critical tasks go where ``k_fm`` over the manifold is high), over
+    :func:`preimage_samples` (planar and spatial arms; r > 2: multi-start IK samples).  Raises
+    :class:`UnreachableTargetError` for a candidate without a configuration."""
     out = []
     for k, x in enumerate(np.atleast_2d(candidates)):
-        sm = self_motion(robot, x, step_deg=step_deg)
-        kf = failure_tolerance(robot, np.concatenate([c.samples for c in sm.components])).k_fm
+        kf = failure_tolerance(robot, preimage_samples(robot, x, step_deg, ik_samples)).k_fm
         out.append((k, float(kf.max()), float(kf.min())))
     return sorted(out, key=lambda r: -r[1])

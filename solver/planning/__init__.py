@@ -39,6 +39,7 @@ from .diagnosis import complete_diagnosis, with_diagnosis
 from .grid import Grid, Transversal
 from .pipeline import plan_surface
 from .recovery import recover_complete, recover_on_surface
+from .reposition import maybe_reposition, recover_on_self_motion, split_failure
 from .steps import Pair, minimal_windows, necessary_condition, obstacle_free_parts
 from .surface import failure_surface
 from .types import (
@@ -58,6 +59,7 @@ from .types import (
     PlanOptions,
     PlanStats,
     Recovery,
+    Reposition,
     Status,
     Surface,
     SurfaceStats,
@@ -97,6 +99,7 @@ def plan(
     (the same request gives the same plan, unless the time budget stops it) and is remembered for
     :func:`cached_plan`."""
     options = options or PlanOptions()
+    deadline = time.perf_counter() + options.time_limit_s
     if robot.r != 1:
         raise InvalidInputError(f"failure-tolerant planning needs one degree of redundancy; this robot has r = {robot.r}")
     env = Environment(robot, obstacles, allowed)
@@ -120,6 +123,8 @@ def plan(
             result.reason = with_diagnosis(result.reason, result.diagnosis)
     else:
         result = _plan_surface_then_complete(robot, start, goal, env, options, theta0)
+        if theta0 is not None:
+            result = maybe_reposition(result, start, theta0, options, deadline)
     _remember(_key(robot, start, goal, env, options, theta0), result)
     return result
 
@@ -184,6 +189,11 @@ def recovery_path(plan: Plan, joint: int, at: float | None = None, configuration
     A service that keeps no state re-plans before every recovery; plans are deterministic, so the
     re-plan (:func:`cached_plan`, usually a cache hit) gives the same path as the plan answer."""
     try:
+        if plan.reposition is not None and plan.reposition.applied and plan.reposition.plan is not None:
+            on_self_motion, q = split_failure(plan, at, configuration)
+            if on_self_motion:
+                return recover_on_self_motion(plan, joint, q)
+            return recover_on_surface(plan.reposition.plan, joint, configuration=q)
         if plan.complete is not None:
             return recover_complete(plan, joint, at=at, configuration=configuration)
         return recover_on_surface(plan, joint, at=at, configuration=configuration)
@@ -298,6 +308,7 @@ __all__ = [
     "PlanOptions",
     "PlanStats",
     "Recovery",
+    "Reposition",
     "Status",
     "Surface",
     "SurfaceStats",

@@ -295,6 +295,31 @@ class Plan:
     complete: CompleteData | None = field(repr=False, default=None)
     #: why a plan that is not guaranteed is not (None for a guaranteed plan)
     diagnosis: Diagnosis | None = None
+    #: the repositioning self-motion: suggested (a plan from a start configuration whose necessary
+    #: condition fails), or ``applied`` (the path's first segment, :mod:`ftplan.solver.planning.reposition`)
+    reposition: Reposition | None = None
+
+
+@dataclass
+class Reposition:
+    """A suggested self-motion from the given start configuration: ``path`` (R, n) along ``M_s``
+    from ``theta_0`` to ``configuration`` (in ``theta_0``'s chart), ``guaranteed_from_there``: a
+    plan from ``configuration`` is guaranteed (``plan``, None when not tried), ``covered``: a
+    failure during the self-motion is proven recoverable (``runs[j]``: the goal run G of joint j,
+    ordered by increasing ``theta_j``), ``applied``: the plan includes the self-motion."""
+
+    path: np.ndarray
+    configuration: np.ndarray
+    guaranteed_from_there: bool
+    covered: bool
+    plan: Plan | None
+    runs: list[np.ndarray]
+    applied: bool = False
+
+    @property
+    def length_rad(self) -> float:
+        """Joint-space length of the self-motion [rad]."""
+        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum())
 
 
 @dataclass

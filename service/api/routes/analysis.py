@@ -43,3 +43,9 @@ async def joint_constraints(req: S.JointConstraintsRequest, solver: SolverDep):
              responses={200: IMAGE_CONTENT})
 async def failure_tolerant_workspace(req: S.FTWorkspaceRequest, request: Request, solver: SolverDep):
     return await json_or_figure(request, await solver.run("failure-tolerant-workspace", req), figures.ft_workspace)
+
+
+@router.post("/task-locations/rank", operation_id="rank_task_locations", response_model=S.TaskLocationsResponse,
+             summary="Candidate goal locations ranked by failure tolerance (000, Sec. III), optionally from a start")
+async def rank_task_locations(req: S.TaskLocationsRequest, solver: SolverDep):
+    return json_response(await solver.run("rank-task-locations", req))
