@@ -288,7 +288,7 @@ def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
     o = req.options
     opts = PlanOptions(
         step_deg=o.step_deg, time_limit_s=o.time_limit_s, include_surface=o.include_surface, max_pairs=o.max_pairs,
-        method=o.method, resolution_deg=o.resolution_deg,
+        method=o.method, resolution_deg=o.resolution_deg, reposition=o.reposition,
     )
     planner = cached_plan if reuse else plan
     obstacles, allowed = _obstacles(robot, req)
@@ -320,6 +320,11 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
         stats=p.stats.to_dict(),
         timings_ms=p.timings_ms,
         diagnosis=_diagnosis_out(p.diagnosis),
+        reposition=None if p.reposition is None else S.RepositionOut(
+            configuration=p.reposition.configuration.tolist(), self_motion=_rows(p.reposition.path),
+            length_rad=p.reposition.length_rad, guaranteed_from_there=p.reposition.guaranteed_from_there,
+            self_motion_covered=p.reposition.covered, applied=p.reposition.applied,
+        ),
     )
 
 

@@ -306,6 +306,11 @@ class PlanOptionsModel(_Model):
         "auto: the surface first, the complete search when no surface is found although the necessary condition holds",
     )
     resolution_deg: Annotated[Num, Field(allow_inf_nan=False, ge=1.5, le=10.0, description="grid of the complete search, degrees")] = 2.0
+    reposition: bool = Field(
+        default=False,
+        description="from a start_configuration whose necessary condition fails: plan through the suggested self-motion when "
+        "every failure during it is proven recoverable (the path's first segment)",
+    )
 
 
 class PlanRequest(_Model):
@@ -365,6 +370,18 @@ class DiagnosisOut(BaseModel):
     rejection: str | None = Field(description="step sufficient: why the last candidate surface was rejected")
 
 
+class RepositionOut(BaseModel):
+    """A self-motion along the start self-motion manifold (the tool keeps its task) to a configuration where 002's
+    necessary condition holds."""
+
+    configuration: list[float] = Field(description="radians: where the self-motion ends")
+    self_motion: list[list[float]] = Field(description="radians: the self-motion from the given start configuration")
+    length_rad: float = Field(description="joint-space length of the self-motion, radians")
+    guaranteed_from_there: bool = Field(description="a guaranteed plan exists from the configuration")
+    self_motion_covered: bool = Field(description="every single locked-joint failure during the self-motion is proven recoverable")
+    applied: bool = Field(description="the plan's path starts with this self-motion (option reposition)")
+
+
 class PlanResponse(BaseModel):
     status: Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
     method: Literal["surface", "complete"] = Field(description="the method that produced this answer")
@@ -378,6 +395,9 @@ class PlanResponse(BaseModel):
     stats: dict
     timings_ms: dict[str, float]
     diagnosis: DiagnosisOut | None = Field(default=None, description="why the plan is not guaranteed (null when it is)")
+    reposition: RepositionOut | None = Field(
+        default=None, description="from a start_configuration: the suggested (or, with option reposition, applied) self-motion"
+    )
 
 
 # ---------------------------------------------------------------- failure-tolerant workspace

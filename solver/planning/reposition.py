@@ -145,9 +145,22 @@ def _bilinear(P: np.ndarray, s: float, t: float) -> np.ndarray:
     return (1 - t) * ((1 - s) * P[:, 0] + s * P[:, 1]) + t * ((1 - s) * P[:, 2] + s * P[:, 3])
 
 
-def patches_free(robot: Robot, patches: np.ndarray, env: Environment) -> bool:
-    """Every bilinear patch (M, 4, n) proven collision-free by the box lemma, with subdivision."""
-    todo = patches
+def split_rulings(patches: np.ndarray, step: float) -> np.ndarray:
+    """The patches cut along the rulings (t) into pieces no longer than ``step`` [rad]."""
+    out = []
+    for P in patches:
+        m = max(1, math.ceil(float(max(np.linalg.norm(P[2] - P[0]), np.linalg.norm(P[3] - P[1]))) / step))
+        t = np.linspace(0.0, 1.0, m + 1)
+        near, far = P[None, :2] * (1 - t[:, None, None]), P[None, 2:] * t[:, None, None]
+        edge = near + far  # (m+1, 2, n): the cross-sections at t
+        out.append(np.concatenate([edge[:-1], edge[1:]], axis=1))
+    return np.concatenate(out) if out else patches
+
+
+def patches_free(robot: Robot, patches: np.ndarray, env: Environment, step: float) -> bool:
+    """Every bilinear patch (M, 4, n) proven collision-free by the box lemma, cut along the rulings
+    into pieces of ``step`` [rad] first, then subdivided at the midpoints."""
+    todo = split_rulings(patches, step)
     used = 0
     for _ in range(_PATCH_DEPTH + 1):
         if not len(todo):
@@ -171,7 +184,9 @@ def patches_free(robot: Robot, patches: np.ndarray, env: Environment) -> bool:
     return not len(todo)
 
 
-def cover_joint(robot: Robot, R: np.ndarray, arcs: list[Arc], xp: np.ndarray, env: Environment, j: int) -> np.ndarray | None:
+def cover_joint(
+    robot: Robot, R: np.ndarray, arcs: list[Arc], xp: np.ndarray, env: Environment, j: int, step: float
+) -> np.ndarray | None:
     """A goal run G (ordered by increasing ``theta_j``) whose ruled surface to R is proven free,
     with its chords' corrections (module docstring), or None."""
     lo, hi = float(R[:, j].min()), float(R[:, j].max())
@@ -198,16 +213,16 @@ def cover_joint(robot: Robot, R: np.ndarray, arcs: list[Arc], xp: np.ndarray, en
         G = G[max(a, 0) : b + 1]
         if len(G) >= 2 and not np.all(chords_free(robot, G[:-1], G[1:], xp, env)):
             continue
-        if patches_free(robot, _patches(R, G, j), env):
+        if patches_free(robot, _patches(R, G, j), env, step):
             return G
     return None
 
 
-def cover(robot: Robot, R: np.ndarray, arcs: list[Arc], xp: np.ndarray, env: Environment) -> list[np.ndarray] | None:
+def cover(robot: Robot, R: np.ndarray, arcs: list[Arc], xp: np.ndarray, env: Environment, step: float) -> list[np.ndarray] | None:
     """The goal runs of every joint (:func:`cover_joint`), or None when some joint is not covered."""
     runs = []
     for j in range(robot.n):
-        G = cover_joint(robot, R, arcs, xp, env, j)
+        G = cover_joint(robot, R, arcs, xp, env, j, step)
         if G is None:
             return None
         runs.append(G)
@@ -239,7 +254,7 @@ def suggest(
             rep = Reposition(R, R[-1].copy(), False, False, None, [])
             return first or rep
         ok = inner.status == STATUS_GUARANTEED
-        runs = cover(robot, R, arcs, mg.xp, env) if ok and coverable else None
+        runs = cover(robot, R, arcs, mg.xp, env, options.step_deg * DEG) if ok and coverable else None
         rep = Reposition(R, R[-1].copy(), ok, runs is not None, inner, runs or [])
         if ok and runs is not None:
             return rep
