@@ -160,4 +160,5 @@ def ft_workspace(resp: dict, fmt: str = "svg") -> bytes:
             ax.set_title(f"z = {z[k]:.3g}", fontsize=9)
     fig.suptitle("failure-tolerant workspace (green: every single locked joint still reaches the goal; "
                  "orange: reachable, lost by some locked joint)", fontsize=8)
+    fig.subplots_adjust(wspace=0.3, hspace=0.3)
     return _render(fig, fmt)

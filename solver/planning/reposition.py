@@ -21,11 +21,18 @@ which lies in the convex hull, hence in the bounding box, of the corners.  Each 
 collision-free by the box lemma of :mod:`ftplan.solver.planning.common`, subdividing it at
 ``s, t = 1/2`` (exact bilinear corners) where the lemma does not yet hold.  When this holds for
 every joint, and the plan from ``theta_s'`` is guaranteed (its failure surface covers every failure
-after R), the whole path R + plan is failure tolerant.  Angles in radians.
+after R), the whole path R + plan is failure tolerant.
+
+A failure at ``theta_0`` itself is a failure during R: when some joint's hyperplane at ``theta_0``
+meets no collision-free part of ``M_g`` (diagnosis ``unreachable`` or ``in_collision``), no
+repositioning can be covered, and the suggestion only says where a guaranteed plan would start.
+The certificate is conservative (straight rulings only): a self-motion it does not prove is
+suggested but never planned through.  Angles in radians.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -245,7 +252,7 @@ def suggest(
     cands = candidates(robot, _walks(robot, start, theta0, options.step_deg), arcs, env)
     if not cands:
         return None
-    inner_opts = PlanOptions(**{**options.__dict__, "reposition": False, "method": "surface"})
+    inner_opts = dataclasses.replace(options, reposition=False, method="surface")
     first: Reposition | None = None
     for R in cands:
         try:
