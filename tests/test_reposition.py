@@ -9,6 +9,7 @@ planner: forward kinematics and disc distances written here, on the dense paths 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -29,12 +30,17 @@ CASES = [
 RADIUS = 20.0
 
 
+@dataclass(frozen=True)
+class Case:
+    q0: np.ndarray
+    goal: np.ndarray
+    centres: np.ndarray
+
+
 @pytest.fixture(params=range(len(CASES)), ids=["one-disc", "two-discs"])
-def case(request):
-    global Q0, GOAL, CENTRES
+def case(request) -> Case:
     q0, goal, centres = CASES[request.param]
-    Q0, GOAL, CENTRES = np.array(q0), np.array(goal), np.array(centres)
-    return request.param
+    return Case(np.array(q0), np.array(goal), np.array(centres))
 
 
 def fk(q: np.ndarray) -> np.ndarray:
@@ -44,57 +50,57 @@ def fk(q: np.ndarray) -> np.ndarray:
     return np.concatenate([np.zeros((len(a), 1, 2)), np.cumsum(steps, axis=1)], axis=1)
 
 
-def disc_clearance(q: np.ndarray) -> np.ndarray:
+def disc_clearance(q: np.ndarray, centres: np.ndarray) -> np.ndarray:
     """(K,) over the discs: distance from the disc centre to the nearest link minus the radius."""
     P = fk(q)
     A, B = P[:, :-1], P[:, 1:]
     out = np.full(len(P), np.inf)
-    for c in CENTRES:
+    for c in centres:
         u = np.clip(np.einsum("kld,kld->kl", c - A, B - A) / np.einsum("kld,kld->kl", B - A, B - A), 0, 1)
         out = np.minimum(out, np.linalg.norm(A + u[..., None] * (B - A) - c, axis=2).min(axis=1) - RADIUS)
     return out
 
 
-def obstacles() -> Obstacles:
-    return Obstacles(CENTRES, np.full(len(CENTRES), RADIUS))
+def obstacles(case: Case) -> Obstacles:
+    return Obstacles(case.centres, np.full(len(case.centres), RADIUS))
 
 
 def test_the_start_fails_and_the_suggestion_holds(case):
-    p = plan(ARM, None, GOAL, obstacles(), PlanOptions(method="surface"), start_configuration=Q0)
+    p = plan(ARM, None, case.goal, obstacles(case), PlanOptions(method="surface"), start_configuration=case.q0)
     assert p.status == "necessary_condition_failed"
     assert p.diagnosis is not None and p.diagnosis.failed_joints
     assert all(f.reason == "other_segment" for f in p.diagnosis.failed_joints)
     rep = p.reposition
     assert rep is not None and rep.guaranteed_from_there and rep.covered and not rep.applied
-    start_point = fk(Q0)[0, -1]
+    start_point = fk(case.q0)[0, -1]
     np.testing.assert_allclose(fk(rep.path)[:, -1], np.broadcast_to(start_point, (len(rep.path), 2)), atol=1e-6)  # a self-motion
-    assert np.all(disc_clearance(rep.path) > 0)
+    assert np.all(disc_clearance(rep.path, case.centres) > 0)
     assert "suggestion: reposition by self-motion" in p.reason
 
 
-def _check_recovery(rec, joint: int, failure_point: np.ndarray) -> None:
+def _check_recovery(case: Case, rec, joint: int, failure_point: np.ndarray) -> None:
     path = np.asarray(rec.path, dtype=float)
     np.testing.assert_allclose(path[0], failure_point, atol=1e-9)
     assert np.all(path[:, joint] == path[0, joint])  # the joint stays locked
-    np.testing.assert_allclose(fk(path[-1:])[0, -1], GOAL, atol=1e-5)  # at the goal
-    assert np.all(disc_clearance(path) > 0)
+    np.testing.assert_allclose(fk(path[-1:])[0, -1], case.goal, atol=1e-5)  # at the goal
+    assert np.all(disc_clearance(path, case.centres) > 0)
     if len(path) > 1:
         assert np.max(np.linalg.norm(np.diff(path, axis=0), axis=1)) <= math.radians(2.0) + 1e-9  # dense
 
 
 def test_the_repositioned_plan_recovers_from_every_failure(case):
-    p = plan(ARM, None, GOAL, obstacles(), PlanOptions(method="surface", reposition=True), start_configuration=Q0)
+    p = plan(ARM, None, case.goal, obstacles(case), PlanOptions(method="surface", reposition=True), start_configuration=case.q0)
     assert p.status == "guaranteed" and p.reposition is not None and p.reposition.applied
     R = p.reposition.path
     np.testing.assert_allclose(p.path[: len(R)], R)
-    np.testing.assert_allclose(p.path[0], Q0)
-    assert np.all(disc_clearance(p.path) > 0)
-    np.testing.assert_allclose(fk(p.path[-1:])[0, -1], GOAL, atol=1e-6)
+    np.testing.assert_allclose(p.path[0], case.q0)
+    assert np.all(disc_clearance(p.path, case.centres) > 0)
+    np.testing.assert_allclose(fk(p.path[-1:])[0, -1], case.goal, atol=1e-6)
     # failures during the self-motion: its vertices and midpoints, and the arc-length fractions on it
     points = list(R) + [0.5 * (a + b) for a, b in zip(R[:-1], R[1:])]
     for j in range(3):
         for q in points:
-            _check_recovery(recovery_path(p, j, configuration=q), j, q)
+            _check_recovery(case, recovery_path(p, j, configuration=q), j, q)
     seg = np.linalg.norm(np.diff(p.path, axis=0), axis=1)
     share = seg[: len(R) - 1].sum() / seg.sum()
     for j in range(3):
@@ -103,12 +109,12 @@ def test_the_repositioned_plan_recovers_from_every_failure(case):
             cum = np.concatenate([[0], np.cumsum(seg)])
             i = min(int(np.searchsorted(cum, at * seg.sum(), side="right")) - 1, len(seg) - 1)
             u = 0.0 if seg[i] == 0 else (at * seg.sum() - cum[i]) / seg[i]
-            _check_recovery(rec, j, p.path[i] + u * (p.path[i + 1] - p.path[i]))
+            _check_recovery(case, rec, j, p.path[i] + u * (p.path[i + 1] - p.path[i]))
 
 
 def test_the_service_answers_and_recovers_during_the_self_motion(case):
-    body = {"robot": {"preset": "planar3-100"}, "start_configuration": Q0.tolist(), "goal": GOAL.tolist(),
-            "obstacles": [{"type": "circle", "center": c.tolist(), "radius": RADIUS} for c in CENTRES], "options": {"method": "surface"}}
+    body = {"robot": {"preset": "planar3-100"}, "start_configuration": case.q0.tolist(), "goal": case.goal.tolist(),
+            "obstacles": [{"type": "circle", "center": c.tolist(), "radius": RADIUS} for c in case.centres], "options": {"method": "surface"}}
     resp = operations.plan_op(S.PlanRequest.model_validate(body))
     assert resp.status == "necessary_condition_failed" and resp.reposition is not None
     assert resp.reposition.guaranteed_from_there and resp.reposition.self_motion_covered and not resp.reposition.applied
@@ -117,7 +123,7 @@ def test_the_service_answers_and_recovers_during_the_self_motion(case):
     assert resp.status == "guaranteed" and resp.reposition is not None and resp.reposition.applied
     mid = (0.5 * (np.array(resp.reposition.self_motion[0]) + np.array(resp.reposition.self_motion[1]))).tolist()
     rec = operations.recovery_op(S.RecoveryRequest.model_validate(body | {"failure": {"joint": 1, "configuration": mid}}))
-    _check_recovery(rec, 1, np.array(mid))
+    _check_recovery(case, rec, 1, np.array(mid))
 
 
 def test_no_reposition_is_offered_when_the_start_itself_loses_the_goal():
