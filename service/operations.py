@@ -6,6 +6,7 @@ The command line and the HTTP app both call these, so they cannot drift apart.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -15,7 +16,10 @@ from ftplan.solver.cells import generate_cell
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.kinematics import kinematics, rotation_vector_to_matrix
-from ftplan.solver.planning import STATUS_GUARANTEED, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
+from ftplan.solver.planning import STATUS_GUARANTEED, Diagnosis, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
+from ftplan.solver.planning.common import Environment
+from ftplan.solver.planning.locations import rank_locations
+from ftplan.solver.planning.workspace import failure_tolerant_workspace, grid_points
 from ftplan.solver.scene import AllowedPairs, load_scene_text, scene_from_moveit
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
@@ -175,7 +179,9 @@ def _shape(robot: solver.Robot, k: int, o: S.BoxObstacle | S.CylinderObstacle | 
         raise InvalidInputError(f"obstacle {k} ({o.type}): {exc.message}") from None
 
 
-def _obstacles(robot: solver.Robot, req: S.PlanRequest) -> tuple[Obstacles | Scene, AllowedPairs | None]:
+def _obstacles(
+    robot: solver.Robot, req: S.PlanRequest | S.FTWorkspaceRequest | S.TaskLocationsRequest
+) -> tuple[Obstacles | Scene, AllowedPairs | None]:
     """The request's obstacles: discs / balls as before when they are all circles or spheres, a
     scene otherwise or for a MoveIt scene (with its allowed collision pairs)."""
     d = robot.dim
@@ -209,6 +215,70 @@ def _obstacles(robot: solver.Robot, req: S.PlanRequest) -> tuple[Obstacles | Sce
     return Scene(shapes, dim=d), None
 
 
+def failure_tolerant_workspace_op(req: S.FTWorkspaceRequest) -> S.FTWorkspaceResponse:
+    """The failure-tolerant workspace of the request's start on its grid (:mod:`ftplan.solver.planning.workspace`)."""
+    robot = build_robot(req.robot)
+    d = robot.dim
+    if (req.z_range is None) != (d == 2):
+        raise InvalidInputError("a planar arm's grid takes x_range and y_range; a spatial arm's also z_range")
+    if d == 2 and req.nz != 1:
+        raise InvalidInputError("nz is for spatial arms")
+    if (req.start is None) == (req.start_configuration is None):
+        raise InvalidInputError("give exactly one of start (a task point) and start_configuration (a joint state)")
+    start = None if req.start is None else _check_target(robot, req.start, "start")
+    theta0 = None
+    if start is not None:
+        ref = start
+    else:
+        if len(req.start_configuration or []) != robot.n:
+            raise InvalidInputError(f"start_configuration needs n = {robot.n} joint values")
+        theta0 = np.asarray(req.start_configuration, float)
+        ref = solver.kinematics(robot).task_vector(theta0[None])[0]
+    rest = np.asarray(ref[d:] if req.orientation is None else req.orientation, float)
+    ranges = [tuple(req.x_range), tuple(req.y_range)] + ([] if req.z_range is None else [tuple(req.z_range)])
+    counts = [req.nx, req.ny] + ([] if d == 2 else [req.nz])
+    axes, pts = grid_points(robot, [(float(a), float(b)) for a, b in ranges], counts, rest)
+    obstacles, allowed = _obstacles(robot, req)
+    env = Environment(robot, obstacles, allowed)
+    o = req.options
+    w = failure_tolerant_workspace(robot, pts, env, start, theta0, step_deg=o.step_deg, seeds=o.seeds, time_limit_s=o.time_limit_s)
+    shape = (req.nx, req.ny, 1 if d == 2 else req.nz)
+
+    def grid(a: np.ndarray) -> list:
+        g = np.asarray(a).reshape(shape + a.shape[1:])
+        return np.moveaxis(np.moveaxis(g, 2, 0), 2, 1).tolist()  # (nx, ny, nz, ...) -> (nz, ny, nx, ...)
+
+    return S.FTWorkspaceResponse(
+        x=axes[0].tolist(), y=axes[1].tolist(), z=[] if d == 2 else axes[2].tolist(), orientation=rest.tolist(),
+        reachable=grid(w.reachable), tolerant=grid(w.tolerant), necessary=None if w.necessary is None else grid(w.necessary),
+        per_joint=grid(w.per_joint), method=w.method, start_configurations=len(w.starts), timing_ms=w.timing_ms,
+    )
+
+
+def rank_task_locations_op(req: S.TaskLocationsRequest) -> S.TaskLocationsResponse:
+    """The request's candidates ranked by failure tolerance (:func:`ftplan.solver.planning.locations.rank_locations`)."""
+    t0 = time.perf_counter()
+    robot = build_robot(req.robot)
+    if req.start is not None and req.start_configuration is not None:
+        raise InvalidInputError("give at most one of start (a task point) and start_configuration (a joint state)")
+    pts = np.array([_check_target(robot, p, f"candidate {k}") for k, p in enumerate(req.candidates)])
+    start = None if req.start is None else _check_target(robot, req.start, "start")
+    theta0 = None
+    if req.start_configuration is not None:
+        if len(req.start_configuration) != robot.n:
+            raise InvalidInputError(f"start_configuration needs n = {robot.n} joint values")
+        theta0 = np.asarray(req.start_configuration, float)
+    obstacles, allowed = _obstacles(robot, req)
+    o = req.options
+    ranked = rank_locations(robot, pts, Environment(robot, obstacles, allowed), start, theta0, step_deg=o.step_deg,
+                            ik_samples=req.ik_samples, time_limit_s=o.time_limit_s)
+    return S.TaskLocationsResponse(
+        ranking=[S.RankedLocationOut(index=r.index, reachable=r.reachable, best_k_fm=r.best_k_fm, worst_k_fm=r.worst_k_fm,
+                                     samples=r.samples, tolerant=r.tolerant) for r in ranked],
+        timing_ms=(time.perf_counter() - t0) * 1e3,
+    )
+
+
 def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
     """The plan of a request; ``reuse``: answer from the solver's cache of recent plans when the
     same request was planned before (:func:`ftplan.solver.planning.cached_plan`)."""
@@ -220,7 +290,7 @@ def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
     o = req.options
     opts = PlanOptions(
         step_deg=o.step_deg, time_limit_s=o.time_limit_s, include_surface=o.include_surface, max_pairs=o.max_pairs,
-        method=o.method, resolution_deg=o.resolution_deg,
+        method=o.method, resolution_deg=o.resolution_deg, reposition=o.reposition,
     )
     planner = cached_plan if reuse else plan
     obstacles, allowed = _obstacles(robot, req)
@@ -251,6 +321,25 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
         surface=surface,
         stats=p.stats.to_dict(),
         timings_ms=p.timings_ms,
+        diagnosis=_diagnosis_out(p.diagnosis),
+        reposition=None if p.reposition is None else S.RepositionOut(
+            configuration=p.reposition.configuration.tolist(), self_motion=_rows(p.reposition.path),
+            length_rad=p.reposition.length_rad, guaranteed_from_there=p.reposition.guaranteed_from_there,
+            self_motion_covered=p.reposition.covered, applied=p.reposition.applied,
+        ),
+    )
+
+
+def _diagnosis_out(d: Diagnosis | None) -> S.DiagnosisOut | None:
+    if d is None:
+        return None
+    return S.DiagnosisOut(
+        step=d.step,
+        start_configuration=None if d.start_configuration is None else d.start_configuration.tolist(),
+        failed_joints=[S.FailedJointOut(joint=f.joint, locked_value_rad=f.locked_value_rad, reason=f.reason) for f in d.failed_joints],
+        blocking_obstacles=list(d.blocking_obstacles),
+        self_collision=d.self_collision,
+        rejection=d.rejection,
     )
 
 
@@ -474,6 +563,8 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "failure-tolerance": (S.FailureToleranceRequest, failure_tolerance),
     "joint-constraints": (S.JointConstraintsRequest, joint_constraints),
     "workspace-map": (S.WorkspaceMapRequest, workspace_map),
+    "failure-tolerant-workspace": (S.FTWorkspaceRequest, failure_tolerant_workspace_op),
+    "rank-task-locations": (S.TaskLocationsRequest, rank_task_locations_op),
     "plan": (S.PlanRequest, plan_op),
     "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),

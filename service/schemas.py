@@ -306,6 +306,11 @@ class PlanOptionsModel(_Model):
         "auto: the surface first, the complete search when no surface is found although the necessary condition holds",
     )
     resolution_deg: Annotated[Num, Field(allow_inf_nan=False, ge=1.5, le=10.0, description="grid of the complete search, degrees")] = 2.0
+    reposition: bool = Field(
+        default=False,
+        description="from a start_configuration whose necessary condition fails: plan through the suggested self-motion when "
+        "every failure during it is proven recoverable (the path's first segment)",
+    )
 
 
 class PlanRequest(_Model):
@@ -332,6 +337,51 @@ class SurfaceOut(BaseModel):
     nominal: int
 
 
+class FailedJointOut(BaseModel):
+    """A single locked-joint failure that loses the goal from the diagnosed start configuration."""
+
+    joint: int = Field(description="0-based index of the joint")
+    locked_value_rad: float = Field(description="the joint's value in the diagnosed start configuration, radians")
+    reason: Literal["unreachable", "in_collision", "other_segment"] = Field(
+        description="unreachable: the failure hyperplane meets no part of the goal self-motion manifold within the joint "
+        "limits; in_collision: only parts in collision; other_segment: only collision-free parts other than the one the "
+        "other hyperplanes meet (002, eq. (6))"
+    )
+
+
+class DiagnosisOut(BaseModel):
+    """Why the plan is not guaranteed, in fields (the ``reason`` sentence says the same)."""
+
+    step: Literal["obstacle_free", "necessary", "sufficient", "complete"] = Field(
+        description="where the planner stopped: obstacle_free (a self-motion manifold without a collision-free configuration), "
+        "necessary (002's necessary condition), sufficient (no failure surface proven), complete (no path at the grid resolution)"
+    )
+    start_configuration: list[float] | None = Field(
+        description="radians: the start configuration that came closest to the necessary condition (step necessary) or of the "
+        "last candidate surface (sufficient; complete: of the surface attempt)"
+    )
+    failed_joints: list[FailedJointOut] = Field(description="the single joint failures that lose the goal from that configuration")
+    blocking_obstacles: list[int] = Field(
+        description="indices of the obstacles (of the request's obstacles or MoveIt scene primitives) that block: those hit by "
+        "the manifold's samples or at the crossings of in_collision joints, or the nearest at the least clear configuration "
+        "of the last candidate surface"
+    )
+    self_collision: bool = Field(description="the arm's own links collide there")
+    rejection: str | None = Field(description="step sufficient: why the last candidate surface was rejected")
+
+
+class RepositionOut(BaseModel):
+    """A self-motion along the start self-motion manifold (the tool keeps its task) to a configuration where 002's
+    necessary condition holds."""
+
+    configuration: list[float] = Field(description="radians: where the self-motion ends")
+    self_motion: list[list[float]] = Field(description="radians: the self-motion from the given start configuration")
+    length_rad: float = Field(description="joint-space length of the self-motion, radians")
+    guaranteed_from_there: bool = Field(description="a guaranteed plan exists from the configuration")
+    self_motion_covered: bool = Field(description="every single locked-joint failure during the self-motion is proven recoverable")
+    applied: bool = Field(description="the plan's path starts with this self-motion (option reposition)")
+
+
 class PlanResponse(BaseModel):
     status: Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
     method: Literal["surface", "complete"] = Field(description="the method that produced this answer")
@@ -344,6 +394,97 @@ class PlanResponse(BaseModel):
     surface: SurfaceOut | None
     stats: dict
     timings_ms: dict[str, float]
+    diagnosis: DiagnosisOut | None = Field(default=None, description="why the plan is not guaranteed (null when it is)")
+    reposition: RepositionOut | None = Field(
+        default=None, description="from a start_configuration: the suggested (or, with option reposition, applied) self-motion"
+    )
+
+
+# ---------------------------------------------------------------- failure-tolerant workspace
+Range = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+
+
+class FTWorkspaceOptions(_Model):
+    step_deg: StepDeg = 2.0
+    time_limit_s: Annotated[Num, Field(allow_inf_nan=False, gt=0, le=600, description="seconds")] = 60.0
+    seeds: Annotated[Int, Field(ge=1, le=64, description="random Newton seeds per locked joint (r >= 2)")] = 16
+
+
+class FTWorkspaceRequest(_Model):
+    """A grid of goal positions, each tested against 002's necessary condition from the start: does
+    every single locked joint (at its start value) still reach it, within the limits and free of the
+    obstacles?  At most 2500 points for a planar arm, 500 for a spatial one."""
+
+    robot: RobotSpec
+    start: TaskVector | None = Field(default=None, description="start task point: the union over its self-motion manifold")
+    start_configuration: Configuration | None = Field(default=None, description="start joint state, radians")
+    x_range: Range
+    y_range: Range
+    z_range: Range | None = Field(default=None, description="spatial arms only")
+    nx: Annotated[Int, Field(ge=1, le=MAX_GRID)] = 21
+    ny: Annotated[Int, Field(ge=1, le=MAX_GRID)] = 21
+    nz: Annotated[Int, Field(ge=1, le=12, description="z slices (spatial arms)")] = 1
+    orientation: Annotated[list[Finite], Field(max_length=4)] | None = Field(
+        default=None,
+        description="the goal's task entries after the position (planar pose: the angle; spatial pose: a rotation vector; "
+        "axis task: the unit tool axis); default: those of the start",
+    )
+    obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
+    moveit_scene: dict | None = Field(default=None, description="a moveit_msgs/PlanningScene instead of obstacles")
+    options: FTWorkspaceOptions = FTWorkspaceOptions()
+
+
+class FTWorkspaceResponse(BaseModel):
+    x: list[float]
+    y: list[float]
+    z: list[float] = Field(description="the z slices of a spatial arm; empty for a planar arm")
+    orientation: list[float] = Field(description="the task entries after the position used for every point")
+    reachable: list[list[list[bool]]] = Field(description="[iz][iy][ix]: a configuration reaches the point (obstacles ignored)")
+    tolerant: list[list[list[bool]]] = Field(
+        description="[iz][iy][ix]: every single locked joint still reaches it (the failure-tolerant workspace)"
+    )
+    necessary: list[list[list[bool]]] | None = Field(
+        description="[iz][iy][ix]: 002's eq. (6), one collision-free part of the goal manifold meets every failure hyperplane (r = 1 only)"
+    )
+    per_joint: list[list[list[list[bool]]]] = Field(description="[iz][iy][ix][j]: joint j locked keeps the point, from the best start")
+    method: Literal["crossings", "locked_ik"] = Field(
+        description="crossings: failure hyperplanes against the traced goal manifold (r = 1); locked_ik: locked-joint Newton "
+        "from several seeds (r >= 2; an inner estimate)"
+    )
+    start_configurations: int = Field(description="collision-free start configurations used")
+    timing_ms: float
+
+
+# ------------------------------------------------------------------- task location ranking
+class TaskLocationsRequest(_Model):
+    """Candidate goal locations to rank by failure tolerance (000, Sec. III), optionally from a start."""
+
+    robot: RobotSpec
+    candidates: Annotated[list[TaskVector], Field(min_length=1, max_length=MAX_TASK_POINTS)]
+    start: TaskVector | None = Field(
+        default=None, description="optional start task point: candidates in its failure-tolerant workspace rank first"
+    )
+    start_configuration: Configuration | None = Field(default=None, description="optional start joint state (radians), instead of start")
+    obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
+    moveit_scene: dict | None = None
+    options: FTWorkspaceOptions = FTWorkspaceOptions()
+    ik_samples: Annotated[Int, Field(ge=8, le=2048, description="inverse-kinematics samples of a pre-image for r > 2")] = 256
+
+
+class RankedLocationOut(BaseModel):
+    index: int = Field(description="index of the candidate in the request")
+    reachable: bool
+    best_k_fm: float | None = Field(description="best k_fm over the candidate's pre-image samples (000, eq. 5)")
+    worst_k_fm: float | None
+    samples: int = Field(description="pre-image configurations evaluated (the traced manifold; r > 2: IK samples)")
+    tolerant: bool | None = Field(description="inside the start's failure-tolerant workspace (null without a start)")
+
+
+class TaskLocationsResponse(BaseModel):
+    ranking: list[RankedLocationOut] = Field(
+        description="best first: reachable, then inside the start's failure-tolerant workspace, then by best k_fm"
+    )
+    timing_ms: float
 
 
 class PlanWorkspaceFigure(BaseModel):

@@ -36,6 +36,7 @@ from ..errors import TimeBudgetExceededError
 from ..robots import Robot
 from . import complete
 from .common import Environment
+from .diagnosis import complete_diagnosis, with_diagnosis
 from .grid import link_margins, make_grid
 from .infeasible import certify_infeasible
 from .pipeline import plan_surface
@@ -112,7 +113,12 @@ def plan_auto(robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environmen
         if cert is None:
             return None
         cp.stats.infeasibility = cert
-        return dataclasses.replace(cp, reason=cert.reason)
+        return diagnosed(dataclasses.replace(cp, reason=cert.reason))
+
+    def diagnosed(cp: Plan) -> Plan:
+        # the complete answer's diagnosis, with the surface attempt's start, obstacles and rejection
+        d = complete_diagnosis(robot, start, goal, env, options, cp.status, surface_answer.diagnosis if surface_answer else None)
+        return dataclasses.replace(cp, diagnosis=d, reason=with_diagnosis(cp.reason, d))
 
     res = float(options.resolution_deg)
     tc = time.perf_counter()
@@ -152,7 +158,7 @@ def plan_auto(robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environmen
             skipped = True
             break
     stop = "budget" if skipped else ""
-    return dataclasses.replace(best, reason=best.reason + "; " + _undecided(robot, best, seen, stop, surface_stop))
+    return diagnosed(dataclasses.replace(best, reason=best.reason + "; " + _undecided(robot, best, seen, stop, surface_stop)))
 
 
 def _undecided(robot: Robot, best: Plan, seen: float, stop: str, surface_stop: TimeBudgetExceededError | None) -> str:
