@@ -15,9 +15,10 @@ and self-collision is the distance of one link's surface points to the other lin
 primitives (both ways), for link pairs that are neither parent and child nor disabled in the
 SRDF.  A primitive whose bounding sphere is clear is skipped (distances are 1-Lipschitz).
 
-The goals are short moves: the pose of the cell's start configuration plus a joint offset of
-0.15 rad (from the full pose task's pick goals the necessary condition fails, see
-``benchmarks/bench_panda_cells.py``).
+The cases are those where ``benchmarks/bench_panda_cells.py`` found the planner guaranteeing: the
+one pick goal (of 80) that passes the necessary condition, from the start task point, and a short
+move (the pose of the cell's start configuration after a joint move of 0.15 rad) from the start
+configuration (from the configuration itself no pick goal meets the necessary condition).
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ DENSE_STEP = math.radians(0.2)
 FINGER_FRACTIONS = (0.0, 0.5, 1.0)
 SHORT_MOVE = 0.15
 OPTIONS = PlanOptions(time_limit_s=60.0, method="surface")
-#: (cell kind, seed, plan from the start configuration?) where the planner guarantees the short move
-CASES = [("table", 1, True), ("bin", 2, False)]
+#: (cell kind, seed, goal: "short" or the index of a cell goal, plan from the start configuration?)
+CASES = [("table", 1, "short", True), ("table", 4, 3, False)]
 
 
 # ------------------------------------------------------------------ the URDF and SRDF, read here
@@ -307,11 +308,11 @@ def _check_recovery(rec, p, j: int, s: float, goal: np.ndarray, scene) -> None:
     assert np.allclose(T[:3, :3], Rotation.from_rotvec(goal[3:]).as_matrix(), atol=1e-6)
 
 
-@pytest.mark.parametrize(("kind", "seed", "from_configuration"), CASES)
-def test_panda_cell_plan_recovers_from_every_failure(kind, seed, from_configuration):
+@pytest.mark.parametrize(("kind", "seed", "which", "from_configuration"), CASES)
+def test_panda_cell_plan_recovers_from_every_failure(kind, seed, which, from_configuration):
     robot = preset("panda")
-    cell = generate_cell(robot, kind, seed, goals=1)
-    goal = short_goal(cell.start_configuration, seed)
+    cell = generate_cell(robot, kind, seed, goals=4)
+    goal = short_goal(cell.start_configuration, seed) if which == "short" else cell.goals[which]
     if from_configuration:
         p = plan(robot, None, goal, cell.scene, OPTIONS, start_configuration=cell.start_configuration)
     else:
