@@ -3,7 +3,13 @@
 - :func:`plan_workspace` — the arm among its obstacles, start and goal, the nominal path as a
   sweep of arm poses;
 - :func:`plan_joint_space` — joint space in 3-D: the goal segment, theta_s, its failure planes, the
-  failure surface S (fan of paths) and a recovery path;
+  failure surface S (fan of paths) and recovery paths;
+- :func:`plan_spatial` — a spatial arm in 3-D: the links drawn from the collision model (capsule
+  cores as lines as wide as the capsules, spheres as dots), the obstacles as wireframes, the arm at
+  poses along the nominal path with the tool's path, and each recovery (its last pose and tool
+  path; the locked joints named in the title);
+- :func:`plan_recovery` — the figure of a recovery answer: :func:`plan_spatial` for spatial arms,
+  :func:`plan_joint_space` for planar ones;
 - :func:`workspace_map` — the best k_fm over each point's self-motion manifold;
 - :func:`self_motion` — the self-motion curves projected on theta2-theta3 with their bounding boxes
   (the analogue of Fig. 2 of 000).
@@ -23,6 +29,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
 MEDIA = {"image/svg+xml": "svg", "image/png": "png"}
+_RECOVERY_COLORS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 
 
 def _render(fig: Figure, fmt: str) -> bytes:
@@ -58,9 +65,9 @@ def plan_workspace(figure: dict, obstacles: list[dict], start, goal, fmt: str = 
     return _render(fig, fmt)
 
 
-def plan_joint_space(plan: dict, recovery: dict | None = None, fmt: str = "svg") -> bytes:
+def plan_joint_space(plan: dict, recovery: dict | list[dict] | None = None, fmt: str = "svg") -> bytes:
     """Joint space (first three joints, degrees): goal segment, theta_s and its failure planes,
-    the surface's fan of paths, the nominal path and a recovery path."""
+    the surface's fan of paths, the nominal path and the recovery path(s)."""
     fig = Figure(figsize=(7, 6))
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     deg = 180 / math.pi
@@ -90,9 +97,10 @@ def plan_joint_space(plan: dict, recovery: dict | None = None, fmt: str = "svg")
             XYZ: list[Any] = [None, None, None]
             XYZ[i], XYZ[others[0]], XYZ[others[1]] = C, A, B
             ax.plot_surface(*XYZ, color=color, alpha=0.12)
-    if recovery:
-        r = np.asarray(recovery["path"], float) * deg
-        ax.plot(r[:, 0], r[:, 1], r[:, 2], color="tab:red", lw=2, label=f"recovery (joint {recovery['locked_joint']} locked)")
+    for k, rec in enumerate([recovery] if isinstance(recovery, dict) else recovery or []):
+        r = np.asarray(rec["path"], float) * deg
+        ax.plot(r[:, 0], r[:, 1], r[:, 2], color=_RECOVERY_COLORS[k % len(_RECOVERY_COLORS)], lw=2,
+                label=f"recovery (joint {rec['locked_joint']} locked)")
     ax.set_xlabel("theta1 [deg]")
     ax.set_ylabel("theta2 [deg]")
     ax.set_zlabel("theta3 [deg]")
@@ -133,3 +141,125 @@ def self_motion(resp: dict, fmt: str = "svg") -> bytes:
     ax.set_title("self-motion manifold (theta2-theta3) and bounding boxes")
     ax.legend(fontsize=7)
     return _render(fig, fmt)
+
+
+# ------------------------------------------------------------------ spatial arms
+def _rotation(quaternion) -> np.ndarray:
+    """The rotation matrix of a unit quaternion (x, y, z, w); identity for None."""
+    if quaternion is None:
+        return np.eye(3)
+    x, y, z, w = np.asarray(quaternion, float) / np.linalg.norm(quaternion)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def obstacle_lines(o: dict) -> list[np.ndarray]:
+    """Wireframe polylines (k, 3) of a sphere, box, cylinder or capsule obstacle."""
+    c = np.asarray(o["center"], float)
+    R = _rotation(o.get("orientation"))
+    t = np.linspace(0, 2 * math.pi, 33)
+    ring = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)
+    if o["type"] == "sphere":
+        r = o["radius"]
+        return [c + r * ring[:, perm] for perm in ([0, 1, 2], [0, 2, 1], [2, 0, 1])]
+    if o["type"] == "box":
+        h = np.asarray(o["half_extents"], float)
+        lines = []
+        for axis in range(3):
+            others = [i for i in range(3) if i != axis]
+            for sa in (-1, 1):
+                for sb in (-1, 1):
+                    a, b = np.zeros(3), np.zeros(3)
+                    a[axis], b[axis] = -h[axis], h[axis]
+                    a[others[0]] = b[others[0]] = sa * h[others[0]]
+                    a[others[1]] = b[others[1]] = sb * h[others[1]]
+                    lines.append(c + np.stack([a, b]) @ R.T)
+        return lines
+    r, half = o["radius"], o["length"] / 2
+    lines = [c + (r * ring + [0, 0, z]) @ R.T for z in (-half, half)]
+    for a in np.linspace(0, 2 * math.pi, 8, endpoint=False):
+        p = r * np.array([math.cos(a), math.sin(a), 0.0])
+        if o["type"] == "capsule":  # a meridian over both hemispheres and the side
+            u = np.linspace(0, math.pi / 2, 9)
+            top = np.stack([p[0] * np.cos(u), p[1] * np.cos(u), half + r * np.sin(u)], axis=1)
+            bottom = top[::-1] * [1, 1, -1]
+            lines.append(c + np.concatenate([bottom, top]) @ R.T)
+        else:
+            lines.append(c + np.stack([p + [0, 0, -half], p + [0, 0, half]]) @ R.T)
+    return lines
+
+
+def _draw_arm(ax: Any, segments: np.ndarray, radii: np.ndarray, points_per_unit: float, color, alpha: float) -> None:
+    """The collision model's capsules: cores as lines as wide as the capsules, spheres as dots."""
+    for (a, b), r in zip(segments, radii):
+        width = max(0.5, 2 * r * points_per_unit)
+        if np.linalg.norm(b - a) < 1e-9:
+            ax.scatter(*a, s=width**2, color=color, alpha=alpha, edgecolors="none", depthshade=False)
+        else:
+            ax.plot(*np.stack([a, b]).T, lw=width, color=color, alpha=alpha, solid_capstyle="round")
+
+
+def plan_spatial(figure: dict, fmt: str = "svg") -> bytes:
+    """A spatial plan in 3-D (``figure`` is a ``PlanFigure`` with its ``spatial`` scene): the
+    obstacles, the arm at poses along the nominal path (fading in from the start), the tool's path,
+    and for each recovery its last pose and tool path; the title gives the status and the locked
+    joints (radians)."""
+    scene, plan = figure["spatial"], figure["plan"]
+    fig = Figure(figsize=(7, 6.5))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    ax.computed_zorder = False  # drawing order: obstacles, arm, then the tool paths on top
+    radii = np.asarray(scene["radii"], float)
+    lines = [ln for o in scene["obstacles"] for ln in obstacle_lines(o)]
+    poses = [np.asarray(p, float).reshape(-1, 2, 3) for p in scene["nominal"]["poses"]]
+    sweeps = [(np.asarray(r["poses"], float).reshape(-1, len(radii), 2, 3), np.asarray(r["tool_path"], float).reshape(-1, 3))
+              for r in scene["recoveries"]]
+    pts = [np.zeros((1, 3))] + lines + [p.reshape(-1, 3) for p in poses] + [s.reshape(-1, 3) for s, _ in sweeps]
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(0), allp.max(0)
+    mid, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1e-6) * 1.05
+    points_per_unit = 72 * 2.7 / (2 * half)  # the projected 3-D box spans about 2.7 inches of the figure
+    for ln in lines:
+        ax.plot(*ln.T, color="tab:red", lw=0.7, alpha=0.7)
+    for k, seg in enumerate(poses):
+        alpha = 0.08 + 0.3 * k / max(len(poses) - 1, 1)
+        _draw_arm(ax, seg, radii, points_per_unit, (0.1, 0.3, 0.8), alpha)
+    tool = np.asarray(scene["nominal"]["tool_path"], float).reshape(-1, 3)
+    if len(tool):
+        ax.plot(*tool.T, color="tab:blue", lw=1.5, label="nominal tool path")
+        ax.scatter(*tool[0], color="tab:green", s=40, label="start", depthshade=False)
+        ax.scatter(*tool[-1], marker="*", color="tab:orange", s=90, label="goal", depthshade=False)
+    names = scene["joint_names"]
+    locked = []
+    for k, ((segs, tp), rec) in enumerate(zip(sweeps, figure.get("recoveries", []))):
+        color = _RECOVERY_COLORS[k % len(_RECOVERY_COLORS)]
+        j = rec["locked_joint"]
+        name = names[j] if j < len(names) else f"joint {j}"
+        if len(segs):
+            _draw_arm(ax, segs[-1], radii, points_per_unit, color, 0.3)
+        if len(tp):
+            ax.plot(*tp.T, color=color, lw=1.5, ls="--", label=f"recovery, joint {j} ({name}) locked")
+        locked.append(f"joint {j} ({name}) locked at {rec['locked_value']:.4g} rad")
+    ax.set_xlim(mid[0] - half, mid[0] + half)
+    ax.set_ylim(mid[1] - half, mid[1] + half)
+    ax.set_zlim(mid[2] - half, mid[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+    title = str(plan.get("status", ""))
+    if locked:
+        title += "; recovery: " + "; ".join(locked[:3]) + (f" (+{len(locked) - 3} more)" if len(locked) > 3 else "")
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc="upper left", fontsize=7)
+    return _render(fig, fmt)
+
+
+def plan_recovery(figure: dict, fmt: str = "svg") -> bytes:
+    """The figure of a recovery answer (a ``PlanFigure``): 3-D workspace for spatial arms, joint
+    space with the failure surface and the recovery paths for planar arms."""
+    if figure.get("spatial"):
+        return plan_spatial(figure, fmt)
+    return plan_joint_space(figure["plan"], figure.get("recoveries", []), fmt)

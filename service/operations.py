@@ -20,6 +20,7 @@ from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scen
 from pydantic import BaseModel
 
 from . import schemas as S
+from .figure_data import obstacles_out, spatial_scene
 
 
 def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
@@ -229,8 +230,12 @@ def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
 
 def plan_op(req: S.PlanRequest) -> S.PlanResponse:
     _, p = _plan(req)
+    return _plan_out(p, req.options.include_surface)
+
+
+def _plan_out(p: Plan, include_surface: bool) -> S.PlanResponse:
     surface = None
-    if req.options.include_surface and p.surface is not None:
+    if include_surface and p.surface is not None:
         surface = S.SurfaceOut(
             paths=p.surface.vertices.tolist(),
             straight=p.surface.straight.tolist(),
@@ -253,13 +258,15 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
     )
 
 
-def plan_workspace_figure_op(req: S.PlanRequest) -> S.PlanWorkspaceFigure:
-    """The plan and the arm's joint points along its path, for the workspace figure (planar arms)."""
-    robot = build_robot(req.robot)
-    if robot.dim != 2:
-        raise InvalidInputError("no figure for this request: the workspace view is drawn for planar arms; use view=joint_space")
-    resp = plan_op(req)
-    path = np.asarray(resp.path, dtype=float).reshape(-1, robot.n)
+def plan_workspace_figure_op(req: S.PlanRequest) -> S.PlanWorkspaceFigure | S.PlanFigure:
+    """The plan and the arm along its path, for the workspace figure: joint points of planar arms
+    (:class:`S.PlanWorkspaceFigure`), the collision model's capsules and the obstacles for spatial
+    ones (:class:`S.PlanFigure` with its ``spatial`` scene)."""
+    robot, p = _plan(req)
+    resp = _plan_out(p, req.options.include_surface)
+    if robot.dim == 3:
+        return S.PlanFigure(plan=resp, spatial=spatial_scene(robot, p.environment.obstacles, p.path, []))
+    path = np.asarray(p.path, dtype=float).reshape(-1, robot.n)
     points = solver.joint_points(robot, path) if len(path) else np.zeros((0, robot.n + 1, 2))
     idx = np.unique(np.linspace(0, len(path) - 1, min(len(path), 12)).round().astype(int))
     return S.PlanWorkspaceFigure(
@@ -282,45 +289,42 @@ def _recovery_out(rec: Recovery) -> S.RecoveryResponse:
     return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)
 
 
+def _recoveries(req: S.RecoveryRequest) -> tuple[solver.Robot, Plan, list[Recovery]]:
+    """The plan of the request and the recoveries of its failure or failures, in order."""
+    if (req.failure is None) == (req.failures is None):
+        raise InvalidInputError("give exactly one of failure and failures")
+    robot, p = _plan(req, reuse=True)
+    asked = [req.failure] if req.failure is not None else (req.failures or [])
+    what = ["failure"] if req.failure is not None else [f"failures[{k}]" for k in range(len(asked))]
+    failures = [_failure(robot, f, w) for f, w in zip(asked, what)]
+    if p.status != STATUS_GUARANTEED:
+        raise NotGuaranteedError(f"no recovery: the plan is not guaranteed ({p.status}: {p.reason})", status=p.status)
+    if req.failure is not None:
+        joint, where = failures[0]
+        if isinstance(where, np.ndarray):
+            return robot, p, [recovery_path(p, joint, configuration=where)]
+        return robot, p, [recovery_path(p, joint, at=where)]
+    return robot, p, recovery_paths(p, failures)
+
+
 def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse | S.RecoveriesResponse:
     """The recovery of a failure (``failure``), or of each of several (``failures``, answered
     ``{"recoveries": [...]}`` in order), on the plan of the request.  Stateless: the plan is
     re-planned on every call; plans are deterministic, so this is the plan the plan operation
     answered, and the solver's cache of recent plans makes the re-plan cheap (nothing per-robot is
     rebuilt either: the compiled kinematics are cached per robot)."""
-    if (req.failure is None) == (req.failures is None):
-        raise InvalidInputError("give exactly one of failure and failures")
-    robot, p = _plan(req, reuse=True)
+    _, _, recs = _recoveries(req)
     if req.failure is not None:
-        joint, where = _failure(robot, req.failure, "failure")
-    else:
-        failures = [_failure(robot, f, f"failures[{k}]") for k, f in enumerate(req.failures or [])]
-    if p.status != STATUS_GUARANTEED:
-        raise NotGuaranteedError(f"no recovery: the plan is not guaranteed ({p.status}: {p.reason})", status=p.status)
-    if req.failure is not None:
-        if isinstance(where, np.ndarray):
-            rec = recovery_path(p, joint, configuration=where)
-        else:
-            rec = recovery_path(p, joint, at=where)
-        return _recovery_out(rec)
-    return S.RecoveriesResponse(recoveries=[_recovery_out(r) for r in recovery_paths(p, failures)])
+        return _recovery_out(recs[0])
+    return S.RecoveriesResponse(recoveries=[_recovery_out(r) for r in recs])
 
 
-def _obstacles_out(scene: Scene) -> list[S.CircleObstacle | S.SphereObstacle | S.BoxObstacle | S.CylinderObstacle | S.CapsuleObstacle]:
-    """A scene of spheres, boxes and cylinders as API obstacles, in order."""
-    out: list[S.CircleObstacle | S.SphereObstacle | S.BoxObstacle | S.CylinderObstacle | S.CapsuleObstacle] = []
-    for shape in scene.shapes:
-        if isinstance(shape, Box):
-            out.append(S.BoxObstacle(type="box", center=shape.center.tolist(), half_extents=shape.half_extents.tolist(),
-                                     orientation=shape.orientation.tolist()))
-        elif isinstance(shape, Cylinder):
-            out.append(S.CylinderObstacle(type="cylinder", center=shape.center.tolist(), radius=shape.radius, length=shape.length,
-                                          orientation=shape.orientation.tolist()))
-        elif isinstance(shape, Sphere):
-            out.append(S.SphereObstacle(type="sphere", center=shape.center.tolist(), radius=shape.radius))
-        else:  # pragma: no cover - MoveIt scenes and generated cells hold boxes, spheres and cylinders only
-            raise InvalidInputError(f"unexpected shape {type(shape).__name__} in a scene")
-    return out
+def recovery_figure_op(req: S.RecoveryRequest) -> S.PlanFigure:
+    """The plan and its recoveries for the recovery figure: with the 3-D scene of a spatial arm;
+    for a planar arm with the failure surface (the joint-space figure draws it)."""
+    robot, p, recs = _recoveries(req)
+    spatial = None if robot.dim != 3 else spatial_scene(robot, p.environment.obstacles, p.path, [r.path for r in recs])
+    return S.PlanFigure(plan=_plan_out(p, robot.dim != 3), recoveries=[_recovery_out(r) for r in recs], spatial=spatial)
 
 
 def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
@@ -328,7 +332,7 @@ def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
     :func:`ftplan.solver.scene.load_scene_text`), with the object id of each, the allowed collision
     pairs and the frame (``ftplan scene``)."""
     scene, allowed = load_scene_text(text)
-    out = _obstacles_out(scene)
+    out = obstacles_out(scene)
     return S.SceneObstaclesResponse(
         obstacles=out, names=list(scene.names), allowed_collisions=[list(p) for p in sorted(allowed)], frame=scene.frame
     )
@@ -339,7 +343,7 @@ def cell_op(req: S.CellRequest) -> S.CellResponse:
     robot = build_robot(req.robot)
     cell = generate_cell(robot, req.kind, req.seed, req.goals)
     return S.CellResponse(
-        kind=cell.kind, seed=cell.seed, description=cell.description, obstacles=_obstacles_out(cell.scene),
+        kind=cell.kind, seed=cell.seed, description=cell.description, obstacles=obstacles_out(cell.scene),
         names=list(cell.scene.names), start_configuration=cell.start_configuration.tolist(),
         goal_configurations=_rows(cell.goal_configurations), goals=_rows(cell.goals),
     )
@@ -421,6 +425,7 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "plan": (S.PlanRequest, plan_op),
     "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),
+    "recovery-figure": (S.RecoveryRequest, recovery_figure_op),
     "trajectory": (S.TrajectoryRequest, trajectory_op),
     "cell": (S.CellRequest, cell_op),
 }

@@ -27,10 +27,13 @@ async def create_plan(req: S.PlanRequest, request: Request, solver: SolverDep, v
         if not req.options.include_surface:
             req = req.model_copy(update={"options": req.options.model_copy(update={"include_surface": True})})
         return await figure_response(media, lambda plan, fmt: figures.plan_joint_space(plan, None, fmt), await solver.run("plan", req))
-    # the workspace view draws circles; other shapes and MoveIt scenes are not drawn
+    # planar arms: the workspace view draws circles (other shapes and MoveIt scenes are not drawn);
+    # spatial arms: the 3-D figure draws the collision model and every obstacle
     obstacles = [o.model_dump() for o in req.obstacles if isinstance(o, S.CircleObstacle)]
 
     def draw(figure: dict, fmt: str) -> bytes:
+        if figure.get("spatial"):
+            return figures.plan_spatial(figure, fmt)
         tips = figure["tip_path"]
         start = req.start if req.start is not None else (tips[0] if tips else [float("nan")] * 2)
         return figures.plan_workspace(figure, obstacles, start, req.goal, fmt)
@@ -39,6 +42,10 @@ async def create_plan(req: S.PlanRequest, request: Request, solver: SolverDep, v
 
 
 @router.post("/plans/recovery", operation_id="create_recovery", response_model=S.RecoveryResponse | S.RecoveriesResponse,
-             summary="The recovery path after a locked-joint failure on the nominal path", responses=responses(409))
-async def create_recovery(req: S.RecoveryRequest, solver: SolverDep):
-    return json_response(await solver.run("recovery", req))
+             summary="The recovery path after a locked-joint failure on the nominal path", responses={**responses(409), 200: IMAGE_CONTENT})
+async def create_recovery(req: S.RecoveryRequest, request: Request, solver: SolverDep):
+    media = wants_image(request)
+    if media is None:
+        return json_response(await solver.run("recovery", req))
+    # spatial arms: the 3-D workspace with the recoveries; planar arms: joint space with the surface
+    return await figure_response(media, figures.plan_recovery, await solver.run("recovery-figure", req))
