@@ -14,7 +14,7 @@ from ftplan.solver import control
 from ftplan.solver.cells import generate_cell
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
-from ftplan.solver.planning import STATUS_GUARANTEED, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
+from ftplan.solver.planning import STATUS_GUARANTEED, Environment, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
 from ftplan.solver.scene import AllowedPairs, load_scene_text, scene_from_moveit
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
@@ -363,7 +363,23 @@ def trajectory_steps_bound(n_points: int, dt: float, failure: bool) -> int:
     return math.ceil(duration / dt)
 
 
+def _self_clearance(robot: solver.Robot, Q: np.ndarray, times: np.ndarray) -> tuple[float, float] | None:
+    """(smallest self-collision clearance [length], its time [s]) over the trajectory's
+    configurations Q: ``min over the collision model's checked pairs of dist - r_a - r_b``
+    (:meth:`Environment.self_clearance`); None for an arm without self-collision pairs."""
+    env = Environment(robot, Obstacles.empty(robot.dim))
+    if not len(env.pairs) or not len(Q):
+        return None
+    c = env.self_clearance(robot.collision_segments(Q))
+    k = int(np.argmin(c))
+    return float(c[k]), float(times[k])
+
+
 def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
+    """The simulated trajectory (:func:`ftplan.solver.control.trajectory`).  The controller keeps
+    the joints inside the constraints and knows no obstacles: the trajectory is not checked
+    against any scene, and self-collision is reported (``self_clearance``, a note when it is
+    ``<= 0``), not avoided."""
     steps = trajectory_steps_bound(len(req.task_points), req.dt, req.failure is not None)
     if steps > S.MAX_TRAJECTORY_STEPS:
         raise InvalidInputError(
@@ -389,6 +405,10 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
         robot, pts, cons, np.array(req.start_configuration, float), dt=req.dt, max_joint_speed=req.max_joint_speed,
         failure=failure, max_time_per_segment=SEGMENT_TIME_S,
     )
+    self_gap, notes = _self_clearance(robot, tr.configurations, tr.times), list(tr.notes)
+    if self_gap is not None and self_gap[0] <= 0:
+        notes.append(f"the arm's collision model touches itself at t = {self_gap[1]:.3f} s (self_clearance {self_gap[0]:.4g}); "
+                     "the controller does not avoid self-collision")
     return S.TrajectoryResponse(
         times=tr.times.tolist(),
         configurations=_rows(tr.configurations),
@@ -401,7 +421,8 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
         locked_joint=tr.locked_joint,
         locked_value=tr.locked_value,
         lock_time=tr.lock_time,
-        notes=list(tr.notes),
+        notes=notes,
+        self_clearance=None if self_gap is None else self_gap[0],
         timing_qp_us=S.QPTimings(median=_opt(tr.median_solve_us), max=_opt(tr.max_solve_us)),
         timing_ms=tr.timing_ms,
     )

@@ -455,6 +455,10 @@ class TrajectoryFailure(_Model):
 
 
 class TrajectoryRequest(_Model):
+    """A simulated motion through critical task points inside joint constraints (000).  It carries
+    no obstacles: the trajectory is not checked against a scene (see ``self_clearance`` in the
+    response for the arm's own links)."""
+
     robot: RobotSpec
     task_points: Annotated[list[TaskVector], Field(min_length=1, max_length=MAX_TASK_POINTS)]
     constraints: Annotated[list[JointLimit], Field(max_length=MAX_JOINTS)] | None = Field(
@@ -477,6 +481,10 @@ class QPTimings(BaseModel):
 
 
 class TrajectoryResponse(BaseModel):
+    """The simulated motion.  The controller keeps the joints inside the constraints and knows no
+    obstacles: the trajectory is NOT checked against any scene (a request carries none), and the
+    arm's self-collision is reported in ``self_clearance``, not avoided."""
+
     times: list[float]
     configurations: list[list[float]]
     positions: list[list[float]]
@@ -489,6 +497,12 @@ class TrajectoryResponse(BaseModel):
     locked_value: float | None
     lock_time: float | None
     notes: list[str]
+    self_clearance: float | None = Field(
+        default=None,
+        description="smallest self-collision clearance of the collision model over the trajectory (dist - r_a - r_b over its "
+                    "checked link pairs, robot length unit; <= 0: the links touch, and a note says when); null for arms "
+                    "without self-collision pairs. Obstacles are not checked.",
+    )
     timing_qp_us: QPTimings = Field(description="QP solve times (a timing: differs between identical requests, as timing_ms)")
     timing_ms: float
 
