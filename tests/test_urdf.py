@@ -497,6 +497,33 @@ def test_xarm7_loads():
     assert np.max(inside_union(apply(F, mesh.vertices), segs[sel], m.radius[sel])) <= 1e-12
 
 
+def test_xarm7_mesh_cover_contains_every_mesh():
+    """Each shipped xArm 7 mesh: its vertices and dense samples of its surface lie in the union
+    of the 4 capsules that cover it (the per-slab choice of mesh_capsules)."""
+    rng = np.random.default_rng(11)
+    meshes = sorted((DATA_DIR / "xarm7/meshes/xarm7/visual").glob("*.stl"))
+    assert len(meshes) == 8
+    for path in meshes:
+        m = trimesh.load(path, force="mesh", process=False)
+        tri = m.vertices[m.faces]
+        w = rng.dirichlet(np.ones(3), size=len(tri) * 4)
+        S = np.einsum("ni,nij->nj", w, tri[np.repeat(np.arange(len(tri)), 4)])
+        els = cf.mesh_capsules(m.vertices, m.faces, 4)
+        segs, radii = np.array([[e[0], e[1]] for e in els]), np.array([e[2] for e in els])
+        assert np.max(inside_union(np.concatenate([m.vertices, S]), segs, radii)) <= 1e-12, path.name
+
+
+def test_xarm7_cells_have_free_starts():
+    """With the tighter mesh cover the xArm 7 has configurations clear of itself by more than a
+    generated cell needs, so cells exist (with the axis-only slabs link2-link4 stayed within 6.5 mm)."""
+    from ftplan.solver.cells import MIN_CLEARANCE, generate_cell
+    from ftplan.solver.planning import Environment
+
+    r = preset("xarm7")
+    cell = generate_cell(r, "table", 0, goals=1)
+    assert Environment(r, cell.scene).clearance(cell.start_configuration[None])[0] >= MIN_CLEARANCE
+
+
 def link_frames_xarm(r, theta) -> np.ndarray:
     """World frame of xArm's link4 from the URDF's origins (read here with ElementTree)."""
     root = ET.parse(DATA_DIR / "xarm7" / "xarm7.urdf").getroot()

@@ -18,9 +18,11 @@ mesh           core along the principal axis of the vertices, spanning    contai
                their projections; radius the largest vertex distance      convex hull
                to the core (one slab; :func:`mesh_capsules`)
 mesh, k slabs  the principal-axis span cut into k slabs; per slab the     contains the
-               capsule on the slab's piece of the axis containing the     surface (and the
-               vertices in the slab and the edges' crossings of its       solid of a closed
-               two planes                                                 mesh)
+               smaller (by volume) of two capsules containing the slab's  surface (and the
+               points (the vertices in the slab and the edges' crossings  solid of a closed
+               of its two planes): the one on the slab's piece of the     mesh)
+               mesh's axis, and the slab points' own principal-axis
+               capsule (:func:`points_capsule`)
 =============  =========================================================  ===========
 
 Why they contain the geometry: a point ``(x, y, z)`` of the box (local axes sorted) has
@@ -91,14 +93,19 @@ def points_capsule(vertices: np.ndarray) -> Element:
 def mesh_capsules(vertices: np.ndarray, faces: np.ndarray | None, slabs: int) -> list[Element]:
     """Capsules covering a triangle mesh: its principal-axis span ``[t_0, t_k]`` cut into ``slabs`` slabs.
 
-    Slab ``s`` gets the capsule whose core is the axis piece ``{c + t a : t_s <= t <= t_{s+1}}``
-    (``c`` the vertices' centroid, ``a`` their principal axis) and whose radius is the largest distance
-    to that core of the slab's points: the vertices with ``t`` in the slab and the crossings of the
-    mesh edges with the planes ``t = t_s`` and ``t = t_{s+1}``.  The part of a triangle inside the slab
-    is the convex hull of such points, so the capsules cover the surface.  A point ``x`` inside a closed
-    mesh, at axial coordinate ``t`` in slab ``s``: the ray from ``c + t a`` through ``x`` (orthogonal to
-    ``a``) leaves the solid at a surface point ``y`` of the same slab farther from the core than ``x``,
-    so ``x`` is covered too.  ``slabs = 1`` or no faces: :func:`points_capsule` (the convex hull).
+    The slab points of slab ``s`` are the vertices with ``t`` in ``[t_s, t_{s+1}]`` (``t`` the
+    coordinate along the principal axis ``a`` of the vertices, from their centroid ``c``) and the
+    crossings of the mesh edges with the planes ``t = t_s`` and ``t = t_{s+1}``.  Slab ``s`` gets the
+    smaller by volume (``pi r^2 |p1 - p0| + 4/3 pi r^3``) of two capsules that contain its points:
+    the one whose core is the axis piece ``{c + t a : t_s <= t <= t_{s+1}}`` with the largest point
+    distance as radius, and :func:`points_capsule` of the slab points (their own principal axis; much
+    tighter where the link bends).  A capsule is convex, so either contains the slab points' convex
+    hull.  That hull holds the surface in the slab (the part of a triangle inside the slab is the
+    convex hull of its vertices and edge crossings there) and, for a closed mesh, the solid in the
+    slab: a compact set lies in the convex hull of its boundary, which here is the surface in the
+    slab plus the two cross-sections, each in the convex hull of its boundary polygon, whose corners
+    are edge crossings (or vertices on the plane).  ``slabs = 1`` or no faces:
+    :func:`points_capsule` of all vertices (the convex hull).
     """
     V = np.asarray(vertices, dtype=float)
     if slabs <= 1 or faces is None or len(faces) == 0:
@@ -123,8 +130,16 @@ def mesh_capsules(vertices: np.ndarray, faces: np.ndarray | None, slabs: int) ->
         if len(P) == 0:
             continue
         p0, p1 = c + lo * a, c + hi * a
-        out.append((p0, p1, float(point_segment_distance(P, p0, p1).max())))
+        on_axis = (p0, p1, float(point_segment_distance(P, p0, p1).max()))
+        own = points_capsule(P)
+        out.append(own if capsule_volume(own) < capsule_volume(on_axis) else on_axis)
     return out
+
+
+def capsule_volume(el: Element) -> float:
+    """Volume of the capsule ``el``: ``pi r^2 |p1 - p0| + 4/3 pi r^3``."""
+    p0, p1, r = el
+    return float(np.pi * r * r * np.linalg.norm(p1 - p0) + 4 / 3 * np.pi * r**3)
 
 
 def point_segment_distance(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
