@@ -317,6 +317,13 @@ def test_workspace_figure_is_drawn_from_the_solver_joint_points():
     tip = 100.0 * np.stack([np.cos(phi).sum(1), np.sin(phi).sum(1)], axis=1)
     assert np.allclose(fig.tip_path, tip, atol=1e-9) and fig.reach == 300.0
     assert np.allclose(np.asarray(fig.poses)[:, 0], 0.0) and len(fig.poses) == min(len(path), 12)
-    with pytest.raises(InvalidInputError, match="planar"):
-        operations.plan_workspace_figure_op(S.PlanRequest.model_validate(
-            {"robot": {"preset": "puma560"}, "start": [0.4, 0.2, 0.3], "goal": [0.3, 0.3, 0.3]}))
+    # a spatial arm gets the 3-D figure's data (its collision model and the obstacles), not an error
+    from ftplan.solver import preset
+    from ftplan.solver.cells import generate_cell
+
+    cell = generate_cell(preset("panda"), "bin", 2, goals=1)
+    spatial = operations.plan_workspace_figure_op(S.PlanRequest.model_validate({
+        "robot": {"preset": "panda"}, "start_configuration": cell.start_configuration.tolist(), "goal": cell.goals[0].tolist(),
+        "obstacles": [o.model_dump(exclude_none=True) for o in operations.obstacles_out(cell.scene)]}))
+    assert isinstance(spatial, S.PlanFigure) and spatial.spatial is not None
+    assert spatial.spatial.links == list(preset("panda").collision_model().link) and len(spatial.spatial.obstacles) == 5
