@@ -487,14 +487,6 @@ class TaskLocationsResponse(BaseModel):
     timing_ms: float
 
 
-class PlanWorkspaceFigure(BaseModel):
-    """What the workspace figure of a planar plan needs, computed in the worker (not part of the
-    HTTP API: the API answers the figure itself)."""
-
-    plan: PlanResponse
-    reach: float = Field(description="sum of the link lengths")
-    poses: list[list[list[float]]] = Field(description="joint points (base ... tool) of up to 12 poses along the path")
-    tip_path: list[list[float]] = Field(description="the tool point at every configuration of the path")
 
 
 class Failure(_Model):
@@ -519,6 +511,44 @@ class RecoveryResponse(BaseModel):
 
 class RecoveriesResponse(BaseModel):
     recoveries: list[RecoveryResponse] = Field(description="one recovery per failure of the request, in order")
+
+
+class PlanWorkspaceFigure(BaseModel):
+    """What the workspace figure of a planar plan needs, computed in the worker (not part of the
+    HTTP API: the API answers the figure itself)."""
+
+    plan: PlanResponse
+    reach: float = Field(description="sum of the link lengths")
+    poses: list[list[list[float]]] = Field(description="joint points (base ... tool) of up to 12 poses along the path")
+    tip_path: list[list[float]] = Field(description="the tool point at every configuration of the path")
+
+
+class ArmSweep(BaseModel):
+    """The arm along a path, for a 3-D figure (worker to server, not part of the HTTP API)."""
+
+    poses: list[list[list[list[float]]]] = Field(description="(P, E, 2, 3) capsule core ends of the collision model at P poses")
+    tool_path: list[list[float]] = Field(description="the tool point at every configuration of the path")
+
+
+class SpatialScene(BaseModel):
+    """What the 3-D figure of a spatial plan and its recoveries needs (not part of the HTTP API)."""
+
+    links: list[str] = Field(description="the link of each collision element")
+    radii: list[float] = Field(description="the radius of each collision element")
+    joint_names: list[str]
+    reach: float
+    obstacles: list[CircleObstacle | SphereObstacle | BoxObstacle | CylinderObstacle | CapsuleObstacle]
+    nominal: ArmSweep
+    recoveries: list[ArmSweep] = Field(default_factory=list)
+
+
+class PlanFigure(BaseModel):
+    """A plan, its recoveries (if asked) and, for a spatial arm, its 3-D scene: the data of the
+    figures of /v1/plans (spatial arms) and /v1/plans/recovery (not part of the HTTP API)."""
+
+    plan: PlanResponse
+    recoveries: list[RecoveryResponse] = Field(default_factory=list)
+    spatial: SpatialScene | None = None
 
 
 class SceneObstaclesResponse(BaseModel):
@@ -620,6 +650,10 @@ class TrajectoryFailure(_Model):
 
 
 class TrajectoryRequest(_Model):
+    """A simulated motion through critical task points inside joint constraints (000).  It carries
+    no obstacles: the trajectory is not checked against a scene (see ``self_clearance`` in the
+    response for the arm's own links)."""
+
     robot: RobotSpec
     task_points: Annotated[list[TaskVector], Field(min_length=1, max_length=MAX_TASK_POINTS)]
     constraints: Annotated[list[JointLimit], Field(max_length=MAX_JOINTS)] | None = Field(
@@ -642,6 +676,10 @@ class QPTimings(BaseModel):
 
 
 class TrajectoryResponse(BaseModel):
+    """The simulated motion.  The controller keeps the joints inside the constraints and knows no
+    obstacles: the trajectory is NOT checked against any scene (a request carries none), and the
+    arm's self-collision is reported in ``self_clearance``, not avoided."""
+
     times: list[float]
     configurations: list[list[float]]
     positions: list[list[float]]
@@ -654,6 +692,12 @@ class TrajectoryResponse(BaseModel):
     locked_value: float | None
     lock_time: float | None
     notes: list[str]
+    self_clearance: float | None = Field(
+        default=None,
+        description="smallest self-collision clearance of the collision model over the trajectory (dist - r_a - r_b over its "
+                    "checked link pairs, robot length unit; <= 0: the links touch, and a note says when); null for arms "
+                    "without self-collision pairs. Obstacles are not checked.",
+    )
     timing_qp_us: QPTimings = Field(description="QP solve times (a timing: differs between identical requests, as timing_ms)")
     timing_ms: float
 
