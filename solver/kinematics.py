@@ -143,8 +143,8 @@ class Kinematics:
         if th.shape[0] == 0:
             return [np.zeros((0, r, c)) for r, c in shapes]
         k = self.kernel(name)
-        if k is not None:
-            return k.batch(th, *[np.asarray(p, dtype=float).reshape(-1) for p in params])
+        if k is not None:  # C-contiguous on both paths: numpy's results may depend on the memory layout
+            return [np.ascontiguousarray(o) for o in k.batch(th, *[np.asarray(p, dtype=float).reshape(-1) for p in params])]
         outs: list[list[np.ndarray]] = [[] for _ in shapes]
         for i in range(0, th.shape[0], 4096):
             blk = th[i : i + 4096]
@@ -156,16 +156,16 @@ class Kinematics:
             raw = raw if isinstance(raw, tuple | list) else [raw]
             for j, (r, c) in enumerate(shapes):
                 outs[j].append(np.asarray(raw[j]).reshape(r, size, c).transpose(1, 0, 2)[:K])
-        return [np.concatenate(o) for o in outs]
+        return [np.ascontiguousarray(np.concatenate(o)) for o in outs]
 
     def at(self, name: str, *args) -> list[np.ndarray]:
         """Outputs (dense arrays, as ``np.asarray`` of the CasADi result) of function ``name`` at one
         point: ``args`` its inputs (the compiled kernel when ready)."""
         k = self.kernel(name)
         if k is not None:
-            return [o[0] for o in k.batch(*[np.asarray(a, dtype=float).reshape(-1) for a in args])]
+            return [np.ascontiguousarray(o[0]) for o in k.batch(*[np.asarray(a, dtype=float).reshape(-1) for a in args])]
         raw = self._function(name)(*args)
-        return [np.asarray(o) for o in (raw if isinstance(raw, tuple | list) else [raw])]
+        return [np.ascontiguousarray(np.asarray(o)) for o in (raw if isinstance(raw, tuple | list) else [raw])]
 
     def task_vector(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, x_len) task vectors (rotation vectors for spatial pose tasks, ``[p, z]`` for axis tasks)."""

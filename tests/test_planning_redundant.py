@@ -239,7 +239,7 @@ def panda(task):
 
 @pytest.mark.parametrize(
     "task, q1",
-    [("position", [0.8, 0.1, 0.0, -1.6, 0.0, 1.8, 0.8]), ("axis", [0.5, -0.1, 0.0, -2.1, 0.0, 2.0, 0.8])],
+    [("position", [0.8, 0.1, 0.0, -1.6, 0.0, 1.8, 0.8]), ("axis", [0.3, -0.2, 0.0, -2.0, 0.0, 1.9, 0.8])],
 )
 def test_panda_guaranteed_recoveries(task, q1):
     robot = panda(task)
