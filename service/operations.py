@@ -6,6 +6,7 @@ The command line and the HTTP app both call these, so they cannot drift apart.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -15,12 +16,16 @@ from ftplan.solver.cells import generate_cell
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.kinematics import kinematics, rotation_vector_to_matrix
-from ftplan.solver.planning import STATUS_GUARANTEED, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
+from ftplan.solver.planning import STATUS_GUARANTEED, Diagnosis, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
+from ftplan.solver.planning.common import Environment
+from ftplan.solver.planning.locations import rank_locations
+from ftplan.solver.planning.workspace import failure_tolerant_workspace, grid_points
 from ftplan.solver.scene import AllowedPairs, load_scene_text, scene_from_moveit
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
 
 from . import schemas as S
+from .figure_data import obstacles_out, spatial_scene
 
 
 def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
@@ -175,7 +180,9 @@ def _shape(robot: solver.Robot, k: int, o: S.BoxObstacle | S.CylinderObstacle | 
         raise InvalidInputError(f"obstacle {k} ({o.type}): {exc.message}") from None
 
 
-def _obstacles(robot: solver.Robot, req: S.PlanRequest) -> tuple[Obstacles | Scene, AllowedPairs | None]:
+def _obstacles(
+    robot: solver.Robot, req: S.PlanRequest | S.FTWorkspaceRequest | S.TaskLocationsRequest
+) -> tuple[Obstacles | Scene, AllowedPairs | None]:
     """The request's obstacles: discs / balls as before when they are all circles or spheres, a
     scene otherwise or for a MoveIt scene (with its allowed collision pairs)."""
     d = robot.dim
@@ -209,6 +216,70 @@ def _obstacles(robot: solver.Robot, req: S.PlanRequest) -> tuple[Obstacles | Sce
     return Scene(shapes, dim=d), None
 
 
+def failure_tolerant_workspace_op(req: S.FTWorkspaceRequest) -> S.FTWorkspaceResponse:
+    """The failure-tolerant workspace of the request's start on its grid (:mod:`ftplan.solver.planning.workspace`)."""
+    robot = build_robot(req.robot)
+    d = robot.dim
+    if (req.z_range is None) != (d == 2):
+        raise InvalidInputError("a planar arm's grid takes x_range and y_range; a spatial arm's also z_range")
+    if d == 2 and req.nz != 1:
+        raise InvalidInputError("nz is for spatial arms")
+    if (req.start is None) == (req.start_configuration is None):
+        raise InvalidInputError("give exactly one of start (a task point) and start_configuration (a joint state)")
+    start = None if req.start is None else _check_target(robot, req.start, "start")
+    theta0 = None
+    if start is not None:
+        ref = start
+    else:
+        if len(req.start_configuration or []) != robot.n:
+            raise InvalidInputError(f"start_configuration needs n = {robot.n} joint values")
+        theta0 = np.asarray(req.start_configuration, float)
+        ref = solver.kinematics(robot).task_vector(theta0[None])[0]
+    rest = np.asarray(ref[d:] if req.orientation is None else req.orientation, float)
+    ranges = [tuple(req.x_range), tuple(req.y_range)] + ([] if req.z_range is None else [tuple(req.z_range)])
+    counts = [req.nx, req.ny] + ([] if d == 2 else [req.nz])
+    axes, pts = grid_points(robot, [(float(a), float(b)) for a, b in ranges], counts, rest)
+    obstacles, allowed = _obstacles(robot, req)
+    env = Environment(robot, obstacles, allowed)
+    o = req.options
+    w = failure_tolerant_workspace(robot, pts, env, start, theta0, step_deg=o.step_deg, seeds=o.seeds, time_limit_s=o.time_limit_s)
+    shape = (req.nx, req.ny, 1 if d == 2 else req.nz)
+
+    def grid(a: np.ndarray) -> list:
+        g = np.asarray(a).reshape(shape + a.shape[1:])
+        return np.moveaxis(np.moveaxis(g, 2, 0), 2, 1).tolist()  # (nx, ny, nz, ...) -> (nz, ny, nx, ...)
+
+    return S.FTWorkspaceResponse(
+        x=axes[0].tolist(), y=axes[1].tolist(), z=[] if d == 2 else axes[2].tolist(), orientation=rest.tolist(),
+        reachable=grid(w.reachable), tolerant=grid(w.tolerant), necessary=None if w.necessary is None else grid(w.necessary),
+        per_joint=grid(w.per_joint), method=w.method, start_configurations=len(w.starts), timing_ms=w.timing_ms,
+    )
+
+
+def rank_task_locations_op(req: S.TaskLocationsRequest) -> S.TaskLocationsResponse:
+    """The request's candidates ranked by failure tolerance (:func:`ftplan.solver.planning.locations.rank_locations`)."""
+    t0 = time.perf_counter()
+    robot = build_robot(req.robot)
+    if req.start is not None and req.start_configuration is not None:
+        raise InvalidInputError("give at most one of start (a task point) and start_configuration (a joint state)")
+    pts = np.array([_check_target(robot, p, f"candidate {k}") for k, p in enumerate(req.candidates)])
+    start = None if req.start is None else _check_target(robot, req.start, "start")
+    theta0 = None
+    if req.start_configuration is not None:
+        if len(req.start_configuration) != robot.n:
+            raise InvalidInputError(f"start_configuration needs n = {robot.n} joint values")
+        theta0 = np.asarray(req.start_configuration, float)
+    obstacles, allowed = _obstacles(robot, req)
+    o = req.options
+    ranked = rank_locations(robot, pts, Environment(robot, obstacles, allowed), start, theta0, step_deg=o.step_deg,
+                            ik_samples=req.ik_samples, time_limit_s=o.time_limit_s)
+    return S.TaskLocationsResponse(
+        ranking=[S.RankedLocationOut(index=r.index, reachable=r.reachable, best_k_fm=r.best_k_fm, worst_k_fm=r.worst_k_fm,
+                                     samples=r.samples, tolerant=r.tolerant) for r in ranked],
+        timing_ms=(time.perf_counter() - t0) * 1e3,
+    )
+
+
 def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
     """The plan of a request; ``reuse``: answer from the solver's cache of recent plans when the
     same request was planned before (:func:`ftplan.solver.planning.cached_plan`)."""
@@ -220,7 +291,7 @@ def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
     o = req.options
     opts = PlanOptions(
         step_deg=o.step_deg, time_limit_s=o.time_limit_s, include_surface=o.include_surface, max_pairs=o.max_pairs,
-        method=o.method, resolution_deg=o.resolution_deg,
+        method=o.method, resolution_deg=o.resolution_deg, reposition=o.reposition,
     )
     planner = cached_plan if reuse else plan
     obstacles, allowed = _obstacles(robot, req)
@@ -230,8 +301,12 @@ def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
 
 def plan_op(req: S.PlanRequest) -> S.PlanResponse:
     _, p = _plan(req)
+    return _plan_out(p, req.options.include_surface)
+
+
+def _plan_out(p: Plan, include_surface: bool) -> S.PlanResponse:
     surface = None
-    if req.options.include_surface and p.surface is not None:
+    if include_surface and p.surface is not None:
         surface = S.SurfaceOut(
             paths=p.surface.vertices.tolist(),
             straight=p.surface.straight.tolist(),
@@ -251,16 +326,37 @@ def plan_op(req: S.PlanRequest) -> S.PlanResponse:
         surface=surface,
         stats=p.stats.to_dict(),
         timings_ms=p.timings_ms,
+        diagnosis=_diagnosis_out(p.diagnosis),
+        reposition=None if p.reposition is None else S.RepositionOut(
+            configuration=p.reposition.configuration.tolist(), self_motion=_rows(p.reposition.path),
+            length_rad=p.reposition.length_rad, guaranteed_from_there=p.reposition.guaranteed_from_there,
+            self_motion_covered=p.reposition.covered, applied=p.reposition.applied,
+        ),
     )
 
 
-def plan_workspace_figure_op(req: S.PlanRequest) -> S.PlanWorkspaceFigure:
-    """The plan and the arm's joint points along its path, for the workspace figure (planar arms)."""
-    robot = build_robot(req.robot)
-    if robot.dim != 2:
-        raise InvalidInputError("no figure for this request: the workspace view is drawn for planar arms; use view=joint_space")
-    resp = plan_op(req)
-    path = np.asarray(resp.path, dtype=float).reshape(-1, robot.n)
+def _diagnosis_out(d: Diagnosis | None) -> S.DiagnosisOut | None:
+    if d is None:
+        return None
+    return S.DiagnosisOut(
+        step=d.step,
+        start_configuration=None if d.start_configuration is None else d.start_configuration.tolist(),
+        failed_joints=[S.FailedJointOut(joint=f.joint, locked_value_rad=f.locked_value_rad, reason=f.reason) for f in d.failed_joints],
+        blocking_obstacles=list(d.blocking_obstacles),
+        self_collision=d.self_collision,
+        rejection=d.rejection,
+    )
+
+
+def plan_workspace_figure_op(req: S.PlanRequest) -> S.PlanWorkspaceFigure | S.PlanFigure:
+    """The plan and the arm along its path, for the workspace figure: joint points of planar arms
+    (:class:`S.PlanWorkspaceFigure`), the collision model's capsules and the obstacles for spatial
+    ones (:class:`S.PlanFigure` with its ``spatial`` scene)."""
+    robot, p = _plan(req)
+    resp = _plan_out(p, req.options.include_surface)
+    if robot.dim == 3:
+        return S.PlanFigure(plan=resp, spatial=spatial_scene(robot, p.environment.obstacles, p.path, []))
+    path = np.asarray(p.path, dtype=float).reshape(-1, robot.n)
     points = solver.joint_points(robot, path) if len(path) else np.zeros((0, robot.n + 1, 2))
     idx = np.unique(np.linspace(0, len(path) - 1, min(len(path), 12)).round().astype(int))
     return S.PlanWorkspaceFigure(
@@ -283,45 +379,42 @@ def _recovery_out(rec: Recovery) -> S.RecoveryResponse:
     return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)
 
 
+def _recoveries(req: S.RecoveryRequest) -> tuple[solver.Robot, Plan, list[Recovery]]:
+    """The plan of the request and the recoveries of its failure or failures, in order."""
+    if (req.failure is None) == (req.failures is None):
+        raise InvalidInputError("give exactly one of failure and failures")
+    robot, p = _plan(req, reuse=True)
+    asked = [req.failure] if req.failure is not None else (req.failures or [])
+    what = ["failure"] if req.failure is not None else [f"failures[{k}]" for k in range(len(asked))]
+    failures = [_failure(robot, f, w) for f, w in zip(asked, what)]
+    if p.status != STATUS_GUARANTEED:
+        raise NotGuaranteedError(f"no recovery: the plan is not guaranteed ({p.status}: {p.reason})", status=p.status)
+    if req.failure is not None:
+        joint, where = failures[0]
+        if isinstance(where, np.ndarray):
+            return robot, p, [recovery_path(p, joint, configuration=where)]
+        return robot, p, [recovery_path(p, joint, at=where)]
+    return robot, p, recovery_paths(p, failures)
+
+
 def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse | S.RecoveriesResponse:
     """The recovery of a failure (``failure``), or of each of several (``failures``, answered
     ``{"recoveries": [...]}`` in order), on the plan of the request.  Stateless: the plan is
     re-planned on every call; plans are deterministic, so this is the plan the plan operation
     answered, and the solver's cache of recent plans makes the re-plan cheap (nothing per-robot is
     rebuilt either: the compiled kinematics are cached per robot)."""
-    if (req.failure is None) == (req.failures is None):
-        raise InvalidInputError("give exactly one of failure and failures")
-    robot, p = _plan(req, reuse=True)
+    _, _, recs = _recoveries(req)
     if req.failure is not None:
-        joint, where = _failure(robot, req.failure, "failure")
-    else:
-        failures = [_failure(robot, f, f"failures[{k}]") for k, f in enumerate(req.failures or [])]
-    if p.status != STATUS_GUARANTEED:
-        raise NotGuaranteedError(f"no recovery: the plan is not guaranteed ({p.status}: {p.reason})", status=p.status)
-    if req.failure is not None:
-        if isinstance(where, np.ndarray):
-            rec = recovery_path(p, joint, configuration=where)
-        else:
-            rec = recovery_path(p, joint, at=where)
-        return _recovery_out(rec)
-    return S.RecoveriesResponse(recoveries=[_recovery_out(r) for r in recovery_paths(p, failures)])
+        return _recovery_out(recs[0])
+    return S.RecoveriesResponse(recoveries=[_recovery_out(r) for r in recs])
 
 
-def _obstacles_out(scene: Scene) -> list[S.CircleObstacle | S.SphereObstacle | S.BoxObstacle | S.CylinderObstacle | S.CapsuleObstacle]:
-    """A scene of spheres, boxes and cylinders as API obstacles, in order."""
-    out: list[S.CircleObstacle | S.SphereObstacle | S.BoxObstacle | S.CylinderObstacle | S.CapsuleObstacle] = []
-    for shape in scene.shapes:
-        if isinstance(shape, Box):
-            out.append(S.BoxObstacle(type="box", center=shape.center.tolist(), half_extents=shape.half_extents.tolist(),
-                                     orientation=shape.orientation.tolist()))
-        elif isinstance(shape, Cylinder):
-            out.append(S.CylinderObstacle(type="cylinder", center=shape.center.tolist(), radius=shape.radius, length=shape.length,
-                                          orientation=shape.orientation.tolist()))
-        elif isinstance(shape, Sphere):
-            out.append(S.SphereObstacle(type="sphere", center=shape.center.tolist(), radius=shape.radius))
-        else:  # pragma: no cover - MoveIt scenes and generated cells hold boxes, spheres and cylinders only
-            raise InvalidInputError(f"unexpected shape {type(shape).__name__} in a scene")
-    return out
+def recovery_figure_op(req: S.RecoveryRequest) -> S.PlanFigure:
+    """The plan and its recoveries for the recovery figure: with the 3-D scene of a spatial arm;
+    for a planar arm with the failure surface (the joint-space figure draws it)."""
+    robot, p, recs = _recoveries(req)
+    spatial = None if robot.dim != 3 else spatial_scene(robot, p.environment.obstacles, p.path, [r.path for r in recs])
+    return S.PlanFigure(plan=_plan_out(p, robot.dim != 3), recoveries=[_recovery_out(r) for r in recs], spatial=spatial)
 
 
 def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
@@ -329,7 +422,7 @@ def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
     :func:`ftplan.solver.scene.load_scene_text`), with the object id of each, the allowed collision
     pairs and the frame (``ftplan scene``)."""
     scene, allowed = load_scene_text(text)
-    out = _obstacles_out(scene)
+    out = obstacles_out(scene)
     return S.SceneObstaclesResponse(
         obstacles=out, names=list(scene.names), allowed_collisions=[list(p) for p in sorted(allowed)], frame=scene.frame
     )
@@ -340,7 +433,7 @@ def cell_op(req: S.CellRequest) -> S.CellResponse:
     robot = build_robot(req.robot)
     cell = generate_cell(robot, req.kind, req.seed, req.goals)
     return S.CellResponse(
-        kind=cell.kind, seed=cell.seed, description=cell.description, obstacles=_obstacles_out(cell.scene),
+        kind=cell.kind, seed=cell.seed, description=cell.description, obstacles=obstacles_out(cell.scene),
         names=list(cell.scene.names), start_configuration=cell.start_configuration.tolist(),
         goal_configurations=_rows(cell.goal_configurations), goals=_rows(cell.goals),
     )
@@ -393,7 +486,7 @@ def geometry_op(req: S.GeometryRequest) -> S.GeometryResponse:
         scene, _ = scene_from_moveit(req.moveit_scene)
         if len(scene) > S.MAX_SCENE_OBSTACLES:
             raise InvalidInputError(f"the MoveIt scene has {len(scene)} primitives; at most {S.MAX_SCENE_OBSTACLES} are accepted")
-        obstacles = _obstacles_out(scene)
+        obstacles = obstacles_out(scene)
     info = robot.describe()
     return S.GeometryResponse(
         n=robot.n, dim=robot.dim, task=robot.task, joint_limits=info["joint_limits"], axis_point_index=list(robot.axis_point_index()),
@@ -415,7 +508,23 @@ def trajectory_steps_bound(n_points: int, dt: float, failure: bool) -> int:
     return math.ceil(duration / dt)
 
 
+def _self_clearance(robot: solver.Robot, Q: np.ndarray, times: np.ndarray) -> tuple[float, float] | None:
+    """(smallest self-collision clearance [length], its time [s]) over the trajectory's
+    configurations Q: ``min over the collision model's checked pairs of dist - r_a - r_b``
+    (:meth:`Environment.self_clearance`); None for an arm without self-collision pairs."""
+    env = Environment(robot, Obstacles.empty(robot.dim))
+    if not len(env.pairs) or not len(Q):
+        return None
+    c = env.self_clearance(robot.collision_segments(Q))
+    k = int(np.argmin(c))
+    return float(c[k]), float(times[k])
+
+
 def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
+    """The simulated trajectory (:func:`ftplan.solver.control.trajectory`).  The controller keeps
+    the joints inside the constraints and knows no obstacles: the trajectory is not checked
+    against any scene, and self-collision is reported (``self_clearance``, a note when it is
+    ``<= 0``), not avoided."""
     steps = trajectory_steps_bound(len(req.task_points), req.dt, req.failure is not None)
     if steps > S.MAX_TRAJECTORY_STEPS:
         raise InvalidInputError(
@@ -441,6 +550,10 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
         robot, pts, cons, np.array(req.start_configuration, float), dt=req.dt, max_joint_speed=req.max_joint_speed,
         failure=failure, max_time_per_segment=SEGMENT_TIME_S,
     )
+    self_gap, notes = _self_clearance(robot, tr.configurations, tr.times), list(tr.notes)
+    if self_gap is not None and self_gap[0] <= 0:
+        notes.append(f"the arm's collision model touches itself at t = {self_gap[1]:.3f} s (self_clearance {self_gap[0]:.4g}); "
+                     "the controller does not avoid self-collision")
     return S.TrajectoryResponse(
         times=tr.times.tolist(),
         configurations=_rows(tr.configurations),
@@ -453,7 +566,8 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
         locked_joint=tr.locked_joint,
         locked_value=tr.locked_value,
         lock_time=tr.lock_time,
-        notes=list(tr.notes),
+        notes=notes,
+        self_clearance=None if self_gap is None else self_gap[0],
         timing_qp_us=S.QPTimings(median=_opt(tr.median_solve_us), max=_opt(tr.max_solve_us)),
         timing_ms=tr.timing_ms,
     )
@@ -474,9 +588,12 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "failure-tolerance": (S.FailureToleranceRequest, failure_tolerance),
     "joint-constraints": (S.JointConstraintsRequest, joint_constraints),
     "workspace-map": (S.WorkspaceMapRequest, workspace_map),
+    "failure-tolerant-workspace": (S.FTWorkspaceRequest, failure_tolerant_workspace_op),
+    "rank-task-locations": (S.TaskLocationsRequest, rank_task_locations_op),
     "plan": (S.PlanRequest, plan_op),
     "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),
+    "recovery-figure": (S.RecoveryRequest, recovery_figure_op),
     "trajectory": (S.TrajectoryRequest, trajectory_op),
     "cell": (S.CellRequest, cell_op),
     "geometry": (S.GeometryRequest, geometry_op),

@@ -211,7 +211,6 @@ def generate_cell(robot: Robot, kind: str, seed: int = 0, goals: int = 4) -> Cel
             break
     if start is None:
         raise InvalidInputError(f"no collision-free start near the home pose in this {kind} cell (seed {seed})")
-    newton = kin.mapped("newton_ik", _SEEDS)
     found: list[np.ndarray] = []
     for _ in range(goals * _TRIES_PER_GOAL):
         if len(found) == goals:
@@ -222,7 +221,7 @@ def generate_cell(robot: Robot, kind: str, seed: int = 0, goals: int = 4) -> Cel
         xp = kin.target_param(x)
         seeds = start + rng.normal(0.0, 0.5, (_SEEDS, robot.n))
         seeds[0] = start
-        sols = np.asarray(newton(seeds.T, xp)).T
+        sols = kin.newton_ik_many(seeds, xp)
         err = np.linalg.norm(kin.residuals(sols, xp), axis=1)
         ok = np.isfinite(err) & (err < 1e-9) & within_limits(robot, sols)
         if not ok.any():

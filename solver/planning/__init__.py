@@ -9,8 +9,9 @@ Two methods, chosen by :attr:`PlanOptions.method`:
   for r >= 2 the same surface on a goal curve of the r-dimensional goal manifold
   (:mod:`.goal_curve`, run by :mod:`.redundant`);
 - ``"complete"``: the resolution-complete grid method (:mod:`.complete`, on :mod:`.grid`; r = 1);
-- ``"auto"``: the surface first, the complete search when no surface is found although the
-  necessary condition holds (planar three-joint arms); for r >= 2 the surface method.
+- ``"auto"``: the surface first; when no surface is found although the necessary condition holds
+  (planar three-joint arms among discs), the complete search, finer grids and the infeasibility
+  certificate (:mod:`.auto`, :mod:`.infeasible`); for r >= 2 the surface method.
 
 :func:`plan` dispatches (obstacles: discs or a scene; from a task point or a joint state),
 :func:`recovery_path` recovers from a locked joint (:mod:`.recovery`), :func:`recovery_paths` from
@@ -27,20 +28,22 @@ from collections.abc import Hashable, Sequence
 import numpy as np
 
 from ..cache import LRU
-from ..errors import FtplanError, InvalidInputError, SolverFailedError, TimeBudgetExceededError
+from ..errors import FtplanError, InvalidInputError, SolverFailedError
 from ..geometry import Obstacles
 from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
 from ..scene import AllowedPairs
 from ..shapes import Scene
-from . import complete
+from .auto import plan_auto
 from .common import Environment
 from .complete import plan_complete
+from .diagnosis import complete_diagnosis, with_diagnosis
 from .grid import Grid, Transversal
 from .pipeline import plan_surface
 from .recovery import recover_complete, recover_on_surface
 from .redundant import plan_redundant
+from .reposition import maybe_reposition, recover_on_self_motion, split_failure
 from .steps import Pair, minimal_windows, necessary_condition, obstacle_free_parts
 from .surface import failure_surface
 from .types import (
@@ -51,11 +54,17 @@ from .types import (
     Arc,
     CompleteData,
     CompleteStats,
+    Diagnosis,
+    DiagnosisStep,
+    FailedJoint,
+    Infeasibility,
+    LockReason,
     Method,
     Plan,
     PlanOptions,
     PlanStats,
     Recovery,
+    Reposition,
     Status,
     Surface,
     SurfaceStats,
@@ -97,6 +106,7 @@ def plan(
     (the same request gives the same plan, unless the time budget stops it) and is remembered for
     :func:`cached_plan`."""
     options = options or PlanOptions()
+    deadline = time.perf_counter() + options.time_limit_s
     if robot.r < 1:
         raise InvalidInputError(f"failure-tolerant planning needs a redundant robot; this robot has r = {robot.r}")
     env = Environment(robot, obstacles, allowed)
@@ -119,8 +129,13 @@ def plan(
                 "the complete method plans from the start self-motion manifold; use method 'surface' with start_configuration"
             )
         result = plan_complete(robot, start, goal, env, options.resolution_deg, options.time_limit_s, options.step_deg)
+        if result.status != STATUS_GUARANTEED:
+            result.diagnosis = complete_diagnosis(robot, start, goal, env, options, result.status, None)
+            result.reason = with_diagnosis(result.reason, result.diagnosis)
     else:
         result = _plan_surface_then_complete(robot, start, goal, env, options, theta0)
+        if theta0 is not None and robot.r == 1:  # the repositioning proof traces 1-D manifolds
+            result = maybe_reposition(result, start, theta0, options, deadline)
     _remember(_key(robot, start, goal, env, options, theta0), result)
     return result
 
@@ -149,28 +164,15 @@ def check_start_configuration(robot: Robot, theta: np.ndarray, env: Environment)
 def _plan_surface_then_complete(
     robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions, theta0: np.ndarray | None = None
 ) -> Plan:
-    """The surface method; for ``method="auto"``, the complete search after ``no_failure_surface``
-    (its answer when it is ``guaranteed`` or ``no_failure_surface``, carrying the surface attempt's
-    figures in ``stats.surface``)."""
-    deadline = time.perf_counter() + options.time_limit_s
+    """The surface method (r >= 2: :func:`.redundant.plan_redundant`); for ``method="auto"`` from
+    a task point, :func:`.auto.plan_auto` (the complete search, finer grids and the infeasibility
+    certificate after ``no_failure_surface``, carrying the surface attempt's figures in
+    ``stats.surface``)."""
     if robot.r >= 2:
-        return plan_redundant(robot, start, goal, env, options, deadline, theta0)
-    surface_answer = plan_surface(robot, start, goal, env, options, deadline, theta0)
-    if options.method != "auto" or surface_answer.status != STATUS_NO_SURFACE or theta0 is not None or not complete.supports(robot, env):
-        return surface_answer
-    remaining = deadline - time.perf_counter()
-    if remaining <= 0:
-        raise TimeBudgetExceededError(
-            f"planning ran past its time budget of {options.time_limit_s:g} s before the complete search",
-            time_limit_s=options.time_limit_s,
-            stats=surface_answer.stats.to_dict(),
-            timings_ms=dict(surface_answer.timings_ms),
-        )
-    cp = plan_complete(robot, start, goal, env, options.resolution_deg, remaining, options.step_deg)
-    cp.stats.surface = surface_answer.stats.surface
-    if cp.status in (STATUS_GUARANTEED, STATUS_NO_SURFACE):
-        return cp
-    return surface_answer
+        return plan_redundant(robot, start, goal, env, options, time.perf_counter() + options.time_limit_s, theta0)
+    if options.method == "auto" and theta0 is None:
+        return plan_auto(robot, start, goal, env, options)
+    return plan_surface(robot, start, goal, env, options, time.perf_counter() + options.time_limit_s, theta0)
 
 
 def recovery_path(plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None) -> Recovery:
@@ -184,6 +186,11 @@ def recovery_path(plan: Plan, joint: int, at: float | None = None, configuration
     A service that keeps no state re-plans before every recovery; plans are deterministic, so the
     re-plan (:func:`cached_plan`, usually a cache hit) gives the same path as the plan answer."""
     try:
+        if plan.reposition is not None and plan.reposition.applied and plan.reposition.plan is not None:
+            on_self_motion, q = split_failure(plan, at, configuration)
+            if on_self_motion:
+                return recover_on_self_motion(plan, joint, q)
+            return recover_on_surface(plan.reposition.plan, joint, configuration=q)
         if plan.complete is not None:
             return recover_complete(plan, joint, at=at, configuration=configuration)
         return recover_on_surface(plan, joint, at=at, configuration=configuration)
@@ -287,13 +294,19 @@ __all__ = [
     "Failure",
     "CompleteData",
     "CompleteStats",
+    "Diagnosis",
+    "DiagnosisStep",
+    "FailedJoint",
+    "LockReason",
     "Grid",
+    "Infeasibility",
     "Method",
     "Pair",
     "Plan",
     "PlanOptions",
     "PlanStats",
     "Recovery",
+    "Reposition",
     "Status",
     "Surface",
     "SurfaceStats",

@@ -18,6 +18,12 @@ from .grid import Grid, Transversal
 
 Status = Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
 Method = Literal["surface", "complete"]
+#: the pipeline step at which a plan that is not guaranteed stopped (002, Sec. III-B)
+DiagnosisStep = Literal["obstacle_free", "necessary", "sufficient", "complete"]
+#: why a locked joint loses the goal: its failure hyperplane meets no part of the goal self-motion
+#: manifold within the joint limits ("unreachable"), only parts in collision ("in_collision"), or
+#: only other collision-free parts than the one the other hyperplanes meet ("other_segment")
+LockReason = Literal["unreachable", "in_collision", "other_segment"]
 
 #: a failure-tolerant path with its proof (a failure surface, or the complete method's cells)
 STATUS_GUARANTEED: Status = "guaranteed"
@@ -49,6 +55,9 @@ class PlanOptions:
     max_quadratic_share: float = 0.25
     method: str = "auto"
     resolution_deg: float = 2.0
+    #: plan from a given start configuration through the suggested repositioning self-motion
+    #: (:mod:`ftplan.solver.planning.reposition`) when the necessary condition fails there
+    reposition: bool = False
 
 
 @dataclass
@@ -163,7 +172,8 @@ class SurfaceStats:
 
 @dataclass
 class CompleteStats:
-    """Figures of the complete method: cell size [deg], grid shape, displacement margin [length],
+    """Figures of the complete method: cell size [deg], grid shape, the largest displacement margin
+    of a link over the cells [length] (link 3's, :func:`ftplan.solver.planning.grid.link_margins`),
     shares of free cells and of F, goal transversals kept, start/goal/path cell counts, and the
     largest chord sag of the traced goal manifold [rad] (None before it is measured)."""
 
@@ -196,25 +206,91 @@ class CompleteStats:
         return out
 
 
+@dataclass(frozen=True)
+class Infeasibility:
+    """A proof that no failure-tolerant path exists (:mod:`ftplan.solver.planning.infeasible`): the
+    grid it used (``resolution_deg`` [deg], the largest link displacement margin ``margin``
+    [length]), its ``kind`` (``"start_slice"``: every start cell fails the slice test of some
+    joint; ``"disconnected"``: the possibly failure tolerant cells do not join start and goal), for
+    the slice kind the share of the possibly-free start cells each refuting joint refutes
+    (``joint_shares``, 0-based joint -> share in [0, 1]; a cell may be refuted by several joints),
+    and a sentence saying so (``reason``)."""
+
+    resolution_deg: float
+    margin: float
+    kind: str
+    joint_shares: dict[int, float]
+    reason: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "resolution_deg": self.resolution_deg,
+            "margin": self.margin,
+            "kind": self.kind,
+            "joint_shares": {str(j): s for j, s in sorted(self.joint_shares.items())},
+        }
+
+
 @dataclass
 class PlanStats:
     """Statistics of a plan: the method that produced it, the surface pipeline's figures (for a
     complete plan after ``method="auto"``: those of the surface attempt; None for
-    ``method="complete"``) and the complete method's figures (None for a surface plan)."""
+    ``method="complete"``) and the complete method's figures (None for a surface plan);
+    ``infeasibility``: the proof that no failure-tolerant path exists, when ``method="auto"`` found
+    one (the status stays ``no_failure_surface``)."""
 
     method: Method
     surface: SurfaceStats | None = None
     complete: CompleteStats | None = None
+    infeasibility: Infeasibility | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The service's ``stats`` object: the surface figures for a surface plan; the complete
-        figures, plus ``surface_stats`` after a surface attempt, for a complete plan."""
+        figures, plus ``surface_stats`` after a surface attempt and ``proven_infeasible`` after an
+        infeasibility proof, for a complete plan."""
         if self.method == "surface":
             return self.surface.to_dict() if self.surface is not None else {"method": "surface"}
         out: dict[str, Any] = self.complete.to_dict() if self.complete is not None else {"method": "complete"}
         if self.surface is not None:
             out["surface_stats"] = self.surface.to_dict()
+        if self.infeasibility is not None:
+            out["proven_infeasible"] = self.infeasibility.to_dict()
         return out
+
+
+# -------------------------------------------------------------------------------- diagnosis
+@dataclass(frozen=True)
+class FailedJoint:
+    """A single locked-joint failure that loses the goal: joint ``joint`` (0-based) locked at
+    ``locked_value_rad`` [rad] (its value in the diagnosed start configuration), and why
+    (:data:`LockReason`)."""
+
+    joint: int
+    locked_value_rad: float
+    reason: LockReason
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """Why a plan is not guaranteed, in fields (the plan's ``reason`` says the same in a sentence).
+
+    ``step``: where the pipeline stopped; ``start_configuration`` [rad]: the start configuration
+    that came closest to 002's necessary condition (eq. (6): every failure hyperplane
+    ``H_j(theta_s) = {theta_j = theta_s,j}`` meets one collision-free part of the goal self-motion
+    manifold), i.e. the one whose hyperplanes meet the most joints on one part (None when no start
+    configuration is collision-free); ``failed_joints``: the joints whose hyperplane misses that
+    part; ``blocking_obstacles``: indices of the obstacles that block (the collision-free parts,
+    the crossings of an ``in_collision`` joint, or the last candidate surface: the obstacle nearest
+    to the arm at the least clear configuration of that surface's straight fan); ``self_collision``:
+    the arm's own links block there; ``rejection``: for ``step="sufficient"``, why the last
+    candidate surface was rejected (a key of ``SurfaceStats.rejections``)."""
+
+    step: DiagnosisStep
+    start_configuration: np.ndarray | None = None
+    failed_joints: tuple[FailedJoint, ...] = ()
+    blocking_obstacles: tuple[int, ...] = ()
+    self_collision: bool = False
+    rejection: str | None = None
 
 
 # ---------------------------------------------------------------------------------- results
@@ -255,6 +331,33 @@ class Plan:
     environment: Environment = field(repr=False)
     options: PlanOptions = field(repr=False, default_factory=PlanOptions)
     complete: CompleteData | None = field(repr=False, default=None)
+    #: why a plan that is not guaranteed is not (None for a guaranteed plan)
+    diagnosis: Diagnosis | None = None
+    #: the repositioning self-motion: suggested (a plan from a start configuration whose necessary
+    #: condition fails), or ``applied`` (the path's first segment, :mod:`ftplan.solver.planning.reposition`)
+    reposition: Reposition | None = None
+
+
+@dataclass
+class Reposition:
+    """A suggested self-motion from the given start configuration: ``path`` (R, n) along ``M_s``
+    from ``theta_0`` to ``configuration`` (in ``theta_0``'s chart), ``guaranteed_from_there``: a
+    plan from ``configuration`` is guaranteed (``plan``, None when not tried), ``covered``: a
+    failure during the self-motion is proven recoverable (``runs[j]``: the goal run G of joint j,
+    ordered by increasing ``theta_j``), ``applied``: the plan includes the self-motion."""
+
+    path: np.ndarray
+    configuration: np.ndarray
+    guaranteed_from_there: bool
+    covered: bool
+    plan: Plan | None
+    runs: list[np.ndarray]
+    applied: bool = False
+
+    @property
+    def length_rad(self) -> float:
+        """Joint-space length of the self-motion [rad]."""
+        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum())
 
 
 @dataclass
