@@ -342,10 +342,11 @@ class FailedJointOut(BaseModel):
 
     joint: int = Field(description="0-based index of the joint")
     locked_value_rad: float = Field(description="the joint's value in the diagnosed start configuration, radians")
-    reason: Literal["unreachable", "in_collision", "other_segment"] = Field(
+    reason: Literal["unreachable", "in_collision", "other_segment", "not_found"] = Field(
         description="unreachable: the failure hyperplane meets no part of the goal self-motion manifold within the joint "
         "limits; in_collision: only parts in collision; other_segment: only collision-free parts other than the one the "
-        "other hyperplanes meet (002, eq. (6))"
+        "other hyperplanes meet (002, eq. (6)); not_found (r >= 2): the goal search found no collision-free goal "
+        "configuration on the hyperplane, and none is proven to exist or not"
     )
 
 

@@ -12,7 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from ftplan import solver
+from ftplan.solver.cells import generate_cell
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import PlanOptions, plan
 
@@ -60,3 +62,28 @@ def test_the_elbow_is_named_for_a_goal_beyond_its_shoulder_wrist_distance():
     assert 3 in failed and failed[3].reason == "unreachable"
     assert abs(failed[3].locked_value_rad - READY[3]) < 1e-12
     assert "joint 3 locked at -2.35619 rad" in p.reason
+
+
+@pytest.mark.parametrize("kind", ["table", "shelf"])
+def test_the_elbow_is_named_in_generated_cells(kind):
+    """The same physics from a generated cell's start joint state (the ready pose perturbed), among
+    the cell's boxes and cylinders: the goal 0.15 m further out than the start pose."""
+    robot = solver.preset("panda")
+    cell = generate_cell(robot, kind, seed=0, goals=1)
+    q0 = cell.start_configuration
+    F = frames(q0)[-1]
+    goal = solver.kinematics(robot).task_vector(q0[None])[0]
+    goal[0] += 0.15
+    F[:3, 3] += np.array([0.15, 0.0, 0.0])
+    S = np.array([0.0, 0.0, 0.333])
+    elbow = float(np.linalg.norm(frames(q0)[4][:3, 3] - S))
+    t = np.linspace(-2.8973, 2.8973, 2001)
+    W = (F @ np.stack([-0.088 * np.cos(t), 0.088 * np.sin(t), np.full_like(t, -0.107), np.ones_like(t)]))[:3].T
+    reach = np.linalg.norm(W - S, axis=1)
+    assert not (reach.min() - 1e-3 <= elbow <= reach.max() + 1e-3)  # independently: the locked elbow loses the goal
+    p = plan(robot, None, goal, cell.scene, PlanOptions(method="surface", time_limit_s=60), start_configuration=q0)
+    assert p.status == "necessary_condition_failed"
+    failed = {f.joint: f for f in p.diagnosis.failed_joints}
+    assert 3 in failed and failed[3].reason == "unreachable"
+    assert failed[3].locked_value_rad == q0[3]
+    assert f"joint 3 locked at {q0[3]:.6g} rad" in p.reason

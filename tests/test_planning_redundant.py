@@ -203,6 +203,9 @@ def test_4r_necessary_condition_failed_from_a_start_configuration():
     p = plan(R4, None, goal, NONE2, SURFACE, start_configuration=theta)
     assert p.status == "necessary_condition_failed"
     assert "joint 0" in p.reason and "-0.5" in p.reason
+    d = p.diagnosis  # the same in fields
+    assert d is not None and d.step == "necessary" and np.array_equal(d.start_configuration, theta)
+    assert [(f.joint, f.locked_value_rad, f.reason) for f in d.failed_joints] == [(0, -0.5, "unreachable")]
     # closed form: with theta_0 = v locked, the last three links must reach x_g - l u(v)
     assert np.linalg.norm(goal - L4 * np.array([math.cos(-0.5), math.sin(-0.5)])) > 3 * L4
     # dense sampling of M_g: no point near the hyperplane theta_0 = -0.5
@@ -215,6 +218,9 @@ def test_4r_necessary_condition_failed_from_a_start_point():
     p = plan(R4, start, goal, NONE2, SURFACE)
     assert p.status == "necessary_condition_failed", p.reason
     assert "joint 0" in p.reason
+    d = p.diagnosis
+    assert d is not None and d.step == "necessary" and [f.joint for f in d.failed_joints] == [0]
+    assert d.failed_joints[0].locked_value_rad == d.start_configuration[0]
     v = np.radians(np.arange(-180, 180, 0.05))
     u = L4 * np.stack([np.cos(v), np.sin(v)], axis=1)
     both = (np.linalg.norm(start - u, axis=1) <= 3 * L4) & (np.linalg.norm(goal - u, axis=1) <= 3 * L4)

@@ -194,6 +194,7 @@ _WHY = {
     "unreachable": "cannot reach the goal within the joint limits",
     "in_collision": "reaches the goal only in collision",
     "other_segment": "reaches another collision-free part of the goal self-motion manifold only",
+    "not_found": "reaches no collision-free goal configuration that the search found (none proven to exist or not)",
 }
 
 

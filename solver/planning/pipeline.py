@@ -67,7 +67,7 @@ def manifold_stats(ms: SelfMotion, mg: SelfMotion) -> SurfaceStats:
     )
 
 
-def _result(
+def plan_result(
     robot: Robot,
     goal: np.ndarray,
     env: Environment,
@@ -142,7 +142,7 @@ def plan_surface(
     stats.Ms_nc_fraction, stats.nc_arcs, stats.gamma_g_nc_length_deg = fig.ms_nc_fraction, fig.nc_arcs, fig.gamma_g_nc_length_deg
 
     def finish(status: Status, reason: str, found: SurfaceFound | None = None, diagnosis: Diagnosis | None = None) -> Plan:
-        return _result(robot, goal, env, options, status, reason, stats, clock, found, diagnosis)
+        return plan_result(robot, goal, env, options, status, reason, stats, clock, found, diagnosis)
 
     if not len(starts):
         given = start_configuration is not None

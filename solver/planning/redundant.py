@@ -36,10 +36,23 @@ from ..manifolds import DEG, SelfMotion, ik_solutions
 from ..robots import Robot, joint_difference
 from . import near, pipeline
 from .common import Environment
+from .diagnosis import with_diagnosis
 from .goal_curve import goal_configurations, goal_curve
 from .steps import candidate_pairs, manifold
 from .surface import SurfaceFound, chords_free, sufficient_condition
-from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, Arc, Plan, PlanOptions, Status, Surface, SurfaceStats
+from .types import (
+    STATUS_GUARANTEED,
+    STATUS_NC_FAILED,
+    STATUS_NO_SURFACE,
+    Arc,
+    Diagnosis,
+    FailedJoint,
+    Plan,
+    PlanOptions,
+    Status,
+    Surface,
+    SurfaceStats,
+)
 
 #: start configurations tried at most from a start task point
 MAX_STARTS = 6
@@ -201,6 +214,18 @@ def _try_start(
     return found, "", []
 
 
+def _diagnosis(theta_s: np.ndarray, missing: list[int], rejections_before: dict[str, int], stats: SurfaceStats) -> Diagnosis:
+    """The diagnosis of one start configuration that gave no surface: the joints without a found
+    goal configuration (step ``necessary``), or the surface search's most frequent new rejection
+    (step ``sufficient``; None when the goal curve could not be connected)."""
+    if missing:
+        return Diagnosis("necessary", theta_s.copy(), tuple(FailedJoint(j, float(theta_s[j]), "not_found") for j in missing))
+    new = {k: v - rejections_before.get(k, 0) for k, v in stats.rejections.items()}
+    new = {k: v for k, v in new.items() if v > 0}
+    rejection = max(sorted(new), key=lambda k: new[k]) if new else None
+    return Diagnosis("sufficient", theta_s.copy(), (), (), False, rejection)
+
+
 def _trivial(
     robot: Robot, theta_s: np.ndarray, xp: np.ndarray, env: Environment, options: PlanOptions, stats: SurfaceStats
 ) -> SurfaceFound | None:
@@ -249,13 +274,17 @@ def plan_redundant(
     tried = 0
     clock.lap("manifolds")
 
-    def finish(status: Status, reason: str, found: SurfaceFound | None = None) -> Plan:
+    def finish(status: Status, reason: str, found: SurfaceFound | None = None, diagnosis: Diagnosis | None = None) -> Plan:
         stats.Ms_nc_fraction /= max(tried, 1)
-        return pipeline._result(robot, goal, env, options, status, reason, stats, clock, found)
+        if diagnosis is not None:
+            reason = with_diagnosis(reason, diagnosis)
+        return pipeline.plan_result(robot, goal, env, options, status, reason, stats, clock, found, diagnosis)
 
     if not len(starts):
-        return finish(STATUS_NO_SURFACE, "no collision-free start configuration found on the start self-motion manifold")
+        return finish(STATUS_NO_SURFACE, "no collision-free start configuration found on the start self-motion manifold",
+                      diagnosis=Diagnosis("obstacle_free"))
     reasons: list[str] = []
+    first: Diagnosis | None = None  # the diagnosis of the first (best scored) start configuration
     all_missing = True
     for theta_s in starts:
         if time.perf_counter() > deadline:
@@ -267,6 +296,7 @@ def plan_redundant(
                 timings_ms=dict(clock.ms),
             )
         tried += 1
+        rejections_before = dict(stats.rejections)
         found, reason, missing = _try_start(robot, theta_s, start, goal, xp, env, samples, options, stats, deadline, clock)
         if found is not None and found.surface.trivial:
             return finish(
@@ -283,6 +313,8 @@ def plan_redundant(
                 found,
             )
         reasons.append(reason)
+        if first is None:
+            first = _diagnosis(theta_s, missing, rejections_before, stats)
         all_missing &= bool(missing)
         if start_configuration is not None and missing:
             proof = _proven_outside(robot, goal, theta_s, missing)
@@ -293,17 +325,20 @@ def plan_redundant(
                     STATUS_NC_FAILED,
                     f"from the given start configuration, joint {j} locked at {float(theta_s[j]):.6g} rad cannot reach the goal: "
                     f"the projection of the goal self-motion manifold onto joint {j} is {ivs} (000's bounding boxes)",
+                    diagnosis=Diagnosis("necessary", theta_s.copy(), (FailedJoint(j, float(theta_s[j]), "unreachable"),)),
                 )
     if start_configuration is None and all_missing:
         disjoint = _disjoint_projection(robot, start, goal)
         clock.lap("necessary")
         if disjoint is not None:
             j, s_iv, g_iv = disjoint
+            q = starts[0]  # any start on M_s loses the goal; the first one tried is the one named
             return finish(
                 STATUS_NC_FAILED,
                 f"joint {j} takes the values {s_iv} on the start self-motion manifold and {g_iv} on the goal self-motion "
                 "manifold (000's bounding boxes): locked anywhere on M_s it cannot reach the goal",
+                diagnosis=Diagnosis("necessary", q.copy(), (FailedJoint(j, float(q[j]), "unreachable"),)),
             )
     head = reasons[0] if len(reasons) == 1 else f"{len(reasons)} start configurations tried; the first: {reasons[0]}"
-    return finish(STATUS_NO_SURFACE, head)
+    return finish(STATUS_NO_SURFACE, head, diagnosis=first)
 

@@ -22,8 +22,10 @@ Method = Literal["surface", "complete"]
 DiagnosisStep = Literal["obstacle_free", "necessary", "sufficient", "complete"]
 #: why a locked joint loses the goal: its failure hyperplane meets no part of the goal self-motion
 #: manifold within the joint limits ("unreachable"), only parts in collision ("in_collision"), or
-#: only other collision-free parts than the one the other hyperplanes meet ("other_segment")
-LockReason = Literal["unreachable", "in_collision", "other_segment"]
+#: only other collision-free parts than the one the other hyperplanes meet ("other_segment"); for
+#: r >= 2, no collision-free goal configuration on the hyperplane was found by the goal NLPs, and
+#: none is proven absent ("not_found")
+LockReason = Literal["unreachable", "in_collision", "other_segment", "not_found"]
 
 #: a failure-tolerant path with its proof (a failure surface, or the complete method's cells)
 STATUS_GUARANTEED: Status = "guaranteed"
