@@ -6,28 +6,16 @@ independent DH forward kinematics of tests/independent.py."""
 from __future__ import annotations
 
 import math
-import os
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import ARTIFACTS, chrome, require_browser
 from independent import panda_flange
 from live_server import live_server
 from scipy.spatial.transform import Rotation
 
-ROOT = Path(__file__).resolve().parents[1]
-ARTIFACTS = ROOT / "test-artifacts"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-DRIVER = shutil.which("chromedriver")
+require_browser()
 
-if not (CHROMIUM and DRIVER):
-    if os.environ.get("FTPLAN_REQUIRE_BROWSER") == "1":
-        pytest.fail("chromium and chromedriver are required (FTPLAN_REQUIRE_BROWSER=1)", pytrace=False)
-    pytest.skip("chromium/chromedriver not installed (apt-get install chromium chromium-driver)", allow_module_level=True)
-
-from selenium import webdriver  # noqa: E402
-from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.support.ui import Select, WebDriverWait  # noqa: E402
 
@@ -44,15 +32,7 @@ def server():
 
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory):
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for flag in ("--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-quic",
-                 "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--window-size=1300,1000", f"--user-data-dir={tmp_path_factory.mktemp('chrome3d')}"):
-        opts.add_argument(flag)
-    drv = webdriver.Chrome(service=Service(DRIVER), options=opts)
-    yield drv
-    drv.quit()
+    yield from chrome(tmp_path_factory.mktemp("chrome3d"), ("--use-angle=swiftshader", "--enable-unsafe-swiftshader"))
 
 
 def _text(d, element_id: str) -> str:
