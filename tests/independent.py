@@ -1,4 +1,4 @@
-"""Independent geometry for the tests: distances to boxes and cylinders by clamping, and the Panda's
+"""Independent geometry for the tests: dense samples of joint-space paths, distances to boxes and cylinders by clamping, and the Panda's
 forward kinematics from the manufacturer's DH table (Craig's convention), written out here apart
 from the solver's URDF chain and CasADi code."""
 
@@ -47,3 +47,25 @@ def panda_frames(q: np.ndarray) -> list[np.ndarray]:
 def panda_flange(q: np.ndarray) -> np.ndarray:
     """The flange frame (4, 4) of the Panda at q (7,) [rad]."""
     return panda_frames(q)[-1]
+
+
+# ------------------------------------------------------------------ paths
+def dense(path: np.ndarray, step: float) -> np.ndarray:
+    """Samples of a joint-space polyline, inf-norm spacing <= step [rad]."""
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        m = max(1, math.ceil(float(np.max(np.abs(b - a))) / step))
+        out.append(a + np.linspace(0, 1, m + 1)[1:, None] * (b - a))
+    return np.concatenate(out)
+
+
+def point_at(path: np.ndarray, s: float) -> np.ndarray:
+    """The configuration at arc-length fraction s of a polyline (Euclidean in joint space)."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    if seg.sum() == 0:
+        return path[0]
+    target = s * seg.sum()
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    i = min(int(np.searchsorted(cum, target, side="right")) - 1, len(seg) - 1)
+    u = 0.0 if seg[i] == 0 else min(max((target - cum[i]) / seg[i], 0.0), 1.0)
+    return path[i] + u * (path[i + 1] - path[i])

@@ -34,7 +34,7 @@ from ftplan.solver.cells import generate_cell
 from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, PlanOptions, plan, recovery_path
 from ftplan.solver.robots.presets import DATA_DIR
 from ftplan.solver.shapes import Box, Cylinder, Scene
-from independent import box_point_distance, cylinder_point_distance, panda_frames
+from independent import box_point_distance, cylinder_point_distance, dense, panda_frames, point_at
 from scipy.spatial.transform import Rotation
 
 URDF = DATA_DIR / "panda" / "panda_collision.urdf"
@@ -231,25 +231,6 @@ def gaps(Q: np.ndarray, scene) -> tuple[float, float]:
 
 
 # ------------------------------------------------------------------ paths
-def dense(path: np.ndarray, step: float = DENSE_STEP) -> np.ndarray:
-    """Samples of a joint-space polyline, inf-norm spacing <= step [rad]."""
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        m = max(1, math.ceil(float(np.max(np.abs(b - a))) / step))
-        out.append(a + np.linspace(0, 1, m + 1)[1:, None] * (b - a))
-    return np.concatenate(out)
-
-
-def point_at(path: np.ndarray, s: float) -> np.ndarray:
-    """The configuration at arc-length fraction s of a polyline (Euclidean in joint space)."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    target = s * seg.sum()
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    i = min(int(np.searchsorted(cum, target, side="right")) - 1, len(seg) - 1)
-    u = 0.0 if seg[i] == 0 else min(max((target - cum[i]) / seg[i], 0.0), 1.0)
-    return path[i] + u * (path[i + 1] - path[i])
-
-
 def pose(q: np.ndarray) -> np.ndarray:
     """The flange pose (position, rotation vector) at q by the independent DH kinematics."""
     T = panda_frames(q)[-1]
@@ -301,7 +282,7 @@ def _check_recovery(rec, p, j: int, s: float, goal: np.ndarray, scene) -> None:
     assert np.max(np.abs(rec.path[0] - q0)) < 1e-6
     assert np.all(rec.path[:, j] == rec.locked_value)
     assert np.all(rec.path >= LOWER - 1e-9) and np.all(rec.path <= UPPER + 1e-9)
-    scene_gap, self_gap = gaps(dense(rec.path), scene)
+    scene_gap, self_gap = gaps(dense(rec.path, DENSE_STEP), scene)
     assert scene_gap > 0 and self_gap > 0, (j, s, scene_gap, self_gap)
     T = panda_frames(rec.path[-1])[-1]
     assert np.linalg.norm(T[:3, 3] - goal[:3]) < 1e-6
@@ -323,7 +304,7 @@ def test_panda_cell_plan_recovers_from_every_failure(kind, seed, which, from_con
     else:
         assert np.allclose(pose(p.path[0]), pose(cell.start_configuration), atol=1e-6)
     assert np.all(p.path >= LOWER - 1e-9) and np.all(p.path <= UPPER + 1e-9)
-    assert min(gaps(dense(p.path), cell.scene)) > 0
+    assert min(gaps(dense(p.path, DENSE_STEP), cell.scene)) > 0
     for j in range(robot.n):
         for s in np.linspace(0.0, 1.0, 11):
             _check_recovery(recovery_path(p, j, at=float(s)), p, j, float(s), goal, cell.scene)

@@ -24,7 +24,7 @@ from ftplan.solver.planning import (
 from ftplan.solver.robots.base import CollisionModel
 from ftplan.solver.robots.planar import PlanarRobot
 from ftplan.solver.shapes import Box, Circle, Cylinder, Rectangle, Scene
-from independent import box_point_distance, cylinder_point_distance
+from independent import box_point_distance, cylinder_point_distance, dense, point_at
 from scipy.spatial.transform import Rotation
 
 TWO_PI = 2 * math.pi
@@ -102,27 +102,6 @@ def dh_clearance(q: np.ndarray, lower: bool = False) -> np.ndarray:
         rot = Rotation.from_quat(quat).as_matrix()
         best = np.minimum(best, cylinder_point_distance(pts, c, r, length, rot).min(axis=(1, 2)))
     return best - RHO - (h if lower else 0.0)
-
-
-def dense(path: np.ndarray, step: float) -> np.ndarray:
-    """Samples of a joint-space polyline, inf-norm spacing <= step [rad]."""
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        m = max(1, math.ceil(float(np.max(np.abs(b - a))) / step))
-        out.append(a + np.linspace(0, 1, m + 1)[1:, None] * (b - a))
-    return np.concatenate(out)
-
-
-def point_at(path: np.ndarray, s: float) -> np.ndarray:
-    """The configuration at arc-length fraction s of a polyline (Euclidean in joint space)."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    if seg.sum() == 0:
-        return path[0]
-    target = s * seg.sum()
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    i = min(int(np.searchsorted(cum, target, side="right")) - 1, len(seg) - 1)
-    u = 0.0 if seg[i] == 0 else min(max((target - cum[i]) / seg[i], 0.0), 1.0)
-    return path[i] + u * (path[i + 1] - path[i])
 
 
 def _check_recovery(rec, p, j: int, s: float, tip, goal, clear, lower, upper) -> None:
