@@ -272,8 +272,22 @@ def aabb(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
 
 # --------------------------------------------------------------------------- kernels
 def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Dot products over the last axis, broadcast over the others."""
-    return np.einsum("...i,...i->...", u, v)
+    """Dot products over the last axis (2 or 3 coordinates), broadcast over the others.
+
+    Summed per element in a fixed order, ``(u0 v0 + u2 v2) + u1 v1`` in 3-D and ``u0 v0 + u1 v1`` in
+    2-D (the order numpy's einsum uses on a contiguous axis), so a result does not depend on the
+    arrays' memory layout or on how a batch is split."""
+    if u.shape[-1] == 3:
+        return (u[..., 0] * v[..., 0] + u[..., 2] * v[..., 2]) + u[..., 1] * v[..., 1]
+    out = u[..., 0] * v[..., 0]
+    for i in range(1, u.shape[-1]):
+        out = out + u[..., i] * v[..., i]
+    return out
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norms over the last axis (:func:`_dot`)."""
+    return np.sqrt(_dot(v, v))
 
 
 def _point_segment(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -308,15 +322,21 @@ def segment_segment_distance(p0, p1, q0, q1) -> np.ndarray:
     safe = np.where(ok, det, 1.0)
     s = np.clip((b * f - c * e) / safe, 0.0, 1.0)
     t = np.clip((a * f - b * c) / safe, 0.0, 1.0)
-    gap = r + s[..., None] * d1 - t[..., None] * d2
-    best = np.where(ok, np.sqrt(_dot(gap, gap)), np.inf)
-    for dist in (
-        _point_segment(p0, q0, q1),
-        _point_segment(p1, q0, q1),
-        _point_segment(q0, p0, p1),
-        _point_segment(q1, p0, p1),
-    ):
-        best = np.minimum(best, dist)
+    best = np.where(ok, _norm(r + s[..., None] * d1 - t[..., None] * d2), np.inf)
+    # the four edges: p0 and p1 against [q0, q1], q0 and q1 against [p0, p1] (q0 - p0 = -r and
+    # <q0 - p0, d1> = -c exactly, and the sign of a difference does not change its length)
+    e_ok, a_ok = e > 0.0, a > 0.0
+    e_safe, a_safe = np.where(e_ok, e, 1.0), np.where(a_ok, a, 1.0)
+    u = np.where(e_ok, np.clip(f / e_safe, 0.0, 1.0), 0.0)
+    np.minimum(best, _norm(r - u[..., None] * d2), out=best)
+    x = p1 - q0
+    u = np.where(e_ok, np.clip(_dot(x, d2) / e_safe, 0.0, 1.0), 0.0)
+    np.minimum(best, _norm(x - u[..., None] * d2), out=best)
+    u = np.where(a_ok, np.clip(-c / a_safe, 0.0, 1.0), 0.0)
+    np.minimum(best, _norm(r + u[..., None] * d1), out=best)
+    x = q1 - p0
+    u = np.where(a_ok, np.clip(_dot(x, d1) / a_safe, 0.0, 1.0), 0.0)
+    np.minimum(best, _norm(x - u[..., None] * d1), out=best)
     return best
 
 

@@ -20,10 +20,9 @@ from ..kinematics import joint_points, kinematics
 from ..robots import Robot
 from ..robots.base import CollisionModel
 from ..scene import AllowedPairs
-from ..shapes import Circle, Scene, Sphere, segment_segment_distance
+from ..self_distance import min_pair_clearance
+from ..shapes import Circle, Scene, Sphere
 
-#: configurations per block of the self-collision distances
-_SELF_BLOCK = 8192
 #: refinement rounds of the scene's box and cylinder distance bounds: at most |b - a| / (16 * 4**2)
 #: below the true distance (``shapes.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
 #: bound keeps every proof sound and costs about 40 % less than the default four rounds
@@ -135,18 +134,9 @@ class Environment:
         return out
 
     def self_clearance(self, seg: np.ndarray) -> np.ndarray:
-        """(K, E, 2, d) element segments -> (K,) ``min over pairs of dist - r_a - r_b`` (+inf without pairs)."""
-        K = seg.shape[0]
-        out = np.full(K, np.inf)
-        if not len(self.pairs):
-            return out
-        i, j = self.pairs[:, 0], self.pairs[:, 1]
-        rr = self.radius[i] + self.radius[j]
-        for k0 in range(0, K, _SELF_BLOCK):
-            s = seg[k0 : k0 + _SELF_BLOCK]
-            d = segment_segment_distance(s[:, i, 0], s[:, i, 1], s[:, j, 0], s[:, j, 1])
-            out[k0 : k0 + _SELF_BLOCK] = np.min(d - rr, axis=1)
-        return out
+        """(K, E, 2, d) element segments -> (K,) ``min over pairs of dist - r_a - r_b`` (+inf without
+        pairs; :func:`~ftplan.solver.self_distance.min_pair_clearance`)."""
+        return min_pair_clearance(seg, self.pairs, self.radius)
 
     def segments_free(self, theta_a: np.ndarray, theta_b: np.ndarray, max_step: float = math.radians(2.0)) -> MotionCheck:
         """The sound motion check (:func:`ftplan.solver.geometry.segments_free_by`) of the straight
