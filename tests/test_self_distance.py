@@ -1,0 +1,69 @@
+"""The pruned self-collision clearance equals, bit for bit, the brute-force minimum over all pairs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from ftplan.solver import preset
+from ftplan.solver.planning.common import Environment
+from ftplan.solver.self_distance import min_pair_clearance
+from ftplan.solver.shapes import Scene, segment_segment_distance
+
+
+def brute_force(seg: np.ndarray, pairs: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Every pair, one at a time, then the minimum."""
+    out = np.full(seg.shape[0], np.inf)
+    for i, j in pairs:
+        d = segment_segment_distance(seg[:, i, 0], seg[:, i, 1], seg[:, j, 0], seg[:, j, 1]) - (radius[i] + radius[j])
+        out = np.minimum(out, d)
+    return out
+
+
+@pytest.fixture(scope="module")
+def panda_env():
+    robot = preset("panda")
+    return robot, Environment(robot, Scene([], dim=3))
+
+
+def test_panda_random_configurations_exact(panda_env):
+    robot, env = panda_env
+    rng = np.random.default_rng(3)
+    th = rng.uniform(robot.lower, robot.upper, (3000, robot.n))
+    th[:1000] = np.clip(th[:1000] * 0.2, robot.lower, robot.upper)  # folded poses: many near and colliding pairs
+    seg = robot.collision_segments(th)
+    fast = env.self_clearance(seg)
+    want = brute_force(seg, env.pairs, env.radius)
+    assert np.array_equal(fast.view(np.int64), want.view(np.int64))
+    assert np.any(want < 0) and np.any(want > 0)
+
+
+def test_tight_bounds_and_ties_exact():
+    """Collinear segments (the midpoint bound is then the distance itself), equal copies (ties),
+    points (spheres) and crossing segments, over several scales."""
+    rng = np.random.default_rng(5)
+    K, E = 500, 12
+    for scale in (1e-3, 1.0, 1e4):
+        start = rng.uniform(-1, 1, (K, E, 1)) * scale
+        length = rng.uniform(0, 0.5, (K, E, 1)) * scale
+        u = np.array([0.6, 0.0, 0.8])
+        seg = np.stack([start * u, (start + length) * u], axis=2)  # (K, E, 2, 3) on one line
+        seg[:, 3] = seg[:, 2]  # a tie
+        seg[:, 4, 1] = seg[:, 4, 0]  # a point
+        seg[:, 5:8] = rng.uniform(-1, 1, (K, 3, 2, 3)) * scale
+        pairs = np.array([(i, j) for i in range(E) for j in range(i + 1, E)])
+        radius = rng.uniform(0, 0.1, E) * scale
+        fast = min_pair_clearance(seg, pairs, radius)
+        assert np.array_equal(fast.view(np.int64), brute_force(seg, pairs, radius).view(np.int64))
+
+
+def test_closed_form_and_edge_cases():
+    # two parallel unit segments 2 apart with radii 0.25 and 0.5, and a point 5 away
+    seg = np.array([[[[0, 0, 0], [1, 0, 0]], [[0, 2, 0], [1, 2, 0]], [[0, 7, 0], [0, 7, 0]]]], dtype=float)
+    radius = np.array([0.25, 0.5, 0.0])
+    assert min_pair_clearance(seg, np.array([[0, 1], [1, 2]]), radius)[0] == 1.25
+    assert min_pair_clearance(seg, np.array([[0, 2]]), radius)[0] == 7.0 - 0.25
+    assert np.all(np.isposinf(min_pair_clearance(seg, np.zeros((0, 2), dtype=np.int64), radius)))
+    bad = seg.copy()
+    bad[0, 2, 0, 0] = np.nan
+    assert np.isnan(min_pair_clearance(bad, np.array([[0, 1], [0, 2]]), radius)[0])
+    assert min_pair_clearance(seg[:0], np.array([[0, 1]]), radius).shape == (0,)
