@@ -5,9 +5,10 @@ Two figures, medians of wall times on this machine:
 - ``Environment.clearance`` of 10,000 random Panda configurations (uniform in the joint limits,
   seed 0) in a generated table cell (:func:`ftplan.solver.cells.generate_cell`, seed 0): the
   self-collision pairs and the scene distance bounds together, and each part alone;
-- a Panda URDF pose plan in that cell (from the cell's start configuration to its first goal).
+- a Panda URDF pose plan in that cell (from the cell's start configuration to its first goal);
+- the Panda URDF pose plan above the MoveIt table of :mod:`workloads` (the profiled one).
 
-Run: ``.venv/bin/python benchmarks/bench_self_collision.py [--repeat 7] [--plans 3]``.
+Run: ``.venv/bin/python benchmarks/bench_self_collision.py [--repeat 7] [--plans 3] [--table-plans 3]``.
 """
 
 from __future__ import annotations
@@ -26,12 +27,14 @@ from ftplan.solver.cells import generate_cell  # noqa: E402
 from ftplan.solver.errors import FtplanError  # noqa: E402
 from ftplan.solver.planning import PlanOptions, plan  # noqa: E402
 from ftplan.solver.planning.common import SCENE_ROUNDS, Environment  # noqa: E402
+from workloads import panda_cases  # noqa: E402
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7, help="timed calls of each clearance figure")
     ap.add_argument("--plans", type=int, default=3, help="timed plans")
+    ap.add_argument("--table-plans", type=int, default=3, help="timed plans above the MoveIt table")
     ap.add_argument("--kind", default="table", help="generated cell kind")
     args = ap.parse_args()
     header("ftplan Panda URDF clearance: self-collision pairs and scene distances")
@@ -59,6 +62,11 @@ def main() -> None:
     times = timed(one, args.plans)
     summary("Panda URDF plan in the cell", times)
     print(f"plan status: {statistics.mode(status)}")
+    if args.table_plans:
+        _, _, start, goal, scene, allowed = next(c for c in panda_cases() if c[1].name == "panda")
+        table = lambda: plan(robot, start, goal, scene, PlanOptions(time_limit_s=120), allowed=allowed)  # noqa: E731
+        summary("Panda URDF pose plan above the MoveIt table", timed(table, args.table_plans))
+        print(f"plan status: {table().status}")
 
 
 if __name__ == "__main__":
