@@ -63,7 +63,7 @@ def main() -> None:
     summary("Panda URDF plan in the cell", times)
     print(f"plan status: {statistics.mode(status)}")
     if args.table_plans:
-        _, _, start, goal, scene, allowed = next(c for c in panda_cases() if c[1].name == "panda")
+        _, _, start, goal, scene, allowed = next(c for c in panda_cases() if c[0].startswith("panda URDF"))
         table = lambda: plan(robot, start, goal, scene, PlanOptions(time_limit_s=120), allowed=allowed)  # noqa: E731
         summary("Panda URDF pose plan above the MoveIt table", timed(table, args.table_plans))
         print(f"plan status: {table().status}")
