@@ -8,7 +8,8 @@ and put first on ``PYTHONPATH``).  Medians and 90th percentiles per aim, ratios 
 medians measured in the same run.
 
 Run: ``.venv/bin/python benchmarks/bench_speed.py [--old REV] [--rounds 2] [--per-count 30]
-[--growth] [--png docs/speed-growth.png]``.
+[--growth] [--png docs/speed-growth.png] [--aims planar]`` (``--aims``: only the aims whose name
+holds that text).
 """
 
 from __future__ import annotations
@@ -153,6 +154,7 @@ def main() -> None:
     ap.add_argument("--per-count", type=int, default=30)
     ap.add_argument("--growth", action="store_true", help="also the cost-growth benchmark and its PNG")
     ap.add_argument("--png", default=str(ROOT / "docs" / "speed-growth.png"))
+    ap.add_argument("--aims", default="", help="only the aims whose name holds this text (default: all)")
     args = ap.parse_args()
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker))))
@@ -172,6 +174,7 @@ def main() -> None:
         "panda manifold tracing": {"kind": "panda_trace", "repeat": 3},
         "panda pose plans": {"kind": "panda_plan", "repeat": 1},
     }
+    aims = {a: t for a, t in aims.items() if args.aims in a}
     with tempfile.TemporaryDirectory() as tmp:
         old_path = _extract(args.old, Path(tmp)) if args.old else None
         results: dict[str, dict[str, list[dict]]] = {a: {v: [] for v in variants} for a in aims}
@@ -186,6 +189,8 @@ def main() -> None:
     print(f"{'aim':<44} {'variant':<6} {'n':>4} {'median ms':>10} {'p90 ms':>10} {'old/this':>9}")
 
     def line(aim: str, key: str, pick=lambda r: True, label: str = "") -> None:
+        if aim not in aims:
+            return
         base = None
         if "old" in variants:
             base = stats([r[key] for r in results[aim]["old"] if pick(r)])[0]
@@ -200,14 +205,14 @@ def main() -> None:
         line(aim, "manifolds")
     aim = "planar 002, counts 0..20 (study estimate)"
     line(aim, "total")
-    for v in variants:
+    for v in variants if aim in aims else []:
         mean = statistics.mean(r["wall_ms"] for r in results[aim][v])
         minutes = mean * 11000 / 2 / 6e4
         print(f"  study estimate ({v}): mean {mean:.1f} ms/scenario -> 11,000 scenarios on 2 cores ~ {minutes:.1f} min (planning only)")
     line("complete method, 20 obstacles", "total")
     for name in ("panda", "panda-dh"):
         line("panda manifold tracing", "total", lambda r, n=name: r["tag"] == n, f"panda tracing, {name}, per manifold")
-    for label in sorted({r["tag"] for r in results["panda pose plans"]["new"]}):
+    for label in sorted({r["tag"] for r in results.get("panda pose plans", {}).get("new", [])}):
         line("panda pose plans", "total", lambda r, lab=label: r["tag"] == lab, f"plan {label}")
     statuses = {v: sorted((str(r.get("tag")), str(r.get("status"))) for a in aims for r in results[a][v] if "status" in r) for v in variants}
     same = all(statuses[v] == statuses[variants[0]] for v in variants)

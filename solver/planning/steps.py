@@ -126,15 +126,6 @@ def free_arcs(robot: Robot, comp: Component, U: np.ndarray, cg: np.ndarray, free
 
 
 # ----------------------------------------------------------- step 3: necessary condition
-def lifts(robot: Robot, lo: float, hi: float, value: float, i: int) -> np.ndarray:
-    """Integers k with lo <= value + 2 pi k <= hi (k = 0 only, for a limited joint)."""
-    if not robot.continuous[i]:
-        return np.array([0]) if lo <= value <= hi else np.zeros(0, dtype=int)
-    k0 = math.ceil((lo - value) / (2 * math.pi))
-    k1 = math.floor((hi - value) / (2 * math.pi))
-    return np.arange(k0, k1 + 1)
-
-
 def necessary_condition(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.ndarray:
     """(S, A) bool: start sample s meets every failure hyperplane on arc a (eq. (6) of 002):
     :func:`hyperplanes_met` for every joint."""
@@ -184,50 +175,114 @@ def given_start_reason(robot: Robot, theta_s: np.ndarray, arcs: list[Arc]) -> st
     )
 
 
+def lifts(robot: Robot, lo: float, hi: float, levels: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """The integers k with ``lo <= levels[r] + 2 pi k <= hi`` for every level r (k = 0 only, for a
+    limited joint i): arrays ``(r, k)``, r ascending and k ascending within each r.  For a continuous
+    joint ``k`` runs from ``ceil((lo - v) / 2 pi)`` to ``floor((hi - v) / 2 pi)``."""
+    if robot.continuous[i]:
+        k0 = np.ceil((lo - levels) / (2 * math.pi)).astype(np.int64)
+        k1 = np.floor((hi - levels) / (2 * math.pi)).astype(np.int64)
+    else:
+        k0 = np.zeros(len(levels), np.int64)
+        k1 = np.where((lo <= levels) & (levels <= hi), 0, -1)
+    counts = np.maximum(k1 - k0 + 1, 0)
+    rows = np.repeat(np.arange(len(levels)), counts)
+    first = np.cumsum(counts) - counts
+    return rows, k0[rows] + np.arange(len(rows)) - first[rows]
+
+
+def crossings_many(robot: Robot, values: np.ndarray, levels: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the polyline ``values`` (N,) of joint i crosses ``L = levels[r] + 2 pi k``, for every
+    level r of ``levels`` (R,) [rad] at once: arrays ``(r, position, k)`` sorted by r, position, k,
+    without repeats.  With ``d = values - L``, a position is a fractional sample index: ``z`` where
+    ``d_z = 0``, ``s + d_s / (d_s - d_{s+1})`` (linear interpolation) where ``d_s d_{s+1} < 0``.
+
+    Output-sensitive: the lifted levels are sorted once; a zero at sample z is a level equal to
+    ``values[z]``, a sign change on segment s needs a level strictly between its two values (in
+    floating point ``x - L > 0`` iff ``x > L``), found by binary search, and the product test is
+    then applied to these candidates only."""
+    lo, hi = float(values.min()), float(values.max())
+    rows, ks = lifts(robot, lo, hi, np.asarray(levels, dtype=float), i)
+    lifted = levels[rows] + 2 * math.pi * ks
+    by_level = np.argsort(lifted, kind="stable")
+    sorted_levels = lifted[by_level]
+    # zeros: levels equal to a sample value
+    z_first = np.searchsorted(sorted_levels, values, side="left")
+    z_count = np.searchsorted(sorted_levels, values, side="right") - z_first
+    z_at = np.repeat(np.arange(len(values)), z_count)
+    z_line = by_level[_ranges(z_first, z_count)]
+    # sign changes: levels strictly inside a segment's value range, then the exact product test
+    a, b = values[:-1], values[1:]
+    s_first = np.searchsorted(sorted_levels, np.minimum(a, b), side="right")
+    s_count = np.maximum(np.searchsorted(sorted_levels, np.maximum(a, b), side="left") - s_first, 0)
+    s_at = np.repeat(np.arange(len(a)), s_count)
+    s_line = by_level[_ranges(s_first, s_count)]
+    d0 = values[s_at] - lifted[s_line]
+    d1 = values[s_at + 1] - lifted[s_line]
+    change = d0 * d1 < 0
+    s_at, s_line, d0, d1 = s_at[change], s_line[change], d0[change], d1[change]
+    line = np.concatenate([z_line, s_line])
+    r, p, k = rows[line], np.concatenate([z_at.astype(float), s_at + d0 / (d0 - d1)]), ks[line]
+    order = np.lexsort((k, p, r))
+    r, p, k = r[order], p[order], k[order]
+    new = np.ones(len(r), bool)
+    new[1:] = (r[1:] != r[:-1]) | (p[1:] != p[:-1]) | (k[1:] != k[:-1])
+    return r[new], p[new], k[new]
+
+
+def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """The concatenated index ranges ``first[j], ..., first[j] + count[j] - 1``."""
+    at = np.repeat(np.arange(len(first)), count)
+    offset = np.cumsum(count) - count
+    return np.asarray(first[at] + np.arange(len(at)) - offset[at], dtype=np.int64)
+
+
 def crossings(robot: Robot, values: np.ndarray, level: float, i: int) -> list[tuple[float, int]]:
     """Positions (fractional sample index) where the polyline ``values`` crosses ``level + 2 pi k``;
-    returns (position, k) pairs, sorted by position."""
-    out = []
-    lo, hi = float(values.min()), float(values.max())
-    for k in lifts(robot, lo, hi, level, i):
-        L = level + 2 * math.pi * k
-        d = values - L
-        zero = np.flatnonzero(d == 0)
-        for z in zero:
-            out.append((float(z), int(k)))
-        sc = np.flatnonzero(d[:-1] * d[1:] < 0)
-        for s in sc:
-            out.append((s + d[s] / (d[s] - d[s + 1]), int(k)))
-    return sorted(set(out))
+    returns (position, k) pairs, sorted by position (:func:`crossings_many` for one level)."""
+    _, p, k = crossings_many(robot, values, np.array([level], dtype=float), i)
+    return list(zip(p.tolist(), k.tolist()))
+
+
+def window_sweep(
+    rows: np.ndarray, pos: np.ndarray, joint: np.ndarray, n: int, max_len: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The two-pointer sweep of :func:`minimal_windows` over many event lists at once: events
+    ``(rows, pos, joint)`` sorted by row, then position, then joint.  Per row, as the right end r
+    advances, the left end moves up to ``l_max(r)``, the last event from which ``[l, r]`` still holds
+    every joint (the least over the joints of their last event at or before r), and each left end it
+    passes gives a window ``(pos[l], pos[r])``, kept when at most ``max_len`` long.  Returns the
+    windows ``(row, lo, hi)`` in the sweep's order."""
+    m = len(rows)
+    idx = np.arange(m)
+    row_start = np.searchsorted(rows, rows, side="left")
+    last = np.stack([np.maximum.accumulate(np.where(joint == j, idx, -1)) for j in range(n)]) if m else np.zeros((n, 0), int)
+    covered = (last >= row_start).all(axis=0) if n else np.zeros(m, bool)
+    lmax = np.where(covered, last.min(axis=0, initial=m), row_start - 1)
+    before = np.concatenate([[-1], lmax[:-1]])
+    before = np.where(row_start == idx, row_start - 1, before)
+    counts = lmax - before
+    right = np.repeat(idx, counts)
+    first = np.cumsum(counts) - counts
+    left = before[right] + 1 + np.arange(len(right)) - first[right]
+    lo, hi = pos[left], pos[right]
+    keep = hi - lo <= max_len
+    return rows[right][keep], lo[keep], hi[keep]
+
+
+def _shortest(lo: list[float], hi: list[float]) -> list[tuple[float, float]]:
+    """Distinct windows, shortest first, then by their first position."""
+    return sorted(set(zip(lo, hi)), key=lambda w: (w[1] - w[0], w[0]))
 
 
 def minimal_windows(per_joint: list[list[tuple[float, int]]], max_len: float) -> list[tuple[float, float]]:
-    """Smallest position ranges holding at least one crossing of every joint (two-pointer sweep),
-    shortest first; ``max_len`` caps the span (one lap for a closed loop)."""
-    ev = sorted((p, j) for j, lst in enumerate(per_joint) for p, _ in lst)
-    n = len(per_joint)
-    if any(not lst for lst in per_joint):
-        return []
-    count = [0] * n
-    have = 0
-    out = []
-    left = 0
-    for right in range(len(ev)):
-        j = ev[right][1]
-        count[j] += 1
-        if count[j] == 1:
-            have += 1
-        while have == n:
-            lo, hi = ev[left][0], ev[right][0]
-            if hi - lo <= max_len:
-                out.append((lo, hi))
-            jl = ev[left][1]
-            count[jl] -= 1
-            if count[jl] == 0:
-                have -= 1
-            left += 1
-    out = sorted(set(out), key=lambda w: (w[1] - w[0], w[0]))
-    return out
+    """Smallest position ranges holding at least one crossing of every joint (two-pointer sweep,
+    :func:`window_sweep`), shortest first; ``max_len`` caps the span (one lap for a closed loop)."""
+    pos = np.array([p for lst in per_joint for p, _ in lst], dtype=float)
+    joint = np.array([j for j, lst in enumerate(per_joint) for _ in lst], dtype=np.int64)
+    order = np.lexsort((joint, pos))
+    _, lo, hi = window_sweep(np.zeros(len(pos), np.int64), pos[order], joint[order], len(per_joint), max_len)
+    return _shortest(lo.tolist(), hi.tolist())
 
 
 @dataclass
@@ -257,18 +312,35 @@ def nc_figures(nc: np.ndarray, arcs: list[Arc], ms_samples: int) -> NCFigures:
 # --------------------------------------------------------------------- step 4: the pairs
 def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.ndarray) -> list[Pair]:
     """The (theta_s, window) pairs meeting the necessary condition, up to three shortest windows
-    per (start, arc), sorted by window length along the arc, start index, arc, window; then
-    reordered by :func:`diverse_first`."""
+    per (start, arc) (:func:`minimal_windows`), sorted by window length along the arc (joint-space
+    arc length between the window's ends, linear between samples), start index, arc, window; then
+    reordered by :func:`diverse_first`.  Each arc's crossings and windows are found for all its
+    start samples at once."""
     pairs: list[Pair] = []
     for a, arc in enumerate(arcs):
+        ss = np.flatnonzero(nc[:, a])
+        if not len(ss):
+            continue
         seg = np.linalg.norm(np.diff(arc.samples, axis=0), axis=1)
         cum = np.concatenate([[0.0], np.cumsum(seg)])
         max_len = arc.lap - 1 if not arc.closed_loop else arc.lap
-        for s in np.flatnonzero(nc[:, a]):
-            per_joint = [crossings(robot, arc.samples[:, i], starts[s, i], i) for i in range(robot.n)]
-            for w in minimal_windows(per_joint, max_len)[:3]:
-                L = float(np.interp(w[1], np.arange(len(cum)), cum) - np.interp(w[0], np.arange(len(cum)), cum))
-                pairs.append((L, int(s), a, w))
+        found = [crossings_many(robot, arc.samples[:, i], starts[ss, i], i) for i in range(robot.n)]
+        rows = np.concatenate([r for r, _, _ in found])
+        pos = np.concatenate([p for _, p, _ in found])
+        joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
+        order = np.lexsort((joint, pos, rows))
+        wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
+        bounds = np.flatnonzero(np.diff(wr)) + 1
+        lo_l, hi_l = lo.tolist(), hi.tolist()
+        chosen: list[tuple[int, tuple[float, float]]] = []
+        for b, e in zip([0, *bounds.tolist()], [*bounds.tolist(), len(wr)]):
+            if e > b:
+                s = int(ss[wr[b]])
+                chosen += [(s, w) for w in _shortest(lo_l[b:e], hi_l[b:e])[:3]]
+        xp = np.arange(len(cum))
+        ends = np.array([w for _, w in chosen], dtype=float).reshape(-1, 2)
+        lengths = np.interp(ends[:, 1], xp, cum) - np.interp(ends[:, 0], xp, cum)
+        pairs += [(L, s, a, w) for L, (s, w) in zip(lengths.tolist(), chosen)]
     pairs.sort(key=lambda p: (p[0], p[1], p[2], p[3]))
     return diverse_first(pairs)
 
@@ -280,11 +352,12 @@ def diverse_first(pairs: list[Pair]) -> list[Pair]:
     distinct surfaces this way."""
     first: list[Pair] = []
     rest: list[Pair] = []
-    taken: dict[int, list[int]] = {}
+    taken: dict[int, set[int]] = {}
     for p in pairs:
         _, s, a, _ = p
-        if all(abs(s - t) >= 4 for t in taken.get(a, [])):
-            taken.setdefault(a, []).append(s)
+        near = taken.setdefault(a, set())
+        if not any(t in near for t in range(s - 3, s + 4)):
+            near.add(s)
             first.append(p)
         else:
             rest.append(p)
