@@ -186,9 +186,7 @@ def lifts(robot: Robot, lo: float, hi: float, levels: np.ndarray, i: int) -> tup
         k0 = np.zeros(len(levels), np.int64)
         k1 = np.where((lo <= levels) & (levels <= hi), 0, -1)
     counts = np.maximum(k1 - k0 + 1, 0)
-    rows = np.repeat(np.arange(len(levels)), counts)
-    first = np.cumsum(counts) - counts
-    return rows, k0[rows] + np.arange(len(rows)) - first[rows]
+    return np.repeat(np.arange(len(levels)), counts), _ranges(k0, counts)
 
 
 def crossings_many(robot: Robot, values: np.ndarray, levels: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -201,8 +199,9 @@ def crossings_many(robot: Robot, values: np.ndarray, levels: np.ndarray, i: int)
     ``values[z]``, a sign change on segment s needs a level strictly between its two values (in
     floating point ``x - L > 0`` iff ``x > L``), found by binary search, and the product test is
     then applied to these candidates only."""
+    levels = np.asarray(levels, dtype=float)
     lo, hi = float(values.min()), float(values.max())
-    rows, ks = lifts(robot, lo, hi, np.asarray(levels, dtype=float), i)
+    rows, ks = lifts(robot, lo, hi, levels, i)
     lifted = levels[rows] + 2 * math.pi * ks
     by_level = np.argsort(lifted, kind="stable")
     sorted_levels = lifted[by_level]
@@ -244,15 +243,14 @@ def crossings(robot: Robot, values: np.ndarray, level: float, i: int) -> list[tu
     return list(zip(p.tolist(), k.tolist()))
 
 
-def window_sweep(
-    rows: np.ndarray, pos: np.ndarray, joint: np.ndarray, n: int, max_len: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def window_sweep(rows: np.ndarray, pos: np.ndarray, joint: np.ndarray, n: int, max_len: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The two-pointer sweep of :func:`minimal_windows` over many event lists at once: events
     ``(rows, pos, joint)`` sorted by row, then position, then joint.  Per row, as the right end r
     advances, the left end moves up to ``l_max(r)``, the last event from which ``[l, r]`` still holds
     every joint (the least over the joints of their last event at or before r), and each left end it
-    passes gives a window ``(pos[l], pos[r])``, kept when at most ``max_len`` long.  Returns the
-    windows ``(row, lo, hi)`` in the sweep's order."""
+    passes gives a window ``(pos[l], pos[r])``, kept when at most ``max_len`` long: for every left
+    end l, the nearest right end r with ``[l, r]`` holding every joint.  Returns the windows
+    ``(row, lo, hi)`` in the sweep's order (right end, then left end)."""
     m = len(rows)
     idx = np.arange(m)
     row_start = np.searchsorted(rows, rows, side="left")
@@ -263,8 +261,7 @@ def window_sweep(
     before = np.where(row_start == idx, row_start - 1, before)
     counts = lmax - before
     right = np.repeat(idx, counts)
-    first = np.cumsum(counts) - counts
-    left = before[right] + 1 + np.arange(len(right)) - first[right]
+    left = _ranges(before + 1, counts)
     lo, hi = pos[left], pos[right]
     keep = hi - lo <= max_len
     return rows[right][keep], lo[keep], hi[keep]
@@ -362,4 +359,3 @@ def diverse_first(pairs: list[Pair]) -> list[Pair]:
         else:
             rest.append(p)
     return first + rest
-

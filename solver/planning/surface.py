@@ -251,6 +251,18 @@ def _locked_solve(J: np.ndarray, e: np.ndarray) -> np.ndarray:
         return np.full(J.shape[:2], np.nan)
 
 
+def _locked_solve_all(J: np.ndarray, e: np.ndarray, frees: list[list[int]]) -> list[np.ndarray]:
+    """The square Newton steps (r = 1) of every joint's batch b, its Jacobians ``J[b]`` (K, n-1, n)
+    restricted to the free joints ``frees[b]``: one solve of all the batches' systems together (each
+    system is solved alone, so the steps are those of one solve per batch), or, when a matrix is
+    singular, :func:`_locked_solve` per batch."""
+    Jf = np.stack([J[b][:, :, free] for b, free in enumerate(frees)])
+    try:
+        return list(np.linalg.solve(Jf, e[..., None])[..., 0])
+    except np.linalg.LinAlgError:
+        return [_locked_solve(Jf[b], e[b]) for b in range(len(frees))]
+
+
 def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: list[int], iters: int) -> np.ndarray:
     """Batched Newton onto the manifold with joint j held fixed, for each j of ``joints``: ``Q``
     (K, n) -> (len(joints), K, n).  For r = 1 a square system per step; for r >= 2 the least-norm
@@ -268,14 +280,15 @@ def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: lis
         e, J = kin.residuals_jacobians(out.reshape(-1, n), xp)
         e = e.reshape(len(joints), K, -1)
         J = J.reshape(len(joints), K, J.shape[1], n)
+        if robot.r == 1:
+            for b, (free, step) in enumerate(zip(frees, _locked_solve_all(J, e, frees))):
+                out[b][:, free] += step
+            continue
         for b, free in enumerate(frees):
-            if robot.r >= 2:
-                if done[b] or np.max(np.abs(e[b]), initial=0.0) < tol:
-                    done[b] = True
-                    continue
-                out[b][:, free] += _least_norm_steps(J[b][:, :, free], e[b])
-            else:
-                out[b][:, free] += _locked_solve(J[b][:, :, free], e[b])
+            if done[b] or np.max(np.abs(e[b]), initial=0.0) < tol:
+                done[b] = True
+                continue
+            out[b][:, free] += _least_norm_steps(J[b][:, :, free], e[b])
         if done.all():
             break
     return out
