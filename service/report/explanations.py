@@ -67,8 +67,8 @@ EXPLANATIONS = {
         "blocked node."
     ),
     "time_surface_s": (
-        "Time to compute S: ours ~0.13 s vs 1.16 s.  Vectorised numpy proofs and the first pair usually succeeding; "
-        "different hardware.  A speed difference, not a different result."
+        "Time to compute S: ours in Table III vs 1.16 s.  Vectorised numpy proofs, compiled kinematics kernels and the "
+        "first pair usually succeeding; different hardware.  A speed difference, not a different result."
     ),
     "time_no_surface_s": (
         "Time to not find S.  Ours stops after max_pairs = 50 pairs (median 36 pairs tried) or the time budget, "
@@ -83,8 +83,8 @@ EXPLANATIONS = {
         "share at 20 obstacles is ~60 %, which contradicts 'relatively independent of the number of obstacles'."
     ),
     "time_no_path_s": (
-        "Mean time when no path exists (NC fails): ours ~20 ms, dominated by the manifold step; the paper's 0.2 s is "
-        "its hardware and implementation."
+        "Mean time when no path exists (NC fails): ours in the table above, dominated by the manifold step; the "
+        "paper's 0.2 s is its hardware and implementation."
     ),
     "time_surface_found_s": "Mean total time with a surface found: see 'Time to compute S'.",
     "time_undetermined_s": ("Mean time when NC holds but no surface is found (including time-budget stops): see 'Time to not find S'."),
