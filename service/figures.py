@@ -24,6 +24,7 @@ import math
 from typing import Any
 
 import numpy as np
+from ftplan.solver.shapes import quaternion_to_matrix
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
@@ -173,22 +174,11 @@ def ft_workspace(resp: dict, fmt: str = "svg") -> bytes:
 
 
 # ------------------------------------------------------------------ spatial arms
-def _rotation(quaternion) -> np.ndarray:
-    """The rotation matrix of a unit quaternion (x, y, z, w); identity for None."""
-    if quaternion is None:
-        return np.eye(3)
-    x, y, z, w = np.asarray(quaternion, float) / np.linalg.norm(quaternion)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def obstacle_lines(o: dict) -> list[np.ndarray]:
     """Wireframe polylines (k, 3) of a sphere, box, cylinder or capsule obstacle."""
     c = np.asarray(o["center"], float)
-    R = _rotation(o.get("orientation"))
+    q = o.get("orientation")
+    R = np.eye(3) if q is None else quaternion_to_matrix(q)
     t = np.linspace(0, 2 * math.pi, 33)
     ring = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)
     if o["type"] == "sphere":
