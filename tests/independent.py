@@ -49,6 +49,19 @@ def panda_flange(q: np.ndarray) -> np.ndarray:
     return panda_frames(q)[-1]
 
 
+def rot_x(t: float) -> np.ndarray:
+    """The homogeneous rotation (4, 4) by t [rad] about x."""
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
+
+
+def trans(x: float, y: float, z: float) -> np.ndarray:
+    """The homogeneous translation (4, 4) by (x, y, z)."""
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
 # ------------------------------------------------------------------ paths
 def dense(path: np.ndarray, step: float) -> np.ndarray:
     """Samples of a joint-space polyline, inf-norm spacing <= step [rad]."""

@@ -22,6 +22,7 @@ from ftplan.solver.kinematics import kinematics
 from ftplan.solver.manifolds import ik_solutions, random_configurations, self_motion
 from ftplan.solver.measures import failure_tolerance
 from ftplan.solver.robots import DHLink, dh_robot, planar_robot, preset, task_kind
+from independent import rot_x, trans
 
 PI = math.pi
 
@@ -45,25 +46,14 @@ def _rz(t):
     return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
 
 
-def _rx(t):
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
-
-
-def _tr(x, y, z):
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
-
-
 def ref_frame(robot, theta):
     """(tool point, 3x3 tool rotation) by the product of the DH link transforms."""
     T = np.eye(4)
     for lk, th in zip(robot.links, theta):
         if robot.convention == "standard":
-            T = T @ _rz(th + lk.offset) @ _tr(0, 0, lk.d) @ _tr(lk.a, 0, 0) @ _rx(lk.alpha)
+            T = T @ _rz(th + lk.offset) @ trans(0, 0, lk.d) @ trans(lk.a, 0, 0) @ rot_x(lk.alpha)
         else:
-            T = T @ _rx(lk.alpha) @ _tr(lk.a, 0, 0) @ _rz(th + lk.offset) @ _tr(0, 0, lk.d)
+            T = T @ rot_x(lk.alpha) @ trans(lk.a, 0, 0) @ _rz(th + lk.offset) @ trans(0, 0, lk.d)
     return T[:3, :3] @ np.asarray(robot.tool) + T[:3, 3], T[:3, :3]
 
 

@@ -21,6 +21,7 @@ from ftplan.solver.planning import PlanOptions, plan, recovery_path
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.goal_curve import goal_configurations
 from ftplan.solver.robots import dh_robot, planar_robot, preset
+from independent import dense, point_at, rot_x, trans
 
 L4 = 75.0
 R4 = planar_robot([L4] * 4)
@@ -53,40 +54,11 @@ def polyline_clearance(points, centers, radii):
     return (dist - np.asarray(radii, float)).min(axis=(1, 2))
 
 
-def fine(path):
-    """The polyline cut so that no joint moves more than FINE between consecutive configurations."""
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        m = max(1, math.ceil(np.max(np.abs(b - a)) / FINE))
-        out.append(a + np.linspace(0, 1, m + 1)[1:, None] * (b - a))
-    return np.concatenate(out)
-
-
-def at_fraction(path, s):
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    t = s * cum[-1]
-    i = min(int(np.searchsorted(cum, t, side="right")) - 1, len(seg) - 1)
-    u = 0.0 if seg[i] == 0 else (t - cum[i]) / seg[i]
-    return path[i] + u * (path[i + 1] - path[i])
-
-
 def _rz(t):
     """(K,) angles -> (K, 4, 4) rotations about z."""
     c, s = np.cos(t), np.sin(t)
     T = np.broadcast_to(np.eye(4), (len(t), 4, 4)).copy()
     T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
-    return T
-
-
-def _rx(t):
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
-
-
-def _tr(x, y, z):
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
     return T
 
 
@@ -97,9 +69,9 @@ def dh_points(robot, thetas):
     T = np.broadcast_to(np.eye(4), (len(Q), 4, 4)).copy()
     pts = [T[:, :3, 3].copy()]
     for i, lk in enumerate(robot.links):
-        T = T @ _rx(lk.alpha) @ _tr(lk.a, 0, 0)
+        T = T @ rot_x(lk.alpha) @ trans(lk.a, 0, 0)
         pts.append(T[:, :3, 3].copy())
-        T = T @ _rz(Q[:, i] + lk.offset) @ _tr(0, 0, lk.d)
+        T = T @ _rz(Q[:, i] + lk.offset) @ trans(0, 0, lk.d)
         pts.append(T[:, :3, 3].copy())
     pts.append(np.einsum("kij,j->ki", T[:, :3, :3], np.asarray(robot.tool)) + T[:, :3, 3])
     return np.stack(pts, axis=1), T[:, :3, 2]
@@ -110,18 +82,18 @@ def check_recoveries(p, fk_task, clear, goal, tol):
     the limits, free at FINE steps (``clear`` (K, n) -> (K,) > 0), ends at the goal task
     (``fk_task`` (K, n) -> (K, x) within tol)."""
     robot = p.robot
-    assert np.all(clear(fine(p.path)) > 0)
+    assert np.all(clear(dense(p.path, FINE)) > 0)
     assert np.linalg.norm(fk_task(p.path[-1:])[0] - goal) < tol
     lim = np.asarray(robot.limited)
     for j in range(robot.n):
         for s in AT:
             rec = recovery_path(p, j, at=float(s))
             path = rec.path
-            assert np.max(np.abs(path[0] - at_fraction(p.path, s))) < 1e-9
+            assert np.max(np.abs(path[0] - point_at(p.path, s))) < 1e-9
             assert np.all(path[:, j] == rec.locked_value)
             assert np.all(path[:, lim] >= np.asarray(robot.lower)[lim] - 1e-9)
             assert np.all(path[:, lim] <= np.asarray(robot.upper)[lim] + 1e-9)
-            assert np.all(clear(fine(path)) > 0), (j, s)
+            assert np.all(clear(dense(path, FINE)) > 0), (j, s)
             assert np.linalg.norm(fk_task(path[-1:])[0] - goal) < tol, (j, s)
 
 

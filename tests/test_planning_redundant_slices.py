@@ -25,6 +25,7 @@ import numpy as np
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import PlanOptions, plan, recovery_path
 from ftplan.solver.robots import planar_robot
+from independent import dense
 from scipy import ndimage
 
 L4 = 75.0
@@ -119,14 +120,6 @@ class Components:
         return {self.find(int(a)) for a in np.unique(self.inner) if a > 0}
 
 
-def dense(path: np.ndarray) -> np.ndarray:
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        m = max(1, math.ceil(np.max(np.abs(b - a)) / FINE))
-        out.append(a + np.linspace(0, 1, m + 1)[1:, None] * (b - a))
-    return np.concatenate(out)
-
-
 def test_guaranteed_recoveries_agree_with_a_slice_flood_fill():
     start, goal = np.array([100.0, 100.0]), np.array([150.0, 50.0])
     p = plan(R4, start, goal, CLUTTER, SURFACE)
@@ -139,7 +132,7 @@ def test_guaranteed_recoveries_agree_with_a_slice_flood_fill():
         free = (clearance(Q.reshape(-1, 4), CLUTTER) > 0).reshape(N, N, N)
         comp = Components(free)
         most = max(most, len(comp.roots()))
-        path = dense(rec.path)
+        path = dense(rec.path, FINE)
         assert np.all(path[:, j] == v)
         c = clearance(path, CLUTTER)
         assert np.all(c > 0), (j, s)  # the explicit dense check (also where the grid is too coarse)
