@@ -376,7 +376,8 @@ def _failure(robot: solver.Robot, f: S.Failure, what: str) -> tuple[int, float |
 
 
 def _recovery_out(rec: Recovery) -> S.RecoveryResponse:
-    return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error)
+    return S.RecoveryResponse(locked_joint=rec.locked_joint, locked_value=rec.locked_value, path=_rows(rec.path), goal_error=rec.goal_error,
+                              route=rec.route)
 
 
 def _recoveries(req: S.RecoveryRequest) -> tuple[solver.Robot, Plan, list[Recovery]]:

@@ -508,6 +508,12 @@ class RecoveryResponse(BaseModel):
     locked_value: float
     path: list[list[float]]
     goal_error: float = Field(description="task error of the last configuration, in the robot's length unit")
+    route: Literal["surface", "shortcut"] = Field(
+        default="surface",
+        description="surface: the path the plan's proof covers (level set of the failure surface, or the complete "
+        "method's free cells); shortcut (r >= 2 only): a straight motion with the failed joint locked to a goal "
+        "configuration, shorter than the surface's, proven collision-free and inside the limits by the same sound check",
+    )
 
 
 class RecoveriesResponse(BaseModel):

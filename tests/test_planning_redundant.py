@@ -128,6 +128,36 @@ def test_4r_from_a_start_configuration():
     check_recoveries(p, lambda Q: planar_points(Q)[:, -1], lambda Q: polyline_clearance(planar_points(Q), MID.centers, MID.radii), goal, 1e-6)
 
 
+def test_4r_recoveries_take_proven_shortcuts():
+    """r >= 2: a recovery may leave the surface.  Every recovery is no longer than the surface's own
+    (``shortcut=False``); a shortcut is one straight motion with the failed joint constant, free at
+    FINE steps by the distances written here, ending at the goal; some failures take one."""
+    from ftplan.solver.planning.recovery import recover_on_surface
+
+    goal = np.array([150.0, 50.0])
+    p = plan(R4, np.array([100.0, 100.0]), goal, MID, SURFACE)
+    assert p.status == "guaranteed", p.reason
+    shortcuts = 0
+    for j in range(R4.n):
+        for s in AT:
+            rec = recovery_path(p, j, at=float(s))
+            surf = recover_on_surface(p, j, at=float(s), shortcut=False)
+            assert surf.route == "surface"
+            length = lambda P: float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())  # noqa: E731
+            assert length(rec.path) <= length(surf.path) + 1e-9
+            if rec.route != "shortcut":
+                assert np.array_equal(rec.path, surf.path)
+                continue
+            shortcuts += 1
+            a, b = rec.path[0], rec.path[-1]
+            u = (rec.path - a) @ (b - a) / max(float(np.dot(b - a, b - a)), 1e-300)
+            assert np.allclose(rec.path, a + u[:, None] * (b - a), atol=1e-9)  # one straight motion
+            assert np.all(rec.path[:, j] == surf.locked_value)
+            assert np.all(polyline_clearance(planar_points(dense(rec.path, FINE)), MID.centers, MID.radii) > 0)
+            assert np.linalg.norm(planar_points(b)[-1] - goal) < 1e-6
+    assert shortcuts >= 5, shortcuts
+
+
 def dense_goal_manifold(x, step_deg=0.5):
     """Points of the 4R's M_g = f^{-1}(x): theta_0, theta_1 on a grid, the last two joints from the
     closed-form two-link inverse kinematics (both elbows)."""
@@ -257,6 +287,8 @@ def test_http_plans_for_r2_and_r4(client):
     path = np.array(rec.json()["path"])
     assert np.all(path[:, 1] == rec.json()["locked_value"])
     assert np.linalg.norm(planar_points(path[-1])[-1] - req["goal"]) < 1e-6
+    assert rec.json()["route"] == recovery_path(plan(R4, np.array(req["start"]), np.array(req["goal"]), MID, PlanOptions()), 1,
+                                                at=0.5).route
 
     p = PANDA
     robot = {"type": "dh", "convention": "modified", "links": [{"a": lk.a, "alpha": lk.alpha, "d": lk.d} for lk in p.links],

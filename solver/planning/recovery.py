@@ -9,6 +9,14 @@ collision-free path with that joint constant to a goal configuration (radians).
 - complete plans (:mod:`ftplan.solver.planning.complete`): a path at ``theta_j = v`` through free
   cells of the failure cell's layer to a goal configuration with ``theta_j = v``.
 
+For r >= 2 a failed joint leaves r - 1 degrees of redundancy, and the recovery need not follow
+the surface: :func:`_shortcut` tries the straight motion (joint j constant) from the failure point
+to the surface recovery's goal configuration and to the goal configuration nearest to it (the
+locked-joint least-norm Newton projection onto M_g), and returns the shortest that is proven
+collision-free and inside the limits, when it is shorter than the surface's path.  The surface's
+recovery stays the fallback, so the plan's guarantee is unchanged.  For r = 1 the surface's
+recovery is returned as it is.
+
 Every recovery is re-checked with the sound motion check
 :meth:`ftplan.solver.planning.common.Environment.segments_free` (the plan's clearance) before it
 is returned, and a surface recovery also against the joint limits.
@@ -79,9 +87,12 @@ def _correction(plan: Plan, end: np.ndarray, joint: int, v: float) -> tuple[np.n
 
 
 # ------------------------------------------------------------------------------ surface
-def recover_on_surface(plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None) -> Recovery:
+def recover_on_surface(
+    plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None, shortcut: bool = True
+) -> Recovery:
     """The recovery on a surface plan (module docstring); the failure point is given by ``at``
-    (arc-length fraction of the nominal path) or by a ``configuration`` on it."""
+    (arc-length fraction of the nominal path) or by a ``configuration`` on it.  ``shortcut=False``
+    returns the surface's recovery even for r >= 2."""
     if plan.status != STATUS_GUARANTEED or plan.surface is None:
         raise InvalidInputError(f"there is no failure surface to recover on (plan status: {plan.status})")
     _check_joint(plan, joint)
@@ -114,7 +125,44 @@ def recover_on_surface(plan: Plan, joint: int, at: float | None = None, configur
     dense[:, joint] = v
     _proven(plan, dense)
     _in_limits(plan, dense)
+    if shortcut and plan.robot.r >= 2:
+        short = _shortcut(plan, p, joint, v, dense)
+        if short is not None:
+            return short
     return Recovery(joint, v, dense, err)
+
+
+def _length(path: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
+
+
+def _shortcut(plan: Plan, p: np.ndarray, joint: int, v: float, dense: np.ndarray) -> Recovery | None:
+    """The shortest straight locked-joint motion from the failure point p to a goal configuration
+    (the surface recovery's end, or the locked-joint projection of p onto M_g), when it is shorter
+    than ``dense`` (the surface's recovery), inside the joint limits and proven collision-free by
+    :meth:`Environment.segments_free`; else None.  Both ends have ``theta_joint = v``, so every
+    point of the chord does: the motion keeps the failed joint locked."""
+    ends = [dense[-1]]
+    try:
+        ends.append(_correction(plan, p, joint, v)[0])
+    except SolverFailedError:
+        pass
+    kin = kinematics(plan.robot)
+    xp = kin.target_param(plan.goal)
+    best = _length(dense) - 1e-9
+    found: Recovery | None = None
+    for q in ends:
+        if float(np.linalg.norm(q - p)) >= best:
+            continue
+        chord = densify(np.vstack([p, q]), plan.options.step_deg * DEG)
+        chord[:, joint] = v
+        if not np.all(within_limits(plan.robot, chord)):
+            continue
+        if len(chord) > 1 and not plan.environment.segments_free(chord[:-1], chord[1:]).free.all():
+            continue
+        err = float(np.linalg.norm(kin.at("residual", chord[-1], xp)[0].ravel()))
+        found, best = Recovery(joint, v, chord, err, route="shortcut"), _length(chord)
+    return found
 
 
 def _recover_trivial(plan: Plan, joint: int, p: np.ndarray, v: float) -> Recovery:

@@ -366,9 +366,13 @@ class Reposition:
 class Recovery:
     """A recovery after joint ``locked_joint`` locks at ``locked_value`` [rad]: a dense,
     collision-free path with that joint constant, ending at a goal configuration whose task error
-    is ``goal_error`` [length]."""
+    is ``goal_error`` [length].  ``route`` says how it was found: ``"surface"`` (the plan's proof:
+    the surface's level set, the trivial correction, the complete method's free cells or the
+    self-motion of a repositioning) or ``"shortcut"`` (r >= 2: a straight locked-joint motion to a
+    goal configuration, shorter than the surface's and proven by the same sound motion check)."""
 
     locked_joint: int
     locked_value: float
     path: np.ndarray
     goal_error: float
+    route: str = "surface"
