@@ -486,7 +486,9 @@ def _connected_on_surface(
 ) -> bool:
     """Whether ``start`` lies on the same surface component as ``samples``: walk on the manifold
     (null-space steps of length <= h toward the nearest sample, Newton-corrected) until within
-    ``tol`` of a sample (True) or stuck / diverged (False: treated as a separate component)."""
+    ``tol`` of a sample (True) or stuck / diverged (False: treated as a separate component).  The
+    tracer runs these walks batched (:func:`_connected_many`); this one-seed form states the walk
+    and is what the tests compare the batched answers with."""
     from scipy.spatial import cKDTree
 
     robot = kin.robot
@@ -518,6 +520,70 @@ def _connected_on_surface(
         if not np.all(np.isfinite(th)):
             return False
     return False
+
+
+def _connected_many(
+    kin: Kinematics, starts: np.ndarray, samples: np.ndarray, xp: np.ndarray, h: float, tol: float, max_steps: int = 400
+) -> np.ndarray:
+    """:func:`_connected_on_surface` for each row of ``starts`` (P, n) at once: (P,) bool.  Every
+    row takes exactly the walk of :func:`_connected_on_surface` (the same nearest-sample queries,
+    null-space steps and Newton polishing, row by row); what is shared is one Jacobian evaluation
+    per step for all the walks still going and the batched polishing of :func:`polish_many`.  A
+    row whose polishing step fails (singular least squares) counts as not connected."""
+    from scipy.spatial import cKDTree
+
+    robot = kin.robot
+    P = len(starts)
+    result = np.zeros(P, dtype=bool)
+    going = np.ones(P, dtype=bool)
+    if not P:
+        return result
+    tree = cKDTree(_embed(robot, samples))
+    TH = np.array(starts, dtype=float)
+    best = np.full(P, np.inf)
+    stall = np.zeros(P, dtype=np.int64)
+    for _ in range(max_steps):
+        rows = np.flatnonzero(going)
+        if not len(rows):
+            break
+        _, nearest = tree.query(_embed(robot, TH[rows]))
+        step_rows, targets = [], []
+        for r, k in zip(rows, np.atleast_1d(nearest)):
+            dk = float(np.linalg.norm(joint_difference(robot, TH[r], samples[k])))
+            if dk < tol:
+                result[r], going[r] = True, False
+                continue
+            if dk > best[r] - 1e-3 * h:
+                stall[r] += 1
+                if stall[r] > 20:
+                    going[r] = False
+                    continue
+            else:
+                stall[r] = 0
+            best[r] = min(best[r], dk)
+            step_rows.append(r)
+            targets.append(int(k))
+        if not step_rows:
+            continue
+        _, J = kin.residuals_jacobians(TH[step_rows], xp)
+        moved = []
+        for r, k, Jr in zip(step_rows, targets, J):
+            N = _null_basis(np.ascontiguousarray(Jr), robot.r)
+            g = N @ (N.T @ joint_difference(robot, TH[r], samples[k]))
+            gn = np.linalg.norm(g)
+            if gn < 1e-12:
+                going[r] = False
+                continue
+            TH[r] = TH[r] + g * min(1.0, h / gn)
+            moved.append(r)
+        if not moved:
+            continue
+        polished, errors = polish_many(kin, TH[moved], xp, [None] * len(moved), iters=4)
+        for i, r in enumerate(moved):
+            TH[r] = polished[i]
+            if errors[i] is not None or not np.all(np.isfinite(TH[r])):
+                going[r] = False
+    return result
 
 
 # --------------------------------------------------------------------------------------------
@@ -694,9 +760,8 @@ def self_motion(
 
             near, _ = cKDTree(_embed(robot, comp.samples)).query(_embed(robot, pending))
             on = near < spacing  # within a turn spacing of a sample (chordal distance <= joint distance)
-            on |= np.array(
-                [bool(o) or _connected_on_surface(kin, p, comp.samples, xp, h, 2 * spacing) for p, o in zip(pending, on)]
-            )
+            far = np.flatnonzero(~on)
+            on[far] = _connected_many(kin, pending[far], comp.samples, xp, h, 2 * spacing)
         on[0] = True
         if not _duplicate(robot, comp, comps):
             comps.append(comp)

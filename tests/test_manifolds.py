@@ -162,6 +162,24 @@ def test_puma_spiral_covers_a_2d_surface():
     assert np.mean(near < math.radians(15)) >= 0.97
 
 
+@pytest.mark.parametrize("name, x", [("puma560", [0.4, 0.2, 0.3]), ("puma560", [0.1, -0.5, 0.2])])
+def test_batched_connection_walks_equal_the_single_walks(name, x):
+    """The r = 2 tracer asks, for each inverse-kinematics solution not next to a traced spiral,
+    whether a null-space walk reaches the spiral; the batched walks answer exactly as the walks
+    made one by one (both outcomes occur)."""
+    from ftplan.solver import manifolds as M
+
+    robot = preset(name)
+    kin = kinematics(robot)
+    xp = kin.target_param(np.array(x))
+    h = math.radians(5.0)
+    sols = M.ik_solutions(robot, np.array(x), 64, 0, kin)
+    comp = M._spiral_component(kin, M.polish(kin, sols[0], xp), xp, h, 3 * h, 50_000)
+    single = np.array([M._connected_on_surface(kin, q, comp.samples, xp, h, 6 * h) for q in sols[1:]])
+    assert np.array_equal(M._connected_many(kin, sols[1:], comp.samples, xp, h, 6 * h), single)
+    assert single.any() and not single.all()
+
+
 def _goal(rng, xs):
     while True:
         d, a = rng.uniform(0, 200), rng.uniform(0, 2 * np.pi)
