@@ -6,11 +6,20 @@ Every row is one call of :func:`ftplan.solver.plan` (method ``surface``) for one
 seed, goal) and one start: the cell's start configuration (``start_configuration``), or its
 task point (the forward kinematics of that configuration for the task, ``start``; M_s then
 sampled by the planner).  The goals are the cell's goal configurations' task vectors, so every
-goal is reachable and free.  Printed: per task and start, the share of cases not proven to fail
+goal is reachable and free.  ``--moves`` adds goals a joint-space distance d [rad] away from the
+start configuration (``pick`` = the cell's goals; a number d = the task vector of ``q0 + d u``,
+u a seeded random unit direction, clipped to the limits and redrawn until the configuration is
+collision-free in the cell), to show how far from its start a guarantee stays possible.
+Printed: per task and start, the share of cases not proven to fail
 (status other than ``necessary_condition_failed``), the share guaranteed, median and p90 of the
 total and of each step, the command and the machine.
 
     .venv/bin/python benchmarks/panda_redundant_cells.py --seeds 0,1 --goals 2 --out docs/study/panda-redundant
+    .venv/bin/python benchmarks/panda_redundant_cells.py --tasks position,axis,pose --starts configuration \
+        --moves pick,0.1,0.25,0.5 --out docs/study/panda-redundant/moves
+
+With ``--out`` it also draws ``guaranteed_by_move.png`` (share guaranteed against the move, per task)
+and ``step_times.png`` (median time per step, per task).
 """
 
 from __future__ import annotations
@@ -45,8 +54,24 @@ def panda(task: str):
     return urdf_robot(text, "panda_link0", "panda_link8", task=task, srdf=srdf, mesh_dir=str(DATA_DIR / "panda"))
 
 
-def run_one(args: tuple[str, str, int, int, str, int, float]) -> dict:
-    task, kind, seed, gi, start_kind, goals, budget = args
+def move_goal(robot, cell, q0: np.ndarray, d: float, seed: int, gi: int) -> np.ndarray | None:
+    """The task vector of a collision-free configuration ``q0 + d u`` (u a unit direction drawn from
+    ``(seed, gi, d)``, the result clipped to the limits), or None after 50 draws in collision."""
+    from ftplan.solver.kinematics import kinematics
+    from ftplan.solver.planning.common import Environment
+
+    env = Environment(robot, cell.scene)
+    rng = np.random.default_rng([seed, gi, int(round(d * 1000))])
+    for _ in range(50):
+        u = rng.standard_normal(robot.n)
+        q = np.clip(q0 + d * u / np.linalg.norm(u), robot.lower, robot.upper)
+        if env.clearance(q[None])[0] > 0:
+            return kinematics(robot).task_vector(q[None])[0]
+    return None
+
+
+def run_one(args: tuple[str, str, int, int, str, int, float, str]) -> dict:
+    task, kind, seed, gi, start_kind, goals, budget, move = args
     from ftplan.solver.cells import generate_cell
     from ftplan.solver.errors import FtplanError, TimeBudgetExceededError
     from ftplan.solver.kinematics import kinematics
@@ -54,17 +79,20 @@ def run_one(args: tuple[str, str, int, int, str, int, float]) -> dict:
 
     robot = panda(task)
     cell = generate_cell(robot, kind, seed=seed, goals=goals)
-    row = {"task": task, "kind": kind, "seed": seed, "goal": gi, "start": start_kind, "r": robot.r}
-    if gi >= len(cell.goals):
-        return {**row, "status": "no_goal", "timings_ms": {}, "wall_ms": 0.0, "reason": "the cell has fewer goals"}
-    opts = PlanOptions(method="surface", time_limit_s=budget)
+    row = {"task": task, "kind": kind, "seed": seed, "goal": gi, "start": start_kind, "r": robot.r, "move": move}
     q0 = cell.start_configuration
+    goal = cell.goals[gi] if move == "pick" and gi < len(cell.goals) else None
+    if move != "pick":
+        goal = move_goal(robot, cell, q0, float(move), seed, gi)
+    if goal is None:
+        return {**row, "status": "no_goal", "timings_ms": {}, "wall_ms": 0.0, "reason": "no goal of this kind in the cell"}
+    opts = PlanOptions(method="surface", time_limit_s=budget)
     t0 = time.perf_counter()
     try:
         if start_kind == "configuration":
-            p = plan(robot, None, cell.goals[gi], cell.scene, opts, start_configuration=q0)
+            p = plan(robot, None, goal, cell.scene, opts, start_configuration=q0)
         else:
-            p = plan(robot, kinematics(robot).task_vector(q0[None])[0], cell.goals[gi], cell.scene, opts)
+            p = plan(robot, kinematics(robot).task_vector(q0[None])[0], goal, cell.scene, opts)
         status, timings, reason = p.status, dict(p.timings_ms), p.reason
     except TimeBudgetExceededError as e:
         status, timings, reason = "time_budget", dict(e.data.get("timings_ms", {})), e.message
@@ -118,6 +146,64 @@ def by_kind(rows: list[dict], tasks: list[str]) -> list[str]:
     return out
 
 
+def _label(move: str) -> str:
+    return "pick goals" if move == "pick" else f"move {float(move):g} rad"
+
+
+def by_move(rows: list[dict], tasks: list[str], moves: list[str]) -> list[str]:
+    """Guaranteed / cases per task and goal kind (every start kind together)."""
+    out = ["Guaranteed per goal (pick goals of the cell, or a move of d rad in joint space from the start):", "",
+           "| task (r) | " + " | ".join(_label(m) for m in moves) + " |", "|---|" + "---|" * len(moves)]
+    for task in tasks:
+        cells, r = [], "?"
+        for m in moves:
+            rs = [x for x in rows if x["task"] == task and x["move"] == m and x["status"] != "no_goal"]
+            r = str(rs[0]["r"]) if rs else r
+            g = sum(x["status"] == "guaranteed" for x in rs)
+            cells.append(f"{g}/{len(rs)}" if rs else "-")
+        out.append(f"| {task} ({r}) | " + " | ".join(cells) + " |")
+    return out + [""]
+
+
+def figures(rows: list[dict], tasks: list[str], moves: list[str], out: Path) -> None:
+    """``guaranteed_by_move.png`` and ``step_times.png`` in ``out`` (matplotlib, Agg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    width = 0.8 / max(len(tasks), 1)
+    for i, task in enumerate(tasks):
+        share = []
+        for m in moves:
+            rs = [x for x in rows if x["task"] == task and x["move"] == m and x["status"] != "no_goal"]
+            share.append(100.0 * sum(x["status"] == "guaranteed" for x in rs) / len(rs) if rs else 0.0)
+        r = next((x["r"] for x in rows if x["task"] == task), "?")
+        ax.bar(np.arange(len(moves)) + (i - (len(tasks) - 1) / 2) * width, share, width, label=f"{task} (r = {r})")
+    ax.set_xticks(np.arange(len(moves)), [_label(m) for m in moves])
+    ax.set_ylabel("guaranteed [%]")
+    ax.set_ylim(0, 100)
+    ax.set_title("Panda in generated cells, from the start configuration")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "guaranteed_by_move.png", dpi=120)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    steps = STEPS[:-1]
+    for i, task in enumerate(tasks):
+        timed = [x for x in rows if x["task"] == task and x["timings_ms"]]
+        med = [float(np.median([x["timings_ms"].get(st, 0.0) for x in timed])) if timed else 0.0 for st in steps]
+        ax.bar(np.arange(len(steps)) + (i - (len(tasks) - 1) / 2) * width, med, width, label=task)
+    ax.set_xticks(np.arange(len(steps)), list(steps))
+    ax.set_ylabel("median time per plan [ms]")
+    ax.set_title("Time per step (every goal and start together)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "step_times.png", dpi=120)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tasks", default="position,axis", help="comma list of position, axis, pose")
@@ -127,11 +213,17 @@ def main() -> None:
     ap.add_argument("--starts", default="configuration,task point")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--time-limit", type=float, default=30.0)
-    ap.add_argument("--out", default=None, help="folder for results.md (the tables) and rows.json")
+    ap.add_argument("--moves", default="pick", help="comma list: pick (the cell's goals) and joint-space distances [rad]")
+    ap.add_argument("--out", default=None, help="folder for results.md (the tables), rows.json and the figures")
     a = ap.parse_args()
     tasks = a.tasks.split(",")
-    jobs = [(t, k, int(s), g, st, a.goals, a.time_limit) for t in tasks for k in a.kinds.split(",") for s in a.seeds.split(",")
-            for g in range(a.goals) for st in a.starts.split(",") if not (t == "pose" and st == "task point")]
+    moves = a.moves.split(",")
+    for m in moves:
+        if m != "pick" and not 0 < float(m) < 3:
+            raise SystemExit(f"--moves: {m!r} is neither 'pick' nor a distance in (0, 3) rad")
+    jobs = [(t, k, int(s), g, st, a.goals, a.time_limit, m) for t in tasks for m in moves for k in a.kinds.split(",")
+            for s in a.seeds.split(",") for g in range(a.goals) for st in a.starts.split(",")
+            if not (t == "pose" and st == "task point")]
     load = os.getloadavg()
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.workers) as ex:
@@ -155,6 +247,7 @@ def main() -> None:
         "",
         *by_kind(rows, tasks),
         "",
+        *(by_move(rows, tasks, moves) if moves != ["pick"] else []),
     ]
     text = "\n".join(lines)
     print(text)
@@ -163,6 +256,7 @@ def main() -> None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "results.md").write_text(text)
         (out / "rows.json").write_text(json.dumps(rows, indent=1))
+        figures(rows, tasks, moves, out)
 
 
 if __name__ == "__main__":
