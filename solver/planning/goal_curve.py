@@ -310,12 +310,12 @@ def connect(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: fl
     for _ in range(pieces - 1):
         q = q + delta
         for _ in range(_NEWTON_STEPS):
-            e, J = kin.res_jac(q, xp)
-            e = np.asarray(e).ravel()
+            e, J = kin.at("res_jac", q, xp)
+            e = e.ravel()
             if np.linalg.norm(e) < 1e-3 * tol:
                 break
-            q = q + np.linalg.lstsq(np.asarray(J), e, rcond=None)[0]
-        err = float(np.linalg.norm(np.asarray(kin.residual(q, xp)).ravel()))
+            q = q + np.linalg.lstsq(J, e, rcond=None)[0]
+        err = float(np.linalg.norm(kin.at("residual", q, xp)[0].ravel()))
         if not np.isfinite(err) or err > tol or np.linalg.norm(q - out[-1]) > step:
             return None
         out.append(q.copy())
