@@ -38,6 +38,10 @@ _OPTS = {"cse": True}
 TRACE_CHUNK = 128
 #: steps per call of the 2-D spiral (:meth:`Kinematics.spiral_chunk`)
 SPIRAL_CHUNK = 256
+#: steps per call of a null-space walk (:meth:`Kinematics.walk_chunk`)
+WALK_CHUNK = 64
+#: Newton steps after each predictor of a walk (:meth:`Kinematics.walk_step`)
+WALK_NEWTON = 4
 
 
 class Kinematics:
@@ -105,11 +109,12 @@ class Kinematics:
 
     # ------------------------------------------------- numeric evaluation (compiled or pure)
     def _function(self, name: str) -> ca.Function:
-        """The function a numeric evaluation runs: an attribute, or ``"trace:N"`` / ``"spiral:N"``
-        (:meth:`trace_chunk`, :meth:`spiral_chunk`)."""
+        """The function a numeric evaluation runs: an attribute, or ``"trace:N"`` / ``"spiral:N"`` /
+        ``"walk:N"`` (:meth:`trace_chunk`, :meth:`spiral_chunk`, :meth:`walk_chunk`)."""
         if ":" in name:
             kind, N = name.split(":")
-            return self.trace_chunk(int(N)) if kind == "trace" else self.spiral_chunk(int(N))
+            chunk = {"trace": self.trace_chunk, "spiral": self.spiral_chunk, "walk": self.walk_chunk}[kind]
+            return chunk(int(N))
         f: ca.Function = getattr(self, name)
         return f
 
@@ -309,6 +314,32 @@ class Kinematics:
         B1 = PB @ inv
         out = ca.vertcat(th1, ca.reshape(B1, 2 * n, 1), phi + h / speed)
         return ca.Function("spiral_step", [s, xp, h, gamma], [out], _OPTS)
+
+    @cached_property
+    def walk_step(self) -> ca.Function:
+        """One step of a null-space walk toward a configuration b on the manifold (any r), as the
+        goal curve's point-by-point connection takes it: state ``s = [theta (n); b (n); d]`` with
+        ``d`` the steps left, ``theta += (b - theta) / max(d, 1)``, then :data:`WALK_NEWTON` least-norm
+        Newton steps ``theta += J^T (J J^T)^{-1} e`` back onto the manifold, ``d -= 1``."""
+        n = self.robot.n
+        s = ca.SX.sym("s", 2 * n + 1)
+        xp = ca.SX.sym("xp", self.xp_len)
+        th, b, d = s[:n], s[n : 2 * n], s[2 * n]
+        th1 = th + (b - th) / ca.fmax(d, 1.0)
+        for _ in range(WALK_NEWTON):
+            J = self.jac(th1)
+            th1 = th1 + J.T @ ca.solve(J @ J.T, self.residual(th1, xp))
+        return ca.Function("walk_step", [s, xp], [ca.vertcat(th1, b, d - 1.0)], _OPTS)
+
+    def walk_chunk(self, N: int) -> ca.Function:
+        """``walk_step`` accumulated over N steps: (s0, xp) -> (2n+1, N) states."""
+        key = ("walk", N)
+        with self._lock:
+            f = self._maps.get(key)
+            if f is None:
+                f = self.walk_step.mapaccum("walk", N)
+                self._maps[key] = f
+        return f
 
     def spiral_chunk(self, N: int) -> ca.Function:
         """``spiral_step`` accumulated over N steps: (s0, xp, h, gamma) -> (3n+1, N) states."""

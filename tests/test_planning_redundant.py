@@ -199,6 +199,32 @@ def test_goal_configurations_against_dense_sampling():
         assert np.linalg.norm(g - theta_s) <= nearest + 0.03, (j, np.linalg.norm(g - theta_s), nearest)
 
 
+@pytest.mark.parametrize("batched", [True, False])
+def test_connect_walks_on_the_goal_manifold(batched, monkeypatch):
+    """Step 3's connection between two goal configurations far apart on M_g (the batched chord
+    projection, and the point-by-point walk when that is refused): ends exact, every sample on M_g
+    by the FK written here, consecutive samples within a step."""
+    from ftplan.solver.planning import goal_curve as GC
+
+    goal = np.array([120.0, 150.0])
+    xp = kinematics(R4).target_param(goal)
+    Q = dense_goal_manifold(goal, step_deg=5.0)
+    a = Q[0]
+    # a goal configuration a third of the way through the dense samples ordered by distance from a
+    b = Q[np.argsort(np.linalg.norm(Q - a, axis=1))[len(Q) // 3]]
+    for q in (a, b):
+        assert np.linalg.norm(planar_points(q)[-1] - goal) < 1e-9
+    if not batched:
+        monkeypatch.setattr(GC, "_connect_batched", lambda *args: None)
+    step = math.radians(2.0)
+    S = GC.connect(R4, a, b, xp, step)
+    assert S is not None
+    assert np.array_equal(S[0], a) and np.array_equal(S[-1], b)
+    assert np.max(np.linalg.norm(planar_points(S)[:, -1] - goal, axis=1)) < 1e-6
+    assert np.max(np.linalg.norm(np.diff(S, axis=0), axis=1)) <= step
+    assert len(S) >= np.linalg.norm(b - a) / step
+
+
 def test_4r_necessary_condition_failed_from_a_start_configuration():
     goal = np.array([0.0, 250.0])
     theta = np.array([-0.5, 0.3, 0.3, 0.3])

@@ -56,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from ..cache import robot_cache
-from ..kinematics import kinematics
+from ..kinematics import WALK_CHUNK, kinematics
 from ..robots import Robot, joint_difference, within_limits
 from .common import Environment
 from .surface import locked_project
@@ -66,8 +66,6 @@ from .types import Arc
 NLP_NAME = "goal_hyperplane_nlp"
 #: largest n whose order is found by trying every permutation
 BRUTE_FORCE_N = 7
-#: Newton steps per sample of a connection followed point by point
-_NEWTON_STEPS = 8
 #: locked-joint Newton steps per round of :func:`_project_rows`
 _ROUND = 3
 #: Newton steps of the batched projection of a connection's chord points
@@ -295,7 +293,9 @@ def connect(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: fl
     cut into pieces of at most ``piece * step`` [rad] and its points moved onto M_g by least-norm
     Newton corrections; the ends are a and b exactly.  First every chord point is projected at
     once (:func:`_connect_batched`); when that is not a valid connection the chord is followed
-    point by point, each predicted from the last projected one.  None when Newton does not
+    point by point, each predicted from the last projected one (``theta += (b - theta) / steps
+    left``, then least-norm Newton: :meth:`Kinematics.walk_step`, run in compiled chunks).  None
+    when Newton does not
     converge, a sample leaves the limits, two consecutive samples are more than ``step`` apart or
     the last one misses b by more than a step.  Clearances are checked by the caller."""
     kin = kinematics(robot)
@@ -303,27 +303,23 @@ def connect(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: fl
     fast = _connect_batched(robot, a, b, xp, step, pieces)
     if fast is not None:
         return fast
-    out = [a.copy()]
-    q = a.copy()
-    delta = (b - a) / pieces
     tol = 1e-9 * max(robot.reach, 1.0)
-    for _ in range(pieces - 1):
-        q = q + delta
-        for _ in range(_NEWTON_STEPS):
-            e, J = kin.at("res_jac", q, xp)
-            e = e.ravel()
-            if np.linalg.norm(e) < 1e-3 * tol:
-                break
-            q = q + np.linalg.lstsq(J, e, rcond=None)[0]
-        err = float(np.linalg.norm(kin.at("residual", q, xp)[0].ravel()))
-        if not np.isfinite(err) or err > tol or np.linalg.norm(q - out[-1]) > step:
+    n = robot.n
+    state = np.concatenate([a, b, [float(pieces)]])
+    chunks = [a[None].copy()]
+    left = pieces - 1
+    while left > 0:  # the walk in compiled chunks of WALK_CHUNK steps (Kinematics.walk_step)
+        S = kin.at(f"walk:{WALK_CHUNK}", state, xp)[0]
+        take = min(left, WALK_CHUNK)
+        if not np.all(np.isfinite(S[:, :take])):
             return None
-        out.append(q.copy())
-        delta = (b - q) / max(1, pieces - len(out) + 1)
-    if np.linalg.norm(b - out[-1]) > step:
+        chunks.append(S[:n, :take].T)
+        state = S[:, take - 1]
+        left -= take
+    S = np.concatenate(chunks + [b[None]])
+    err = np.linalg.norm(kin.residuals(S[1:-1], xp), axis=1) if len(S) > 2 else np.zeros(0)
+    if not (np.all(err <= tol) and np.all(np.linalg.norm(np.diff(S, axis=0), axis=1) <= step)):
         return None
-    out.append(b.copy())
-    S = np.array(out)
     return S if bool(np.all(within_limits(robot, S, tol=0.0))) else None
 
 
