@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -100,8 +101,12 @@ def _seed_indices(values: np.ndarray, closed: bool, dimension: int, tol: float, 
     return [int(i) for i in order[:max_seeds]]
 
 
-def bounding_box(robot: Robot, sm: SelfMotion, comp: Component, refine: bool = True) -> BoundingBox:
-    """Bounding box of one component: sampled extrema refined by the NLP (to ~1e-9 rad)."""
+def bounding_box(
+    robot: Robot, sm: SelfMotion, comp: Component, refine: bool = True, joints: Sequence[int] | None = None
+) -> BoundingBox:
+    """Bounding box of one component: sampled extrema refined by the NLP (to ~1e-9 rad); with
+    ``joints``, only those joints' extrema are refined (the others keep the sampled ones,
+    ``Extremum.refined`` False)."""
     t0 = time.perf_counter()
     kin = kinematics(robot)
     n = robot.n
@@ -140,7 +145,7 @@ def bounding_box(robot: Robot, sm: SelfMotion, comp: Component, refine: bool = T
             vals = sign * pts[:, i]
             seeds = _seed_indices(vals, comp.closed, comp.dimension, tol=2 * comp.step)
             best = Extremum(float(pts[seeds[0], i]), pts[seeds[0]].copy(), False, float("nan"))
-            if solver is not None:
+            if solver is not None and (joints is None or i in joints):
                 for si in seeds:
                     s = pts[si]
                     lbx = s - window
@@ -170,9 +175,10 @@ def bounding_box(robot: Robot, sm: SelfMotion, comp: Component, refine: bool = T
     return BoundingBox(bounds, full, minima, maxima, (time.perf_counter() - t0) * 1e3, solves)
 
 
-def manifold_boxes(robot: Robot, sm: SelfMotion, refine: bool = True) -> list[BoundingBox]:
-    """Bounding boxes of every component of a self-motion manifold."""
-    return [bounding_box(robot, sm, c, refine) for c in sm.components]
+def manifold_boxes(robot: Robot, sm: SelfMotion, refine: bool = True, joints: Sequence[int] | None = None) -> list[BoundingBox]:
+    """Bounding boxes of every component of a self-motion manifold (``joints``: as for
+    :func:`bounding_box`)."""
+    return [bounding_box(robot, sm, c, refine, joints) for c in sm.components]
 
 
 # --------------------------------------------------------------------------------------------

@@ -113,13 +113,14 @@ def _start_candidates(robot: Robot, start: np.ndarray, env: Environment, targets
     return np.array(out), total, len(S)
 
 
-def _projections(robot: Robot, sm: SelfMotion) -> list[list[tuple[float, float]]]:
+def _projections(robot: Robot, sm: SelfMotion, joints: list[int] | None = None) -> list[list[tuple[float, float]]]:
     """Per joint, the union of the components' bounding intervals (000, :mod:`ftplan.solver.bounds`),
     each end widened by :data:`NC_TOLERANCE` where the NLP refined the extremum and by the spiral's
     turn spacing (three steps: every point of the traced surface lies within it of a sample, and
     ``|d theta_j| <= |d theta|``) where it did not (e.g. at a singular extremum, where IPOPT's
-    constraint qualification fails and the best sample stands)."""
-    boxes = manifold_boxes(robot, sm)
+    constraint qualification fails and the best sample stands).  With ``joints``, only their
+    extrema are refined by the NLP; the other joints' intervals keep the widened sampled extrema."""
+    boxes = manifold_boxes(robot, sm, joints=joints)
     out = []
     for i in range(robot.n):
         ivs = []
@@ -144,7 +145,7 @@ def _proven_outside(robot: Robot, goal: np.ndarray, theta_s: np.ndarray, joints:
     interval list as text, or None (nothing proven; r >= 3 is never traced)."""
     if robot.r > 2:
         return None
-    proj = _projections(robot, manifold(robot, goal, "goal", PROOF_STEP_DEG))
+    proj = _projections(robot, manifold(robot, goal, "goal", PROOF_STEP_DEG), joints)
     for j in joints:
         cont = bool(robot.continuous[j])
         if not any(contains(iv, float(theta_s[j]), cont) for iv in proj[j]):
