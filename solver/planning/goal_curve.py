@@ -62,6 +62,11 @@ from .common import Environment
 from .surface import locked_project
 from .types import Arc
 
+#: IPOPT iterations per hyperplane NLP solve.  Started from a point of ``M_g ∩ H_j`` (or next to
+#: one) a solve converges in about 10; a hyperplane that misses M_g spends them all.  Of 1,006
+#: successful solves on the planar 4R at 20 obstacles and the Panda axis task in table cells, one
+#: needed more than 30 (its goal configuration may still come from the Newton projections).
+MAX_ITER = 30
 #: the robot-cache name of the hyperplane NLP
 NLP_NAME = "goal_hyperplane_nlp"
 #: largest n whose order is found by trying every permutation
@@ -90,7 +95,7 @@ def goal_solver(robot: Robot) -> Any:
             "ipopt.sb": "yes",
             "ipopt.tol": 1e-10,
             "ipopt.constr_viol_tol": 1e-10,
-            "ipopt.max_iter": 100,
+            "ipopt.max_iter": MAX_ITER,
         }
         return ca.nlpsol("goal_hyperplane", "ipopt", nlp, opts)
 
