@@ -516,10 +516,45 @@ def _connected_on_surface(
         if gn < 1e-12:
             return False
         th = th + g * min(1.0, h / gn)
-        th = _polish(kin, th, xp, iters=4)
+        th = _walk_polish(kin, th[None], xp)[0]
         if not np.all(np.isfinite(th)):
             return False
     return False
+
+
+def _walk_polish(kin: Kinematics, TH: np.ndarray, xp: np.ndarray, iters: int = 4) -> np.ndarray:
+    """Up to ``iters`` least-norm Newton steps ``theta += J^T (J J^T)^{-1} e`` on each row of ``TH``
+    (K, n), a row stopping once ``|e| < 1e-3`` of the task tolerance (the polishing of the
+    connection walks).  Every row's steps depend on that row alone (one stacked solve; where a
+    ``J J^T`` is singular, that row's step is the least-squares one), so a walk takes the same steps
+    batched or alone."""
+    out = np.array(TH, dtype=float)
+    active = np.ones(len(out), dtype=bool)
+    tol = 1e-3 * task_tolerance(kin.robot)
+    for _ in range(iters):
+        rows = np.flatnonzero(active)
+        if not len(rows):
+            break
+        E, J = kin.residuals_jacobians(out[rows], xp)
+        conv = np.linalg.norm(E, axis=1) < tol
+        active[rows[conv]] = False
+        rows, E, J = rows[~conv], E[~conv], J[~conv]
+        if not len(rows):
+            break
+        A = J @ J.transpose(0, 2, 1)
+        try:
+            y = np.linalg.solve(A, E[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            y = np.stack([_solve_or_lstsq(A[i], E[i]) for i in range(len(rows))])
+        out[rows] += np.einsum("kmi,km->ki", J, y)
+    return out
+
+
+def _solve_or_lstsq(A: np.ndarray, e: np.ndarray) -> np.ndarray:
+    try:
+        return np.linalg.solve(A[None], e[None, :, None])[0, :, 0]
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(A, e, rcond=None)[0]
 
 
 def _connected_many(
@@ -528,8 +563,8 @@ def _connected_many(
     """:func:`_connected_on_surface` for each row of ``starts`` (P, n) at once: (P,) bool.  Every
     row takes exactly the walk of :func:`_connected_on_surface` (the same nearest-sample queries,
     null-space steps and Newton polishing, row by row); what is shared is one Jacobian evaluation
-    per step for all the walks still going and the batched polishing of :func:`polish_many`.  A
-    row whose polishing step fails (singular least squares) counts as not connected."""
+    per step for all the walks still going and the polishing (:func:`_walk_polish`, whose rows do
+    not depend on each other)."""
     from scipy.spatial import cKDTree
 
     robot = kin.robot
@@ -578,10 +613,9 @@ def _connected_many(
             moved.append(r)
         if not moved:
             continue
-        polished, errors = polish_many(kin, TH[moved], xp, [None] * len(moved), iters=4)
-        for i, r in enumerate(moved):
-            TH[r] = polished[i]
-            if errors[i] is not None or not np.all(np.isfinite(TH[r])):
+        TH[moved] = _walk_polish(kin, TH[moved], xp)
+        for r in moved:
+            if not np.all(np.isfinite(TH[r])):
                 going[r] = False
     return result
 
