@@ -316,6 +316,38 @@ class Kinematics:
         return ca.Function("spiral_step", [s, xp, h, gamma], [out], _OPTS)
 
     @cached_property
+    def hyperplane_kkt_step(self) -> ca.Function:
+        """One Newton step on the first-order conditions of the nearest point of ``M ∩ H_j``:
+
+            min 1/2 |theta - theta_s|^2   s.t.   c(theta) = [e(theta, xp); sel . (theta - theta_s)] = 0
+
+        (``sel`` the one-hot selector of the locked joint j).  With the Lagrangian
+        ``L = 1/2 |theta - theta_s|^2 + lambda . c``, ``A = dc/dtheta`` and ``H = d^2 L / dtheta^2``
+        (the task error's curvature included), the step solves
+
+            [H  A^T] [d_theta ]      [theta - theta_s + A^T lambda]
+            [A   0 ] [d_lambda] = -  [c                           ],
+
+        ``d_theta`` clamped to 0.5 rad (``d_lambda`` scaled alike).  State ``s = [theta (n); lambda
+        (m + 1); sel (n)]``, parameters ``theta_s`` and ``xp``; a singular system gives non-finite
+        values (the caller drops that row)."""
+        n = self.robot.n
+        m = int(self._e.shape[0])
+        s = ca.SX.sym("s", 2 * n + m + 1)
+        ts = ca.SX.sym("theta_s", n)
+        xp = ca.SX.sym("xp", self.xp_len)
+        th, lam, sel = s[:n], s[n : n + m + 1], s[n + m + 1 :]
+        c = ca.vertcat(self.residual(th, xp), ca.dot(sel, th - ts))
+        A = ca.jacobian(c, th)
+        H = ca.hessian(0.5 * ca.sumsqr(th - ts) + ca.dot(lam, c), th)[0]
+        KKT = ca.vertcat(ca.horzcat(H, A.T), ca.horzcat(A, ca.SX.zeros(m + 1, m + 1)))
+        d = -ca.solve(KKT, ca.vertcat(th - ts + A.T @ lam, c))
+        nrm = ca.norm_2(d[:n])
+        scale = ca.if_else(nrm > 0.5, 0.5 / (nrm + 1e-300), 1.0)
+        out = ca.vertcat(th + scale * d[:n], lam + scale * d[n:], sel)
+        return ca.Function("hyperplane_kkt_step", [s, ts, xp], [out], _OPTS)
+
+    @cached_property
     def walk_step(self) -> ca.Function:
         """One step of a null-space walk toward a configuration b on the manifold (any r), as the
         goal curve's point-by-point connection takes it: state ``s = [theta (n); b (n); d]`` with

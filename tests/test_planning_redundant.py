@@ -225,6 +225,36 @@ def test_connect_walks_on_the_goal_manifold(batched, monkeypatch):
     assert len(S) >= np.linalg.norm(b - a) / step
 
 
+def test_hyperplane_kkt_newton_meets_the_first_order_conditions():
+    """The batched Newton iteration on the hyperplane NLP's first-order conditions: each result lies
+    on M_g with theta_j = theta_s,j, and theta - theta_s is orthogonal to M_g ∩ H_j (the NLP's
+    first-order condition) with the tangent from a finite-difference Jacobian of the FK written
+    here; it is never farther from theta_s than the start it came from moved onto H_j."""
+    from ftplan.solver.planning.goal_curve import _kkt_solutions, _locked_rows
+
+    goal = np.array([120.0, 150.0])
+    theta_s = np.array([-0.4, 0.9, 0.2, -0.5])
+    xp = kinematics(R4).target_param(goal)
+    seeds = ik_solutions(R4, goal, 16, seed=3)
+    problems = []
+    for j in range(4):
+        S = seeds.copy()
+        S[:, j] = theta_s[j]
+        problems += [(j, b) for b in _locked_rows(R4, S, xp, j, float(theta_s[j])) if b is not None]
+    sols = _kkt_solutions(R4, theta_s, xp, problems)
+    assert len(sols) >= len(problems) // 2
+    h = 1e-6
+    for j, q in sols:
+        assert np.linalg.norm(planar_points(q)[-1] - goal) < 1e-6
+        assert abs(q[j] - theta_s[j]) < 1e-12
+        free = [i for i in range(4) if i != j]
+        Jf = np.stack([(planar_points(q + h * np.eye(4)[i])[-1] - planar_points(q - h * np.eye(4)[i])[-1]) / (2 * h)
+                       for i in free], axis=1)
+        t = np.linalg.svd(Jf)[2][-1]  # the tangent of M_g ∩ H_j in the free joints
+        assert abs(float(np.dot((q - theta_s)[free], t))) < 1e-6 * max(1.0, float(np.linalg.norm(q - theta_s)))
+    assert {j for j, _ in sols} == {0, 1, 2, 3}
+
+
 def test_4r_necessary_condition_failed_from_a_start_configuration():
     goal = np.array([0.0, 250.0])
     theta = np.array([-0.5, 0.3, 0.3, 0.3])

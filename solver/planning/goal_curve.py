@@ -12,12 +12,17 @@ builds such a curve for one theta_s:
        min_theta |theta - theta_s|^2   s.t.   e(theta, x_g) = 0,   theta_j = theta_s,j,
                                               theta^lo <= theta <= theta^hi
 
-   (IPOPT through ``casadi.nlpsol``; one solver per robot, kept in the robot cache, with the
-   parameters ``[xp; theta_s; e_j]``, the joint as a one-hot selector) gives a configuration
-   g_j of ``M_g ∩ H_j`` nearest to theta_s (a local minimum: several seeds).  It is seeded from
-   the locked-joint least-norm Newton projection of theta_s onto M_g and from the given goal
-   samples' projections onto ``M_g ∩ H_j`` nearest to theta_s (batched locked-joint Newton); the g
-   found for the other joints are projected onto H_j as further candidates.  Collision enters as a selection: of the NLP's
+   gives a configuration g_j of ``M_g ∩ H_j`` nearest to theta_s (a local minimum: several
+   seeds).  It is solved first for every joint and seed at once by Newton's method on its
+   first-order conditions without the limits (:func:`_kkt_solutions`, the CasADi step
+   :meth:`Kinematics.hyperplane_kkt_step` with the task error's curvature in the Hessian), and
+   by IPOPT (``casadi.nlpsol``, with the limits as bounds and a restoration phase; one solver per
+   robot, kept in the robot cache, with the parameters ``[xp; theta_s; e_j]``, the joint as a
+   one-hot selector) for the joints where that leaves no free candidate inside the limits.  It
+   is seeded from the locked-joint least-norm Newton projection of theta_s onto M_g and from the
+   given goal samples' projections onto ``M_g ∩ H_j`` nearest to theta_s (batched locked-joint
+   Newton, every joint in one kinematics call per step); the g found for the other joints are
+   projected onto H_j as further candidates.  Collision enters as a selection: of the NLP's
    local minima and the seeds' locked-joint projections, the nearest one with positive clearance
    (:meth:`Environment.clearance`) is g_j, polished by Newton with theta_j held fixed so that
    ``theta_j = theta_s,j`` holds exactly and ``|e| <= 1e-9 reach``.
@@ -169,53 +174,129 @@ def goal_configurations(
     """Step 1 (module docstring): per joint the nearest collision-free goal configuration with
     ``theta_j = theta_s,j``; ``samples`` (S, n) configurations of M_g [rad] used as extra seeds
     (the ``seeds_per_joint`` nearest to theta_s)."""
-    solver = goal_solver(robot)
     n = robot.n
     lo, hi = _bounds(robot)
     lifted = theta_s + joint_difference(robot, theta_s, samples) if len(samples) else np.zeros((0, n))
-    configs: list[np.ndarray | None] = [None] * n
-    solves = 0
-    for j in range(n):
-        sel = np.zeros(n)
-        sel[j] = 1.0
+    joints = [j for j in range(n) if lo[j] <= float(theta_s[j]) <= hi[j]]
+    # per joint: every sample projected onto M_g ∩ H_j (batched locked-joint Newton), the nearest
+    # ones and theta_s the NLP's starts; a start equal to an earlier one would give the same minimum
+    starts: dict[int, list[np.ndarray]] = {}
+    projected = _project_stack(robot, lifted, theta_s, xp, joints, 12)
+    for j, (P, err) in zip(joints, projected):
         v = float(theta_s[j])
-        if not (lo[j] <= v <= hi[j]):
-            continue
-        # every sample projected onto M_g ∩ H_j (batched locked-joint Newton); the nearest seed the NLP
         seeds = [theta_s.copy()]
         if len(lifted):
-            P = lifted.copy()
-            P[:, j] = v
-            P, err = _project_rows(robot, P, xp, j, 12)
             P = P[np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0))]
             seeds += [P[i] for i in np.argsort(np.linalg.norm(P - theta_s, axis=1), kind="stable")[:seeds_per_joint]]
-        seeds += [g for g in configs if g is not None]
         S = np.array(seeds, dtype=float)
         S[:, j] = v
-        bases = _locked_rows(robot, S, xp, j, v)
-        cands = [b for b in bases if b is not None]
-        # the NLP from theta_s and the samples (the other g's are only projected); a start equal
-        # to an earlier one would give the same local minimum
-        starts: list[np.ndarray] = []
-        for base, s in zip(bases[: seeds_per_joint + 1], S):
+        starts[j] = []
+        for base, s in zip(_locked_rows(robot, S, xp, j, v), S):
             x0 = np.clip(base if base is not None else s, lo, hi)
-            if not any(np.array_equal(x0, y) for y in starts):
-                starts.append(x0)
-        sols = []
-        for x0 in starts:
-            sol = solver(x0=x0, p=np.concatenate([xp, theta_s, sel]), lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
-            sols.append(np.asarray(sol["x"]).ravel())
-        solves += len(starts)
-        cands += [q for q in _locked_rows(robot, np.array(sols), xp, j, v) if q is not None]
-        if not cands:
-            continue
-        Q = np.array(cands)
-        ok = within_limits(robot, Q, tol=0.0) & (env.clearance(Q) > 0)
-        if ok.any():
-            d = np.linalg.norm(Q - theta_s, axis=1)
-            d[~ok] = np.inf
-            configs[j] = Q[int(np.argmin(d))]
+            if not any(np.array_equal(x0, y) for y in starts[j]):
+                starts[j].append(x0)
+    kkt = _kkt_solutions(robot, theta_s, xp, [(j, x0) for j in joints for x0 in starts[j]])
+    solver = goal_solver(robot)
+    configs: list[np.ndarray | None] = [None] * n
+    solves = 0
+    for j in joints:
+        v = float(theta_s[j])
+        # the starts' projections, the other g's projected onto H_j, the NLP's local solutions
+        S = np.array(starts[j] + [g for g in configs if g is not None], dtype=float)
+        S[:, j] = v
+        cands = [b for b in _locked_rows(robot, S, xp, j, v) if b is not None]
+        sols = [q for jj, q in kkt if jj == j]
+        got = _pick(robot, theta_s, cands + [q for q in _locked_rows(robot, np.array(sols), xp, j, v) if q is not None], env)
+        if got is None:  # IPOPT (the limits as bounds, a restoration phase) from the same starts
+            sel = np.zeros(n)
+            sel[j] = 1.0
+            ipopt = []
+            for x0 in starts[j]:
+                sol = solver(x0=x0, p=np.concatenate([xp, theta_s, sel]), lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
+                ipopt.append(np.asarray(sol["x"]).ravel())
+            solves += len(starts[j])
+            got = _pick(robot, theta_s, cands + [q for q in _locked_rows(robot, np.array(ipopt), xp, j, v) if q is not None], env)
+        configs[j] = got
     return GoalConfigurations(configs, solves)
+
+
+def _project_stack(
+    robot: Robot, Q: np.ndarray, theta_s: np.ndarray, xp: np.ndarray, joints: list[int], iters: int
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per joint j of ``joints``: the rows of ``Q`` (K, n) with ``theta_j = theta_s,j``, moved by up to
+    ``iters`` least-norm Newton steps with joint j fixed (``theta_free += J_free^+ e``), all joints'
+    rows in one kinematics evaluation per step (a joint's rows stop once they are all below
+    ``1e-3 * 1e-9 reach``).  Returns per joint the rows and their residual norms."""
+    kin = kinematics(robot)
+    n = robot.n
+    B, K = len(joints), len(Q)
+    out = np.repeat(np.asarray(Q, dtype=float)[None], B, axis=0)
+    for b, j in enumerate(joints):
+        out[b, :, j] = theta_s[j]
+    frees = [[i for i in range(n) if i != j] for j in joints]
+    going = np.ones(B, dtype=bool)
+    tol = 1e-12 * max(robot.reach, 1.0)
+    with np.errstate(all="ignore"):
+        for _ in range(iters if K else 0):
+            bs = np.flatnonzero(going)
+            if not len(bs):
+                break
+            e, J = kin.residuals_jacobians(out[bs].reshape(-1, n), xp)
+            e = e.reshape(len(bs), K, -1)
+            J = J.reshape(len(bs), K, J.shape[1], n)
+            for i, b in enumerate(bs.tolist()):
+                if np.all(np.linalg.norm(e[i], axis=1) < tol):
+                    going[b] = False
+                    continue
+                out[b][:, frees[b]] += _least_norm(J[i][:, :, frees[b]], e[i])
+        err = np.linalg.norm(kin.residuals(out.reshape(-1, n), xp), axis=1).reshape(B, K) if K else np.zeros((B, 0))
+    return [(out[b], err[b]) for b in range(B)]
+
+
+#: Newton iterations on the NLP's first-order conditions (:func:`_kkt_solutions`)
+KKT_ITERS = 15
+
+
+def _kkt_solutions(robot: Robot, theta_s: np.ndarray, xp: np.ndarray, problems: list[tuple[int, np.ndarray]]) -> list[tuple[int, np.ndarray]]:
+    """Step 1's NLP without its limits, for each (joint, start) of ``problems`` at once: Newton on
+    its first-order conditions (:meth:`Kinematics.hyperplane_kkt_step`, all rows in one kinematics
+    call per iteration) for :data:`KKT_ITERS` iterations.  Returns the (joint, configuration) of the
+    rows that converged: finite, ``|c| <= 1e-6 reach``, last step below ``1e-9`` rad (the caller
+    polishes them onto ``M_g ∩ H_j`` and checks the limits and the clearance)."""
+    if not problems:
+        return []
+    kin = kinematics(robot)
+    n = robot.n
+    m = kin.residuals(theta_s[None], xp).shape[1]
+    S = np.zeros((len(problems), 2 * n + m + 1))
+    for r, (j, x0) in enumerate(problems):
+        S[r, :n] = x0
+        S[r, 2 * n + m + 1 - n + j] = 1.0
+    step = np.full(len(problems), np.inf)
+    with np.errstate(all="ignore"):
+        for _ in range(KKT_ITERS):
+            new = kin.evaluate("hyperplane_kkt_step", S, theta_s, xp)[0][:, :, 0]
+            step = np.linalg.norm(new[:, :n] - S[:, :n], axis=1)
+            S = new
+            if np.all(~np.isfinite(step) | (step < 1e-12)):
+                break
+        Q = S[:, :n]
+        err = np.linalg.norm(kin.residuals(Q, xp), axis=1)
+        ok = np.all(np.isfinite(Q), axis=1) & np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)) & (step < 1e-9)
+    return [(problems[r][0], Q[r].copy()) for r in np.flatnonzero(ok)]
+
+
+def _pick(robot: Robot, theta_s: np.ndarray, cands: list[np.ndarray], env: Environment) -> np.ndarray | None:
+    """The candidate nearest to theta_s that lies inside the limits and has positive clearance."""
+    if not cands:
+        return None
+    Q = np.array(cands)
+    ok = within_limits(robot, Q, tol=0.0) & (env.clearance(Q) > 0)
+    if not ok.any():
+        return None
+    d = np.linalg.norm(Q - theta_s, axis=1)
+    d[~ok] = np.inf
+    return Q[int(np.argmin(d))]
 
 
 def shortest_order(points: np.ndarray) -> list[int]:
