@@ -15,6 +15,9 @@ multiply-adds), so a compiled kernel returns the same bits; the tests compare bo
   ``kernels/``; a kernel's file name is the SHA-256 of the CasADi version, the compiler command and
   the function's serialization (which holds the robot's whole kinematics: a robot key that cannot
   go stale).
+- :func:`library` compiles a small hand-written C source (the same flags and cache; the file name
+  is the SHA-256 of the compiler command and the source) and loads it with ``ctypes``; its callers
+  keep a numpy path that performs the same IEEE operations.
 - The pure path runs when ``FTPLAN_NO_CODEGEN=1``, when no C compiler is found (``$CC`` or ``cc``)
   or when a compilation fails; :func:`status` says which path runs and why.
 """
@@ -35,7 +38,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["Kernel", "cache_dir", "enabled", "kernel", "status"]
+__all__ = ["Kernel", "cache_dir", "enabled", "kernel", "library", "status"]
 
 _FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
 _BATCH_C = """
@@ -58,6 +61,8 @@ _POOL: ThreadPoolExecutor | None = None
 _FAILED: list[str] = []
 _WHICH: dict[str, str | None] = {}
 _KEYS: dict[int, tuple[ca.Function, str]] = {}
+_LIBS: dict[str, ctypes.CDLL | None] = {}
+_LIB_KEYS: dict[tuple[str, str | None, str], str] = {}
 
 
 def enabled() -> bool:
@@ -86,7 +91,7 @@ def status() -> str:
     if cc is None:
         return "pure (no C compiler found)"
     with _LOCK:
-        ready = sum(isinstance(v, Kernel) for v in _KERNELS.values())
+        ready = sum(isinstance(v, Kernel) for v in _KERNELS.values()) + sum(v is not None for v in _LIBS.values())
     failed = f"; {len(_FAILED)} failed: {_FAILED[0]}" if _FAILED else ""
     return f"compiled ({cc} {' '.join(_FLAGS[:3])}; {ready} kernels loaded from {cache_dir()}{failed})"
 
@@ -240,3 +245,41 @@ def kernel(fn: ca.Function, wait: bool = False) -> Kernel | None:
             _KERNELS[slot] = fut
             fut.add_done_callback(partial(_done, slot))
     return None
+
+
+def library(name: str, source: str) -> ctypes.CDLL | None:
+    """The C ``source`` compiled with the kernels' flags and loaded, or None (pure path: disabled,
+    or the compilation failed; then :func:`status` says why).  Compiled in the caller's thread on
+    first use (a small file: well under a second), then loaded from the disk cache."""
+    if not enabled():
+        return None
+    memo = (name, _compiler(), source)
+    digest = _LIB_KEYS.get(memo)
+    if digest is None:
+        h = hashlib.sha256()
+        for part in (_compiler() or "", " ".join(_FLAGS), source):
+            h.update(part.encode())
+            h.update(b"\0")
+        digest = _LIB_KEYS[memo] = h.hexdigest()[:32]
+    path = cache_dir() / f"{name}-{digest}.so"
+    slot = str(path)
+    with _LOCK:
+        if slot in _LIBS:
+            return _LIBS[slot]
+    lib: ctypes.CDLL | None = None
+    try:
+        if not path.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+                src = Path(tmp) / f"{name}.c"
+                src.write_text(source)
+                out = Path(tmp) / "lib.so"
+                subprocess.run([_compiler() or "cc", *_FLAGS, str(src), "-o", str(out), "-lm"], check=True, capture_output=True, timeout=600)
+                os.replace(out, path)  # atomic: concurrent builders write the same bytes
+        lib = ctypes.CDLL(str(path))
+    except (OSError, subprocess.SubprocessError) as exc:
+        with _LOCK:
+            _FAILED.append(f"{name}: {type(exc).__name__}: {str(exc)[:200]}")
+    with _LOCK:
+        _LIBS[slot] = lib
+    return lib

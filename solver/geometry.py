@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .clearance_kernel import segment_clearance_native
 from .errors import InvalidInputError, InvalidShapeError
 from .shapes import Scene
 
@@ -42,9 +43,10 @@ __all__ = [
     "planar_lever_arms",
 ]
 
-# Number of float64 elements of one (K, L, P, d) temporary inside ``clearance``.
-# About five such temporaries are alive at once, so 5e5 elements ~ 20 MB peak.
-_CHUNK_ELEMS = 500_000
+# Number of float64 elements of one (K, L, P, d) temporary inside ``clearance`` (numpy path).
+# About five such temporaries are alive at once: 5e4 elements ~ 2 MB, which stays in the caches
+# (ten times more ran about twice slower).
+_CHUNK_ELEMS = 50_000
 # Configurations passed to ``points_fn`` at once inside ``segments_free``.
 _EVAL_BLOCK = 65_536
 
@@ -141,22 +143,17 @@ def segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, radii=
     return _segment_clearance(a, b, obstacles, _link_radii_array(radii, a.shape[1]), _CHUNK_ELEMS)
 
 
-def _dot_last(X: list[np.ndarray], Y: list[np.ndarray]) -> np.ndarray:
-    """``sum_c X[c] * Y[c]`` over the d coordinate arrays, added in order (x0 y0 + x1 y1) + x2 y2:
-    the order numpy's ``sum(X * Y, axis=-1)`` adds a length-d last axis in, so both agree bit for bit."""
-    s = X[0] * Y[0]
-    for c in range(1, len(X)):
-        s = s + X[c] * Y[c]
-    return s
-
-
-def _segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: np.ndarray, chunk_elems: int) -> np.ndarray:
+def _segment_clearance(
+    a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: np.ndarray, chunk_elems: int, native: bool = True
+) -> np.ndarray:
     """The chunked kernel of :func:`segment_clearance` (rho: (L,) radii).
 
-    Coordinates are kept as d separate (k, L', p) arrays (no reductions over a short last axis).
-    With one obstacle radius r and one capsule radius rho for all, the minimum is taken over the
-    squared distances: ``sqrt`` and the subtractions are correctly rounded, hence monotonic, so
-    ``min sqrt(s) - r - rho = sqrt(min s) - r - rho`` exactly."""
+    The compiled loop of :mod:`ftplan.solver.clearance_kernel` when it is available (and
+    ``native``), else numpy: coordinates kept as d separate (k, L', p) arrays (no reductions over a
+    short last axis), the temporaries reused in place.  With one obstacle radius r and one capsule
+    radius rho for all, the minimum is taken over the squared distances: ``sqrt`` and the
+    subtractions are correctly rounded, hence monotonic, so ``min sqrt(s) - r - rho = sqrt(min s) -
+    r - rho`` exactly.  Both paths perform the same IEEE operations: the same bits."""
     K, Lp, d = a.shape
     out = np.full(K, np.inf)
     if len(obstacles) and obstacles.dim != d:
@@ -172,9 +169,14 @@ def _segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: 
     radii = obstacles.radii
     P = centers.shape[0]
     uniform = bool(np.all(radii == radii[0]) and np.all(rho == rho[0]))
+    if native:
+        got = segment_clearance_native(a, ab, inv_ab2, centers, radii, rho, uniform)
+        if got is not None:
+            return got
     chunk_elems = max(int(chunk_elems), 1)
     pc = int(max(1, min(P, chunk_elems // max(Lp * d, 1))))
     kc = int(max(1, min(K, chunk_elems // max(Lp * pc * d, 1))))
+    cols = [np.ascontiguousarray(centers[:, c]) for c in range(d)]
 
     for k0 in range(0, K, kc):
         k1 = min(K, k0 + kc)
@@ -184,15 +186,23 @@ def _segment_clearance(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: 
         best = out[k0:k1]
         for p0 in range(0, P, pc):
             p1 = min(P, p0 + pc)
-            AC = [centers[None, None, p0:p1, c] - A[c] for c in range(d)]  # d x (k, L', p)
-            # parameter of the closest point of the segment to the center, in [0, 1]
-            t = np.clip(_dot_last(AC, AB) * inv, 0.0, 1.0)  # (k, L', p)
-            diff = [AC[c] - t * AB[c] for c in range(d)]  # center minus closest point
-            sq = _dot_last(diff, diff)  # squared distances (k, L', p)
+            AC = [np.subtract(cols[c][None, None, p0:p1], A[c]) for c in range(d)]  # d x (k, L', p)
+            # parameter of the closest point of the segment to the center, in [0, 1]:
+            # t = clip((AC_0 AB_0 + AC_1 AB_1 [+ AC_2 AB_2]) inv, 0, 1), added left to right
+            t = np.multiply(AC[0], AB[0])
+            tmp = np.empty_like(t)
+            for c in range(1, d):
+                np.add(t, np.multiply(AC[c], AB[c], out=tmp), out=t)
+            np.clip(np.multiply(t, inv, out=t), 0.0, 1.0, out=t)
+            for c in range(d):  # AC becomes the center minus the closest point
+                np.subtract(AC[c], np.multiply(t, AB[c], out=tmp), out=AC[c])
+            sq = np.multiply(AC[0], AC[0], out=t)  # squared distances (k, L', p)
+            for c in range(1, d):
+                np.add(sq, np.multiply(AC[c], AC[c], out=tmp), out=sq)
             if uniform:
                 np.minimum(best, np.sqrt(sq.min(axis=(1, 2))) - radii[0] - rho[0], out=best)
             else:
-                val = np.sqrt(sq) - radii[None, None, p0:p1] - rho[None, :, None]
+                val = np.subtract(np.subtract(np.sqrt(sq, out=sq), radii[None, None, p0:p1], out=sq), rho[None, :, None], out=sq)
                 np.minimum(best, val.min(axis=(1, 2)), out=best)
     return out
 
@@ -220,8 +230,9 @@ def clearance(
     ``|c - a - t (b - a)|^2`` is a convex quadratic in t whose minimizer over [0, 1]
     is the clipped unconstrained minimizer.
 
-    Computation is chunked over configurations and obstacles so that each
-    (K, L, P, d) temporary holds at most ~5e5 float64 (peak well below 50 MB).
+    Computation is a compiled loop (:mod:`ftplan.solver.clearance_kernel`) or, on the pure path,
+    numpy chunked over configurations and obstacles so that each (K, L, P, d) temporary holds at
+    most ~5e4 float64; both give the same bits.
     """
     return _clearance_chunked(points, obstacles, link_radii, skip_first_link)
 

@@ -6,6 +6,8 @@ matrices) are written independently of the module under test.
 """
 from __future__ import annotations
 
+import os
+import shutil
 import time
 import tracemalloc
 
@@ -226,7 +228,8 @@ def test_no_obstacles():
 
 
 @pytest.mark.parametrize("d", [2, 3])
-def test_chunking_matches_unchunked_bruteforce(d):
+def test_chunking_matches_unchunked_bruteforce(d, monkeypatch):
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")  # the numpy path, whose chunking is under test
     rng = np.random.default_rng(40 + d)
     K, L, P = 257, 3, 23
     pts = np.cumsum(rng.uniform(-50, 50, (K, L + 1, d)), axis=1)
@@ -244,8 +247,9 @@ def test_chunking_matches_unchunked_bruteforce(d):
 
 
 @pytest.mark.parametrize("d", [2, 3])
-def test_clearance_with_one_radius_for_all_vs_bruteforce(d):
+def test_clearance_with_one_radius_for_all_vs_bruteforce(d, monkeypatch):
     # one obstacle radius and one capsule radius: the kernel minimises squared distances first
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
     rng = np.random.default_rng(60 + d)
     K, L, P = 300, 3, 17
     pts = np.cumsum(rng.uniform(-50, 50, (K, L + 1, d)), axis=1)
@@ -258,6 +262,35 @@ def test_clearance_with_one_radius_for_all_vs_bruteforce(d):
         for r in results:
             assert np.array_equal(r, results[0])
         np.testing.assert_allclose(results[0], ref, rtol=0, atol=1e-9)
+
+
+@pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the numpy path exists here")
+@pytest.mark.parametrize("d", [2, 3])
+@pytest.mark.parametrize("uniform", [True, False])
+def test_compiled_clearance_gives_the_numpy_bits(d, uniform, tmp_path, monkeypatch):
+    # the compiled loop of clearance_kernel against the numpy path (same IEEE operations) and the
+    # brute-force reference; zero-length links, touching and NaN configurations included
+    monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("FTPLAN_NO_CODEGEN", raising=False)
+    rng = np.random.default_rng(80 + d + 2 * uniform)
+    K, L, P = 411, 3, 19
+    pts = np.cumsum(rng.uniform(-50, 50, (K, L + 1, d)), axis=1)
+    pts[:5, 2] = pts[:5, 1]
+    pts[7, 1:] = pts[7, 0]  # a fully folded arm: every link of length zero
+    centers = rng.uniform(-120, 120, (P, d))
+    pts[9, 3] = centers[4]  # a tip exactly on a center
+    radii = np.full(P, 12.5) if uniform else rng.uniform(0, 20, P)
+    rho = np.full(L, 1.5) if uniform else rng.uniform(0, 3, L)
+    ob = Obstacles(centers, radii)
+    nan_pts = pts.copy()
+    nan_pts[11, 2, 0] = np.nan
+    fast = [clearance(pts, ob, rho), clearance(nan_pts, ob, rho), clearance(pts[:1], ob, rho)]
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
+    pure = [clearance(pts, ob, rho), clearance(nan_pts, ob, rho), clearance(pts[:1], ob, rho)]
+    for f, p in zip(fast, pure):
+        assert f.tobytes() == p.tobytes()
+    assert np.isnan(fast[1][11]) and np.isfinite(np.delete(fast[1], 11)).all()
+    np.testing.assert_allclose(fast[0], ref_clearance(pts, centers, radii, rho), rtol=0, atol=1e-9)
 
 
 def test_clearance_large_batch_memory():

@@ -1,0 +1,113 @@
+"""The segment-disc / segment-ball clearance of :func:`ftplan.solver.geometry.segment_clearance`
+as a compiled C loop (:func:`ftplan.solver.compiled.library`), with the same result bit for bit.
+
+For every configuration k, link l (segment start ``a``, vector ``ab = b - a``, ``inv = 1 / |ab|^2``
+or 0 for a zero-length link) and obstacle p (center ``c``, radius ``r_p``; capsule radius ``rho_l``)::
+
+    t  = clip(((c_0 - a_0) ab_0 + (c_1 - a_1) ab_1 [+ (c_2 - a_2) ab_2]) inv, 0, 1)
+    s  = (c_0 - a_0 - t ab_0)^2 + (c_1 - a_1 - t ab_1)^2 [+ ...]      (squared distance)
+    out_k = min_{l, p} sqrt(s) - r_p - rho_l
+
+the sums added left to right, as the numpy path adds them; with one radius for all obstacles and
+one for all capsules (``uniform``) the minimum is taken over ``s`` and ``sqrt(min s) - r - rho``
+returned (equal, since sqrt and the subtractions are correctly rounded and so monotonic).  A NaN
+anywhere in a configuration's terms makes its clearance NaN, as numpy's ``min`` does.  Compiled
+with ``-ffp-contract=off`` and without fast-math, every operation is the IEEE operation numpy
+performs, so both paths return the same bits (tests/test_geometry.py compares them).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+
+import numpy as np
+
+from .compiled import library
+
+__all__ = ["segment_clearance_native"]
+
+_SOURCE = r"""
+#include <math.h>
+/* one (configuration, link) against all obstacles; D coordinates (sums added left to right) */
+#define FTPLAN_LINK(D)                                                                         \
+  for (p = 0; p < P; ++p) {                                                                    \
+    const double* C = c + p * D;                                                               \
+    double w[3], e, s, t, v, dot;                                                              \
+    for (i = 0; i < D; ++i) w[i] = C[i] - A[i];                                                \
+    dot = w[0] * B[0];                                                                         \
+    for (i = 1; i < D; ++i) dot = dot + w[i] * B[i];                                           \
+    t = dot * iv;                                                                              \
+    nan |= t != t; /* numpy's clip keeps a NaN: then so does the clearance */                 \
+    t = t > 0.0 ? t : 0.0; /* maxsd, minsd */                                                  \
+    t = t < 1.0 ? t : 1.0;                                                                     \
+    e = w[0] - t * B[0];                                                                       \
+    s = e * e;                                                                                 \
+    for (i = 1; i < D; ++i) {                                                                  \
+      e = w[i] - t * B[i];                                                                     \
+      s = s + e * e;                                                                           \
+    }                                                                                          \
+    v = uniform ? s : (sqrt(s) - r[p]) - rho[l];                                               \
+    nan |= v != v;                                                                             \
+    best = v < best ? v : best;                                                                \
+  }
+
+void ftplan_segment_clearance(const double* a, const double* ab, const double* inv, long long K, long long L,
+                              long long d, const double* c, const double* r, long long P, const double* rho,
+                              int uniform, double* out) {
+  long long k, l, p, i;
+  for (k = 0; k < K; ++k) {
+    double best = INFINITY;
+    int nan = 0;
+    for (l = 0; l < L; ++l) {
+      const double* A = a + (k * L + l) * d;
+      const double* B = ab + (k * L + l) * d;
+      double iv = inv[k * L + l];
+      if (d == 2) {
+        FTPLAN_LINK(2)
+      } else if (d == 3) {
+        FTPLAN_LINK(3)
+      } else {
+        FTPLAN_LINK(1)
+      }
+    }
+    if (nan) out[k] = NAN;
+    else out[k] = uniform ? (sqrt(best) - r[0]) - rho[0] : best;
+  }
+}
+"""
+
+_FNS: dict[int, tuple[ctypes.CDLL, Callable[..., None]]] = {}
+
+
+def _function() -> Callable[..., None] | None:
+    lib = library("segment_clearance", _SOURCE)
+    if lib is None:
+        return None
+    got = _FNS.get(id(lib))
+    if got is None or got[0] is not lib:
+        fn = lib.ftplan_segment_clearance
+        vp, ll = ctypes.c_void_p, ctypes.c_longlong
+        fn.argtypes = [vp, vp, vp, ll, ll, ll, vp, vp, ll, vp, ctypes.c_int, vp]
+        fn.restype = None
+        got = _FNS[id(lib)] = (lib, fn)
+    return got[1]
+
+
+def segment_clearance_native(
+    a: np.ndarray, ab: np.ndarray, inv_ab2: np.ndarray, centers: np.ndarray, radii: np.ndarray, rho: np.ndarray, uniform: bool
+) -> np.ndarray | None:
+    """(K,) clearances (module docstring) of segments ``a`` (K, L, d), ``ab`` (K, L, d) with
+    ``inv_ab2`` (K, L) among balls ``centers`` (P, d), ``radii`` (P,), capsule radii ``rho`` (L,);
+    None when no compiled code is available (the caller runs its numpy path)."""
+    K, L, d = a.shape
+    fn = _function() if d in (1, 2, 3) else None
+    if fn is None:
+        return None
+    arrs = [np.ascontiguousarray(x, dtype=np.float64) for x in (a, ab, inv_ab2, centers, radii, rho)]
+    out = np.empty(K)
+    fn(
+        arrs[0].ctypes.data, arrs[1].ctypes.data, arrs[2].ctypes.data, K, L, d,
+        arrs[3].ctypes.data, arrs[4].ctypes.data, centers.shape[0], arrs[5].ctypes.data, int(uniform), out.ctypes.data,
+    )
+    return out
