@@ -62,7 +62,7 @@ _FAILED: list[str] = []
 _WHICH: dict[str, str | None] = {}
 _KEYS: dict[int, tuple[ca.Function, str]] = {}
 _LIBS: dict[str, ctypes.CDLL | None] = {}
-_LIB_KEYS: dict[tuple[str, str | None, str], str] = {}
+_LIB_MEMO: dict[tuple[str, str, tuple[str | None, ...]], ctypes.CDLL | None] = {}
 
 
 def enabled() -> bool:
@@ -250,18 +250,23 @@ def kernel(fn: ca.Function, wait: bool = False) -> Kernel | None:
 def library(name: str, source: str) -> ctypes.CDLL | None:
     """The C ``source`` compiled with the kernels' flags and loaded, or None (pure path: disabled,
     or the compilation failed; then :func:`status` says why).  Compiled in the caller's thread on
-    first use (a small file: well under a second), then loaded from the disk cache."""
-    if not enabled():
-        return None
-    memo = (name, _compiler(), source)
-    digest = _LIB_KEYS.get(memo)
-    if digest is None:
-        h = hashlib.sha256()
-        for part in (_compiler() or "", " ".join(_FLAGS), source):
-            h.update(part.encode())
-            h.update(b"\0")
-        digest = _LIB_KEYS[memo] = h.hexdigest()[:32]
-    path = cache_dir() / f"{name}-{digest}.so"
+    first use (a small file: well under a second), then loaded from the disk cache; later calls
+    under the same environment return the loaded library at once."""
+    env = tuple(os.environ.get(v) for v in ("FTPLAN_NO_CODEGEN", "CC", "FTPLAN_CACHE_DIR", "XDG_CACHE_HOME", "HOME"))
+    memo = (name, source, env)
+    if memo in _LIB_MEMO:
+        return _LIB_MEMO[memo]
+    lib = _load_library(name, source) if enabled() else None
+    _LIB_MEMO[memo] = lib
+    return lib
+
+
+def _load_library(name: str, source: str) -> ctypes.CDLL | None:
+    h = hashlib.sha256()
+    for part in (_compiler() or "", " ".join(_FLAGS), source):
+        h.update(part.encode())
+        h.update(b"\0")
+    path = cache_dir() / f"{name}-{h.hexdigest()[:32]}.so"
     slot = str(path)
     with _LOCK:
         if slot in _LIBS:
