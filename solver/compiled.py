@@ -123,44 +123,59 @@ class Kernel:
             r, c = fn.sparsity_out(j).get_triplet()
             self.out_rc.append((np.asarray(r, dtype=np.intp), np.asarray(c, dtype=np.intp)))
         self._rstride = np.array(self.out_nnz, dtype=np.int64)
+        self._out_offset = np.concatenate([[0], np.cumsum(self.out_nnz)]).astype(int).tolist()
+        self._out_total = int(sum(self.out_nnz))
         self._local = threading.local()
 
     def _work(self) -> tuple:
+        """Per-thread buffers reused by every call: the pointer arrays (and their addresses), the
+        input strides and CasADi's integer and real work vectors."""
         wk = getattr(self._local, "work", None)
         if wk is None:
-            wk = (
-                (ctypes.c_void_p * self.sz_arg)(),
-                (ctypes.c_void_p * self.sz_res)(),
-                np.zeros(self.sz_iw, dtype=np.int64),
-                np.zeros(self.sz_w, dtype=np.float64),
-            )
+            base_arg = (ctypes.c_void_p * self.n_in)()
+            base_res = (ctypes.c_void_p * self.n_out)()
+            arg = (ctypes.c_void_p * self.sz_arg)()
+            res = (ctypes.c_void_p * self.sz_res)()
+            astride = np.zeros(self.n_in, dtype=np.int64)
+            iw = np.zeros(self.sz_iw, dtype=np.int64)
+            w = np.zeros(self.sz_w, dtype=np.float64)
+            addr = [ctypes.addressof(x) for x in (base_arg, base_res, arg, res)]
+            addr += [astride.ctypes.data, self._rstride.ctypes.data, iw.ctypes.data, w.ctypes.data]
+            wk = (base_arg, base_res, astride, addr, (arg, res, iw, w))
             self._local.work = wk
         return wk
 
     def batch(self, *inputs: np.ndarray | float) -> list[np.ndarray]:
-        arrs = [np.ascontiguousarray(np.asarray(x, dtype=np.float64)) for x in inputs]
-        K = max([a.shape[0] for a in arrs if a.ndim == 2] or [1])
-        base_arg = (ctypes.c_void_p * self.n_in)()
-        astride = np.zeros(self.n_in, dtype=np.int64)
+        arrs = []
+        K = None
+        for x in inputs:
+            ready = type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous
+            a = x if ready else np.ascontiguousarray(np.asarray(x, dtype=np.float64))
+            arrs.append(a)
+            if a.ndim == 2:
+                K = a.shape[0] if K is None else max(K, a.shape[0])
+        K = 1 if K is None else K
+        base_arg, base_res, astride, addr, _ = self._work()
         for i, a in enumerate(arrs):
             if a.ndim == 2:
                 if a.shape != (K, self.in_nnz[i]):
                     raise ValueError(f"{self.name}: input {i} has shape {a.shape}, expected ({K}, {self.in_nnz[i]})")
                 astride[i] = self.in_nnz[i]
-            elif a.size != self.in_nnz[i]:
-                if a.size == 0 or self.in_nnz[i] % a.size:
-                    raise ValueError(f"{self.name}: input {i} has {a.size} values, expected {self.in_nnz[i]}")
-                # CasADi repeats an (r, c) argument of an (r, c N) input horizontally (mapaccum's parameters)
-                a = arrs[i] = np.tile(a.reshape(-1), self.in_nnz[i] // a.size)
+            else:
+                astride[i] = 0
+                if a.size != self.in_nnz[i]:
+                    if a.size == 0 or self.in_nnz[i] % a.size:
+                        raise ValueError(f"{self.name}: input {i} has {a.size} values, expected {self.in_nnz[i]}")
+                    # CasADi repeats an (r, c) argument of an (r, c N) input horizontally (mapaccum's parameters)
+                    a = arrs[i] = np.tile(a.reshape(-1), self.in_nnz[i] // a.size)
             base_arg[i] = a.ctypes.data
-        outs = [np.zeros((K, nz)) for nz in self.out_nnz]
-        base_res = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
-        arg, res, iw, w = self._work()
-        rc = self._batch(
-            ctypes.addressof(base_arg), ctypes.addressof(base_res), ctypes.addressof(arg), ctypes.addressof(res),
-            astride.ctypes.data, self._rstride.ctypes.data, self.n_in, self.n_out, K, iw.ctypes.data, w.ctypes.data,
-        )
-        if rc:
+        buf = np.zeros(K * self._out_total)  # the outputs one after another, each (K, nnz_j)
+        outs = []
+        for j, nz in enumerate(self.out_nnz):
+            o = buf[K * self._out_offset[j] : K * (self._out_offset[j] + nz)].reshape(K, nz)
+            outs.append(o)
+            base_res[j] = o.ctypes.data
+        if self._batch(*addr[:6], self.n_in, self.n_out, K, *addr[6:]):
             raise RuntimeError(f"compiled kernel {self.name} failed")
         dense = []
         for j, o in enumerate(outs):
