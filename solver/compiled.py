@@ -146,11 +146,10 @@ class Kernel:
         return wk
 
     def batch(self, *inputs: np.ndarray | float) -> list[np.ndarray]:
-        arrs = []
+        arrs: list[np.ndarray] = []
         K = None
         for x in inputs:
-            ready = type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous
-            a = x if ready else np.ascontiguousarray(np.asarray(x, dtype=np.float64))
+            a = x if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.flags.c_contiguous else np.ascontiguousarray(x, dtype=np.float64)
             arrs.append(a)
             if a.ndim == 2:
                 K = a.shape[0] if K is None else max(K, a.shape[0])
