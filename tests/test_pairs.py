@@ -151,3 +151,43 @@ def test_diverse_first_matches_brute_force():
     rng = np.random.default_rng(2)
     pairs = [(float(rng.uniform()), int(rng.integers(0, 40)), int(rng.integers(0, 3)), (0.0, 1.0)) for _ in range(400)]
     assert diverse_first(pairs) == _brute_diverse(pairs)
+
+
+def _three_by_brute_force(ss, wr, lo, hi):
+    """Per run of equal wr: distinct (lo, hi) windows, the three with the smallest (hi - lo, lo)."""
+    out, b = [], 0
+    while b < len(wr):
+        e = b
+        while e < len(wr) and wr[e] == wr[b]:
+            e += 1
+        distinct = []
+        for w in zip(lo[b:e].tolist(), hi[b:e].tolist()):
+            if w not in distinct:
+                distinct.append(w)
+        distinct.sort(key=lambda w: (w[1] - w[0], w[0]))
+        out += [(int(ss[wr[b]]), w) for w in distinct[:3]]
+        b = e
+    return out
+
+
+def test_three_shortest_windows_per_start_match_brute_force():
+    from ftplan.solver.planning.steps import _shortest, _three_shortest
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        m = int(rng.integers(1, 40))
+        wr = np.sort(rng.integers(0, 6, m))
+        ss = np.arange(6) * 3 + 1
+        lo = rng.integers(0, 5, m).astype(float) + rng.choice([0.0, 0.25], m)
+        hi = lo + rng.integers(0, 4, m)
+        assert _three_shortest(ss, wr, lo, hi) == _three_by_brute_force(ss, wr, lo, hi)
+    # two distinct windows tying in (length, lo) after rounding: the set order of _shortest decides
+    lo0, h1 = 0.32973171649909216, 1.7884287034284043
+    h2 = float(np.nextafter(h1, 3.0))
+    assert h1 - lo0 == h2 - lo0
+    wr = np.array([0, 0, 0, 0, 1, 1])
+    lo = np.array([lo0, lo0, lo0, 0.5, lo0, lo0])
+    hi = np.array([h2, h1, h2, 0.6, h1, h1])
+    ss = np.array([5, 9])
+    expected = [(5, w) for w in _shortest(lo[:4].tolist(), hi[:4].tolist())[:3]] + [(9, (lo0, h1))]
+    assert _three_shortest(ss, wr, lo, hi) == expected

@@ -327,19 +327,56 @@ def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.nd
         joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
         order = np.lexsort((joint, pos, rows))
         wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
-        bounds = np.flatnonzero(np.diff(wr)) + 1
-        lo_l, hi_l = lo.tolist(), hi.tolist()
-        chosen: list[tuple[int, tuple[float, float]]] = []
-        for b, e in zip([0, *bounds.tolist()], [*bounds.tolist(), len(wr)]):
-            if e > b:
-                s = int(ss[wr[b]])
-                chosen += [(s, w) for w in _shortest(lo_l[b:e], hi_l[b:e])[:3]]
+        chosen = _three_shortest(ss, wr, lo, hi)
         xp = np.arange(len(cum))
         ends = np.array([w for _, w in chosen], dtype=float).reshape(-1, 2)
         lengths = np.interp(ends[:, 1], xp, cum) - np.interp(ends[:, 0], xp, cum)
         pairs += [(L, s, a, w) for L, (s, w) in zip(lengths.tolist(), chosen)]
-    pairs.sort(key=lambda p: (p[0], p[1], p[2], p[3]))
+    pairs.sort()  # by (length, start, arc, window): the pair tuples themselves
     return diverse_first(pairs)
+
+
+def _three_shortest(ss: np.ndarray, wr: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[tuple[int, tuple[float, float]]]:
+    """Per run of equal ``wr`` (one start sample ``ss[wr]``, in sweep order): its first three
+    windows by :func:`_shortest` as ``(start, (lo, hi))``.  One sort of all the windows by (run,
+    length, lo, hi), the repeats dropped; a run where two distinct windows tie in (length, lo)
+    (where :func:`_shortest` keeps the set's order), or a non-finite position, takes the loop of
+    :func:`_shortest` itself."""
+    if not len(wr):
+        return []
+    bounds = np.flatnonzero(np.diff(wr)) + 1
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        lo_l, hi_l = lo.tolist(), hi.tolist()
+        out: list[tuple[int, tuple[float, float]]] = []
+        for b, e in zip([0, *bounds.tolist()], [*bounds.tolist(), len(wr)]):
+            out += [(int(ss[wr[b]]), w) for w in _shortest(lo_l[b:e], hi_l[b:e])[:3]]
+        return out
+    run = np.zeros(len(wr), np.int64)
+    run[bounds] = 1
+    run = np.cumsum(run)
+    length = hi - lo
+    order = np.lexsort((hi, lo, length, run))
+    r, ln, wlo, whi = run[order], length[order], lo[order], hi[order]
+    same_run = np.concatenate([[False], r[1:] == r[:-1]])
+    same_key = same_run & np.concatenate([[False], (ln[1:] == ln[:-1]) & (wlo[1:] == wlo[:-1])])
+    repeat = same_key & np.concatenate([[False], whi[1:] == whi[:-1]])
+    tied = np.unique(r[same_key & ~repeat])
+    keep = ~repeat
+    r, wlo, whi = r[keep], wlo[keep], whi[keep]
+    first = np.searchsorted(r, r, side="left")
+    take = np.arange(len(r)) - first < 3
+    starts = ss[wr[np.concatenate([[0], bounds])]]
+    out = [(int(starts[g]), (x, y)) for g, x, y in zip(r[take].tolist(), wlo[take].tolist(), whi[take].tolist())]
+    if len(tied):
+        edges = [0, *bounds.tolist(), len(wr)]
+        lo_l, hi_l = lo.tolist(), hi.tolist()
+        by_run: dict[int, list[tuple[int, tuple[float, float]]]] = {}
+        for g, item in zip(r[take].tolist(), out):
+            by_run.setdefault(g, []).append(item)
+        for g in tied.tolist():
+            by_run[g] = [(int(starts[g]), w) for w in _shortest(lo_l[edges[g] : edges[g + 1]], hi_l[edges[g] : edges[g + 1]])[:3]]
+        out = [item for g in sorted(by_run) for item in by_run[g]]
+    return out
 
 
 def diverse_first(pairs: list[Pair]) -> list[Pair]:
@@ -349,12 +386,12 @@ def diverse_first(pairs: list[Pair]) -> list[Pair]:
     distinct surfaces this way."""
     first: list[Pair] = []
     rest: list[Pair] = []
-    taken: dict[int, set[int]] = {}
+    blocked: dict[int, set[int]] = {}  # per arc: the samples within 3 of a start already taken
     for p in pairs:
         _, s, a, _ = p
-        near = taken.setdefault(a, set())
-        if not any(t in near for t in range(s - 3, s + 4)):
-            near.add(s)
+        near = blocked.setdefault(a, set())
+        if s not in near:
+            near.update(range(s - 3, s + 4))
             first.append(p)
         else:
             rest.append(p)
