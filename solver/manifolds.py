@@ -223,10 +223,21 @@ def _distance_to_polyline(robot: Robot, points: np.ndarray, samples: np.ndarray,
     a = samples if closed else samples[:-1]
     b = np.roll(samples, -1, axis=0) if closed else samples[1:]
     ab = joint_difference(robot, a, b)  # (N, n)
-    ap = joint_difference(robot, a[None, :, :], points[:, None, :])  # (k, N, n)
+    # ap = joint_difference(a, points) (k, N, n) and the norm below computed in place, one
+    # temporary reused: the same operations as the plain expressions (``np.linalg.norm`` is
+    # ``sqrt(add.reduce(x * x))``), without a fresh (k, N, n) array per step
+    ap = np.subtract(points[:, None, :], a[None, :, :])
+    tmp = np.empty_like(ap)
+    cont = np.asarray(robot.continuous)
+    if cont.all():  # wrap_angle in place
+        np.multiply(np.add(ap, math.pi, out=tmp), 0.5 / math.pi, out=tmp)
+        np.subtract(ap, np.multiply(np.floor(tmp, out=tmp), TWO_PI, out=tmp), out=ap)
+    elif cont.any():
+        ap = np.where(cont, wrap_angle(ap), ap)
     denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
     t = np.clip(np.einsum("kij,ij->ki", ap, ab) / denom, 0.0, 1.0)
-    d = np.linalg.norm(ap - t[:, :, None] * ab[None], axis=2)
+    np.subtract(ap, np.multiply(t[:, :, None], ab[None], out=tmp), out=ap)
+    d = np.sqrt(np.add.reduce(np.multiply(ap, ap, out=ap), axis=2))
     return d.min(axis=1)
 
 

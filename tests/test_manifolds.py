@@ -279,3 +279,30 @@ def test_coplanar_links_with_a_2d_preimage_are_refused():
     with pytest.raises(InvalidInputError, match="= 2 near") as err:
         self_motion(robot, np.array([2.0, 0.0, 0.0]))
     assert err.value.data["local_dimension"] == 2
+
+
+@pytest.mark.parametrize("limits", [None, [None, (-2.0, 2.5), None], [(-3.0, 3.0)] * 3])
+def test_distance_to_polyline_matches_a_loop_over_segments(limits):
+    # continuous, mixed and limited joints; closed and open polylines: per point, the smallest
+    # Euclidean distance to a segment [a, a + w(b - a)] in the chart where q sits at a + w(q - a)
+    # (w wraps continuous joints to [-pi, pi)), by the clipped projection on each segment
+    from ftplan.solver.manifolds import _distance_to_polyline
+
+    robot = planar_robot([100, 80, 60], joint_limits=limits)
+    rng = np.random.default_rng(7)
+
+    def wrap(d):
+        return np.array([(x + math.pi) % (2 * math.pi) - math.pi if c else x for x, c in zip(d, robot.continuous)])
+
+    for closed in (True, False):
+        S = rng.uniform(-3.5, 3.5, (40, 3))
+        P = np.concatenate([rng.uniform(-3.5, 3.5, (9, 3)), S[[3, 17]] + 1e-4])
+        got = _distance_to_polyline(robot, P, S, closed)
+        ends = list(zip(S, np.roll(S, -1, axis=0))) if closed else list(zip(S[:-1], S[1:]))
+        for q, g in zip(P, got):
+            best = math.inf
+            for a, b in ends:
+                w, v = wrap(b - a), wrap(q - a)
+                u = min(max(float(v @ w) / float(w @ w), 0.0), 1.0)
+                best = min(best, float(np.linalg.norm(v - u * w)))
+            assert g == pytest.approx(best, abs=1e-9)
