@@ -16,7 +16,8 @@ Conventions
   positive means free, ``<= 0`` means touching or penetrating.
 
 Everything is vectorized with numpy; Python loops only run over memory chunks and
-over rounds of subdivision.
+over rounds of subdivision.  The segment clearance also has a compiled C loop with the same
+result bit for bit (:mod:`ftplan.solver.clearance_kernel`), used when a C compiler is there.
 """
 from __future__ import annotations
 
