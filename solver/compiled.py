@@ -15,6 +15,9 @@ multiply-adds), so a compiled kernel returns the same bits; the tests compare bo
   ``kernels/``; a kernel's file name is the SHA-256 of the CasADi version, the compiler command and
   the function's serialization (which holds the robot's whole kinematics: a robot key that cannot
   go stale).
+- :func:`library` compiles a small hand-written C source (the same flags and cache; the file name
+  is the SHA-256 of the compiler command and the source) and loads it with ``ctypes``; its callers
+  keep a numpy path that performs the same IEEE operations.
 - The pure path runs when ``FTPLAN_NO_CODEGEN=1``, when no C compiler is found (``$CC`` or ``cc``)
   or when a compilation fails; :func:`status` says which path runs and why.
 """
@@ -35,7 +38,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["Kernel", "cache_dir", "enabled", "kernel", "status"]
+__all__ = ["Kernel", "cache_dir", "enabled", "kernel", "library", "status"]
 
 _FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
 _BATCH_C = """
@@ -58,6 +61,8 @@ _POOL: ThreadPoolExecutor | None = None
 _FAILED: list[str] = []
 _WHICH: dict[str, str | None] = {}
 _KEYS: dict[int, tuple[ca.Function, str]] = {}
+_LIBS: dict[str, ctypes.CDLL | None] = {}
+_LIB_MEMO: dict[tuple[str, str, tuple[str | None, ...]], ctypes.CDLL | None] = {}
 
 
 def enabled() -> bool:
@@ -86,7 +91,7 @@ def status() -> str:
     if cc is None:
         return "pure (no C compiler found)"
     with _LOCK:
-        ready = sum(isinstance(v, Kernel) for v in _KERNELS.values())
+        ready = sum(isinstance(v, Kernel) for v in _KERNELS.values()) + sum(v is not None for v in _LIBS.values())
     failed = f"; {len(_FAILED)} failed: {_FAILED[0]}" if _FAILED else ""
     return f"compiled ({cc} {' '.join(_FLAGS[:3])}; {ready} kernels loaded from {cache_dir()}{failed})"
 
@@ -118,44 +123,58 @@ class Kernel:
             r, c = fn.sparsity_out(j).get_triplet()
             self.out_rc.append((np.asarray(r, dtype=np.intp), np.asarray(c, dtype=np.intp)))
         self._rstride = np.array(self.out_nnz, dtype=np.int64)
+        self._out_offset = np.concatenate([[0], np.cumsum(self.out_nnz)]).astype(int).tolist()
+        self._out_total = int(sum(self.out_nnz))
         self._local = threading.local()
 
     def _work(self) -> tuple:
+        """Per-thread buffers reused by every call: the pointer arrays (and their addresses), the
+        input strides and CasADi's integer and real work vectors."""
         wk = getattr(self._local, "work", None)
         if wk is None:
-            wk = (
-                (ctypes.c_void_p * self.sz_arg)(),
-                (ctypes.c_void_p * self.sz_res)(),
-                np.zeros(self.sz_iw, dtype=np.int64),
-                np.zeros(self.sz_w, dtype=np.float64),
-            )
+            base_arg = (ctypes.c_void_p * self.n_in)()
+            base_res = (ctypes.c_void_p * self.n_out)()
+            arg = (ctypes.c_void_p * self.sz_arg)()
+            res = (ctypes.c_void_p * self.sz_res)()
+            astride = np.zeros(self.n_in, dtype=np.int64)
+            iw = np.zeros(self.sz_iw, dtype=np.int64)
+            w = np.zeros(self.sz_w, dtype=np.float64)
+            addr = [ctypes.addressof(x) for x in (base_arg, base_res, arg, res)]
+            addr += [astride.ctypes.data, self._rstride.ctypes.data, iw.ctypes.data, w.ctypes.data]
+            wk = (base_arg, base_res, astride, addr, (arg, res, iw, w))
             self._local.work = wk
         return wk
 
     def batch(self, *inputs: np.ndarray | float) -> list[np.ndarray]:
-        arrs = [np.ascontiguousarray(np.asarray(x, dtype=np.float64)) for x in inputs]
-        K = max([a.shape[0] for a in arrs if a.ndim == 2] or [1])
-        base_arg = (ctypes.c_void_p * self.n_in)()
-        astride = np.zeros(self.n_in, dtype=np.int64)
+        arrs: list[np.ndarray] = []
+        K = None
+        for x in inputs:
+            a = x if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.flags.c_contiguous else np.ascontiguousarray(x, dtype=np.float64)
+            arrs.append(a)
+            if a.ndim == 2:
+                K = a.shape[0] if K is None else max(K, a.shape[0])
+        K = 1 if K is None else K
+        base_arg, base_res, astride, addr, _ = self._work()
         for i, a in enumerate(arrs):
             if a.ndim == 2:
                 if a.shape != (K, self.in_nnz[i]):
                     raise ValueError(f"{self.name}: input {i} has shape {a.shape}, expected ({K}, {self.in_nnz[i]})")
                 astride[i] = self.in_nnz[i]
-            elif a.size != self.in_nnz[i]:
-                if a.size == 0 or self.in_nnz[i] % a.size:
-                    raise ValueError(f"{self.name}: input {i} has {a.size} values, expected {self.in_nnz[i]}")
-                # CasADi repeats an (r, c) argument of an (r, c N) input horizontally (mapaccum's parameters)
-                a = arrs[i] = np.tile(a.reshape(-1), self.in_nnz[i] // a.size)
+            else:
+                astride[i] = 0
+                if a.size != self.in_nnz[i]:
+                    if a.size == 0 or self.in_nnz[i] % a.size:
+                        raise ValueError(f"{self.name}: input {i} has {a.size} values, expected {self.in_nnz[i]}")
+                    # CasADi repeats an (r, c) argument of an (r, c N) input horizontally (mapaccum's parameters)
+                    a = arrs[i] = np.tile(a.reshape(-1), self.in_nnz[i] // a.size)
             base_arg[i] = a.ctypes.data
-        outs = [np.zeros((K, nz)) for nz in self.out_nnz]
-        base_res = (ctypes.c_void_p * self.n_out)(*[o.ctypes.data for o in outs])
-        arg, res, iw, w = self._work()
-        rc = self._batch(
-            ctypes.addressof(base_arg), ctypes.addressof(base_res), ctypes.addressof(arg), ctypes.addressof(res),
-            astride.ctypes.data, self._rstride.ctypes.data, self.n_in, self.n_out, K, iw.ctypes.data, w.ctypes.data,
-        )
-        if rc:
+        buf = np.zeros(K * self._out_total)  # the outputs one after another, each (K, nnz_j)
+        outs = []
+        for j, nz in enumerate(self.out_nnz):
+            o = buf[K * self._out_offset[j] : K * (self._out_offset[j] + nz)].reshape(K, nz)
+            outs.append(o)
+            base_res[j] = o.ctypes.data
+        if self._batch(*addr[:6], self.n_in, self.n_out, K, *addr[6:]):
             raise RuntimeError(f"compiled kernel {self.name} failed")
         dense = []
         for j, o in enumerate(outs):
@@ -240,3 +259,46 @@ def kernel(fn: ca.Function, wait: bool = False) -> Kernel | None:
             _KERNELS[slot] = fut
             fut.add_done_callback(partial(_done, slot))
     return None
+
+
+def library(name: str, source: str) -> ctypes.CDLL | None:
+    """The C ``source`` compiled with the kernels' flags and loaded, or None (pure path: disabled,
+    or the compilation failed; then :func:`status` says why).  Compiled in the caller's thread on
+    first use (a small file: well under a second), then loaded from the disk cache; later calls
+    under the same environment return the loaded library at once."""
+    env = tuple(os.environ.get(v) for v in ("FTPLAN_NO_CODEGEN", "CC", "FTPLAN_CACHE_DIR", "XDG_CACHE_HOME", "HOME"))
+    memo = (name, source, env)
+    if memo in _LIB_MEMO:
+        return _LIB_MEMO[memo]
+    lib = _load_library(name, source) if enabled() else None
+    _LIB_MEMO[memo] = lib
+    return lib
+
+
+def _load_library(name: str, source: str) -> ctypes.CDLL | None:
+    h = hashlib.sha256()
+    for part in (_compiler() or "", " ".join(_FLAGS), source):
+        h.update(part.encode())
+        h.update(b"\0")
+    path = cache_dir() / f"{name}-{h.hexdigest()[:32]}.so"
+    slot = str(path)
+    with _LOCK:
+        if slot in _LIBS:
+            return _LIBS[slot]
+    lib: ctypes.CDLL | None = None
+    try:
+        if not path.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+                src = Path(tmp) / f"{name}.c"
+                src.write_text(source)
+                out = Path(tmp) / "lib.so"
+                subprocess.run([_compiler() or "cc", *_FLAGS, str(src), "-o", str(out), "-lm"], check=True, capture_output=True, timeout=600)
+                os.replace(out, path)  # atomic: concurrent builders write the same bytes
+        lib = ctypes.CDLL(str(path))
+    except (OSError, subprocess.SubprocessError) as exc:
+        with _LOCK:
+            _FAILED.append(f"{name}: {type(exc).__name__}: {str(exc)[:200]}")
+    with _LOCK:
+        _LIBS[slot] = lib
+    return lib
