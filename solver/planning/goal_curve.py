@@ -181,32 +181,33 @@ def goal_configurations(
     # per joint: every sample projected onto M_g ∩ H_j (batched locked-joint Newton), the nearest
     # ones and theta_s the NLP's starts; a start equal to an earlier one would give the same minimum
     starts: dict[int, list[np.ndarray]] = {}
-    projected = _project_stack(robot, lifted, theta_s, xp, joints, 12)
-    for j, (P, err) in zip(joints, projected):
-        v = float(theta_s[j])
-        seeds = [theta_s.copy()]
+    seeds: list[np.ndarray] = []
+    for P, err in _project_stack(robot, [lifted] * len(joints), theta_s, xp, joints, 12):
+        rows = [theta_s.copy()]
         if len(lifted):
             P = P[np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0))]
-            seeds += [P[i] for i in np.argsort(np.linalg.norm(P - theta_s, axis=1), kind="stable")[:seeds_per_joint]]
-        S = np.array(seeds, dtype=float)
-        S[:, j] = v
+            rows += [P[i] for i in np.argsort(np.linalg.norm(P - theta_s, axis=1), kind="stable")[:seeds_per_joint]]
+        seeds.append(np.array(rows, dtype=float))
+    for j, S, bases in zip(joints, seeds, _locked_stack(robot, seeds, theta_s, xp, joints)):
+        S[:, j] = theta_s[j]
         starts[j] = []
-        for base, s in zip(_locked_rows(robot, S, xp, j, v), S):
+        for base, s in zip(bases, S):
             x0 = np.clip(base if base is not None else s, lo, hi)
             if not any(np.array_equal(x0, y) for y in starts[j]):
                 starts[j].append(x0)
     kkt = _kkt_solutions(robot, theta_s, xp, [(j, x0) for j in joints for x0 in starts[j]])
+    # the starts' and the NLP's local solutions' projections onto M_g ∩ H_j, all joints at once
+    polished = _locked_stack(robot, [np.array(starts[j] + [q for jj, q in kkt if jj == j]) for j in joints], theta_s, xp, joints)
     solver = goal_solver(robot)
     configs: list[np.ndarray | None] = [None] * n
     solves = 0
-    for j in joints:
+    for j, mine in zip(joints, polished):
         v = float(theta_s[j])
-        # the starts' projections, the other g's projected onto H_j, the NLP's local solutions
-        S = np.array(starts[j] + [g for g in configs if g is not None], dtype=float)
-        S[:, j] = v
-        cands = [b for b in _locked_rows(robot, S, xp, j, v) if b is not None]
-        sols = [q for jj, q in kkt if jj == j]
-        got = _pick(robot, theta_s, cands + [q for q in _locked_rows(robot, np.array(sols), xp, j, v) if q is not None], env)
+        # ... and the other joints' g projected onto H_j
+        others = [g for g in configs if g is not None]
+        cands = [q for q in mine[: len(starts[j])] if q is not None]
+        cands += [q for q in (_locked_rows(robot, np.array(others), xp, j, v) if others else []) if q is not None]
+        got = _pick(robot, theta_s, cands + [q for q in mine[len(starts[j]) :] if q is not None], env)
         if got is None:  # IPOPT (the limits as bounds, a restoration phase) from the same starts
             sel = np.zeros(n)
             sel[j] = 1.0
@@ -220,18 +221,39 @@ def goal_configurations(
     return GoalConfigurations(configs, solves)
 
 
+def _locked_stack(
+    robot: Robot, rows: list[np.ndarray], theta_s: np.ndarray, xp: np.ndarray, joints: list[int]
+) -> list[list[np.ndarray | None]]:
+    """:func:`_locked_rows` of ``rows[b]`` (K_b, n) with joint ``joints[b]`` fixed at its theta_s
+    value, for every b at once (:func:`_project_stack`, 20 steps): per joint, per row the polished
+    configuration with ``theta_j = theta_s,j`` exactly, or None where ``|e| > 1e-9 reach``."""
+    got = _project_stack(robot, rows, theta_s, xp, joints, 20)
+    out = []
+    for j, (P, err) in zip(joints, got):
+        P[:, j] = theta_s[j]
+        ok = np.isfinite(err) & (err <= 1e-9 * max(robot.reach, 1.0))
+        out.append([P[i] if ok[i] else None for i in range(len(P))])
+    return out
+
+
 def _project_stack(
-    robot: Robot, Q: np.ndarray, theta_s: np.ndarray, xp: np.ndarray, joints: list[int], iters: int
+    robot: Robot, rows: list[np.ndarray], theta_s: np.ndarray, xp: np.ndarray, joints: list[int], iters: int
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per joint j of ``joints``: the rows of ``Q`` (K, n) with ``theta_j = theta_s,j``, moved by up to
-    ``iters`` least-norm Newton steps with joint j fixed (``theta_free += J_free^+ e``), all joints'
-    rows in one kinematics evaluation per step (a joint's rows stop once they are all below
-    ``1e-3 * 1e-9 reach``).  Returns per joint the rows and their residual norms."""
+    """Per joint j = ``joints[b]``: the rows of ``rows[b]`` (K_b, n) with ``theta_j = theta_s,j``,
+    moved by up to ``iters`` least-norm Newton steps with joint j fixed (``theta_free += J_free^+
+    e``), all joints' rows in one kinematics evaluation per step (the blocks padded to one size by
+    repeating a row; a joint's rows stop once they are all below ``1e-3 * 1e-9 reach``).  Returns
+    per joint its rows and their residual norms."""
     kin = kinematics(robot)
     n = robot.n
-    B, K = len(joints), len(Q)
-    out = np.repeat(np.asarray(Q, dtype=float)[None], B, axis=0)
-    for b, j in enumerate(joints):
+    B = len(joints)
+    sizes = [len(r) for r in rows]
+    K = max(sizes, default=0)
+    out = np.zeros((B, K, n))
+    for b, (j, r) in enumerate(zip(joints, rows)):
+        if len(r):
+            out[b, : len(r)] = r
+            out[b, len(r) :] = r[0]
         out[b, :, j] = theta_s[j]
     frees = [[i for i in range(n) if i != j] for j in joints]
     going = np.ones(B, dtype=bool)
@@ -250,7 +272,7 @@ def _project_stack(
                     continue
                 out[b][:, frees[b]] += _least_norm(J[i][:, :, frees[b]], e[i])
         err = np.linalg.norm(kin.residuals(out.reshape(-1, n), xp), axis=1).reshape(B, K) if K else np.zeros((B, 0))
-    return [(out[b], err[b]) for b in range(B)]
+    return [(out[b, : sizes[b]], err[b, : sizes[b]]) for b in range(B)]
 
 
 #: Newton iterations on the NLP's first-order conditions (:func:`_kkt_solutions`)
