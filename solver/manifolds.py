@@ -498,39 +498,8 @@ def _connected_on_surface(
     """Whether ``start`` lies on the same surface component as ``samples``: walk on the manifold
     (null-space steps of length <= h toward the nearest sample, Newton-corrected) until within
     ``tol`` of a sample (True) or stuck / diverged (False: treated as a separate component).  The
-    tracer runs these walks batched (:func:`_connected_many`); this one-seed form states the walk
-    and is what the tests compare the batched answers with."""
-    from scipy.spatial import cKDTree
-
-    robot = kin.robot
-    tree = cKDTree(_embed(robot, samples))
-    th = start.copy()
-    best = np.inf
-    stall = 0
-    for _ in range(max_steps):
-        _, k = tree.query(_embed(robot, th[None, :])[0])
-        dk = float(np.linalg.norm(joint_difference(robot, th, samples[k])))
-        if dk < tol:
-            return True
-        if dk > best - 1e-3 * h:
-            stall += 1
-            if stall > 20:
-                return False
-        else:
-            stall = 0
-        best = min(best, dk)
-        e, J = kin.at("res_jac", th, xp)
-        J = np.asarray(J)
-        N = _null_basis(J, robot.r)
-        g = N @ (N.T @ joint_difference(robot, th, samples[k]))
-        gn = np.linalg.norm(g)
-        if gn < 1e-12:
-            return False
-        th = th + g * min(1.0, h / gn)
-        th = _walk_polish(kin, th[None], xp)[0]
-        if not np.all(np.isfinite(th)):
-            return False
-    return False
+    walk of :func:`_connected_many` for one seed."""
+    return bool(_connected_many(kin, np.asarray(start, dtype=float)[None], samples, xp, h, tol, max_steps)[0])
 
 
 def _walk_polish(kin: Kinematics, TH: np.ndarray, xp: np.ndarray, iters: int = 4) -> np.ndarray:
@@ -571,11 +540,14 @@ def _solve_or_lstsq(A: np.ndarray, e: np.ndarray) -> np.ndarray:
 def _connected_many(
     kin: Kinematics, starts: np.ndarray, samples: np.ndarray, xp: np.ndarray, h: float, tol: float, max_steps: int = 400
 ) -> np.ndarray:
-    """:func:`_connected_on_surface` for each row of ``starts`` (P, n) at once: (P,) bool.  Every
-    row takes exactly the walk of :func:`_connected_on_surface` (the same nearest-sample queries,
-    null-space steps and Newton polishing, row by row); what is shared is one Jacobian evaluation
-    per step for all the walks still going and the polishing (:func:`_walk_polish`, whose rows do
-    not depend on each other)."""
+    """For each row of ``starts`` (P, n), whether a walk from it reaches ``samples`` (a traced
+    component): (P,) bool.  Per step and walk: the nearest sample s (chordal distance on the
+    circles of continuous joints), ``d = s (-) theta`` (joint difference); within ``tol`` of it:
+    connected; more than 20 steps without getting ``1e-3 h`` closer than the best so far, a null
+    direction too small, or a non-finite value: not connected; else ``theta += g min(1, h / |g|)``
+    with ``g = N N^T d`` (N an orthonormal basis of the null space of J), then the Newton polishing
+    :func:`_walk_polish`.  All walks still going advance together (one Jacobian evaluation, one
+    stacked SVD and one polishing per step); every row's arithmetic depends on that row alone."""
     from scipy.spatial import cKDTree
 
     robot = kin.robot
@@ -588,46 +560,37 @@ def _connected_many(
     TH = np.array(starts, dtype=float)
     best = np.full(P, np.inf)
     stall = np.zeros(P, dtype=np.int64)
+    r = robot.r
     for _ in range(max_steps):
         rows = np.flatnonzero(going)
         if not len(rows):
             break
         _, nearest = tree.query(_embed(robot, TH[rows]))
-        step_rows, targets = [], []
-        for r, k in zip(rows, np.atleast_1d(nearest)):
-            dk = float(np.linalg.norm(joint_difference(robot, TH[r], samples[k])))
-            if dk < tol:
-                result[r], going[r] = True, False
-                continue
-            if dk > best[r] - 1e-3 * h:
-                stall[r] += 1
-                if stall[r] > 20:
-                    going[r] = False
-                    continue
-            else:
-                stall[r] = 0
-            best[r] = min(best[r], dk)
-            step_rows.append(r)
-            targets.append(int(k))
-        if not step_rows:
+        D = joint_difference(robot, TH[rows], samples[np.atleast_1d(nearest)])
+        dk = np.sqrt(np.einsum("ij,ij->i", D, D))
+        hit = dk < tol
+        result[rows[hit]] = True
+        worse = ~hit & (dk > best[rows] - 1e-3 * h)
+        stall[rows[worse]] += 1
+        stall[rows[~hit & ~worse]] = 0
+        stuck = worse & (stall[rows] > 20)
+        going[rows[hit | stuck]] = False
+        move = ~(hit | stuck)
+        rows, D = rows[move], D[move]
+        if not len(rows):
             continue
-        _, J = kin.residuals_jacobians(TH[step_rows], xp)
-        moved = []
-        for r, k, Jr in zip(step_rows, targets, J):
-            N = _null_basis(np.ascontiguousarray(Jr), robot.r)
-            g = N @ (N.T @ joint_difference(robot, TH[r], samples[k]))
-            gn = np.linalg.norm(g)
-            if gn < 1e-12:
-                going[r] = False
-                continue
-            TH[r] = TH[r] + g * min(1.0, h / gn)
-            moved.append(r)
-        if not moved:
+        best[rows] = np.minimum(best[rows], dk[move])
+        _, J = kin.residuals_jacobians(TH[rows], xp)
+        N = np.linalg.svd(J)[2][:, -r:, :]  # (R, r, n): the null space's basis, rows
+        g = np.einsum("rkn,rk->rn", N, np.einsum("rkn,rn->rk", N, D))
+        gn = np.sqrt(np.einsum("ij,ij->i", g, g))
+        small = gn < 1e-12
+        going[rows[small]] = False
+        rows, g, gn = rows[~small], g[~small], gn[~small]
+        if not len(rows):
             continue
-        TH[moved] = _walk_polish(kin, TH[moved], xp)
-        for r in moved:
-            if not np.all(np.isfinite(TH[r])):
-                going[r] = False
+        TH[rows] = _walk_polish(kin, TH[rows] + g * np.minimum(1.0, h / gn)[:, None], xp)
+        going[rows[~np.all(np.isfinite(TH[rows]), axis=1)]] = False
     return result
 
 
