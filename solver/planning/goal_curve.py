@@ -266,11 +266,16 @@ def _project_stack(
             e, J = kin.residuals_jacobians(out[bs].reshape(-1, n), xp)
             e = e.reshape(len(bs), K, -1)
             J = J.reshape(len(bs), K, J.shape[1], n)
+            conv = np.all(np.linalg.norm(e, axis=2) < tol, axis=1)
+            going[bs[conv]] = False
+            bs, e, J = bs[~conv], e[~conv], J[~conv]
+            if not len(bs):
+                break
+            # every joint's free columns (n - 1 of them) stacked: one least-norm solve for all rows
+            Jf = np.stack([J[i][:, :, frees[b]] for i, b in enumerate(bs.tolist())])
+            steps = _least_norm(Jf.reshape(-1, *Jf.shape[2:]), e.reshape(-1, e.shape[2])).reshape(len(bs), K, n - 1)
             for i, b in enumerate(bs.tolist()):
-                if np.all(np.linalg.norm(e[i], axis=1) < tol):
-                    going[b] = False
-                    continue
-                out[b][:, frees[b]] += _least_norm(J[i][:, :, frees[b]], e[i])
+                out[b][:, frees[b]] += steps[i]
         err = np.linalg.norm(kin.residuals(out.reshape(-1, n), xp), axis=1).reshape(B, K) if K else np.zeros((B, 0))
     return [(out[b, : sizes[b]], err[b, : sizes[b]]) for b in range(B)]
 
