@@ -241,7 +241,7 @@ def test_hyperplane_kkt_newton_meets_the_first_order_conditions():
         S = seeds.copy()
         S[:, j] = theta_s[j]
         problems += [(j, b) for b in _locked_rows(R4, S, xp, j, float(theta_s[j])) if b is not None]
-    sols = _kkt_solutions(R4, theta_s, xp, problems)
+    sols = [(j, q) for (j, _), q in zip(problems, _kkt_solutions(R4, theta_s, xp, problems)) if q is not None]
     assert len(sols) >= len(problems) // 2
     h = 1e-6
     for j, q in sols:

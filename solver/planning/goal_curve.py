@@ -18,7 +18,9 @@ builds such a curve for one theta_s:
    :meth:`Kinematics.hyperplane_kkt_step` with the task error's curvature in the Hessian), and
    by IPOPT (``casadi.nlpsol``, with the limits as bounds and a restoration phase; one solver per
    robot, kept in the robot cache, with the parameters ``[xp; theta_s; e_j]``, the joint as a
-   one-hot selector) for the joints where that leaves no free candidate inside the limits.  It
+   one-hot selector) for the joints where that leaves no free candidate inside the limits, from
+   the starts where Newton did not converge or left the limits (from the others IPOPT would
+   reach the same local solution).  It
    is seeded from the locked-joint least-norm Newton projection of theta_s onto M_g and from the
    given goal samples' projections onto ``M_g ∩ H_j`` nearest to theta_s (batched locked-joint
    Newton, every joint in one kinematics call per step); the g found for the other joints are
@@ -195,9 +197,12 @@ def goal_configurations(
             x0 = np.clip(base if base is not None else s, lo, hi)
             if not any(np.array_equal(x0, y) for y in starts[j]):
                 starts[j].append(x0)
-    kkt = _kkt_solutions(robot, theta_s, xp, [(j, x0) for j in joints for x0 in starts[j]])
+    problems = [(j, x0) for j in joints for x0 in starts[j]]
+    kkt = dict(zip(range(len(problems)), _kkt_solutions(robot, theta_s, xp, problems)))
+    solved = {j: [kkt[i] for i, (jj, _) in enumerate(problems) if jj == j] for j in joints}
     # the starts' and the NLP's local solutions' projections onto M_g ∩ H_j, all joints at once
-    polished = _locked_stack(robot, [np.array(starts[j] + [q for jj, q in kkt if jj == j]) for j in joints], theta_s, xp, joints)
+    polished = _locked_stack(robot, [np.array(starts[j] + [q for q in solved[j] if q is not None]) for j in joints],
+                             theta_s, xp, joints)
     solver = goal_solver(robot)
     configs: list[np.ndarray | None] = [None] * n
     solves = 0
@@ -208,14 +213,17 @@ def goal_configurations(
         cands = [q for q in mine[: len(starts[j])] if q is not None]
         cands += [q for q in (_locked_rows(robot, np.array(others), xp, j, v) if others else []) if q is not None]
         got = _pick(robot, theta_s, cands + [q for q in mine[len(starts[j]) :] if q is not None], env)
-        if got is None:  # IPOPT (the limits as bounds, a restoration phase) from the same starts
+        # IPOPT (the limits as bounds, a restoration phase) from the starts where Newton did not
+        # converge or left the limits (from the others it would find the same local solution)
+        redo = [x0 for x0, q in zip(starts[j], solved[j]) if q is None or not within_limits(robot, q[None], tol=0.0)[0]]
+        if got is None and redo:
             sel = np.zeros(n)
             sel[j] = 1.0
             ipopt = []
-            for x0 in starts[j]:
+            for x0 in redo:
                 sol = solver(x0=x0, p=np.concatenate([xp, theta_s, sel]), lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
                 ipopt.append(np.asarray(sol["x"]).ravel())
-            solves += len(starts[j])
+            solves += len(redo)
             got = _pick(robot, theta_s, cands + [q for q in _locked_rows(robot, np.array(ipopt), xp, j, v) if q is not None], env)
         configs[j] = got
     return GoalConfigurations(configs, solves)
@@ -284,12 +292,12 @@ def _project_stack(
 KKT_ITERS = 15
 
 
-def _kkt_solutions(robot: Robot, theta_s: np.ndarray, xp: np.ndarray, problems: list[tuple[int, np.ndarray]]) -> list[tuple[int, np.ndarray]]:
+def _kkt_solutions(robot: Robot, theta_s: np.ndarray, xp: np.ndarray, problems: list[tuple[int, np.ndarray]]) -> list[np.ndarray | None]:
     """Step 1's NLP without its limits, for each (joint, start) of ``problems`` at once: Newton on
     its first-order conditions (:meth:`Kinematics.hyperplane_kkt_step`, all rows in one kinematics
-    call per iteration) for :data:`KKT_ITERS` iterations.  Returns the (joint, configuration) of the
-    rows that converged: finite, ``|c| <= 1e-6 reach``, last step below ``1e-9`` rad (the caller
-    polishes them onto ``M_g ∩ H_j`` and checks the limits and the clearance)."""
+    call per iteration) for :data:`KKT_ITERS` iterations.  Returns per problem the configuration it
+    converged to (finite, ``|c| <= 1e-6 reach``, last step below ``1e-9`` rad; the caller polishes
+    it onto ``M_g ∩ H_j`` and checks the limits and the clearance), or None."""
     if not problems:
         return []
     kin = kinematics(robot)
@@ -310,7 +318,7 @@ def _kkt_solutions(robot: Robot, theta_s: np.ndarray, xp: np.ndarray, problems: 
         Q = S[:, :n]
         err = np.linalg.norm(kin.residuals(Q, xp), axis=1)
         ok = np.all(np.isfinite(Q), axis=1) & np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)) & (step < 1e-9)
-    return [(problems[r][0], Q[r].copy()) for r in np.flatnonzero(ok)]
+    return [Q[r].copy() if ok[r] else None for r in range(len(problems))]
 
 
 def _pick(robot: Robot, theta_s: np.ndarray, cands: list[np.ndarray], env: Environment) -> np.ndarray | None:
