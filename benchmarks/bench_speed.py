@@ -22,6 +22,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -217,6 +218,12 @@ def main() -> None:
     statuses = {v: sorted((str(r.get("tag")), str(r.get("status"))) for a in aims for r in results[a][v] if "status" in r) for v in variants}
     same = all(statuses[v] == statuses[variants[0]] for v in variants)
     print(f"statuses identical across variants: {same}")
+    for v in variants[1:]:
+        for a in aims:
+            mine = Counter((str(r.get("tag")), str(r.get("status"))) for r in results[a][v] if "status" in r)
+            ref = Counter((str(r.get("tag")), str(r.get("status"))) for r in results[a][variants[0]] if "status" in r)
+            if mine != ref:
+                print(f"  {a}: {variants[0]} {dict(ref - mine)} vs {v} {dict(mine - ref)}")
     if args.growth:
         growth(args.png)
 

@@ -13,21 +13,19 @@ builds such a curve for one theta_s:
                                               theta^lo <= theta <= theta^hi
 
    gives a configuration g_j of ``M_g ∩ H_j`` nearest to theta_s (a local minimum: several
-   seeds).  It is solved first for every joint and seed at once by Newton's method on its
+   seeds).  The seeds are the locked-joint least-norm Newton projections onto ``M_g ∩ H_j`` of
+   theta_s and of the given goal samples nearest to theta_s (every joint's rows in one kinematics
+   call per step).  The NLP is solved for every joint and seed at once by Newton's method on its
    first-order conditions without the limits (:func:`_kkt_solutions`, the CasADi step
-   :meth:`Kinematics.hyperplane_kkt_step` with the task error's curvature in the Hessian), and
-   by IPOPT (``casadi.nlpsol``, with the limits as bounds and a restoration phase; one solver per
-   robot, kept in the robot cache, with the parameters ``[xp; theta_s; e_j]``, the joint as a
-   one-hot selector) for the joints where that leaves no free candidate inside the limits, from
-   the starts where Newton did not converge or left the limits (from the others IPOPT would
-   reach the same local solution).  It
-   is seeded from the locked-joint least-norm Newton projection of theta_s onto M_g and from the
-   given goal samples' projections onto ``M_g ∩ H_j`` nearest to theta_s (batched locked-joint
-   Newton, every joint in one kinematics call per step); the g found for the other joints are
-   projected onto H_j as further candidates.  Collision enters as a selection: of the NLP's
-   local minima and the seeds' locked-joint projections, the nearest one with positive clearance
-   (:meth:`Environment.clearance`) is g_j, polished by Newton with theta_j held fixed so that
-   ``theta_j = theta_s,j`` holds exactly and ``|e| <= 1e-9 reach``.
+   :meth:`Kinematics.hyperplane_kkt_step`, the task error's curvature in the Hessian).  Where that
+   leaves a joint no free candidate inside the limits, the g found for the other joints are
+   projected onto H_j as further candidates, and IPOPT (``casadi.nlpsol``, the limits as bounds, a
+   restoration phase; one solver per robot, kept in the robot cache, with the parameters
+   ``[xp; theta_s; e_j]``, the joint as a one-hot selector) runs from the seeds where Newton did
+   not converge or left the limits (from the others it would reach the same local solution).
+   Collision enters as a selection: of the local solutions and the seeds' projections, the
+   nearest one with positive clearance (:meth:`Environment.clearance`) is g_j, polished by Newton
+   with theta_j held fixed so that ``theta_j = theta_s,j`` holds exactly and ``|e| <= 1e-9 reach``.
 2. Order (:func:`shortest_order`): the g_j are visited in the order that makes the open polygon
    through them shortest (all orders for n <= 7, else nearest neighbour improved by 2-opt); when a
    connection fails, the next shortest orders are tried.  Two g's that coincide (a point on two
@@ -208,11 +206,12 @@ def goal_configurations(
     solves = 0
     for j, mine in zip(joints, polished):
         v = float(theta_s[j])
-        # ... and the other joints' g projected onto H_j
+        cands = [q for q in mine if q is not None]
+        got = _pick(robot, theta_s, cands, env)
         others = [g for g in configs if g is not None]
-        cands = [q for q in mine[: len(starts[j])] if q is not None]
-        cands += [q for q in (_locked_rows(robot, np.array(others), xp, j, v) if others else []) if q is not None]
-        got = _pick(robot, theta_s, cands + [q for q in mine[len(starts[j]) :] if q is not None], env)
+        if got is None and others:  # ... then the other joints' g projected onto H_j
+            cands += [q for q in _locked_rows(robot, np.array(others), xp, j, v) if q is not None]
+            got = _pick(robot, theta_s, cands, env)
         # IPOPT (the limits as bounds, a restoration phase) from the starts where Newton did not
         # converge or left the limits (from the others it would find the same local solution)
         redo = [x0 for x0, q in zip(starts[j], solved[j]) if q is None or not within_limits(robot, q[None], tol=0.0)[0]]
@@ -249,43 +248,33 @@ def _project_stack(
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per joint j = ``joints[b]``: the rows of ``rows[b]`` (K_b, n) with ``theta_j = theta_s,j``,
     moved by up to ``iters`` least-norm Newton steps with joint j fixed (``theta_free += J_free^+
-    e``), all joints' rows in one kinematics evaluation per step (the blocks padded to one size by
-    repeating a row; a joint's rows stop once they are all below ``1e-3 * 1e-9 reach``).  Returns
-    per joint its rows and their residual norms."""
+    e``).  Every row not yet converged (``|e| < 1e-3 * 1e-9 reach``) of every joint takes its step in
+    one kinematics evaluation and one stacked solve per iteration.  Returns per joint its rows and
+    their residual norms."""
     kin = kinematics(robot)
     n = robot.n
-    B = len(joints)
-    sizes = [len(r) for r in rows]
-    K = max(sizes, default=0)
-    out = np.zeros((B, K, n))
-    for b, (j, r) in enumerate(zip(joints, rows)):
-        if len(r):
-            out[b, : len(r)] = r
-            out[b, len(r) :] = r[0]
-        out[b, :, j] = theta_s[j]
-    frees = [[i for i in range(n) if i != j] for j in joints]
-    going = np.ones(B, dtype=bool)
+    X = np.concatenate([np.asarray(r, dtype=float).reshape(-1, n) for r in rows]) if rows else np.zeros((0, n))
+    owner = np.repeat(np.arange(len(joints)), [len(r) for r in rows])
+    fixed = np.asarray(joints, dtype=np.int64)[owner]
+    X[np.arange(len(X)), fixed] = theta_s[fixed]
+    free = np.array([[i for i in range(n) if i != j] for j in range(n)], dtype=np.int64).reshape(n, n - 1)[fixed]  # (R, n-1)
+    active = np.ones(len(X), dtype=bool)
     tol = 1e-12 * max(robot.reach, 1.0)
     with np.errstate(all="ignore"):
-        for _ in range(iters if K else 0):
-            bs = np.flatnonzero(going)
-            if not len(bs):
+        for _ in range(iters):
+            idx = np.flatnonzero(active)
+            if not len(idx):
                 break
-            e, J = kin.residuals_jacobians(out[bs].reshape(-1, n), xp)
-            e = e.reshape(len(bs), K, -1)
-            J = J.reshape(len(bs), K, J.shape[1], n)
-            conv = np.all(np.linalg.norm(e, axis=2) < tol, axis=1)
-            going[bs[conv]] = False
-            bs, e, J = bs[~conv], e[~conv], J[~conv]
-            if not len(bs):
+            e, J = kin.residuals_jacobians(X[idx], xp)
+            conv = np.linalg.norm(e, axis=1) < tol
+            active[idx[conv]] = False
+            idx, e, J, f = idx[~conv], e[~conv], J[~conv], free[idx[~conv]]
+            if not len(idx):
                 break
-            # every joint's free columns (n - 1 of them) stacked: one least-norm solve for all rows
-            Jf = np.stack([J[i][:, :, frees[b]] for i, b in enumerate(bs.tolist())])
-            steps = _least_norm(Jf.reshape(-1, *Jf.shape[2:]), e.reshape(-1, e.shape[2])).reshape(len(bs), K, n - 1)
-            for i, b in enumerate(bs.tolist()):
-                out[b][:, frees[b]] += steps[i]
-        err = np.linalg.norm(kin.residuals(out.reshape(-1, n), xp), axis=1).reshape(B, K) if K else np.zeros((B, 0))
-    return [(out[b, : sizes[b]], err[b, : sizes[b]]) for b in range(B)]
+            Jf = np.take_along_axis(J, f[:, None, :], axis=2)  # (R, m, n-1): the free columns
+            X[idx[:, None], f] += _least_norm(Jf, e)
+        err = np.linalg.norm(kin.residuals(X, xp), axis=1) if len(X) else np.zeros(0)
+    return [(X[owner == b], err[owner == b]) for b in range(len(joints))]
 
 
 #: Newton iterations on the NLP's first-order conditions (:func:`_kkt_solutions`)
