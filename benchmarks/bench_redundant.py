@@ -67,7 +67,7 @@ def panda_sphere_cases(task: str) -> list[Callable[[], Plan]]:
     p = preset("panda-dh")
     robot = dh_robot(p.links, convention=p.convention, tool=p.tool, joint_limits=list(zip(p.lower, p.upper)), task=task)
     q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
-    q1 = np.array([0.8, 0.1, 0.0, -1.6, 0.0, 1.8, 0.8]) if task == "position" else np.array([0.5, -0.1, 0.0, -2.1, 0.0, 2.0, 0.8])
+    q1 = np.array([0.8, 0.1, 0.0, -1.6, 0.0, 1.8, 0.8]) if task == "position" else np.array([0.3, -0.2, 0.0, -2.0, 0.0, 1.9, 0.8])
     goal = kinematics(robot).task_vector(q1[None])[0]
     ball = Obstacles(np.array([[0.3, -0.5, 0.3]]), np.array([0.1]))
     return [partial(plan, robot, None, goal, ball, OPTS, start_configuration=q0)] * 5
