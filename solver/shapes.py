@@ -432,6 +432,9 @@ class _ConvexGroup:
         self.rotation = np.array([s.rotation for s in shapes]).reshape(-1, d, d)
         self.bound = np.array([bounding_radius(s) for s in shapes], dtype=np.float64)
         self.index = np.asarray(index, dtype=np.int64)
+        boxes = [aabb(s) for s in shapes]
+        self.lo = np.array([b[0] for b in boxes]).reshape(-1, d)
+        self.hi = np.array([b[1] for b in boxes]).reshape(-1, d)
         if kind == "box":
             self.half = np.array([s.half_extents for s in shapes if not isinstance(s, Cylinder)]).reshape(-1, d)
             self.inner = self.half.min(axis=1)
@@ -619,6 +622,8 @@ class Scene:
                 cheap = np.maximum(dc - g.bound[None, None, :], 0.0)
                 cand = cheap - rho[None, :, None] <= upper[:, None, None]
                 cand[:, allow[:, g.index]] = False
+                if isinstance(g, _ConvexGroup):
+                    cand &= self._aabb_keep(g, A[:, :, 0], B[:, :, 0], rho, upper, rounds)
                 ki, li, pi = np.nonzero(cand)
                 for r0 in range(0, ki.shape[0], rows_per_block):
                     r = slice(r0, r0 + rows_per_block)
@@ -627,6 +632,22 @@ class Scene:
                     np.minimum.at(best, ki[r], val)
             out[k0 : k0 + kc] = best
         return out
+
+    @staticmethod
+    def _aabb_keep(g: _ConvexGroup, A: np.ndarray, B: np.ndarray, rho: np.ndarray, upper: np.ndarray, rounds: int) -> np.ndarray:
+        """(k, L, P) bool: the pairs of segments [A, B] (k, L, d) and members of g that can still
+        hold a configuration's minimum.  The distance between the segment's and the shape's
+        axis-aligned boxes is a lower bound of their distance; sampling refines a pair to at most
+        ``tol = |B - A| / (16 * 4**rounds)`` below its distance.  A pair with
+        ``aabb_gap - rho - tol > upper`` therefore refines to more than ``upper``, which the pair
+        attaining ``upper`` does not exceed: leaving it out does not change the minimum (the bound
+        is widened by ``2 tol + 1e-9 (1 + |upper|)`` against rounding)."""
+        slo, shi = np.minimum(A, B)[:, :, None, :], np.maximum(A, B)[:, :, None, :]
+        gap = np.maximum(np.maximum(g.lo[None, None] - shi, slo - g.hi[None, None]), 0.0)
+        lb = np.sqrt(_dot(gap, gap))  # (k, L, P)
+        tol = _norm(B - A) / (16.0 * 4.0**rounds)  # (k, L)
+        slack = 2.0 * tol[:, :, None] + 1e-9 * (1.0 + np.abs(upper)[:, None, None])
+        return lb - rho[None, :, None] - slack <= upper[:, None, None]
 
     @staticmethod
     def _radii(radii, L: int) -> np.ndarray:

@@ -452,6 +452,34 @@ def test_scene_chunking_does_not_change_result(monkeypatch):
     np.testing.assert_allclose(scene.distance_lower_bound(a, b, 0.1), full, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("rounds", [2, 4])
+def test_scene_aabb_pruning_leaves_the_result_bit_for_bit(monkeypatch, rounds):
+    """Leaving out the pairs whose axis-aligned boxes are too far apart changes no bit of the
+    scene bound (against the same computation refining every pair the ball bounds keep), on
+    mixed scenes with flat boxes (a table top) and long cylinders, near and far segments."""
+    rng = np.random.default_rng(21 + rounds)
+    scene, _ = mixed_scene(rng, n_each=4)
+    shapes = list(scene.shapes) + [Box([0.0, 0.0, -0.05], [1.5, 1.0, 0.02]), Cylinder([0.5, -0.5, 0.4], 0.03, 1.2)]
+    scene = Scene(shapes)
+    a = rng.uniform(-2.5, 2.5, (300, 5, 3))
+    b = a + rng.uniform(-0.6, 0.6, (300, 5, 3))
+    rho = np.array([0.06, 0.0, 0.1, 0.03, 0.2])
+    pruned = scene.distance_lower_bound(a, b, rho, rounds=rounds)
+    calls = []
+    keep = shapes_mod.Scene._aabb_keep
+
+    def count(*args):
+        out = keep(*args)
+        calls.append(int((~out).sum()))
+        return out
+
+    monkeypatch.setattr(shapes_mod.Scene, "_aabb_keep", staticmethod(count))
+    assert np.array_equal(scene.distance_lower_bound(a, b, rho, rounds=rounds), pruned)
+    assert sum(calls) > 0  # the boxes did leave pairs out
+    monkeypatch.setattr(shapes_mod.Scene, "_aabb_keep", staticmethod(lambda g, A, B, *rest: np.ones((A.shape[0], A.shape[1], len(g.index)), bool)))
+    assert np.array_equal(scene.distance_lower_bound(a, b, rho, rounds=rounds), pruned)
+
+
 def test_scene_skip_mask_and_empty_cases():
     near = Sphere([0, 0, 0], 0.5)
     far = Box([5, 0, 0], [0.5, 0.5, 0.5])
