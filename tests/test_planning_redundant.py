@@ -158,6 +158,39 @@ def test_4r_recoveries_take_proven_shortcuts():
     assert shortcuts >= 5, shortcuts
 
 
+def test_4r_guaranteed_where_the_3r_provably_cannot():
+    """A hand-made case without obstacles: from x_s = (60, 0) to x_g = (200, 150) the 002 3R
+    (links 100 x 3) loses the goal after some single failure from every configuration of M_s, by
+    the closed-form reach of each locked arm checked on a dense closed-form sampling of M_s; the
+    4R (75 x 4, same reach) is guaranteed, and every recovery passes the test's own FK check."""
+    from closed_form import preimage
+
+    xs, xg = np.array([60.0, 0.0]), np.array([200.0, 150.0])
+    r3 = preset("planar3-100")
+    p3 = plan(r3, xs, xg, NONE2, SURFACE)
+    assert p3.status == "necessary_condition_failed", p3.reason
+    comps, _ = preimage([100.0, 100.0, 100.0], xs, n=40001)
+    R = float(np.linalg.norm(xg))
+    worst, spacing = np.inf, 0.0
+    for Q in comps:
+        t0, t1, t2 = Q[:, 0], Q[:, 1], Q[:, 2]
+        p1 = 100.0 * np.stack([np.cos(t0), np.sin(t0)], axis=1)
+        # margin by which each locked arm misses x_g (> 0: unreachable), joint by joint
+        miss0 = np.linalg.norm(xg - p1, axis=1) - 200.0  # joints 1, 2 free: a 100-100 arm from p1
+        d1 = np.abs(100.0 + 100.0 * np.exp(1j * t1))  # joint 1 locked: a rigid 0-2 link, then link 3
+        miss1 = np.maximum(np.abs(d1 - 100.0) - R, R - (d1 + 100.0))
+        d2 = np.abs(100.0 + 100.0 * np.exp(1j * t2))  # joint 2 locked: a rigid last pair of links
+        miss2 = np.maximum(np.abs(100.0 - d2) - R, R - (100.0 + d2))
+        lost = np.max(np.stack([miss0, miss1, miss2]), axis=0)
+        worst = min(worst, float(lost.min()))
+        spacing = max(spacing, float(np.max(np.linalg.norm(wrapped(np.diff(Q, axis=0)), axis=1))))
+    # every miss margin is 300-Lipschitz in the joints: the samples' spacing cannot hide a reach
+    assert worst > 300.0 * spacing, (worst, spacing)
+    p4 = plan(R4, xs, xg, NONE2, SURFACE)
+    assert p4.status == "guaranteed", p4.reason
+    check_recoveries(p4, lambda Q: planar_points(Q)[:, -1], lambda Q: np.ones(len(Q)), xg, 1e-6)
+
+
 def dense_goal_manifold(x, step_deg=0.5):
     """Points of the 4R's M_g = f^{-1}(x): theta_0, theta_1 on a grid, the last two joints from the
     closed-form two-link inverse kinematics (both elbows)."""

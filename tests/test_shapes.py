@@ -476,7 +476,10 @@ def test_scene_aabb_pruning_leaves_the_result_bit_for_bit(monkeypatch, rounds):
     monkeypatch.setattr(shapes_mod.Scene, "_aabb_keep", staticmethod(count))
     assert np.array_equal(scene.distance_lower_bound(a, b, rho, rounds=rounds), pruned)
     assert sum(calls) > 0  # the boxes did leave pairs out
-    monkeypatch.setattr(shapes_mod.Scene, "_aabb_keep", staticmethod(lambda g, A, B, *rest: np.ones((A.shape[0], A.shape[1], len(g.index)), bool)))
+    def keep_all(g, A, B, *rest):
+        return np.ones((A.shape[0], A.shape[1], len(g.index)), bool)
+
+    monkeypatch.setattr(shapes_mod.Scene, "_aabb_keep", staticmethod(keep_all))
     assert np.array_equal(scene.distance_lower_bound(a, b, rho, rounds=rounds), pruned)
 
 
