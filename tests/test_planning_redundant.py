@@ -297,6 +297,9 @@ def test_4r_necessary_condition_failed_from_a_start_configuration():
     d = p.diagnosis  # the same in fields
     assert d is not None and d.step == "necessary" and np.array_equal(d.start_configuration, theta)
     assert [(f.joint, f.locked_value_rad, f.reason) for f in d.failed_joints] == [(0, -0.5, "unreachable")]
+    from ftplan.solver.planning.diagnosis import describe
+
+    assert p.reason.count(f"({describe(d)})") == 1  # the diagnosis clause once
     # closed form: with theta_0 = v locked, the last three links must reach x_g - l u(v)
     assert np.linalg.norm(goal - L4 * np.array([math.cos(-0.5), math.sin(-0.5)])) > 3 * L4
     # dense sampling of M_g: no point near the hyperplane theta_0 = -0.5

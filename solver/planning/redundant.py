@@ -36,7 +36,6 @@ from ..manifolds import DEG, SelfMotion, ik_solutions
 from ..robots import Robot, joint_difference
 from . import near, pipeline
 from .common import Environment
-from .diagnosis import with_diagnosis
 from .goal_curve import goal_configurations, goal_curve
 from .steps import candidate_pairs, manifold
 from .surface import SurfaceFound, chords_free, sufficient_condition
@@ -277,8 +276,7 @@ def plan_redundant(
 
     def finish(status: Status, reason: str, found: SurfaceFound | None = None, diagnosis: Diagnosis | None = None) -> Plan:
         stats.Ms_nc_fraction /= max(tried, 1)
-        if diagnosis is not None:
-            reason = with_diagnosis(reason, diagnosis)
+        # plan_result appends the diagnosis clause to the reason (once)
         return pipeline.plan_result(robot, goal, env, options, status, reason, stats, clock, found, diagnosis)
 
     if not len(starts):
