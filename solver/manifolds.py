@@ -502,32 +502,51 @@ def _connected_on_surface(
     return bool(_connected_many(kin, np.asarray(start, dtype=float)[None], samples, xp, h, tol, max_steps)[0])
 
 
-def _walk_polish(kin: Kinematics, TH: np.ndarray, xp: np.ndarray, iters: int = 4) -> np.ndarray:
-    """Up to ``iters`` least-norm Newton steps ``theta += J^T (J J^T)^{-1} e`` on each row of ``TH``
-    (K, n), a row stopping once ``|e| < 1e-3`` of the task tolerance (the polishing of the
-    connection walks).  Every row's steps depend on that row alone (one stacked solve; where a
-    ``J J^T`` is singular, that row's step is the least-squares one), so a walk takes the same steps
-    batched or alone."""
-    out = np.array(TH, dtype=float)
+def least_norm_newton(
+    kin: Kinematics, X: np.ndarray, xp: np.ndarray, iters: int, tol: float, fixed: np.ndarray | None = None
+) -> np.ndarray:
+    """Up to ``iters`` least-norm Newton steps on each row of ``X`` (K, n) [rad]:
+    ``theta_free += J_f^T (J_f J_f^T)^{-1} e`` with ``J_f`` the Jacobian's columns of the free joints
+    (all of them, or all but ``fixed[k]`` for row k, which then stays where it is).  A row stops
+    once ``|e| < tol`` [length].  Every step is one kinematics evaluation and one stacked solve for
+    the rows still moving; where a ``J_f J_f^T`` is singular, that row's step is the least-squares
+    one.  A row's steps depend on that row alone, so it takes the same steps in any batch."""
+    out = np.array(X, dtype=float)
+    n = out.shape[1] if out.ndim == 2 else kin.robot.n
+    free = None
+    if fixed is not None:
+        free = np.array([[i for i in range(n) if i != j] for j in range(n)], dtype=np.int64)[np.asarray(fixed, dtype=np.int64)]
     active = np.ones(len(out), dtype=bool)
-    tol = 1e-3 * task_tolerance(kin.robot)
-    for _ in range(iters):
-        rows = np.flatnonzero(active)
-        if not len(rows):
-            break
-        E, J = kin.residuals_jacobians(out[rows], xp)
-        conv = np.linalg.norm(E, axis=1) < tol
-        active[rows[conv]] = False
-        rows, E, J = rows[~conv], E[~conv], J[~conv]
-        if not len(rows):
-            break
-        A = J @ J.transpose(0, 2, 1)
-        try:
-            y = np.linalg.solve(A, E[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            y = np.stack([_solve_or_lstsq(A[i], E[i]) for i in range(len(rows))])
-        out[rows] += np.einsum("kmi,km->ki", J, y)
+    with np.errstate(all="ignore"):
+        for _ in range(iters):
+            rows = np.flatnonzero(active)
+            if not len(rows):
+                break
+            E, J = kin.residuals_jacobians(out[rows], xp)
+            conv = np.linalg.norm(E, axis=1) < tol
+            active[rows[conv]] = False
+            rows, E, J = rows[~conv], E[~conv], J[~conv]
+            if not len(rows):
+                break
+            if free is not None:
+                J = np.take_along_axis(J, free[rows][:, None, :], axis=2)  # (R, m, n - 1)
+            A = J @ J.transpose(0, 2, 1)
+            try:
+                y = np.linalg.solve(A, E[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                y = np.stack([_solve_or_lstsq(A[i], E[i]) for i in range(len(rows))])
+            step = np.einsum("kmi,km->ki", J, y)
+            if free is None:
+                out[rows] += step
+            else:
+                out[rows[:, None], free[rows]] += step
     return out
+
+
+def _walk_polish(kin: Kinematics, TH: np.ndarray, xp: np.ndarray, iters: int = 4) -> np.ndarray:
+    """The polishing of the connection walks: :func:`least_norm_newton` of every joint, down to
+    ``1e-3`` of the task tolerance."""
+    return least_norm_newton(kin, TH, xp, iters, 1e-3 * task_tolerance(kin.robot))
 
 
 def _solve_or_lstsq(A: np.ndarray, e: np.ndarray) -> np.ndarray:

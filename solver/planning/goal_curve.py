@@ -62,6 +62,7 @@ import numpy as np
 
 from ..cache import robot_cache
 from ..kinematics import WALK_CHUNK, kinematics
+from ..manifolds import least_norm_newton
 from ..robots import Robot, joint_difference, within_limits
 from .common import Environment
 from .surface import locked_project
@@ -247,32 +248,18 @@ def _project_stack(
     robot: Robot, rows: list[np.ndarray], theta_s: np.ndarray, xp: np.ndarray, joints: list[int], iters: int
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per joint j = ``joints[b]``: the rows of ``rows[b]`` (K_b, n) with ``theta_j = theta_s,j``,
-    moved by up to ``iters`` least-norm Newton steps with joint j fixed (``theta_free += J_free^+
-    e``).  Every row not yet converged (``|e| < 1e-3 * 1e-9 reach``) of every joint takes its step in
-    one kinematics evaluation and one stacked solve per iteration.  Returns per joint its rows and
-    their residual norms."""
+    moved by up to ``iters`` least-norm Newton steps with joint j fixed
+    (:func:`ftplan.solver.manifolds.least_norm_newton`: every row of every joint in one kinematics
+    evaluation per step, a row stopping below ``1e-3 * 1e-9 reach``).  Returns per joint its rows
+    and their residual norms."""
     kin = kinematics(robot)
     n = robot.n
     X = np.concatenate([np.asarray(r, dtype=float).reshape(-1, n) for r in rows]) if rows else np.zeros((0, n))
     owner = np.repeat(np.arange(len(joints)), [len(r) for r in rows])
     fixed = np.asarray(joints, dtype=np.int64)[owner]
     X[np.arange(len(X)), fixed] = theta_s[fixed]
-    free = np.array([[i for i in range(n) if i != j] for j in range(n)], dtype=np.int64).reshape(n, n - 1)[fixed]  # (R, n-1)
-    active = np.ones(len(X), dtype=bool)
-    tol = 1e-12 * max(robot.reach, 1.0)
+    X = least_norm_newton(kin, X, xp, iters, 1e-12 * max(robot.reach, 1.0), fixed)
     with np.errstate(all="ignore"):
-        for _ in range(iters):
-            idx = np.flatnonzero(active)
-            if not len(idx):
-                break
-            e, J = kin.residuals_jacobians(X[idx], xp)
-            conv = np.linalg.norm(e, axis=1) < tol
-            active[idx[conv]] = False
-            idx, e, J, f = idx[~conv], e[~conv], J[~conv], free[idx[~conv]]
-            if not len(idx):
-                break
-            Jf = np.take_along_axis(J, f[:, None, :], axis=2)  # (R, m, n-1): the free columns
-            X[idx[:, None], f] += _least_norm(Jf, e)
         err = np.linalg.norm(kin.residuals(X, xp), axis=1) if len(X) else np.zeros(0)
     return [(X[owner == b], err[owner == b]) for b in range(len(joints))]
 
