@@ -1,12 +1,15 @@
 """An independent look at the r >= 2 ``necessary_condition_failed`` answers of a Panda cells run.
 
-For every row of ``rows.json`` (written by ``benchmarks/panda_redundant_cells.py --out DIR``) whose
-status is ``necessary_condition_failed`` for a move goal, the joint the reason names is locked at
+For every row of ``rows.json`` (written by ``benchmarks/panda_redundant_cells.py --out DIR``) of a
+task with r >= 2 whose status is ``necessary_condition_failed`` for a move goal (a kinematic claim:
+the locked joint's value lies outside M_g's projection), the joint the reason names is locked at
 its start value and the goal is searched by multi-start bounded least squares (scipy's
 ``least_squares`` over the other six joints within their limits, ``--seeds`` uniform random starts):
 a residual below 1e-6 would be a locked configuration that reaches the goal, i.e. a false claim.
 This is evidence, not a proof (a search can miss a solution); the claims themselves rest on 000's
-bounding boxes (``solver/bounds.py``).
+bounding boxes (``solver/bounds.py``).  The r = 1 (pose task) rows are left out: there 002's
+necessary condition says that the hyperplane misses the collision-free part of M_g, which a search
+that ignores the scene cannot test.
 
     .venv/bin/python benchmarks/check_nc_claims.py docs/study/panda-redundant/moves/rows.json [--seeds 300]
 """
@@ -37,7 +40,8 @@ def main() -> None:
 
     header("independent search for locked-joint solutions behind necessary_condition_failed answers")
     rng = np.random.default_rng(0)
-    rows = [r for r in json.loads(a.rows.read_text()) if r["status"] == "necessary_condition_failed" and r.get("move", "pick") != "pick"]
+    rows = [r for r in json.loads(a.rows.read_text())
+            if r["status"] == "necessary_condition_failed" and r.get("move", "pick") != "pick" and r["r"] >= 2]
     false_claims = 0
     for r in rows:
         robot = panda(r["task"])
