@@ -197,8 +197,8 @@ def goal_configurations(
             if not any(np.array_equal(x0, y) for y in starts[j]):
                 starts[j].append(x0)
     problems = [(j, x0) for j in joints for x0 in starts[j]]
-    kkt = dict(zip(range(len(problems)), _kkt_solutions(robot, theta_s, xp, problems)))
-    solved = {j: [kkt[i] for i, (jj, _) in enumerate(problems) if jj == j] for j in joints}
+    kkt = _kkt_solutions(robot, theta_s, xp, problems)
+    solved = {j: [q for (jj, _), q in zip(problems, kkt) if jj == j] for j in joints}
     # the starts' and the NLP's local solutions' projections onto M_g ∩ H_j, all joints at once
     polished = _locked_stack(robot, [np.array(starts[j] + [q for q in solved[j] if q is not None]) for j in joints],
                              theta_s, xp, joints)
