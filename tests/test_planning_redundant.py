@@ -359,6 +359,30 @@ def test_panda_guaranteed_recoveries(task, q1):
     check_recoveries(p, fk, clear, goal, 1e-6)
 
 
+def test_panda_goal_curve_inside_failure_hyperplanes():
+    """Start and goal share joints 2, 4 and 6 exactly, so the goal curve runs inside their failure
+    hyperplanes and several joints cross at one node.  Both goals, the test's own DH product and
+    the kinematics' task vector (1e-16 apart), are guaranteed (each joint keeps a node of its
+    own), and every recovery passes the test's FK and ball-distance check."""
+    robot = panda("axis")
+    q1 = np.array([0.3, -0.2, 0.0, -2.0, 0.0, 1.9, 0.8])
+    pts, z = dh_points(robot, q1)
+    mine = np.concatenate([pts[0, -1], z[0]])
+    theirs = kinematics(robot).task_vector(q1[None])[0]
+
+    def fk(Q):
+        pq, zq = dh_points(robot, Q)
+        return np.concatenate([pq[:, -1], zq], axis=1)
+
+    def clear(Q):
+        return polyline_clearance(dh_points(robot, Q)[0], SPHERE.centers, SPHERE.radii)
+
+    for goal in (mine, theirs):
+        p = plan(robot, None, goal, SPHERE, SURFACE, start_configuration=Q0)
+        assert p.status == "guaranteed", p.reason
+        check_recoveries(p, fk, clear, mine, 1e-6)
+
+
 # ------------------------------------------------------------------ HTTP
 @pytest.fixture(scope="module")
 def client():

@@ -111,6 +111,7 @@ def node_configs(
     res = kin.residuals(Q, xp)
     nodes: list[np.ndarray] = []
     labels: list[int] = []
+    merged: list[set[int]] = []  # every crossing label that fell on each node
     for k, (_, lab) in enumerate(positions):
         failed = errors[k]
         if failed is not None:
@@ -124,10 +125,36 @@ def node_configs(
             # run inside a hyperplane, the joint with fewer crossing nodes keeps it
             if lab >= 0 and (robot.r == 1 or labels[-1] < 0 or per_joint[lab] < per_joint[labels[-1]]):
                 labels[-1] = lab
+            if lab >= 0:
+                merged[-1].add(lab)
             continue
         nodes.append(q)
         labels.append(lab)
+        merged.append({lab} if lab >= 0 else set())
+    if robot.r >= 2 and not set(range(robot.n)) <= set(labels):
+        labels = _cover_labels(labels, merged, robot.n)
     return np.array(nodes), np.array(labels, dtype=int)
+
+
+def _cover_labels(labels: list[int], merged: list[set[int]], n: int) -> list[int]:
+    """Relabel merged nodes (r >= 2) so that as many joints as possible own a node: a maximum
+    matching of joints to the nodes whose merged crossings include them (augmenting paths), each
+    matched node taking its joint's label; the other nodes keep theirs.  Every label stays one of
+    the hyperplanes its node lies on (within the 1e-12 of the merge), as before."""
+    owner: dict[int, int] = {}  # node -> joint
+
+    def augment(j: int, seen: set[int]) -> bool:
+        for i, labs in enumerate(merged):
+            if j in labs and i not in seen:
+                seen.add(i)
+                if i not in owner or augment(owner[i], seen):
+                    owner[i] = j
+                    return True
+        return False
+
+    for j in range(n):
+        augment(j, set())
+    return [owner.get(i, lab) for i, lab in enumerate(labels)]
 
 
 def _bezier(theta_s: np.ndarray, c: np.ndarray, g: np.ndarray, t: np.ndarray) -> np.ndarray:
