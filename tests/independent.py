@@ -1,6 +1,6 @@
 """Independent geometry for the tests: dense samples of joint-space paths, distances to boxes and cylinders by clamping, and the Panda's
 forward kinematics from the manufacturer's DH table (Craig's convention), written out here apart
-from the solver's URDF chain and CasADi code."""
+from the solver's URDF chain and CasADi code; connected components of a grid on the torus."""
 
 from __future__ import annotations
 
@@ -82,3 +82,25 @@ def point_at(path: np.ndarray, s: float) -> np.ndarray:
     i = min(int(np.searchsorted(cum, target, side="right")) - 1, len(seg) - 1)
     u = 0.0 if seg[i] == 0 else min(max((target - cum[i]) / seg[i], 0.0), 1.0)
     return path[i] + u * (path[i + 1] - path[i])
+
+
+# ------------------------------------------------------------------ grids on the torus
+def torus_labels(mask: np.ndarray, diagonal_seams: bool = True):
+    """8-connected components of a 2-D bool grid whose both axes wrap (scipy's ``label``, then the
+    labels across the two seams merged by union-find): ``(lab, find)``, ``find(label)`` the
+    component's root.  ``diagonal_seams=False`` merges only cells facing each other across a seam."""
+    from scipy import ndimage
+
+    lab, _ = ndimage.label(mask, structure=np.ones((3, 3)))
+    parent: dict = {}
+
+    def find(x):
+        while parent.get(x, x) != x:
+            x = parent[x]
+        return x
+
+    for s in (-1, 0, 1) if diagonal_seams else (0,):
+        for a_, b_ in list(zip(lab[0], np.roll(lab[-1], -s))) + list(zip(lab[:, 0], np.roll(lab[:, -1], -s))):
+            if a_ and b_ and find(a_) != find(b_):
+                parent[find(a_)] = find(b_)
+    return lab, find

@@ -18,8 +18,8 @@ from ftplan.solver.planning.complete import plan_complete
 from ftplan.solver.planning.grid import label, make_grid, occupancy
 from ftplan.solver.planning.recovery import recover_complete
 from ftplan.solver.study import draw_scenario
+from independent import torus_labels
 from scenarios import densify, min_clearance, tip
-from scipy import ndimage
 from test_planning import _slice_connected
 
 ROBOT = preset("planar3-100")
@@ -232,21 +232,6 @@ def test_surface_method_fails_where_complete_succeeds():
     assert np.all(rec.path[:, 1] == rec.locked_value)
 
 
-def _torus_labels(mask):
-    lab, _ = ndimage.label(mask, structure=np.ones((3, 3)))
-    parent: dict = {}
-
-    def find(x):
-        while parent.get(x, x) != x:
-            x = parent[x]
-        return x
-
-    for s in (-1, 0, 1):
-        for a_, b_ in list(zip(lab[0], np.roll(lab[-1], -s))) + list(zip(lab[:, 0], np.roll(lab[:, -1], -s))):
-            if a_ and b_ and find(a_) != find(b_):
-                parent[find(a_)] = find(b_)
-    return lab, find
-
 
 def _slab_cut_off(j, lo, width, starts, goal, centers, radii, h):
     """Rigorous: no collision-free path with joint j locked anywhere in [lo, lo + width] joins any
@@ -262,7 +247,7 @@ def _slab_cut_off(j, lo, width, starts, goal, centers, radii, h):
     Q[:, others[0]], Q[:, others[1]] = A.ravel(), B.ravel()
     margin = LEVER[j] * width / 2 + (LEVER[others[0]] + LEVER[others[1]]) * h / 2
     possible = (min_clearance(Q, centers, radii) > -margin).reshape(A.shape)
-    lab, find = _torus_labels(possible)
+    lab, find = torus_labels(possible)
     near_goal = (np.linalg.norm(tip(Q) - goal, axis=1) <= margin).reshape(A.shape)
     goal_roots = {find(v) for v in lab[near_goal & possible]}
     ia = (((starts[:, others[0]] + math.pi) % TWO_PI) // h).astype(int) % len(g)

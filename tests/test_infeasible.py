@@ -18,8 +18,8 @@ from ftplan.solver.planning.infeasible import KIND_START_SLICE, certify_infeasib
 from ftplan.solver.study import draw_scenario
 from ftplan.solver.study.protocol import StudyOptions, run_scenario
 from ftplan.solver.study.scenarios import scenario, study_robot
+from independent import torus_labels
 from scenarios import fk_points, min_clearance
-from scipy import ndimage
 
 ROBOT = preset("planar3-100")
 TWO_PI = 2 * math.pi
@@ -104,18 +104,7 @@ def _slice_reaches_goal(j_fixed_value, start_q, goal, centers, radii, step_deg=0
     A, B = np.meshgrid(g, g, indexing="ij")
     Q = np.stack([np.full(A.size, j_fixed_value), A.ravel(), B.ravel()], axis=1)
     free = (min_clearance(Q, centers, radii) > 0).reshape(n, n)
-    lab, _ = ndimage.label(free, structure=np.ones((3, 3)))
-    parent: dict = {}
-
-    def find(x):
-        while parent.get(x, x) != x:
-            x = parent[x]
-        return x
-
-    for s in (-1, 0, 1):
-        for a_, b_ in list(zip(lab[0], np.roll(lab[-1], -s))) + list(zip(lab[:, 0], np.roll(lab[:, -1], -s))):
-            if a_ and b_ and find(a_) != find(b_):
-                parent[find(a_)] = find(b_)
+    lab, find = torus_labels(free)
 
     def point(q1, q2):
         return int(((q1 + math.pi) % TWO_PI) // h) % n, int(((q2 + math.pi) % TWO_PI) // h) % n

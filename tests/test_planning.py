@@ -14,8 +14,8 @@ from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, PlanOpti
 from ftplan.solver.study import draw_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from independent import torus_labels
 from scenarios import densify, min_clearance, tip
-from scipy import ndimage
 
 ROBOT = preset("planar3-100")
 TWO_PI = 2 * math.pi
@@ -165,20 +165,7 @@ def _slice_connected(p, j, v, start_q, centers, radii, step_deg=1.0):
     lever = np.array([300.0, 200.0, 100.0])
     margin = (lever[others[0]] + lever[others[1]]) * h / 2
     free = (min_clearance(Q, centers, radii) > margin).reshape(A.shape)
-    lab, _ = ndimage.label(free, structure=np.ones((3, 3)))
-    # wrap-around: merge labels across the torus seams
-    parent = {}
-
-    def find(x):
-        while parent.get(x, x) != x:
-            x = parent.get(x, x)
-        return x
-
-    for a_, b_ in list(zip(lab[0], lab[-1])) + list(zip(lab[:, 0], lab[:, -1])):
-        if a_ and b_:
-            ra, rb = find(a_), find(b_)
-            if ra != rb:
-                parent[ra] = rb
+    lab, find = torus_labels(free, diagonal_seams=False)  # the torus seams: cells facing each other
 
     def cell(q):
         ia = int(((q[others[0]] + math.pi) % TWO_PI) // h)
