@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import os
 import statistics
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 
 def machine() -> str:
@@ -39,3 +41,24 @@ def summary(name: str, times_ms: list[float], unit: str = "ms") -> None:
     print(
         f"{name:<48} median {statistics.median(times_ms):9.3f} {unit}   p10 {q[0]:9.3f}   p90 {q[-1]:9.3f}   n={len(times_ms)}"
     )
+
+
+def run_lines(load_start: tuple[float, float, float], wall_s: float, workers: int) -> list[str]:
+    """The command, machine, load and wall-time lines (markdown, hard line breaks) that open the
+    report of a study-like benchmark run in a pool of ``workers`` processes."""
+    return [
+        f"command: `{' '.join(['python'] + sys.argv)}`  ",
+        f"machine: {machine()}; load average at start {load_start[0]:.1f}, at end {os.getloadavg()[0]:.1f}  ",
+        f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; wall {wall_s:.0f} s on {workers} worker processes "
+        "(a shared machine inflates wall times: compare medians and ratios, not single times)",
+    ]
+
+
+def write_results(out: str | Path, report_name: str, text: str, rows: list[dict]) -> Path:
+    """Write ``text`` to ``out/report_name`` and ``rows`` to ``out/rows.json`` (the folder made if
+    needed); returns the folder."""
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / report_name).write_text(text)
+    (folder / "rows.json").write_text(json.dumps(rows, indent=1))
+    return folder

@@ -25,7 +25,6 @@ and ``step_times.png`` (median time per step, per task).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -36,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import machine  # noqa: E402
+from _common import run_lines, write_results  # noqa: E402
 
 STEPS = ("manifolds", "obstacle_free", "necessary", "sufficient", "total")
 KINDS = ("table", "shelf", "bin", "wall")
@@ -232,10 +231,7 @@ def main() -> None:
     lines = [
         "# The Panda in generated cells: position task (r = 4) and axis task (r = 2)",
         "",
-        f"command: `{' '.join(['python'] + sys.argv)}`  ",
-        f"machine: {machine()}; load average at start {load[0]:.1f}, at end {os.getloadavg()[0]:.1f}  ",
-        f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; wall {wall:.0f} s on {a.workers} worker processes "
-        "(the machine was shared with other jobs: compare medians, not single times)",
+        *run_lines(load, wall, a.workers),
         "",
         f"Cells `generate_cell(robot, kind, seed, goals={a.goals})` for kinds {a.kinds}, seeds {a.seeds}; method `surface`, "
         f"step 2 deg, time budget {a.time_limit:g} s per plan. \"Not proven to fail\": status other than "
@@ -252,11 +248,7 @@ def main() -> None:
     text = "\n".join(lines)
     print(text)
     if a.out:
-        out = Path(a.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "results.md").write_text(text)
-        (out / "rows.json").write_text(json.dumps(rows, indent=1))
-        figures(rows, tasks, moves, out)
+        figures(rows, tasks, moves, write_results(a.out, "results.md", text, rows))
 
 
 if __name__ == "__main__":

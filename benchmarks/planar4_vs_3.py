@@ -14,18 +14,16 @@ one call of :func:`ftplan.solver.plan` (method ``surface``) in a process pool.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import machine  # noqa: E402
+from _common import run_lines, write_results  # noqa: E402
 
 STEPS = ("manifolds", "obstacle_free", "necessary", "sufficient", "total")
 
@@ -107,10 +105,7 @@ def main() -> None:
     lines = [
         "# Planar 4R (links 75 x 4, r = 2) beside planar 3R (links 100 x 3, r = 1) on the 002 protocol",
         "",
-        f"command: `{' '.join(['python'] + sys.argv)}`  ",
-        f"machine: {machine()}; load average at start {load[0]:.1f}, at end {os.getloadavg()[0]:.1f}  ",
-        f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; wall {wall:.0f} s on {a.workers} worker processes "
-        "(the machine was shared: times are medians, compare ratios)",
+        *run_lines(load, wall, a.workers),
         "",
         "Same scenarios for both arms (`scenario(0, count, index)`: start, goal, discs of radius 20); method `surface`, "
         f"step 2 deg, time budget {a.time_limit:g} s. For 4R, \"NC met\" means not proven to fail (the planner says "
@@ -122,10 +117,7 @@ def main() -> None:
     text = "\n".join(lines)
     print(text)
     if a.out:
-        out = Path(a.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "report.md").write_text(text)
-        (out / "rows.json").write_text(json.dumps(rows, indent=1))
+        write_results(a.out, "report.md", text, rows)
 
 
 if __name__ == "__main__":
