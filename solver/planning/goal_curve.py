@@ -65,7 +65,6 @@ from ..kinematics import WALK_CHUNK, kinematics
 from ..manifolds import least_norm_newton
 from ..robots import Robot, joint_difference, within_limits
 from .common import Environment
-from .surface import locked_project
 from .types import Arc
 
 #: IPOPT iterations per hyperplane NLP solve.  Started from a point of ``M_g ∩ H_j`` (or next to
@@ -77,8 +76,6 @@ MAX_ITER = 30
 NLP_NAME = "goal_hyperplane_nlp"
 #: largest n whose order is found by trying every permutation
 BRUTE_FORCE_N = 7
-#: locked-joint Newton steps per round of :func:`_project_rows`
-_ROUND = 3
 #: Newton steps of the batched projection of a connection's chord points
 _BATCH_NEWTON_STEPS = 20
 
@@ -121,38 +118,12 @@ def _locked(robot: Robot, q: np.ndarray, xp: np.ndarray, j: int, value: float) -
 
 
 def _locked_rows(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, value: float) -> list[np.ndarray | None]:
-    """:func:`_locked` for the rows of ``Q`` (K, n) at once (batched least-norm Newton with joint j
-    fixed, :func:`ftplan.solver.planning.surface.locked_project`): per row the polished
-    configuration with ``theta_j = value`` exactly, or None where ``|e| > 1e-9 reach``."""
-    if not len(Q):
-        return []
-    P = np.array(Q, dtype=float)
-    P[:, j] = value
-    P, err = _project_rows(robot, P, xp, j, 20)
-    P[:, j] = value
-    ok = np.isfinite(err) & (err <= 1e-9 * max(robot.reach, 1.0))
-    return [P[i] if ok[i] else None for i in range(len(P))]
-
-
-def _project_rows(robot: Robot, Q: np.ndarray, xp: np.ndarray, j: int, iters: int) -> tuple[np.ndarray, np.ndarray]:
-    """Up to ``iters`` locked-joint least-norm Newton steps on each row of ``Q`` (K, n)
-    (:func:`ftplan.solver.planning.surface.locked_project`), in rounds of
-    :data:`_ROUND` steps on the rows not yet converged (``|e| < 1e-3 * 1e-9 reach``), so that one
-    row that does not converge does not keep the others iterating.  Returns the rows and their
-    residual norms."""
-    kin = kinematics(robot)
-    P = np.array(Q, dtype=float)
-    err = np.linalg.norm(kin.residuals(P, xp), axis=1)
-    done = 0
-    while done < iters:
-        active = ~(err < 1e-12 * max(robot.reach, 1.0))
-        if not active.any():
-            break
-        k = min(_ROUND, iters - done)
-        P[active] = locked_project(robot, P[active], xp, j, iters=k)
-        err[active] = np.linalg.norm(kin.residuals(P[active], xp), axis=1)
-        done += k
-    return P, err
+    """:func:`_locked` for the rows of ``Q`` (K, n) at once (:func:`_locked_stack` for the one
+    joint j): per row the polished configuration with ``theta_j = value`` exactly, or None where
+    ``|e| > 1e-9 reach``."""
+    values = np.zeros(robot.n)
+    values[j] = value
+    return _locked_stack(robot, [np.asarray(Q, dtype=float)], values, xp, [j])[0]
 
 
 @dataclass
@@ -230,24 +201,24 @@ def goal_configurations(
 
 
 def _locked_stack(
-    robot: Robot, rows: list[np.ndarray], theta_s: np.ndarray, xp: np.ndarray, joints: list[int]
+    robot: Robot, rows: list[np.ndarray], values: np.ndarray, xp: np.ndarray, joints: list[int]
 ) -> list[list[np.ndarray | None]]:
-    """:func:`_locked_rows` of ``rows[b]`` (K_b, n) with joint ``joints[b]`` fixed at its theta_s
-    value, for every b at once (:func:`_project_stack`, 20 steps): per joint, per row the polished
-    configuration with ``theta_j = theta_s,j`` exactly, or None where ``|e| > 1e-9 reach``."""
-    got = _project_stack(robot, rows, theta_s, xp, joints, 20)
+    """The rows of ``rows[b]`` (K_b, n) with joint ``j = joints[b]`` fixed at ``values[j]`` [rad],
+    polished onto M_g for every b at once (:func:`_project_stack`, 20 steps): per joint, per row
+    the configuration with ``theta_j = values[j]`` exactly, or None where ``|e| > 1e-9 reach``."""
+    got = _project_stack(robot, rows, values, xp, joints, 20)
     out = []
     for j, (P, err) in zip(joints, got):
-        P[:, j] = theta_s[j]
+        P[:, j] = values[j]
         ok = np.isfinite(err) & (err <= 1e-9 * max(robot.reach, 1.0))
         out.append([P[i] if ok[i] else None for i in range(len(P))])
     return out
 
 
 def _project_stack(
-    robot: Robot, rows: list[np.ndarray], theta_s: np.ndarray, xp: np.ndarray, joints: list[int], iters: int
+    robot: Robot, rows: list[np.ndarray], values: np.ndarray, xp: np.ndarray, joints: list[int], iters: int
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per joint j = ``joints[b]``: the rows of ``rows[b]`` (K_b, n) with ``theta_j = theta_s,j``,
+    """Per joint j = ``joints[b]``: the rows of ``rows[b]`` (K_b, n) with ``theta_j = values[j]``,
     moved by up to ``iters`` least-norm Newton steps with joint j fixed
     (:func:`ftplan.solver.manifolds.least_norm_newton`: every row of every joint in one kinematics
     evaluation per step, a row stopping below ``1e-3 * 1e-9 reach``).  Returns per joint its rows
@@ -257,7 +228,7 @@ def _project_stack(
     X = np.concatenate([np.asarray(r, dtype=float).reshape(-1, n) for r in rows]) if rows else np.zeros((0, n))
     owner = np.repeat(np.arange(len(joints)), [len(r) for r in rows])
     fixed = np.asarray(joints, dtype=np.int64)[owner]
-    X[np.arange(len(X)), fixed] = theta_s[fixed]
+    X[np.arange(len(X)), fixed] = values[fixed]
     X = least_norm_newton(kin, X, xp, iters, 1e-12 * max(robot.reach, 1.0), fixed)
     with np.errstate(all="ignore"):
         err = np.linalg.norm(kin.residuals(X, xp), axis=1) if len(X) else np.zeros(0)
@@ -346,15 +317,6 @@ def shortest_order(points: np.ndarray) -> list[int]:
     return order
 
 
-def _least_norm(J: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """(K, m, n) Jacobians, (K, m) errors -> the least-norm Newton steps ``J^+ e`` (K, n):
-    ``J^T (J J^T)^{-1} e`` for full row rank, the pseudo-inverse where ``J J^T`` is singular."""
-    try:
-        return np.einsum("kmi,km->ki", J, np.linalg.solve(J @ J.transpose(0, 2, 1), e[..., None])[..., 0])
-    except np.linalg.LinAlgError:
-        return np.einsum("kim,km->ki", np.linalg.pinv(J), e)
-
-
 def _valid(robot: Robot, S: np.ndarray, xp: np.ndarray, step: float) -> bool:
     """A connection's samples ``S`` (L, n), ends included: every sample on M_g (``|e| <= 1e-9
     reach``), consecutive samples at most ``step`` apart, all inside the joint limits."""
@@ -369,18 +331,12 @@ def _valid(robot: Robot, S: np.ndarray, xp: np.ndarray, step: float) -> bool:
 
 def _connect_batched(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: float, pieces: int) -> np.ndarray | None:
     """The chord's interior points ``a + (k / pieces)(b - a)`` all projected onto M_g at once by
-    least-norm Newton steps (one batched residual and Jacobian evaluation per iteration), or None
-    when the result is not a valid connection (:func:`_valid`)."""
+    least-norm Newton steps (:func:`ftplan.solver.manifolds.least_norm_newton`), or None when the
+    result is not a valid connection (:func:`_valid`, which also refuses non-finite samples)."""
     kin = kinematics(robot)
     tol = 1e-9 * max(robot.reach, 1.0)
     Q = a + (np.arange(1, pieces) / pieces)[:, None] * (b - a)
-    for _ in range(_BATCH_NEWTON_STEPS if len(Q) else 0):
-        e = kin.residuals(Q, xp)
-        if not np.all(np.isfinite(e)):
-            return None
-        if np.max(np.linalg.norm(e, axis=1), initial=0.0) < 1e-3 * tol:
-            break
-        Q = Q + _least_norm(kin.jacobians(Q), e)
+    Q = least_norm_newton(kin, Q, xp, _BATCH_NEWTON_STEPS, 1e-3 * tol)
     S = np.concatenate([a[None], Q, b[None]])
     return S if _valid(robot, S, xp, step) else None
 
