@@ -34,14 +34,16 @@ from .robots.tasks import matrix_to_rotation_vector, rotation_vector_to_matrix
 __all__ = ["Kinematics", "joint_points", "kinematics", "matrix_to_rotation_vector", "rotation_vector_to_matrix"]
 
 _OPTS = {"cse": True}
-#: steps per call of the 1-D tracer (:meth:`Kinematics.trace_chunk`)
+#: steps per call of the 1-D tracer (:meth:`Kinematics.chunk` ``"trace"``)
 TRACE_CHUNK = 128
-#: steps per call of the 2-D spiral (:meth:`Kinematics.spiral_chunk`)
+#: steps per call of the 2-D spiral (:meth:`Kinematics.chunk` ``"spiral"``)
 SPIRAL_CHUNK = 256
-#: steps per call of a null-space walk (:meth:`Kinematics.walk_chunk`)
+#: steps per call of a null-space walk (:meth:`Kinematics.chunk` ``"walk"``)
 WALK_CHUNK = 64
 #: Newton steps after each predictor of a walk (:meth:`Kinematics.walk_step`)
 WALK_NEWTON = 4
+#: the step function each accumulated chunk repeats (:meth:`Kinematics.chunk`)
+_CHUNK_STEPS = {"trace": "null_step", "spiral": "spiral_step", "walk": "walk_step"}
 
 
 class Kinematics:
@@ -110,11 +112,10 @@ class Kinematics:
     # ------------------------------------------------- numeric evaluation (compiled or pure)
     def _function(self, name: str) -> ca.Function:
         """The function a numeric evaluation runs: an attribute, or ``"trace:N"`` / ``"spiral:N"`` /
-        ``"walk:N"`` (:meth:`trace_chunk`, :meth:`spiral_chunk`, :meth:`walk_chunk`)."""
+        ``"walk:N"`` (:meth:`chunk`)."""
         if ":" in name:
             kind, N = name.split(":")
-            chunk = {"trace": self.trace_chunk, "spiral": self.spiral_chunk, "walk": self.walk_chunk}[kind]
-            return chunk(int(N))
+            return self.chunk(kind, int(N))
         f: ca.Function = getattr(self, name)
         return f
 
@@ -363,33 +364,17 @@ class Kinematics:
             th1 = th1 + J.T @ ca.solve(J @ J.T, self.residual(th1, xp))
         return ca.Function("walk_step", [s, xp], [ca.vertcat(th1, b, d - 1.0)], _OPTS)
 
-    def walk_chunk(self, N: int) -> ca.Function:
-        """``walk_step`` accumulated over N steps: (s0, xp) -> (2n+1, N) states."""
-        key = ("walk", N)
-        with self._lock:
-            f = self._maps.get(key)
-            if f is None:
-                f = self.walk_step.mapaccum("walk", N)
-                self._maps[key] = f
-        return f
 
-    def spiral_chunk(self, N: int) -> ca.Function:
-        """``spiral_step`` accumulated over N steps: (s0, xp, h, gamma) -> (3n+1, N) states."""
-        key = ("spiral", N)
-        with self._lock:
-            f = self._maps.get(key)
-            if f is None:
-                f = self.spiral_step.mapaccum("spiral", N)
-                self._maps[key] = f
-        return f
 
-    def trace_chunk(self, N: int) -> ca.Function:
-        """``null_step`` accumulated over N steps: (s0, xp, h) -> (2n, N) states."""
-        key = ("trace", N)
+    def chunk(self, kind: str, N: int) -> ca.Function:
+        """The step of ``kind`` accumulated over N steps (``mapaccum``, cached): ``"trace"``
+        (:attr:`null_step`), (s0, xp, h) -> (2n, N) states; ``"spiral"`` (:attr:`spiral_step`),
+        (s0, xp, h, gamma) -> (3n+1, N); ``"walk"`` (:attr:`walk_step`), (s0, xp) -> (2n+1, N)."""
+        key = (kind, N)
         with self._lock:
             f = self._maps.get(key)
             if f is None:
-                f = self.null_step.mapaccum("trace", N)
+                f = getattr(self, _CHUNK_STEPS[kind]).mapaccum(kind, N)
                 self._maps[key] = f
         return f
 

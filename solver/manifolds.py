@@ -512,7 +512,7 @@ def least_norm_newton(
     the rows still moving; where a ``J_f J_f^T`` is singular, that row's step is the least-squares
     one.  A row's steps depend on that row alone, so it takes the same steps in any batch."""
     out = np.array(X, dtype=float)
-    n = out.shape[1] if out.ndim == 2 else kin.robot.n
+    n = kin.robot.n
     free = None
     if fixed is not None:
         free = np.array([[i for i in range(n) if i != j] for j in range(n)], dtype=np.int64)[np.asarray(fixed, dtype=np.int64)]

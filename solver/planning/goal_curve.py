@@ -249,7 +249,7 @@ def _kkt_solutions(robot: Robot, theta_s: np.ndarray, xp: np.ndarray, problems: 
         return []
     kin = kinematics(robot)
     n = robot.n
-    m = kin.residuals(theta_s[None], xp).shape[1]
+    m = robot.m
     S = np.zeros((len(problems), 2 * n + m + 1))
     for r, (j, x0) in enumerate(problems):
         S[r, :n] = x0
