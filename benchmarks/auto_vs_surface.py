@@ -72,7 +72,6 @@ def main() -> None:
         "| auto: proven infeasible | auto: guaranteed / NC cases not proven infeasible |",
         "|---|---|---|---|---|---|",
     ]
-    tot = Counter()
     for c in counts + [None]:
         ids = [i for i, r in auto.items() if c is None or int(r["count"]) == c]
         nc = [i for i in ids if auto[i]["nc_satisfied"] == "1"]
@@ -83,8 +82,6 @@ def main() -> None:
         label = "all" if c is None else str(c)
         lines.append(f"| {label} | {pct(s_ok, len(nc))} | {pct(a_ok, len(nc))} | {by_complete} | {infeasible} | "
                      f"{pct(a_ok, len(nc) - infeasible)} |")
-        if c is None:
-            tot.update(nc=len(nc), ok=a_ok)
     open_ = [r for r in auto.values() if r["nc_satisfied"] == "1" and r["status"] != "guaranteed"]
     kinds = Counter(kind(r) for r in open_)
     lines += ["", f"## What stays undecided ({len(open_)} NC cases not guaranteed)", "",
