@@ -189,14 +189,14 @@ class Kernel:
         return dense
 
 
-def _key(fn: ca.Function) -> str:
+def _key(fn: ca.Function, extra: str = "") -> str:
     """The kernel's cache key (module docstring), remembered per function object."""
     got = _KEYS.get(id(fn))
     if got is not None and got[0] is fn:
         return got[1]
     h = hashlib.sha256()
     version = str(getattr(ca, "__version__", ""))
-    for part in (version, _compiler() or "", " ".join(_FLAGS), _BATCH_C, fn.serialize()):
+    for part in (version, _compiler() or "", " ".join(_FLAGS), _BATCH_C, extra, fn.serialize()):
         h.update(part.encode())
         h.update(b"\0")
     key = h.hexdigest()[:32]
@@ -205,7 +205,7 @@ def _key(fn: ca.Function) -> str:
     return key
 
 
-def _build(fn: ca.Function, path: Path) -> Kernel | None:
+def _build(fn: ca.Function, path: Path, extra: str = "") -> Kernel | None:
     try:
         if not path.exists():
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -214,7 +214,7 @@ def _build(fn: ca.Function, path: Path) -> Kernel | None:
                 gen = ca.CodeGenerator(src.name, {"with_header": False})
                 gen.add(fn)
                 gen.generate(tmp + os.sep)
-                src.write_text(src.read_text() + _BATCH_C % {"name": fn.name()})
+                src.write_text(src.read_text() + (_BATCH_C + extra) % {"name": fn.name()})
                 out = Path(tmp) / "kernel.so"
                 subprocess.run([_compiler() or "cc", *_FLAGS, str(src), "-o", str(out), "-lm"], check=True, capture_output=True, timeout=600)
                 os.replace(out, path)  # atomic: concurrent builders of one kernel write the same bytes
@@ -230,15 +230,18 @@ def _done(slot: str, fut: Future) -> None:
         _KERNELS[slot] = fut.result()
 
 
-def kernel(fn: ca.Function, wait: bool = False) -> Kernel | None:
+def kernel(fn: ca.Function, wait: bool = False, extra: str = "") -> Kernel | None:
     """The compiled kernel of ``fn``, or None (pure path: disabled, not ready yet, or failed).
 
-    The first request starts the compilation (in a background thread unless ``wait``; a kernel in
-    the disk cache is loaded at once)."""
+    ``extra``: more C source compiled into the same library after the generated code (``%(name)s``
+    is the function's C name), e.g. a loop that calls the function many times
+    (:mod:`ftplan.solver.trace_kernel`); its symbols are reached through :attr:`Kernel.lib`.  The
+    first request starts the compilation (in a background thread unless ``wait``; a kernel in the
+    disk cache is loaded at once)."""
     global _POOL
     if not enabled():
         return None
-    path = cache_dir() / f"{fn.name()}-{_key(fn)}.so"
+    path = cache_dir() / f"{fn.name()}-{_key(fn, extra)}.so"
     slot = str(path)
     with _LOCK:
         got = _KERNELS.get(slot, False)
@@ -247,7 +250,7 @@ def kernel(fn: ca.Function, wait: bool = False) -> Kernel | None:
     if isinstance(got, Future):
         return got.result() if wait else None
     if wait or path.exists():
-        k = _build(fn, path)
+        k = _build(fn, path, extra)
         with _LOCK:
             _KERNELS[slot] = k
         return k
@@ -255,7 +258,7 @@ def kernel(fn: ca.Function, wait: bool = False) -> Kernel | None:
         if slot not in _KERNELS:
             if _POOL is None:
                 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ftplan-cc")
-            fut = _POOL.submit(_build, fn, path)
+            fut = _POOL.submit(_build, fn, path, extra)
             _KERNELS[slot] = fut
             fut.add_done_callback(partial(_done, slot))
     return None

@@ -30,6 +30,7 @@ from .compiled import kernel as compiled_kernel
 from .errors import InvalidInputError, UnreachableTargetError
 from .robots import Robot
 from .robots.tasks import matrix_to_rotation_vector, rotation_vector_to_matrix
+from .trace_kernel import TRACE_DRIVER_C
 
 __all__ = ["Kinematics", "joint_points", "kinematics", "matrix_to_rotation_vector", "rotation_vector_to_matrix"]
 
@@ -44,6 +45,8 @@ WALK_CHUNK = 64
 WALK_NEWTON = 4
 #: the step function each accumulated chunk repeats (:meth:`Kinematics.chunk`)
 _CHUNK_STEPS = {"trace": "null_step", "spiral": "spiral_step", "walk": "walk_step"}
+#: C compiled into a function's kernel beside it (:func:`ftplan.solver.compiled.kernel` ``extra``)
+_KERNEL_EXTRA = {"null_step": TRACE_DRIVER_C}
 
 
 class Kinematics:
@@ -126,15 +129,16 @@ class Kinematics:
             return None
         k = self._kernels.get(name)
         if k is None:
-            k = compiled_kernel(self._function(name), wait=wait)
+            k = compiled_kernel(self._function(name), wait=wait, extra=_KERNEL_EXTRA.get(name, ""))
             if k is not None:
                 self._kernels[name] = k
         return k
 
     def warm(self, names: tuple[str, ...] = ("res_jac", "residual", "jac", "newton_ik", "_task_raw")) -> None:
         """Compile (or load) the kernels of ``names`` now, in this thread (no-op on the pure path);
-        a 1-D tracer also gets its chunk of :data:`TRACE_CHUNK` steps."""
-        extra = (f"trace:{TRACE_CHUNK}",) if self.robot.r == 1 else ()
+        a 1-D tracer also gets its chunk of :data:`TRACE_CHUNK` steps and its step loop
+        (:mod:`ftplan.solver.trace_kernel`)."""
+        extra = (f"trace:{TRACE_CHUNK}", "null_step") if self.robot.r == 1 else ()
         for name in names + extra:
             self.kernel(name, wait=True)
 

@@ -40,6 +40,7 @@ import numpy as np
 from .errors import InvalidInputError, SolverFailedError, UnreachableTargetError
 from .kinematics import SPIRAL_CHUNK, TRACE_CHUNK, Kinematics, kinematics
 from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits, wrap_angle
+from .trace_kernel import drive, near_polyline_native
 from .units import DEFAULT_STEP_DEG, DEG, TWO_PI
 
 __all__ = ["DEG", "Component", "SelfMotion", "ik_solutions", "random_configurations", "self_motion", "task_tolerance"]
@@ -49,6 +50,8 @@ _SPIRAL_NEW_FRACTION = 0.01
 #: steps per ``mapaccum`` chunk, and the names of the chunk functions (:meth:`Kinematics.at`)
 _CHUNK = TRACE_CHUNK
 _TRACE = f"trace:{TRACE_CHUNK}"
+#: blocks per call of the compiled step loop (its buffer: this many chunks of states)
+_DRIVE_BLOCKS = 8
 _SPIRAL = f"spiral:{SPIRAL_CHUNK}"
 #: cosine of the largest turn between consecutive chords accepted without retracing finer
 _MAX_TURN_COS = math.cos(math.radians(30.0))
@@ -241,6 +244,23 @@ def _distance_to_polyline(robot: Robot, points: np.ndarray, samples: np.ndarray,
     return d.min(axis=1)
 
 
+def near_polyline(robot: Robot, points: np.ndarray, samples: np.ndarray, closed: bool, thr: float) -> np.ndarray:
+    """``_distance_to_polyline(robot, points, samples, closed) < thr``, (k,) bool: the compiled
+    loop (:func:`ftplan.solver.trace_kernel.near_polyline_native`: the same formula, stopping at
+    the first segment nearer than ``thr``) decides every point whose distance is not within 1e-9
+    rad of ``thr``; the points it leaves open, and every point on the pure path, are decided by
+    :func:`_distance_to_polyline` itself, so the answer is the numpy one."""
+    points = np.atleast_2d(points)
+    verdict = near_polyline_native(points, samples, closed, robot.continuous, thr)
+    if verdict is None:
+        return _distance_to_polyline(robot, points, samples, closed) < thr
+    out = verdict == 1
+    open_ = np.flatnonzero(verdict < 0)
+    if len(open_):
+        out[open_] = _distance_to_polyline(robot, points[open_], samples, closed) < thr
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # one degree of redundancy
 # --------------------------------------------------------------------------------------------
@@ -256,8 +276,23 @@ def _trace_direction(
     state = np.concatenate([theta0, t0])
     out = [theta0[None, :]]
     steps = 0
+    loop = kin.kernel("null_step")  # the compiled step loop (trace_kernel), None on the chunk path
     while steps < max_steps:
-        S = kin.at(_TRACE, state, xp, h)[0]
+        run = None
+        if loop is not None:
+            # the steps up to the first loosely flagged block in one call; the blocks before it
+            # hold none of the events checked below (trace_kernel), the last one is checked here
+            kmax = min(-(-(max_steps - steps) // _CHUNK), _DRIVE_BLOCKS) * _CHUNK
+            run = drive(loop, state, xp, h, kmax, _CHUNK, steps, theta0, robot.lower, robot.upper, robot.continuous)
+            loop = loop if run is not None else None
+        if run is not None:  # (2n, k), laid out as the chunk's output
+            quiet = run.shape[1] - _CHUNK
+            if quiet:
+                out.append(run[:n, :quiet].T)
+                steps += quiet
+            S = run[:, quiet:]
+        else:
+            S = kin.at(_TRACE, state, xp, h)[0]
         th = S[:n].T
         steps += _CHUNK
         bad = ~np.all(np.isfinite(S), axis=0)
@@ -713,7 +748,7 @@ def _duplicate(robot: Robot, comp: Component, comps: list[Component]) -> bool:
                 return True
             continue
         pick = comp.samples[np.unique(np.linspace(0, len(comp.samples) - 1, 64).astype(int))]
-        near = _distance_to_polyline(robot, pick, c.samples, c.closed) < 0.25 * max(c.step, comp.step)
+        near = near_polyline(robot, pick, c.samples, c.closed, 0.25 * max(c.step, comp.step))
         if np.mean(near) >= 0.9:
             return True
     return False
@@ -780,7 +815,7 @@ def self_motion(
             on = np.linalg.norm(joint_difference(robot, point.samples[0][None, :], pending), axis=1) < _PROBE_RADIUS
         elif robot.r == 1:
             comp = _trace_component(kin, s, xp, h, max_steps)
-            on = _distance_to_polyline(robot, pending, comp.samples, comp.closed) < 0.25 * comp.step
+            on = near_polyline(robot, pending, comp.samples, comp.closed, 0.25 * comp.step)
         else:
             comp = _spiral_component(kin, s, xp, h, spacing, max_steps)
             from scipy.spatial import cKDTree

@@ -104,3 +104,74 @@ def test_disk_cache_reused(cache):
     fn2 = Kinematics(preset("planar3-100")).res_jac  # the same function built again: the same key
     k2 = compiled.kernel(fn2)
     assert k2 is not None and sorted(cache.iterdir()) == files and files[0].stat().st_mtime_ns == mtime
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["planar3", "planar3-100", "panda-dh"])
+def test_trace_loop_gives_the_chunk_paths_manifolds(name, monkeypatch):
+    # the compiled step loop (trace_kernel.drive) against the chunk-by-chunk tracer: the same
+    # samples bit for bit, in the same memory layout, and the same ends, on closed loops and on
+    # arcs cut by the limits (planar3 and the Panda have limits)
+    import ftplan.solver.manifolds as M
+
+    robot = preset(name)
+    kin = kinematics(robot)
+    kin.warm()
+    assert kin.kernel("null_step") is not None
+    calls = []
+    real_drive = M.drive
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real_drive(*a, **k)
+
+    monkeypatch.setattr(M, "drive", counted)
+    rng = np.random.default_rng(5)
+    Q = M.random_configurations(robot, 12, rng)
+    X = kin.task_vector(Q)
+    orig = Kinematics.kernel
+
+    def chunk_only(self, fname, wait=False):
+        return None if fname == "null_step" else orig(self, fname, wait)
+
+    ends = set()
+    for x, st in zip(X, rng.choice([0.5, 2.0, 4.0], len(X))):
+        fast = self_motion(robot, x, step_deg=float(st))
+        monkeypatch.setattr(Kinematics, "kernel", chunk_only)
+        slow = self_motion(robot, x, step_deg=float(st))
+        monkeypatch.setattr(Kinematics, "kernel", orig)
+        assert len(fast.components) == len(slow.components)
+        for a, b in zip(fast.components, slow.components):
+            assert a.samples.shape == b.samples.shape and a.samples.tobytes() == b.samples.tobytes()
+            assert a.samples.flags.f_contiguous == b.samples.flags.f_contiguous
+            assert (a.closed, a.ends_at_limit, a.step) == (b.closed, b.ends_at_limit, b.step)
+            ends.add("closed" if a.closed else "limit" if any(a.ends_at_limit) else "other")
+    assert calls
+    assert ends >= {"planar3": {"closed", "limit"}, "planar3-100": {"closed"}, "panda-dh": {"limit"}}[name]
+
+
+@needs_cc
+@pytest.mark.parametrize("limits", [None, [None, (-2.0, 2.5), None], [(-3.0, 3.0)] * 3])
+def test_near_polyline_is_numpys_verdict(limits):
+    # the compiled verdicts (trace_kernel.near_polyline_native) against the numpy distances, with
+    # points placed at the threshold itself (the undecided band: numpy decides those) and just off it
+    from ftplan.solver import planar_robot
+    from ftplan.solver.manifolds import _distance_to_polyline, near_polyline
+    from ftplan.solver.trace_kernel import near_polyline_native
+
+    robot = planar_robot([100, 80, 60], joint_limits=limits)
+    rng = np.random.default_rng(8)
+    thr = 0.05
+    for closed in (True, False):
+        for N in (1, 2, 40):
+            S = rng.uniform(-3.5, 3.5, (N, 3))
+            d0 = _distance_to_polyline(robot, S + 1e-3, S, closed)  # near the samples
+            P = np.concatenate([rng.uniform(-3.5, 3.5, (30, 3)), S[: min(N, 5)] + 1e-3, S[:1] + np.array([thr, 0, 0])])
+            d = _distance_to_polyline(robot, P, S, closed)
+            v = near_polyline_native(P, S, closed, robot.continuous, thr)
+            assert v is not None
+            sure = v >= 0
+            assert np.all((v[sure] == 1) == (d[sure] < thr))
+            assert np.all(np.abs(d[~sure] - thr) <= 1e-9)  # undecided only within the band
+            assert np.array_equal(near_polyline(robot, P, S, closed, thr), d < thr)
+            assert d0.max() < 2e-3

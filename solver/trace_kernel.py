@@ -1,0 +1,260 @@
+"""The 1-D tracer's step loop as compiled C: many predictor-corrector steps in one call.
+
+The tracer (:func:`ftplan.solver.manifolds._trace_direction`) walks a self-motion curve in blocks of
+``B`` = :data:`~ftplan.solver.kinematics.TRACE_CHUNK` steps of :attr:`Kinematics.null_step
+<ftplan.solver.kinematics.Kinematics.null_step>` and, after each block, checks the block for the
+events that end the walk: a non-finite state (singular Jacobian), a jump ``|theta_k - theta_{k-1}|
+> 3h`` (the corrector changed branch), a return to the start (``|theta_k - theta_0| <= h (1 +
+1e-9)`` after at least 3 steps, continuous joints wrapped) or a limited joint outside its limits.
+Those checks are a few dozen numpy calls per block, which cost more than the block's arithmetic.
+
+:func:`drive` runs the steps here, in C, from the compiled step of the same CasADi function: each
+step is the same generated code as a step of the chunk (``mapaccum`` calls the step's code once per
+step), so the states have the same bits.  After every block it tests the block's states against the
+same four events with *looser* thresholds (``3h (1 - 1e-6)``, ``h (1 + 1e-9)(1 + 1e-6)``, the
+limits themselves, any non-finite component): a block with no such flag has none of the tracer's
+events (each loose test holds wherever the tracer's holds, whatever the last-bit rounding of the
+norms), so the tracer may append it unchecked.  The loop stops after the first flagged block (or
+at ``kmax`` steps); the tracer then checks that block exactly as before, and calls again from its
+last state when the flag was a false alarm.  The tracer's answer is therefore the one it gives on
+the chunk path, bit for bit (tests/test_manifolds.py compares both).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+
+import numpy as np
+
+__all__ = ["TRACE_DRIVER_C", "drive", "near_polyline_native"]
+
+#: appended to the compiled :attr:`null_step` (``%(name)s`` is its C name; see
+#: :func:`ftplan.solver.compiled.kernel`)
+TRACE_DRIVER_C = r"""
+#include <math.h>
+/* Steps s_{k+1} = step(s_k, xp, h) for k = 0, 1, ..., writing s_1, s_2, ... as the columns of
+   out (ns rows of kmax values: out[i * kmax + k] is component i of s_{k+1}, the layout of the
+   chunk's (ns, B) output), in blocks of B steps; stops after the first block holding a flagged
+   state, or at kmax steps.  theta = the first n of a state.  Flags: a non-finite component;
+   |theta_k - theta_{k-1}| > jump; |wrap(theta_k - theta0)| <= close once travelled0 + k >= 3
+   (k from 1); a limited joint (cont[i] == 0) outside [lo_i, hi_i].  Returns the number of steps
+   written, or -1 when the step function fails. */
+long long ftplan_trace_drive(const casadi_real* s0, const casadi_real* xp, casadi_real h, long long n, long long kmax,
+                             long long B, long long travelled0, const casadi_real* th0, const casadi_real* lo,
+                             const casadi_real* hi, const long long* cont, casadi_real jump, casadi_real close,
+                             casadi_real* out, casadi_int* iw, casadi_real* w) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  long long k, i, ns = 2 * n;
+  const double two_pi = 6.283185307179586, pi = 3.141592653589793;
+  %(name)s_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  {
+    const casadi_real* arg[sz_arg > 3 ? sz_arg : 3];
+    casadi_real* res[sz_res > 1 ? sz_res : 1];
+    casadi_real buf[2][ns];
+    int flagged = 0;
+    for (i = 0; i < ns; ++i) buf[0][i] = s0[i];
+    for (k = 0; k < kmax; ++k) {
+      const casadi_real* prev = buf[k & 1];
+      casadi_real* cur = buf[(k + 1) & 1];
+      double jj = 0.0, dd = 0.0;
+      arg[0] = prev;
+      arg[1] = xp;
+      arg[2] = &h;
+      res[0] = cur;
+      if (%(name)s(arg, res, iw, w, 0)) return -1;
+      for (i = 0; i < ns; ++i) {
+        out[i * kmax + k] = cur[i];
+        if (!isfinite(cur[i])) flagged = 1;
+      }
+      for (i = 0; i < n; ++i) {
+        double dj = cur[i] - prev[i], d0 = cur[i] - th0[i];
+        jj += dj * dj;
+        if (cont[i]) d0 = d0 - two_pi * floor((d0 + pi) * (0.5 / pi));
+        else if (!(cur[i] >= lo[i] && cur[i] <= hi[i])) flagged = 1;
+        dd += d0 * d0;
+      }
+      if (sqrt(jj) > jump) flagged = 1;
+      if (travelled0 + k + 1 >= 3 && sqrt(dd) <= close) flagged = 1;
+      if (flagged && (k + 1) %% B == 0) return k + 1;
+    }
+    return kmax;
+  }
+}
+"""
+
+_FNS: dict[int, tuple[ctypes.CDLL, Callable[..., int]]] = {}
+
+
+def _function(lib: ctypes.CDLL) -> Callable[..., int]:
+    got = _FNS.get(id(lib))
+    if got is None or got[0] is not lib:
+        fn = lib.ftplan_trace_drive
+        vp, ll, d = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double
+        fn.argtypes = [vp, vp, d, ll, ll, ll, ll, vp, vp, vp, vp, d, d, vp, vp, vp]
+        fn.restype = ll
+        got = _FNS[id(lib)] = (lib, fn)
+    return got[1]
+
+
+def drive(
+    kernel,
+    s0: np.ndarray,
+    xp: np.ndarray,
+    h: float,
+    kmax: int,
+    block: int,
+    travelled0: int,
+    theta0: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    continuous: np.ndarray,
+) -> np.ndarray | None:
+    """States (2n, k) (one column per step) of the steps from ``s0`` = [theta; t_prev] at step ``h`` [rad], ``k <= kmax``
+    a multiple of ``block`` unless ``kmax`` is reached (module docstring: the loop ends after the
+    first block with a loosely flagged state); ``travelled0`` steps were taken before ``s0``.
+    ``kernel`` is the compiled :attr:`null_step` with :data:`TRACE_DRIVER_C`; None if its step
+    failed (the caller then takes the chunk path)."""
+    n = len(theta0)
+    fn = _function(kernel.lib)
+    out = np.empty((2 * n, kmax))
+    _, _, _, _, (_, _, iw, w) = kernel._work()
+    args = [np.ascontiguousarray(a, dtype=np.float64) for a in (s0, xp, theta0, lower, upper)]
+    cont = np.ascontiguousarray(continuous, dtype=np.int64)
+    k = fn(
+        args[0].ctypes.data, args[1].ctypes.data, float(h), n, kmax, block, travelled0,
+        args[2].ctypes.data, args[3].ctypes.data, args[4].ctypes.data, cont.ctypes.data,
+        3 * h * (1 - 1e-6), h * (1 + 1e-9) * (1 + 1e-6), out.ctypes.data, iw.ctypes.data, w.ctypes.data,
+    )
+    if k < 0:
+        return None
+    return out[:, :k]
+
+
+# --------------------------------------------------------------------------------------------
+# which points lie on a traced curve
+# --------------------------------------------------------------------------------------------
+
+_NEAR_SOURCE = r"""
+#include <math.h>
+/* The distance from p to segment i of the polyline through the samples s_0..s_{N-1} (closed: also
+   s_{N-1} -> s_0), with a = s_i, ab = wrap(s_{i+1} - s_i), ap = wrap(p - a) (wrap on continuous
+   joints, cont[c] != 0, to [-pi, pi)):  t = clip(ap.ab / max(ab.ab, 1e-300), 0, 1),
+   d_i = |ap - t ab|  (N == 1: d = |wrap(p - s_0)|). */
+static double seg_dist(const double* p, const double* S, long long N, long long n, long long i, const long long* cont) {
+  const double two_pi = 6.283185307179586, pi = 3.141592653589793;
+  const double* a = S + i * n;
+  const double* b = S + ((i + 1) %% N) * n;
+  double ap[16], ab[16], aa = 0.0, pb = 0.0, t, s = 0.0;
+  long long c;
+  for (c = 0; c < n; ++c) {
+    double u = p[c] - a[c], v = N == 1 ? 0.0 : b[c] - a[c];
+    if (cont[c]) {
+      u = u - two_pi * floor((u + pi) * (0.5 / pi));
+      v = v - two_pi * floor((v + pi) * (0.5 / pi));
+    }
+    ap[c] = u;
+    ab[c] = v;
+    aa += v * v;
+    pb += u * v;
+  }
+  t = N == 1 ? 0.0 : pb / (aa > 1e-300 ? aa : 1e-300);
+  t = t > 0.0 ? t : 0.0;
+  t = t < 1.0 ? t : 1.0;
+  for (c = 0; c < n; ++c) {
+    double e = ap[c] - t * ab[c];
+    s += e * e;
+  }
+  return sqrt(s);
+}
+
+/* For each point p_j (k of them, n values each): out_j = 1 when some d_i < thr - guard, 0 when
+   every d_i > thr + guard, -1 otherwise (the caller decides those points with its own
+   arithmetic).  A segment is skipped when |ap| - |ab| > thr + 2 guard (then d_i >= |ap| - t |ab|
+   exceeds thr + guard, rounding included), and the two segments at the sample nearest to p are
+   tried first; the vertex distances |ap| here wrap by +-2 pi only where the difference is outside
+   [-pi, pi) and are used only for that order and those skips.  Returns 1 on success, 0 when out
+   of memory. */
+#include <stdlib.h>
+int ftplan_near_polyline(const double* P, long long k, const double* S, long long N, long long n, int closed,
+                         const long long* cont, double thr, double guard, signed char* out) {
+  const double two_pi = 6.283185307179586, pi = 3.141592653589793;
+  long long j, i, c, segs = N == 1 ? 1 : (closed ? N : N - 1);
+  double* len = malloc(sizeof(double) * (size_t)(2 * N));
+  double* vd;
+  if (!len) return 0;
+  vd = len + N;
+  for (i = 0; i < segs; ++i) {
+    double s = 0.0;
+    if (N > 1)
+      for (c = 0; c < n; ++c) {
+        double v = S[((i + 1) %% N) * n + c] - S[i * n + c];
+        if (cont[c]) v = v - two_pi * floor((v + pi) * (0.5 / pi));
+        s += v * v;
+      }
+    len[i] = sqrt(s);
+  }
+  for (j = 0; j < k; ++j) {
+    const double* p = P + j * n;
+    int verdict = 0;
+    long long best = 0, tries[2], q;
+    double bd = INFINITY;
+    for (i = 0; i < N; ++i) {
+      double s = 0.0;
+      for (c = 0; c < n; ++c) {
+        double u = p[c] - S[i * n + c];
+        if (cont[c] && (u >= pi || u < -pi)) u = u - two_pi * floor((u + pi) * (0.5 / pi));
+        s += u * u;
+      }
+      vd[i] = sqrt(s);
+      if (s < bd) bd = s, best = i;
+    }
+    tries[0] = best < segs ? best : segs - 1;
+    tries[1] = best > 0 ? best - 1 : (closed ? segs - 1 : 0);
+    for (q = 0; q < 2 && verdict != 1; ++q)
+      if (seg_dist(p, S, N, n, tries[q], cont) < thr - guard) verdict = 1;
+    for (i = 0; i < segs && verdict != 1; ++i) {
+      double d;
+      if (vd[i] - len[i] > thr + 2.0 * guard) continue;
+      d = seg_dist(p, S, N, n, i, cont);
+      if (d < thr - guard) verdict = 1;
+      else if (!(d > thr + guard)) verdict = -1;
+    }
+    out[j] = (signed char)verdict;
+  }
+  free(len);
+  return 1;
+}
+"""
+
+#: the band around the threshold where the compiled verdict defers to numpy [rad]: far wider than
+#: the rounding differences of the two evaluations (a few 1e-16 of |ap| <= 2 pi sqrt(n))
+_GUARD = 1e-9
+
+
+def near_polyline_native(points: np.ndarray, samples: np.ndarray, closed: bool, continuous: np.ndarray, thr: float) -> np.ndarray | None:
+    """(k,) int8 verdicts (1: within ``thr`` of the polyline, 0: not, -1: within :data:`_GUARD`
+    of ``thr``, undecided) of points (k, n) against the sampled curve (N, n), or None without
+    compiled code (see :func:`ftplan.solver.manifolds.near_polyline`)."""
+    from .compiled import library
+
+    n = points.shape[1]
+    lib = library("near_polyline", _NEAR_SOURCE % {}) if n <= 16 and len(samples) else None
+    if lib is None:
+        return None
+    fn = _NEAR_FNS.get(id(lib))
+    if fn is None or fn[0] is not lib:
+        f = lib.ftplan_near_polyline
+        vp, ll, d = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double
+        f.argtypes = [vp, ll, vp, ll, ll, ctypes.c_int, vp, d, d, vp]
+        f.restype = ctypes.c_int
+        fn = _NEAR_FNS[id(lib)] = (lib, f)
+    P = np.ascontiguousarray(points, dtype=np.float64)
+    S = np.ascontiguousarray(samples, dtype=np.float64)
+    cont = np.ascontiguousarray(continuous, dtype=np.int64)
+    out = np.empty(len(P), dtype=np.int8)
+    ok = fn[1](P.ctypes.data, len(P), S.ctypes.data, len(S), n, int(closed), cont.ctypes.data, float(thr), _GUARD, out.ctypes.data)
+    return out if ok else None
+
+
+_NEAR_FNS: dict[int, tuple[ctypes.CDLL, Callable[..., int]]] = {}
