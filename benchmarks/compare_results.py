@@ -9,6 +9,13 @@ response JSON without ``timings_ms`` (statuses, reasons, paths, surfaces, statis
 Run: ``.venv/bin/python benchmarks/compare_results.py --write benchmarks/reference/heldout.jsonl``
 on the old code, ``... --check benchmarks/reference/heldout.jsonl`` on the new (exit 1 on any
 difference).  ``FTPLAN_NO_CODEGEN=1`` checks the pure path.
+
+The bits of a response depend on the CPU (numpy picks its SIMD kernels by the instruction set) and
+on the versions of numpy, SciPy and CasADi, so write the reference with the old code on the machine
+where you check.  ``benchmarks/reference/heldout.jsonl`` was written at commit 66d23e2 on an AMD
+EPYC (2 cores, AVX2, no AVX-512; numpy 2.4.6, SciPy 1.17.1, CasADi 3.8.2).  The reference of the
+earlier sessions, written on an Intel Xeon, differed from it in 3 of the 222 responses (two planar
+surface plans and the Panda stick-model plan), with the same statuses.
 """
 
 from __future__ import annotations
