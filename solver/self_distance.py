@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .collision_kernel import self_min
 from .shapes import segment_segment_distance
 
 __all__ = ["min_pair_clearance"]
@@ -62,6 +63,9 @@ def _block(s: np.ndarray, i: np.ndarray, j: np.ndarray, rr: np.ndarray) -> np.nd
     scale = float(np.max(np.abs(s), initial=0.0)) + float(np.max(rr))
     if not np.isfinite(scale) or scale > _MAX_SCALE:
         return _all_pairs(s, i, j, rr)
+    got = self_min(s, i, j, rr, _TOL * scale)  # the compiled loop of the same operations
+    if got is not None:
+        return got
     a, b = s[:, :, 0], s[:, :, 1]
     mid = 0.5 * (a + b)  # (k, E, d)
     ab = b - a

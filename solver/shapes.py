@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .collision_kernel import scene_lower_bound, signed_permutation
 from .errors import InvalidInputError
 
 __all__ = [
@@ -604,6 +605,11 @@ class Scene:
         out = np.full(K, np.inf)
         if K == 0 or L == 0 or P == 0:
             return out
+        tables = self._native_tables()
+        if tables is not None:  # the compiled loop of the same operations (collision_kernel)
+            got = scene_lower_bound(a, b, rho, tables, allow[:, tables["order"]], rounds)
+            if got is not None:
+                return got
         kc = int(max(1, min(K, _CHUNK_ELEMS // (L * P))))
         pc = int(max(1, _CHUNK_ELEMS // (kc * L * d)))
         rows_per_block = max(1, _CHUNK_ELEMS // (SEGMENT_SAMPLES * d))
@@ -632,6 +638,35 @@ class Scene:
                     np.minimum.at(best, ki[r], val)
             out[k0 : k0 + kc] = best
         return out
+
+    def _native_tables(self) -> dict[str, np.ndarray] | None:
+        """The shapes as the arrays of :func:`~ftplan.solver.collision_kernel.scene_lower_bound`, in
+        group order (``order``: their scene indices), or None when the compiled loop does not apply:
+        a 2-D scene, or a box or cylinder whose rotation is not a signed permutation (its local
+        coordinates come from numpy's matmul, whose order of operations is BLAS's)."""
+        if "_tables" not in self.__dict__:
+            self._tables = self._build_tables()
+        return self._tables
+
+    def _build_tables(self) -> dict[str, np.ndarray] | None:
+        if self.dim != 3 or not self.shapes:
+            return None
+        rows: list[tuple] = []
+        for g in self._groups:
+            for m, idx in enumerate(g.index):
+                if isinstance(g, _RoundGroup):
+                    rows.append((0, idx, g.center[m], g.inner[m], g.bound[m], np.zeros(3), np.zeros(3), g.p0[m], g.p1[m],
+                                 [g.radius[m], 0.0, 0.0], np.zeros(3, dtype=np.int64)))
+                    continue
+                perm = signed_permutation(g.rotation[m])
+                if perm is None:
+                    return None
+                size = g.half[m] if g.kind == "box" else [g.radius[m], g.half_length[m], 0.0]
+                rows.append((1 if g.kind == "box" else 2, idx, g.center[m], g.inner[m], g.bound[m], g.lo[m], g.hi[m],
+                             np.zeros(3), np.zeros(3), size, perm))
+        cols = ("kind", "order", "center", "inner", "bound", "lo", "hi", "p0", "p1", "size", "perm")
+        types = (np.int32, np.int64) + (np.float64,) * 8 + (np.int64,)
+        return {c: np.ascontiguousarray(np.array([r[n] for r in rows], dtype=t)) for n, (c, t) in enumerate(zip(cols, types))}
 
     @staticmethod
     def _aabb_keep(g: _ConvexGroup, A: np.ndarray, B: np.ndarray, rho: np.ndarray, upper: np.ndarray, rounds: int) -> np.ndarray:

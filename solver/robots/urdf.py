@@ -43,6 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..collision_kernel import element_segments
 from ..errors import InvalidRobotError
 from ..units import MAX_JOINTS, MAX_LENGTH
 from . import collision_fit as cf
@@ -179,8 +180,15 @@ class URDFRobot(Robot):
         return CollisionModel(self.element_link, self.element_radius, self.element_pairs)
 
     def collision_segments(self, thetas: np.ndarray) -> np.ndarray:
-        """(K, n) -> (K, E, 2, 3) world coordinates of each element's core segment ends."""
-        T = self.body_frames(thetas)[:, self.element_body]  # (K, E, 4, 4)
+        """(K, n) -> (K, E, 2, 3) world coordinates of each element's core segment ends: body frame
+        ``[R o]`` and body-frame end p give ``((R_i0 p_0 + R_i2 p_2) + R_i1 p_1) + o_i`` (the order of
+        the einsum below; the compiled loop of :func:`~ftplan.solver.collision_kernel.element_segments`
+        performs the same operations)."""
+        frames = self.body_frames(thetas)  # (K, n + 1, 4, 4)
+        got = element_segments(frames, self.element_body, self.element_ends)
+        if got is not None:
+            return got
+        T = frames[:, self.element_body]  # (K, E, 4, 4)
         return np.einsum("keij,epj->kepi", T[:, :, :3, :3], self.element_ends) + T[:, :, None, :3, 3]
 
     def _polyline_local(self) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,356 @@
+"""Compiled C loops of the collision model's clearance (:func:`ftplan.solver.compiled.library`),
+each performing the IEEE operations of its numpy path in the same order, so both return the same
+bits (tests/test_collision_kernel.py compares them).  Every function returns None when no compiled
+code is available; its caller then runs the numpy path.  All lengths are in the caller's unit.
+
+Notation: ``dot(u, v) = (u0 v0 + u2 v2) + u1 v1`` (:func:`ftplan.solver.shapes._dot`, the order of
+numpy's einsum on a contiguous axis), ``sum3(y) = (y0 + y1) + y2`` (numpy's ``sum`` over a length-3
+axis), ``norm(u) = sqrt(dot(u, u))``, ``clip(x) = min(max(x, 0), 1)``.
+
+* :func:`element_segments` -- the world coordinates of the elements' core ends, body frame
+  ``T = [R o]`` and body-frame end p: ``x_i = ((R_i0 p_0 + R_i2 p_2) + R_i1 p_1) + o_i``
+  (``URDFRobot.collision_segments``).
+* :func:`self_min` -- per configuration the smallest ``dist(segment_i, segment_j) - r_i - r_j``
+  over the checked pairs, pruned as ``self_distance._block`` prunes (midpoint bounds ``l_ij``
+  with ``sum3``; the pair of smallest ``l`` exactly, then every pair with ``l <= best + tol``):
+  the minimum of the same exact values.
+* :func:`scene_lower_bound` -- ``Scene.distance_lower_bound`` for 3-D scenes whose boxes and
+  cylinders have signed-permutation rotations (every entry 0 or +-1): then the local coordinates
+  ``q = (x - c) R`` are ``q_j = +-(x - c)_{pi(j)}`` exactly whatever the order of the products'
+  sum (numpy's matmul calls BLAS, whose order is not ours to fix; adding the +-0 products changes
+  nothing and only ``|q_j|`` and ``hypot`` of them are used).  The same centre distances, upper
+  bound, cheap rejection, axis-aligned-box pruning, sampled lower bounds (``_convex_segment_lb``:
+  N = 9 samples per round at ``lo + w i / 8``, first minimiser, bracket
+  ``clip(best - h, 0, max(1 - 2h, 0))``, Lipschitz cones ``0.5 ((g_i + g_{i+1}) - |ab| h)``) and
+  exact capsule distances as the numpy path, in the same order of operations.
+
+Segment-segment distance (``shapes.segment_segment_distance``): with ``d1 = p1 - p0``,
+``d2 = q1 - q0``, ``r = p0 - q0`` and ``a, b, c, e, f`` their dots, ``det = a e - b b``; when
+``det > (1e-14 a) e`` the interior candidate ``|(r + s d1) - t d2|``, ``s = clip((b f - c e) / det)``,
+``t = clip((a f - b c) / det)``; then the four edge candidates (point-segment distances), the
+minimum of all.  Compiled with ``-O2 -ffp-contract=off -fno-fast-math`` (no fused multiply-adds).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Any
+
+import numpy as np
+
+from .compiled import library
+
+__all__ = ["element_segments", "self_min", "scene_lower_bound", "signed_permutation"]
+
+_SOURCE = r"""
+#include <math.h>
+#define DOT(u, v) (((u)[0] * (v)[0] + (u)[2] * (v)[2]) + (u)[1] * (v)[1])
+
+static double clip01(double x) {
+  x = x > 0.0 ? x : 0.0;
+  return x < 1.0 ? x : 1.0;
+}
+static double fmin_(double a, double b) { return b < a ? b : a; }
+static double fmax0(double x) { return x > 0.0 ? x : 0.0; }
+
+/* shapes.segment_segment_distance, one pair */
+static double segseg(const double* p0, const double* p1, const double* q0, const double* q1) {
+  double d1[3], d2[3], r[3], v[3], x[3];
+  double a, b, c, e, f, det, best = INFINITY, u;
+  int i;
+  for (i = 0; i < 3; ++i) {
+    d1[i] = p1[i] - p0[i];
+    d2[i] = q1[i] - q0[i];
+    r[i] = p0[i] - q0[i];
+  }
+  a = DOT(d1, d1); b = DOT(d1, d2); c = DOT(d1, r); e = DOT(d2, d2); f = DOT(d2, r);
+  det = a * e - b * b;
+  if (det > 1e-14 * a * e) {
+    double s = clip01((b * f - c * e) / det), t = clip01((a * f - b * c) / det);
+    for (i = 0; i < 3; ++i) v[i] = (r[i] + s * d1[i]) - t * d2[i];
+    best = sqrt(DOT(v, v));
+  }
+  u = e > 0.0 ? clip01(f / e) : 0.0;
+  for (i = 0; i < 3; ++i) v[i] = r[i] - u * d2[i];
+  best = fmin_(best, sqrt(DOT(v, v)));
+  for (i = 0; i < 3; ++i) x[i] = p1[i] - q0[i];
+  u = e > 0.0 ? clip01(DOT(x, d2) / e) : 0.0;
+  for (i = 0; i < 3; ++i) v[i] = x[i] - u * d2[i];
+  best = fmin_(best, sqrt(DOT(v, v)));
+  u = a > 0.0 ? clip01(-c / a) : 0.0;
+  for (i = 0; i < 3; ++i) v[i] = r[i] + u * d1[i];
+  best = fmin_(best, sqrt(DOT(v, v)));
+  for (i = 0; i < 3; ++i) x[i] = q1[i] - p0[i];
+  u = a > 0.0 ? clip01(DOT(x, d1) / a) : 0.0;
+  for (i = 0; i < 3; ++i) v[i] = x[i] - u * d1[i];
+  best = fmin_(best, sqrt(DOT(v, v)));
+  return best;
+}
+
+/* URDFRobot.collision_segments: T (K, B, 4, 4), body (E,), ends (E, 2, 3) -> out (K, E, 2, 3) */
+void ftplan_element_segments(const double* T, long long K, long long B, const long long* body, const double* ends,
+                             long long E, double* out) {
+  long long k, e;
+  int p, i;
+  for (k = 0; k < K; ++k)
+    for (e = 0; e < E; ++e) {
+      const double* M = T + (k * B + body[e]) * 16;
+      for (p = 0; p < 2; ++p) {
+        const double* P = ends + (e * 2 + p) * 3;
+        double* o = out + ((k * E + e) * 2 + p) * 3;
+        for (i = 0; i < 3; ++i) o[i] = ((M[4 * i] * P[0] + M[4 * i + 2] * P[2]) + M[4 * i + 1] * P[1]) + M[4 * i + 3];
+      }
+    }
+}
+
+/* self_distance._block: seg (K, E, 2, 3), pairs pi, pj (P,), rr (P,), tol; work: mid (E, 3), half (E,), low (P,) */
+void ftplan_self_min(const double* seg, long long K, long long E, const long long* pi, const long long* pj,
+                     const double* rr, long long P, double tol, double* mid, double* half, double* low, double* out) {
+  long long k, e, p, q;
+  int i;
+  for (k = 0; k < K; ++k) {
+    const double* S = seg + k * E * 6;
+    double best, thr;
+    for (e = 0; e < E; ++e) {
+      const double* A = S + e * 6;
+      double ab[3], s;
+      for (i = 0; i < 3; ++i) {
+        mid[e * 3 + i] = 0.5 * (A[i] + A[3 + i]);
+        ab[i] = A[3 + i] - A[i];
+      }
+      s = (ab[0] * ab[0] + ab[1] * ab[1]) + ab[2] * ab[2];
+      half[e] = 0.5 * sqrt(s);
+    }
+    q = 0;
+    for (p = 0; p < P; ++p) {
+      const double* mi = mid + pi[p] * 3;
+      const double* mj = mid + pj[p] * 3;
+      double dm0 = mi[0] - mj[0], dm1 = mi[1] - mj[1], dm2 = mi[2] - mj[2];
+      low[p] = ((sqrt((dm0 * dm0 + dm1 * dm1) + dm2 * dm2) - half[pi[p]]) - half[pj[p]]) - rr[p];
+      if (low[p] < low[q]) q = p;
+    }
+    best = segseg(S + pi[q] * 6, S + pi[q] * 6 + 3, S + pj[q] * 6, S + pj[q] * 6 + 3) - rr[q];
+    thr = best + tol;
+    for (p = 0; p < P; ++p) {
+      if (p == q || !(low[p] <= thr)) continue;
+      best = fmin_(best, segseg(S + pi[p] * 6, S + pi[p] * 6 + 3, S + pj[p] * 6, S + pj[p] * 6 + 3) - rr[p]);
+    }
+    out[k] = best;
+  }
+}
+
+/* shapes._point_segment: point x to segment [a, b] */
+static double point_segment(const double* x, const double* a, const double* b) {
+  double ab[3], w[3], diff[3], ab2, t = 0.0;
+  int i;
+  for (i = 0; i < 3; ++i) {
+    ab[i] = b[i] - a[i];
+    w[i] = x[i] - a[i];
+  }
+  ab2 = DOT(ab, ab);
+  if (ab2 > 0.0) t = clip01(DOT(w, ab) / ab2);
+  for (i = 0; i < 3; ++i) diff[i] = w[i] - t * ab[i];
+  return sqrt(DOT(diff, diff));
+}
+
+/* exact distance of x to a box (kind 1) or cylinder (kind 2) with signed-permutation rotation */
+static double convex_point(int kind, const double* x, const double* c, const long long* perm, const double* size) {
+  double v[3], q[3];
+  int i;
+  for (i = 0; i < 3; ++i) v[i] = x[i] - c[i];
+  for (i = 0; i < 3; ++i) q[i] = fabs(v[perm[i]]);
+  if (kind == 1) {
+    double e[3];
+    for (i = 0; i < 3; ++i) e[i] = fmax0(q[i] - size[i]);
+    return sqrt(DOT(e, e));
+  }
+  return hypot(fmax0(hypot(q[0], q[1]) - size[0]), fmax0(q[2] - size[1]));
+}
+
+/* shapes._convex_segment_lb, one segment [a, b] and one shape */
+static double convex_lb(int kind, const double* a, const double* b, const double* c, const long long* perm,
+                        const double* size, int rounds) {
+  double ab[3], x[3], g[9], lo = 0.0, w = 1.0, h, lip, m;
+  int r, i, j, arg;
+  for (i = 0; i < 3; ++i) ab[i] = b[i] - a[i];
+  lip = sqrt(DOT(ab, ab));
+  for (r = 0; r < rounds; ++r) {
+    double gbest = 0.0, best, top;
+    h = w / 8.0;
+    arg = 0;
+    for (j = 0; j < 9; ++j) {
+      double t = lo + w * (0.125 * j), gj;
+      for (i = 0; i < 3; ++i) x[i] = a[i] + t * ab[i];
+      gj = convex_point(kind, x, c, perm, size);
+      if (j == 0 || gj < gbest) {
+        gbest = gj;
+        arg = j;
+      }
+    }
+    best = lo + h * (double)arg;
+    top = 1.0 - 2.0 * h;
+    top = top > 0.0 ? top : 0.0;
+    lo = best - h;
+    lo = lo > 0.0 ? lo : 0.0;
+    lo = lo < top ? lo : top;
+    w = 2.0 * h;
+  }
+  for (j = 0; j < 9; ++j) {
+    double t = lo + w * (0.125 * j);
+    for (i = 0; i < 3; ++i) x[i] = a[i] + t * ab[i];
+    g[j] = convex_point(kind, x, c, perm, size);
+  }
+  h = w / 8.0;
+  m = INFINITY;
+  for (j = 0; j < 8; ++j) m = fmin_(m, 0.5 * ((g[j] + g[j + 1]) - lip * h));
+  return fmax0(m);
+}
+
+/* Scene.distance_lower_bound for K configurations of L elements (a, b (K, L, 3), rho (L,)) among P
+   shapes in group order: kind 0 capsule (p0, p1, size[0] = radius), 1 box (size = half extents),
+   2 cylinder (size = radius, half length); center, inner, bound (P,) as the groups'; lo, hi (P, 3)
+   axis-aligned boxes; perm (P, 3); allow (L, P) 1 = pair left out; work dc (L, P). */
+void ftplan_scene_lb(const double* a, const double* b, long long K, long long L, const double* rho, long long P,
+                     const int* kind, const double* center, const double* inner, const double* bound, const double* lo,
+                     const double* hi, const double* p0, const double* p1, const double* size, const long long* perm,
+                     const unsigned char* allow, int rounds, double tol_div, double* dc, double* out) {
+  long long k, l, p;
+  int i;
+  for (k = 0; k < K; ++k) {
+    double upper = INFINITY, best = INFINITY;
+    for (l = 0; l < L; ++l) {
+      const double* A = a + (k * L + l) * 3;
+      const double* B = b + (k * L + l) * 3;
+      for (p = 0; p < P; ++p) {
+        double d = point_segment(center + p * 3, A, B), up;
+        dc[l * P + p] = d;
+        up = allow[l * P + p] ? INFINITY : fmax0(d - inner[p]) - rho[l];
+        upper = fmin_(upper, up);
+      }
+    }
+    for (l = 0; l < L; ++l) {
+      const double* A = a + (k * L + l) * 3;
+      const double* B = b + (k * L + l) * 3;
+      double ba[3], tol = -1.0, slack = 0.0, slo[3], shi[3];
+      for (p = 0; p < P; ++p) {
+        double cheap, lb;
+        if (allow[l * P + p]) continue;
+        cheap = fmax0(dc[l * P + p] - bound[p]);
+        if (!(cheap - rho[l] <= upper)) continue;
+        if (kind[p] != 0) {
+          double gap[3], glb;
+          if (tol < 0.0) {
+            for (i = 0; i < 3; ++i) {
+              ba[i] = B[i] - A[i];
+              slo[i] = A[i] < B[i] ? A[i] : B[i];
+              shi[i] = A[i] > B[i] ? A[i] : B[i];
+            }
+            tol = sqrt(DOT(ba, ba)) / tol_div;
+            slack = 2.0 * tol + 1e-9 * (1.0 + fabs(upper));
+          }
+          for (i = 0; i < 3; ++i) {
+            double g1 = lo[p * 3 + i] - shi[i], g2 = slo[i] - hi[p * 3 + i];
+            gap[i] = fmax0(g1 > g2 ? g1 : g2);
+          }
+          glb = sqrt(DOT(gap, gap));
+          if (!((glb - rho[l]) - slack <= upper)) continue;
+          lb = convex_lb(kind[p], A, B, center + p * 3, perm + p * 3, size + p * 3, rounds);
+        } else {
+          lb = fmax0(segseg(A, B, p0 + p * 3, p1 + p * 3) - size[p * 3]);
+        }
+        best = fmin_(best, (lb > cheap ? lb : cheap) - rho[l]);
+      }
+    }
+    out[k] = best;
+  }
+}
+"""
+
+_FNS: dict[int, tuple[ctypes.CDLL, dict[str, Any]]] = {}
+
+
+def _functions() -> dict[str, Any] | None:
+    lib = library("collision_kernel", _SOURCE)
+    if lib is None:
+        return None
+    got = _FNS.get(id(lib))
+    if got is None or got[0] is not lib:
+        vp, ll, ci, cd = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_double
+        fns = {
+            "segments": (lib.ftplan_element_segments, [vp, ll, ll, vp, vp, ll, vp]),
+            "self": (lib.ftplan_self_min, [vp, ll, ll, vp, vp, vp, ll, cd, vp, vp, vp, vp]),
+            "scene": (lib.ftplan_scene_lb, [vp, vp, ll, ll, vp, ll, *[vp] * 11, ci, cd, vp, vp]),
+        }
+        for fn, args in fns.values():
+            fn.argtypes = args
+            fn.restype = None
+        got = _FNS[id(lib)] = (lib, {k: v[0] for k, v in fns.items()})
+    return got[1]
+
+
+def _c(x: np.ndarray, dtype: Any = np.float64) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=dtype)
+
+
+def element_segments(frames: np.ndarray, body: np.ndarray, ends: np.ndarray) -> np.ndarray | None:
+    """(K, B, 4, 4) body frames, (E,) element bodies, (E, 2, 3) body-frame core ends -> (K, E, 2, 3)
+    world coordinates ``((R_i0 p_0 + R_i2 p_2) + R_i1 p_1) + o_i`` [length]; None without compiled code."""
+    fns = _functions()
+    if fns is None:
+        return None
+    T, bd, P = _c(frames), _c(body, np.int64), _c(ends)
+    K, B, E = T.shape[0], T.shape[1], P.shape[0]
+    out = np.empty((K, E, 2, 3))
+    fns["segments"](T.ctypes.data, K, B, bd.ctypes.data, P.ctypes.data, E, out.ctypes.data)
+    return out
+
+
+def self_min(seg: np.ndarray, i: np.ndarray, j: np.ndarray, rr: np.ndarray, tol: float) -> np.ndarray | None:
+    """(K, E, 2, 3) core segments, pairs (i, j) (P >= 1,), ``rr = r_i + r_j`` (P,), pruning allowance
+    ``tol`` [length] -> (K,) smallest pair clearance, as ``self_distance._block``; None without
+    compiled code or for other than 3 coordinates."""
+    fns = _functions()
+    if fns is None or seg.shape[-1] != 3 or not len(i):
+        return None
+    S, pi, pj, r = _c(seg), _c(i, np.int64), _c(j, np.int64), _c(rr)
+    K, E = S.shape[0], S.shape[1]
+    mid, half, low, out = np.empty(E * 3), np.empty(E), np.empty(len(pi)), np.empty(K)
+    fns["self"](S.ctypes.data, K, E, pi.ctypes.data, pj.ctypes.data, r.ctypes.data, len(pi), float(tol),
+                mid.ctypes.data, half.ctypes.data, low.ctypes.data, out.ctypes.data)
+    return out
+
+
+def signed_permutation(rot: np.ndarray) -> np.ndarray | None:
+    """(3,) ``pi`` with ``|rot[pi[j], j]| = 1`` and every other entry of column j zero, when the
+    rotation (3, 3) is a signed permutation (then ``((x - c) @ rot)_j = +-(x - c)_{pi(j)}`` exactly);
+    else None."""
+    rot = np.asarray(rot, dtype=np.float64)
+    if rot.shape != (3, 3) or not np.all((rot == 0.0) | (np.abs(rot) == 1.0)):
+        return None
+    nz = np.abs(rot) == 1.0
+    if not (np.all(nz.sum(axis=0) == 1) and np.all(nz.sum(axis=1) == 1)):
+        return None
+    return np.argmax(nz, axis=0).astype(np.int64)
+
+
+def scene_lower_bound(a: np.ndarray, b: np.ndarray, rho: np.ndarray, tables: dict[str, np.ndarray], allow: np.ndarray,
+                      rounds: int) -> np.ndarray | None:
+    """(K,) ``Scene.distance_lower_bound`` of segments a, b (K, L, 3) with radii rho (L,) among the
+    shapes of ``tables`` (group order; keys kind, center, inner, bound, lo, hi, p0, p1, size, perm:
+    module docstring) with ``allow`` (L, P) pairs left out; None without compiled code."""
+    fns = _functions()
+    if fns is None:
+        return None
+    A, B, r = _c(a), _c(b), _c(rho)
+    K, L = A.shape[0], A.shape[1]
+    t = tables
+    P = int(t["kind"].shape[0])
+    al = _c(allow, np.uint8)
+    dc, out = np.empty(L * P), np.empty(K)
+    fns["scene"](
+        A.ctypes.data, B.ctypes.data, K, L, r.ctypes.data, P, t["kind"].ctypes.data, t["center"].ctypes.data,
+        t["inner"].ctypes.data, t["bound"].ctypes.data, t["lo"].ctypes.data, t["hi"].ctypes.data, t["p0"].ctypes.data,
+        t["p1"].ctypes.data, t["size"].ctypes.data, t["perm"].ctypes.data, al.ctypes.data, int(rounds),
+        16.0 * 4.0**rounds, dc.ctypes.data, out.ctypes.data,
+    )
+    return out
