@@ -132,8 +132,13 @@ void ftplan_self_min(const double* seg, long long K, long long E, const long lon
     best = segseg(S + pi[q] * 6, S + pi[q] * 6 + 3, S + pj[q] * 6, S + pj[q] * 6 + 3) - rr[q];
     thr = best + tol;
     for (p = 0; p < P; ++p) {
+      double v;
       if (p == q || !(low[p] <= thr)) continue;
-      best = fmin_(best, segseg(S + pi[p] * 6, S + pi[p] * 6 + 3, S + pj[p] * 6, S + pj[p] * 6 + 3) - rr[p]);
+      v = segseg(S + pi[p] * 6, S + pi[p] * 6 + 3, S + pj[p] * 6, S + pj[p] * 6 + 3) - rr[p];
+      if (v < best) {
+        best = v;
+        thr = best + tol;
+      }
     }
     out[k] = best;
   }
@@ -206,6 +211,18 @@ static double convex_lb(int kind, const double* a, const double* b, const double
   return fmax0(m);
 }
 
+/* one candidate's value max(lb, cheap) - rho (the numpy path's val) */
+static double pair_value(const double* A, const double* B, double rho, double cheap, long long p, const int* kind,
+                         const double* center, const double* p0, const double* p1, const double* size,
+                         const long long* perm, int rounds) {
+  double lb;
+  if (kind[p] != 0)
+    lb = convex_lb(kind[p], A, B, center + p * 3, perm + p * 3, size + p * 3, rounds);
+  else
+    lb = fmax0(segseg(A, B, p0 + p * 3, p1 + p * 3) - size[p * 3]);
+  return (lb > cheap ? lb : cheap) - rho;
+}
+
 /* Scene.distance_lower_bound for K configurations of L elements (a, b (K, L, 3), rho (L,)) among P
    shapes in group order: kind 0 capsule (p0, p1, size[0] = radius), 1 box (size = half extents),
    2 cylinder (size = radius, half length); center, inner, bound (P,) as the groups'; lo, hi (P, 3)
@@ -213,8 +230,9 @@ static double convex_lb(int kind, const double* a, const double* b, const double
 void ftplan_scene_lb(const double* a, const double* b, long long K, long long L, const double* rho, long long P,
                      const int* kind, const double* center, const double* inner, const double* bound, const double* lo,
                      const double* hi, const double* p0, const double* p1, const double* size, const long long* perm,
-                     const unsigned char* allow, int rounds, double tol_div, double* dc, double* out) {
-  long long k, l, p;
+                     const unsigned char* allow, int rounds, double tol_div, double* dc, long long* cl, long long* cp,
+                     double* ck, double* cc, double* out) {
+  long long k, l, p, n;
   int i;
   for (k = 0; k < K; ++k) {
     double upper = INFINITY, best = INFINITY;
@@ -228,15 +246,19 @@ void ftplan_scene_lb(const double* a, const double* b, long long K, long long L,
         upper = fmin_(upper, up);
       }
     }
+    /* the candidates of the numpy path (cheap rejection, axis-aligned boxes), each with a lower
+       bound key of its value: cheap - rho, and for boxes / cylinders also (gap - rho) - slack */
+    n = 0;
     for (l = 0; l < L; ++l) {
       const double* A = a + (k * L + l) * 3;
       const double* B = b + (k * L + l) * 3;
       double ba[3], tol = -1.0, slack = 0.0, slo[3], shi[3];
       for (p = 0; p < P; ++p) {
-        double cheap, lb;
+        double cheap, key;
         if (allow[l * P + p]) continue;
         cheap = fmax0(dc[l * P + p] - bound[p]);
         if (!(cheap - rho[l] <= upper)) continue;
+        key = cheap - rho[l];
         if (kind[p] != 0) {
           double gap[3], glb;
           if (tol < 0.0) {
@@ -254,11 +276,28 @@ void ftplan_scene_lb(const double* a, const double* b, long long K, long long L,
           }
           glb = sqrt(DOT(gap, gap));
           if (!((glb - rho[l]) - slack <= upper)) continue;
-          lb = convex_lb(kind[p], A, B, center + p * 3, perm + p * 3, size + p * 3, rounds);
-        } else {
-          lb = fmax0(segseg(A, B, p0 + p * 3, p1 + p * 3) - size[p * 3]);
+          key = key > (glb - rho[l]) - slack ? key : (glb - rho[l]) - slack;
         }
-        best = fmin_(best, (lb > cheap ? lb : cheap) - rho[l]);
+        cl[n] = l;
+        cp[n] = p;
+        ck[n] = key;
+        cc[n] = cheap;
+        ++n;
+      }
+    }
+    /* the value max(lb, cheap) - rho of every candidate whose key is <= the smallest value found so
+       far, the candidate of smallest key first: a skipped candidate's value exceeds a value found
+       (key <= value, see pair_value), so the minimum is the numpy path's */
+    if (n) {
+      long long first = 0, c;
+      for (c = 1; c < n; ++c)
+        if (ck[c] < ck[first]) first = c;
+      best = pair_value(a + (k * L + cl[first]) * 3, b + (k * L + cl[first]) * 3, rho[cl[first]], cc[first], cp[first],
+                        kind, center, p0, p1, size, perm, rounds);
+      for (c = 0; c < n; ++c) {
+        if (c == first || !(ck[c] <= best)) continue;
+        best = fmin_(best, pair_value(a + (k * L + cl[c]) * 3, b + (k * L + cl[c]) * 3, rho[cl[c]], cc[c], cp[c],
+                                      kind, center, p0, p1, size, perm, rounds));
       }
     }
     out[k] = best;
@@ -279,7 +318,7 @@ def _functions() -> dict[str, Any] | None:
         fns = {
             "segments": (lib.ftplan_element_segments, [vp, ll, ll, vp, vp, ll, vp]),
             "self": (lib.ftplan_self_min, [vp, ll, ll, vp, vp, vp, ll, cd, vp, vp, vp, vp]),
-            "scene": (lib.ftplan_scene_lb, [vp, vp, ll, ll, vp, ll, *[vp] * 11, ci, cd, vp, vp]),
+            "scene": (lib.ftplan_scene_lb, [vp, vp, ll, ll, vp, ll, *[vp] * 11, ci, cd, *[vp] * 6]),
         }
         for fn, args in fns.values():
             fn.argtypes = args
@@ -346,11 +385,11 @@ def scene_lower_bound(a: np.ndarray, b: np.ndarray, rho: np.ndarray, tables: dic
     t = tables
     P = int(t["kind"].shape[0])
     al = _c(allow, np.uint8)
-    dc, out = np.empty(L * P), np.empty(K)
+    dc, cl, cp, ck, cc, out = np.empty(L * P), np.empty(L * P, np.int64), np.empty(L * P, np.int64), np.empty(L * P), np.empty(L * P), np.empty(K)
     fns["scene"](
         A.ctypes.data, B.ctypes.data, K, L, r.ctypes.data, P, t["kind"].ctypes.data, t["center"].ctypes.data,
         t["inner"].ctypes.data, t["bound"].ctypes.data, t["lo"].ctypes.data, t["hi"].ctypes.data, t["p0"].ctypes.data,
         t["p1"].ctypes.data, t["size"].ctypes.data, t["perm"].ctypes.data, al.ctypes.data, int(rounds),
-        16.0 * 4.0**rounds, dc.ctypes.data, out.ctypes.data,
+        16.0 * 4.0**rounds, dc.ctypes.data, cl.ctypes.data, cp.ctypes.data, ck.ctypes.data, cc.ctypes.data, out.ctypes.data,
     )
     return out
