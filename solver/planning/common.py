@@ -27,6 +27,8 @@ from ..shapes import Circle, Scene, Sphere
 #: below the true distance (``shapes.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
 #: bound keeps every proof sound and costs about 40 % less than the default four rounds
 SCENE_ROUNDS = 2
+#: most clearances an :class:`Environment` remembers (about 150 bytes each)
+MEMO_ENTRIES = 100_000
 
 
 def points_fn(robot: Robot) -> Callable[[np.ndarray], np.ndarray]:
@@ -86,6 +88,7 @@ class Environment:
             skip = np.array([[tuple(sorted((lk, nm))) in allowed for nm in obstacles.names] for lk in model.link], dtype=bool)
             self.skip = skip.reshape(len(model.link), len(obstacles)) if skip.any() else None
         self._polyline = type(robot).collision_segments is Robot.collision_segments
+        self._memo: dict[bytes, float] = {}
 
     def __len__(self) -> int:
         """Obstacles plus checked self-collision pairs (0: every configuration is free)."""
@@ -123,6 +126,42 @@ class Environment:
         obs = self.obstacles
         if self._polyline and isinstance(obs, Obstacles) and not len(self.pairs):
             return clearance(joint_points(self.robot, thetas), obs, self.radius)  # the fast path: polyline among discs
+        return self._remembered(thetas)
+
+    def _remembered(self, thetas: np.ndarray) -> np.ndarray:
+        """:meth:`_computed` of each distinct configuration (by its float64 bytes) once per
+        environment: the planner's pieces share corners, so about half of a plan's configurations
+        repeat.  A configuration's clearance does not depend on the batch it is computed in (every
+        step is per configuration; the self-collision pruning's block tolerance cannot change its
+        minimum, :mod:`~ftplan.solver.self_distance`), so a remembered value is the bits a new
+        computation returns.  At most :data:`MEMO_ENTRIES` values are kept."""
+        th = np.ascontiguousarray(thetas, dtype=np.float64)
+        K, n = th.shape
+        keys = th.view(np.dtype((np.void, 8 * n))).reshape(K).tolist() if n else [b""] * K
+        slot: dict[bytes, int] = {}
+        pos = np.fromiter((slot.setdefault(k, len(slot)) for k in keys), dtype=np.intp, count=K)
+        distinct = list(slot)
+        vals = np.empty(len(distinct))
+        memo = self._memo
+        need = []
+        for s, k in enumerate(distinct):
+            v = memo.get(k)
+            if v is None:
+                need.append(s)
+            else:
+                vals[s] = v
+        if need:
+            first = np.empty(len(distinct), dtype=np.intp)
+            first[pos[::-1]] = np.arange(K - 1, -1, -1)  # each distinct row's first occurrence
+            got = self._computed(th[first[need]])
+            vals[need] = got
+            if len(memo) + len(need) <= MEMO_ENTRIES:
+                memo.update(zip([distinct[s] for s in need], got.tolist()))
+        return vals[pos]
+
+    def _computed(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K,) clearance of the collision model's segments (class docstring)."""
+        obs = self.obstacles
         seg = self.robot.collision_segments(thetas)  # (K, E, 2, d)
         a, b = seg[:, :, 0], seg[:, :, 1]
         if isinstance(obs, Obstacles):
