@@ -1,0 +1,184 @@
+"""The compiled loops of solver.collision_kernel give the numpy paths' bits, and the clearance memo
+of planning.common.Environment gives the bits of a new computation.
+
+Each compiled result is compared, as bytes, with the numpy path run with ``FTPLAN_NO_CODEGEN=1``
+(and with independent brute-force minima where the pruning is the claim), on random inputs with
+degenerate cases: point segments, parallel and crossing segments, touching and penetrating pairs,
+allowed (skipped) pairs, every kind of obstacle and every signed-permutation orientation kind.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import shutil
+
+import numpy as np
+import pytest
+from ftplan.solver import preset
+from ftplan.solver.collision_kernel import signed_permutation
+from ftplan.solver.planning.common import Environment
+from ftplan.solver.self_distance import min_pair_clearance
+from ftplan.solver.shapes import Box, Capsule, Cylinder, Scene, Sphere, quaternion_to_matrix, segment_segment_distance
+
+compiler = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the numpy path exists here")
+
+#: the quaternions [x, y, z, w] of signed-permutation rotations: identity, half turns, quarter turns, corner turns
+S = np.sqrt(0.5)
+PERM_QUATS = [[0, 0, 0, 1], [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0.5, 0.5, 0.5, 0.5], [-0.5, 0.5, -0.5, 0.5]]
+
+
+@pytest.fixture
+def both(tmp_path, monkeypatch):
+    """``both(f)`` -> (compiled result, numpy result) of the call ``f()``."""
+    monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path))
+
+    def run(f):
+        monkeypatch.delenv("FTPLAN_NO_CODEGEN", raising=False)
+        fast = f()
+        monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
+        pure = f()
+        monkeypatch.delenv("FTPLAN_NO_CODEGEN", raising=False)
+        return fast, pure
+
+    return run
+
+
+def same_bits(x: np.ndarray, y: np.ndarray) -> bool:
+    return x.shape == y.shape and x.dtype == y.dtype and x.tobytes() == y.tobytes()
+
+
+def panda_configurations(robot, K: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    th = rng.uniform(robot.lower, robot.upper, (K, robot.n))
+    th[: K // 3] = np.clip(th[: K // 3] * 0.2, robot.lower, robot.upper)  # folded poses: near and colliding pairs
+    return th
+
+
+# ----------------------------------------------------------------------------- element segments
+@compiler
+def test_element_segments_compiled_equals_numpy(both):
+    robot = preset("panda")
+    th = panda_configurations(robot, 2500, 1)
+    fast, pure = both(lambda: robot.collision_segments(th))
+    assert same_bits(fast, pure)
+    one, one_pure = both(lambda: robot.collision_segments(th[:1]))
+    assert same_bits(one, one_pure) and same_bits(one, fast[:1])
+
+
+# ----------------------------------------------------------------------------- self collision
+def brute_force(seg: np.ndarray, pairs: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    out = np.full(seg.shape[0], np.inf)
+    for i, j in pairs:
+        d = segment_segment_distance(seg[:, i, 0], seg[:, i, 1], seg[:, j, 0], seg[:, j, 1]) - (radius[i] + radius[j])
+        out = np.minimum(out, d)
+    return out
+
+
+@compiler
+def test_self_min_compiled_equals_numpy_and_brute_force(both):
+    robot = preset("panda")
+    seg = robot.collision_segments(panda_configurations(robot, 3000, 2))
+    pairs, radius = np.asarray(robot.element_pairs), np.asarray(robot.element_radius)
+    fast, pure = both(lambda: min_pair_clearance(seg, pairs, radius))
+    assert same_bits(fast, pure)
+    assert same_bits(fast, brute_force(seg, pairs, radius))
+    assert np.any(fast < 0) and np.any(fast > 0)
+
+
+@compiler
+def test_self_min_degenerate_segments(both):
+    # point segments, parallel, collinear, crossing and coincident segments; ties between pairs
+    rng = np.random.default_rng(4)
+    K, E = 400, 6
+    seg = rng.uniform(-1, 1, (K, E, 2, 3))
+    seg[:, 0, 1] = seg[:, 0, 0]  # a point
+    seg[:, 1, 1] = seg[:, 1, 0] + 0.5 * (seg[:, 2, 1] - seg[:, 2, 0])  # parallel to element 2
+    seg[:50, 3] = seg[:50, 4]  # coincident
+    seg[50:100, 5, 0] = seg[50:100, 1, 0]  # touching ends
+    seg[100:150] = np.round(seg[100:150], 1)  # grid points: exact ties
+    pairs = np.array(list(itertools.combinations(range(E), 2)))
+    radius = rng.uniform(0, 0.2, E)
+    fast, pure = both(lambda: min_pair_clearance(seg, pairs, radius))
+    assert same_bits(fast, pure)
+    assert same_bits(fast, brute_force(seg, pairs, radius))
+
+
+# ----------------------------------------------------------------------------- scenes
+def perm_scene(rng, count: int = 12) -> Scene:
+    shapes = []
+    for k in range(count):
+        c = rng.uniform(-0.8, 0.8, 3)
+        q = PERM_QUATS[k % len(PERM_QUATS)]
+        kind = k % 4
+        if kind == 0:
+            shapes.append(Box(c, rng.uniform(0.0, 0.3, 3), q))
+        elif kind == 1:
+            shapes.append(Cylinder(c, rng.uniform(0.0, 0.2), rng.uniform(0.0, 0.5), q))
+        elif kind == 2:
+            shapes.append(Sphere(c, rng.uniform(0.0, 0.2)))
+        else:
+            shapes.append(Capsule(c, rng.uniform(0.0, 0.1), rng.uniform(0.0, 0.4), q))
+    shapes.append(Box(np.array([0.55, 0.0, -0.05]), np.array([0.4, 0.6, 0.025])))  # the table
+    shapes.append(Box(np.array([0.1, 0.1, 0.1]), np.zeros(3)))  # a degenerate box
+    return Scene(shapes)
+
+
+def test_signed_permutation():
+    for q in PERM_QUATS:
+        R = quaternion_to_matrix(q)
+        pi = signed_permutation(R)
+        assert pi is not None
+        assert np.all(np.abs(R[pi, np.arange(3)]) == 1.0)
+    assert signed_permutation(quaternion_to_matrix([0, 0, S, S])) is None  # 1 - 2 S^2 is not exactly 0
+    assert signed_permutation(np.diag([1.0, 1.0, 0.0])) is None
+    assert signed_permutation(np.ones((3, 3))) is None
+
+
+@compiler
+@pytest.mark.parametrize("rounds", [0, 1, 2, 4])
+def test_scene_lower_bound_compiled_equals_numpy(both, rounds):
+    rng = np.random.default_rng(10 + rounds)
+    scene = perm_scene(rng)
+    assert scene._native_tables() is not None
+    robot = preset("panda")
+    seg = robot.collision_segments(panda_configurations(robot, 1500, 5 + rounds))
+    a, b = seg[:, :, 0], seg[:, :, 1]
+    rho = np.asarray(robot.element_radius)
+    skip = rng.random((len(rho), len(scene))) < 0.2
+    for kw in ({}, {"skip": skip}):
+        fast, pure = both(lambda: scene.distance_lower_bound(a, b, rho, rounds=rounds, **kw))
+        assert same_bits(fast, pure)
+        assert np.any(fast < 0) and np.any(fast > 0)
+    # random segments, point segments among them, and zero radii
+    A = rng.uniform(-1, 1, (300, 5, 3))
+    B = A + rng.normal(0, 0.3, A.shape)
+    B[:, 0] = A[:, 0]
+    fast, pure = both(lambda: scene.distance_lower_bound(A, B, None, rounds=rounds))
+    assert same_bits(fast, pure)
+
+
+def test_rotated_scene_takes_the_numpy_path():
+    scene = Scene([Box(np.zeros(3), np.ones(3), [0, 0, S, S]), Sphere(np.ones(3), 0.1)])
+    assert scene._native_tables() is None
+    assert Scene([Sphere(np.ones(3), 0.1)])._native_tables() is not None
+
+
+# ----------------------------------------------------------------------------- the clearance memo
+@pytest.mark.parametrize("codegen", ["0", "1"])
+def test_clearance_memo_gives_the_bits_of_a_new_computation(codegen, tmp_path, monkeypatch):
+    monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", codegen)
+    robot = preset("panda")
+    scene = perm_scene(np.random.default_rng(7))
+    env = Environment(robot, scene)
+    th = panda_configurations(robot, 900, 8)
+    th[100:200] = th[0]  # repeats inside one call
+    th[300] = -0.0 * th[301]  # a signed zero row
+    first = env.clearance(th)
+    assert same_bits(first, env._computed(th))
+    again = env.clearance(th[::-1])  # every row remembered
+    assert same_bits(again, first[::-1])
+    mixed = np.concatenate([th[:50], panda_configurations(robot, 50, 9)])
+    assert same_bits(env.clearance(mixed), env._computed(mixed))
+    assert env.clearance(th[:0]).shape == (0,)
