@@ -138,26 +138,19 @@ class Environment:
         th = np.ascontiguousarray(thetas, dtype=np.float64)
         K, n = th.shape
         keys = th.view(np.dtype((np.void, 8 * n))).reshape(K).tolist() if n else [b""] * K
-        slot: dict[bytes, int] = {}
-        pos = np.fromiter((slot.setdefault(k, len(slot)) for k in keys), dtype=np.intp, count=K)
-        distinct = list(slot)
-        vals = np.empty(len(distinct))
         memo = self._memo
-        need = []
-        for s, k in enumerate(distinct):
-            v = memo.get(k)
+        got = list(map(memo.get, keys))
+        todo: dict[bytes, int] = {}  # the distinct rows not remembered: their first occurrence
+        for i, v in enumerate(got):
             if v is None:
-                need.append(s)
-            else:
-                vals[s] = v
-        if need:
-            first = np.empty(len(distinct), dtype=np.intp)
-            first[pos[::-1]] = np.arange(K - 1, -1, -1)  # each distinct row's first occurrence
-            got = self._computed(th[first[need]])
-            vals[need] = got
-            if len(memo) + len(need) <= MEMO_ENTRIES:
-                memo.update(zip([distinct[s] for s in need], got.tolist()))
-        return vals[pos]
+                todo.setdefault(keys[i], i)
+        if todo:
+            new = self._computed(th[np.fromiter(todo.values(), dtype=np.intp, count=len(todo))])
+            fresh = dict(zip(todo, new.tolist()))
+            if len(memo) + len(fresh) <= MEMO_ENTRIES:
+                memo.update(fresh)
+            got = [fresh[k] if v is None else v for k, v in zip(keys, got)]
+        return np.array(got, dtype=np.float64).reshape(K)
 
     def _computed(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K,) clearance of the collision model's segments (class docstring)."""
