@@ -140,20 +140,21 @@ class URDFRobot(Robot):
         """Polyline vertex ``1 + j`` is chain joint j's origin, on its axis."""
         return [1 + k for k, j in enumerate(self.joints) if j.axis is not None]
 
-    def _frames(self, thetas: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray]:
-        """Batch FK: joint origins (list of (K, 3)), body frames (list of (K, 4, 4)), tip R, tip o."""
+    def _frames(self, thetas: np.ndarray, frames: bool = True) -> tuple[list[np.ndarray], np.ndarray | None, np.ndarray, np.ndarray]:
+        """Batch FK: joint origins (list of (K, 3)), body frames ((K, n + 1, 4, 4), written in place
+        as the chain is walked; None unless ``frames``), tip R, tip o."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
         K = th.shape[0]
         R = np.broadcast_to(np.eye(3), (K, 3, 3)).copy()
         o = np.zeros((K, 3))
         origins: list[np.ndarray] = []
+        T = np.zeros((K, self.n + 1, 4, 4)) if frames else None
 
-        def frame() -> np.ndarray:
-            T = np.zeros((K, 4, 4))
-            T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, o, 1.0
-            return T
+        def frame(b: int) -> None:
+            if T is not None:
+                T[:, b, :3, :3], T[:, b, :3, 3], T[:, b, 3, 3] = R, o, 1.0
 
-        bodies = [frame()]
+        frame(0)
         i = 0
         for j in self.joints:
             o = o + R @ j.origin[:3, 3]
@@ -162,18 +163,20 @@ class URDFRobot(Robot):
             if j.axis is not None:
                 R = R @ _rot_batch(j.axis, th[:, i])
                 i += 1
-                bodies.append(frame())
-        return origins, bodies, R, o
+                frame(i)
+        return origins, T, R, o
 
     def joint_points(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, 2 + J, 3): base, the J chain joint origins, tool point."""
-        origins, _, R, o = self._frames(thetas)
+        origins, _, R, o = self._frames(thetas, frames=False)
         tip = o + R @ np.asarray(self.tool, dtype=float)
         return np.stack([np.zeros_like(o), *origins, tip], axis=1)
 
     def body_frames(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, n + 1, 4, 4) world transforms of the bodies (0: base)."""
-        return np.stack(self._frames(thetas)[1], axis=1)
+        T = self._frames(thetas)[1]
+        assert T is not None
+        return T
 
     # ------------------------------------------------------------------ collision model
     def collision_model(self) -> CollisionModel:
