@@ -17,6 +17,11 @@ the same number as the minimum over all pairs.  ``tol`` covers rounding: every c
 distance is the length of a difference of two points of the segments (up to a few units in the
 last place of the coordinates) and l is rounded likewise, so with the coordinates and radii at
 most S in magnitude both err by far less than ``tol = 1e-12 S`` [length].
+
+With a C compiler the block runs as a compiled loop of the same operations
+(:func:`~ftplan.solver.collision_kernel.self_min`) that lowers the threshold to ``U' + tol`` as the
+computed minimum U' falls: a pair it leaves out has ``c_ij >= l_ij - tol > U'``, so the minimum is
+the same number.
 """
 
 from __future__ import annotations

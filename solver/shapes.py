@@ -586,6 +586,14 @@ class Scene:
         not hold the minimum, and only pairs with cheap bound <= U are refined (exactly for
         spheres, capsules, circles, by sampling for the others).  Memory is chunked over
         configurations and obstacles (temporaries of at most ~5e5 float64 each).
+
+        Compiled path (:func:`~ftplan.solver.collision_kernel.scene_lower_bound`, 3-D scenes whose
+        boxes and cylinders have signed-permutation rotations): the same values by the same
+        operations, with one more rejection that cannot change the minimum: a candidate's value
+        ``max(lb, cheap) - rho`` is at least its key ``max(cheap - rho, aabb_gap - rho - slack)``
+        (``lb`` is at most ``tol`` below the distance, the gap is at most the distance), so the
+        candidate of smallest key is refined first and a candidate whose key exceeds the smallest
+        value found so far is left out: the pair attaining the minimum is always refined.
         """
         a = np.asarray(segments_a, dtype=np.float64)
         b = np.asarray(segments_b, dtype=np.float64)
