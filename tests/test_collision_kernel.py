@@ -66,6 +66,17 @@ def test_element_segments_compiled_equals_numpy(both):
     assert same_bits(one, one_pure) and same_bits(one, fast[:1])
 
 
+def test_element_segments_numpy_path_sums_as_einsum(monkeypatch):
+    # the written-out sum is the order numpy's einsum sums in (so the paths match the older code)
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
+    robot = preset("panda")
+    for K in (1, 7, 3000):
+        th = panda_configurations(robot, K, 20 + K)
+        T = robot.body_frames(th)[:, robot.element_body]
+        want = np.einsum("keij,epj->kepi", T[:, :, :3, :3], robot.element_ends) + T[:, :, None, :3, 3]
+        assert same_bits(robot.collision_segments(th), want)
+
+
 # ----------------------------------------------------------------------------- self collision
 def brute_force(seg: np.ndarray, pairs: np.ndarray, radius: np.ndarray) -> np.ndarray:
     out = np.full(seg.shape[0], np.inf)
