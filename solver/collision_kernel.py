@@ -315,7 +315,7 @@ def _functions() -> dict[str, Any] | None:
     got = _FNS.get(id(lib))
     if got is None or got[0] is not lib:
         vp, ll, ci, cd = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_double
-        fns = {
+        fns: dict[str, tuple[Any, list[Any]]] = {
             "segments": (lib.ftplan_element_segments, [vp, ll, ll, vp, vp, ll, vp]),
             "self": (lib.ftplan_self_min, [vp, ll, ll, vp, vp, vp, ll, cd, vp, vp, vp, vp]),
             "scene": (lib.ftplan_scene_lb, [vp, vp, ll, ll, vp, ll, *[vp] * 11, ci, cd, *[vp] * 6]),
@@ -385,7 +385,8 @@ def scene_lower_bound(a: np.ndarray, b: np.ndarray, rho: np.ndarray, tables: dic
     t = tables
     P = int(t["kind"].shape[0])
     al = _c(allow, np.uint8)
-    dc, cl, cp, ck, cc, out = np.empty(L * P), np.empty(L * P, np.int64), np.empty(L * P, np.int64), np.empty(L * P), np.empty(L * P), np.empty(K)
+    dc, ck, cc, out = np.empty(L * P), np.empty(L * P), np.empty(L * P), np.empty(K)
+    cl, cp = np.empty(L * P, np.int64), np.empty(L * P, np.int64)  # work: the candidates' element, shape
     fns["scene"](
         A.ctypes.data, B.ctypes.data, K, L, r.ctypes.data, P, t["kind"].ctypes.data, t["center"].ctypes.data,
         t["inner"].ctypes.data, t["bound"].ctypes.data, t["lo"].ctypes.data, t["hi"].ctypes.data, t["p0"].ctypes.data,

@@ -158,7 +158,7 @@ def test_scene_lower_bound_compiled_equals_numpy(both, rounds):
     rho = np.asarray(robot.element_radius)
     skip = rng.random((len(rho), len(scene))) < 0.2
     for kw in ({}, {"skip": skip}):
-        fast, pure = both(lambda: scene.distance_lower_bound(a, b, rho, rounds=rounds, **kw))
+        fast, pure = both(lambda kw=kw: scene.distance_lower_bound(a, b, rho, rounds=rounds, **kw))
         assert same_bits(fast, pure)
         assert np.any(fast < 0) and np.any(fast > 0)
     # random segments, point segments among them, and zero radii
@@ -193,3 +193,19 @@ def test_clearance_memo_gives_the_bits_of_a_new_computation(codegen, tmp_path, m
     mixed = np.concatenate([th[:50], panda_configurations(robot, 50, 9)])
     assert same_bits(env.clearance(mixed), env._computed(mixed))
     assert env.clearance(th[:0]).shape == (0,)
+    env.forget()
+    assert same_bits(env.clearance(th), first)
+
+
+def test_a_finished_plan_keeps_no_memo():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from ftplan.solver.planning import PlanOptions, plan
+    from workloads import panda_cases
+
+    _, robot, start, goal, scene, allowed = panda_cases()[1]
+    p = plan(robot, start, goal, scene, PlanOptions(time_limit_s=60), allowed=allowed)
+    assert p.status == "guaranteed"
+    assert not p.environment._memo

@@ -136,6 +136,7 @@ def plan(
         result = _plan_surface_then_complete(robot, start, goal, env, options, theta0)
         if theta0 is not None and robot.r == 1:  # the repositioning proof traces 1-D manifolds
             result = maybe_reposition(result, start, theta0, options, deadline)
+    env.forget()  # the plan (and its cache entry) keeps the environment, not its memo
     _remember(_key(robot, start, goal, env, options, theta0), result)
     return result
 

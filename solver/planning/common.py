@@ -128,6 +128,10 @@ class Environment:
             return clearance(joint_points(self.robot, thetas), obs, self.radius)  # the fast path: polyline among discs
         return self._remembered(thetas)
 
+    def forget(self) -> None:
+        """Drop the remembered clearances (:meth:`_remembered`; e.g. when a plan is done)."""
+        self._memo = {}
+
     def _remembered(self, thetas: np.ndarray) -> np.ndarray:
         """:meth:`_computed` of each distinct configuration (by its float64 bytes) once per
         environment: the planner's pieces share corners, so about half of a plan's configurations
