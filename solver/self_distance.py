@@ -17,12 +17,18 @@ the same number as the minimum over all pairs.  ``tol`` covers rounding: every c
 distance is the length of a difference of two points of the segments (up to a few units in the
 last place of the coordinates) and l is rounded likewise, so with the coordinates and radii at
 most S in magnitude both err by far less than ``tol = 1e-12 S`` [length].
+
+With a C compiler the block runs as a compiled loop of the same operations
+(:func:`~ftplan.solver.collision_kernel.self_min`) that lowers the threshold to ``U' + tol`` as the
+computed minimum U' falls: a pair it leaves out has ``c_ij >= l_ij - tol > U'``, so the minimum is
+the same number.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .collision_kernel import self_min
 from .shapes import segment_segment_distance
 
 __all__ = ["min_pair_clearance"]
@@ -62,6 +68,9 @@ def _block(s: np.ndarray, i: np.ndarray, j: np.ndarray, rr: np.ndarray) -> np.nd
     scale = float(np.max(np.abs(s), initial=0.0)) + float(np.max(rr))
     if not np.isfinite(scale) or scale > _MAX_SCALE:
         return _all_pairs(s, i, j, rr)
+    got = self_min(s, i, j, rr, _TOL * scale)  # the compiled loop of the same operations
+    if got is not None:
+        return got
     a, b = s[:, :, 0], s[:, :, 1]
     mid = 0.5 * (a + b)  # (k, E, d)
     ab = b - a

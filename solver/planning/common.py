@@ -27,6 +27,8 @@ from ..shapes import Circle, Scene, Sphere
 #: below the true distance (``shapes.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
 #: bound keeps every proof sound and costs about 40 % less than the default four rounds
 SCENE_ROUNDS = 2
+#: most clearances an :class:`Environment` remembers (about 150 bytes each)
+MEMO_ENTRIES = 100_000
 
 
 def points_fn(robot: Robot) -> Callable[[np.ndarray], np.ndarray]:
@@ -86,6 +88,7 @@ class Environment:
             skip = np.array([[tuple(sorted((lk, nm))) in allowed for nm in obstacles.names] for lk in model.link], dtype=bool)
             self.skip = skip.reshape(len(model.link), len(obstacles)) if skip.any() else None
         self._polyline = type(robot).collision_segments is Robot.collision_segments
+        self._memo: dict[bytes, float] = {}
 
     def __len__(self) -> int:
         """Obstacles plus checked self-collision pairs (0: every configuration is free)."""
@@ -123,6 +126,39 @@ class Environment:
         obs = self.obstacles
         if self._polyline and isinstance(obs, Obstacles) and not len(self.pairs):
             return clearance(joint_points(self.robot, thetas), obs, self.radius)  # the fast path: polyline among discs
+        return self._remembered(thetas)
+
+    def forget(self) -> None:
+        """Drop the remembered clearances (:meth:`_remembered`; e.g. when a plan is done)."""
+        self._memo = {}
+
+    def _remembered(self, thetas: np.ndarray) -> np.ndarray:
+        """:meth:`_computed` of each distinct configuration (by its float64 bytes) once per
+        environment: the planner's pieces share corners, so about half of a plan's configurations
+        repeat.  A configuration's clearance does not depend on the batch it is computed in (every
+        step is per configuration; the self-collision pruning's block tolerance cannot change its
+        minimum, :mod:`~ftplan.solver.self_distance`), so a remembered value is the bits a new
+        computation returns.  At most :data:`MEMO_ENTRIES` values are kept."""
+        th = np.ascontiguousarray(thetas, dtype=np.float64)
+        K, n = th.shape
+        keys = th.view(np.dtype((np.void, 8 * n))).reshape(K).tolist() if n else [b""] * K
+        memo = self._memo
+        got = list(map(memo.get, keys))
+        todo: dict[bytes, int] = {}  # the distinct rows not remembered: their first occurrence
+        for i, v in enumerate(got):
+            if v is None:
+                todo.setdefault(keys[i], i)
+        if todo:
+            new = self._computed(th[np.fromiter(todo.values(), dtype=np.intp, count=len(todo))])
+            fresh = dict(zip(todo, new.tolist()))
+            if len(memo) + len(fresh) <= MEMO_ENTRIES:
+                memo.update(fresh)
+            got = [fresh[k] if v is None else v for k, v in zip(keys, got)]
+        return np.array(got, dtype=np.float64).reshape(K)
+
+    def _computed(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K,) clearance of the collision model's segments (class docstring)."""
+        obs = self.obstacles
         seg = self.robot.collision_segments(thetas)  # (K, E, 2, d)
         a, b = seg[:, :, 0], seg[:, :, 1]
         if isinstance(obs, Obstacles):

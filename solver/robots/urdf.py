@@ -43,6 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..collision_kernel import element_segments
 from ..errors import InvalidRobotError
 from ..units import MAX_JOINTS, MAX_LENGTH
 from . import collision_fit as cf
@@ -139,20 +140,21 @@ class URDFRobot(Robot):
         """Polyline vertex ``1 + j`` is chain joint j's origin, on its axis."""
         return [1 + k for k, j in enumerate(self.joints) if j.axis is not None]
 
-    def _frames(self, thetas: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray]:
-        """Batch FK: joint origins (list of (K, 3)), body frames (list of (K, 4, 4)), tip R, tip o."""
+    def _frames(self, thetas: np.ndarray, frames: bool = True) -> tuple[list[np.ndarray], np.ndarray | None, np.ndarray, np.ndarray]:
+        """Batch FK: joint origins (list of (K, 3)), body frames ((K, n + 1, 4, 4), written in place
+        as the chain is walked; None unless ``frames``), tip R, tip o."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
         K = th.shape[0]
         R = np.broadcast_to(np.eye(3), (K, 3, 3)).copy()
         o = np.zeros((K, 3))
         origins: list[np.ndarray] = []
+        T = np.zeros((K, self.n + 1, 4, 4)) if frames else None
 
-        def frame() -> np.ndarray:
-            T = np.zeros((K, 4, 4))
-            T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, o, 1.0
-            return T
+        def frame(b: int) -> None:
+            if T is not None:
+                T[:, b, :3, :3], T[:, b, :3, 3], T[:, b, 3, 3] = R, o, 1.0
 
-        bodies = [frame()]
+        frame(0)
         i = 0
         for j in self.joints:
             o = o + R @ j.origin[:3, 3]
@@ -161,27 +163,37 @@ class URDFRobot(Robot):
             if j.axis is not None:
                 R = R @ _rot_batch(j.axis, th[:, i])
                 i += 1
-                bodies.append(frame())
-        return origins, bodies, R, o
+                frame(i)
+        return origins, T, R, o
 
     def joint_points(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, 2 + J, 3): base, the J chain joint origins, tool point."""
-        origins, _, R, o = self._frames(thetas)
+        origins, _, R, o = self._frames(thetas, frames=False)
         tip = o + R @ np.asarray(self.tool, dtype=float)
         return np.stack([np.zeros_like(o), *origins, tip], axis=1)
 
     def body_frames(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, n + 1, 4, 4) world transforms of the bodies (0: base)."""
-        return np.stack(self._frames(thetas)[1], axis=1)
+        T = self._frames(thetas)[1]
+        assert T is not None
+        return T
 
     # ------------------------------------------------------------------ collision model
     def collision_model(self) -> CollisionModel:
         return CollisionModel(self.element_link, self.element_radius, self.element_pairs)
 
     def collision_segments(self, thetas: np.ndarray) -> np.ndarray:
-        """(K, n) -> (K, E, 2, 3) world coordinates of each element's core segment ends."""
-        T = self.body_frames(thetas)[:, self.element_body]  # (K, E, 4, 4)
-        return np.einsum("keij,epj->kepi", T[:, :, :3, :3], self.element_ends) + T[:, :, None, :3, 3]
+        """(K, n) -> (K, E, 2, 3) world coordinates of each element's core segment ends: body frame
+        ``[R o]`` and body-frame end p give ``((R_i0 p_0 + R_i2 p_2) + R_i1 p_1) + o_i`` (the order in
+        which ``np.einsum("keij,epj->kepi", R, p) + o`` sums, written out; the compiled loop of
+        :func:`~ftplan.solver.collision_kernel.element_segments` performs the same operations)."""
+        frames = self.body_frames(thetas)  # (K, n + 1, 4, 4)
+        got = element_segments(frames, self.element_body, self.element_ends)
+        if got is not None:
+            return got
+        T = frames[:, self.element_body, None]  # (K, E, 1, 4, 4)
+        p = self.element_ends  # (E, 2, 3)
+        return ((T[..., :3, 0] * p[..., 0, None] + T[..., :3, 2] * p[..., 2, None]) + T[..., :3, 1] * p[..., 1, None]) + T[..., :3, 3]
 
     def _polyline_local(self) -> tuple[np.ndarray, np.ndarray]:
         """Per polyline segment: its body (S,) and its two ends in that body's frame (S, 2, 3)."""
