@@ -3,6 +3,7 @@
 - :func:`planning_workload`: 002 protocol scenarios (planar3-100, circles of diameter 40), the
   surface method, ``per_count`` scenarios per obstacle count 0, 2, ..., 20;
 - :func:`core_workload`: tracing planar3-100 manifolds at 2 deg, k_fm of 10,000 configurations;
+- :func:`complete_workload`: 002 protocol scenarios at 20 obstacles, the complete method (2 deg cells);
 - :func:`panda_workload`: Panda pose plans, the DH stick model (``panda-dh``) among three balls
   and the URDF model (``panda``) above the MoveIt table of ``examples/``.
 """
@@ -48,6 +49,12 @@ def planning_workload(per_count: int, seed: int = 0) -> list[Plan]:
     robot = preset("planar3-100")
     opts = PlanOptions(time_limit_s=120, method="surface")
     return [plan(robot, xs, g, obs, opts) for _, xs, g, obs in planning_scenarios(per_count, seed)]
+
+
+def complete_workload(per_count: int, seed: int = 0) -> list[Plan]:
+    robot = preset("planar3-100")
+    opts = PlanOptions(time_limit_s=120, method="complete")
+    return [plan(robot, xs, g, obs, opts) for _, xs, g, obs in planning_scenarios(per_count, seed, [20])]
 
 
 def core_workload(manifolds: int) -> None:
