@@ -84,6 +84,7 @@ from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
 from .common import Environment, clearances, densify
+from . import grid_kernel
 from .grid import Grid, Transversal, bfs, label, link_margins, make_grid, occupancy, shortcut, unwrap_cells
 from .steps import manifold
 from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, CompleteData, CompleteStats, Plan, PlanOptions, PlanStats, Status
@@ -311,17 +312,24 @@ def plan_complete(
     free = occupancy(robot, grid, discs, margins)
     t2 = time.perf_counter()
     timings["occupancy"] = (t2 - t1) * 1e3
-    stats.free_fraction = float(free.mean())
+    stats.free_fraction = float(np.count_nonzero(free) / free.size)  # = free.mean(): an exact count over the size
     check_time("occupancy")
 
     sag = chord_sag(robot, g_comps, g_closed, kin.target_param(goal))
     trans = _goal_transversals(robot, grid, g_comps, g_closed, sag)
     F = free.copy()
     valid: list[Transversal] = []
+    work = grid_kernel.SliceReach(free, grid.wrap) if grid_kernel.available() else None
     for j in range(n):
+        trs = [t for t in trans if t.joint == j]
+        kept = grid_kernel.slice_reach(work, F, j, [t.cells for t in trs]) if work is not None else None
+        if kept is not None:  # the compiled flood fill: the same components, kept transversals and F
+            valid += [t for t, k in zip(trs, kept) if k]
+            check_time("failure slices")
+            continue
         comp = label(free, grid.wrap, tuple(a for a in range(n) if a != j))
         ids = []
-        for tr in (t for t in trans if t.joint == j):
+        for tr in trs:
             c = comp[tuple(tr.cells.T)]
             if np.all(c > 0) and np.all(c == c[0]):
                 ids.append(int(c[0]))
@@ -332,10 +340,11 @@ def plan_complete(
         F &= lut[comp]
         del comp
         check_time("failure slices")
+    del work
     t3 = time.perf_counter()
     timings["slices"] = (t3 - t2) * 1e3
     stats.transversals = len(valid)
-    stats.F_fraction = float(F.mean())
+    stats.F_fraction = float(np.count_nonzero(F) / F.size)
     stats.goal_chord_sag_rad = sag
 
     # start and goal cells
@@ -357,11 +366,13 @@ def plan_complete(
     if not in_g.any():
         return none("no goal configuration lies in a cell from which every single-joint failure still reaches the goal")
     # one labelling of F rules out the search when no start cell shares a component with a goal cell
-    lab = label(F, grid.wrap, tuple(range(n)))
-    gl = np.unique(lab[tuple(cg[in_g].T)])
-    sl = lab[tuple(cs[in_s].T)]
-    reach = np.isin(sl, gl)
-    del lab
+    reach = grid_kernel.reach_3d(F, grid.wrap, cg[in_g], cs[in_s])
+    if reach is None:
+        lab = label(F, grid.wrap, tuple(range(n)))
+        gl = np.unique(lab[tuple(cg[in_g].T)])
+        sl = lab[tuple(cs[in_s].T)]
+        reach = np.isin(sl, gl)
+        del lab
     if not reach.any():
         return none("the cells of F holding start configurations are not connected to those holding goal configurations")
     check_time("search")

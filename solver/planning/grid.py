@@ -25,6 +25,7 @@ from scipy.sparse.csgraph import connected_components
 from ..geometry import Obstacles
 from ..manifolds import DEG
 from ..robots import Robot
+from . import grid_kernel
 
 #: closed-box membership tolerance [cell widths] when locating a configuration in the grid
 BOX_EPS = 1e-9
@@ -188,8 +189,6 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     two_pi = 2 * np.pi
     start = alpha - ph[pp] - half  # blocked theta_2 in [start, start + 2 half] (mod 2 pi)
     s0 = lo2 + np.mod(start - lo2, two_pi) - two_pi
-    diff = np.zeros((len(pairs), N2 + 1), dtype=np.int32)
-    flat = diff.ravel()
     full = half >= np.pi
     rows_k = []
     for q in range(3):
@@ -203,10 +202,15 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
         if q and np.any(full):
             ok &= ~full
         rows_k.append((pp[ok], klo[ok], khi[ok]))
-    for r_i, klo, khi in rows_k:
-        flat += np.bincount(r_i * (N2 + 1) + klo, minlength=flat.size).astype(np.int32)
-        flat -= np.bincount(r_i * (N2 + 1) + khi + 1, minlength=flat.size).astype(np.int32)
-    blocked = np.cumsum(diff, axis=1)[:, :N2] > 0
+    r_all = np.concatenate([r for r, _, _ in rows_k])
+    klo_all = np.concatenate([k for _, k, _ in rows_k])
+    khi_all = np.concatenate([k for _, _, k in rows_k])
+    if grid_kernel.paint_rows(free, pairs, r_all, klo_all, khi_all):
+        return free
+    # a cell is blocked iff some interval [klo, khi] of its row holds it: (starts - ends) summed along the row > 0
+    size = len(pairs) * (N2 + 1)
+    diff = np.bincount(r_all * (N2 + 1) + klo_all, minlength=size) - np.bincount(r_all * (N2 + 1) + khi_all + 1, minlength=size)
+    blocked = np.cumsum(diff.reshape(len(pairs), N2 + 1), axis=1)[:, :N2] > 0
     free.reshape(N0 * N1, N2)[pairs] = ~blocked
     return free
 
