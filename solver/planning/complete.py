@@ -322,7 +322,7 @@ def plan_complete(
     work = grid_kernel.SliceReach(free, grid.wrap) if grid_kernel.available() else None
     for j in range(n):
         trs = [t for t in trans if t.joint == j]
-        kept = grid_kernel.slice_reach(work, F, j, [t.cells for t in trs]) if work is not None else None
+        kept = grid_kernel.slice_reach(work, F, j, [t.cells for t in trs], [t.layer for t in trs])
         if kept is not None:  # the compiled flood fill: the same components, kept transversals and F
             valid += [t for t, k in zip(trs, kept) if k]
             check_time("failure slices")

@@ -56,64 +56,117 @@ static long long step(long long i, int d, long long n, int w) {
   return k;
 }
 
-/* flood fill of the free cells 8-connected to c0 in its layer of joint j, labelled id */
-static void fill2(const uint8_t* free, int32_t* lab, int32_t* stack, long long c0, int32_t id, long long base,
-                  long long Na, long long Nb, long long sa, long long sb, int wa, int wb) {
-  long long top = 0;
-  lab[c0] = id;
-  stack[top++] = (int32_t)(((c0 / sa) % Na) * Nb + (c0 / sb) % Nb);
-  while (top) {
-    long long e = stack[--top], ia = e / Nb, ib = e % Nb;
-    int da, db;
-    for (da = -1; da <= 1; ++da) {
-      long long na = step(ia, da, Na, wa);
-      if (na < 0) continue;
-      for (db = -1; db <= 1; ++db) {
-        long long nb, f;
-        if (!da && !db) continue;
-        nb = step(ib, db, Nb, wb);
-        if (nb < 0) continue;
-        f = base + na * sa + nb * sb;
-        if (free[f] && !lab[f]) {
-          lab[f] = id;
-          stack[top++] = (int32_t)(na * Nb + nb);
-        }
-      }
-    }
+/* union-find over the runs of one layer (path halving) */
+static int32_t root(int32_t* up, int32_t x) {
+  while (up[x] != x) {
+    up[x] = up[up[x]];
+    x = up[x];
+  }
+  return x;
+}
+static void join(int32_t* up, int32_t x, int32_t y) {
+  x = root(up, x);
+  y = root(up, y);
+  if (x < y) up[y] = x;
+  else if (y < x) up[x] = y;
+}
+
+/* the run of row ia holding cell ib (-1: not free) */
+static int32_t run_of(const int32_t* rs, const int32_t* re, const int32_t* rptr, long long ia, long long ib) {
+  int32_t lo = rptr[ia], hi = rptr[ia + 1] - 1;
+  while (lo <= hi) {
+    int32_t mid = (lo + hi) / 2;
+    if (re[mid] < ib) lo = mid + 1;
+    else if (rs[mid] > ib) hi = mid - 1;
+    else return mid;
+  }
+  return -1;
+}
+
+/* 8-connectivity between the runs of rows A and B (adjacent rows of a layer; Nb cells, wrapping when wb) */
+static void join_rows(int32_t* up, const int32_t* rs, const int32_t* re, const int32_t* rptr, long long A, long long B,
+                      long long Nb, int wb) {
+  int32_t p = rptr[A], q = rptr[B], pe = rptr[A + 1], qe = rptr[B + 1];
+  while (p < pe && q < qe) {
+    if (rs[p] <= re[q] + 1 && rs[q] <= re[p] + 1) join(up, p, q);
+    if (re[p] < re[q]) ++p;
+    else ++q;
+  }
+  if (wb && pe > rptr[A] && qe > rptr[B]) { /* diagonals across the seam: cell Nb - 1 of one row, 0 of the other */
+    if (re[pe - 1] == Nb - 1 && rs[rptr[B]] == 0) join(up, pe - 1, rptr[B]);
+    if (re[qe - 1] == Nb - 1 && rs[rptr[A]] == 0) join(up, qe - 1, rptr[A]);
   }
 }
 
-/* failure slices of joint j: valid[t] for every transversal (cells tcells[tptr[t]:tptr[t+1]], flat
-   wrapped indices of one layer), F[c] &= (c's component holds a valid transversal); lab (all zero on
-   entry and exit), stack (a layer's cells), good (T + 1, zero) are work arrays */
+/* failure slices of joint j: valid[t] for every transversal t (cells tcells[tptr[t]:tptr[t+1]], flat
+   wrapped indices of layer tlayer[t] of joint j); F[c] &= (c's component holds a valid transversal).
+   Per layer holding transversals (torder: the transversals sorted by layer, lptr: per layer): the
+   runs of free cells along axis b, joined by union-find (within a row across the seam of a wrapping
+   axis b; between adjacent rows, wrapping along a); elsewhere the layer is cleared.  Work arrays:
+   rs, re, up (a layer's cells / 2 + its rows), rptr (rows + 1), good (runs). */
 void ftplan_slice_reach(const uint8_t* free, uint8_t* F, const long long* N, int j, const int* wrap,
-                        const long long* tptr, const long long* tcells, long long T, int32_t* lab, int32_t* stack,
-                        uint8_t* good, uint8_t* valid) {
-  long long s[3], total = N[0] * N[1] * N[2], c, t, k;
+                        const long long* tptr, const long long* tcells, const long long* torder, const long long* lptr,
+                        int32_t* rs, int32_t* re, int32_t* up, int32_t* rptr, uint8_t* good, uint8_t* valid) {
+  long long s[3], m;
   int a = j == 0 ? 1 : 0, b = j == 2 ? 1 : 2;
-  int32_t next = 0;
+  long long Na, Nb, sa, sb;
+  int wa, wb;
   s[0] = N[1] * N[2];
   s[1] = N[2];
   s[2] = 1;
-  for (t = 0; t < T; ++t) {
-    int ok = 1;
-    int32_t id;
-    valid[t] = 0;
-    if (tptr[t] >= tptr[t + 1]) continue;
-    for (k = tptr[t]; k < tptr[t + 1]; ++k)
-      if (!free[tcells[k]]) { ok = 0; break; }
-    if (!ok) continue;
-    c = tcells[tptr[t]];
-    if (!lab[c])
-      fill2(free, lab, stack, c, ++next, ((c / s[j]) % N[j]) * s[j], N[a], N[b], s[a], s[b], wrap[a], wrap[b]);
-    id = lab[c];
-    for (k = tptr[t]; k < tptr[t + 1]; ++k)
-      if (lab[tcells[k]] != id) { ok = 0; break; }
-    if (ok) { valid[t] = 1; good[id] = 1; }
-  }
-  for (c = 0; c < total; ++c) {
-    if (F[c]) F[c] = good[lab[c]];
-    lab[c] = 0;
+  Na = N[a]; Nb = N[b]; sa = s[a]; sb = s[b];
+  wa = wrap[a]; wb = wrap[b];
+  for (m = 0; m < N[j]; ++m) {
+    long long base = m * s[j], ia, ib, u;
+    int32_t R = 0;
+    if (lptr[m] == lptr[m + 1]) { /* no transversal: no goal-reaching component */
+      for (ia = 0; ia < Na; ++ia)
+        for (ib = 0; ib < Nb; ++ib) F[base + ia * sa + ib * sb] = 0;
+      continue;
+    }
+    for (ia = 0; ia < Na; ++ia) {
+      const uint8_t* row = free + base + ia * sa;
+      rptr[ia] = R;
+      ib = 0;
+      while (ib < Nb) {
+        if (!row[ib * sb]) { ++ib; continue; }
+        rs[R] = (int32_t)ib;
+        while (ib < Nb && row[ib * sb]) ++ib;
+        re[R] = (int32_t)(ib - 1);
+        up[R] = R;
+        good[R] = 0;
+        ++R;
+      }
+    }
+    rptr[Na] = R;
+    for (ia = 0; ia < Na; ++ia) {
+      int32_t f = rptr[ia], l = rptr[ia + 1] - 1;
+      if (wb && l > f && rs[f] == 0 && re[l] == Nb - 1) join(up, f, l); /* the row's seam */
+      if (ia + 1 < Na) join_rows(up, rs, re, rptr, ia, ia + 1, Nb, wb);
+    }
+    if (wa && Na >= 2) join_rows(up, rs, re, rptr, Na - 1, 0, Nb, wb);
+    for (u = lptr[m]; u < lptr[m + 1]; ++u) {
+      long long t = torder[u], k;
+      int32_t id = -1;
+      int ok = tptr[t] < tptr[t + 1];
+      for (k = tptr[t]; ok && k < tptr[t + 1]; ++k) {
+        long long c = tcells[k];
+        int32_t r = run_of(rs, re, rptr, (c / sa) % Na, (c / sb) % Nb);
+        if (r < 0) { ok = 0; break; }
+        r = root(up, r);
+        if (id < 0) id = r;
+        else if (r != id) ok = 0;
+      }
+      valid[t] = (uint8_t)ok;
+      if (ok) good[id] = 1;
+    }
+    for (ia = 0; ia < Na; ++ia) {
+      int32_t r;
+      for (r = rptr[ia]; r < rptr[ia + 1]; ++r) {
+        if (good[root(up, r)]) continue;
+        for (ib = rs[r]; ib <= re[r]; ++ib) F[base + ia * sa + ib * sb] = 0;
+      }
+    }
   }
 }
 
@@ -151,7 +204,7 @@ void ftplan_reach_3d(const uint8_t* F, const long long* N, const int* wrap, cons
 _VP, _LL, _INT = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int
 _SIGS = {
     "ftplan_paint_rows": [_VP, _LL, _VP, _LL, _VP, _VP, _VP, _LL],
-    "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _LL, _VP, _VP, _VP, _VP],
+    "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
     "ftplan_reach_3d": [_VP, _VP, _VP, _VP, _LL, _VP, _VP],
 }
 _FNS: dict[int, tuple[ctypes.CDLL, dict[str, ctypes._CFuncPtr]]] = {}
@@ -208,28 +261,33 @@ class SliceReach:
         self.free = np.ascontiguousarray(free)
         self.N = _i64(free.shape)
         self.wrap = _wrap_flags(free.shape, wrap)
-        self.lab = np.zeros(free.size, dtype=np.int32)
-        self.stack = np.empty(max(free.size // min(free.shape), 1), dtype=np.int32)
+        n = free.size // min(free.shape) // 2 + max(free.shape) + 1  # runs of a layer: at most half its cells plus one per row
+        self.rs, self.re, self.up = (np.empty(n, dtype=np.int32) for _ in range(3))
+        self.rptr = np.empty(max(free.shape) + 1, dtype=np.int32)
+        self.good = np.empty(n, dtype=np.uint8)
 
 
-def slice_reach(work: SliceReach, F: np.ndarray, j: int, cells: list[np.ndarray]) -> np.ndarray | None:
+def slice_reach(work: SliceReach | None, F: np.ndarray, j: int, cells: list[np.ndarray], layers: Sequence[int]) -> np.ndarray | None:
     """Failure slices of joint j (module docstring): ``F`` (C-contiguous bool, the grid's shape)
     keeps the cells whose component holds a valid transversal; returns the (T,) bool valid flags of
-    the transversals (``cells[t]``: wrapped (k, 3) indices of one layer of joint j), or None (F
-    untouched) when no compiled code runs."""
+    the transversals (``cells[t]``: wrapped (k, 3) indices of layer ``layers[t]`` of joint j), or
+    None (F untouched) when no compiled code runs."""
     fns = _functions()
-    if fns is None:
+    if fns is None or work is None:
         return None
     assert F.dtype == np.bool_ and F.flags.c_contiguous and F.shape == work.free.shape
     T = len(cells)
     sizes = np.array([len(c) for c in cells], dtype=np.int64)
     tptr = _i64(np.concatenate([[0], np.cumsum(sizes)]))
     flat = _i64(np.ravel_multi_index(tuple(np.concatenate(cells).T), work.free.shape)) if T else np.zeros(0, np.int64)
-    good = np.zeros(T + 1, dtype=np.uint8)
+    lay = np.asarray(layers, dtype=np.int64).reshape(-1)
+    order = _i64(np.argsort(lay, kind="stable"))
+    lptr = _i64(np.searchsorted(lay[order], np.arange(work.free.shape[j] + 1)))
     valid = np.zeros(T, dtype=np.uint8)
     fns["ftplan_slice_reach"](
-        work.free.ctypes.data, F.ctypes.data, work.N.ctypes.data, j, work.wrap.ctypes.data, tptr.ctypes.data, flat.ctypes.data, T,
-        work.lab.ctypes.data, work.stack.ctypes.data, good.ctypes.data, valid.ctypes.data,
+        work.free.ctypes.data, F.ctypes.data, work.N.ctypes.data, j, work.wrap.ctypes.data, tptr.ctypes.data, flat.ctypes.data,
+        order.ctypes.data, lptr.ctypes.data, work.rs.ctypes.data, work.re.ctypes.data, work.up.ctypes.data, work.rptr.ctypes.data,
+        work.good.ctypes.data, valid.ctypes.data,
     )
     return valid.astype(bool)
 
