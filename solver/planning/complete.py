@@ -152,13 +152,21 @@ def _goal_transversals(robot: Robot, grid: Grid, comps: list[np.ndarray], closed
             a, b, m = a[ok], b[ok], m[ok]
             wa, wb = w[a], w[b]
             cross = ((wa <= m) & (wb >= m + 1)) | ((wa >= m + 1) & (wb <= m))
-            for aa, bb, mm in zip(a[cross], b[cross], m[cross]):
-                cs = cells[ptr[aa] : ptr[bb]]
-                cs = cs[cs[:, j] == mm]
-                wc, okc = grid.wrapped(cs)
-                mw = int(mm % grid.N[j]) if grid.wrap[j] else int(mm)
-                if 0 <= mw < grid.N[j] and okc.any():
-                    out.append(Transversal(j, mw, int(mm), ext[aa : bb + 1].copy(), wc[okc]))
+            # per crossing arc (a, b, m): the cells of its chords a .. b - 1 in layer m, wrapped and inside the grid
+            A, B, M = a[cross], b[cross], m[cross]
+            lens = ptr[B] - ptr[A]
+            tid = np.repeat(np.arange(len(A)), lens)
+            at = np.arange(int(lens.sum())) + np.repeat(ptr[A] - (np.cumsum(lens) - lens), lens)
+            cs = cells[at]
+            on = cs[:, j] == M[tid]
+            wc, okc = grid.wrapped(cs[on])
+            wc, tid = wc[okc], tid[on][okc]
+            ends = np.cumsum(np.bincount(tid, minlength=len(A)))
+            for t, (aa, bb, mm) in enumerate(zip(A.tolist(), B.tolist(), M.tolist())):
+                mw = mm % grid.N[j] if grid.wrap[j] else mm
+                lo_t = int(ends[t - 1]) if t else 0
+                if 0 <= mw < grid.N[j] and ends[t] > lo_t:
+                    out.append(Transversal(j, mw, mm, ext[aa : bb + 1].copy(), wc[lo_t : int(ends[t])]))
     return out
 
 
