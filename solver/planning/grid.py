@@ -156,21 +156,35 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     phi2 = t[0][:, None] + t[1][None, :]
     p2x = p1x[:, None] + L[1] * np.cos(phi2)
     p2y = p1y[:, None] + L[1] * np.sin(phi2)
-    d2 = _seg_clear(p1x[:, None, None], p1y[:, None, None], p2x[..., None], p2y[..., None], cx, cy) - R - rho[1]
-    ok2 = (d2.min(axis=2) > m2[None, :]) & ok1[:, None]  # (N0, N1)
+    ok2 = grid_kernel.link2_ok(p1x, p1y, p2x, p2y, cx, cy, R, rho[1], m2, ok1)
+    if ok2 is None:
+        d2 = _seg_clear(p1x[:, None, None], p1y[:, None, None], p2x[..., None], p2y[..., None], cx, cy) - R - rho[1]
+        ok2 = (d2.min(axis=2) > m2[None, :]) & ok1[:, None]  # (N0, N1)
     free = np.zeros(grid.N, dtype=bool)
     pairs = np.flatnonzero(ok2.ravel())
     if not len(pairs):
         return free
     ex, ey, ph = p2x.ravel()[pairs], p2y.ravel()[pairs], phi2.ravel()[pairs]
     # link 3 from the elbow p2, direction phi2 + theta_2: only obstacles it can reach matter
-    acx, acy = cx[None] - ex[:, None], cy[None] - ey[:, None]
-    rho_c = np.hypot(acx, acy)  # elbow-centre distances (pairs, P)
-    Reff = R[None] + rho[2] + m3[pairs % N1][:, None]  # blocked iff dist(centre, link 3) <= Reff
-    pp, oo = np.nonzero(rho_c <= Reff + L[2])
-    r_ = rho_c[pp, oo]
-    Rr = Reff[pp, oo]
-    alpha = np.arctan2(acy[pp, oo], acx[pp, oo])
+    m3p = m3[pairs % N1]
+    cand = grid_kernel.link3_candidates(ex, ey, m3p, cx, cy, R, rho[2], L[2])
+    if cand is None:
+        acx, acy = cx[None] - ex[:, None], cy[None] - ey[:, None]
+        rho_c = np.hypot(acx, acy)  # elbow-centre distances (pairs, P)
+        Reff = R[None] + rho[2] + m3p[:, None]  # blocked iff dist(centre, link 3) <= Reff
+        pp, oo = np.nonzero(rho_c <= Reff + L[2])
+        r_ = rho_c[pp, oo]
+        Rr = Reff[pp, oo]
+        alpha = np.arctan2(acy[pp, oo], acx[pp, oo])
+    else:  # the same test on a superset of the pairs it selects (grid_kernel.link3_candidates)
+        pp, oo = cand
+        acx_c, acy_c = cx[oo] - ex[pp], cy[oo] - ey[pp]
+        rho_c = np.hypot(acx_c, acy_c)
+        Reff_c = R[oo] + rho[2] + m3p[pp]
+        sel = rho_c <= Reff_c + L[2]
+        pp, oo = pp[sel], oo[sel]
+        r_, Rr = rho_c[sel], Reff_c[sel]
+        alpha = np.arctan2(acy_c[sel], acx_c[sel])
     # half-width of the blocked cone of directions (exact point-segment distance <= Reff):
     # the elbow inside the disc -> every direction; the tangent point within reach -> the
     # tangent cone asin(R/rho); else the tip must enter the disc: cos d >= kappa

@@ -2,6 +2,14 @@
 :func:`ftplan.solver.compiled.library`, each with the same result as the numpy path it replaces
 (integers and booleans only: no floating-point operation is moved into C).
 
+- :func:`link2_ok`: link 2 of :func:`.grid.occupancy` (which ``(theta_0, theta_1)`` pairs are
+  clear): the arithmetic of ``grid._seg_clear`` per pair and disc in the same order (compiled
+  without contraction or fast-math: the same IEEE operations, so the same bits), stopping at the
+  first disc that blocks (the numpy path's ``min > m2`` fails iff some term fails).
+- :func:`link3_candidates`: a superset of the (elbow, disc) pairs within link 3's reach, from
+  squared distances with a relative slack of 1e-9 (far above the few ulps by which they and
+  ``hypot`` can differ); the caller applies the numpy path's exact ``hypot`` test to them, which
+  selects the same pairs in the same (row-major) order.
 - :func:`paint_rows`: the link-3 stage of :func:`.grid.occupancy`.  Row ``r`` of the grid
   ``(theta_0, theta_1)`` pair ``pairs[r]`` is set free, then every blocked interval
   ``[klo, khi]`` (cell indices of ``theta_2``, inclusive) of that row is cleared.  The numpy path
@@ -31,9 +39,10 @@ import numpy as np
 
 from ..compiled import library
 
-__all__ = ["paint_rows", "reach_3d", "slice_reach"]
+__all__ = ["link2_ok", "link3_candidates", "paint_rows", "reach_3d", "slice_reach"]
 
 _SOURCE = r"""
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -46,6 +55,61 @@ void ftplan_paint_rows(uint8_t* free, long long n2, const long long* pairs, long
     if (klo[k] > khi[k]) continue;
     memset(free + pairs[rows[k]] * n2 + klo[k], 0, (size_t)(khi[k] - klo[k] + 1));
   }
+}
+
+/* link 2 of the occupancy: ok2[i0 N1 + i1] = ok1[i0] and, for every disc p, the clearance of the
+   segment p1(i0) -> p2(i0, i1) exceeds m2[i1]: the operations of grid._seg_clear in its order
+   (t = clip(((c - a) . ab) inv, 0, 1), d = |c - a - t ab|, (d - R_p) - rho), stopping at the first
+   disc that fails (numpy's min > m2 is false at a NaN too: so is !(v > m2)) */
+void ftplan_link2_ok(const double* p1x, const double* p1y, const double* p2x, const double* p2y, long long N0, long long N1,
+                     const double* cx, const double* cy, const double* R, long long P, double rho, const double* m2,
+                     const uint8_t* ok1, uint8_t* ok2) {
+  long long i0, i1, p;
+  for (i0 = 0; i0 < N0; ++i0) {
+    double ax = p1x[i0], ay = p1y[i0];
+    for (i1 = 0; i1 < N1; ++i1) {
+      long long k = i0 * N1 + i1;
+      double abx, aby, ab2, inv;
+      uint8_t ok = ok1[i0] ? 1 : 0;
+      abx = p2x[k] - ax;
+      aby = p2y[k] - ay;
+      ab2 = abx * abx + aby * aby;
+      inv = ab2 > 0 ? 1.0 / ab2 : 0.0;
+      for (p = 0; ok && p < P; ++p) {
+        double acx = cx[p] - ax, acy = cy[p] - ay, t, dx, dy, v;
+        t = (acx * abx + acy * aby) * inv;
+        if (t != t) { ok = 0; break; }
+        t = t > 0.0 ? t : 0.0;
+        t = t < 1.0 ? t : 1.0;
+        dx = acx - t * abx;
+        dy = acy - t * aby;
+        v = (sqrt(dx * dx + dy * dy) - R[p]) - rho;
+        if (!(v > m2[i1])) ok = 0;
+      }
+      ok2[k] = ok;
+    }
+  }
+}
+
+/* candidate (elbow k, disc p) pairs of link 3, row-major: a superset of hypot(c_p - e_k) <= lim_kp with
+   lim_kp = (R_p + rho) + m3_k + L3 (squared distances against lim^2 (1 + 1e-9): hypot and the squares
+   are within a few ulps); returns the count written to kk, pp */
+long long ftplan_link3_candidates(const double* ex, const double* ey, const double* m3, long long K, const double* cx,
+                                  const double* cy, const double* R, long long P, double rho, double L3, long long* kk,
+                                  long long* pp) {
+  long long k, p, n = 0;
+  for (k = 0; k < K; ++k) {
+    for (p = 0; p < P; ++p) {
+      double lim = ((R[p] + rho) + m3[k]) + L3, dx = cx[p] - ex[k], dy = cy[p] - ey[k];
+      if (!(lim >= 0.0)) continue;
+      if (dx * dx + dy * dy <= lim * lim * (1.0 + 1e-9)) {
+        kk[n] = k;
+        pp[n] = p;
+        ++n;
+      }
+    }
+  }
+  return n;
 }
 
 /* one step along an axis of n cells: index i + d, wrapped when w, else -1 outside */
@@ -202,7 +266,10 @@ void ftplan_reach_3d(const uint8_t* F, const long long* N, const int* wrap, cons
 """
 
 _VP, _LL, _INT = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int
+_DBL = ctypes.c_double
 _SIGS = {
+    "ftplan_link2_ok": [_VP, _VP, _VP, _VP, _LL, _LL, _VP, _VP, _VP, _LL, _DBL, _VP, _VP, _VP],
+    "ftplan_link3_candidates": [_VP, _VP, _VP, _LL, _VP, _VP, _VP, _LL, _DBL, _DBL, _VP, _VP],
     "ftplan_paint_rows": [_VP, _LL, _VP, _LL, _VP, _VP, _VP, _LL],
     "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
     "ftplan_reach_3d": [_VP, _VP, _VP, _VP, _LL, _VP, _VP],
@@ -220,7 +287,7 @@ def _functions() -> dict[str, ctypes._CFuncPtr] | None:
         for name, sig in _SIGS.items():
             fn = getattr(lib, name)
             fn.argtypes = sig
-            fn.restype = None
+            fn.restype = _LL if name == "ftplan_link3_candidates" else None
             fns[name] = fn
         got = _FNS[id(lib)] = (lib, fns)
     return got[1]
@@ -239,6 +306,44 @@ def _wrap_flags(shape: Sequence[int], wrap: np.ndarray) -> np.ndarray:
     """Per axis: indices taken modulo the size (a continuous joint of at least 3 cells, as in
     :func:`.grid.label`'s seam merge)."""
     return np.array([bool(w) and n >= 3 for w, n in zip(wrap, shape)], dtype=np.intc)
+
+
+def _f64(x) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def link2_ok(p1x, p1y, p2x, p2y, cx, cy, R, rho: float, m2, ok1) -> np.ndarray | None:
+    """(N0, N1) bool of :func:`.grid.occupancy`'s link 2 (``ok1`` and every disc's clearance of
+    the segment ``p1 -> p2`` above ``m2``), bit for bit; None when no compiled code runs."""
+    fns = _functions()
+    if fns is None:
+        return None
+    N0, N1 = p2x.shape
+    a = [_f64(x) for x in (p1x, p1y, p2x, p2y, cx, cy, R, m2)]
+    o1 = np.ascontiguousarray(ok1, dtype=np.uint8)
+    out = np.empty((N0, N1), dtype=np.bool_)
+    fns["ftplan_link2_ok"](
+        a[0].ctypes.data, a[1].ctypes.data, a[2].ctypes.data, a[3].ctypes.data, N0, N1, a[4].ctypes.data, a[5].ctypes.data,
+        a[6].ctypes.data, len(a[6]), float(rho), a[7].ctypes.data, o1.ctypes.data, out.ctypes.data,
+    )
+    return out
+
+
+def link3_candidates(ex, ey, m3, cx, cy, R, rho: float, L3: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(elbow, disc) index pairs, row-major, that may satisfy ``hypot(c_p - e_k) <= (R_p + rho) +
+    m3_k + L3`` (a superset: the caller applies the exact test); None when no compiled code runs."""
+    fns = _functions()
+    if fns is None:
+        return None
+    a = [_f64(x) for x in (ex, ey, m3, cx, cy, R)]
+    K, P = len(a[0]), len(a[5])
+    kk = np.empty(K * P, dtype=np.int64)
+    pp = np.empty(K * P, dtype=np.int64)
+    n = fns["ftplan_link3_candidates"](
+        a[0].ctypes.data, a[1].ctypes.data, a[2].ctypes.data, K, a[3].ctypes.data, a[4].ctypes.data, a[5].ctypes.data, P,
+        float(rho), float(L3), kk.ctypes.data, pp.ctypes.data,
+    )
+    return kk[:n], pp[:n]
 
 
 def paint_rows(free: np.ndarray, pairs: np.ndarray, rows: np.ndarray, klo: np.ndarray, khi: np.ndarray) -> bool:
