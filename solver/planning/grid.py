@@ -325,9 +325,11 @@ def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nda
     dst = np.flatnonzero(targets.ravel() & flat_mask)
     if not len(src) or not len(dst):
         return None
-    par = [np.full(mask.size, -2, dtype=np.int64), np.full(mask.size, -2, dtype=np.int64)]  # -2 unvisited, -1 root
-    par[0][src] = -1
-    par[1][dst] = -1
+    # parents stored plus 2 in zero-filled int32 arrays (0 unvisited, 1 root, p + 2 parent p): np.zeros maps
+    # fresh pages, touched only where the search goes (flat indices < 2^31: the grid is capped far below)
+    par = [np.zeros(mask.size, dtype=np.int32), np.zeros(mask.size, dtype=np.int32)]
+    par[0][src] = 1
+    par[1][dst] = 1
     front = [src, dst]
     meet = None
     both = np.intersect1d(src, dst)
@@ -340,15 +342,15 @@ def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nda
         cands, pas = [], []
         for f, ok in nb(fr):
             keep = ok.copy()
-            keep[ok] = flat_mask[f[ok]] & (P[f[ok]] == -2)
+            keep[ok] = flat_mask[f[ok]] & (P[f[ok]] == 0)
             cands.append(f[keep])
             pas.append(fr[keep])
         cand = np.concatenate(cands)
         pa = np.concatenate(pas)
         new, first = np.unique(cand, return_index=True)
-        P[new] = pa[first]
+        P[new] = pa[first] + 2
         front[side] = new
-        hit = new[Q[new] != -2]
+        hit = new[Q[new] != 0]
         if len(hit):
             meet = int(hit.min())
     if meet is None:
@@ -356,8 +358,8 @@ def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nda
     chains = []
     for side in (0, 1):
         c = [meet]
-        while par[side][c[-1]] >= 0:
-            c.append(int(par[side][c[-1]]))
+        while par[side][c[-1]] >= 2:
+            c.append(int(par[side][c[-1]]) - 2)
         chains.append(c)
     chain = chains[0][::-1] + chains[1][1:]
     return np.stack(np.unravel_index(np.array(chain), mask.shape), axis=1)
