@@ -135,9 +135,9 @@ static void join(int32_t* up, int32_t x, int32_t y) {
   else if (y < x) up[x] = y;
 }
 
-/* the run of row ia holding cell ib (-1: not free) */
-static int32_t run_of(const int32_t* rs, const int32_t* re, const int32_t* rptr, long long ia, long long ib) {
-  int32_t lo = rptr[ia], hi = rptr[ia + 1] - 1;
+/* the run of row w (runs rb[w] .. re_[w] - 1) holding cell ib (-1: not free) */
+static int32_t run_of(const int32_t* rs, const int32_t* re, const int32_t* rb, const int32_t* rn, long long w, long long ib) {
+  int32_t lo = rb[w], hi = rn[w] - 1;
   while (lo <= hi) {
     int32_t mid = (lo + hi) / 2;
     if (re[mid] < ib) lo = mid + 1;
@@ -148,49 +148,54 @@ static int32_t run_of(const int32_t* rs, const int32_t* re, const int32_t* rptr,
 }
 
 /* 8-connectivity between the runs of rows A and B (adjacent rows of a layer; Nb cells, wrapping when wb) */
-static void join_rows(int32_t* up, const int32_t* rs, const int32_t* re, const int32_t* rptr, long long A, long long B,
-                      long long Nb, int wb) {
-  int32_t p = rptr[A], q = rptr[B], pe = rptr[A + 1], qe = rptr[B + 1];
+static void join_rows(int32_t* up, const int32_t* rs, const int32_t* re, const int32_t* rb, const int32_t* rn, long long A,
+                      long long B, long long Nb, int wb) {
+  int32_t p = rb[A], q = rb[B], pe = rn[A], qe = rn[B];
   while (p < pe && q < qe) {
     if (rs[p] <= re[q] + 1 && rs[q] <= re[p] + 1) join(up, p, q);
     if (re[p] < re[q]) ++p;
     else ++q;
   }
-  if (wb && pe > rptr[A] && qe > rptr[B]) { /* diagonals across the seam: cell Nb - 1 of one row, 0 of the other */
-    if (re[pe - 1] == Nb - 1 && rs[rptr[B]] == 0) join(up, pe - 1, rptr[B]);
-    if (re[qe - 1] == Nb - 1 && rs[rptr[A]] == 0) join(up, qe - 1, rptr[A]);
+  if (wb && pe > rb[A] && qe > rb[B]) { /* diagonals across the seam: cell Nb - 1 of one row, 0 of the other */
+    if (re[pe - 1] == Nb - 1 && rs[rb[B]] == 0) join(up, pe - 1, rb[B]);
+    if (re[qe - 1] == Nb - 1 && rs[rb[A]] == 0) join(up, qe - 1, rb[A]);
   }
 }
 
 /* failure slices of joint j: valid[t] for every transversal t (cells tcells[tptr[t]:tptr[t+1]], flat
    wrapped indices of layer tlayer[t] of joint j); F[c] &= (c's component holds a valid transversal).
-   Per layer holding transversals (torder: the transversals sorted by layer, lptr: per layer): the
-   runs of free cells along axis b, joined by union-find (within a row across the seam of a wrapping
-   axis b; between adjacent rows, wrapping along a); elsewhere the layer is cleared.  Work arrays:
-   rs, re, up (a layer's cells / 2 + its rows), rptr (rows + 1), good (runs). */
+   Layer m of joint j: rows ia along axis a, each of Nb cells along axis b (the two other axes, b the
+   faster); row w = m Na + ia.  1. The runs of free cells of every row of the layers holding
+   transversals (torder: the transversals sorted by layer, lptr: per layer).  2. Per such layer, the
+   runs joined by union-find (within a row across the seam of a wrapping axis b; between adjacent
+   rows, wrapping along a), the transversals looked up.  3. F cleared on the runs whose component
+   holds no valid transversal and on the layers without transversals.  Rows are visited layer by
+   layer for j = 0, 1 (contiguous rows) and, for j = 2, theta_0-slab by slab (each slab's N1 x N2
+   cells stay in cache while its rows of every layer are scanned).  Work arrays: rs, re, up, good
+   (the runs: at most half the cells plus one per row), rb, rn (a run range per row). */
 void ftplan_slice_reach(const uint8_t* free, uint8_t* F, const long long* N, int j, const int* wrap,
                         const long long* tptr, const long long* tcells, const long long* torder, const long long* lptr,
-                        int32_t* rs, int32_t* re, int32_t* up, int32_t* rptr, uint8_t* good, uint8_t* valid) {
-  long long s[3], m;
+                        int32_t* rs, int32_t* re, int32_t* up, int32_t* rb, int32_t* rn, uint8_t* good, uint8_t* valid) {
+  long long s[3], m, ia, ib, u, it;
   int a = j == 0 ? 1 : 0, b = j == 2 ? 1 : 2;
-  long long Na, Nb, sa, sb;
+  long long Na, Nb, Nj, sa, sb, sj;
   int wa, wb;
+  int32_t R = 0;
   s[0] = N[1] * N[2];
   s[1] = N[2];
   s[2] = 1;
-  Na = N[a]; Nb = N[b]; sa = s[a]; sb = s[b];
+  Na = N[a]; Nb = N[b]; Nj = N[j]; sa = s[a]; sb = s[b]; sj = s[j];
   wa = wrap[a]; wb = wrap[b];
-  for (m = 0; m < N[j]; ++m) {
-    long long base = m * s[j], ia, ib, u;
-    int32_t R = 0;
-    if (lptr[m] == lptr[m + 1]) { /* no transversal: no goal-reaching component */
-      for (ia = 0; ia < Na; ++ia)
-        for (ib = 0; ib < Nb; ++ib) F[base + ia * sa + ib * sb] = 0;
-      continue;
-    }
-    for (ia = 0; ia < Na; ++ia) {
-      const uint8_t* row = free + base + ia * sa;
-      rptr[ia] = R;
+  /* 1. runs */
+  for (it = 0; it < Nj * Na; ++it) {
+    long long w;
+    const uint8_t* row;
+    if (j == 2) { ia = it / Nj; m = it % Nj; }
+    else { m = it / Na; ia = it % Na; }
+    w = m * Na + ia;
+    rb[w] = R;
+    if (lptr[m] < lptr[m + 1]) {
+      row = free + m * sj + ia * sa;
       ib = 0;
       while (ib < Nb) {
         if (!row[ib * sb]) { ++ib; continue; }
@@ -202,20 +207,25 @@ void ftplan_slice_reach(const uint8_t* free, uint8_t* F, const long long* N, int
         ++R;
       }
     }
-    rptr[Na] = R;
+    rn[w] = R;
+  }
+  /* 2. components and transversals */
+  for (m = 0; m < Nj; ++m) {
+    long long w0 = m * Na;
+    if (lptr[m] == lptr[m + 1]) continue;
     for (ia = 0; ia < Na; ++ia) {
-      int32_t f = rptr[ia], l = rptr[ia + 1] - 1;
+      int32_t f = rb[w0 + ia], l = rn[w0 + ia] - 1;
       if (wb && l > f && rs[f] == 0 && re[l] == Nb - 1) join(up, f, l); /* the row's seam */
-      if (ia + 1 < Na) join_rows(up, rs, re, rptr, ia, ia + 1, Nb, wb);
+      if (ia + 1 < Na) join_rows(up, rs, re, rb, rn, w0 + ia, w0 + ia + 1, Nb, wb);
     }
-    if (wa && Na >= 2) join_rows(up, rs, re, rptr, Na - 1, 0, Nb, wb);
+    if (wa && Na >= 2) join_rows(up, rs, re, rb, rn, w0 + Na - 1, w0, Nb, wb);
     for (u = lptr[m]; u < lptr[m + 1]; ++u) {
       long long t = torder[u], k;
       int32_t id = -1;
       int ok = tptr[t] < tptr[t + 1];
       for (k = tptr[t]; ok && k < tptr[t + 1]; ++k) {
         long long c = tcells[k];
-        int32_t r = run_of(rs, re, rptr, (c / sa) % Na, (c / sb) % Nb);
+        int32_t r = run_of(rs, re, rb, rn, w0 + (c / sa) % Na, (c / sb) % Nb);
         if (r < 0) { ok = 0; break; }
         r = root(up, r);
         if (id < 0) id = r;
@@ -224,12 +234,24 @@ void ftplan_slice_reach(const uint8_t* free, uint8_t* F, const long long* N, int
       valid[t] = (uint8_t)ok;
       if (ok) good[id] = 1;
     }
-    for (ia = 0; ia < Na; ++ia) {
-      int32_t r;
-      for (r = rptr[ia]; r < rptr[ia + 1]; ++r) {
-        if (good[root(up, r)]) continue;
-        for (ib = rs[r]; ib <= re[r]; ++ib) F[base + ia * sa + ib * sb] = 0;
-      }
+  }
+  /* 3. F */
+  for (it = 0; it < Nj * Na; ++it) {
+    long long w;
+    uint8_t* row;
+    int32_t r;
+    if (j == 2) { ia = it / Nj; m = it % Nj; }
+    else { m = it / Na; ia = it % Na; }
+    w = m * Na + ia;
+    row = F + m * sj + ia * sa;
+    if (lptr[m] == lptr[m + 1]) {
+      if (sb == 1) memset(row, 0, (size_t)Nb);
+      else for (ib = 0; ib < Nb; ++ib) row[ib * sb] = 0;
+      continue;
+    }
+    for (r = rb[w]; r < rn[w]; ++r) {
+      if (good[root(up, r)]) continue;
+      for (ib = rs[r]; ib <= re[r]; ++ib) row[ib * sb] = 0;
     }
   }
 }
@@ -271,7 +293,7 @@ _SIGS = {
     "ftplan_link2_ok": [_VP, _VP, _VP, _VP, _LL, _LL, _VP, _VP, _VP, _LL, _DBL, _VP, _VP, _VP],
     "ftplan_link3_candidates": [_VP, _VP, _VP, _LL, _VP, _VP, _VP, _LL, _DBL, _DBL, _VP, _VP],
     "ftplan_paint_rows": [_VP, _LL, _VP, _LL, _VP, _VP, _VP, _LL],
-    "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
+    "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
     "ftplan_reach_3d": [_VP, _VP, _VP, _VP, _LL, _VP, _VP],
 }
 _FNS: dict[int, tuple[ctypes.CDLL, dict[str, ctypes._CFuncPtr]]] = {}
@@ -366,9 +388,10 @@ class SliceReach:
         self.free = np.ascontiguousarray(free)
         self.N = _i64(free.shape)
         self.wrap = _wrap_flags(free.shape, wrap)
-        n = free.size // min(free.shape) // 2 + max(free.shape) + 1  # runs of a layer: at most half its cells plus one per row
+        rows = free.size // min(free.shape)  # rows of a joint's layers: at most N_j N_a
+        n = free.size // 2 + rows + 1  # runs: at most half the cells plus one per row (np.empty: pages touched as used)
         self.rs, self.re, self.up = (np.empty(n, dtype=np.int32) for _ in range(3))
-        self.rptr = np.empty(max(free.shape) + 1, dtype=np.int32)
+        self.rb, self.rn = np.empty(rows, dtype=np.int32), np.empty(rows, dtype=np.int32)
         self.good = np.empty(n, dtype=np.uint8)
 
 
@@ -391,7 +414,8 @@ def slice_reach(work: SliceReach | None, F: np.ndarray, j: int, cells: list[np.n
     valid = np.zeros(T, dtype=np.uint8)
     fns["ftplan_slice_reach"](
         work.free.ctypes.data, F.ctypes.data, work.N.ctypes.data, j, work.wrap.ctypes.data, tptr.ctypes.data, flat.ctypes.data,
-        order.ctypes.data, lptr.ctypes.data, work.rs.ctypes.data, work.re.ctypes.data, work.up.ctypes.data, work.rptr.ctypes.data,
+        order.ctypes.data, lptr.ctypes.data, work.rs.ctypes.data, work.re.ctypes.data, work.up.ctypes.data, work.rb.ctypes.data,
+        work.rn.ctypes.data,
         work.good.ctypes.data, valid.ctypes.data,
     )
     return valid.astype(bool)
