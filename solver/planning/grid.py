@@ -188,14 +188,17 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     # half-width of the blocked cone of directions (exact point-segment distance <= Reff):
     # the elbow inside the disc -> every direction; the tangent point within reach -> the
     # tangent cone asin(R/rho); else the tip must enter the disc: cos d >= kappa
+    # (each inverse sine / cosine evaluated only where its branch is taken: elementwise, the same values)
     with np.errstate(invalid="ignore", divide="ignore"):
         tang = np.sqrt(np.maximum(r_ * r_ - Rr * Rr, 0.0))
         kappa = (r_ * r_ + L[2] ** 2 - Rr * Rr) / (2 * r_ * L[2])
-        half = np.where(
-            r_ <= Rr,
-            np.pi,
-            np.where(tang <= L[2], np.arcsin(np.clip(Rr / r_, 0.0, 1.0)), np.where(kappa <= 1, np.arccos(np.clip(kappa, -1, 1)), -1.0)),
-        )
+        inside = r_ <= Rr
+        by_tangent = ~inside & (tang <= L[2])
+        by_tip = ~inside & ~(tang <= L[2]) & (kappa <= 1)
+        half = np.full(len(r_), -1.0)
+        half[inside] = np.pi
+        half[by_tangent] = np.arcsin(np.clip(Rr[by_tangent] / r_[by_tangent], 0.0, 1.0))
+        half[by_tip] = np.arccos(np.clip(kappa[by_tip], -1, 1))
     keep = half >= 0
     pp, alpha, half = pp[keep], alpha[keep], half[keep]
     lo2, h2 = grid.lo[2], grid.h[2]
@@ -203,6 +206,8 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     two_pi = 2 * np.pi
     start = alpha - ph[pp] - half  # blocked theta_2 in [start, start + 2 half] (mod 2 pi)
     s0 = lo2 + np.mod(start - lo2, two_pi) - two_pi
+    if grid_kernel.paint_link3(free, pairs, pp, s0, half, lo2, h2, hi2, two_pi):
+        return free
     full = half >= np.pi
     rows_k = []
     for q in range(3):
@@ -219,8 +224,6 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     r_all = np.concatenate([r for r, _, _ in rows_k])
     klo_all = np.concatenate([k for _, k, _ in rows_k])
     khi_all = np.concatenate([k for _, _, k in rows_k])
-    if grid_kernel.paint_rows(free, pairs, r_all, klo_all, khi_all):
-        return free
     # a cell is blocked iff some interval [klo, khi] of its row holds it: (starts - ends) summed along the row > 0
     size = len(pairs) * (N2 + 1)
     diff = np.bincount(r_all * (N2 + 1) + klo_all, minlength=size) - np.bincount(r_all * (N2 + 1) + khi_all + 1, minlength=size)

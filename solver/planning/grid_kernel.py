@@ -10,11 +10,12 @@
   squared distances with a relative slack of 1e-9 (far above the few ulps by which they and
   ``hypot`` can differ); the caller applies the numpy path's exact ``hypot`` test to them, which
   selects the same pairs in the same (row-major) order.
-- :func:`paint_rows`: the link-3 stage of :func:`.grid.occupancy`.  Row ``r`` of the grid
-  ``(theta_0, theta_1)`` pair ``pairs[r]`` is set free, then every blocked interval
-  ``[klo, khi]`` (cell indices of ``theta_2``, inclusive) of that row is cleared.  The numpy path
-  counts interval starts minus ends and takes ``cumsum > 0``: a cell is blocked iff some interval
-  holds it, which is what clearing the intervals one by one gives.
+- :func:`paint_link3`: the link-3 stage of :func:`.grid.occupancy`.  Row ``r`` of the grid
+  (the ``(theta_0, theta_1)`` pair ``pairs[r]``) is set free, then every blocked interval
+  ``[klo, khi]`` (cell indices of ``theta_2``, inclusive, from the numpy path's floating-point
+  operations on the cone's start and half-width, done in C in the same order) of that row is
+  cleared.  The numpy path counts interval starts minus ends and takes ``cumsum > 0``: a cell is
+  blocked iff some interval holds it, which is what clearing the intervals one by one gives.
 - :func:`slice_reach`: the failure slices of one locked joint j (complete method, steps 3-4).  The
   numpy path labels the free cells of every layer of joint j (8-connected in the other two joints,
   merged across the seams of continuous joints), keeps a transversal iff its cells are all free and
@@ -39,23 +40,12 @@ import numpy as np
 
 from ..compiled import library
 
-__all__ = ["link2_ok", "link3_candidates", "paint_rows", "reach_3d", "slice_reach"]
+__all__ = ["link2_ok", "link3_candidates", "paint_link3", "reach_3d", "slice_reach"]
 
 _SOURCE = r"""
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
-
-/* rows pairs[r] of free (each n2 cells) set to 1, then the intervals [klo, khi] of row rows[k] cleared */
-void ftplan_paint_rows(uint8_t* free, long long n2, const long long* pairs, long long R, const long long* rows,
-                       const long long* klo, const long long* khi, long long K) {
-  long long r, k;
-  for (r = 0; r < R; ++r) memset(free + pairs[r] * n2, 1, (size_t)n2);
-  for (k = 0; k < K; ++k) {
-    if (klo[k] > khi[k]) continue;
-    memset(free + pairs[rows[k]] * n2 + klo[k], 0, (size_t)(khi[k] - klo[k] + 1));
-  }
-}
 
 /* link 2 of the occupancy: ok2[i0 N1 + i1] = ok1[i0] and, for every disc p, the clearance of the
    segment p1(i0) -> p2(i0, i1) exceeds m2[i1]: the operations of grid._seg_clear in its order
@@ -110,6 +100,39 @@ long long ftplan_link3_candidates(const double* ex, const double* ey, const doub
     }
   }
   return n;
+}
+
+/* link 3 of the occupancy: rows pairs[r] set free, then for every (row pp[k], start s0[k], half-width
+   half[k]) and lift q = 0, 1, 2 the cells of the blocked interval cleared, with the numpy path's
+   operations: s = s0 + 2 pi q, e = s + 2 half, klo = ceil((s - lo2) / h2 - 0.5) clipped to [0, N2],
+   khi = floor((e - lo2) / h2 - 0.5) clipped to [-1, N2 - 1] (the whole row when half >= pi, at q = 0
+   only), kept when klo <= khi, s <= hi2 and e >= lo2 */
+void ftplan_paint_link3(uint8_t* free, long long n2, const long long* pairs, long long R, const long long* pp,
+                        const double* s0, const double* half, long long K, double lo2, double h2, double hi2,
+                        double two_pi, double pi) {
+  long long r, k;
+  int q;
+  for (r = 0; r < R; ++r) memset(free + pairs[r] * n2, 1, (size_t)n2);
+  for (k = 0; k < K; ++k) {
+    uint8_t* row = free + pairs[pp[k]] * n2;
+    int full = half[k] >= pi;
+    if (full) {
+      memset(row, 0, (size_t)n2);
+      continue;
+    }
+    for (q = 0; q < 3; ++q) {
+      double s = s0[k] + two_pi * (double)q, e = s + 2.0 * half[k];
+      double lo = ceil((s - lo2) / h2 - 0.5), hi = floor((e - lo2) / h2 - 0.5);
+      long long klo, khi;
+      lo = lo > 0.0 ? lo : 0.0;
+      lo = lo < (double)n2 ? lo : (double)n2;
+      hi = hi > -1.0 ? hi : -1.0;
+      hi = hi < (double)(n2 - 1) ? hi : (double)(n2 - 1);
+      klo = (long long)lo;
+      khi = (long long)hi;
+      if (klo <= khi && s <= hi2 && e >= lo2) memset(row + klo, 0, (size_t)(khi - klo + 1));
+    }
+  }
 }
 
 /* one step along an axis of n cells: index i + d, wrapped when w, else -1 outside */
@@ -290,9 +313,9 @@ void ftplan_reach_3d(const uint8_t* F, const long long* N, const int* wrap, cons
 _VP, _LL, _INT = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int
 _DBL = ctypes.c_double
 _SIGS = {
+    "ftplan_paint_link3": [_VP, _LL, _VP, _LL, _VP, _VP, _VP, _LL, _DBL, _DBL, _DBL, _DBL, _DBL],
     "ftplan_link2_ok": [_VP, _VP, _VP, _VP, _LL, _LL, _VP, _VP, _VP, _LL, _DBL, _VP, _VP, _VP],
     "ftplan_link3_candidates": [_VP, _VP, _VP, _LL, _VP, _VP, _VP, _LL, _DBL, _DBL, _VP, _VP],
-    "ftplan_paint_rows": [_VP, _LL, _VP, _LL, _VP, _VP, _VP, _LL],
     "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
     "ftplan_reach_3d": [_VP, _VP, _VP, _VP, _LL, _VP, _VP],
 }
@@ -368,16 +391,23 @@ def link3_candidates(ex, ey, m3, cx, cy, R, rho: float, L3: float) -> tuple[np.n
     return kk[:n], pp[:n]
 
 
-def paint_rows(free: np.ndarray, pairs: np.ndarray, rows: np.ndarray, klo: np.ndarray, khi: np.ndarray) -> bool:
-    """Rows ``pairs`` of ``free`` (C-contiguous bool (..., n2), viewed as rows of n2 cells) set to
-    True except the cells ``klo[k] .. khi[k]`` of row ``pairs[rows[k]]``; False (nothing done) when
-    no compiled code runs."""
+def paint_link3(free: np.ndarray, pairs, pp, s0, half, lo2: float, h2: float, hi2: float, two_pi: float) -> bool:
+    """Link 3 of :func:`.grid.occupancy`: rows ``pairs`` of ``free`` (C-contiguous bool (..., n2))
+    set free but for the blocked intervals of every (row ``pp[k]``, start ``s0[k]``, half-width
+    ``half[k]``) (module docstring); False (nothing done) when no compiled code runs or an input is
+    not finite (the numpy path then decides)."""
     fns = _functions()
     if fns is None:
         return False
+    a, b = _f64(s0), _f64(half)
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        return False
     assert free.dtype == np.bool_ and free.flags.c_contiguous
-    p, r, lo, hi = _i64(pairs), _i64(rows), _i64(klo), _i64(khi)
-    fns["ftplan_paint_rows"](free.ctypes.data, free.shape[-1], p.ctypes.data, len(p), r.ctypes.data, lo.ctypes.data, hi.ctypes.data, len(r))
+    p, k = _i64(pairs), _i64(pp)
+    fns["ftplan_paint_link3"](
+        free.ctypes.data, free.shape[-1], p.ctypes.data, len(p), k.ctypes.data, a.ctypes.data, b.ctypes.data, len(k),
+        float(lo2), float(h2), float(hi2), float(two_pi), float(np.pi),
+    )
     return True
 
 
