@@ -221,9 +221,27 @@ void ftplan_slice_reach(const uint8_t* free, uint8_t* F, const long long* N, int
       row = free + m * sj + ia * sa;
       ib = 0;
       while (ib < Nb) {
-        if (!row[ib * sb]) { ++ib; continue; }
-        rs[R] = (int32_t)ib;
-        while (ib < Nb && row[ib * sb]) ++ib;
+        if (sb == 1) { /* contiguous row: 8 cells at a time through blocked and free stretches (bytes 0 / 1) */
+          uint64_t w8;
+          while (ib + 8 <= Nb) {
+            memcpy(&w8, row + ib, 8);
+            if (w8) break;
+            ib += 8;
+          }
+          while (ib < Nb && !row[ib]) ++ib;
+          if (ib >= Nb) break;
+          rs[R] = (int32_t)ib;
+          while (ib + 8 <= Nb) {
+            memcpy(&w8, row + ib, 8);
+            if (w8 != 0x0101010101010101ULL) break;
+            ib += 8;
+          }
+          while (ib < Nb && row[ib]) ++ib;
+        } else {
+          if (!row[ib * sb]) { ++ib; continue; }
+          rs[R] = (int32_t)ib;
+          while (ib < Nb && row[ib * sb]) ++ib;
+        }
         re[R] = (int32_t)(ib - 1);
         up[R] = R;
         good[R] = 0;
@@ -274,7 +292,8 @@ void ftplan_slice_reach(const uint8_t* free, uint8_t* F, const long long* N, int
     }
     for (r = rb[w]; r < rn[w]; ++r) {
       if (good[root(up, r)]) continue;
-      for (ib = rs[r]; ib <= re[r]; ++ib) row[ib * sb] = 0;
+      if (sb == 1) memset(row + rs[r], 0, (size_t)(re[r] - rs[r] + 1));
+      else for (ib = rs[r]; ib <= re[r]; ++ib) row[ib * sb] = 0;
     }
   }
 }
