@@ -97,7 +97,7 @@ def _slices_by_labels(free, wrap, j, cells):
 @needs_cc
 def test_slice_reach_equals_labelling(kernels):
     rng = np.random.default_rng(5)
-    for trial in range(40):
+    for _trial in range(40):
         shape = tuple(int(n) for n in rng.integers(3, 14, 3))
         free = rng.random(shape) < rng.uniform(0.2, 0.8)
         wrap = rng.random(3) < 0.6
@@ -116,7 +116,7 @@ def test_slice_reach_equals_labelling(kernels):
 @needs_cc
 def test_reach_3d_equals_labelling(kernels):
     rng = np.random.default_rng(6)
-    for trial in range(40):
+    for _trial in range(40):
         shape = tuple(int(n) for n in rng.integers(3, 14, 3))
         F = rng.random(shape) < rng.uniform(0.1, 0.5)
         wrap = rng.random(3) < 0.6
@@ -179,7 +179,7 @@ def _distances(mask, wrap, src):
 def test_bfs_gives_a_shortest_path():
     rng = np.random.default_rng(12)
     found = 0
-    for trial in range(60):
+    for _trial in range(60):
         shape = tuple(int(n) for n in rng.integers(3, 12, rng.integers(2, 4)))
         mask = rng.random(shape) < rng.uniform(0.3, 0.9)
         wrap = rng.random(len(shape)) < 0.5

@@ -23,7 +23,9 @@ Method
 3. **Failure slices.**  For every joint j and every cell layer m of joint j (the slab
    ``theta_j in [lo_j + m h_j, lo_j + (m+1) h_j]``), the free cells of the layer are labelled into
    8-connected components of the other two joints (one ``scipy.ndimage.label`` call per joint labels
-   all its layers; the torus seams are merged with a union-find).  Two free cells of a layer that
+   all its layers; the torus seams are merged with a union-find; with a C compiler, a union-find over
+   the runs of free cells of the layers that hold a goal transversal, :mod:`.grid_kernel`, which
+   gives the same components, kept transversals and F).  Two free cells of a layer that
    touch (by a face, an edge or a corner) are joined at any fixed ``theta_j = v`` of the slab by the
    straight segment between their centres, which lies in the union of the two closed boxes.
 4. **Goal transversals.**  The goal manifold M_g is traced finely (``resolution / 4``).  A
@@ -35,7 +37,8 @@ Method
    ``theta_j = v``.  Such components are *goal-reaching* for (j, m).
 5. **F** = the free cells whose component is goal-reaching in the failure slices of all joints.
 6. **Search.**  Start cells are the cells of F holding a (finely traced) sample of M_s, goal cells
-   those of F holding a sample of M_g.  A 26-connectivity labelling of F rules out a path at once;
+   those of F holding a sample of M_g.  A 26-connectivity labelling of F (compiled: a flood fill from
+   the goal cells) rules out a path at once;
    otherwise a breadth-first search over 26 neighbours (wrap-aware) gives a cell path.  The nominal
    path ``theta_s -> centres -> theta_g`` is shortened greedily by straight shortcuts that stay in F
    (checked exactly: every piece of the segment between grid planes lies in a cell of F), densified
@@ -83,8 +86,8 @@ from ..geometry import Obstacles
 from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
-from .common import Environment, clearances, densify
 from . import grid_kernel
+from .common import Environment, clearances, densify
 from .grid import Grid, Transversal, bfs, label, link_margins, make_grid, occupancy, shortcut, unwrap_cells
 from .steps import manifold
 from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, CompleteData, CompleteStats, Plan, PlanOptions, PlanStats, Status

@@ -10,6 +10,11 @@ point further than that margin, so the whole box is collision-free.
 :func:`link_margins` gives tighter margins, one per link and cell (the same argument per link: a
 point of link k moves at ``|dp/dt| <= sum_i |delta_i| |p - J_i|`` along the straight motion, with
 ``|p - J_i|`` bounded over the cell), which :func:`occupancy` accepts in place of the one number.
+
+With a C compiler the heavy loops of :func:`occupancy` (link 2 per pair and disc, link 3's reach
+test and the painting of its blocked intervals) run in :mod:`.grid_kernel` with the same
+floating-point operations in the same order (the inverse trigonometric functions stay in numpy), so
+both paths give the same cells.
 """
 
 from __future__ import annotations

@@ -1,31 +1,33 @@
 """Compiled loops of the complete method's grid (:mod:`ftplan.solver.planning.grid`) through
-:func:`ftplan.solver.compiled.library`, each with the same result as the numpy path it replaces
-(integers and booleans only: no floating-point operation is moved into C).
+:func:`ftplan.solver.compiled.library`, each with the same result as the numpy path it replaces:
+the floating-point operations moved into C are the IEEE basic operations (``+ - * /``, ``sqrt``,
+``floor``, ``ceil``, compiled with ``-ffp-contract=off`` and without fast-math) in the numpy path's
+order; the trigonometric functions stay in numpy.  Every function returns None / False when no
+compiled code runs (``FTPLAN_NO_CODEGEN=1``, no C compiler): the caller then runs its numpy path.
 
 - :func:`link2_ok`: link 2 of :func:`.grid.occupancy` (which ``(theta_0, theta_1)`` pairs are
-  clear): the arithmetic of ``grid._seg_clear`` per pair and disc in the same order (compiled
-  without contraction or fast-math: the same IEEE operations, so the same bits), stopping at the
-  first disc that blocks (the numpy path's ``min > m2`` fails iff some term fails).
+  clear): the arithmetic of ``grid._seg_clear`` per pair and disc in the same order, stopping at
+  the first disc that blocks (the numpy path's ``min > m2`` fails iff some term fails, a NaN
+  included).
 - :func:`link3_candidates`: a superset of the (elbow, disc) pairs within link 3's reach, from
   squared distances with a relative slack of 1e-9 (far above the few ulps by which they and
   ``hypot`` can differ); the caller applies the numpy path's exact ``hypot`` test to them, which
   selects the same pairs in the same (row-major) order.
 - :func:`paint_link3`: the link-3 stage of :func:`.grid.occupancy`.  Row ``r`` of the grid
   (the ``(theta_0, theta_1)`` pair ``pairs[r]``) is set free, then every blocked interval
-  ``[klo, khi]`` (cell indices of ``theta_2``, inclusive, from the numpy path's floating-point
-  operations on the cone's start and half-width, done in C in the same order) of that row is
-  cleared.  The numpy path counts interval starts minus ends and takes ``cumsum > 0``: a cell is
-  blocked iff some interval holds it, which is what clearing the intervals one by one gives.
+  ``[klo, khi]`` (cell indices of ``theta_2``, inclusive, from the cone's start and half-width
+  [rad] by the numpy path's operations) of that row is cleared.  The numpy path counts interval
+  starts minus ends and takes ``cumsum > 0``: a cell is blocked iff some interval holds it, which
+  is what clearing the intervals one by one gives.
 - :func:`slice_reach`: the failure slices of one locked joint j (complete method, steps 3-4).  The
   numpy path labels the free cells of every layer of joint j (8-connected in the other two joints,
   merged across the seams of continuous joints), keeps a transversal iff its cells are all free and
-  carry one label, and keeps the free cells whose label holds a kept transversal.  Here the
-  component of a transversal's first cell is flood-filled (unless an earlier transversal filled
-  it), the transversal kept iff all its cells are free and in that fill; components without a
-  transversal are never visited (they cannot be goal-reaching).  Same connectivity (the 8
-  neighbours in the layer, indices of a wrapping axis taken modulo its size when it has at least 3
-  cells, as the seam merge of :func:`.grid.label` does), hence the same components, kept
-  transversals and cells.
+  carry one label, and keeps the free cells whose label holds a kept transversal.  Here, in each
+  layer holding a transversal, the runs of free cells along one axis are joined by union-find
+  (two runs of adjacent rows touch by a face, an edge or a corner iff their index ranges overlap
+  after widening one by a cell; a wrapping axis of at least 3 cells also joins its first and last
+  cells, as the seam merge of :func:`.grid.label` does): the same components, hence the same kept
+  transversals; layers without a transversal hold no goal-reaching component and are cleared.
 - :func:`reach_3d`: the connectivity test of the search (step 6): which start cells share a
   26-connected (wrap-aware) component of F with some goal cell.  The numpy path labels all of F;
   here the components of the goal cells are flood-filled and the start cells looked up.
@@ -34,7 +36,8 @@
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -338,10 +341,10 @@ _SIGS = {
     "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
     "ftplan_reach_3d": [_VP, _VP, _VP, _VP, _LL, _VP, _VP],
 }
-_FNS: dict[int, tuple[ctypes.CDLL, dict[str, ctypes._CFuncPtr]]] = {}
+_FNS: dict[int, tuple[ctypes.CDLL, dict[str, Callable[..., Any]]]] = {}
 
 
-def _functions() -> dict[str, ctypes._CFuncPtr] | None:
+def _functions() -> dict[str, Callable[..., Any]] | None:
     lib = library("complete_grid", _SOURCE)
     if lib is None:
         return None
