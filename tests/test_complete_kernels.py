@@ -176,6 +176,23 @@ def _distances(mask, wrap, src):
     return dist
 
 
+@needs_cc
+def test_bfs_compiled_equals_numpy(kernels):
+    rng = np.random.default_rng(13)
+    for _trial in range(80):
+        shape = tuple(int(n) for n in rng.integers(2, 25, rng.integers(1, 4)))
+        mask = rng.random(shape) < rng.uniform(0.3, 0.9)
+        wrap = rng.random(len(shape)) < 0.5
+        src = np.stack([rng.integers(0, n, 5) for n in shape], axis=1)
+        targets = rng.random(shape) < rng.uniform(0.002, 0.05)
+        kernels.pure(False)
+        fast = bfs(mask, wrap, src, targets)
+        kernels.pure()
+        slow = bfs(mask, wrap, src, targets)
+        assert (fast is None) == (slow is None)
+        assert fast is None or (fast.dtype == slow.dtype and np.array_equal(fast, slow))
+
+
 def test_bfs_gives_a_shortest_path():
     rng = np.random.default_rng(12)
     found = 0

@@ -335,6 +335,10 @@ def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nda
         return None
     # parents stored plus 2 in zero-filled int32 arrays (0 unvisited, 1 root, p + 2 parent p): np.zeros maps
     # fresh pages, touched only where the search goes (flat indices < 2^31: the grid is capped far below)
+    got = grid_kernel.bfs_parents(mask, wrap, src, dst)
+    if got is not None:  # the same loop in C (grid_kernel.bfs_parents)
+        meet_c, par = got
+        return None if meet_c < 0 else _chain(par, meet_c, mask.shape)
     par = [np.zeros(mask.size, dtype=np.int32), np.zeros(mask.size, dtype=np.int32)]
     par[0][src] = 1
     par[1][dst] = 1
@@ -363,6 +367,11 @@ def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nda
             meet = int(hit.min())
     if meet is None:
         return None
+    return _chain(par, meet, mask.shape)
+
+
+def _chain(par: list[np.ndarray], meet: int, shape: tuple[int, ...]) -> np.ndarray:
+    """The cell path source -> meet -> target of a bidirectional search's parents (plus 2)."""
     chains = []
     for side in (0, 1):
         c = [meet]
@@ -370,7 +379,7 @@ def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nda
             c.append(int(par[side][c[-1]]) - 2)
         chains.append(c)
     chain = chains[0][::-1] + chains[1][1:]
-    return np.stack(np.unravel_index(np.array(chain), mask.shape), axis=1)
+    return np.stack(np.unravel_index(np.array(chain), shape), axis=1)
 
 
 def unwrap_cells(grid: Grid, cells: np.ndarray, first: np.ndarray, axes: list[int]) -> np.ndarray:

@@ -43,11 +43,12 @@ import numpy as np
 
 from ..compiled import library
 
-__all__ = ["link2_ok", "link3_candidates", "paint_link3", "reach_3d", "slice_reach"]
+__all__ = ["bfs_parents", "link2_ok", "link3_candidates", "paint_link3", "reach_3d", "slice_reach"]
 
 _SOURCE = r"""
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 
 /* link 2 of the occupancy: ok2[i0 N1 + i1] = ok1[i0] and, for every disc p, the clearance of the
@@ -301,6 +302,77 @@ void ftplan_slice_reach(const uint8_t* free, uint8_t* F, const long long* N, int
   }
 }
 
+/* bidirectional breadth-first search of grid.bfs over the 3^d - 1 neighbours (d <= 3; offsets in
+   np.ndindex order; a wrapping axis modulo its size, else cut at the edges).  P0, P1 (zero) receive
+   the parents plus 2 (1: a root); fronts f0 (src, sorted), f1 (dst, sorted), nw: work of the grid's
+   size.  One level expands the smaller front (the first on a tie): offset by offset, frontier cell
+   by frontier cell, every free unvisited neighbour takes the first cell that reaches it as parent
+   (as np.unique's first index does), the new front sorted; the meeting cell is the smallest cell
+   of a front that the other side has visited.  Returns it, or -1. */
+static int cmp_i32(const void* x, const void* y) {
+  int32_t a = *(const int32_t*)x, b = *(const int32_t*)y;
+  return (a > b) - (a < b);
+}
+
+long long ftplan_bfs(const uint8_t* mask, int d, const long long* shape, const int* wrap, int32_t* f0, long long n0,
+                     int32_t* f1, long long n1, int32_t* P0, int32_t* P1, int32_t* nw, int32_t* co) {
+  long long st[3] = {1, 1, 1}, sh[3] = {1, 1, 1}, i, k, a;
+  int wr[3] = {0, 0, 0}, offs[27][3], no = 0, o;
+  long long p = 0, q = 0, meet = -1;
+  for (a = 0; a < d; ++a) { sh[a] = shape[a]; wr[a] = wrap[a]; }
+  for (a = d - 1; a >= 0; --a) st[a] = (a == d - 1) ? 1 : st[a + 1] * sh[a + 1];
+  for (o = 0; o < 27; ++o) { /* np.ndindex(3, ..., 3) - 1 without the zero offset */
+    int v[3], nz = 0, t = o, lim = 1;
+    for (a = 0; a < d; ++a) lim *= 3;
+    if (o >= lim) break;
+    for (a = d - 1; a >= 0; --a) { v[a] = t % 3 - 1; t /= 3; nz |= v[a] != 0; }
+    if (!nz) continue;
+    for (a = 0; a < d; ++a) offs[no][a] = v[a];
+    ++no;
+  }
+  for (i = 0; i < n0; ++i) P0[f0[i]] = 1;
+  for (i = 0; i < n1; ++i) P1[f1[i]] = 1;
+  while (p < n0 && q < n1) { /* the smallest common cell of the sorted fronts */
+    if (f0[p] == f1[q]) { meet = f0[p]; break; }
+    if (f0[p] < f1[q]) ++p;
+    else ++q;
+  }
+  while (meet < 0 && n0 && n1) {
+    int side = n0 <= n1 ? 0 : 1;
+    int32_t *P = side ? P1 : P0, *Q = side ? P0 : P1, *fr = side ? f1 : f0;
+    long long nf = side ? n1 : n0, nn = 0;
+    for (i = 0; i < nf; ++i) { /* coordinates of the front */
+      long long c = fr[i];
+      for (a = 0; a < d; ++a) co[i * 3 + a] = (int32_t)((c / st[a]) % sh[a]);
+    }
+    for (o = 0; o < no; ++o) {
+      for (i = 0; i < nf; ++i) {
+        long long f = 0;
+        int ok = 1;
+        for (a = 0; a < d; ++a) {
+          long long y = co[i * 3 + a] + offs[o][a];
+          if (y < 0 || y >= sh[a]) {
+            if (!wr[a]) { ok = 0; break; }
+            y = ((y % sh[a]) + sh[a]) % sh[a];
+          }
+          f += y * st[a];
+        }
+        if (!ok || !mask[f] || P[f]) continue;
+        P[f] = fr[i] + 2;
+        nw[nn++] = (int32_t)f;
+      }
+    }
+    qsort(nw, (size_t)nn, sizeof(int32_t), cmp_i32);
+    for (k = 0; k < nn; ++k) {
+      fr[k] = nw[k];
+      if (meet < 0 && Q[nw[k]]) meet = nw[k];
+    }
+    if (side) n1 = nn;
+    else n0 = nn;
+  }
+  return meet;
+}
+
 /* vis[c] = 1 for the cells of F 26-connected (wrap-aware) to a seed cell of F; stack: F's size */
 void ftplan_reach_3d(const uint8_t* F, const long long* N, const int* wrap, const long long* seeds, long long S,
                      uint8_t* vis, int32_t* stack) {
@@ -340,6 +412,7 @@ _SIGS = {
     "ftplan_link3_candidates": [_VP, _VP, _VP, _LL, _VP, _VP, _VP, _LL, _DBL, _DBL, _VP, _VP],
     "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
     "ftplan_reach_3d": [_VP, _VP, _VP, _VP, _LL, _VP, _VP],
+    "ftplan_bfs": [_VP, _INT, _VP, _VP, _VP, _LL, _VP, _LL, _VP, _VP, _VP, _VP],
 }
 _FNS: dict[int, tuple[ctypes.CDLL, dict[str, Callable[..., Any]]]] = {}
 
@@ -354,7 +427,7 @@ def _functions() -> dict[str, Callable[..., Any]] | None:
         for name, sig in _SIGS.items():
             fn = getattr(lib, name)
             fn.argtypes = sig
-            fn.restype = _LL if name == "ftplan_link3_candidates" else None
+            fn.restype = _LL if name in ("ftplan_link3_candidates", "ftplan_bfs") else None
             fns[name] = fn
         got = _FNS[id(lib)] = (lib, fns)
     return got[1]
@@ -487,3 +560,28 @@ def reach_3d(F: np.ndarray, wrap: np.ndarray, seeds: np.ndarray, query: np.ndarr
     stack = np.empty(F.size, dtype=np.int32)
     fns["ftplan_reach_3d"](F.ctypes.data, N.ctypes.data, w.ctypes.data, s.ctypes.data, len(s), vis.ctypes.data, stack.ctypes.data)
     return vis[np.ravel_multi_index(tuple(np.asarray(query).T), F.shape)].astype(bool)
+
+
+def bfs_parents(mask: np.ndarray, wrap: np.ndarray, src: np.ndarray, dst: np.ndarray) -> tuple[int, list[np.ndarray]] | None:
+    """The search of :func:`.grid.bfs` (sorted unique flat ``src``, ``dst`` cells of ``mask``):
+    (meeting cell or -1, the two int32 parent arrays, parents plus 2) as the numpy loop leaves them
+    (module docstring of :func:`.grid.bfs`); None when no compiled code runs or ``mask`` has more
+    than 3 axes."""
+    fns = _functions()
+    if fns is None or mask.ndim > 3 or mask.size >= 2**31:
+        return None
+    m = np.ascontiguousarray(mask)
+    shape = _i64(m.shape)
+    w = np.array([bool(x) for x in wrap], dtype=np.intc)
+    f0 = np.empty(m.size, dtype=np.int32)
+    f1 = np.empty(m.size, dtype=np.int32)
+    f0[: len(src)] = src
+    f1[: len(dst)] = dst
+    par = [np.zeros(m.size, dtype=np.int32), np.zeros(m.size, dtype=np.int32)]
+    nw = np.empty(m.size, dtype=np.int32)
+    co = np.empty(3 * m.size, dtype=np.int32)
+    meet = fns["ftplan_bfs"](
+        m.ctypes.data, m.ndim, shape.ctypes.data, w.ctypes.data, f0.ctypes.data, len(src), f1.ctypes.data, len(dst),
+        par[0].ctypes.data, par[1].ctypes.data, nw.ctypes.data, co.ctypes.data,
+    )
+    return int(meet), par
