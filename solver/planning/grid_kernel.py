@@ -376,14 +376,26 @@ long long ftplan_bfs(const uint8_t* mask, int d, const long long* shape, const i
 /* vis[c] = 1 for the cells of F 26-connected (wrap-aware) to a seed cell of F; stack: F's size */
 void ftplan_reach_3d(const uint8_t* F, const long long* N, const int* wrap, const long long* seeds, long long S,
                      uint8_t* vis, int32_t* stack) {
-  long long top = 0, k, n1n2 = N[1] * N[2];
+  long long top = 0, k, n1n2 = N[1] * N[2], off[26];
+  int d;
   for (k = 0; k < S; ++k) {
     long long c = seeds[k];
     if (F[c] && !vis[c]) { vis[c] = 1; stack[top++] = (int32_t)c; }
   }
+  for (k = 0, d = 0; k < 27; ++k) { /* flat offsets of the 26 neighbours of an interior cell */
+    long long o = (k / 9 - 1) * n1n2 + ((k / 3) % 3 - 1) * N[2] + (k % 3 - 1);
+    if (k != 13) off[d++] = o;
+  }
   while (top) {
     long long e = stack[--top], i0 = e / n1n2, i1 = (e / N[2]) % N[1], i2 = e % N[2];
     int d0, d1, d2;
+    if (i0 > 0 && i0 < N[0] - 1 && i1 > 0 && i1 < N[1] - 1 && i2 > 0 && i2 < N[2] - 1) {
+      for (d = 0; d < 26; ++d) {
+        long long f = e + off[d];
+        if (F[f] && !vis[f]) { vis[f] = 1; stack[top++] = (int32_t)f; }
+      }
+      continue;
+    }
     for (d0 = -1; d0 <= 1; ++d0) {
       long long m0 = step(i0, d0, N[0], wrap[0]);
       if (m0 < 0) continue;
