@@ -37,8 +37,8 @@ Method
    ``theta_j = v``.  Such components are *goal-reaching* for (j, m).
 5. **F** = the free cells whose component is goal-reaching in the failure slices of all joints.
 6. **Search.**  Start cells are the cells of F holding a (finely traced) sample of M_s, goal cells
-   those of F holding a sample of M_g.  A 26-connectivity labelling of F (compiled: a flood fill from
-   the goal cells) rules out a path at once;
+   those of F holding a sample of M_g.  A 26-connectivity labelling of F (compiled: a union-find over
+   the runs of F, :mod:`.grid_kernel`) rules out a path at once;
    otherwise a breadth-first search over 26 neighbours (wrap-aware) gives a cell path.  The nominal
    path ``theta_s -> centres -> theta_g`` is shortened greedily by straight shortcuts that stay in F
    (checked exactly: every piece of the segment between grid planes lies in a cell of F), densified
@@ -334,7 +334,7 @@ def plan_complete(
     for j in range(n):
         trs = [t for t in trans if t.joint == j]
         kept = grid_kernel.slice_reach(work, F, j, [t.cells for t in trs], [t.layer for t in trs])
-        if kept is not None:  # the compiled flood fill: the same components, kept transversals and F
+        if kept is not None:  # compiled (union-find over runs): the same components, kept transversals and F
             valid += [t for t, k in zip(trs, kept) if k]
             check_time("failure slices")
             continue

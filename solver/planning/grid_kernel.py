@@ -30,7 +30,8 @@ compiled code runs (``FTPLAN_NO_CODEGEN=1``, no C compiler): the caller then run
   transversals; layers without a transversal hold no goal-reaching component and are cleared.
 - :func:`reach_3d`: the connectivity test of the search (step 6): which start cells share a
   26-connected (wrap-aware) component of F with some goal cell.  The numpy path labels all of F;
-  here the components of the goal cells are flood-filled and the start cells looked up.
+  here the runs of F along the last axis are joined by union-find with those of the 8 neighbouring
+  rows (the same overlap test as the slices'), and the start and goal cells' runs compared.
 """
 
 from __future__ import annotations
@@ -309,9 +310,22 @@ void ftplan_slice_reach(const uint8_t* free, uint8_t* F, const long long* N, int
    by frontier cell, every free unvisited neighbour takes the first cell that reaches it as parent
    (as np.unique's first index does), the new front sorted; the meeting cell is the smallest cell
    of a front that the other side has visited.  Returns it, or -1. */
-static int cmp_i32(const void* x, const void* y) {
-  int32_t a = *(const int32_t*)x, b = *(const int32_t*)y;
-  return (a > b) - (a < b);
+/* ascending sort of n non-negative int32 (LSD radix, 11 bits a pass; tmp: n ints) */
+static void sort_i32(int32_t* x, int32_t* tmp, long long n) {
+  long long cnt[2048], i;
+  int shift, pass;
+  int32_t *src = x, *dst = tmp, *t;
+  int32_t mx = 0;
+  for (i = 0; i < n; ++i) mx = x[i] > mx ? x[i] : mx;
+  for (pass = 0, shift = 0; pass < 3 && (shift == 0 || (mx >> shift)); ++pass, shift += 11) {
+    long long sum = 0;
+    memset(cnt, 0, sizeof cnt);
+    for (i = 0; i < n; ++i) ++cnt[(src[i] >> shift) & 2047];
+    for (i = 0; i < 2048; ++i) { long long c = cnt[i]; cnt[i] = sum; sum += c; }
+    for (i = 0; i < n; ++i) dst[cnt[(src[i] >> shift) & 2047]++] = src[i];
+    t = src; src = dst; dst = t;
+  }
+  if (src != x) memcpy(x, src, (size_t)n * sizeof(int32_t));
 }
 
 long long ftplan_bfs(const uint8_t* mask, int d, const long long* shape, const int* wrap, int32_t* f0, long long n0,
@@ -341,14 +355,29 @@ long long ftplan_bfs(const uint8_t* mask, int d, const long long* shape, const i
     int side = n0 <= n1 ? 0 : 1;
     int32_t *P = side ? P1 : P0, *Q = side ? P0 : P1, *fr = side ? f1 : f0;
     long long nf = side ? n1 : n0, nn = 0;
-    for (i = 0; i < nf; ++i) { /* coordinates of the front */
+    for (i = 0; i < nf; ++i) { /* coordinates of the front; co[3 i + 2] < 0 marks an interior cell */
       long long c = fr[i];
-      for (a = 0; a < d; ++a) co[i * 3 + a] = (int32_t)((c / st[a]) % sh[a]);
+      int inner = 1;
+      co[i * 3 + 2] = 0;
+      for (a = 0; a < d; ++a) {
+        co[i * 3 + a] = (int32_t)((c / st[a]) % sh[a]);
+        inner &= co[i * 3 + a] > 0 && co[i * 3 + a] < sh[a] - 1;
+      }
+      if (inner) co[i * 3 + 2] = -1;
     }
     for (o = 0; o < no; ++o) {
+      long long fo = 0;
+      for (a = 0; a < d; ++a) fo += offs[o][a] * st[a];
       for (i = 0; i < nf; ++i) {
         long long f = 0;
         int ok = 1;
+        if (co[i * 3 + 2] < 0) { /* interior: no edge, no wrap */
+          f = fr[i] + fo;
+          if (!mask[f] || P[f]) continue;
+          P[f] = fr[i] + 2;
+          nw[nn++] = (int32_t)f;
+          continue;
+        }
         for (a = 0; a < d; ++a) {
           long long y = co[i * 3 + a] + offs[o][a];
           if (y < 0 || y >= sh[a]) {
@@ -362,7 +391,7 @@ long long ftplan_bfs(const uint8_t* mask, int d, const long long* shape, const i
         nw[nn++] = (int32_t)f;
       }
     }
-    qsort(nw, (size_t)nn, sizeof(int32_t), cmp_i32);
+    sort_i32(nw, co, nn); /* co (3 ints a cell) is free again: the front's coordinates are used up */
     for (k = 0; k < nn; ++k) {
       fr[k] = nw[k];
       if (meet < 0 && Q[nw[k]]) meet = nw[k];
@@ -373,47 +402,81 @@ long long ftplan_bfs(const uint8_t* mask, int d, const long long* shape, const i
   return meet;
 }
 
-/* vis[c] = 1 for the cells of F 26-connected (wrap-aware) to a seed cell of F; stack: F's size */
-void ftplan_reach_3d(const uint8_t* F, const long long* N, const int* wrap, const long long* seeds, long long S,
-                     uint8_t* vis, int32_t* stack) {
-  long long top = 0, k, n1n2 = N[1] * N[2], off[26];
-  int d;
-  for (k = 0; k < S; ++k) {
-    long long c = seeds[k];
-    if (F[c] && !vis[c]) { vis[c] = 1; stack[top++] = (int32_t)c; }
-  }
-  for (k = 0, d = 0; k < 27; ++k) { /* flat offsets of the 26 neighbours of an interior cell */
-    long long o = (k / 9 - 1) * n1n2 + ((k / 3) % 3 - 1) * N[2] + (k % 3 - 1);
-    if (k != 13) off[d++] = o;
-  }
-  while (top) {
-    long long e = stack[--top], i0 = e / n1n2, i1 = (e / N[2]) % N[1], i2 = e % N[2];
-    int d0, d1, d2;
-    if (i0 > 0 && i0 < N[0] - 1 && i1 > 0 && i1 < N[1] - 1 && i2 > 0 && i2 < N[2] - 1) {
-      for (d = 0; d < 26; ++d) {
-        long long f = e + off[d];
-        if (F[f] && !vis[f]) { vis[f] = 1; stack[top++] = (int32_t)f; }
-      }
-      continue;
-    }
-    for (d0 = -1; d0 <= 1; ++d0) {
-      long long m0 = step(i0, d0, N[0], wrap[0]);
-      if (m0 < 0) continue;
-      for (d1 = -1; d1 <= 1; ++d1) {
-        long long m1 = step(i1, d1, N[1], wrap[1]);
-        if (m1 < 0) continue;
-        for (d2 = -1; d2 <= 1; ++d2) {
-          long long m2, f;
-          if (!d0 && !d1 && !d2) continue;
-          m2 = step(i2, d2, N[2], wrap[2]);
-          if (m2 < 0) continue;
-          f = m0 * n1n2 + m1 * N[2] + m2;
-          if (F[f] && !vis[f]) { vis[f] = 1; stack[top++] = (int32_t)f; }
+/* the search's connectivity test by runs: the runs of F along axis 2 (row w = i0 N1 + i1), joined by
+   union-find with the runs of the 8 neighbouring rows (rows i0 + d0, i1 + d1, |d| <= 1, wrapping
+   axes modulo their sizes; each pair of rows once: offsets (0, -1), (-1, -1), (-1, 0), (-1, 1)) and
+   across the seam of a wrapping axis 2 (join_rows: two runs touch iff their ranges overlap after
+   widening one by a cell, or meet across that seam): the 26-connected components of F.  out[k]:
+   query cell k is in F and shares a component with a seed cell of F.  Work arrays: rs, re, up,
+   good (runs: at most half the cells plus one per row), rb, rn (rows). */
+static int32_t find_run(const uint8_t* F, const int32_t* rs, const int32_t* re, const int32_t* rb, const int32_t* rn,
+                        long long c, long long N2) {
+  if (!F[c]) return -1;
+  return run_of(rs, re, rb, rn, c / N2, c % N2);
+}
+
+void ftplan_reach_runs(const uint8_t* F, const long long* N, const int* wrap, const long long* seeds, long long S,
+                       const long long* query, long long Qn, int32_t* rs, int32_t* re, int32_t* up, int32_t* rb,
+                       int32_t* rn, uint8_t* good, uint8_t* out) {
+  long long N0 = N[0], N1 = N[1], N2 = N[2], i0, i1, ib, k;
+  int32_t R = 0;
+  static const int d0s[4] = {0, -1, -1, -1}, d1s[4] = {-1, -1, 0, 1};
+  for (i0 = 0; i0 < N0; ++i0) {
+    for (i1 = 0; i1 < N1; ++i1) {
+      long long w = i0 * N1 + i1;
+      const uint8_t* row = F + w * N2;
+      uint64_t w8;
+      rb[w] = R;
+      ib = 0;
+      while (ib < N2) {
+        while (ib + 8 <= N2) {
+          memcpy(&w8, row + ib, 8);
+          if (w8) break;
+          ib += 8;
         }
+        while (ib < N2 && !row[ib]) ++ib;
+        if (ib >= N2) break;
+        rs[R] = (int32_t)ib;
+        while (ib + 8 <= N2) {
+          memcpy(&w8, row + ib, 8);
+          if (w8 != 0x0101010101010101ULL) break;
+          ib += 8;
+        }
+        while (ib < N2 && row[ib]) ++ib;
+        re[R] = (int32_t)(ib - 1);
+        up[R] = R;
+        good[R] = 0;
+        ++R;
+      }
+      rn[w] = R;
+    }
+  }
+  for (i0 = 0; i0 < N0; ++i0) {
+    for (i1 = 0; i1 < N1; ++i1) {
+      long long w = i0 * N1 + i1;
+      int32_t f = rb[w], l = rn[w] - 1;
+      int t;
+      if (f > l) continue;
+      if (wrap[2] && l > f && rs[f] == 0 && re[l] == N2 - 1) join(up, f, l);
+      for (t = 0; t < 4; ++t) {
+        long long j0 = step(i0, d0s[t], N0, wrap[0]), j1;
+        if (j0 < 0) continue;
+        j1 = step(i1, d1s[t], N1, wrap[1]);
+        if (j1 < 0) continue;
+        join_rows(up, rs, re, rb, rn, w, j0 * N1 + j1, N2, wrap[2]);
       }
     }
+  }
+  for (k = 0; k < S; ++k) {
+    int32_t r = find_run(F, rs, re, rb, rn, seeds[k], N2);
+    if (r >= 0) good[root(up, r)] = 1;
+  }
+  for (k = 0; k < Qn; ++k) {
+    int32_t r = find_run(F, rs, re, rb, rn, query[k], N2);
+    out[k] = r >= 0 && good[root(up, r)];
   }
 }
+
 """
 
 _VP, _LL, _INT = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int
@@ -423,7 +486,7 @@ _SIGS = {
     "ftplan_link2_ok": [_VP, _VP, _VP, _VP, _LL, _LL, _VP, _VP, _VP, _LL, _DBL, _VP, _VP, _VP],
     "ftplan_link3_candidates": [_VP, _VP, _VP, _LL, _VP, _VP, _VP, _LL, _DBL, _DBL, _VP, _VP],
     "ftplan_slice_reach": [_VP, _VP, _VP, _INT, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
-    "ftplan_reach_3d": [_VP, _VP, _VP, _VP, _LL, _VP, _VP],
+    "ftplan_reach_runs": [_VP, _VP, _VP, _VP, _LL, _VP, _LL, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
     "ftplan_bfs": [_VP, _INT, _VP, _VP, _VP, _LL, _VP, _LL, _VP, _VP, _VP, _VP],
 }
 _FNS: dict[int, tuple[ctypes.CDLL, dict[str, Callable[..., Any]]]] = {}
@@ -559,8 +622,9 @@ def slice_reach(work: SliceReach | None, F: np.ndarray, j: int, cells: list[np.n
 
 
 def reach_3d(F: np.ndarray, wrap: np.ndarray, seeds: np.ndarray, query: np.ndarray) -> np.ndarray | None:
-    """(k,) bool: whether each ``query`` cell (k, 3) shares a 26-connected component of ``F``
-    (wrap-aware) with some ``seeds`` cell of F; None when no compiled code runs."""
+    """(k,) bool: whether each ``query`` cell (k, 3) is in ``F`` and shares a 26-connected component
+    of ``F`` (wrap-aware) with some ``seeds`` cell of F (runs along the last axis joined by union-find:
+    module docstring); None when no compiled code runs."""
     fns = _functions()
     if fns is None:
         return None
@@ -568,11 +632,18 @@ def reach_3d(F: np.ndarray, wrap: np.ndarray, seeds: np.ndarray, query: np.ndarr
     N = _i64(F.shape)
     w = _wrap_flags(F.shape, wrap)
     s = _i64(np.ravel_multi_index(tuple(np.asarray(seeds).T), F.shape))
-    vis = np.zeros(F.size, dtype=np.uint8)
-    stack = np.empty(F.size, dtype=np.int32)
-    fns["ftplan_reach_3d"](F.ctypes.data, N.ctypes.data, w.ctypes.data, s.ctypes.data, len(s), vis.ctypes.data, stack.ctypes.data)
-    return vis[np.ravel_multi_index(tuple(np.asarray(query).T), F.shape)].astype(bool)
-
+    q = _i64(np.ravel_multi_index(tuple(np.asarray(query).T), F.shape))
+    rows = F.shape[0] * F.shape[1]
+    n = F.size // 2 + rows + 1
+    rs, re, up = (np.empty(n, dtype=np.int32) for _ in range(3))
+    rb, rn = np.empty(rows, dtype=np.int32), np.empty(rows, dtype=np.int32)
+    good = np.empty(n, dtype=np.uint8)
+    out = np.zeros(len(q), dtype=np.uint8)
+    fns["ftplan_reach_runs"](
+        F.ctypes.data, N.ctypes.data, w.ctypes.data, s.ctypes.data, len(s), q.ctypes.data, len(q), rs.ctypes.data, re.ctypes.data,
+        up.ctypes.data, rb.ctypes.data, rn.ctypes.data, good.ctypes.data, out.ctypes.data,
+    )
+    return out.astype(bool)
 
 def bfs_parents(mask: np.ndarray, wrap: np.ndarray, src: np.ndarray, dst: np.ndarray) -> tuple[int, list[np.ndarray]] | None:
     """The search of :func:`.grid.bfs` (sorted unique flat ``src``, ``dst`` cells of ``mask``):
