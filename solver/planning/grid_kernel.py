@@ -32,6 +32,11 @@ compiled code runs (``FTPLAN_NO_CODEGEN=1``, no C compiler): the caller then run
   26-connected (wrap-aware) component of F with some goal cell.  The numpy path labels all of F;
   here the runs of F along the last axis are joined by union-find with those of the 8 neighbouring
   rows (the same overlap test as the slices'), and the start and goal cells' runs compared.
+- :func:`bfs_parents`: the loop of :func:`.grid.bfs` (bidirectional breadth-first search): the
+  smaller front expands (the source side on a tie), offset by offset in ``np.ndindex`` order and
+  frontier cell by frontier cell, each unvisited cell of the mask taking the first cell that reaches
+  it as parent (what ``np.unique(..., return_index=True)`` picks), the new front sorted, the
+  meeting cell the smallest one the other side has visited: the same parents and meeting cell.
 """
 
 from __future__ import annotations
@@ -646,10 +651,10 @@ def reach_3d(F: np.ndarray, wrap: np.ndarray, seeds: np.ndarray, query: np.ndarr
     return out.astype(bool)
 
 def bfs_parents(mask: np.ndarray, wrap: np.ndarray, src: np.ndarray, dst: np.ndarray) -> tuple[int, list[np.ndarray]] | None:
-    """The search of :func:`.grid.bfs` (sorted unique flat ``src``, ``dst`` cells of ``mask``):
-    (meeting cell or -1, the two int32 parent arrays, parents plus 2) as the numpy loop leaves them
-    (module docstring of :func:`.grid.bfs`); None when no compiled code runs or ``mask`` has more
-    than 3 axes."""
+    """The search of :func:`.grid.bfs` between the sorted unique flat cells ``src`` and ``dst`` of
+    ``mask``: (meeting cell or -1, the two int32 parent arrays, parents plus 2) as the numpy loop
+    leaves them (module docstring); None when no compiled code runs or ``mask`` has more than 3
+    axes."""
     fns = _functions()
     if fns is None or mask.ndim > 3 or mask.size >= 2**31:
         return None
