@@ -36,7 +36,8 @@ def profile(name: str, tag: str, fn) -> None:
     buf.write(f"# profile {name} ({tag})\ncommand: {' '.join(sys.argv)}\nmachine: {machine()}\n")
     buf.write(f"code path: {code_path()}\n\n")
     pstats.Stats(pr, stream=buf).sort_stats("cumulative").print_stats(25)
-    text = "\n".join(line.rstrip() for line in buf.getvalue().splitlines()) + "\n"
+    root = str(Path(__file__).resolve().parent.parent) + "/"  # paths relative to the checkout
+    text = "\n".join(line.rstrip().replace(root, "") for line in buf.getvalue().splitlines()) + "\n"
     OUT.mkdir(exist_ok=True)
     (OUT / f"{name}-{tag}.txt").write_text(text)
     print(text[:3000])
