@@ -23,7 +23,9 @@ Method
 3. **Failure slices.**  For every joint j and every cell layer m of joint j (the slab
    ``theta_j in [lo_j + m h_j, lo_j + (m+1) h_j]``), the free cells of the layer are labelled into
    8-connected components of the other two joints (one ``scipy.ndimage.label`` call per joint labels
-   all its layers; the torus seams are merged with a union-find).  Two free cells of a layer that
+   all its layers; the torus seams are merged with a union-find; with a C compiler, a union-find over
+   the runs of free cells of the layers that hold a goal transversal, :mod:`.grid_kernel`, which
+   gives the same components, kept transversals and F).  Two free cells of a layer that
    touch (by a face, an edge or a corner) are joined at any fixed ``theta_j = v`` of the slab by the
    straight segment between their centres, which lies in the union of the two closed boxes.
 4. **Goal transversals.**  The goal manifold M_g is traced finely (``resolution / 4``).  A
@@ -35,7 +37,8 @@ Method
    ``theta_j = v``.  Such components are *goal-reaching* for (j, m).
 5. **F** = the free cells whose component is goal-reaching in the failure slices of all joints.
 6. **Search.**  Start cells are the cells of F holding a (finely traced) sample of M_s, goal cells
-   those of F holding a sample of M_g.  A 26-connectivity labelling of F rules out a path at once;
+   those of F holding a sample of M_g.  A 26-connectivity labelling of F (compiled: a union-find over
+   the runs of F, :mod:`.grid_kernel`) rules out a path at once;
    otherwise a breadth-first search over 26 neighbours (wrap-aware) gives a cell path.  The nominal
    path ``theta_s -> centres -> theta_g`` is shortened greedily by straight shortcuts that stay in F
    (checked exactly: every piece of the segment between grid planes lies in a cell of F), densified
@@ -83,6 +86,7 @@ from ..geometry import Obstacles
 from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
+from . import grid_kernel
 from .common import Environment, clearances, densify
 from .grid import Grid, Transversal, bfs, label, link_margins, make_grid, occupancy, shortcut, unwrap_cells
 from .steps import manifold
@@ -151,13 +155,21 @@ def _goal_transversals(robot: Robot, grid: Grid, comps: list[np.ndarray], closed
             a, b, m = a[ok], b[ok], m[ok]
             wa, wb = w[a], w[b]
             cross = ((wa <= m) & (wb >= m + 1)) | ((wa >= m + 1) & (wb <= m))
-            for aa, bb, mm in zip(a[cross], b[cross], m[cross]):
-                cs = cells[ptr[aa] : ptr[bb]]
-                cs = cs[cs[:, j] == mm]
-                wc, okc = grid.wrapped(cs)
-                mw = int(mm % grid.N[j]) if grid.wrap[j] else int(mm)
-                if 0 <= mw < grid.N[j] and okc.any():
-                    out.append(Transversal(j, mw, int(mm), ext[aa : bb + 1].copy(), wc[okc]))
+            # per crossing arc (a, b, m): the cells of its chords a .. b - 1 in layer m, wrapped and inside the grid
+            A, B, M = a[cross], b[cross], m[cross]
+            lens = ptr[B] - ptr[A]
+            tid = np.repeat(np.arange(len(A)), lens)
+            at = np.arange(int(lens.sum())) + np.repeat(ptr[A] - (np.cumsum(lens) - lens), lens)
+            cs = cells[at]
+            on = cs[:, j] == M[tid]
+            wc, okc = grid.wrapped(cs[on])
+            wc, tid = wc[okc], tid[on][okc]
+            ends = np.cumsum(np.bincount(tid, minlength=len(A)))
+            for t, (aa, bb, mm) in enumerate(zip(A.tolist(), B.tolist(), M.tolist())):
+                mw = mm % grid.N[j] if grid.wrap[j] else mm
+                lo_t = int(ends[t - 1]) if t else 0
+                if 0 <= mw < grid.N[j] and ends[t] > lo_t:
+                    out.append(Transversal(j, mw, mm, ext[aa : bb + 1].copy(), wc[lo_t : int(ends[t])]))
     return out
 
 
@@ -311,17 +323,24 @@ def plan_complete(
     free = occupancy(robot, grid, discs, margins)
     t2 = time.perf_counter()
     timings["occupancy"] = (t2 - t1) * 1e3
-    stats.free_fraction = float(free.mean())
+    stats.free_fraction = float(np.count_nonzero(free) / free.size)  # = free.mean(): an exact count over the size
     check_time("occupancy")
 
     sag = chord_sag(robot, g_comps, g_closed, kin.target_param(goal))
     trans = _goal_transversals(robot, grid, g_comps, g_closed, sag)
     F = free.copy()
     valid: list[Transversal] = []
+    work = grid_kernel.SliceReach(free, grid.wrap) if grid_kernel.available() else None
     for j in range(n):
+        trs = [t for t in trans if t.joint == j]
+        kept = grid_kernel.slice_reach(work, F, j, [t.cells for t in trs], [t.layer for t in trs])
+        if kept is not None:  # compiled (union-find over runs): the same components, kept transversals and F
+            valid += [t for t, k in zip(trs, kept) if k]
+            check_time("failure slices")
+            continue
         comp = label(free, grid.wrap, tuple(a for a in range(n) if a != j))
         ids = []
-        for tr in (t for t in trans if t.joint == j):
+        for tr in trs:
             c = comp[tuple(tr.cells.T)]
             if np.all(c > 0) and np.all(c == c[0]):
                 ids.append(int(c[0]))
@@ -332,10 +351,11 @@ def plan_complete(
         F &= lut[comp]
         del comp
         check_time("failure slices")
+    del work
     t3 = time.perf_counter()
     timings["slices"] = (t3 - t2) * 1e3
     stats.transversals = len(valid)
-    stats.F_fraction = float(F.mean())
+    stats.F_fraction = float(np.count_nonzero(F) / F.size)
     stats.goal_chord_sag_rad = sag
 
     # start and goal cells
@@ -357,11 +377,13 @@ def plan_complete(
     if not in_g.any():
         return none("no goal configuration lies in a cell from which every single-joint failure still reaches the goal")
     # one labelling of F rules out the search when no start cell shares a component with a goal cell
-    lab = label(F, grid.wrap, tuple(range(n)))
-    gl = np.unique(lab[tuple(cg[in_g].T)])
-    sl = lab[tuple(cs[in_s].T)]
-    reach = np.isin(sl, gl)
-    del lab
+    reach = grid_kernel.reach_3d(F, grid.wrap, cg[in_g], cs[in_s])
+    if reach is None:
+        lab = label(F, grid.wrap, tuple(range(n)))
+        gl = np.unique(lab[tuple(cg[in_g].T)])
+        sl = lab[tuple(cs[in_s].T)]
+        reach = np.isin(sl, gl)
+        del lab
     if not reach.any():
         return none("the cells of F holding start configurations are not connected to those holding goal configurations")
     check_time("search")

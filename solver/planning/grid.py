@@ -10,6 +10,11 @@ point further than that margin, so the whole box is collision-free.
 :func:`link_margins` gives tighter margins, one per link and cell (the same argument per link: a
 point of link k moves at ``|dp/dt| <= sum_i |delta_i| |p - J_i|`` along the straight motion, with
 ``|p - J_i|`` bounded over the cell), which :func:`occupancy` accepts in place of the one number.
+
+With a C compiler the heavy loops of :func:`occupancy` (link 2 per pair and disc, link 3's reach
+test and the painting of its blocked intervals) run in :mod:`.grid_kernel` with the same
+floating-point operations in the same order (the inverse trigonometric functions stay in numpy), so
+both paths give the same cells.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from scipy.sparse.csgraph import connected_components
 from ..geometry import Obstacles
 from ..manifolds import DEG
 from ..robots import Robot
+from . import grid_kernel
 
 #: closed-box membership tolerance [cell widths] when locating a configuration in the grid
 BOX_EPS = 1e-9
@@ -155,32 +161,49 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     phi2 = t[0][:, None] + t[1][None, :]
     p2x = p1x[:, None] + L[1] * np.cos(phi2)
     p2y = p1y[:, None] + L[1] * np.sin(phi2)
-    d2 = _seg_clear(p1x[:, None, None], p1y[:, None, None], p2x[..., None], p2y[..., None], cx, cy) - R - rho[1]
-    ok2 = (d2.min(axis=2) > m2[None, :]) & ok1[:, None]  # (N0, N1)
+    ok2 = grid_kernel.link2_ok(p1x, p1y, p2x, p2y, cx, cy, R, rho[1], m2, ok1)
+    if ok2 is None:
+        d2 = _seg_clear(p1x[:, None, None], p1y[:, None, None], p2x[..., None], p2y[..., None], cx, cy) - R - rho[1]
+        ok2 = (d2.min(axis=2) > m2[None, :]) & ok1[:, None]  # (N0, N1)
     free = np.zeros(grid.N, dtype=bool)
     pairs = np.flatnonzero(ok2.ravel())
     if not len(pairs):
         return free
     ex, ey, ph = p2x.ravel()[pairs], p2y.ravel()[pairs], phi2.ravel()[pairs]
     # link 3 from the elbow p2, direction phi2 + theta_2: only obstacles it can reach matter
-    acx, acy = cx[None] - ex[:, None], cy[None] - ey[:, None]
-    rho_c = np.hypot(acx, acy)  # elbow-centre distances (pairs, P)
-    Reff = R[None] + rho[2] + m3[pairs % N1][:, None]  # blocked iff dist(centre, link 3) <= Reff
-    pp, oo = np.nonzero(rho_c <= Reff + L[2])
-    r_ = rho_c[pp, oo]
-    Rr = Reff[pp, oo]
-    alpha = np.arctan2(acy[pp, oo], acx[pp, oo])
+    m3p = m3[pairs % N1]
+    cand = grid_kernel.link3_candidates(ex, ey, m3p, cx, cy, R, rho[2], L[2])
+    if cand is None:
+        acx, acy = cx[None] - ex[:, None], cy[None] - ey[:, None]
+        rho_c = np.hypot(acx, acy)  # elbow-centre distances (pairs, P)
+        Reff = R[None] + rho[2] + m3p[:, None]  # blocked iff dist(centre, link 3) <= Reff
+        pp, oo = np.nonzero(rho_c <= Reff + L[2])
+        r_ = rho_c[pp, oo]
+        Rr = Reff[pp, oo]
+        alpha = np.arctan2(acy[pp, oo], acx[pp, oo])
+    else:  # the same test on a superset of the pairs it selects (grid_kernel.link3_candidates)
+        pp, oo = cand
+        acx_c, acy_c = cx[oo] - ex[pp], cy[oo] - ey[pp]
+        rho_c = np.hypot(acx_c, acy_c)
+        Reff_c = R[oo] + rho[2] + m3p[pp]
+        sel = rho_c <= Reff_c + L[2]
+        pp, oo = pp[sel], oo[sel]
+        r_, Rr = rho_c[sel], Reff_c[sel]
+        alpha = np.arctan2(acy_c[sel], acx_c[sel])
     # half-width of the blocked cone of directions (exact point-segment distance <= Reff):
     # the elbow inside the disc -> every direction; the tangent point within reach -> the
     # tangent cone asin(R/rho); else the tip must enter the disc: cos d >= kappa
+    # (each inverse sine / cosine evaluated only where its branch is taken: elementwise, the same values)
     with np.errstate(invalid="ignore", divide="ignore"):
         tang = np.sqrt(np.maximum(r_ * r_ - Rr * Rr, 0.0))
         kappa = (r_ * r_ + L[2] ** 2 - Rr * Rr) / (2 * r_ * L[2])
-        half = np.where(
-            r_ <= Rr,
-            np.pi,
-            np.where(tang <= L[2], np.arcsin(np.clip(Rr / r_, 0.0, 1.0)), np.where(kappa <= 1, np.arccos(np.clip(kappa, -1, 1)), -1.0)),
-        )
+        inside = r_ <= Rr
+        by_tangent = ~inside & (tang <= L[2])
+        by_tip = ~inside & ~(tang <= L[2]) & (kappa <= 1)
+        half = np.full(len(r_), -1.0)
+        half[inside] = np.pi
+        half[by_tangent] = np.arcsin(np.clip(Rr[by_tangent] / r_[by_tangent], 0.0, 1.0))
+        half[by_tip] = np.arccos(np.clip(kappa[by_tip], -1, 1))
     keep = half >= 0
     pp, alpha, half = pp[keep], alpha[keep], half[keep]
     lo2, h2 = grid.lo[2], grid.h[2]
@@ -188,8 +211,8 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     two_pi = 2 * np.pi
     start = alpha - ph[pp] - half  # blocked theta_2 in [start, start + 2 half] (mod 2 pi)
     s0 = lo2 + np.mod(start - lo2, two_pi) - two_pi
-    diff = np.zeros((len(pairs), N2 + 1), dtype=np.int32)
-    flat = diff.ravel()
+    if grid_kernel.paint_link3(free, pairs, pp, s0, half, lo2, h2, hi2, two_pi):
+        return free
     full = half >= np.pi
     rows_k = []
     for q in range(3):
@@ -203,10 +226,13 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
         if q and np.any(full):
             ok &= ~full
         rows_k.append((pp[ok], klo[ok], khi[ok]))
-    for r_i, klo, khi in rows_k:
-        flat += np.bincount(r_i * (N2 + 1) + klo, minlength=flat.size).astype(np.int32)
-        flat -= np.bincount(r_i * (N2 + 1) + khi + 1, minlength=flat.size).astype(np.int32)
-    blocked = np.cumsum(diff, axis=1)[:, :N2] > 0
+    r_all = np.concatenate([r for r, _, _ in rows_k])
+    klo_all = np.concatenate([k for _, k, _ in rows_k])
+    khi_all = np.concatenate([k for _, _, k in rows_k])
+    # a cell is blocked iff some interval [klo, khi] of its row holds it: (starts - ends) summed along the row > 0
+    size = len(pairs) * (N2 + 1)
+    diff = np.bincount(r_all * (N2 + 1) + klo_all, minlength=size) - np.bincount(r_all * (N2 + 1) + khi_all + 1, minlength=size)
+    blocked = np.cumsum(diff.reshape(len(pairs), N2 + 1), axis=1)[:, :N2] > 0
     free.reshape(N0 * N1, N2)[pairs] = ~blocked
     return free
 
@@ -307,9 +333,15 @@ def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nda
     dst = np.flatnonzero(targets.ravel() & flat_mask)
     if not len(src) or not len(dst):
         return None
-    par = [np.full(mask.size, -2, dtype=np.int64), np.full(mask.size, -2, dtype=np.int64)]  # -2 unvisited, -1 root
-    par[0][src] = -1
-    par[1][dst] = -1
+    # parents stored plus 2 in zero-filled int32 arrays (0 unvisited, 1 root, p + 2 parent p): np.zeros maps
+    # fresh pages, touched only where the search goes (flat indices < 2^31: the grid is capped far below)
+    got = grid_kernel.bfs_parents(mask, wrap, src, dst)
+    if got is not None:  # the same loop in C (grid_kernel.bfs_parents)
+        meet_c, par = got
+        return None if meet_c < 0 else _chain(par, meet_c, mask.shape)
+    par = [np.zeros(mask.size, dtype=np.int32), np.zeros(mask.size, dtype=np.int32)]
+    par[0][src] = 1
+    par[1][dst] = 1
     front = [src, dst]
     meet = None
     both = np.intersect1d(src, dst)
@@ -322,27 +354,32 @@ def bfs(mask: np.ndarray, wrap: np.ndarray, sources: np.ndarray, targets: np.nda
         cands, pas = [], []
         for f, ok in nb(fr):
             keep = ok.copy()
-            keep[ok] = flat_mask[f[ok]] & (P[f[ok]] == -2)
+            keep[ok] = flat_mask[f[ok]] & (P[f[ok]] == 0)
             cands.append(f[keep])
             pas.append(fr[keep])
         cand = np.concatenate(cands)
         pa = np.concatenate(pas)
         new, first = np.unique(cand, return_index=True)
-        P[new] = pa[first]
+        P[new] = pa[first] + 2
         front[side] = new
-        hit = new[Q[new] != -2]
+        hit = new[Q[new] != 0]
         if len(hit):
             meet = int(hit.min())
     if meet is None:
         return None
+    return _chain(par, meet, mask.shape)
+
+
+def _chain(par: list[np.ndarray], meet: int, shape: tuple[int, ...]) -> np.ndarray:
+    """The cell path source -> meet -> target of a bidirectional search's parents (plus 2)."""
     chains = []
     for side in (0, 1):
         c = [meet]
-        while par[side][c[-1]] >= 0:
-            c.append(int(par[side][c[-1]]))
+        while par[side][c[-1]] >= 2:
+            c.append(int(par[side][c[-1]]) - 2)
         chains.append(c)
     chain = chains[0][::-1] + chains[1][1:]
-    return np.stack(np.unravel_index(np.array(chain), mask.shape), axis=1)
+    return np.stack(np.unravel_index(np.array(chain), shape), axis=1)
 
 
 def unwrap_cells(grid: Grid, cells: np.ndarray, first: np.ndarray, axes: list[int]) -> np.ndarray:
