@@ -149,3 +149,40 @@ def test_guaranteed_plans_carry_no_diagnosis_and_the_response_carries_it():
     assert resp.status == "necessary_condition_failed" and resp.diagnosis is not None
     assert resp.diagnosis.failed_joints[0].joint == 0 and resp.diagnosis.failed_joints[0].reason == "unreachable"
     assert '"diagnosis"' in resp.model_dump_json()
+
+
+@pytest.mark.parametrize("name", ["planar3-100", "panda-dh", "panda"])
+def test_per_obstacle_clearances_equal_one_obstacle_at_a_time(name):
+    """The vectorised per-obstacle clearances (diagnosis.disc_clearances) equal, bit for bit, the
+    clearance of an environment holding that obstacle alone, on both the compiled and the numpy path
+    of the segment clearance, NaN and zero-length cores included."""
+    from ftplan.solver import geometry
+    from ftplan.solver.planning.common import Environment
+    from ftplan.solver.planning.diagnosis import obstacle_clearances
+
+    robot = solver.preset(name)
+    rng = np.random.default_rng(7)
+    d = robot.dim
+    scale = 100.0 if d == 2 else 0.4
+    P = 13
+    centers = rng.uniform(-2.5 * scale, 2.5 * scale, (P, d))
+    radii = rng.uniform(0.0, 0.5 * scale, P)
+    radii[3] = radii[4]
+    Q = rng.uniform(-math.pi, math.pi, (300, robot.n))
+    if robot.limited.any():
+        Q = robot.lower + rng.uniform(0, 1, (300, robot.n)) * (robot.upper - robot.lower)
+    Q[:3] = 0.0
+    Q[5, 0] = np.nan
+    env = Environment(robot, Obstacles(centers, radii))
+    got = obstacle_clearances(env, Q)
+    for native in (True, False):
+        want = np.empty_like(got)
+        for k in range(P):
+            one = Environment(robot, Obstacles(centers[k : k + 1], radii[k : k + 1]))
+            seg = robot.collision_segments(Q)
+            rho = geometry._link_radii_array(one.radius, seg.shape[1])
+            want[:, k] = geometry._segment_clearance(seg[:, :, 0], seg[:, :, 1], one.obstacles, rho, geometry._CHUNK_ELEMS, native)
+            if not len(env.pairs):
+                np.testing.assert_array_equal(want[:, k], one.clearance(Q))
+        assert np.array_equal(got, want, equal_nan=True)
+        assert np.isnan(got[5]).all()

@@ -41,6 +41,14 @@ def obstacle_clearances(env: Environment, thetas: np.ndarray) -> np.ndarray:
     (the obstacle part of :meth:`Environment.clearance`, one obstacle at a time)."""
     thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
     P = len(env.obstacles)
+    if isinstance(env.obstacles, Obstacles) and P and len(thetas):
+        if env._polyline:
+            pts = env.robot.joint_points(thetas)
+            a, b = pts[:, :-1], pts[:, 1:]
+        else:
+            seg = env.robot.collision_segments(thetas)
+            a, b = seg[:, :, 0], seg[:, :, 1]
+        return disc_clearances(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64), env.obstacles, env.radius)
     out = np.full((len(thetas), P), np.inf)
     for k in range(P):
         one = copy.copy(env)
@@ -52,6 +60,53 @@ def obstacle_clearances(env: Environment, thetas: np.ndarray) -> np.ndarray:
             one.obstacles = Scene([obs.shapes[k]], [obs.names[k]], dim=obs.dim)
             one.skip = None if env.skip is None else env.skip[:, k : k + 1]
         out[:, k] = one.clearance(thetas)
+    return out
+
+
+#: (configuration, capsule, obstacle) terms per chunk of :func:`disc_clearances`
+_TERMS = 50_000
+
+
+def disc_clearances(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: np.ndarray) -> np.ndarray:
+    """(K, L, d) capsule core segments ``a -> b`` with radii ``rho`` (L,) among P discs / balls ->
+    (K, P) clearance [length] to each obstacle alone: column p is, bit for bit, the clearance of
+    :func:`ftplan.solver.geometry.segment_clearance` with obstacle p alone (which
+    :func:`obstacle_clearances` computed one obstacle at a time).
+
+    Per term: ``w = c_p - a_l``, ``t = clip((w_0 ab_0 + w_1 ab_1 [+ w_2 ab_2]) inv_l, 0, 1)`` with
+    ``inv_l = 1 / |ab_l|^2`` (0 for a zero-length core), ``s = (w_0 - t ab_0)^2 + ...`` (sums left
+    to right, the same IEEE operations as that function).  With one obstacle the radii are uniform,
+    so with one capsule radius for all links the value is ``(sqrt(min_l s) - r_p) - rho_0``, else
+    ``min_l ((sqrt(s) - r_p) - rho_l)``, as there; a NaN term makes the entry NaN (numpy's ``min``)."""
+    K, L, d = a.shape
+    centers, radii = obstacles.centers, obstacles.radii
+    P = centers.shape[0]
+    out = np.full((K, P), np.inf)
+    if K == 0 or L == 0 or P == 0:
+        return out
+    ab = b - a
+    ab2 = np.sum(ab * ab, axis=-1)
+    with np.errstate(divide="ignore"):
+        inv_ab2 = np.where(ab2 > 0.0, 1.0 / np.where(ab2 > 0.0, ab2, 1.0), 0.0)
+    uniform = bool(np.all(rho == rho[0]))
+    kc = max(1, _TERMS // (L * P))
+    for k0 in range(0, K, kc):
+        k1 = min(K, k0 + kc)
+        w = [centers[None, None, :, c] - a[k0:k1, :, c, None] for c in range(d)]  # d x (k, L, P)
+        B = [ab[k0:k1, :, c, None] for c in range(d)]
+        t = w[0] * B[0]
+        for c in range(1, d):
+            t = t + w[c] * B[c]
+        t = np.clip(t * inv_ab2[k0:k1, :, None], 0.0, 1.0)
+        e = w[0] - t * B[0]
+        s = e * e
+        for c in range(1, d):
+            e = w[c] - t * B[c]
+            s = s + e * e
+        if uniform:
+            out[k0:k1] = (np.sqrt(s.min(axis=1)) - radii[None, :]) - rho[0]
+        else:
+            out[k0:k1] = ((np.sqrt(s) - radii[None, None, :]) - rho[None, :, None]).min(axis=1)
     return out
 
 
