@@ -191,3 +191,76 @@ def test_three_shortest_windows_per_start_match_brute_force():
     ss = np.array([5, 9])
     expected = [(5, w) for w in _shortest(lo[:4].tolist(), hi[:4].tolist())[:3]] + [(9, (lo0, h1))]
     assert _three_shortest(ss, wr, lo, hi) == expected
+
+
+def _pairs_by_tuples(robot, starts, arcs, nc):
+    """candidate_pairs as it was first written: a list of pair tuples per arc, Python's sort of the
+    tuples, then diverse_first (the reference for the arrays, the lexsort and the lazy PairList)."""
+    from ftplan.solver.planning.steps import _three_shortest, window_sweep
+
+    pairs = []
+    for a, arc in enumerate(arcs):
+        ss = np.flatnonzero(nc[:, a])
+        if not len(ss):
+            continue
+        seg = np.linalg.norm(np.diff(arc.samples, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        max_len = arc.lap - 1 if not arc.closed_loop else arc.lap
+        found = [crossings_many(robot, arc.samples[:, i], starts[ss, i], i) for i in range(robot.n)]
+        rows = np.concatenate([r for r, _, _ in found])
+        pos = np.concatenate([p for _, p, _ in found])
+        joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
+        order = np.lexsort((joint, pos, rows))
+        wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
+        chosen = _three_shortest(ss, wr, lo, hi)
+        xp = np.arange(len(cum))
+        ends = np.array([w for _, w in chosen], dtype=float).reshape(-1, 2)
+        lengths = np.interp(ends[:, 1], xp, cum) - np.interp(ends[:, 0], xp, cum)
+        pairs += [(L, s, a, w) for L, (s, w) in zip(lengths.tolist(), chosen)]
+    pairs.sort()
+    return diverse_first(pairs)
+
+
+def test_candidate_pairs_equal_the_sort_of_the_tuples_bit_for_bit():
+    """The arrays, the lexsort and the lazy diverse-first order of candidate_pairs give exactly the
+    pairs (lengths and windows to the bit, order) of the tuple sort, on 002 scenarios with 0..20
+    discs; a partial walk (the search's) sees the same first pairs, and len is the count."""
+    from ftplan.solver.planning.steps import PairList
+
+    rng = np.random.default_rng(23)
+    seen = 0
+    for count in (0, 2, 6, 10, 14, 20, 0, 8):
+        xs, g, c, r = draw_scenario(rng, count)
+        env = Environment(ROBOT, Obstacles(c.reshape(-1, 2), r), None)
+        try:
+            ms, mg = manifolds(ROBOT, xs, g, 2.0)
+        except Exception:
+            continue
+        parts = obstacle_free_parts(ROBOT, ms, mg, env)
+        if not len(parts.starts) or not parts.arcs:
+            continue
+        nc = necessary_condition(ROBOT, parts.starts, parts.arcs)
+        expected = _pairs_by_tuples(ROBOT, parts.starts, parts.arcs, nc)
+        got = candidate_pairs(ROBOT, parts.starts, parts.arcs, nc)
+        assert isinstance(got, PairList) and len(got) == len(expected)
+        head = []
+        for p in got:
+            head.append(p)
+            if len(head) == 3:
+                break
+        assert head == expected[:3]
+        listed = list(got)
+        assert repr(listed) == repr(expected) and got == expected
+        assert [type(x) for x in listed[0][:3]] == [float, int, int] if listed else True
+        seen += len(listed)
+    assert seen > 500
+
+
+def test_pair_list_is_diverse_first_of_the_sorted_pairs():
+    """PairList from sorted columns: the list, its length and an item are those of diverse_first."""
+    from ftplan.solver.planning.steps import PairList
+
+    pairs = [(1.0, 3, 0, (0.0, 1.0)), (0.5, 9, 0, (2.0, 2.5)), (0.5, 4, 1, (0.0, 0.5)), (0.5, 6, 0, (1.0, 1.5))]
+    cols = [list(x) for x in zip(*[(L, s, a, w[0], w[1]) for L, s, a, w in sorted(pairs)])]
+    pl = PairList(*cols)
+    assert list(pl) == diverse_first(sorted(pairs)) and len(pl) == 4 and pl[1] == diverse_first(sorted(pairs))[1]

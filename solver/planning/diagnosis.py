@@ -22,6 +22,7 @@ least clear configuration of its straight fan is named.  Angles in radians.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -197,7 +198,7 @@ def no_free_diagnosis(env: Environment, samples: np.ndarray, start_configuration
 
 
 # ------------------------------------------------------------------ the sufficient condition
-def last_tried(pairs: list[Pair], max_pairs: int) -> Pair | None:
+def last_tried(pairs: Sequence[Pair], max_pairs: int) -> Pair | None:
     """The last pair :func:`~ftplan.solver.planning.surface.sufficient_condition` tried (the same
     cap and the same skipping of repeated pairs), or None when it tried none."""
     last, key0, tried = None, None, 0
@@ -212,7 +213,7 @@ def last_tried(pairs: list[Pair], max_pairs: int) -> Pair | None:
 
 
 def surface_diagnosis(
-    robot: Robot, starts: np.ndarray, arcs: list[Arc], pairs: list[Pair], xp: np.ndarray, env: Environment, options: PlanOptions
+    robot: Robot, starts: np.ndarray, arcs: list[Arc], pairs: Sequence[Pair], xp: np.ndarray, env: Environment, options: PlanOptions
 ) -> Diagnosis:
     """The diagnosis of ``no_failure_surface``: the last candidate pair built again, its rejection
     reason, and the obstacle(s) at the least clear configuration of its straight fan (the goal

@@ -17,7 +17,9 @@ Failure-Tolerant Path Planning", Sec. III-B), each a function that can be run an
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -307,13 +309,20 @@ def nc_figures(nc: np.ndarray, arcs: list[Arc], ms_samples: int) -> NCFigures:
 
 
 # --------------------------------------------------------------------- step 4: the pairs
-def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.ndarray) -> list[Pair]:
+def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.ndarray) -> PairList:
     """The (theta_s, window) pairs meeting the necessary condition, up to three shortest windows
     per (start, arc) (:func:`minimal_windows`), sorted by window length along the arc (joint-space
     arc length between the window's ends, linear between samples), start index, arc, window; then
     reordered by :func:`diverse_first`.  Each arc's crossings and windows are found for all its
-    start samples at once."""
-    pairs: list[Pair] = []
+    start samples at once; the sort is one ``lexsort`` of all the pairs' arrays (the order of
+    Python's sort of the pair tuples: both are stable and compare finite floats alike; a non-finite
+    length or position takes the sort of the tuples itself) and the diverse-first order is made
+    lazily by :class:`PairList` (the search mostly takes the first pair or two)."""
+    Ls: list[np.ndarray] = []
+    Ss: list[np.ndarray] = []
+    As: list[np.ndarray] = []
+    Los: list[np.ndarray] = []
+    His: list[np.ndarray] = []
     for a, arc in enumerate(arcs):
         ss = np.flatnonzero(nc[:, a])
         if not len(ss):
@@ -327,30 +336,110 @@ def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.nd
         joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
         order = np.lexsort((joint, pos, rows))
         wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
-        chosen = _three_shortest(ss, wr, lo, hi)
+        cs, clo, chi = _three_shortest_arrays(ss, wr, lo, hi)
         xp = np.arange(len(cum))
-        ends = np.array([w for _, w in chosen], dtype=float).reshape(-1, 2)
-        lengths = np.interp(ends[:, 1], xp, cum) - np.interp(ends[:, 0], xp, cum)
-        pairs += [(L, s, a, w) for L, (s, w) in zip(lengths.tolist(), chosen)]
-    pairs.sort()  # by (length, start, arc, window): the pair tuples themselves
-    return diverse_first(pairs)
+        Ls.append(np.interp(chi, xp, cum) - np.interp(clo, xp, cum))
+        Ss.append(cs)
+        As.append(np.full(len(cs), a, dtype=np.int64))
+        Los.append(clo)
+        His.append(chi)
+    if not Ls:
+        return PairList([], [], [], [], [])
+    L, S, A, LO, HI = (np.concatenate(x) for x in (Ls, Ss, As, Los, His))
+    if np.isfinite(L).all() and np.isfinite(LO).all() and np.isfinite(HI).all():
+        order = np.lexsort((HI, LO, A, S, L))
+        return PairList(L[order].tolist(), S[order].tolist(), A[order].tolist(), LO[order].tolist(), HI[order].tolist())
+    pairs = sorted(zip(L.tolist(), S.tolist(), A.tolist(), zip(LO.tolist(), HI.tolist())))
+    return PairList([p[0] for p in pairs], [p[1] for p in pairs], [p[2] for p in pairs], [p[3][0] for p in pairs], [p[3][1] for p in pairs])
+
+
+class PairList(Sequence[Pair]):
+    """The candidate pairs in the order of :func:`diverse_first`, from the pairs sorted by (length,
+    start, arc, window) given as five parallel lists.  The first pass of :func:`diverse_first`
+    (a pair is taken when its start sample is at least 4 samples from every start already taken on
+    its arc) runs only as far as the pairs asked for need; its result is the list
+    :func:`diverse_first` returns for the sorted pairs (``list(pl) == diverse_first(sorted
+    pairs)``), and a :class:`PairList` compares equal to that list."""
+
+    def __init__(self, L: list[float], s: list[int], a: list[int], lo: list[float], hi: list[float]) -> None:
+        self._cols = (L, s, a, lo, hi)
+        self._n = len(L)
+        self._first: list[Pair] = []  # the first pass's pairs so far, in order
+        self._rest: list[int] = []  # indices of the pairs it passed over so far
+        self._scan = 0  # pairs scanned by the first pass
+        self._blocked: dict[int, set[int]] = {}
+
+    def _pair(self, i: int) -> Pair:
+        L, s, a, lo, hi = self._cols
+        return (L[i], s[i], a[i], (lo[i], hi[i]))
+
+    def _advance(self) -> bool:
+        """Scan until the first pass takes one more pair; False when the scan is complete."""
+        s, a = self._cols[1], self._cols[2]
+        while self._scan < self._n:
+            i = self._scan
+            self._scan += 1
+            near = self._blocked.setdefault(a[i], set())
+            if s[i] not in near:
+                near.update(range(s[i] - 3, s[i] + 4))
+                self._first.append(self._pair(i))
+                return True
+            self._rest.append(i)
+        return False
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __iter__(self) -> Iterator[Pair]:
+        k = 0
+        while k < len(self._first) or self._advance():
+            yield self._first[k]
+            k += 1
+        for i in self._rest:
+            yield self._pair(i)
+
+    @overload
+    def __getitem__(self, k: int) -> Pair: ...
+
+    @overload
+    def __getitem__(self, k: slice) -> list[Pair]: ...
+
+    def __getitem__(self, k: int | slice) -> Pair | list[Pair]:
+        return list(self)[k]
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, PairList | list):
+            return list(self) == list(other)
+        return NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return repr(list(self))
 
 
 def _three_shortest(ss: np.ndarray, wr: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[tuple[int, tuple[float, float]]]:
     """Per run of equal ``wr`` (one start sample ``ss[wr]``, in sweep order): its first three
-    windows by :func:`_shortest` as ``(start, (lo, hi))``.  One sort of all the windows by (run,
+    windows by :func:`_shortest` as ``(start, (lo, hi))`` (:func:`_three_shortest_arrays` as a list)."""
+    s, x, y = _three_shortest_arrays(ss, wr, lo, hi)
+    return [(int(a), (b, c)) for a, b, c in zip(s.tolist(), x.tolist(), y.tolist())]
+
+
+def _three_shortest_arrays(ss: np.ndarray, wr: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per run of equal ``wr`` (one start sample ``ss[wr]``, in sweep order): its first three
+    windows by :func:`_shortest`, as arrays ``(start, lo, hi)``.  One sort of all the windows by (run,
     length, lo, hi), the repeats dropped; a run where two distinct windows tie in (length, lo)
     (where :func:`_shortest` keeps the set's order), or a non-finite position, takes the loop of
     :func:`_shortest` itself."""
     if not len(wr):
-        return []
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     bounds = np.flatnonzero(np.diff(wr)) + 1
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         lo_l, hi_l = lo.tolist(), hi.tolist()
         out: list[tuple[int, tuple[float, float]]] = []
         for b, e in zip([0, *bounds.tolist()], [*bounds.tolist(), len(wr)]):
             out += [(int(ss[wr[b]]), w) for w in _shortest(lo_l[b:e], hi_l[b:e])[:3]]
-        return out
+        return _as_arrays(out)
     run = np.zeros(len(wr), np.int64)
     run[bounds] = 1
     run = np.cumsum(run)
@@ -366,17 +455,26 @@ def _three_shortest(ss: np.ndarray, wr: np.ndarray, lo: np.ndarray, hi: np.ndarr
     first = np.searchsorted(r, r, side="left")
     take = np.arange(len(r)) - first < 3
     starts = ss[wr[np.concatenate([[0], bounds])]]
+    if not len(tied):
+        return np.asarray(starts[r[take]], dtype=np.int64), wlo[take], whi[take]
     out = [(int(starts[g]), (x, y)) for g, x, y in zip(r[take].tolist(), wlo[take].tolist(), whi[take].tolist())]
-    if len(tied):
-        edges = [0, *bounds.tolist(), len(wr)]
-        lo_l, hi_l = lo.tolist(), hi.tolist()
-        by_run: dict[int, list[tuple[int, tuple[float, float]]]] = {}
-        for g, item in zip(r[take].tolist(), out):
-            by_run.setdefault(g, []).append(item)
-        for g in tied.tolist():
-            by_run[g] = [(int(starts[g]), w) for w in _shortest(lo_l[edges[g] : edges[g + 1]], hi_l[edges[g] : edges[g + 1]])[:3]]
-        out = [item for g in sorted(by_run) for item in by_run[g]]
-    return out
+    edges = [0, *bounds.tolist(), len(wr)]
+    lo_l, hi_l = lo.tolist(), hi.tolist()
+    by_run: dict[int, list[tuple[int, tuple[float, float]]]] = {}
+    for g, item in zip(r[take].tolist(), out):
+        by_run.setdefault(g, []).append(item)
+    for g in tied.tolist():
+        by_run[g] = [(int(starts[g]), w) for w in _shortest(lo_l[edges[g] : edges[g + 1]], hi_l[edges[g] : edges[g + 1]])[:3]]
+    return _as_arrays([item for g in sorted(by_run) for item in by_run[g]])
+
+
+def _as_arrays(items: list[tuple[int, tuple[float, float]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(start, (lo, hi))`` items as arrays ``(start, lo, hi)``."""
+    return (
+        np.array([s for s, _ in items], dtype=np.int64),
+        np.array([w[0] for _, w in items], dtype=float),
+        np.array([w[1] for _, w in items], dtype=float),
+    )
 
 
 def diverse_first(pairs: list[Pair]) -> list[Pair]:

@@ -40,12 +40,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import TimeBudgetExceededError
-from ..kinematics import kinematics
+from ..kinematics import Kinematics, kinematics
 from ..manifolds import DEG, polish_many, task_tolerance
 from ..robots import Robot
 from .common import Environment, box_free, clearances
@@ -84,53 +85,69 @@ def node_configs(
         cross_nodes += [(p, i) for p, kk in cands if kk == k]
     Us = U + shift
     per_joint = np.bincount([i for _, i in cross_nodes], minlength=robot.n)
-    positions: list[tuple[float, int]] = [(float(p), -1) for p in range(math.ceil(lo), math.floor(hi) + 1)]
-    positions += cross_nodes
-    positions.sort()
-    # start points of the nodes, polished all at once (a sample itself is not polished)
-    starts, fixed, moving = [], [], []
-    for p, lab in positions:
-        a = int(math.floor(p))
-        f = p - a
-        if f < 1e-12 or a + 1 >= len(Us):
-            q = Us[min(a, len(Us) - 1)].copy()
-        else:
-            q = Us[a] + f * (Us[a + 1] - Us[a])
-        if lab >= 0:
-            q[lab] = theta_s[lab]
-        starts.append(q)
-        fixed.append(lab if lab >= 0 else None)
-        moving.append(lab >= 0 or not (f < 1e-12 or a + 1 >= len(Us)))
-    Q = np.array(starts).reshape(-1, robot.n)
+    # the positions: the samples inside the window (label -1) and the crossing nodes (label i),
+    # sorted by (position, label) as the tuples were (lexsort is stable like Python's sort)
+    samples = np.arange(math.ceil(lo), math.floor(hi) + 1, dtype=float)
+    pos = np.concatenate([samples, np.array([p for p, _ in cross_nodes], dtype=float)])
+    lab = np.concatenate([np.full(len(samples), -1, dtype=np.int64), np.array([i for _, i in cross_nodes], dtype=np.int64)])
+    order = np.lexsort((lab, pos))
+    pos, lab = pos[order], lab[order]
+    # start points of the nodes, polished all at once (a sample itself is not polished):
+    # q = Us[a] + f (Us[a + 1] - Us[a]) with a = floor(p), f = p - a, or the sample Us[min(a, N-1)]
+    # when f < 1e-12 or a + 1 >= N; a crossing node then takes theta_s on its joint
+    N = len(Us)
+    at = np.floor(pos).astype(np.int64)
+    f = pos - at
+    on_sample = (f < 1e-12) | (at + 1 >= N)
+    nxt = np.minimum(at + 1, N - 1)
+    Q = np.where(on_sample[:, None], Us[np.minimum(at, N - 1)], Us[np.minimum(at, N - 1)] + f[:, None] * (Us[nxt] - Us[np.minimum(at, N - 1)]))
+    crossing = lab >= 0
+    Q[np.flatnonzero(crossing), lab[crossing]] = theta_s[lab[crossing]]
     errors: list[Exception | None] = [None] * len(Q)
-    idx = np.flatnonzero(moving)
+    idx = np.flatnonzero(crossing | ~on_sample)
     if len(idx):
-        Q[idx], errs = polish_many(kin, Q[idx], xp, [fixed[i] for i in idx])
+        fixed: list[int | None] = [int(lab[i]) if lab[i] >= 0 else None for i in idx.tolist()]
+        Q[idx], errs = polish_many(kin, Q[idx], xp, fixed)
         for r, e in zip(idx.tolist(), errs):
             errors[r] = e
     res = kin.residuals(Q, xp)
+    # the first node with a failed projection raises (as the one-by-one projection did), the first
+    # with a task error above 1e-7 reach (or not finite) ends the window, whichever comes first
+    bound = 1e-7 * max(robot.reach, 1.0)
+    rough = np.sqrt(np.sum(res * res, axis=1))  # within a few ulps of each node's norm
+    unsure = ~(rough < bound * (1 - 1e-9)) | ~np.isfinite(rough)
+    failed_at = [k for k, e in enumerate(errors) if e is not None]
+    for k in sorted(set(failed_at) | set(np.flatnonzero(unsure).tolist())):
+        failed = errors[k]
+        if failed is not None:
+            raise failed
+        err = float(np.linalg.norm(np.ascontiguousarray(res[k])))
+        if not np.isfinite(err) or err > bound:
+            return None
+    # consecutive nodes closer than 1e-12 (max norm) merge: the exact differences, loop only then
+    close = np.max(np.abs(Q[1:] - Q[:-1]), axis=1, initial=0.0) < 1e-12 if len(Q) > 1 else np.zeros(0, bool)
+    if not close.any():
+        nodes_arr, labels_arr = Q, lab
+        if robot.r >= 2 and not set(range(robot.n)) <= set(labels_arr.tolist()):
+            merged_sets = [{int(x)} if x >= 0 else set() for x in labels_arr.tolist()]
+            return nodes_arr, np.array(_cover_labels(labels_arr.tolist(), merged_sets, robot.n), dtype=int)
+        return nodes_arr, labels_arr.astype(int)
     nodes: list[np.ndarray] = []
     labels: list[int] = []
     merged: list[set[int]] = []  # every crossing label that fell on each node
-    for k, (_, lab) in enumerate(positions):
-        failed = errors[k]
-        if failed is not None:
-            raise failed  # as the one-by-one projection raised it, at the first node it reached
+    for k, lab_k in enumerate(lab.tolist()):
         q = Q[k]
-        err = float(np.linalg.norm(np.ascontiguousarray(res[k])))
-        if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
-            return None
         if nodes and np.max(np.abs(q - nodes[-1])) < 1e-12:
             # one label per node: the later crossing's (r = 1); for r >= 2, where the goal curve may
             # run inside a hyperplane, the joint with fewer crossing nodes keeps it
-            if lab >= 0 and (robot.r == 1 or labels[-1] < 0 or per_joint[lab] < per_joint[labels[-1]]):
-                labels[-1] = lab
-            if lab >= 0:
-                merged[-1].add(lab)
+            if lab_k >= 0 and (robot.r == 1 or labels[-1] < 0 or per_joint[lab_k] < per_joint[labels[-1]]):
+                labels[-1] = lab_k
+            if lab_k >= 0:
+                merged[-1].add(lab_k)
             continue
         nodes.append(q)
-        labels.append(lab)
-        merged.append({lab} if lab >= 0 else set())
+        labels.append(lab_k)
+        merged.append({lab_k} if lab_k >= 0 else set())
     if robot.r >= 2 and not set(range(robot.n)) <= set(labels):
         labels = _cover_labels(labels, merged, robot.n)
     return np.array(nodes), np.array(labels, dtype=int)
@@ -303,20 +320,82 @@ def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: lis
     frees = [[i for i in range(n) if i != j] for j in joints]
     done = np.zeros(len(joints), dtype=bool)
     tol = 1e-3 * task_tolerance(robot)
+    if robot.r == 1:
+        return _locked_newton_square(kin, out, xp, frees, iters)
     for _ in range(iters):
         e, J = kin.residuals_jacobians(out.reshape(-1, n), xp)
         e = e.reshape(len(joints), K, -1)
         J = J.reshape(len(joints), K, J.shape[1], n)
-        if robot.r == 1:
-            for b, (free, step) in enumerate(zip(frees, _locked_solve_all(J, e, frees))):
-                out[b][:, free] += step
-            continue
         for b, free in enumerate(frees):
             if done[b] or np.max(np.abs(e[b]), initial=0.0) < tol:
                 done[b] = True
                 continue
             out[b][:, free] += _least_norm_steps(J[b][:, :, free], e[b])
         if done.all():
+            break
+    return out
+
+
+def _locked_newton_square(kin: Kinematics, out: np.ndarray, xp: np.ndarray, frees: list[list[int]], iters: int) -> np.ndarray:
+    """The r = 1 iteration of :func:`locked_project_many` on ``out`` (B, K, n), in place: ``iters``
+    times, per row of batch b, ``q[free_b] += dq`` with ``J_free dq = e`` (:func:`_locked_solve_all`).
+
+    A row's step depends on that row alone (the task errors and Jacobians are evaluated row by row,
+    and each square system is solved alone), so once a row's state repeats bit for bit (a fixed
+    point or a cycle of period 2 or 3 in the last bits, where Newton ends up within a few
+    iterations) all its later states are known: the state after ``iters`` steps is written at once
+    and the row leaves the iteration, so that the later iterations evaluate and solve only the rows
+    still moving.  A repeated state is finite and its systems were solved (not singular), so such a
+    row cannot make a later solve fail; when a later solve does fail (a singular system among the
+    moving rows), every row is put back in its state of that iteration and the iteration runs as
+    :func:`_locked_solve_all` over all the rows: the same bits as ``iters`` full iterations."""
+    B, K, n = out.shape
+    if B * K == 0:
+        return out
+    flat = out.reshape(B * K, n)
+    cols = np.repeat(np.array(frees, dtype=np.int64), K, axis=0)  # (B K, n - 1) free joints per row
+    act = np.arange(B * K)
+    hist: list[np.ndarray] = []  # the states of the rows in ``act`` after the last steps, newest first
+    settled: list[tuple[np.ndarray, int, np.ndarray]] = []  # (rows, first step of the cycle t0, cycle states (R, p, n))
+    for it in range(1, iters + 1):
+        x = flat[act]
+        e, J = kin.residuals_jacobians(x, xp)
+        c = cols[act]
+        Jf = np.take_along_axis(J, c[:, None, :], axis=2)
+        try:
+            step = np.linalg.solve(Jf, e[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            for rows, t0, cyc in settled:  # every row back in its state after it - 1 steps
+                flat[rows] = cyc[:, (it - 1 - t0) % cyc.shape[1]]
+            for _ in range(iters - it + 1):
+                e_all, J_all = kin.residuals_jacobians(flat, xp)
+                e_all = e_all.reshape(B, K, -1)
+                J_all = J_all.reshape(B, K, J_all.shape[1], n)
+                for b, (free, st) in enumerate(zip(frees, _locked_solve_all(J_all, e_all, frees))):
+                    out[b][:, free] += st
+            return out
+        new = x.copy()
+        np.put_along_axis(new, c, np.take_along_axis(x, c, axis=1) + step, axis=1)
+        flat[act] = new
+        bits = new.view(np.uint64)
+        hist = [x, *hist[:2]]  # hist[p - 1]: the states after it - p steps
+        done = np.zeros(len(act), dtype=bool)
+        finite = np.isfinite(new).all(axis=1)
+        for p, old in enumerate(hist, start=1):
+            rep = finite & ~done & (bits == old.view(np.uint64)).all(axis=1)
+            if rep.any():
+                # the states after it - p, ..., it - 1 steps repeat with period p: the state after
+                # iters steps is the one after it - p + ((iters - (it - p)) mod p)
+                cyc = np.stack([hist[p - 1 - q][rep] for q in range(p)], axis=1)
+                rows = act[rep]
+                flat[rows] = cyc[:, (iters - (it - p)) % p]
+                settled.append((rows, it - p, cyc))
+                done |= rep
+        if done.any():
+            keep = ~done
+            act = act[keep]
+            hist = [h[keep] for h in hist]
+        if not len(act):
             break
     return out
 
@@ -505,7 +584,7 @@ def sufficient_condition(
     robot: Robot,
     starts: np.ndarray,
     arcs: list[Arc],
-    pairs: list[Pair],
+    pairs: Sequence[Pair],
     xp: np.ndarray,
     env: Environment,
     options: PlanOptions,
