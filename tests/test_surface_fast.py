@@ -86,9 +86,9 @@ def _captured_projection_calls(count_list, seed, per):
 
 
 def test_locked_projections_equal_the_full_iteration():
-    """r = 1: the iteration that retires rows whose state repeats gives the bits of 12 full
-    iterations (every row every time) on the chords of real plans, for every iteration count, with
-    exactly singular systems (the arm stretched out) among the rows and alone."""
+    """r = 1: the iteration with gathered Jacobians and scattered steps gives the bits of the
+    per-joint-batch iteration on the chords of real plans, for every iteration count, with exactly
+    singular systems (the arm stretched out) among the rows and alone."""
     from reference_loops import locked_project_many_loop
 
     calls = _captured_projection_calls((0, 8, 20), 5, 4)
@@ -113,9 +113,9 @@ def test_locked_projections_equal_the_full_iteration():
     )
 
 
-def test_locked_projections_when_a_system_turns_singular_after_rows_retired():
-    """A moving row reaching a singular system at the 5th step, after other rows have retired: the
-    retired rows are put back in their states and the iteration ends as the full one (with a task
+def test_locked_projections_when_a_system_turns_singular_on_the_way():
+    """A row reaching a singular system at the 5th step, after other rows have converged: the
+    batch's fallback (NaN for several configurations) as in the per-batch iteration (with a task
     map whose Jacobian is made singular at that one state, deterministically)."""
     from ftplan.solver.kinematics import kinematics
     from reference_loops import _locked_solve_all_loop
@@ -140,7 +140,7 @@ def test_locked_projections_when_a_system_turns_singular_after_rows_retired():
 
     states = [full(kin, t) for t in range(6)]
     moving = np.flatnonzero(np.any(states[4][0] != states[5][0], axis=1))
-    assert len(moving) and np.any(np.all(states[3] == states[4], axis=2))  # some rows retired by then
+    assert len(moving) and np.any(np.all(states[3] == states[4], axis=2))  # some rows converged by then
     trap = states[4][0, moving[0]].copy()
 
     class Trapped:

@@ -338,65 +338,29 @@ def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: lis
 
 def _locked_newton_square(kin: Kinematics, out: np.ndarray, xp: np.ndarray, frees: list[list[int]], iters: int) -> np.ndarray:
     """The r = 1 iteration of :func:`locked_project_many` on ``out`` (B, K, n), in place: ``iters``
-    times, per row of batch b, ``q[free_b] += dq`` with ``J_free dq = e`` (:func:`_locked_solve_all`).
-
-    A row's step depends on that row alone (the task errors and Jacobians are evaluated row by row,
-    and each square system is solved alone), so once a row's state repeats bit for bit (a fixed
-    point or a cycle of period 2 or 3 in the last bits, where Newton ends up within a few
-    iterations) all its later states are known: the state after ``iters`` steps is written at once
-    and the row leaves the iteration, so that the later iterations evaluate and solve only the rows
-    still moving.  A repeated state is finite and its systems were solved (not singular), so such a
-    row cannot make a later solve fail; when a later solve does fail (a singular system among the
-    moving rows), every row is put back in its state of that iteration and the iteration runs as
-    :func:`_locked_solve_all` over all the rows: the same bits as ``iters`` full iterations."""
+    times, per row of batch b, ``q[free_b] += dq`` with ``J_free dq = e``, every system solved
+    alone (:func:`_locked_solve_all`: the same systems, the same solve, the same additions).  The
+    free columns of every row's Jacobian are gathered, and the steps added, by one precomputed
+    flat index each (a few numpy calls per iteration: the arithmetic is small, the calls are not)."""
     B, K, n = out.shape
-    if B * K == 0:
+    if B * K == 0 or iters <= 0:
         return out
-    flat = out.reshape(B * K, n)
-    cols = np.repeat(np.array(frees, dtype=np.int64), K, axis=0)  # (B K, n - 1) free joints per row
-    act = np.arange(B * K)
-    hist: list[np.ndarray] = []  # the states of the rows in ``act`` after the last steps, newest first
-    settled: list[tuple[np.ndarray, int, np.ndarray]] = []  # (rows, first step of the cycle t0, cycle states (R, p, n))
-    for it in range(1, iters + 1):
-        x = flat[act]
-        e, J = kin.residuals_jacobians(x, xp)
-        c = cols[act]
-        Jf = np.take_along_axis(J, c[:, None, :], axis=2)
+    m = n - 1
+    flat = out.reshape(-1)
+    cols = np.array(frees, dtype=np.int64)  # (B, m)
+    rows = np.arange(B * K, dtype=np.int64)
+    jcols = np.repeat(cols, K, axis=0)  # (B K, m) free joints per configuration
+    # J (B K, m, n) flat at [row, i, cols[row, c]] -> Jf (B K, m, m); out flat at [row, cols[row, c]]
+    gather = ((rows[:, None, None] * m + np.arange(m)[None, :, None]) * n + jcols[:, None, :]).reshape(-1)
+    scatter = (rows[:, None] * n + jcols).reshape(-1)
+    for _ in range(iters):
+        e, J = kin.residuals_jacobians(out.reshape(-1, n), xp)
+        Jf = J.reshape(-1)[gather].reshape(B, K, m, m)
         try:
-            step = np.linalg.solve(Jf, e[..., None])[..., 0]
+            step = np.linalg.solve(Jf, e.reshape(B, K, m)[..., None])[..., 0]
         except np.linalg.LinAlgError:
-            for rows, t0, cyc in settled:  # every row back in its state after it - 1 steps
-                flat[rows] = cyc[:, (it - 1 - t0) % cyc.shape[1]]
-            for _ in range(iters - it + 1):
-                e_all, J_all = kin.residuals_jacobians(flat, xp)
-                e_all = e_all.reshape(B, K, -1)
-                J_all = J_all.reshape(B, K, J_all.shape[1], n)
-                for b, (free, st) in enumerate(zip(frees, _locked_solve_all(J_all, e_all, frees))):
-                    out[b][:, free] += st
-            return out
-        new = x.copy()
-        np.put_along_axis(new, c, np.take_along_axis(x, c, axis=1) + step, axis=1)
-        flat[act] = new
-        bits = new.view(np.uint64)
-        hist = [x, *hist[:2]]  # hist[p - 1]: the states after it - p steps
-        done = np.zeros(len(act), dtype=bool)
-        finite = np.isfinite(new).all(axis=1)
-        for p, old in enumerate(hist, start=1):
-            rep = finite & ~done & (bits == old.view(np.uint64)).all(axis=1)
-            if rep.any():
-                # the states after it - p, ..., it - 1 steps repeat with period p: the state after
-                # iters steps is the one after it - p + ((iters - (it - p)) mod p)
-                cyc = np.stack([hist[p - 1 - q][rep] for q in range(p)], axis=1)
-                rows = act[rep]
-                flat[rows] = cyc[:, (iters - (it - p)) % p]
-                settled.append((rows, it - p, cyc))
-                done |= rep
-        if done.any():
-            keep = ~done
-            act = act[keep]
-            hist = [h[keep] for h in hist]
-        if not len(act):
-            break
+            step = np.stack([_locked_solve(Jf[b], e.reshape(B, K, m)[b]) for b in range(B)])
+        flat[scatter] += step.reshape(-1)
     return out
 
 
