@@ -8,10 +8,13 @@ import math
 import numpy as np
 from ftplan.solver.kinematics import kinematics
 from ftplan.solver.manifolds import polish_many, task_tolerance
+from ftplan.solver.planning import surface
+from ftplan.solver.planning.common import Environment, box_free
 from ftplan.solver.planning.steps import crossings
-from ftplan.solver.planning.surface import _cover_labels, _least_norm_steps
-from ftplan.solver.planning.types import Arc
+from ftplan.solver.planning.surface import _CHORD_SAMPLES, _TRIANGLE_BUDGET, ChordCache, _cover_labels, _least_norm_steps
+from ftplan.solver.planning.types import Arc, PlanOptions, Surface, SurfaceStats
 from ftplan.solver.robots import Robot
+from ftplan.solver.units import DEG
 
 
 def node_configs_loop(
@@ -142,4 +145,193 @@ def locked_project_many_loop(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints
             break
     return out
 
+
+
+
+def chords_free_loop(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env: Environment) -> np.ndarray:
+    """Per chord (a_r, b_r): the correction proof of :func:`corrections_free`, (R,) bool."""
+    lever = kinematics(robot).lever_arms
+    R, n = a.shape
+    u = np.linspace(0.0, 1.0, _CHORD_SAMPLES)
+    chord = a[:, None, :] + u[None, :, None] * (b - a)[:, None, :]  # (R, M, n)
+    flat = chord.reshape(-1, n)
+    cl = env.clearance(flat).reshape(R, -1)
+    delta = np.abs(np.diff(chord, axis=1)) @ lever  # (R, M-1)
+    lower = np.min((cl[:, :-1] + cl[:, 1:] - delta) / 2, axis=1)
+    ok = np.all(cl > 0, axis=1) & (lower > 0)
+    if not ok.any():
+        return ok
+    idx = np.flatnonzero(ok)
+    sub = chord[idx].reshape(-1, n)
+    eps = np.zeros((len(idx), n))
+    conv = np.ones(len(idx), dtype=bool)
+    Qall = surface.locked_project_many(robot, sub, xp, list(range(n)), iters=12)  # (n, len(sub), n)
+    errs = np.linalg.norm(kinematics(robot).residuals(Qall.reshape(-1, n), xp), axis=1).reshape(n, len(idx), -1)
+    for j in range(n):
+        Qj, err = Qall[j], errs[j]
+        conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
+        eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
+    ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
+    if robot.r >= 2 and np.any(robot.limited):
+        # every correction stays within 2 eps of its chord point, so inside the limits when the
+        # chord's range widened by 2 eps is (r = 1 keeps its proof as it was)
+        lim = np.asarray(robot.limited)
+        lo = np.minimum(a[idx], b[idx]) - 2 * eps
+        hi = np.maximum(a[idx], b[idx]) + 2 * eps
+        inside = (lo >= robot.lower - 1e-9) & (hi <= robot.upper + 1e-9)
+        ok[idx] &= np.all(inside | ~lim, axis=1)
+    return ok
+
+
+
+
+def triangles_free_loop(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment, depth: int) -> tuple[bool, bool]:
+    """Prove every triangle of the fan mesh free.  Returns (proven, point_sampled_ok) where the
+    second says what a plain vertex check (all vertex clearances > 0) would have accepted."""
+    K, T, n = V.shape
+    point_ok = bool(np.all(C > 0))
+    if K < 2:
+        return point_ok, point_ok
+    A = V[:-1, :-1]
+    B_ = V[1:, :-1]
+    Cc = V[1:, 1:]
+    D = V[:-1, 1:]
+    cA, cB, cC, cD = C[:-1, :-1], C[1:, :-1], C[1:, 1:], C[:-1, 1:]
+    tri = np.concatenate(
+        [np.stack([A, B_, Cc], axis=2).reshape(-1, 3, n), np.stack([A, Cc, D], axis=2).reshape(-1, 3, n)]
+    )
+    tc = np.concatenate([np.stack([cA, cB, cC], axis=2).reshape(-1, 3), np.stack([cA, cC, cD], axis=2).reshape(-1, 3)])
+    budget = _TRIANGLE_BUDGET
+    for _ in range(depth + 1):
+        if np.any(tc <= 0):
+            return False, point_ok
+        ok = box_free(robot, tri, tc)
+        tri, tc = tri[~ok], tc[~ok]
+        if len(tri) == 0:
+            return True, point_ok
+        budget -= 3 * len(tri)
+        if budget < 0:
+            return False, point_ok
+        # midpoint subdivision: 4 sub-triangles each
+        m01 = 0.5 * (tri[:, 0] + tri[:, 1])
+        m12 = 0.5 * (tri[:, 1] + tri[:, 2])
+        m20 = 0.5 * (tri[:, 2] + tri[:, 0])
+        mids = np.concatenate([m01, m12, m20])
+        cm = env.clearance(mids)
+        R = len(tri)
+        c01, c12, c20 = cm[:R], cm[R : 2 * R], cm[2 * R :]
+        p0, p1, p2 = tri[:, 0], tri[:, 1], tri[:, 2]
+        q0, q1, q2 = tc[:, 0], tc[:, 1], tc[:, 2]
+        tri = np.concatenate(
+            [
+                np.stack([p0, m01, m20], 1),
+                np.stack([m01, p1, m12], 1),
+                np.stack([m20, m12, p2], 1),
+                np.stack([m01, m12, m20], 1),
+            ]
+        )
+        tc = np.concatenate(
+            [
+                np.stack([q0, c01, c20], 1),
+                np.stack([c01, q1, c12], 1),
+                np.stack([c20, c12, q2], 1),
+                np.stack([c01, c12, c20], 1),
+            ]
+        )
+    return False, point_ok
+
+
+
+
+def failure_surface_recomputed(
+    robot: Robot,
+    theta_s: np.ndarray,
+    nodes: np.ndarray,
+    labels: np.ndarray,
+    xp: np.ndarray,
+    env: Environment,
+    options: PlanOptions,
+    stats: SurfaceStats,
+    cache: ChordCache | None = None,
+) -> Surface | None:
+    """Build and prove the fan surface from ``theta_s`` to the window's nodes (step 4), or None."""
+    step = options.step_deg * DEG
+    K, n = nodes.shape
+    reach = np.linalg.norm(nodes - theta_s, axis=1).max()
+    # matching parameters for every path; 30 % spare so that curved (quadratic) paths stay dense
+    N = max(1, math.ceil(1.3 * reach / step))
+    t = np.linspace(0.0, 1.0, N + 1)
+    V = theta_s + t[None, :, None] * (nodes - theta_s)[:, None, :]
+    straight = np.ones(K, dtype=bool)
+    stats.paths_tried += K
+    # 0. goal-segment corrections (cached per chord across pairs), and a coarse look at the fan
+    if not surface.corrections_free(robot, nodes, xp, env, cache):
+        stats.reject("goal_segment_not_proven")
+        return None
+    coarse = V[:, :: max(1, N // 12)]
+    Cc = env.clearance(coarse.reshape(-1, n)).reshape(K, -1)
+    if np.count_nonzero(~np.all(Cc > 0, axis=1)) > options.max_quadratic_share * K + 2:
+        stats.reject("too_many_blocked_paths")
+        return None
+    # 1. vertex clearances: straight paths, then quadratic candidates for the blocked
+    C0 = env.clearance(V.reshape(-1, n)).reshape(K, N + 1)
+    vertex_ok = np.all(C0 > 0, axis=1)
+    quad: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    if not vertex_ok.all():
+        blocked = np.flatnonzero(~vertex_ok)
+        if len(blocked) > options.max_quadratic_share * K + 2:
+            stats.reject("too_many_blocked_paths")
+            return None
+        U = surface._halton(options.quadratic_candidates, n)
+        U = U[np.argsort(np.abs(U - 0.5).sum(axis=1), kind="stable")]  # nearest the straight line first
+        # the deepest contact first: the node most likely to have no free monotonic path
+        for k in blocked[np.argsort(C0[blocked].min(axis=1), kind="stable")]:
+            P = surface._quadratic_candidates(theta_s, nodes[k], U, t, step)
+            if P is None:
+                stats.reject("no_dense_quadratic")
+                return None
+            Cp = env.clearance(P.reshape(-1, n)).reshape(P.shape[:2])
+            pv = np.all(Cp > 0, axis=1)
+            stats.paths_tried += len(P)
+            if not pv.any():
+                stats.reject("no_free_path")  # no monotonic path with free vertices to this node
+                return None
+            quad[int(k)] = (P[pv], Cp[pv])
+    # 2. sound checks of the straight paths with free vertices
+    free = np.zeros(K, dtype=bool)
+    if vertex_ok.any():
+        free[vertex_ok] = surface._paths_free(robot, V[vertex_ok], env, step, C0[vertex_ok])
+    U_q = None
+    for k in np.flatnonzero(~free):
+        cands: tuple[np.ndarray, np.ndarray] | None = quad.get(int(k))
+        if cands is None:  # straight path had free vertices but a contact in between
+            if U_q is None:
+                U_q = surface._halton(options.quadratic_candidates, n)
+                U_q = U_q[np.argsort(np.abs(U_q - 0.5).sum(axis=1), kind="stable")]
+            P = surface._quadratic_candidates(theta_s, nodes[k], U_q, t, step)
+            if P is None:
+                return None
+            Cp = env.clearance(P.reshape(-1, n)).reshape(P.shape[:2])
+            pv = np.all(Cp > 0, axis=1)
+            stats.paths_tried += len(P)
+            cands = (P[pv], Cp[pv])
+        if len(cands[0]) == 0:
+            stats.reject("no_free_path")
+            return None
+        ok = surface._paths_free(robot, cands[0], env, step, cands[1])  # all candidates in one vectorized check
+        if not ok.any():
+            stats.reject("no_free_path")
+            return None
+        V[k] = cands[0][int(np.argmax(ok))]  # the first proven free, in candidate order
+        straight[k] = False
+    C = env.clearance(V.reshape(-1, n)).reshape(K, N + 1)
+    proven, point_ok = surface._triangles_free(robot, V, C, env, options.subdivision_depth)
+    if not proven:
+        if point_ok:
+            stats.rejected_by_sound_check += 1
+        stats.reject("strip_blocked")
+        return None
+    lengths = np.linalg.norm(np.diff(V, axis=1), axis=2).sum(axis=1)
+    nominal = int(np.argmin(lengths))
+    return Surface(V, straight, nodes, labels, nominal)
 

@@ -94,7 +94,7 @@ def test_locked_projections_equal_the_full_iteration():
     calls = _captured_projection_calls((0, 8, 20), 5, 4)
     assert len(calls) >= 5
     robot = preset("planar3-100")
-    for args, kw in calls:
+    for args, _kw in calls:
         for iters in (1, 2, 5, 12, 20):
             a = (*args[:4], iters)
             assert np.array_equal(surface.locked_project_many(*a), locked_project_many_loop(*a), equal_nan=True)
@@ -155,3 +155,95 @@ def test_locked_projections_when_a_system_turns_singular_on_the_way():
         got = surface._locked_newton_square(Trapped(), np.repeat(Q[None], 3, axis=0), xp, frees, iters)
         assert np.array_equal(got, want, equal_nan=True)
     assert np.isnan(full(Trapped(), 12)).any()
+
+
+def _captured(name, count_list, seed, per):
+    calls = []
+    original = getattr(surface, name)
+
+    def keep(*args):
+        calls.append(args)
+        return original(*args)
+
+    setattr(surface, name, keep)
+    try:
+        robot = preset("planar3-100")
+        rng = np.random.default_rng(seed)
+        for count in count_list:
+            for _ in range(per):
+                xs, g, c, r = draw_scenario(rng, count)
+                try:
+                    plan(robot, xs, g, Obstacles(c.reshape(-1, 2), r), PlanOptions(method="surface", time_limit_s=60, max_pairs=8))
+                except Exception:
+                    pass
+    finally:
+        setattr(surface, name, original)
+    return calls
+
+
+def test_chords_free_equals_the_joint_by_joint_loop():
+    from reference_loops import chords_free_loop
+
+    calls = _captured("chords_free", (0, 10, 20), 9, 4)
+    assert len(calls) >= 5
+    for args in calls:
+        assert np.array_equal(surface.chords_free(*args), chords_free_loop(*args))
+
+
+def test_triangles_free_equals_the_stacked_triangles():
+    """The fan-mesh proof on three corner arrays gives the answer of the stacked (R, 3, n) version
+    (with box_free) on the fans of real plans, at every subdivision depth, and with the clearances
+    lowered so that subdivision runs and some proofs fail."""
+    from reference_loops import triangles_free_loop
+
+    calls = _captured("_triangles_free", (0, 10, 20), 9, 4)
+    assert len(calls) >= 5
+    results = set()
+    for robot, V, C, env, depth in calls:
+        for d in (0, 1, depth):
+            for scale in (1.0, 0.3, 0.05):
+                want = triangles_free_loop(robot, V, C * scale, env, d)
+                assert surface._triangles_free(robot, V, C * scale, env, d) == want
+                results.add(want)
+    assert len(results) >= 2
+
+
+def test_failure_surface_reuses_the_vertex_clearances():
+    """The fan's vertex clearances taken from the straight paths' and the chosen curves'
+    evaluations (no second evaluation of the whole fan) give the surfaces, rejections and counts
+    of the version that evaluates them again: on the fans of real plans, and with a clearance
+    made negative next to the middle of one straight path (a configuration's clearance alone, as
+    the disc clearance is), so that curved paths replace it."""
+    from ftplan.solver.planning.common import Environment
+    from ftplan.solver.planning.types import SurfaceStats
+    from reference_loops import failure_surface_recomputed
+
+    class Bumped(Environment):
+        mid = np.zeros(3)
+
+        def clearance(self, thetas):
+            c = super().clearance(thetas)
+            return np.where(np.linalg.norm(np.atleast_2d(thetas) - self.mid, axis=1) < self.radius_rad, -1.0, c)
+
+    calls = _captured("failure_surface", (0, 10, 16, 20), 13, 8)
+    cases = []
+    for args in calls:
+        robot, theta_s, nodes, labels, xp, env, options, _stats = args[:8]
+        cases.append((robot, theta_s, nodes, labels, xp, env, options))
+        for k, rad in ((len(nodes) // 2, 0.004), (len(nodes) // 3, 0.02)):
+            bumped = Bumped(robot, env.obstacles)
+            bumped.mid, bumped.radius_rad = 0.5 * (theta_s + nodes[k]), rad
+            cases.append((robot, theta_s, nodes, labels, xp, bumped, options))
+    curved = 0
+    for robot, theta_s, nodes, labels, xp, env, options in cases:
+        s1, s2 = SurfaceStats(), SurfaceStats()
+        got = surface.failure_surface(robot, theta_s, nodes, labels, xp, env, options, s1, {})
+        want = failure_surface_recomputed(robot, theta_s, nodes, labels, xp, env, options, s2, {})
+        assert s1.to_dict() == s2.to_dict()
+        assert (got is None) == (want is None)
+        if got is not None:
+            for f in ("vertices", "straight", "nodes", "crossing"):
+                assert np.array_equal(getattr(got, f), getattr(want, f))
+            assert got.nominal == want.nominal
+            curved += int((~got.straight).sum())
+    assert len(cases) >= 30 and curved > 0

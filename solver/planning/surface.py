@@ -49,7 +49,7 @@ from ..errors import TimeBudgetExceededError
 from ..kinematics import Kinematics, kinematics
 from ..manifolds import DEG, polish_many, task_tolerance
 from ..robots import Robot
-from .common import Environment, box_free, clearances
+from .common import Environment, clearances
 from .steps import Pair, crossings
 from .types import Arc, PlanOptions, Surface, SurfaceStats
 
@@ -230,57 +230,48 @@ def _paths_free(robot: Robot, P: np.ndarray, env: Environment, step: float, C: n
 
 def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment, depth: int) -> tuple[bool, bool]:
     """Prove every triangle of the fan mesh free.  Returns (proven, point_sampled_ok) where the
-    second says what a plain vertex check (all vertex clearances > 0) would have accepted."""
+    second says what a plain vertex check (all vertex clearances > 0) would have accepted.
+
+    The triangles of the strip between paths k and k + 1 at parameters t, t + 1 are ``(A, B, C)``
+    and ``(A, C, D)`` with ``A = V[k, t]``, ``B = V[k + 1, t]``, ``C = V[k + 1, t + 1]``, ``D = V[k,
+    t + 1]``.  Each is proven by the box lemma of :func:`~ftplan.solver.planning.common.box_free`
+    (``max(c0, c1, c2) > sum_i lever_i (max - min of the corners' theta_i)``), else cut at its edge
+    midpoints into four (up to ``depth`` times, within :data:`_TRIANGLE_BUDGET` evaluations).  The
+    corners are kept as three (R, n) arrays (the maxima and minima over three corners taken
+    elementwise: exact, the same values as the reductions of ``box_free``)."""
     K, T, n = V.shape
     point_ok = bool(np.all(C > 0))
     if K < 2:
         return point_ok, point_ok
-    A = V[:-1, :-1]
-    B_ = V[1:, :-1]
-    Cc = V[1:, 1:]
-    D = V[:-1, 1:]
-    cA, cB, cC, cD = C[:-1, :-1], C[1:, :-1], C[1:, 1:], C[:-1, 1:]
-    tri = np.concatenate(
-        [np.stack([A, B_, Cc], axis=2).reshape(-1, 3, n), np.stack([A, Cc, D], axis=2).reshape(-1, 3, n)]
-    )
-    tc = np.concatenate([np.stack([cA, cB, cC], axis=2).reshape(-1, 3), np.stack([cA, cC, cD], axis=2).reshape(-1, 3)])
+    A = V[:-1, :-1].reshape(-1, n)
+    B_ = V[1:, :-1].reshape(-1, n)
+    Cc = V[1:, 1:].reshape(-1, n)
+    D = V[:-1, 1:].reshape(-1, n)
+    cA, cB, cC, cD = C[:-1, :-1].reshape(-1), C[1:, :-1].reshape(-1), C[1:, 1:].reshape(-1), C[:-1, 1:].reshape(-1)
+    p0, p1, p2 = np.concatenate([A, A]), np.concatenate([B_, Cc]), np.concatenate([Cc, D])
+    q0, q1, q2 = np.concatenate([cA, cA]), np.concatenate([cB, cC]), np.concatenate([cC, cD])
+    lever = kinematics(robot).lever_arms
     budget = _TRIANGLE_BUDGET
     for _ in range(depth + 1):
-        if np.any(tc <= 0):
+        if (q0 <= 0).any() or (q1 <= 0).any() or (q2 <= 0).any():
             return False, point_ok
-        ok = box_free(robot, tri, tc)
-        tri, tc = tri[~ok], tc[~ok]
-        if len(tri) == 0:
+        W = np.maximum(np.maximum(p0, p1), p2) - np.minimum(np.minimum(p0, p1), p2)
+        bad = ~(np.maximum(np.maximum(q0, q1), q2) > W @ lever)
+        if not bad.any():
             return True, point_ok
-        budget -= 3 * len(tri)
+        p0, p1, p2, q0, q1, q2 = p0[bad], p1[bad], p2[bad], q0[bad], q1[bad], q2[bad]
+        budget -= 3 * len(p0)
         if budget < 0:
             return False, point_ok
         # midpoint subdivision: 4 sub-triangles each
-        m01 = 0.5 * (tri[:, 0] + tri[:, 1])
-        m12 = 0.5 * (tri[:, 1] + tri[:, 2])
-        m20 = 0.5 * (tri[:, 2] + tri[:, 0])
-        mids = np.concatenate([m01, m12, m20])
-        cm = clearances(robot, mids, env)
-        R = len(tri)
+        m01 = 0.5 * (p0 + p1)
+        m12 = 0.5 * (p1 + p2)
+        m20 = 0.5 * (p2 + p0)
+        cm = clearances(robot, np.concatenate([m01, m12, m20]), env)
+        R = len(p0)
         c01, c12, c20 = cm[:R], cm[R : 2 * R], cm[2 * R :]
-        p0, p1, p2 = tri[:, 0], tri[:, 1], tri[:, 2]
-        q0, q1, q2 = tc[:, 0], tc[:, 1], tc[:, 2]
-        tri = np.concatenate(
-            [
-                np.stack([p0, m01, m20], 1),
-                np.stack([m01, p1, m12], 1),
-                np.stack([m20, m12, p2], 1),
-                np.stack([m01, m12, m20], 1),
-            ]
-        )
-        tc = np.concatenate(
-            [
-                np.stack([q0, c01, c20], 1),
-                np.stack([c01, q1, c12], 1),
-                np.stack([c20, c12, q2], 1),
-                np.stack([c01, c12, c20], 1),
-            ]
-        )
+        p0, p1, p2 = np.concatenate([p0, m01, m20, m01]), np.concatenate([m01, p1, m12, m12]), np.concatenate([m20, m12, p2, m20])
+        q0, q1, q2 = np.concatenate([q0, c01, c20, c01]), np.concatenate([c01, q1, c12, c12]), np.concatenate([c20, c12, q2, c20])
     return False, point_ok
 
 
@@ -420,14 +411,13 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
         return ok
     idx = np.flatnonzero(ok)
     sub = chord[idx].reshape(-1, n)
-    eps = np.zeros((len(idx), n))
-    conv = np.ones(len(idx), dtype=bool)
     Qall = locked_project_many(robot, sub, xp, list(range(n)), iters=12)  # (n, len(sub), n)
     errs = np.linalg.norm(kinematics(robot).residuals(Qall.reshape(-1, n), xp), axis=1).reshape(n, len(idx), -1)
-    for j in range(n):
-        Qj, err = Qall[j], errs[j]
-        conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
-        eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
+    # every joint's corrections converged at every sample; eps: per joint i, the largest |dq_i| over
+    # the locked joints and the samples (a maximum: exact in any order; NaN counts as infinite)
+    conv = np.all(np.isfinite(errs) & (errs <= 1e-6 * max(robot.reach, 1.0)), axis=(0, 2))
+    dq = np.nan_to_num(np.abs(Qall - sub[None]), nan=np.inf)
+    eps = dq.reshape(n, len(idx), -1, n).max(axis=(0, 2))
     ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
     if robot.r >= 2 and np.any(robot.limited):
         # every correction stays within 2 eps of its chord point, so inside the limits when the
@@ -519,9 +509,16 @@ def failure_surface(
         if not ok.any():
             stats.reject("no_free_path")
             return None
-        V[k] = cands[0][int(np.argmax(ok))]  # the first proven free, in candidate order
+        pick = int(np.argmax(ok))
+        V[k] = cands[0][pick]  # the first proven free, in candidate order
+        C0[k] = cands[1][pick]  # its vertex clearances
         straight[k] = False
-    C = clearances(robot, V.reshape(-1, n), env).reshape(K, N + 1)
+    if straight.all() or env.discs() is not None:
+        # the clearance of V's vertices: C0 with the chosen curves' rows (the disc clearance is
+        # computed configuration by configuration, the same bits in any batch: geometry.clearance)
+        C = C0
+    else:
+        C = clearances(robot, V.reshape(-1, n), env).reshape(K, N + 1)
     proven, point_ok = _triangles_free(robot, V, C, env, options.subdivision_depth)
     if not proven:
         if point_ok:
