@@ -247,3 +247,25 @@ def test_failure_surface_reuses_the_vertex_clearances():
             assert got.nominal == want.nominal
             curved += int((~got.straight).sum())
     assert len(cases) >= 30 and curved > 0
+
+
+def test_one_level_crossings_equal_crossings_many():
+    """crossings (one level, each lift tested directly) returns what crossings_many returns for
+    that level, bit for bit, on the goal arcs of node_configs calls (levels at the start, at sample
+    values and near them) and on a limited joint."""
+    from ftplan.solver.planning.steps import crossings, crossings_many
+
+    calls = _captured_node_calls(preset("planar3-100"), (0, 10, 20), 5, 3)
+    rng = np.random.default_rng(1)
+    for robot, arc, theta_s, _w, _xp in calls:
+        for i in range(robot.n):
+            vals = arc.samples[:, i]
+            for level in (theta_s[i], vals[3], np.nextafter(vals[5], 9.0), float(rng.uniform(-7, 7)), vals[0] + 2 * np.pi):
+                _, p, k = crossings_many(robot, vals, np.array([level]), i)
+                assert crossings(robot, vals, float(level), i) == list(zip(p.tolist(), k.tolist()))
+    puma = preset("puma560")
+    j = int(np.flatnonzero(~puma.continuous)[0])
+    vals = np.linspace(-1.0, 1.0, 41) ** 3
+    for level in (0.0, vals[7], 0.3, 2.0):
+        _, p, k = crossings_many(puma, vals, np.array([level]), j)
+        assert crossings(puma, vals, float(level), j) == list(zip(p.tolist(), k.tolist()))

@@ -240,9 +240,33 @@ def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
 
 def crossings(robot: Robot, values: np.ndarray, level: float, i: int) -> list[tuple[float, int]]:
     """Positions (fractional sample index) where the polyline ``values`` crosses ``level + 2 pi k``;
-    returns (position, k) pairs, sorted by position (:func:`crossings_many` for one level)."""
-    _, p, k = crossings_many(robot, values, np.array([level], dtype=float), i)
-    return list(zip(p.tolist(), k.tolist()))
+    returns (position, k) pairs, sorted by position, then k: :func:`crossings_many` for one level.
+
+    With one level the lifts are few, so each lift ``L`` is tested directly on the whole polyline:
+    ``d = values - L``, a zero at every sample with ``d_z = 0`` (``x - L = 0`` iff ``x = L``), a
+    sign change on every segment with ``d_s d_{s+1} < 0`` (the product test crossings_many applies
+    to its candidates, which are exactly the segments where it can hold), at ``s + d_s / (d_s -
+    d_{s+1})``: the same positions, bit for bit; then sorted by (position, k), repeats dropped."""
+    values = np.asarray(values, dtype=float)
+    v = float(level)
+    if not (len(values) and math.isfinite(v) and np.isfinite(values).all()):
+        _, p, k = crossings_many(robot, values, np.array([level], dtype=float), i)
+        return list(zip(p.tolist(), k.tolist()))
+    lo, hi = float(values.min()), float(values.max())
+    if robot.continuous[i]:
+        ks = range(int(math.ceil((lo - v) / (2 * math.pi))), int(math.floor((hi - v) / (2 * math.pi))) + 1)
+    else:
+        ks = range(0, 1) if lo <= v <= hi else range(0)
+    out: list[tuple[float, int]] = []
+    for lift in ks:
+        d = values - (v + 2 * math.pi * lift)
+        zero = np.flatnonzero(d == 0)
+        d0, d1 = d[:-1], d[1:]
+        seg = np.flatnonzero(d0 * d1 < 0)
+        at = seg + d0[seg] / (d0[seg] - d1[seg])
+        out += [(x, lift) for x in zero.astype(float).tolist()] + [(x, lift) for x in at.tolist()]
+    out.sort()
+    return [w for j, w in enumerate(out) if j == 0 or w != out[j - 1]]
 
 
 def window_sweep(rows: np.ndarray, pos: np.ndarray, joint: np.ndarray, n: int, max_len: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
