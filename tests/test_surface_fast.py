@@ -269,3 +269,49 @@ def test_one_level_crossings_equal_crossings_many():
     for level in (0.0, vals[7], 0.3, 2.0):
         _, p, k = crossings_many(puma, vals, np.array([level]), j)
         assert crossings(puma, vals, float(level), j) == list(zip(p.tolist(), k.tolist()))
+
+
+def _numpy_crossings(monkeypatch, robot, values, levels, i):
+    from ftplan.solver.planning.steps import crossings_many
+
+    with monkeypatch.context() as m:
+        m.setenv("FTPLAN_NO_CODEGEN", "1")
+        return crossings_many(robot, values, levels, i)
+
+
+def test_compiled_crossings_equal_the_numpy_path(monkeypatch):
+    """The C loop of crossings_kernel returns crossings_many's numpy arrays exactly (values and
+    dtypes): random walks on a coarse grid (exact zeros, repeated values, several turns) against
+    many levels, the goal arcs and start samples of real plans, and a limited joint; skipped
+    without a C compiler."""
+    from ftplan.solver import compiled
+    from ftplan.solver.planning.crossings_kernel import crossings_native
+    from ftplan.solver.planning.steps import crossings_many
+
+    if not compiled.enabled() or crossings_native(np.zeros(2), np.zeros(1), True) is None:
+        pytest.skip("no compiled code on this machine")
+    rng = np.random.default_rng(17)
+    robot = preset("planar3-100")
+    puma = preset("puma560")
+    j = int(np.flatnonzero(~puma.continuous)[0])
+    cases = []
+    for _ in range(150):
+        n = int(rng.integers(1, 80))
+        vals = np.round(rng.uniform(-4, 4) / 0.25) * 0.25 + np.cumsum(rng.choice([-0.25, 0.0, 0.25, 0.5], size=n))
+        levels = np.concatenate([rng.choice(vals, 5), rng.uniform(-9, 9, int(rng.integers(0, 300))), [vals[0] + 2 * np.pi]])
+        cases += [(robot, vals, levels, 0), (puma, vals, levels, j)]
+    for robot_, arc, theta_s, _w, _xp in _captured_node_calls(robot, (0, 10, 20), 7, 3):
+        starts = theta_s + rng.normal(0, 0.5, (400, robot_.n))
+        cases += [(robot_, arc.samples[:, i], starts[:, i], i) for i in range(robot_.n)]
+    total = 0
+    for robot_, vals, levels, i in cases:
+        got = crossings_many(robot_, vals, levels, i)
+        want = _numpy_crossings(monkeypatch, robot_, vals, levels, i)
+        for x, y in zip(got, want):
+            assert x.dtype == y.dtype and np.array_equal(x, y)
+        total += len(got[0])
+    assert total > 10_000
+    # the output buffer grows when there are more events than first guessed
+    vals = np.tile([0.0, 1.0], 500)
+    got = crossings_many(robot, vals, np.array([0.5]), 0)
+    assert len(got[0]) == 999 and all(np.array_equal(x, y) for x, y in zip(got, _numpy_crossings(monkeypatch, robot, vals, np.array([0.5]), 0)))

@@ -27,6 +27,7 @@ from ..errors import InvalidInputError, UnreachableTargetError
 from ..manifolds import Component, SelfMotion, self_motion
 from ..robots import Robot, joint_difference
 from .common import Environment, clearances
+from .crossings_kernel import crossings_native
 from .types import Arc
 
 #: a candidate pair: (window length along gamma_g [rad], start sample index, arc index, window (lo, hi) in sample positions)
@@ -101,14 +102,8 @@ def free_arcs(robot: Robot, comp: Component, U: np.ndarray, cg: np.ndarray, free
         U2 = np.concatenate([U, U + shift])
         return [Arc(U2, np.concatenate([cg, cg]), N, True)]
     idx = np.flatnonzero(free)
-    starts = [idx[0]]
-    ends = []
-    for a, b in zip(idx[:-1], idx[1:]):
-        if b != a + 1:
-            ends.append(a)
-            starts.append(b)
-    ends.append(idx[-1])
-    runs = list(zip(starts, ends))
+    gaps = np.flatnonzero(np.diff(idx) != 1)  # a run ends at idx[g] and the next starts at idx[g + 1]
+    runs = list(zip([int(idx[0]), *idx[gaps + 1].tolist()], [*idx[gaps].tolist(), int(idx[-1])]))
     if comp.closed and len(runs) > 1 and runs[0][0] == 0 and runs[-1][1] == N - 1:
         # the run through the closing sample wraps: join last and first
         (_, e0), (s1, _) = runs[0], runs[-1]
@@ -200,8 +195,12 @@ def crossings_many(robot: Robot, values: np.ndarray, levels: np.ndarray, i: int)
     Output-sensitive: the lifted levels are sorted once; a zero at sample z is a level equal to
     ``values[z]``, a sign change on segment s needs a level strictly between its two values (in
     floating point ``x - L > 0`` iff ``x > L``), found by binary search, and the product test is
-    then applied to these candidates only."""
+    then applied to these candidates only.  The compiled loop of
+    :mod:`ftplan.solver.planning.crossings_kernel` returns the same arrays when it is available."""
     levels = np.asarray(levels, dtype=float)
+    native = crossings_native(values, levels, bool(robot.continuous[i]))
+    if native is not None:
+        return native
     lo, hi = float(values.min()), float(values.max())
     rows, ks = lifts(robot, lo, hi, levels, i)
     lifted = levels[rows] + 2 * math.pi * ks

@@ -1,0 +1,190 @@
+"""The hyperplane crossings of :func:`ftplan.solver.planning.steps.crossings_many` as a compiled C
+loop (:func:`ftplan.solver.compiled.library`), with the same result bit for bit.
+
+For a polyline ``values`` (N,) of joint i and levels ``v_r`` (R,) [rad]: the lifts
+``k0 = ceil((lo - v) / 2 pi) .. k1 = floor((hi - v) / 2 pi)`` (``lo``, ``hi`` the polyline's range;
+k = 0 only, when ``lo <= v <= hi``, for a limited joint) give the lines ``L = v + (2 pi) k``.  A
+line crosses at sample z where ``values[z] = L`` (position z) and on segment s where
+``d0 d1 < 0`` with ``d0 = values[s] - L``, ``d1 = values[s + 1] - L`` (position ``s + d0 / (d0 -
+d1)``); only lines strictly between the segment's two values are tested (found by binary search in
+the sorted lines; in floating point ``x - L > 0`` iff ``x > L``, so no other line passes the test).
+The events ``(r, position, k)`` are sorted by r, position, k and repeats dropped.  Every value is
+one IEEE operation of the numpy path on the same operands (compiled with ``-ffp-contract=off``,
+without fast-math), the searches and the sort compare exactly, so both paths return the same
+arrays (tests/test_surface_fast.py compares them).  Non-finite input takes the numpy path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from ..compiled import library
+
+__all__ = ["crossings_native"]
+
+_SOURCE = r"""
+#include <math.h>
+#include <stdlib.h>
+
+typedef struct { double L; long long r, k; } ftplan_line;
+typedef struct { long long r; double p; long long k; } ftplan_event;
+
+static int ftplan_line_cmp(const void* x, const void* y) {
+  double a = ((const ftplan_line*)x)->L, b = ((const ftplan_line*)y)->L;
+  return (a > b) - (a < b);
+}
+
+static int ftplan_event_cmp(const void* x, const void* y) {
+  const ftplan_event* a = (const ftplan_event*)x;
+  const ftplan_event* b = (const ftplan_event*)y;
+  if (a->r != b->r) return a->r < b->r ? -1 : 1;
+  if (a->p != b->p) return a->p < b->p ? -1 : 1;
+  if (a->k != b->k) return a->k < b->k ? -1 : 1;
+  return 0;
+}
+
+/* first index with lines[j].L > x (strict: 1) or >= x (strict: 0) */
+static long long ftplan_bound(const ftplan_line* lines, long long n, double x, int strict) {
+  long long lo = 0, hi = n;
+  while (lo < hi) {
+    long long mid = lo + (hi - lo) / 2;
+    int before = strict ? (lines[mid].L <= x) : (lines[mid].L < x);
+    if (before) lo = mid + 1; else hi = mid;
+  }
+  return lo;
+}
+
+static int ftplan_push(ftplan_event** ev, long long* n, long long* cap, long long r, double p, long long k) {
+  if (*n == *cap) {
+    long long c = *cap ? 2 * *cap : 256;
+    ftplan_event* grown = (ftplan_event*)realloc(*ev, (size_t)c * sizeof(ftplan_event));
+    if (!grown) return 1;
+    *ev = grown;
+    *cap = c;
+  }
+  (*ev)[*n].r = r;
+  (*ev)[*n].p = p;
+  (*ev)[*n].k = k;
+  ++*n;
+  return 0;
+}
+
+/* Returns the number of events (after dropping repeats), the first min(count, cap) written to
+   out_r, out_p, out_k; -1 when memory ran out. */
+long long ftplan_crossings(const double* values, long long N, const double* levels, long long R, int continuous,
+                           double twopi, long long cap, long long* out_r, double* out_p, long long* out_k) {
+  long long i, j, z, s, n_lines = 0, n_ev = 0, ev_cap = 0, m;
+  double lo = values[0], hi = values[0];
+  ftplan_line* lines;
+  ftplan_event* ev = 0;
+  for (i = 1; i < N; ++i) {
+    if (values[i] < lo) lo = values[i];
+    if (values[i] > hi) hi = values[i];
+  }
+  for (i = 0; i < R; ++i) {
+    long long k0, k1;
+    if (continuous) {
+      k0 = (long long)ceil((lo - levels[i]) / twopi);
+      k1 = (long long)floor((hi - levels[i]) / twopi);
+    } else {
+      k0 = 0;
+      k1 = (lo <= levels[i] && levels[i] <= hi) ? 0 : -1;
+    }
+    if (k1 >= k0) n_lines += k1 - k0 + 1;
+  }
+  lines = (ftplan_line*)malloc((size_t)(n_lines ? n_lines : 1) * sizeof(ftplan_line));
+  if (!lines) return -1;
+  n_lines = 0;
+  for (i = 0; i < R; ++i) {
+    long long k0, k1, k;
+    if (continuous) {
+      k0 = (long long)ceil((lo - levels[i]) / twopi);
+      k1 = (long long)floor((hi - levels[i]) / twopi);
+    } else {
+      k0 = 0;
+      k1 = (lo <= levels[i] && levels[i] <= hi) ? 0 : -1;
+    }
+    for (k = k0; k <= k1; ++k) {
+      lines[n_lines].L = levels[i] + twopi * (double)k;
+      lines[n_lines].r = i;
+      lines[n_lines].k = k;
+      ++n_lines;
+    }
+  }
+  qsort(lines, (size_t)n_lines, sizeof(ftplan_line), ftplan_line_cmp);
+  for (z = 0; z < N; ++z) { /* zeros: lines equal to a sample value */
+    long long a = ftplan_bound(lines, n_lines, values[z], 0), b = ftplan_bound(lines, n_lines, values[z], 1);
+    for (j = a; j < b; ++j)
+      if (ftplan_push(&ev, &n_ev, &ev_cap, lines[j].r, (double)z, lines[j].k)) { free(lines); free(ev); return -1; }
+  }
+  for (s = 0; s + 1 < N; ++s) { /* sign changes: lines strictly inside the segment's range */
+    double a = values[s], b = values[s + 1];
+    double mn = a < b ? a : b, mx = a < b ? b : a;
+    long long first = ftplan_bound(lines, n_lines, mn, 1), last = ftplan_bound(lines, n_lines, mx, 0);
+    for (j = first; j < last; ++j) {
+      double d0 = a - lines[j].L, d1 = b - lines[j].L;
+      if (d0 * d1 < 0)
+        if (ftplan_push(&ev, &n_ev, &ev_cap, lines[j].r, (double)s + d0 / (d0 - d1), lines[j].k)) { free(lines); free(ev); return -1; }
+    }
+  }
+  free(lines);
+  if (n_ev) qsort(ev, (size_t)n_ev, sizeof(ftplan_event), ftplan_event_cmp);
+  m = 0;
+  for (i = 0; i < n_ev; ++i) {
+    if (m && ev[i].r == ev[m - 1].r && ev[i].p == ev[m - 1].p && ev[i].k == ev[m - 1].k) continue;
+    ev[m++] = ev[i];
+  }
+  for (i = 0; i < m && i < cap; ++i) {
+    out_r[i] = ev[i].r;
+    out_p[i] = ev[i].p;
+    out_k[i] = ev[i].k;
+  }
+  free(ev);
+  return m;
+}
+"""
+
+_FNS: dict[int, tuple[ctypes.CDLL, Callable[..., int]]] = {}
+
+
+def _function() -> Callable[..., int] | None:
+    lib = library("crossings", _SOURCE)
+    if lib is None:
+        return None
+    got = _FNS.get(id(lib))
+    if got is None or got[0] is not lib:
+        fn = lib.ftplan_crossings
+        vp, ll = ctypes.c_void_p, ctypes.c_longlong
+        fn.argtypes = [vp, ll, vp, ll, ctypes.c_int, ctypes.c_double, ll, vp, vp, vp]
+        fn.restype = ll
+        got = _FNS[id(lib)] = (lib, fn)
+    return got[1]
+
+
+def crossings_native(values: np.ndarray, levels: np.ndarray, continuous: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The events ``(r, position, k)`` of the module docstring for the polyline ``values`` (N,)
+    and the levels (R,) [rad], or None when no compiled code is available or the input is empty or
+    not finite (the caller runs its numpy path)."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    levels = np.ascontiguousarray(levels, dtype=np.float64)
+    if not len(values) or not (np.isfinite(values).all() and np.isfinite(levels).all()):
+        return None
+    fn = _function()
+    if fn is None:
+        return None
+    cap = 8 * len(levels) + 64
+    while True:
+        r = np.empty(cap, np.int64)
+        p = np.empty(cap)
+        k = np.empty(cap, np.int64)
+        m = int(fn(values.ctypes.data, len(values), levels.ctypes.data, len(levels), int(bool(continuous)), 2 * math.pi, cap,
+                   r.ctypes.data, p.ctypes.data, k.ctypes.data))
+        if m < 0:
+            return None
+        if m <= cap:
+            return r[:m], p[:m], k[:m]
+        cap = m
