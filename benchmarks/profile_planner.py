@@ -1,7 +1,10 @@
 """cProfile summaries (top 25 functions by cumulative time) of the planner's hot workloads.
 
 Workloads: ``planning`` (the 002 protocol, planar3-100, ``--per-count`` scenarios per obstacle count
-0..20, the surface method), ``core`` (tracing 200 planar3-100 manifolds at 2 deg and k_fm of 10,000
+0..20, the surface method), ``sufficient`` (the part of the 002 plans after the manifolds: 30
+scenarios at 0 and 30 at 20 obstacles, their manifolds traced before the profile and served from
+memory, so that obstacle-free parts, necessary condition, candidate pairs, sufficient condition and
+diagnosis are profiled alone; top 30 by cumulative and by internal time), ``core`` (tracing 200 planar3-100 manifolds at 2 deg and k_fm of 10,000
 configurations of three robots) and ``panda`` (pose plans of the Panda: the DH stick model among
 balls and the URDF collision model in the MoveIt table scene of ``examples/``).
 
@@ -41,6 +44,49 @@ def profile(name: str, tag: str, fn) -> None:
     print(text[:3000])
 
 
+def profile_sufficient(tag: str) -> None:
+    """The ``sufficient`` workload (module docstring), profiled twice over the same plans: sorted
+    by cumulative time and by internal time."""
+    from ftplan.solver import preset
+    from ftplan.solver.planning import PlanOptions, pipeline, plan
+    from workloads import planning_scenarios
+
+    robot = preset("planar3-100")
+    opts = PlanOptions(time_limit_s=120, method="surface")
+    cases = list(planning_scenarios(30, 0, (0, 20)))
+    traced = pipeline.manifolds
+    memo: dict[tuple[bytes, bytes], object] = {}
+
+    def remembered(robot, start, goal, step_deg):
+        key = (start.tobytes(), goal.tobytes())
+        if key not in memo:
+            memo[key] = traced(robot, start, goal, step_deg)
+        return memo[key]
+
+    pipeline.manifolds = remembered
+
+    def run() -> None:
+        for _, xs, g, obs in cases:
+            plan(robot, xs, g, obs, opts)
+
+    run()  # warm-up: kernels loaded, manifolds traced
+    pr = cProfile.Profile()
+    pr.enable()
+    run()
+    pr.disable()
+    pipeline.manifolds = traced
+    buf = io.StringIO()
+    buf.write(f"# profile sufficient ({tag}): 002 plans after the manifolds, 30 at 0 and 30 at 20 obstacles\n")
+    buf.write(f"command: {' '.join(sys.argv)}\nmachine: {machine()}\ncode path: {code_path()}\n\n")
+    for order in ("cumulative", "tottime"):
+        buf.write(f"## sorted by {order}\n")
+        pstats.Stats(pr, stream=buf).sort_stats(order).print_stats(30)
+    text = "\n".join(line.rstrip() for line in buf.getvalue().splitlines()) + "\n"
+    OUT.mkdir(exist_ok=True)
+    (OUT / f"sufficient-{tag}.txt").write_text(text)
+    print(text[:3000])
+
+
 def code_path() -> str:
     try:
         from ftplan.solver.compiled import status
@@ -53,7 +99,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tag", required=True)
     ap.add_argument("--per-count", type=int, default=20)
-    ap.add_argument("--only", choices=("planning", "core", "panda"))
+    ap.add_argument("--only", choices=("planning", "core", "panda", "sufficient"))
     args = ap.parse_args()
     header(f"cProfile summaries ({args.tag})")
     jobs = {
@@ -64,6 +110,8 @@ def main() -> None:
     for name, fn in jobs.items():
         if args.only in (None, name):
             profile(name, args.tag, fn)
+    if args.only == "sufficient":
+        profile_sufficient(args.tag)
 
 
 if __name__ == "__main__":
