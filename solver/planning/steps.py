@@ -74,13 +74,20 @@ def obstacle_free_parts(
         if ms is None:
             raise InvalidInputError("obstacle_free_parts needs the start self-motion manifold or a start configuration")
         S = np.concatenate([c.samples for c in ms.components])
-    cs = clearances(robot, S, env)
+    comps = mg.components
+    if env.discs() is not None and comps:
+        # one evaluation of every sample (the disc clearance is computed configuration by
+        # configuration: the same bits in any batch, geometry.clearance)
+        every = clearances(robot, np.concatenate([S, *[c.samples for c in comps]]), env)
+        cuts = np.cumsum([len(S), *[len(c.samples) for c in comps]])
+        cs, per_comp = every[: len(S)], np.split(every[len(S) :], cuts[1:-1] - len(S))
+    else:
+        cs, per_comp = clearances(robot, S, env), [clearances(robot, c.samples, env) for c in comps]
     free_s = cs > 0
     arcs: list[Arc] = []
     n_free_g = n_g = 0
-    for comp in mg.components:
+    for comp, cg in zip(comps, per_comp):
         U = comp.unwrapped(robot)
-        cg = clearances(robot, comp.samples, env)
         free = cg > 0
         n_g += len(free)
         n_free_g += int(free.sum())
@@ -138,19 +145,19 @@ def hyperplanes_met(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.nda
     (the polyline is continuous, so its range is exactly the set of values it crosses); for a
     window of one lap, the range is that of one lap."""
     out = np.ones((len(starts), len(arcs), robot.n), dtype=bool)
+    if not len(arcs):
+        return out
     two_pi = 2 * math.pi
-    for a, arc in enumerate(arcs):
-        lap = arc.samples[: arc.lap + (0 if not arc.closed_loop else 1)]
-        lo, hi = lap.min(axis=0), lap.max(axis=0)
-        for i in range(robot.n):
-            v = starts[:, i]
-            if robot.continuous[i]:
-                if hi[i] - lo[i] >= two_pi:
-                    continue
-                ok = (v - lo[i]) % two_pi <= hi[i] - lo[i]
-            else:
-                ok = (v >= lo[i]) & (v <= hi[i])
-            out[:, a, i] = ok
+    laps = [arc.samples[: arc.lap + (0 if not arc.closed_loop else 1)] for arc in arcs]
+    lo = np.array([lap.min(axis=0) for lap in laps]).reshape(len(arcs), robot.n)  # (A, n)
+    hi = np.array([lap.max(axis=0) for lap in laps]).reshape(len(arcs), robot.n)
+    for i in range(robot.n):  # all arcs at once: the same elementwise operations per (start, arc)
+        v = starts[:, i, None]
+        if robot.continuous[i]:
+            span = hi[:, i] - lo[:, i]
+            out[:, :, i] = (span >= two_pi) | ((v - lo[:, i]) % two_pi <= span)
+        else:
+            out[:, :, i] = (v >= lo[:, i]) & (v <= hi[:, i])
     return out
 
 
