@@ -202,8 +202,8 @@ def main() -> None:
             print(f"{(label or aim) + ' [' + key + ']':<44} {v:<6} {len(vals):>4} {med:10.2f} {p90:10.2f} {ratio}")
 
     for aim in ("planar 002, 0 obstacles", "planar 002, 20 obstacles"):
-        line(aim, "total")
-        line(aim, "manifolds")
+        for step in ("total", "manifolds", "obstacle_free", "necessary", "sufficient"):
+            line(aim, step)
     aim = "planar 002, counts 0..20 (study estimate)"
     line(aim, "total")
     for v in variants if aim in aims else []:
