@@ -75,7 +75,7 @@ def obstacle_free_parts(
             raise InvalidInputError("obstacle_free_parts needs the start self-motion manifold or a start configuration")
         S = np.concatenate([c.samples for c in ms.components])
     comps = mg.components
-    if env.discs() is not None and comps:
+    if env.discs() is not None and len(env) and comps:
         # one evaluation of every sample (the disc clearance is computed configuration by
         # configuration: the same bits in any batch, geometry.clearance)
         every = clearances(robot, np.concatenate([S, *[c.samples for c in comps]]), env)
@@ -151,13 +151,13 @@ def hyperplanes_met(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.nda
     laps = [arc.samples[: arc.lap + (0 if not arc.closed_loop else 1)] for arc in arcs]
     lo = np.array([lap.min(axis=0) for lap in laps]).reshape(len(arcs), robot.n)  # (A, n)
     hi = np.array([lap.max(axis=0) for lap in laps]).reshape(len(arcs), robot.n)
-    for i in range(robot.n):  # all arcs at once: the same elementwise operations per (start, arc)
-        v = starts[:, i, None]
+    for i in range(robot.n):  # all arcs at once, (A, S): the same elementwise operations per (start, arc)
+        v = starts[None, :, i]
         if robot.continuous[i]:
-            span = hi[:, i] - lo[:, i]
-            out[:, :, i] = (span >= two_pi) | ((v - lo[:, i]) % two_pi <= span)
+            span = (hi[:, i] - lo[:, i])[:, None]
+            out[:, :, i] = ((span >= two_pi) | ((v - lo[:, i, None]) % two_pi <= span)).T
         else:
-            out[:, :, i] = (v >= lo[:, i]) & (v <= hi[:, i])
+            out[:, :, i] = ((v >= lo[:, i, None]) & (v <= hi[:, i, None])).T
     return out
 
 
