@@ -18,6 +18,7 @@ import argparse
 import cProfile
 import io
 import pstats
+import re
 import sys
 from pathlib import Path
 
@@ -70,18 +71,28 @@ def profile_sufficient(tag: str) -> None:
             plan(robot, xs, g, obs, opts)
 
     run()  # warm-up: kernels loaded, manifolds traced
-    pr = cProfile.Profile()
-    pr.enable()
-    run()
-    pr.disable()
+    best: pstats.Stats | None = None
+    for _ in range(5):  # the least disturbed of five profiled passes (a shared machine)
+        pr = cProfile.Profile()
+        pr.enable()
+        run()
+        pr.disable()
+        got = pstats.Stats(pr)
+        if best is None or got.total_tt < best.total_tt:  # type: ignore[attr-defined]
+            best = got
     pipeline.manifolds = traced
     buf = io.StringIO()
     buf.write(f"# profile sufficient ({tag}): 002 plans after the manifolds, 30 at 0 and 30 at 20 obstacles\n")
     buf.write(f"command: {' '.join(sys.argv)}\nmachine: {machine()}\ncode path: {code_path()}\n\n")
+    assert best is not None
+    best.stream = buf  # type: ignore[attr-defined]
     for order in ("cumulative", "tottime"):
-        buf.write(f"## sorted by {order}\n")
-        pstats.Stats(pr, stream=buf).sort_stats(order).print_stats(30)
+        buf.write(f"## sorted by {order} (the least disturbed of five passes)\n")
+        best.sort_stats(order).print_stats(30)
     text = "\n".join(line.rstrip() for line in buf.getvalue().splitlines()) + "\n"
+    # paths relative to the checkout (or the extracted old revision) and to site-packages
+    text = re.sub(r"/[^\s:()]+/site-packages/", "", text)
+    text = re.sub(r"/[^\s:()]+?/(solver|service|benchmarks)/", r"\1/", text)
     OUT.mkdir(exist_ok=True)
     (OUT / f"sufficient-{tag}.txt").write_text(text)
     print(text[:3000])
