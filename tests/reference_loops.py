@@ -334,31 +334,3 @@ def failure_surface_recomputed(
     lengths = np.linalg.norm(np.diff(V, axis=1), axis=2).sum(axis=1)
     nominal = int(np.argmin(lengths))
     return Surface(V, straight, nodes, labels, nominal)
-
-
-
-def hyperplanes_met_loop(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.ndarray:
-    """(S, A, n) bool: the failure hyperplane ``H_i(theta_s) = {theta_i = theta_s,i}`` of start
-    sample s meets arc a.
-
-    On the sampled curve: joint i's hyperplane meets the arc iff ``theta_s,i`` (or a lift
-    ``theta_s,i + 2 pi k`` for a continuous joint) lies within the arc's range of ``theta_i``
-    (the polyline is continuous, so its range is exactly the set of values it crosses); for a
-    window of one lap, the range is that of one lap."""
-    out = np.ones((len(starts), len(arcs), robot.n), dtype=bool)
-    two_pi = 2 * math.pi
-    for a, arc in enumerate(arcs):
-        lap = arc.samples[: arc.lap + (0 if not arc.closed_loop else 1)]
-        lo, hi = lap.min(axis=0), lap.max(axis=0)
-        for i in range(robot.n):
-            v = starts[:, i]
-            if robot.continuous[i]:
-                if hi[i] - lo[i] >= two_pi:
-                    continue
-                ok = (v - lo[i]) % two_pi <= hi[i] - lo[i]
-            else:
-                ok = (v >= lo[i]) & (v <= hi[i])
-            out[:, a, i] = ok
-    return out
-
-

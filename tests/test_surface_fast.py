@@ -315,34 +315,3 @@ def test_compiled_crossings_equal_the_numpy_path(monkeypatch):
     vals = np.tile([0.0, 1.0], 500)
     got = crossings_many(robot, vals, np.array([0.5]), 0)
     assert len(got[0]) == 999 and all(np.array_equal(x, y) for x, y in zip(got, _numpy_crossings(monkeypatch, robot, vals, np.array([0.5]), 0)))
-
-
-def test_hyperplanes_met_equals_the_arc_by_arc_loop():
-    """The necessary-condition matrix for all arcs at once equals the arc-by-arc loop, on the
-    starts and free arcs of plans with 0..20 discs, for continuous joints and with joint limits."""
-    from ftplan.solver.planning import steps
-    from reference_loops import hyperplanes_met_loop
-
-    calls = []
-    original = steps.hyperplanes_met
-
-    def keep(*args):
-        calls.append(args)
-        return original(*args)
-
-    rng = np.random.default_rng(4)
-    limited = planar_robot([100.0] * 3, joint_limits=[(-2.5, 2.5)] * 3, name="planar3-limited")
-    steps.hyperplanes_met = keep
-    try:
-        for robot in (preset("planar3-100"), limited):
-            for count in (0, 10, 20, 20):
-                xs, g, c, r = draw_scenario(rng, count)
-                try:
-                    plan(robot, xs, g, Obstacles(c.reshape(-1, 2), r), PlanOptions(method="surface", time_limit_s=60, max_pairs=4))
-                except Exception:
-                    pass
-    finally:
-        steps.hyperplanes_met = original
-    assert len(calls) >= 6 and any(len(a[2]) > 2 for a in calls) and any(np.any(a[0].limited) for a in calls)
-    for robot, starts, arcs in calls:
-        assert np.array_equal(steps.hyperplanes_met(robot, starts, arcs), hyperplanes_met_loop(robot, starts, arcs))

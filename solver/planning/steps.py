@@ -145,19 +145,19 @@ def hyperplanes_met(robot: Robot, starts: np.ndarray, arcs: list[Arc]) -> np.nda
     (the polyline is continuous, so its range is exactly the set of values it crosses); for a
     window of one lap, the range is that of one lap."""
     out = np.ones((len(starts), len(arcs), robot.n), dtype=bool)
-    if not len(arcs):
-        return out
     two_pi = 2 * math.pi
-    laps = [arc.samples[: arc.lap + (0 if not arc.closed_loop else 1)] for arc in arcs]
-    lo = np.array([lap.min(axis=0) for lap in laps]).reshape(len(arcs), robot.n)  # (A, n)
-    hi = np.array([lap.max(axis=0) for lap in laps]).reshape(len(arcs), robot.n)
-    for i in range(robot.n):  # all arcs at once, (A, S): the same elementwise operations per (start, arc)
-        v = starts[None, :, i]
-        if robot.continuous[i]:
-            span = (hi[:, i] - lo[:, i])[:, None]
-            out[:, :, i] = ((span >= two_pi) | ((v - lo[:, i, None]) % two_pi <= span)).T
-        else:
-            out[:, :, i] = ((v >= lo[:, i, None]) & (v <= hi[:, i, None])).T
+    for a, arc in enumerate(arcs):
+        lap = arc.samples[: arc.lap + (0 if not arc.closed_loop else 1)]
+        lo, hi = lap.min(axis=0), lap.max(axis=0)
+        for i in range(robot.n):
+            v = starts[:, i]
+            if robot.continuous[i]:
+                if hi[i] - lo[i] >= two_pi:
+                    continue
+                ok = (v - lo[i]) % two_pi <= hi[i] - lo[i]
+            else:
+                ok = (v >= lo[i]) & (v <= hi[i])
+            out[:, a, i] = ok
     return out
 
 
