@@ -17,7 +17,9 @@ Failure-Tolerant Path Planning", Sec. III-B), each a function that can be run an
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -25,6 +27,7 @@ from ..errors import InvalidInputError, UnreachableTargetError
 from ..manifolds import Component, SelfMotion, self_motion
 from ..robots import Robot, joint_difference
 from .common import Environment, clearances
+from .crossings_kernel import crossings_native
 from .types import Arc
 
 #: a candidate pair: (window length along gamma_g [rad], start sample index, arc index, window (lo, hi) in sample positions)
@@ -71,13 +74,20 @@ def obstacle_free_parts(
         if ms is None:
             raise InvalidInputError("obstacle_free_parts needs the start self-motion manifold or a start configuration")
         S = np.concatenate([c.samples for c in ms.components])
-    cs = clearances(robot, S, env)
+    comps = mg.components
+    if env.discs() is not None and len(env) and comps:
+        # one evaluation of every sample (the disc clearance is computed configuration by
+        # configuration: the same bits in any batch, geometry.clearance)
+        every = clearances(robot, np.concatenate([S, *[c.samples for c in comps]]), env)
+        cuts = np.cumsum([len(S), *[len(c.samples) for c in comps]])
+        cs, per_comp = every[: len(S)], np.split(every[len(S) :], cuts[1:-1] - len(S))
+    else:
+        cs, per_comp = clearances(robot, S, env), [clearances(robot, c.samples, env) for c in comps]
     free_s = cs > 0
     arcs: list[Arc] = []
     n_free_g = n_g = 0
-    for comp in mg.components:
+    for comp, cg in zip(comps, per_comp):
         U = comp.unwrapped(robot)
-        cg = clearances(robot, comp.samples, env)
         free = cg > 0
         n_g += len(free)
         n_free_g += int(free.sum())
@@ -99,14 +109,8 @@ def free_arcs(robot: Robot, comp: Component, U: np.ndarray, cg: np.ndarray, free
         U2 = np.concatenate([U, U + shift])
         return [Arc(U2, np.concatenate([cg, cg]), N, True)]
     idx = np.flatnonzero(free)
-    starts = [idx[0]]
-    ends = []
-    for a, b in zip(idx[:-1], idx[1:]):
-        if b != a + 1:
-            ends.append(a)
-            starts.append(b)
-    ends.append(idx[-1])
-    runs = list(zip(starts, ends))
+    gaps = np.flatnonzero(np.diff(idx) != 1)  # a run ends at idx[g] and the next starts at idx[g + 1]
+    runs = list(zip([int(idx[0]), *idx[gaps + 1].tolist()], [*idx[gaps].tolist(), int(idx[-1])]))
     if comp.closed and len(runs) > 1 and runs[0][0] == 0 and runs[-1][1] == N - 1:
         # the run through the closing sample wraps: join last and first
         (_, e0), (s1, _) = runs[0], runs[-1]
@@ -198,8 +202,12 @@ def crossings_many(robot: Robot, values: np.ndarray, levels: np.ndarray, i: int)
     Output-sensitive: the lifted levels are sorted once; a zero at sample z is a level equal to
     ``values[z]``, a sign change on segment s needs a level strictly between its two values (in
     floating point ``x - L > 0`` iff ``x > L``), found by binary search, and the product test is
-    then applied to these candidates only."""
+    then applied to these candidates only.  The compiled loop of
+    :mod:`ftplan.solver.planning.crossings_kernel` returns the same arrays when it is available."""
     levels = np.asarray(levels, dtype=float)
+    native = crossings_native(values, levels, bool(robot.continuous[i]))
+    if native is not None:
+        return native
     lo, hi = float(values.min()), float(values.max())
     rows, ks = lifts(robot, lo, hi, levels, i)
     lifted = levels[rows] + 2 * math.pi * ks
@@ -238,9 +246,33 @@ def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
 
 def crossings(robot: Robot, values: np.ndarray, level: float, i: int) -> list[tuple[float, int]]:
     """Positions (fractional sample index) where the polyline ``values`` crosses ``level + 2 pi k``;
-    returns (position, k) pairs, sorted by position (:func:`crossings_many` for one level)."""
-    _, p, k = crossings_many(robot, values, np.array([level], dtype=float), i)
-    return list(zip(p.tolist(), k.tolist()))
+    returns (position, k) pairs, sorted by position, then k: :func:`crossings_many` for one level.
+
+    With one level the lifts are few, so each lift ``L`` is tested directly on the whole polyline:
+    ``d = values - L``, a zero at every sample with ``d_z = 0`` (``x - L = 0`` iff ``x = L``), a
+    sign change on every segment with ``d_s d_{s+1} < 0`` (the product test crossings_many applies
+    to its candidates, which are exactly the segments where it can hold), at ``s + d_s / (d_s -
+    d_{s+1})``: the same positions, bit for bit; then sorted by (position, k), repeats dropped."""
+    values = np.asarray(values, dtype=float)
+    v = float(level)
+    if not (len(values) and math.isfinite(v) and np.isfinite(values).all()):
+        _, p, k = crossings_many(robot, values, np.array([level], dtype=float), i)
+        return list(zip(p.tolist(), k.tolist()))
+    lo, hi = float(values.min()), float(values.max())
+    if robot.continuous[i]:
+        ks = range(int(math.ceil((lo - v) / (2 * math.pi))), int(math.floor((hi - v) / (2 * math.pi))) + 1)
+    else:
+        ks = range(0, 1) if lo <= v <= hi else range(0)
+    out: list[tuple[float, int]] = []
+    for lift in ks:
+        d = values - (v + 2 * math.pi * lift)
+        zero = np.flatnonzero(d == 0)
+        d0, d1 = d[:-1], d[1:]
+        seg = np.flatnonzero(d0 * d1 < 0)
+        at = seg + d0[seg] / (d0[seg] - d1[seg])
+        out += [(x, lift) for x in zero.astype(float).tolist()] + [(x, lift) for x in at.tolist()]
+    out.sort()
+    return [w for j, w in enumerate(out) if j == 0 or w != out[j - 1]]
 
 
 def window_sweep(rows: np.ndarray, pos: np.ndarray, joint: np.ndarray, n: int, max_len: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -307,13 +339,20 @@ def nc_figures(nc: np.ndarray, arcs: list[Arc], ms_samples: int) -> NCFigures:
 
 
 # --------------------------------------------------------------------- step 4: the pairs
-def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.ndarray) -> list[Pair]:
+def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.ndarray) -> PairList:
     """The (theta_s, window) pairs meeting the necessary condition, up to three shortest windows
     per (start, arc) (:func:`minimal_windows`), sorted by window length along the arc (joint-space
     arc length between the window's ends, linear between samples), start index, arc, window; then
     reordered by :func:`diverse_first`.  Each arc's crossings and windows are found for all its
-    start samples at once."""
-    pairs: list[Pair] = []
+    start samples at once; the sort is one ``lexsort`` of all the pairs' arrays (the order of
+    Python's sort of the pair tuples: both are stable and compare finite floats alike; a non-finite
+    length or position takes the sort of the tuples itself) and the diverse-first order is made
+    lazily by :class:`PairList` (the search mostly takes the first pair or two)."""
+    Ls: list[np.ndarray] = []
+    Ss: list[np.ndarray] = []
+    As: list[np.ndarray] = []
+    Los: list[np.ndarray] = []
+    His: list[np.ndarray] = []
     for a, arc in enumerate(arcs):
         ss = np.flatnonzero(nc[:, a])
         if not len(ss):
@@ -327,30 +366,110 @@ def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.nd
         joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
         order = np.lexsort((joint, pos, rows))
         wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
-        chosen = _three_shortest(ss, wr, lo, hi)
+        cs, clo, chi = _three_shortest_arrays(ss, wr, lo, hi)
         xp = np.arange(len(cum))
-        ends = np.array([w for _, w in chosen], dtype=float).reshape(-1, 2)
-        lengths = np.interp(ends[:, 1], xp, cum) - np.interp(ends[:, 0], xp, cum)
-        pairs += [(L, s, a, w) for L, (s, w) in zip(lengths.tolist(), chosen)]
-    pairs.sort()  # by (length, start, arc, window): the pair tuples themselves
-    return diverse_first(pairs)
+        Ls.append(np.interp(chi, xp, cum) - np.interp(clo, xp, cum))
+        Ss.append(cs)
+        As.append(np.full(len(cs), a, dtype=np.int64))
+        Los.append(clo)
+        His.append(chi)
+    if not Ls:
+        return PairList([], [], [], [], [])
+    L, S, A, LO, HI = (np.concatenate(x) for x in (Ls, Ss, As, Los, His))
+    if np.isfinite(L).all() and np.isfinite(LO).all() and np.isfinite(HI).all():
+        order = np.lexsort((HI, LO, A, S, L))
+        return PairList(L[order].tolist(), S[order].tolist(), A[order].tolist(), LO[order].tolist(), HI[order].tolist())
+    pairs = sorted(zip(L.tolist(), S.tolist(), A.tolist(), zip(LO.tolist(), HI.tolist())))
+    return PairList([p[0] for p in pairs], [p[1] for p in pairs], [p[2] for p in pairs], [p[3][0] for p in pairs], [p[3][1] for p in pairs])
+
+
+class PairList(Sequence[Pair]):
+    """The candidate pairs in the order of :func:`diverse_first`, from the pairs sorted by (length,
+    start, arc, window) given as five parallel lists.  The first pass of :func:`diverse_first`
+    (a pair is taken when its start sample is at least 4 samples from every start already taken on
+    its arc) runs only as far as the pairs asked for need; its result is the list
+    :func:`diverse_first` returns for the sorted pairs (``list(pl) == diverse_first(sorted
+    pairs)``), and a :class:`PairList` compares equal to that list."""
+
+    def __init__(self, L: list[float], s: list[int], a: list[int], lo: list[float], hi: list[float]) -> None:
+        self._cols = (L, s, a, lo, hi)
+        self._n = len(L)
+        self._first: list[Pair] = []  # the first pass's pairs so far, in order
+        self._rest: list[int] = []  # indices of the pairs it passed over so far
+        self._scan = 0  # pairs scanned by the first pass
+        self._blocked: dict[int, set[int]] = {}
+
+    def _pair(self, i: int) -> Pair:
+        L, s, a, lo, hi = self._cols
+        return (L[i], s[i], a[i], (lo[i], hi[i]))
+
+    def _advance(self) -> bool:
+        """Scan until the first pass takes one more pair; False when the scan is complete."""
+        s, a = self._cols[1], self._cols[2]
+        while self._scan < self._n:
+            i = self._scan
+            self._scan += 1
+            near = self._blocked.setdefault(a[i], set())
+            if s[i] not in near:
+                near.update(range(s[i] - 3, s[i] + 4))
+                self._first.append(self._pair(i))
+                return True
+            self._rest.append(i)
+        return False
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __iter__(self) -> Iterator[Pair]:
+        k = 0
+        while k < len(self._first) or self._advance():
+            yield self._first[k]
+            k += 1
+        for i in self._rest:
+            yield self._pair(i)
+
+    @overload
+    def __getitem__(self, k: int) -> Pair: ...
+
+    @overload
+    def __getitem__(self, k: slice) -> list[Pair]: ...
+
+    def __getitem__(self, k: int | slice) -> Pair | list[Pair]:
+        return list(self)[k]
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, PairList | list):
+            return list(self) == list(other)
+        return NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return repr(list(self))
 
 
 def _three_shortest(ss: np.ndarray, wr: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[tuple[int, tuple[float, float]]]:
     """Per run of equal ``wr`` (one start sample ``ss[wr]``, in sweep order): its first three
-    windows by :func:`_shortest` as ``(start, (lo, hi))``.  One sort of all the windows by (run,
+    windows by :func:`_shortest` as ``(start, (lo, hi))`` (:func:`_three_shortest_arrays` as a list)."""
+    s, x, y = _three_shortest_arrays(ss, wr, lo, hi)
+    return [(int(a), (b, c)) for a, b, c in zip(s.tolist(), x.tolist(), y.tolist())]
+
+
+def _three_shortest_arrays(ss: np.ndarray, wr: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per run of equal ``wr`` (one start sample ``ss[wr]``, in sweep order): its first three
+    windows by :func:`_shortest`, as arrays ``(start, lo, hi)``.  One sort of all the windows by (run,
     length, lo, hi), the repeats dropped; a run where two distinct windows tie in (length, lo)
     (where :func:`_shortest` keeps the set's order), or a non-finite position, takes the loop of
     :func:`_shortest` itself."""
     if not len(wr):
-        return []
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     bounds = np.flatnonzero(np.diff(wr)) + 1
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         lo_l, hi_l = lo.tolist(), hi.tolist()
         out: list[tuple[int, tuple[float, float]]] = []
         for b, e in zip([0, *bounds.tolist()], [*bounds.tolist(), len(wr)]):
             out += [(int(ss[wr[b]]), w) for w in _shortest(lo_l[b:e], hi_l[b:e])[:3]]
-        return out
+        return _as_arrays(out)
     run = np.zeros(len(wr), np.int64)
     run[bounds] = 1
     run = np.cumsum(run)
@@ -366,17 +485,26 @@ def _three_shortest(ss: np.ndarray, wr: np.ndarray, lo: np.ndarray, hi: np.ndarr
     first = np.searchsorted(r, r, side="left")
     take = np.arange(len(r)) - first < 3
     starts = ss[wr[np.concatenate([[0], bounds])]]
+    if not len(tied):
+        return np.asarray(starts[r[take]], dtype=np.int64), wlo[take], whi[take]
     out = [(int(starts[g]), (x, y)) for g, x, y in zip(r[take].tolist(), wlo[take].tolist(), whi[take].tolist())]
-    if len(tied):
-        edges = [0, *bounds.tolist(), len(wr)]
-        lo_l, hi_l = lo.tolist(), hi.tolist()
-        by_run: dict[int, list[tuple[int, tuple[float, float]]]] = {}
-        for g, item in zip(r[take].tolist(), out):
-            by_run.setdefault(g, []).append(item)
-        for g in tied.tolist():
-            by_run[g] = [(int(starts[g]), w) for w in _shortest(lo_l[edges[g] : edges[g + 1]], hi_l[edges[g] : edges[g + 1]])[:3]]
-        out = [item for g in sorted(by_run) for item in by_run[g]]
-    return out
+    edges = [0, *bounds.tolist(), len(wr)]
+    lo_l, hi_l = lo.tolist(), hi.tolist()
+    by_run: dict[int, list[tuple[int, tuple[float, float]]]] = {}
+    for g, item in zip(r[take].tolist(), out):
+        by_run.setdefault(g, []).append(item)
+    for g in tied.tolist():
+        by_run[g] = [(int(starts[g]), w) for w in _shortest(lo_l[edges[g] : edges[g + 1]], hi_l[edges[g] : edges[g + 1]])[:3]]
+    return _as_arrays([item for g in sorted(by_run) for item in by_run[g]])
+
+
+def _as_arrays(items: list[tuple[int, tuple[float, float]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(start, (lo, hi))`` items as arrays ``(start, lo, hi)``."""
+    return (
+        np.array([s for s, _ in items], dtype=np.int64),
+        np.array([w[0] for _, w in items], dtype=float),
+        np.array([w[1] for _, w in items], dtype=float),
+    )
 
 
 def diverse_first(pairs: list[Pair]) -> list[Pair]:

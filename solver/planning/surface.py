@@ -40,15 +40,16 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import TimeBudgetExceededError
-from ..kinematics import kinematics
+from ..kinematics import Kinematics, kinematics
 from ..manifolds import DEG, polish_many, task_tolerance
 from ..robots import Robot
-from .common import Environment, box_free, clearances
+from .common import Environment, clearances
 from .steps import Pair, crossings
 from .types import Arc, PlanOptions, Surface, SurfaceStats
 
@@ -84,53 +85,69 @@ def node_configs(
         cross_nodes += [(p, i) for p, kk in cands if kk == k]
     Us = U + shift
     per_joint = np.bincount([i for _, i in cross_nodes], minlength=robot.n)
-    positions: list[tuple[float, int]] = [(float(p), -1) for p in range(math.ceil(lo), math.floor(hi) + 1)]
-    positions += cross_nodes
-    positions.sort()
-    # start points of the nodes, polished all at once (a sample itself is not polished)
-    starts, fixed, moving = [], [], []
-    for p, lab in positions:
-        a = int(math.floor(p))
-        f = p - a
-        if f < 1e-12 or a + 1 >= len(Us):
-            q = Us[min(a, len(Us) - 1)].copy()
-        else:
-            q = Us[a] + f * (Us[a + 1] - Us[a])
-        if lab >= 0:
-            q[lab] = theta_s[lab]
-        starts.append(q)
-        fixed.append(lab if lab >= 0 else None)
-        moving.append(lab >= 0 or not (f < 1e-12 or a + 1 >= len(Us)))
-    Q = np.array(starts).reshape(-1, robot.n)
+    # the positions: the samples inside the window (label -1) and the crossing nodes (label i),
+    # sorted by (position, label) as the tuples were (lexsort is stable like Python's sort)
+    samples = np.arange(math.ceil(lo), math.floor(hi) + 1, dtype=float)
+    pos = np.concatenate([samples, np.array([p for p, _ in cross_nodes], dtype=float)])
+    lab = np.concatenate([np.full(len(samples), -1, dtype=np.int64), np.array([i for _, i in cross_nodes], dtype=np.int64)])
+    order = np.lexsort((lab, pos))
+    pos, lab = pos[order], lab[order]
+    # start points of the nodes, polished all at once (a sample itself is not polished):
+    # q = Us[a] + f (Us[a + 1] - Us[a]) with a = floor(p), f = p - a, or the sample Us[min(a, N-1)]
+    # when f < 1e-12 or a + 1 >= N; a crossing node then takes theta_s on its joint
+    N = len(Us)
+    at = np.floor(pos).astype(np.int64)
+    f = pos - at
+    on_sample = (f < 1e-12) | (at + 1 >= N)
+    nxt = np.minimum(at + 1, N - 1)
+    Q = np.where(on_sample[:, None], Us[np.minimum(at, N - 1)], Us[np.minimum(at, N - 1)] + f[:, None] * (Us[nxt] - Us[np.minimum(at, N - 1)]))
+    crossing = lab >= 0
+    Q[np.flatnonzero(crossing), lab[crossing]] = theta_s[lab[crossing]]
     errors: list[Exception | None] = [None] * len(Q)
-    idx = np.flatnonzero(moving)
+    idx = np.flatnonzero(crossing | ~on_sample)
     if len(idx):
-        Q[idx], errs = polish_many(kin, Q[idx], xp, [fixed[i] for i in idx])
+        fixed: list[int | None] = [int(lab[i]) if lab[i] >= 0 else None for i in idx.tolist()]
+        Q[idx], errs = polish_many(kin, Q[idx], xp, fixed)
         for r, e in zip(idx.tolist(), errs):
             errors[r] = e
     res = kin.residuals(Q, xp)
+    # the first node with a failed projection raises (as the one-by-one projection did), the first
+    # with a task error above 1e-7 reach (or not finite) ends the window, whichever comes first
+    bound = 1e-7 * max(robot.reach, 1.0)
+    rough = np.sqrt(np.sum(res * res, axis=1))  # within a few ulps of each node's norm
+    unsure = ~(rough < bound * (1 - 1e-9)) | ~np.isfinite(rough)
+    failed_at = [k for k, e in enumerate(errors) if e is not None]
+    for k in sorted(set(failed_at) | set(np.flatnonzero(unsure).tolist())):
+        failed = errors[k]
+        if failed is not None:
+            raise failed
+        err = float(np.linalg.norm(np.ascontiguousarray(res[k])))
+        if not np.isfinite(err) or err > bound:
+            return None
+    # consecutive nodes closer than 1e-12 (max norm) merge: the exact differences, loop only then
+    close = np.max(np.abs(Q[1:] - Q[:-1]), axis=1, initial=0.0) < 1e-12 if len(Q) > 1 else np.zeros(0, bool)
+    if not close.any():
+        nodes_arr, labels_arr = Q, lab
+        if robot.r >= 2 and not set(range(robot.n)) <= set(labels_arr.tolist()):
+            merged_sets = [{int(x)} if x >= 0 else set() for x in labels_arr.tolist()]
+            return nodes_arr, np.array(_cover_labels(labels_arr.tolist(), merged_sets, robot.n), dtype=int)
+        return nodes_arr, labels_arr.astype(int)
     nodes: list[np.ndarray] = []
     labels: list[int] = []
     merged: list[set[int]] = []  # every crossing label that fell on each node
-    for k, (_, lab) in enumerate(positions):
-        failed = errors[k]
-        if failed is not None:
-            raise failed  # as the one-by-one projection raised it, at the first node it reached
+    for k, lab_k in enumerate(lab.tolist()):
         q = Q[k]
-        err = float(np.linalg.norm(np.ascontiguousarray(res[k])))
-        if not np.isfinite(err) or err > 1e-7 * max(robot.reach, 1.0):
-            return None
         if nodes and np.max(np.abs(q - nodes[-1])) < 1e-12:
             # one label per node: the later crossing's (r = 1); for r >= 2, where the goal curve may
             # run inside a hyperplane, the joint with fewer crossing nodes keeps it
-            if lab >= 0 and (robot.r == 1 or labels[-1] < 0 or per_joint[lab] < per_joint[labels[-1]]):
-                labels[-1] = lab
-            if lab >= 0:
-                merged[-1].add(lab)
+            if lab_k >= 0 and (robot.r == 1 or labels[-1] < 0 or per_joint[lab_k] < per_joint[labels[-1]]):
+                labels[-1] = lab_k
+            if lab_k >= 0:
+                merged[-1].add(lab_k)
             continue
         nodes.append(q)
-        labels.append(lab)
-        merged.append({lab} if lab >= 0 else set())
+        labels.append(lab_k)
+        merged.append({lab_k} if lab_k >= 0 else set())
     if robot.r >= 2 and not set(range(robot.n)) <= set(labels):
         labels = _cover_labels(labels, merged, robot.n)
     return np.array(nodes), np.array(labels, dtype=int)
@@ -213,57 +230,48 @@ def _paths_free(robot: Robot, P: np.ndarray, env: Environment, step: float, C: n
 
 def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment, depth: int) -> tuple[bool, bool]:
     """Prove every triangle of the fan mesh free.  Returns (proven, point_sampled_ok) where the
-    second says what a plain vertex check (all vertex clearances > 0) would have accepted."""
+    second says what a plain vertex check (all vertex clearances > 0) would have accepted.
+
+    The triangles of the strip between paths k and k + 1 at parameters t, t + 1 are ``(A, B, C)``
+    and ``(A, C, D)`` with ``A = V[k, t]``, ``B = V[k + 1, t]``, ``C = V[k + 1, t + 1]``, ``D = V[k,
+    t + 1]``.  Each is proven by the box lemma of :func:`~ftplan.solver.planning.common.box_free`
+    (``max(c0, c1, c2) > sum_i lever_i (max - min of the corners' theta_i)``), else cut at its edge
+    midpoints into four (up to ``depth`` times, within :data:`_TRIANGLE_BUDGET` evaluations).  The
+    corners are kept as three (R, n) arrays (the maxima and minima over three corners taken
+    elementwise: exact, the same values as the reductions of ``box_free``)."""
     K, T, n = V.shape
     point_ok = bool(np.all(C > 0))
     if K < 2:
         return point_ok, point_ok
-    A = V[:-1, :-1]
-    B_ = V[1:, :-1]
-    Cc = V[1:, 1:]
-    D = V[:-1, 1:]
-    cA, cB, cC, cD = C[:-1, :-1], C[1:, :-1], C[1:, 1:], C[:-1, 1:]
-    tri = np.concatenate(
-        [np.stack([A, B_, Cc], axis=2).reshape(-1, 3, n), np.stack([A, Cc, D], axis=2).reshape(-1, 3, n)]
-    )
-    tc = np.concatenate([np.stack([cA, cB, cC], axis=2).reshape(-1, 3), np.stack([cA, cC, cD], axis=2).reshape(-1, 3)])
+    A = V[:-1, :-1].reshape(-1, n)
+    B_ = V[1:, :-1].reshape(-1, n)
+    Cc = V[1:, 1:].reshape(-1, n)
+    D = V[:-1, 1:].reshape(-1, n)
+    cA, cB, cC, cD = C[:-1, :-1].reshape(-1), C[1:, :-1].reshape(-1), C[1:, 1:].reshape(-1), C[:-1, 1:].reshape(-1)
+    p0, p1, p2 = np.concatenate([A, A]), np.concatenate([B_, Cc]), np.concatenate([Cc, D])
+    q0, q1, q2 = np.concatenate([cA, cA]), np.concatenate([cB, cC]), np.concatenate([cC, cD])
+    lever = kinematics(robot).lever_arms
     budget = _TRIANGLE_BUDGET
     for _ in range(depth + 1):
-        if np.any(tc <= 0):
+        if (q0 <= 0).any() or (q1 <= 0).any() or (q2 <= 0).any():
             return False, point_ok
-        ok = box_free(robot, tri, tc)
-        tri, tc = tri[~ok], tc[~ok]
-        if len(tri) == 0:
+        W = np.maximum(np.maximum(p0, p1), p2) - np.minimum(np.minimum(p0, p1), p2)
+        bad = ~(np.maximum(np.maximum(q0, q1), q2) > W @ lever)
+        if not bad.any():
             return True, point_ok
-        budget -= 3 * len(tri)
+        p0, p1, p2, q0, q1, q2 = p0[bad], p1[bad], p2[bad], q0[bad], q1[bad], q2[bad]
+        budget -= 3 * len(p0)
         if budget < 0:
             return False, point_ok
         # midpoint subdivision: 4 sub-triangles each
-        m01 = 0.5 * (tri[:, 0] + tri[:, 1])
-        m12 = 0.5 * (tri[:, 1] + tri[:, 2])
-        m20 = 0.5 * (tri[:, 2] + tri[:, 0])
-        mids = np.concatenate([m01, m12, m20])
-        cm = clearances(robot, mids, env)
-        R = len(tri)
+        m01 = 0.5 * (p0 + p1)
+        m12 = 0.5 * (p1 + p2)
+        m20 = 0.5 * (p2 + p0)
+        cm = clearances(robot, np.concatenate([m01, m12, m20]), env)
+        R = len(p0)
         c01, c12, c20 = cm[:R], cm[R : 2 * R], cm[2 * R :]
-        p0, p1, p2 = tri[:, 0], tri[:, 1], tri[:, 2]
-        q0, q1, q2 = tc[:, 0], tc[:, 1], tc[:, 2]
-        tri = np.concatenate(
-            [
-                np.stack([p0, m01, m20], 1),
-                np.stack([m01, p1, m12], 1),
-                np.stack([m20, m12, p2], 1),
-                np.stack([m01, m12, m20], 1),
-            ]
-        )
-        tc = np.concatenate(
-            [
-                np.stack([q0, c01, c20], 1),
-                np.stack([c01, q1, c12], 1),
-                np.stack([c20, c12, q2], 1),
-                np.stack([c01, c12, c20], 1),
-            ]
-        )
+        p0, p1, p2 = np.concatenate([p0, m01, m20, m01]), np.concatenate([m01, p1, m12, m12]), np.concatenate([m20, m12, p2, m20])
+        q0, q1, q2 = np.concatenate([q0, c01, c20, c01]), np.concatenate([c01, q1, c12, c12]), np.concatenate([c20, c12, q2, c20])
     return False, point_ok
 
 
@@ -303,14 +311,12 @@ def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: lis
     frees = [[i for i in range(n) if i != j] for j in joints]
     done = np.zeros(len(joints), dtype=bool)
     tol = 1e-3 * task_tolerance(robot)
+    if robot.r == 1:
+        return _locked_newton_square(kin, out, xp, frees, iters)
     for _ in range(iters):
         e, J = kin.residuals_jacobians(out.reshape(-1, n), xp)
         e = e.reshape(len(joints), K, -1)
         J = J.reshape(len(joints), K, J.shape[1], n)
-        if robot.r == 1:
-            for b, (free, step) in enumerate(zip(frees, _locked_solve_all(J, e, frees))):
-                out[b][:, free] += step
-            continue
         for b, free in enumerate(frees):
             if done[b] or np.max(np.abs(e[b]), initial=0.0) < tol:
                 done[b] = True
@@ -318,6 +324,34 @@ def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: lis
             out[b][:, free] += _least_norm_steps(J[b][:, :, free], e[b])
         if done.all():
             break
+    return out
+
+
+def _locked_newton_square(kin: Kinematics, out: np.ndarray, xp: np.ndarray, frees: list[list[int]], iters: int) -> np.ndarray:
+    """The r = 1 iteration of :func:`locked_project_many` on ``out`` (B, K, n), in place: ``iters``
+    times, per row of batch b, ``q[free_b] += dq`` with ``J_free dq = e``, every system solved
+    alone (:func:`_locked_solve_all`: the same systems, the same solve, the same additions).  The
+    free columns of every row's Jacobian are gathered, and the steps added, by one precomputed
+    flat index each (a few numpy calls per iteration: the arithmetic is small, the calls are not)."""
+    B, K, n = out.shape
+    if B * K == 0 or iters <= 0:
+        return out
+    m = n - 1
+    flat = out.reshape(-1)
+    cols = np.array(frees, dtype=np.int64)  # (B, m)
+    rows = np.arange(B * K, dtype=np.int64)
+    jcols = np.repeat(cols, K, axis=0)  # (B K, m) free joints per configuration
+    # J (B K, m, n) flat at [row, i, cols[row, c]] -> Jf (B K, m, m); out flat at [row, cols[row, c]]
+    gather = ((rows[:, None, None] * m + np.arange(m)[None, :, None]) * n + jcols[:, None, :]).reshape(-1)
+    scatter = (rows[:, None] * n + jcols).reshape(-1)
+    for _ in range(iters):
+        e, J = kin.residuals_jacobians(out.reshape(-1, n), xp)
+        Jf = J.reshape(-1)[gather].reshape(B, K, m, m)
+        try:
+            step = np.linalg.solve(Jf, e.reshape(B, K, m)[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            step = np.stack([_locked_solve(Jf[b], e.reshape(B, K, m)[b]) for b in range(B)])
+        flat[scatter] += step.reshape(-1)
     return out
 
 
@@ -377,14 +411,13 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
         return ok
     idx = np.flatnonzero(ok)
     sub = chord[idx].reshape(-1, n)
-    eps = np.zeros((len(idx), n))
-    conv = np.ones(len(idx), dtype=bool)
     Qall = locked_project_many(robot, sub, xp, list(range(n)), iters=12)  # (n, len(sub), n)
     errs = np.linalg.norm(kinematics(robot).residuals(Qall.reshape(-1, n), xp), axis=1).reshape(n, len(idx), -1)
-    for j in range(n):
-        Qj, err = Qall[j], errs[j]
-        conv &= np.all(np.isfinite(err) & (err <= 1e-6 * max(robot.reach, 1.0)), axis=1)
-        eps = np.maximum(eps, np.nan_to_num(np.abs(Qj - sub), nan=np.inf).reshape(len(idx), -1, n).max(axis=1))
+    # every joint's corrections converged at every sample; eps: per joint i, the largest |dq_i| over
+    # the locked joints and the samples (a maximum: exact in any order; NaN counts as infinite)
+    conv = np.all(np.isfinite(errs) & (errs <= 1e-6 * max(robot.reach, 1.0)), axis=(0, 2))
+    dq = np.nan_to_num(np.abs(Qall - sub[None]), nan=np.inf)
+    eps = dq.reshape(n, len(idx), -1, n).max(axis=(0, 2))
     ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
     if robot.r >= 2 and np.any(robot.limited):
         # every correction stays within 2 eps of its chord point, so inside the limits when the
@@ -476,9 +509,16 @@ def failure_surface(
         if not ok.any():
             stats.reject("no_free_path")
             return None
-        V[k] = cands[0][int(np.argmax(ok))]  # the first proven free, in candidate order
+        pick = int(np.argmax(ok))
+        V[k] = cands[0][pick]  # the first proven free, in candidate order
+        C0[k] = cands[1][pick]  # its vertex clearances
         straight[k] = False
-    C = clearances(robot, V.reshape(-1, n), env).reshape(K, N + 1)
+    if straight.all() or env.discs() is not None:
+        # the clearance of V's vertices: C0 with the chosen curves' rows (the disc clearance is
+        # computed configuration by configuration, the same bits in any batch: geometry.clearance)
+        C = C0
+    else:
+        C = clearances(robot, V.reshape(-1, n), env).reshape(K, N + 1)
     proven, point_ok = _triangles_free(robot, V, C, env, options.subdivision_depth)
     if not proven:
         if point_ok:
@@ -505,7 +545,7 @@ def sufficient_condition(
     robot: Robot,
     starts: np.ndarray,
     arcs: list[Arc],
-    pairs: list[Pair],
+    pairs: Sequence[Pair],
     xp: np.ndarray,
     env: Environment,
     options: PlanOptions,
