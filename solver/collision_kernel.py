@@ -14,11 +14,11 @@ axis), ``norm(u) = sqrt(dot(u, u))``, ``clip(x) = min(max(x, 0), 1)``.
   over the checked pairs, pruned as ``self_distance._block`` prunes (midpoint bounds ``l_ij``
   with ``sum3``; the pair of smallest ``l`` exactly, then every pair with ``l <= best + tol``):
   the minimum of the same exact values.
-* :func:`scene_lower_bound` -- ``Scene.distance_lower_bound`` for 3-D scenes whose boxes and
-  cylinders have signed-permutation rotations (every entry 0 or +-1): then the local coordinates
-  ``q = (x - c) R`` are ``q_j = +-(x - c)_{pi(j)}`` exactly whatever the order of the products'
-  sum (numpy's matmul calls BLAS, whose order is not ours to fix; adding the +-0 products changes
-  nothing and only ``|q_j|`` and ``hypot`` of them are used).  The same centre distances, upper
+* :func:`scene_lower_bound` -- ``Scene.distance_lower_bound`` for 3-D scenes, boxes and cylinders
+  of any rotation R: the local coordinates ``q = R^T (x - c)`` are summed in our fixed order
+  ``q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j``, ``v = x - c`` (:func:`ftplan.solver.shapes._local`, the
+  numpy path's order; no BLAS, whose order and fused multiply-adds depend on the CPU; for a
+  signed-permutation R the sum is ``+-v_{pi(j)}`` exactly, as in any order).  The same centre distances, upper
   bound, cheap rejection, axis-aligned-box pruning, sampled lower bounds (``_convex_segment_lb``:
   N = 9 samples per round at ``lo + w i / 8``, first minimiser, bracket
   ``clip(best - h, 0, max(1 - 2h, 0))``, Lipschitz cones ``0.5 ((g_i + g_{i+1}) - |ab| h)``) and
@@ -158,22 +158,23 @@ static double point_segment(const double* x, const double* a, const double* b) {
   return sqrt(DOT(diff, diff));
 }
 
-/* exact distance of x to a box (kind 1) or cylinder (kind 2) with signed-permutation rotation */
-static double convex_point(int kind, const double* x, const double* c, const long long* perm, const double* size) {
+/* exact distance of x to a box (kind 1) or cylinder (kind 2) with rotation R (row-major, R[3 i + j] =
+   R_ij): local coordinates q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j, v = x - c (shapes._local) */
+static double convex_point(int kind, const double* x, const double* c, const double* R, const double* size) {
   double v[3], q[3];
   int i;
   for (i = 0; i < 3; ++i) v[i] = x[i] - c[i];
-  for (i = 0; i < 3; ++i) q[i] = fabs(v[perm[i]]);
+  for (i = 0; i < 3; ++i) q[i] = (v[0] * R[i] + v[1] * R[3 + i]) + v[2] * R[6 + i];
   if (kind == 1) {
     double e[3];
-    for (i = 0; i < 3; ++i) e[i] = fmax0(q[i] - size[i]);
+    for (i = 0; i < 3; ++i) e[i] = fmax0(fabs(q[i]) - size[i]);
     return sqrt(DOT(e, e));
   }
-  return hypot(fmax0(hypot(q[0], q[1]) - size[0]), fmax0(q[2] - size[1]));
+  return hypot(fmax0(hypot(q[0], q[1]) - size[0]), fmax0(fabs(q[2]) - size[1]));
 }
 
 /* shapes._convex_segment_lb, one segment [a, b] and one shape */
-static double convex_lb(int kind, const double* a, const double* b, const double* c, const long long* perm,
+static double convex_lb(int kind, const double* a, const double* b, const double* c, const double* R,
                         const double* size, int rounds) {
   double ab[3], x[3], g[9], lo = 0.0, w = 1.0, h, lip, m;
   int r, i, j, arg;
@@ -186,7 +187,7 @@ static double convex_lb(int kind, const double* a, const double* b, const double
     for (j = 0; j < 9; ++j) {
       double t = lo + w * (0.125 * j), gj;
       for (i = 0; i < 3; ++i) x[i] = a[i] + t * ab[i];
-      gj = convex_point(kind, x, c, perm, size);
+      gj = convex_point(kind, x, c, R, size);
       if (j == 0 || gj < gbest) {
         gbest = gj;
         arg = j;
@@ -203,7 +204,7 @@ static double convex_lb(int kind, const double* a, const double* b, const double
   for (j = 0; j < 9; ++j) {
     double t = lo + w * (0.125 * j);
     for (i = 0; i < 3; ++i) x[i] = a[i] + t * ab[i];
-    g[j] = convex_point(kind, x, c, perm, size);
+    g[j] = convex_point(kind, x, c, R, size);
   }
   h = w / 8.0;
   m = INFINITY;
@@ -214,10 +215,10 @@ static double convex_lb(int kind, const double* a, const double* b, const double
 /* one candidate's value max(lb, cheap) - rho (the numpy path's val) */
 static double pair_value(const double* A, const double* B, double rho, double cheap, long long p, const int* kind,
                          const double* center, const double* p0, const double* p1, const double* size,
-                         const long long* perm, int rounds) {
+                         const double* rot, int rounds) {
   double lb;
   if (kind[p] != 0)
-    lb = convex_lb(kind[p], A, B, center + p * 3, perm + p * 3, size + p * 3, rounds);
+    lb = convex_lb(kind[p], A, B, center + p * 3, rot + p * 9, size + p * 3, rounds);
   else
     lb = fmax0(segseg(A, B, p0 + p * 3, p1 + p * 3) - size[p * 3]);
   return (lb > cheap ? lb : cheap) - rho;
@@ -226,10 +227,10 @@ static double pair_value(const double* A, const double* B, double rho, double ch
 /* Scene.distance_lower_bound for K configurations of L elements (a, b (K, L, 3), rho (L,)) among P
    shapes in group order: kind 0 capsule (p0, p1, size[0] = radius), 1 box (size = half extents),
    2 cylinder (size = radius, half length); center, inner, bound (P,) as the groups'; lo, hi (P, 3)
-   axis-aligned boxes; perm (P, 3); allow (L, P) 1 = pair left out; work dc (L, P). */
+   axis-aligned boxes; rot (P, 3, 3) rotations; allow (L, P) 1 = pair left out; work dc (L, P). */
 void ftplan_scene_lb(const double* a, const double* b, long long K, long long L, const double* rho, long long P,
                      const int* kind, const double* center, const double* inner, const double* bound, const double* lo,
-                     const double* hi, const double* p0, const double* p1, const double* size, const long long* perm,
+                     const double* hi, const double* p0, const double* p1, const double* size, const double* rot,
                      const unsigned char* allow, int rounds, double tol_div, double* dc, long long* cl, long long* cp,
                      double* ck, double* cc, double* out) {
   long long k, l, p, n;
@@ -293,11 +294,11 @@ void ftplan_scene_lb(const double* a, const double* b, long long K, long long L,
       for (c = 1; c < n; ++c)
         if (ck[c] < ck[first]) first = c;
       best = pair_value(a + (k * L + cl[first]) * 3, b + (k * L + cl[first]) * 3, rho[cl[first]], cc[first], cp[first],
-                        kind, center, p0, p1, size, perm, rounds);
+                        kind, center, p0, p1, size, rot, rounds);
       for (c = 0; c < n; ++c) {
         if (c == first || !(ck[c] <= best)) continue;
         best = fmin_(best, pair_value(a + (k * L + cl[c]) * 3, b + (k * L + cl[c]) * 3, rho[cl[c]], cc[c], cp[c],
-                                      kind, center, p0, p1, size, perm, rounds));
+                                      kind, center, p0, p1, size, rot, rounds));
       }
     }
     out[k] = best;
@@ -361,8 +362,9 @@ def self_min(seg: np.ndarray, i: np.ndarray, j: np.ndarray, rr: np.ndarray, tol:
 
 def signed_permutation(rot: np.ndarray) -> np.ndarray | None:
     """(3,) ``pi`` with ``|rot[pi[j], j]| = 1`` and every other entry of column j zero, when the
-    rotation (3, 3) is a signed permutation (then ``((x - c) @ rot)_j = +-(x - c)_{pi(j)}`` exactly);
-    else None."""
+    rotation (3, 3) is a signed permutation (then ``(R^T (x - c))_j = +-(x - c)_{pi(j)}`` exactly, in
+    any order of the sum); else None.  (The compiled scene loop took only such rotations before it
+    summed the local coordinates in its own order; kept for the tests of that exactness.)"""
     rot = np.asarray(rot, dtype=np.float64)
     if rot.shape != (3, 3) or not np.all((rot == 0.0) | (np.abs(rot) == 1.0)):
         return None
@@ -375,7 +377,7 @@ def signed_permutation(rot: np.ndarray) -> np.ndarray | None:
 def scene_lower_bound(a: np.ndarray, b: np.ndarray, rho: np.ndarray, tables: dict[str, np.ndarray], allow: np.ndarray,
                       rounds: int) -> np.ndarray | None:
     """(K,) ``Scene.distance_lower_bound`` of segments a, b (K, L, 3) with radii rho (L,) among the
-    shapes of ``tables`` (group order; keys kind, center, inner, bound, lo, hi, p0, p1, size, perm:
+    shapes of ``tables`` (group order; keys kind, center, inner, bound, lo, hi, p0, p1, size, rot:
     module docstring) with ``allow`` (L, P) pairs left out; None without compiled code."""
     fns = _functions()
     if fns is None:
@@ -390,7 +392,7 @@ def scene_lower_bound(a: np.ndarray, b: np.ndarray, rho: np.ndarray, tables: dic
     fns["scene"](
         A.ctypes.data, B.ctypes.data, K, L, r.ctypes.data, P, t["kind"].ctypes.data, t["center"].ctypes.data,
         t["inner"].ctypes.data, t["bound"].ctypes.data, t["lo"].ctypes.data, t["hi"].ctypes.data, t["p0"].ctypes.data,
-        t["p1"].ctypes.data, t["size"].ctypes.data, t["perm"].ctypes.data, al.ctypes.data, int(rounds),
+        t["p1"].ctypes.data, t["size"].ctypes.data, t["rot"].ctypes.data, al.ctypes.data, int(rounds),
         16.0 * 4.0**rounds, dc.ctypes.data, cl.ctypes.data, cp.ctypes.data, ck.ctypes.data, cc.ctypes.data, out.ctypes.data,
     )
     return out

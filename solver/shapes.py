@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .collision_kernel import scene_lower_bound, signed_permutation
+from .collision_kernel import scene_lower_bound
 from .errors import InvalidInputError
 
 __all__ = [
@@ -341,11 +341,31 @@ def segment_segment_distance(p0, p1, q0, q1) -> np.ndarray:
     return best
 
 
+def _local(x: np.ndarray, c: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """Local coordinates ``q = R^T (x - c)`` (n, m, d) of points x (n, m, d) in the frames of n shapes
+    (centres c (n, d), rotations rot (n, d, d), local -> parent), summed in a fixed order of our own:
+    with ``v = x - c``, ``q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j`` in 3-D (``v_0 R_0j + v_1 R_1j`` in
+    2-D), each product and sum rounded on its own.  The compiled scene loop
+    (:mod:`~ftplan.solver.collision_kernel`, built with ``-ffp-contract=off``) performs the same
+    operations, so both give the same bits on any CPU (numpy's matmul would call BLAS, whose order
+    and fused multiply-adds are chosen per CPU).  For a signed-permutation rotation the extra terms
+    are products with 0, so ``|q_j| = |v_{pi(j)}|`` exactly, as with any order of the sum."""
+    v = x - c[:, None, :]
+    R = rot[:, None, :, :]  # (n, 1, d, d): R[..., i, j] = R_ij
+    cols = []
+    for j in range(v.shape[-1]):
+        qj = v[..., 0] * R[..., 0, j]
+        for i in range(1, v.shape[-1]):
+            qj = qj + v[..., i] * R[..., i, j]
+        cols.append(qj)
+    return np.stack(cols, axis=-1)
+
+
 def _box_point(x: np.ndarray, c: np.ndarray, rot: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Exact distance from x (n, m, d) to boxes (c (n, d), rot (n, d, d), h (n, d)):
-    local coordinates ``q = R^T (x - c)`` and ``|max(|q| - h, 0)|`` (the clamped point
-    ``clip(q, -h, h)`` is the nearest point of the box)."""
-    q = (x - c[:, None, :]) @ rot
+    local coordinates ``q = R^T (x - c)`` (:func:`_local`) and ``|max(|q| - h, 0)|`` (the clamped
+    point ``clip(q, -h, h)`` is the nearest point of the box)."""
+    q = _local(x, c, rot)
     e = np.maximum(np.abs(q) - h[:, None, :], 0.0)
     return np.sqrt(_dot(e, e))
 
@@ -353,8 +373,9 @@ def _box_point(x: np.ndarray, c: np.ndarray, rot: np.ndarray, h: np.ndarray) -> 
 def _cylinder_point(x: np.ndarray, c: np.ndarray, rot: np.ndarray, rad: np.ndarray, hl: np.ndarray) -> np.ndarray:
     """Exact distance from x (n, m, 3) to solid cylinders: the cylinder is the product of
     a disc (radius rad) and an interval [-hl, hl] in local coordinates, so the squared
-    distance is the sum ``max(rho - rad, 0)^2 + max(|q_z| - hl, 0)^2``, rho = |q_xy|."""
-    q = (x - c[:, None, :]) @ rot
+    distance is the sum ``max(rho - rad, 0)^2 + max(|q_z| - hl, 0)^2``, rho = |q_xy|
+    (local coordinates q: :func:`_local`)."""
+    q = _local(x, c, rot)
     dr = np.maximum(np.hypot(q[..., 0], q[..., 1]) - rad[:, None], 0.0)
     dz = np.maximum(np.abs(q[..., 2]) - hl[:, None], 0.0)
     return np.hypot(dr, dz)
@@ -587,9 +608,9 @@ class Scene:
         spheres, capsules, circles, by sampling for the others).  Memory is chunked over
         configurations and obstacles (temporaries of at most ~5e5 float64 each).
 
-        Compiled path (:func:`~ftplan.solver.collision_kernel.scene_lower_bound`, 3-D scenes whose
-        boxes and cylinders have signed-permutation rotations): the same values by the same
-        operations, with one more rejection that cannot change the minimum: a candidate's value
+        Compiled path (:func:`~ftplan.solver.collision_kernel.scene_lower_bound`, 3-D scenes; the
+        local coordinates of boxes and cylinders in the fixed order of :func:`_local` on both
+        paths): the same values by the same operations, with one more rejection that cannot change the minimum: a candidate's value
         ``max(lb, cheap) - rho`` is at least its key ``max(cheap - rho, aabb_gap - rho - slack)``
         (``lb`` is at most ``tol`` below the distance, the gap is at most the distance), so the
         candidate of smallest key is refined first and a candidate whose key exceeds the smallest
@@ -649,9 +670,8 @@ class Scene:
 
     def _native_tables(self) -> dict[str, np.ndarray] | None:
         """The shapes as the arrays of :func:`~ftplan.solver.collision_kernel.scene_lower_bound`, in
-        group order (``order``: their scene indices), or None when the compiled loop does not apply:
-        a 2-D scene, or a box or cylinder whose rotation is not a signed permutation (its local
-        coordinates come from numpy's matmul, whose order of operations is BLAS's)."""
+        group order (``order``: their scene indices; ``rot`` (P, 3, 3) the rotations, zero for the
+        round shapes), or None when the compiled loop does not apply: a 2-D or empty scene."""
         if "_tables" not in self.__dict__:
             self._tables = self._build_tables()
         return self._tables
@@ -664,16 +684,13 @@ class Scene:
             for m, idx in enumerate(g.index):
                 if isinstance(g, _RoundGroup):
                     rows.append((0, idx, g.center[m], g.inner[m], g.bound[m], np.zeros(3), np.zeros(3), g.p0[m], g.p1[m],
-                                 [g.radius[m], 0.0, 0.0], np.zeros(3, dtype=np.int64)))
+                                 [g.radius[m], 0.0, 0.0], np.zeros((3, 3))))
                     continue
-                perm = signed_permutation(g.rotation[m])
-                if perm is None:
-                    return None
                 size = g.half[m] if g.kind == "box" else [g.radius[m], g.half_length[m], 0.0]
                 rows.append((1 if g.kind == "box" else 2, idx, g.center[m], g.inner[m], g.bound[m], g.lo[m], g.hi[m],
-                             np.zeros(3), np.zeros(3), size, perm))
-        cols = ("kind", "order", "center", "inner", "bound", "lo", "hi", "p0", "p1", "size", "perm")
-        types = (np.int32, np.int64) + (np.float64,) * 8 + (np.int64,)
+                             np.zeros(3), np.zeros(3), size, g.rotation[m]))
+        cols = ("kind", "order", "center", "inner", "bound", "lo", "hi", "p0", "p1", "size", "rot")
+        types = (np.int32, np.int64) + (np.float64,) * 9
         return {c: np.ascontiguousarray(np.array([r[n] for r in rows], dtype=t)) for n, (c, t) in enumerate(zip(cols, types))}
 
     @staticmethod

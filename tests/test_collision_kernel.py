@@ -4,7 +4,7 @@ of planning.common.Environment gives the bits of a new computation.
 Each compiled result is compared, as bytes, with the numpy path run with ``FTPLAN_NO_CODEGEN=1``
 (and with independent brute-force minima where the pruning is the claim), on random inputs with
 degenerate cases: point segments, parallel and crossing segments, touching and penetrating pairs,
-allowed (skipped) pairs, every kind of obstacle and every signed-permutation orientation kind.
+allowed (skipped) pairs, every kind of obstacle, every signed-permutation orientation kind and random orientations.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from ftplan.solver import preset
 from ftplan.solver.collision_kernel import signed_permutation
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.self_distance import min_pair_clearance
-from ftplan.solver.shapes import Box, Capsule, Cylinder, Scene, Sphere, quaternion_to_matrix, segment_segment_distance
+from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Scene, Sphere, quaternion_to_matrix, segment_segment_distance
 
 compiler = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the numpy path exists here")
 
@@ -169,10 +169,140 @@ def test_scene_lower_bound_compiled_equals_numpy(both, rounds):
     assert same_bits(fast, pure)
 
 
-def test_rotated_scene_takes_the_numpy_path():
+def rotated_scene(rng, count: int = 12) -> Scene:
+    """Boxes and cylinders of random orientation (uniform quaternions), yaw-only blocks as the
+    generated cells put on tables, a 45-degree turn, beside spheres and capsules."""
+    shapes = []
+    for k in range(count):
+        c = rng.uniform(-0.8, 0.8, 3)
+        while np.linalg.norm(c) < 0.5:  # not over the arm's base
+            c = rng.uniform(-0.8, 0.8, 3)
+        if k % 3 == 0:
+            yaw = rng.uniform(-np.pi, np.pi)
+            q = [0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)]
+        elif k % 3 == 1:
+            q = rng.normal(size=4)
+        else:
+            q = [0, 0, S, S]
+        kind = k % 4
+        if kind in (0, 2):
+            shapes.append(Box(c, rng.uniform(0.0, 0.3, 3), q))
+        elif kind == 1:
+            shapes.append(Cylinder(c, rng.uniform(0.0, 0.2), rng.uniform(0.0, 0.5), q))
+        else:
+            shapes.append(Capsule(c, rng.uniform(0.0, 0.1), rng.uniform(0.0, 0.4), q))
+    shapes.append(Sphere(rng.uniform(-0.8, 0.8, 3), 0.1))
+    shapes.append(Box(np.array([0.55, 0.0, -0.05]), np.array([0.4, 0.6, 0.025])))  # the table
+    return Scene(shapes)
+
+
+def test_rotated_scenes_take_the_compiled_path():
     scene = Scene([Box(np.zeros(3), np.ones(3), [0, 0, S, S]), Sphere(np.ones(3), 0.1)])
-    assert scene._native_tables() is None
+    t = scene._native_tables()
+    assert t is not None and t["rot"].shape == (2, 3, 3)
     assert Scene([Sphere(np.ones(3), 0.1)])._native_tables() is not None
+    assert Scene([Circle(np.zeros(2), 1.0)])._native_tables() is None  # 2-D: numpy only
+
+
+def test_local_coordinates_fixed_order():
+    # _local sums q_j = (v0 R0j + v1 R1j) + v2 R2j one rounding at a time (a scalar loop of Python
+    # floats, independent of numpy), and for signed permutations gives |v_pi(j)| exactly as a matmul
+    from ftplan.solver.shapes import _local
+
+    rng = np.random.default_rng(3)
+    n, m = 6, 5
+    x, c = rng.normal(size=(n, m, 3)), rng.normal(size=(n, 3))
+    rot = np.array([quaternion_to_matrix(q) for q in rng.normal(size=(n, 4))])
+    got = _local(x, c, rot)
+    for k in range(n):
+        for i in range(m):
+            v = [float(x[k, i, t]) - float(c[k, t]) for t in range(3)]
+            for j in range(3):
+                want = (v[0] * float(rot[k, 0, j]) + v[1] * float(rot[k, 1, j])) + v[2] * float(rot[k, 2, j])
+                assert got[k, i, j].tobytes() == np.float64(want).tobytes()
+    perms = np.array([quaternion_to_matrix(q) for q in PERM_QUATS])
+    xp, cp = rng.normal(size=(len(perms), m, 3)), rng.normal(size=(len(perms), 3))
+    assert same_bits(np.abs(_local(xp, cp, perms)), np.abs((xp - cp[:, None, :]) @ perms))
+
+
+@compiler
+@pytest.mark.parametrize("rounds", [0, 1, 4])
+def test_rotated_scene_lower_bound_compiled_equals_numpy(both, rounds):
+    rng = np.random.default_rng(30 + rounds)
+    scene = rotated_scene(rng)
+    robot = preset("panda")
+    seg = robot.collision_segments(panda_configurations(robot, 1500, 40 + rounds))
+    a, b = seg[:, :, 0], seg[:, :, 1]
+    rho = np.asarray(robot.element_radius)
+    skip = rng.random((len(rho), len(scene))) < 0.2
+    for kw in ({}, {"skip": skip}):
+        fast, pure = both(lambda kw=kw: scene.distance_lower_bound(a, b, rho, rounds=rounds, **kw))
+        assert same_bits(fast, pure)
+        assert np.any(fast < 0) and np.any(fast > 0)
+    A = rng.uniform(-1, 1, (300, 5, 3))
+    B = A + rng.normal(0, 0.3, A.shape)
+    B[:, 0] = A[:, 0]
+    fast, pure = both(lambda: scene.distance_lower_bound(A, B, None, rounds=rounds))
+    assert same_bits(fast, pure)
+
+
+@compiler
+@pytest.mark.parametrize("kind", ["table", "shelf", "bin", "wall"])
+def test_generated_cell_clearance_compiled_equals_numpy(both, kind):
+    from ftplan.solver.cells import generate_cell
+
+    robot = preset("panda")
+    cell = generate_cell(robot, kind, 1, 1)
+    th = np.concatenate([cell.start_configuration + np.random.default_rng(5).normal(0, 0.3, (600, robot.n)),
+                         panda_configurations(robot, 600, 6)])
+    fast, pure = both(lambda: Environment(robot, cell.scene)._computed(th))
+    assert same_bits(fast, pure)
+
+
+def _independent_point_distance(shape, x: np.ndarray) -> np.ndarray:
+    """Distance of points x (n, 3) to a box or cylinder, local coordinates by scipy's rotation
+    (an independent computation of R^T (x - c))."""
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_quat(shape.orientation).inv().apply(x - shape.center)
+    if isinstance(shape, Box):
+        return np.linalg.norm(np.maximum(np.abs(q) - shape.half_extents, 0.0), axis=1)
+    dr = np.maximum(np.linalg.norm(q[:, :2], axis=1) - shape.radius, 0.0)
+    dz = np.maximum(np.abs(q[:, 2]) - 0.5 * shape.length, 0.0)
+    return np.sqrt(dr * dr + dz * dz)
+
+
+@pytest.mark.parametrize("codegen", ["0", "1"])
+def test_rotated_lower_bound_is_a_lower_bound(codegen, tmp_path, monkeypatch):
+    # per (segment, shape): lb <= true distance <= min over 2001 samples of the segment; and
+    # lb >= that minimum - |ab| / 4000 (sample spacing) - |ab| / (16 4^rounds) (the bound's slack)
+    monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", codegen)
+    rng = np.random.default_rng(11)
+    scene = rotated_scene(rng, 16)
+    rounds = 2
+    K = 60
+    A = rng.uniform(-1, 1, (K, 1, 3))
+    B = A + rng.normal(0, 0.4, A.shape)
+    t = np.linspace(0.0, 1.0, 2001)
+    checked = 0
+    for p, shape in enumerate(scene.shapes):
+        if not isinstance(shape, Box | Cylinder):
+            continue
+        only = Scene([shape])
+        lb = only.distance_lower_bound(A, B, None, rounds=rounds)
+        for k in range(K):
+            pts = A[k, 0] + t[:, None] * (B[k, 0] - A[k, 0])
+            dense = float(_independent_point_distance(shape, pts).min())
+            ab = float(np.linalg.norm(B[k, 0] - A[k, 0]))
+            assert lb[k] <= dense + 1e-12
+            assert lb[k] >= dense - ab / 4000.0 - ab / (16.0 * 4.0**rounds) - 1e-12
+            checked += 1
+        # the whole scene's bound is the minimum over its shapes' bounds
+    assert checked > 100
+    whole = scene.distance_lower_bound(A, B, None, rounds=rounds)
+    each = np.min([Scene([s]).distance_lower_bound(A, B, None, rounds=rounds) for s in scene.shapes], axis=0)
+    assert same_bits(whole, each)
 
 
 # ----------------------------------------------------------------------------- the clearance memo
