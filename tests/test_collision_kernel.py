@@ -286,7 +286,7 @@ def test_rotated_lower_bound_is_a_lower_bound(codegen, tmp_path, monkeypatch):
     B = A + rng.normal(0, 0.4, A.shape)
     t = np.linspace(0.0, 1.0, 2001)
     checked = 0
-    for p, shape in enumerate(scene.shapes):
+    for shape in scene.shapes:
         if not isinstance(shape, Box | Cylinder):
             continue
         only = Scene([shape])
