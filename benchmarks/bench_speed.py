@@ -64,6 +64,7 @@ def _plans(robot, cases, opts) -> list[dict]:
 def worker(task: dict) -> dict:
     from ftplan.solver import preset, self_motion
     from ftplan.solver.geometry import Obstacles
+    from ftplan.solver.kinematics import kinematics
     from ftplan.solver.planning import PlanOptions, plan
     from workloads import READY, panda_cases, planning_scenarios
 
@@ -79,6 +80,9 @@ def worker(task: dict) -> dict:
     if kind == "panda_trace":
         for _, robot, start, _, _, _ in panda_cases():
             self_motion(robot, start)
+    if kind == "panda_cells":  # the CasADi functions and the compiled kernels built first
+        _, robot, start, goal, obs, allowed = panda_cases()[1]
+        plan(robot, start, goal, obs, PlanOptions(time_limit_s=60), allowed=allowed)
     rows: list[dict] = []
     if kind in ("planar", "complete", "obstacles", "step"):
         method = "complete" if kind == "complete" else "surface"
@@ -89,7 +93,6 @@ def worker(task: dict) -> dict:
         for r in rows:
             r["step_deg"] = step
     elif kind == "panda_trace":
-        from ftplan.solver.kinematics import kinematics
 
         for name in ("panda", "panda-dh"):
             robot = preset(name)
@@ -103,6 +106,17 @@ def worker(task: dict) -> dict:
                 t0 = time.perf_counter()
                 p = plan(robot, start, goal, obs, PlanOptions(time_limit_s=60), allowed=allowed)
                 rows.append({"tag": label, "status": p.status, "wall_ms": (time.perf_counter() - t0) * 1e3, **p.timings_ms})
+    elif kind == "panda_cells":
+        for case in panda_cell_cases(task["kinds"], task["seeds"], task["short_norm"]):
+            label, robot, cell, goal, mode = case
+            t0 = time.perf_counter()
+            if mode == "configuration":
+                p = plan(robot, None, goal, cell.scene, PlanOptions(time_limit_s=60), start_configuration=cell.start_configuration)
+            else:
+                start = kinematics(robot).task_vector(cell.start_configuration[None])[0]
+                p = plan(robot, start, goal, cell.scene, PlanOptions(time_limit_s=60))
+            rows.append({"tag": label, "cell": cell.kind, "mode": mode, "status": p.status,
+                         "wall_ms": (time.perf_counter() - t0) * 1e3, **p.timings_ms})
     elif kind == "spheres":
         robot = preset("panda-dh")
         _, _, start, goal, _, _ = panda_cases()[0]
@@ -117,6 +131,29 @@ def worker(task: dict) -> dict:
                 p = plan(robot, start, goal, obs, PlanOptions(time_limit_s=60, max_pairs=10))
                 rows.append({"tag": count, "status": p.status, "wall_ms": (time.perf_counter() - t0) * 1e3, **p.timings_ms})
     return {"rows": rows, "code_path": _code_path()}
+
+
+def panda_cell_cases(kinds: list[str], seeds: list[int], short_norm: float) -> list[tuple]:
+    """(label, robot, cell, goal task vector, start mode) of the Panda (URDF model) pose plans in
+    generated cells (:func:`ftplan.solver.cells.generate_cell`, one goal configuration generated
+    per cell): per cell the short move of ``bench_panda_cells.py`` (goal = FK(q0 + d), |d| =
+    ``short_norm`` [rad], d a seeded random direction kept inside the limits; the goal manifold
+    passes near the start, so the plan runs every step) from the start configuration q0 and from its
+    task point (the planner then samples the start manifold)."""
+    from bench_panda_cells import short_goals
+    from ftplan.solver import preset
+    from ftplan.solver.cells import generate_cell
+
+    robot = preset("panda")
+    out = []
+    for kind in kinds:
+        for seed in seeds:
+            cell = generate_cell(robot, kind, seed, 1)
+            goals = short_goals(robot, cell, 1, short_norm, np.random.default_rng([seed, 7]))
+            for goal in goals:
+                for mode in ("configuration", "task_point"):
+                    out.append((f"{kind} {seed} {mode}", robot, cell, goal, mode))
+    return out
 
 
 # ------------------------------------------------------------------------------ parent side
@@ -174,6 +211,9 @@ def main() -> None:
         "complete method, 20 obstacles": {"kind": "complete", "counts": [20], "per_count": 4},
         "panda manifold tracing": {"kind": "panda_trace", "repeat": 3},
         "panda pose plans": {"kind": "panda_plan", "repeat": 1},
+        "panda pose plans in generated cells": {
+            "kind": "panda_cells", "kinds": ["table", "shelf", "bin", "wall"], "seeds": [0, 1, 2], "short_norm": 0.15,
+        },
     }
     aims = {a: t for a, t in aims.items() if args.aims in a}
     with tempfile.TemporaryDirectory() as tmp:
@@ -215,6 +255,13 @@ def main() -> None:
         line("panda manifold tracing", "total", lambda r, n=name: r["tag"] == n, f"panda tracing, {name}, per manifold")
     for label in sorted({r["tag"] for r in results.get("panda pose plans", {}).get("new", [])}):
         line("panda pose plans", "total", lambda r, lab=label: r["tag"] == lab, f"plan {label}")
+    aim = "panda pose plans in generated cells"
+    if aim in aims:
+        for cell_kind in aims[aim]["kinds"]:
+            for key in ("total", "wall_ms"):
+                line(aim, key, lambda r, c=cell_kind: r["cell"] == c, f"cells: {cell_kind}")
+        line(aim, "total", label="cells: all kinds")
+        line(aim, "wall_ms", label="cells: all kinds")
     statuses = {v: sorted((str(r.get("tag")), str(r.get("status"))) for a in aims for r in results[a][v] if "status" in r) for v in variants}
     same = all(statuses[v] == statuses[variants[0]] for v in variants)
     print(f"statuses identical across variants: {same}")
