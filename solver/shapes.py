@@ -352,13 +352,15 @@ def _local(x: np.ndarray, c: np.ndarray, rot: np.ndarray) -> np.ndarray:
     are products with 0, so ``|q_j| = |v_{pi(j)}|`` exactly, as with any order of the sum."""
     v = x - c[:, None, :]
     R = rot[:, None, :, :]  # (n, 1, d, d): R[..., i, j] = R_ij
-    cols = []
+    q = np.empty(v.shape)
+    tmp = np.empty(v.shape[:-1])
     for j in range(v.shape[-1]):
-        qj = v[..., 0] * R[..., 0, j]
+        qj = q[..., j]
+        np.multiply(v[..., 0], R[..., 0, j], out=qj)
         for i in range(1, v.shape[-1]):
-            qj = qj + v[..., i] * R[..., i, j]
-        cols.append(qj)
-    return np.stack(cols, axis=-1)
+            np.multiply(v[..., i], R[..., i, j], out=tmp)
+            qj += tmp
+    return q
 
 
 def _box_point(x: np.ndarray, c: np.ndarray, rot: np.ndarray, h: np.ndarray) -> np.ndarray:
