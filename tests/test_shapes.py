@@ -456,7 +456,10 @@ def test_scene_chunking_does_not_change_result(monkeypatch):
 def test_scene_aabb_pruning_leaves_the_result_bit_for_bit(monkeypatch, rounds):
     """Leaving out the pairs whose axis-aligned boxes are too far apart changes no bit of the
     scene bound (against the same computation refining every pair the ball bounds keep), on
-    mixed scenes with flat boxes (a table top) and long cylinders, near and far segments."""
+    mixed scenes with flat boxes (a table top) and long cylinders, near and far segments.  The
+    numpy path (``_aabb_keep``); the compiled path's own pruning is checked against it in
+    tests/test_collision_kernel.py."""
+    monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
     rng = np.random.default_rng(21 + rounds)
     scene, _ = mixed_scene(rng, n_each=4)
     shapes = list(scene.shapes) + [Box([0.0, 0.0, -0.05], [1.5, 1.0, 0.02]), Cylinder([0.5, -0.5, 0.4], 0.03, 1.2)]
