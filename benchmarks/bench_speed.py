@@ -192,7 +192,7 @@ def main() -> None:
     ap.add_argument("--per-count", type=int, default=30)
     ap.add_argument("--growth", action="store_true", help="also the cost-growth benchmark and its PNG")
     ap.add_argument("--png", default=str(ROOT / "docs" / "speed-growth.png"))
-    ap.add_argument("--aims", default="", help="only the aims whose name holds this text (default: all)")
+    ap.add_argument("--aims", default="", help="only the aims whose name holds this text, or the one named by 'NAME$' (default: all)")
     args = ap.parse_args()
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker))))
@@ -215,7 +215,9 @@ def main() -> None:
             "kind": "panda_cells", "kinds": ["table", "shelf", "bin", "wall"], "seeds": [0, 1, 2], "short_norm": 0.15,
         },
     }
-    aims = {a: t for a, t in aims.items() if args.aims in a}
+    # "--aims TEXT": the aims whose name holds TEXT; "--aims 'NAME$'": that aim alone
+    exact = args.aims.endswith("$")
+    aims = {a: t for a, t in aims.items() if (a == args.aims[:-1] if exact else args.aims in a)}
     with tempfile.TemporaryDirectory() as tmp:
         old_path = _extract(args.old, Path(tmp)) if args.old else None
         results: dict[str, dict[str, list[dict]]] = {a: {v: [] for v in variants} for a in aims}
