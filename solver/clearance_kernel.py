@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .compiled import library
+from .compiled import c_functions
 
 __all__ = ["segment_clearance_native"]
 
@@ -77,21 +77,13 @@ void ftplan_segment_clearance(const double* a, const double* ab, const double* i
 }
 """
 
-_FNS: dict[int, tuple[ctypes.CDLL, Callable[..., None]]] = {}
+_VP, _LL = ctypes.c_void_p, ctypes.c_longlong
+_SIG = {"ftplan_segment_clearance": ([_VP, _VP, _VP, _LL, _LL, _LL, _VP, _VP, _LL, _VP, ctypes.c_int, _VP], None)}
 
 
 def _function() -> Callable[..., None] | None:
-    lib = library("segment_clearance", _SOURCE)
-    if lib is None:
-        return None
-    got = _FNS.get(id(lib))
-    if got is None or got[0] is not lib:
-        fn = lib.ftplan_segment_clearance
-        vp, ll = ctypes.c_void_p, ctypes.c_longlong
-        fn.argtypes = [vp, vp, vp, ll, ll, ll, vp, vp, ll, vp, ctypes.c_int, vp]
-        fn.restype = None
-        got = _FNS[id(lib)] = (lib, fn)
-    return got[1]
+    fns = c_functions("segment_clearance", _SOURCE, _SIG)
+    return None if fns is None else fns["ftplan_segment_clearance"]
 
 
 def segment_clearance_native(

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .compiled import library
+from .compiled import c_functions
 
 __all__ = ["element_segments", "self_min", "scene_lower_bound", "signed_permutation"]
 
@@ -306,26 +306,19 @@ void ftplan_scene_lb(const double* a, const double* b, long long K, long long L,
 }
 """
 
-_FNS: dict[int, tuple[ctypes.CDLL, dict[str, Any]]] = {}
+_VP, _LL, _CI, _CD = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_double
+#: symbol -> (argtypes, restype), and the names the callers use
+_SIGS = {
+    "ftplan_element_segments": ([_VP, _LL, _LL, _VP, _VP, _LL, _VP], None),
+    "ftplan_self_min": ([_VP, _LL, _LL, _VP, _VP, _VP, _LL, _CD, _VP, _VP, _VP, _VP], None),
+    "ftplan_scene_lb": ([_VP, _VP, _LL, _LL, _VP, _LL, *[_VP] * 11, _CI, _CD, *[_VP] * 6], None),
+}
+_NAMES = {"segments": "ftplan_element_segments", "self": "ftplan_self_min", "scene": "ftplan_scene_lb"}
 
 
 def _functions() -> dict[str, Any] | None:
-    lib = library("collision_kernel", _SOURCE)
-    if lib is None:
-        return None
-    got = _FNS.get(id(lib))
-    if got is None or got[0] is not lib:
-        vp, ll, ci, cd = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_double
-        fns: dict[str, tuple[Any, list[Any]]] = {
-            "segments": (lib.ftplan_element_segments, [vp, ll, ll, vp, vp, ll, vp]),
-            "self": (lib.ftplan_self_min, [vp, ll, ll, vp, vp, vp, ll, cd, vp, vp, vp, vp]),
-            "scene": (lib.ftplan_scene_lb, [vp, vp, ll, ll, vp, ll, *[vp] * 11, ci, cd, *[vp] * 6]),
-        }
-        for fn, args in fns.values():
-            fn.argtypes = args
-            fn.restype = None
-        got = _FNS[id(lib)] = (lib, {k: v[0] for k, v in fns.items()})
-    return got[1]
+    fns = c_functions("collision_kernel", _SOURCE, _SIGS)
+    return None if fns is None else {k: fns[v] for k, v in _NAMES.items()}
 
 
 def _c(x: np.ndarray, dtype: Any = np.float64) -> np.ndarray:

@@ -38,7 +38,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["Kernel", "cache_dir", "enabled", "kernel", "library", "status"]
+__all__ = ["Kernel", "c_functions", "cache_dir", "enabled", "kernel", "library", "status"]
 
 _FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
 _BATCH_C = """
@@ -63,6 +63,7 @@ _WHICH: dict[str, str | None] = {}
 _KEYS: dict[int, tuple[ca.Function, str]] = {}
 _LIBS: dict[str, ctypes.CDLL | None] = {}
 _LIB_MEMO: dict[tuple[str, str, tuple[str | None, ...]], ctypes.CDLL | None] = {}
+_TYPED: dict[tuple[int, str], tuple[ctypes.CDLL, dict]] = {}
 
 
 def enabled() -> bool:
@@ -305,3 +306,23 @@ def _load_library(name: str, source: str) -> ctypes.CDLL | None:
     with _LOCK:
         _LIBS[slot] = lib
     return lib
+
+
+def c_functions(name: str, source: str, signatures: dict) -> dict | None:
+    """The C functions of :func:`library` ``(name, source)``, typed: ``signatures`` maps each
+    symbol to ``(argtypes, restype)``; returns ``{symbol: function}`` (typed once per loaded
+    library), or None on the pure path (the caller then runs its numpy code)."""
+    lib = library(name, source)
+    if lib is None:
+        return None
+    key = (id(lib), name)
+    got = _TYPED.get(key)
+    if got is None or got[0] is not lib:
+        fns = {}
+        for symbol, (argtypes, restype) in signatures.items():
+            fn = getattr(lib, symbol)
+            fn.argtypes = argtypes
+            fn.restype = restype
+            fns[symbol] = fn
+        got = _TYPED[key] = (lib, fns)
+    return got[1]

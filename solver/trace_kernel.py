@@ -87,6 +87,7 @@ _FNS: dict[int, tuple[ctypes.CDLL, Callable[..., int]]] = {}
 
 
 def _function(lib: ctypes.CDLL) -> Callable[..., int]:
+    """``ftplan_trace_drive`` of a :attr:`null_step` kernel's library, typed (once per library)."""
     got = _FNS.get(id(lib))
     if got is None or got[0] is not lib:
         fn = lib.ftplan_trace_drive
@@ -144,7 +145,7 @@ _NEAR_SOURCE = r"""
 static double seg_dist(const double* p, const double* S, long long N, long long n, long long i, const long long* cont) {
   const double two_pi = 6.283185307179586, pi = 3.141592653589793;
   const double* a = S + i * n;
-  const double* b = S + ((i + 1) %% N) * n;
+  const double* b = S + ((i + 1) % N) * n;
   double ap[16], ab[16], aa = 0.0, pb = 0.0, t, s = 0.0;
   long long c;
   for (c = 0; c < n; ++c) {
@@ -188,7 +189,7 @@ int ftplan_near_polyline(const double* P, long long k, const double* S, long lon
     double s = 0.0;
     if (N > 1)
       for (c = 0; c < n; ++c) {
-        double v = S[((i + 1) %% N) * n + c] - S[i * n + c];
+        double v = S[((i + 1) % N) * n + c] - S[i * n + c];
         if (cont[c]) v = v - two_pi * floor((v + pi) * (0.5 / pi));
         s += v * v;
       }
@@ -236,25 +237,25 @@ def near_polyline_native(points: np.ndarray, samples: np.ndarray, closed: bool, 
     """(k,) int8 verdicts (1: within ``thr`` of the polyline, 0: not, -1: within :data:`_GUARD`
     of ``thr``, undecided) of points (k, n) against the sampled curve (N, n), or None without
     compiled code (see :func:`ftplan.solver.manifolds.near_polyline`)."""
-    from .compiled import library
+    from .compiled import c_functions
 
     n = points.shape[1]
-    lib = library("near_polyline", _NEAR_SOURCE % {}) if n <= 16 and len(samples) else None
-    if lib is None:
+    fns = c_functions("near_polyline", _NEAR_SOURCE, _NEAR_SIG) if n <= 16 and len(samples) else None
+    if fns is None:
         return None
-    fn = _NEAR_FNS.get(id(lib))
-    if fn is None or fn[0] is not lib:
-        f = lib.ftplan_near_polyline
-        vp, ll, d = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double
-        f.argtypes = [vp, ll, vp, ll, ll, ctypes.c_int, vp, d, d, vp]
-        f.restype = ctypes.c_int
-        fn = _NEAR_FNS[id(lib)] = (lib, f)
     P = np.ascontiguousarray(points, dtype=np.float64)
     S = np.ascontiguousarray(samples, dtype=np.float64)
     cont = np.ascontiguousarray(continuous, dtype=np.int64)
     out = np.empty(len(P), dtype=np.int8)
-    ok = fn[1](P.ctypes.data, len(P), S.ctypes.data, len(S), n, int(closed), cont.ctypes.data, float(thr), _GUARD, out.ctypes.data)
+    near = fns["ftplan_near_polyline"]
+    ok = near(P.ctypes.data, len(P), S.ctypes.data, len(S), n, int(closed), cont.ctypes.data, float(thr), _GUARD, out.ctypes.data)
     return out if ok else None
 
 
-_NEAR_FNS: dict[int, tuple[ctypes.CDLL, Callable[..., int]]] = {}
+_NEAR_SIG = {
+    "ftplan_near_polyline": (
+        [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_int,
+         ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_void_p],
+        ctypes.c_int,
+    )
+}

@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..compiled import library
+from ..compiled import c_functions
 
 __all__ = ["crossings_native"]
 
@@ -148,21 +148,13 @@ long long ftplan_crossings(const double* values, long long N, const double* leve
 }
 """
 
-_FNS: dict[int, tuple[ctypes.CDLL, Callable[..., int]]] = {}
+_VP, _LL = ctypes.c_void_p, ctypes.c_longlong
+_SIG = {"ftplan_crossings": ([_VP, _LL, _VP, _LL, ctypes.c_int, ctypes.c_double, _LL, _VP, _VP, _VP], _LL)}
 
 
 def _function() -> Callable[..., int] | None:
-    lib = library("crossings", _SOURCE)
-    if lib is None:
-        return None
-    got = _FNS.get(id(lib))
-    if got is None or got[0] is not lib:
-        fn = lib.ftplan_crossings
-        vp, ll = ctypes.c_void_p, ctypes.c_longlong
-        fn.argtypes = [vp, ll, vp, ll, ctypes.c_int, ctypes.c_double, ll, vp, vp, vp]
-        fn.restype = ll
-        got = _FNS[id(lib)] = (lib, fn)
-    return got[1]
+    fns = c_functions("crossings", _SOURCE, _SIG)
+    return None if fns is None else fns["ftplan_crossings"]
 
 
 def crossings_native(values: np.ndarray, levels: np.ndarray, continuous: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from ..compiled import library
+from ..compiled import c_functions
 
 __all__ = ["bfs_parents", "link2_ok", "link3_candidates", "paint_link3", "reach_3d", "slice_reach"]
 
@@ -494,23 +494,11 @@ _SIGS = {
     "ftplan_reach_runs": [_VP, _VP, _VP, _VP, _LL, _VP, _LL, _VP, _VP, _VP, _VP, _VP, _VP, _VP],
     "ftplan_bfs": [_VP, _INT, _VP, _VP, _VP, _LL, _VP, _LL, _VP, _VP, _VP, _VP],
 }
-_FNS: dict[int, tuple[ctypes.CDLL, dict[str, Callable[..., Any]]]] = {}
 
 
 def _functions() -> dict[str, Callable[..., Any]] | None:
-    lib = library("complete_grid", _SOURCE)
-    if lib is None:
-        return None
-    got = _FNS.get(id(lib))
-    if got is None or got[0] is not lib:
-        fns = {}
-        for name, sig in _SIGS.items():
-            fn = getattr(lib, name)
-            fn.argtypes = sig
-            fn.restype = _LL if name in ("ftplan_link3_candidates", "ftplan_bfs") else None
-            fns[name] = fn
-        got = _FNS[id(lib)] = (lib, fns)
-    return got[1]
+    sigs = {k: (v, _LL if k in ("ftplan_link3_candidates", "ftplan_bfs") else None) for k, v in _SIGS.items()}
+    return c_functions("complete_grid", _SOURCE, sigs)
 
 
 def available() -> bool:
