@@ -92,27 +92,17 @@ def node_configs_loop(
 
 
 
-def _locked_solve_loop(J: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """The Newton steps ``J dq = e`` of one batch (K, n-1, n-1): a singular matrix anywhere makes
-    the batch a least-squares step (one configuration) or NaN (several)."""
-    try:
-        return np.linalg.solve(J, e[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        if len(J) == 1:
-            return np.linalg.lstsq(J.reshape(-1, J.shape[-1]), e.reshape(-1), rcond=None)[0][None]
-        return np.full(J.shape[:2], np.nan)
-
-
 def _locked_solve_all_loop(J: np.ndarray, e: np.ndarray, frees: list[list[int]]) -> list[np.ndarray]:
     """The square Newton steps (r = 1) of every joint's batch b, its Jacobians ``J[b]`` (K, n-1, n)
     restricted to the free joints ``frees[b]``: one solve of all the batches' systems together (each
     system is solved alone, so the steps are those of one solve per batch), or, when a matrix is
-    singular, :func:`_locked_solve` per batch."""
+    singular, :func:`ftplan.solver.planning.surface._locked_solve` per batch (unchanged, so called
+    rather than copied)."""
     Jf = np.stack([J[b][:, :, free] for b, free in enumerate(frees)])
     try:
         return list(np.linalg.solve(Jf, e[..., None])[..., 0])
     except np.linalg.LinAlgError:
-        return [_locked_solve_loop(Jf[b], e[b]) for b in range(len(frees))]
+        return [surface._locked_solve(Jf[b], e[b]) for b in range(len(frees))]
 
 
 def locked_project_many_loop(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: list[int], iters: int) -> np.ndarray:

@@ -286,18 +286,6 @@ def _locked_solve(J: np.ndarray, e: np.ndarray) -> np.ndarray:
         return np.full(J.shape[:2], np.nan)
 
 
-def _locked_solve_all(J: np.ndarray, e: np.ndarray, frees: list[list[int]]) -> list[np.ndarray]:
-    """The square Newton steps (r = 1) of every joint's batch b, its Jacobians ``J[b]`` (K, n-1, n)
-    restricted to the free joints ``frees[b]``: one solve of all the batches' systems together (each
-    system is solved alone, so the steps are those of one solve per batch), or, when a matrix is
-    singular, :func:`_locked_solve` per batch."""
-    Jf = np.stack([J[b][:, :, free] for b, free in enumerate(frees)])
-    try:
-        return list(np.linalg.solve(Jf, e[..., None])[..., 0])
-    except np.linalg.LinAlgError:
-        return [_locked_solve(Jf[b], e[b]) for b in range(len(frees))]
-
-
 def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: list[int], iters: int) -> np.ndarray:
     """Batched Newton onto the manifold with joint j held fixed, for each j of ``joints``: ``Q``
     (K, n) -> (len(joints), K, n).  For r = 1 a square system per step; for r >= 2 the least-norm
@@ -330,7 +318,8 @@ def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: lis
 def _locked_newton_square(kin: Kinematics, out: np.ndarray, xp: np.ndarray, frees: list[list[int]], iters: int) -> np.ndarray:
     """The r = 1 iteration of :func:`locked_project_many` on ``out`` (B, K, n), in place: ``iters``
     times, per row of batch b, ``q[free_b] += dq`` with ``J_free dq = e``, every system solved
-    alone (:func:`_locked_solve_all`: the same systems, the same solve, the same additions).  The
+    alone (one ``np.linalg.solve`` of all the batches' systems, :func:`_locked_solve` per batch
+    when a matrix is singular: the same systems, the same solve, the same additions).  The
     free columns of every row's Jacobian are gathered, and the steps added, by one precomputed
     flat index each (a few numpy calls per iteration: the arithmetic is small, the calls are not)."""
     B, K, n = out.shape
