@@ -196,22 +196,14 @@ def test_three_shortest_windows_per_start_match_brute_force():
 def _pairs_by_tuples(robot, starts, arcs, nc):
     """candidate_pairs as it was first written: a list of pair tuples per arc, Python's sort of the
     tuples, then diverse_first (the reference for the arrays, the lexsort and the lazy PairList)."""
-    from ftplan.solver.planning.steps import _three_shortest, window_sweep
+    from ftplan.solver.planning.steps import _three_shortest, arc_windows
 
     pairs = []
     for a, arc in enumerate(arcs):
         ss = np.flatnonzero(nc[:, a])
         if not len(ss):
             continue
-        seg = np.linalg.norm(np.diff(arc.samples, axis=0), axis=1)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        max_len = arc.lap - 1 if not arc.closed_loop else arc.lap
-        found = [crossings_many(robot, arc.samples[:, i], starts[ss, i], i) for i in range(robot.n)]
-        rows = np.concatenate([r for r, _, _ in found])
-        pos = np.concatenate([p for _, p, _ in found])
-        joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
-        order = np.lexsort((joint, pos, rows))
-        wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
+        cum, wr, lo, hi = arc_windows(robot, arc, starts[ss])  # the windows, shared; the pairs' sort below is the reference
         chosen = _three_shortest(ss, wr, lo, hi)
         xp = np.arange(len(cum))
         ends = np.array([w for _, w in chosen], dtype=float).reshape(-1, 2)

@@ -339,6 +339,23 @@ def nc_figures(nc: np.ndarray, arcs: list[Arc], ms_samples: int) -> NCFigures:
 
 
 # --------------------------------------------------------------------- step 4: the pairs
+def arc_windows(robot: Robot, arc: Arc, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The arc length ``cum`` (N,) of the arc's samples from its first (joint-space chords) and the
+    windows of the start configurations ``starts`` (k, n) on the arc: the crossings of every joint's
+    failure hyperplane (:func:`crossings_many`), ordered by (start, position, joint), swept by
+    :func:`window_sweep` into ``(wr, lo, hi)`` (start row, window ends as sample positions)."""
+    seg = np.linalg.norm(np.diff(arc.samples, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    max_len = arc.lap - 1 if not arc.closed_loop else arc.lap
+    found = [crossings_many(robot, arc.samples[:, i], starts[:, i], i) for i in range(robot.n)]
+    rows = np.concatenate([r for r, _, _ in found])
+    pos = np.concatenate([p for _, p, _ in found])
+    joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
+    order = np.lexsort((joint, pos, rows))
+    wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
+    return cum, wr, lo, hi
+
+
 def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.ndarray) -> PairList:
     """The (theta_s, window) pairs meeting the necessary condition, up to three shortest windows
     per (start, arc) (:func:`minimal_windows`), sorted by window length along the arc (joint-space
@@ -357,15 +374,7 @@ def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.nd
         ss = np.flatnonzero(nc[:, a])
         if not len(ss):
             continue
-        seg = np.linalg.norm(np.diff(arc.samples, axis=0), axis=1)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        max_len = arc.lap - 1 if not arc.closed_loop else arc.lap
-        found = [crossings_many(robot, arc.samples[:, i], starts[ss, i], i) for i in range(robot.n)]
-        rows = np.concatenate([r for r, _, _ in found])
-        pos = np.concatenate([p for _, p, _ in found])
-        joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
-        order = np.lexsort((joint, pos, rows))
-        wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
+        cum, wr, lo, hi = arc_windows(robot, arc, starts[ss])
         cs, clo, chi = _three_shortest_arrays(ss, wr, lo, hi)
         xp = np.arange(len(cum))
         Ls.append(np.interp(chi, xp, cum) - np.interp(clo, xp, cum))
