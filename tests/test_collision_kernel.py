@@ -19,7 +19,8 @@ from ftplan.solver import preset
 from ftplan.solver.collision_kernel import signed_permutation
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.self_distance import min_pair_clearance
-from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Scene, Sphere, quaternion_to_matrix, segment_segment_distance
+from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Scene, Sphere, quaternion_to_matrix
+from test_self_distance import brute_force  # every pair, one at a time, then the minimum
 
 compiler = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the numpy path exists here")
 
@@ -78,14 +79,6 @@ def test_element_segments_numpy_path_sums_as_einsum(monkeypatch):
 
 
 # ----------------------------------------------------------------------------- self collision
-def brute_force(seg: np.ndarray, pairs: np.ndarray, radius: np.ndarray) -> np.ndarray:
-    out = np.full(seg.shape[0], np.inf)
-    for i, j in pairs:
-        d = segment_segment_distance(seg[:, i, 0], seg[:, i, 1], seg[:, j, 0], seg[:, j, 1]) - (radius[i] + radius[j])
-        out = np.minimum(out, d)
-    return out
-
-
 @compiler
 def test_self_min_compiled_equals_numpy_and_brute_force(both):
     robot = preset("panda")
