@@ -394,7 +394,11 @@ class PlanResponse(BaseModel):
     failure_box: list[Interval] | None
     surface: SurfaceOut | None
     stats: dict
-    timings_ms: dict[str, float]
+    timings_ms: dict[str, float] = Field(
+        description="wall-clock milliseconds per step (manifolds, obstacle_free, necessary, sufficient, ...; reposition: the "
+        "suggestion after a start_configuration failed the necessary condition) and total, the whole plan: timings differ "
+        "between identical requests"
+    )
     diagnosis: DiagnosisOut | None = Field(default=None, description="why the plan is not guaranteed (null when it is)")
     reposition: RepositionOut | None = Field(
         default=None, description="from a start_configuration: the suggested (or, with option reposition, applied) self-motion"

@@ -134,3 +134,83 @@ def test_no_reposition_is_offered_when_the_start_itself_loses_the_goal():
     assert p.reposition is None or not p.reposition.covered
     with pytest.raises(Exception, match="not guaranteed|no failure surface"):
         recovery_path(p, 0, at=0.0)
+
+
+# ------------------------------------------------------------------ the cost of the suggestion
+#: a start whose joint 0 failure loses the goal (no self-motion can be covered), whose suggestion
+#: is guaranteed from its nearest candidate
+UNCOVERABLE = (np.array([2.8668117117333383, -1.355904077240047, 0.9333496289465204]), np.array([78.48639866806218, -82.91170039500516]))
+
+
+def test_without_a_coverable_start_the_suggestion_plans_only_up_to_the_first_guaranteed_candidate(monkeypatch):
+    from ftplan.solver.planning import reposition as RP
+    from ftplan.solver.planning.common import Environment
+    from ftplan.solver.planning.steps import manifold, obstacle_free_parts
+
+    q0, goal = UNCOVERABLE
+    env = Environment(ARM, Obstacles.empty(2))
+    start = solver.kinematics(ARM).task_vector(q0[None])[0]
+    opts = PlanOptions(method="surface")
+    # the rule without coverable, by planning every candidate: the first guaranteed one, else the first
+    arcs = obstacle_free_parts(ARM, None, manifold(ARM, goal, "goal", opts.step_deg), env, q0).arcs
+    cands = RP.candidates(ARM, RP._walks(ARM, start, q0, opts.step_deg), arcs, env)
+    assert len(cands) >= 2
+    inner = [RP.plan_surface(ARM, start, goal, env, opts, math.inf, R[-1].copy()) for R in cands]
+    ok = [p.status == "guaranteed" for p in inner]
+    want = ok.index(True) if any(ok) else 0
+    calls = []
+    real = RP.plan_surface
+    monkeypatch.setattr(RP, "plan_surface", lambda *a: calls.append(1) or real(*a))
+    rep = RP.suggest(ARM, start, goal, env, opts, q0, math.inf, coverable=False)
+    assert rep is not None and np.array_equal(rep.configuration, cands[want][-1])
+    assert rep.guaranteed_from_there == ok[want] and not rep.covered
+    assert len(calls) == (want + 1 if any(ok) else len(cands))
+
+
+def test_a_plan_traces_each_manifold_once_and_reports_the_suggestion_in_its_timings(monkeypatch):
+    from ftplan.solver.planning import steps
+
+    q0, goal = UNCOVERABLE
+    traced = []
+    real = steps.self_motion
+    monkeypatch.setattr(steps, "self_motion", lambda robot, x, **kw: traced.append(np.asarray(x).tobytes()) or real(robot, x, **kw))
+    p = plan(ARM, None, goal, Obstacles.empty(2), PlanOptions(method="surface"), start_configuration=q0)
+    assert p.status == "necessary_condition_failed" and p.reposition is not None
+    assert len(traced) == len(set(traced)) == 2  # the goal (plan, suggestion, inner plan) and the start (suggestion)
+    t = p.timings_ms
+    assert "reposition" in t and t["total"] >= sum(v for k, v in t.items() if k != "total") - 1e-9
+    # the same answer when every step traces its manifolds again
+    traced.clear()
+
+    class NoMemo:
+        def get(self):
+            return None
+
+        def set(self, value):
+            return None
+
+        def reset(self, token):
+            return None
+
+    monkeypatch.setattr(steps, "_SHARED", NoMemo())
+    again = plan(ARM, None, goal, Obstacles.empty(2), PlanOptions(method="surface", time_limit_s=31), start_configuration=q0)
+    assert len(traced) > 2
+    assert again.reason == p.reason and np.array_equal(again.reposition.path, p.reposition.path)
+    assert np.array_equal(again.reposition.plan.path, p.reposition.plan.path)
+
+
+def test_shared_manifolds_are_shared_read_only_within_the_block_only():
+    from ftplan.solver.planning.steps import manifold, shared_manifolds
+
+    x = np.array([150.0, 30.0])
+    with shared_manifolds():
+        a = manifold(ARM, x, "goal", 2.0)
+        with shared_manifolds():  # nested: the outer block's memo
+            assert manifold(ARM, x.copy(), "goal", 2.0) is a
+        assert manifold(ARM, x, "goal", 3.0) is not a
+        assert all(not c.samples.flags.writeable for c in a.components)
+        with pytest.raises(ValueError):
+            a.components[0].samples[0, 0] = 0.0
+    b = manifold(ARM, x, "goal", 2.0)
+    assert b is not a and b.components[0].samples.flags.writeable
+    assert all(np.array_equal(u.samples, v.samples) for u, v in zip(a.components, b.components))

@@ -44,7 +44,7 @@ from .pipeline import plan_surface
 from .recovery import recover_complete, recover_on_surface
 from .redundant import plan_redundant
 from .reposition import maybe_reposition, recover_on_self_motion, split_failure
-from .steps import Pair, minimal_windows, necessary_condition, obstacle_free_parts
+from .steps import Pair, minimal_windows, necessary_condition, obstacle_free_parts, shared_manifolds
 from .surface import failure_surface
 from .types import (
     STATUS_GUARANTEED,
@@ -105,6 +105,19 @@ def plan(
     :class:`TimeBudgetExceededError` past ``options.time_limit_s``.  The result is deterministic
     (the same request gives the same plan, unless the time budget stops it) and is remembered for
     :func:`cached_plan`."""
+    with shared_manifolds():  # every step, the repositioning and the diagnosis trace each manifold once
+        return _plan(robot, start, goal, obstacles, options, start_configuration, allowed)
+
+
+def _plan(
+    robot: Robot,
+    start: np.ndarray | None,
+    goal: np.ndarray,
+    obstacles: Obstacles | Scene,
+    options: PlanOptions | None,
+    start_configuration: np.ndarray | None,
+    allowed: AllowedPairs | None,
+) -> Plan:
     options = options or PlanOptions()
     deadline = time.perf_counter() + options.time_limit_s
     if robot.r < 1:

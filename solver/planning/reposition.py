@@ -244,7 +244,11 @@ def suggest(
     """The repositioning suggestion for a plan from ``theta0`` whose necessary condition fails:
     the nearest candidate self-motion (:func:`candidates`) from which a guaranteed plan exists,
     preferring one whose self-motion is covered too (tried only when ``coverable``); else the
-    nearest candidate; None when no configuration of theta_0's component meets the condition."""
+    nearest candidate; None when no configuration of theta_0's component meets the condition.
+
+    Without ``coverable`` no candidate can be covered, so the answer is the first candidate from
+    which a guaranteed plan exists: the candidates after it are not planned (each is a whole
+    surface search)."""
     mg = manifold(robot, goal, "goal", options.step_deg)
     arcs = obstacle_free_parts(robot, None, mg, env, theta0).arcs
     if not arcs:
@@ -263,8 +267,8 @@ def suggest(
         ok = inner.status == STATUS_GUARANTEED
         runs = cover(robot, R, arcs, mg.xp, env, options.step_deg * DEG) if ok and coverable else None
         rep = Reposition(R, R[-1].copy(), ok, runs is not None, inner, runs or [])
-        if ok and runs is not None:
-            return rep
+        if ok and (runs is not None or not coverable):
+            return rep  # without coverable: the first guaranteed candidate, which the loop below would keep
         if first is None or (ok and not first.guaranteed_from_there):
             first = rep
     return first
@@ -322,10 +326,14 @@ def maybe_reposition(
     # a joint whose failure at theta_0 itself loses the goal (unreachable, in collision) makes a
     # failure before the self-motion starts unrecoverable: no certificate can exist then
     coverable = all(f.reason == "other_segment" for f in base.diagnosis.failed_joints)
+    t0 = time.perf_counter()
     rep = suggest(base.robot, start, base.goal, base.environment, options, theta0, deadline, coverable)
-    if options.reposition and rep is not None and rep.guaranteed_from_there and rep.covered:
-        return applied(base, rep)
-    return with_suggestion(base, rep)
+    through = options.reposition and rep is not None and rep.guaranteed_from_there and rep.covered
+    out = applied(base, rep) if through and rep is not None else with_suggestion(base, rep)
+    # the timings are the whole request's: the plan from theta_0, then the suggestion (its inner plans)
+    spent = (time.perf_counter() - t0) * 1e3
+    out.timings_ms = {**base.timings_ms, "reposition": spent, "total": base.timings_ms.get("total", 0.0) + spent}
+    return out
 
 
 # -------------------------------------------------------------------------- the recovery

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from typing import overload
 
@@ -35,13 +37,47 @@ Pair = tuple[float, int, int, tuple[float, float]]
 
 
 # ---------------------------------------------------------------------- step 1: manifolds
+#: the manifolds traced within one :func:`shared_manifolds` block, by (robot, task point bytes, step)
+_SHARED: ContextVar[dict | None] = ContextVar("ftplan_shared_manifolds", default=None)
+
+
+@contextmanager
+def shared_manifolds() -> Iterator[None]:
+    """Within the block (one plan request), :func:`manifold` traces each (robot, task point, step)
+    once and hands the same :class:`SelfMotion` to every later caller: the repositioning's inner
+    plans, the diagnosis and the complete method ask again for manifolds the plan already traced.
+    Tracing is deterministic, so the shared manifold is the one a new trace returns; its components'
+    samples are made read-only, so that no caller can change what another one reads.  A nested block shares
+    the outer one's manifolds; the memo ends with the outermost block."""
+    if _SHARED.get() is not None:
+        yield
+        return
+    token = _SHARED.set({})
+    try:
+        yield
+    finally:
+        _SHARED.reset(token)
+
+
 def manifold(robot: Robot, x: np.ndarray, role: str, step_deg: float) -> SelfMotion:
     """The self-motion manifold of task point x (``role``: "start" or "goal", for the error message)
-    traced with step ``step_deg`` [deg]; raises :class:`UnreachableTargetError` naming the role."""
+    traced with step ``step_deg`` [deg] (once per :func:`shared_manifolds` block); raises
+    :class:`UnreachableTargetError` naming the role."""
+    memo = _SHARED.get()
+    x = np.asarray(x, dtype=float)
+    key = (id(robot), x.tobytes(), float(step_deg))
+    got = memo.get(key) if memo is not None else None
+    if got is not None and got[0] is robot:
+        return got[1]
     try:
-        return self_motion(robot, x, step_deg=step_deg)
+        sm = self_motion(robot, x, step_deg=step_deg)
     except UnreachableTargetError as exc:
         raise UnreachableTargetError(f"the {role} {x.tolist()} is not reachable: {exc.message}", target=x.tolist(), role=role) from None
+    if memo is not None:
+        for arr in (a for c in sm.components for a in (c.samples, c.in_limits) if a is not None):
+            arr.flags.writeable = False
+        memo[key] = (robot, sm)  # holding the robot keeps its id from being reused within the block
+    return sm
 
 
 def manifolds(robot: Robot, start: np.ndarray, goal: np.ndarray, step_deg: float) -> tuple[SelfMotion, SelfMotion]:

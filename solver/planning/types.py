@@ -315,7 +315,8 @@ class Plan:
     """Result of :func:`ftplan.solver.planning.plan` (radians; paths in one continuous chart:
     continuous joints may leave ``[-pi, pi)`` so that consecutive configurations stay close).
     ``surface`` is the proof of a guaranteed surface plan, ``complete`` that of a guaranteed
-    complete plan; ``timings_ms`` per step [ms]; ``environment``: the obstacles and the robot's
+    complete plan; ``timings_ms`` per step [ms] (``reposition``: the suggestion after a start
+    configuration failed the necessary condition; ``total``: the whole request); ``environment``: the obstacles and the robot's
     collision model the proofs used.  Plans may be shared (cached): do not mutate."""
 
     status: Status
