@@ -173,7 +173,7 @@ class Kinematics:
         point: ``args`` its inputs (the compiled kernel when ready)."""
         k = self.kernel(name)
         if k is not None:
-            return [np.ascontiguousarray(o[0]) for o in k.batch(*[np.asarray(a, dtype=float).reshape(-1) for a in args])]
+            return k.point(*args)
         raw = self._function(name)(*args)
         return [np.ascontiguousarray(np.asarray(o)) for o in (raw if isinstance(raw, tuple | list) else [raw])]
 

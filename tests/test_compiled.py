@@ -107,6 +107,35 @@ def test_disk_cache_reused(cache):
 
 
 @needs_cc
+def test_a_kernel_built_on_another_cpu_is_not_loaded(cache, monkeypatch):
+    fn = Kinematics(preset("planar3-100")).res_jac
+    assert compiled.kernel(fn, wait=True) is not None
+    files = sorted(cache.iterdir())
+    here = compiled._key(fn)
+    # the same function, the same compiler and flags, a different CPU: a different file name
+    monkeypatch.setattr(compiled, "_CPU", compiled._CPU + "\nflags: another instruction set")
+    monkeypatch.setattr(compiled, "_KEYS", {})
+    fn2 = Kinematics(preset("planar3-100")).res_jac
+    assert compiled._key(fn2) != here
+    assert compiled.kernel(fn2, wait=True) is not None and len(list(cache.iterdir())) == len(files) + 1
+
+
+@needs_cc
+def test_one_point_evaluation_gives_the_batch_values(cache):
+    kin = Kinematics(preset("panda"))
+    k = compiled.kernel(kin.res_jac, wait=True)
+    th = np.random.default_rng(4).uniform(-2, 2, (5, 7))
+    xp = kin.target_param(kin.task_vector(th[:1])[0])
+    e, J = k.batch(th, xp)
+    for i in range(len(th)):
+        pe, pJ = k.point(th[i], xp)
+        assert pe.flags.c_contiguous and pJ.flags.c_contiguous and pJ.shape == J.shape[1:]
+        assert np.array_equal(pe, e[i]) and np.array_equal(pJ, J[i])
+    with pytest.raises(ValueError):
+        k.point(th[0][:3], xp)  # a wrong size goes through batch's shape check
+
+
+@needs_cc
 @pytest.mark.parametrize("name", ["planar3", "planar3-100", "panda-dh"])
 def test_trace_loop_gives_the_chunk_paths_manifolds(name, monkeypatch):
     # the compiled step loop (trace_kernel.drive) against the chunk-by-chunk tracer: the same
