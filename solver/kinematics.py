@@ -148,13 +148,13 @@ class Kinematics:
         to a power of two (so only a few map sizes are ever built), in blocks of 4096; the values
         are the same either way."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
+        k = self.kernel(name) if th.shape[0] else None
+        if k is not None:  # C-contiguous on both paths: numpy's results may depend on the memory layout
+            return [np.ascontiguousarray(o) for o in k.batch(th, *[np.asarray(p, dtype=float).reshape(-1) for p in params])]
         f = self._function(name)
         shapes = [(f.size1_out(j), f.size2_out(j)) for j in range(f.n_out())]
         if th.shape[0] == 0:
             return [np.zeros((0, r, c)) for r, c in shapes]
-        k = self.kernel(name)
-        if k is not None:  # C-contiguous on both paths: numpy's results may depend on the memory layout
-            return [np.ascontiguousarray(o) for o in k.batch(th, *[np.asarray(p, dtype=float).reshape(-1) for p in params])]
         outs: list[list[np.ndarray]] = [[] for _ in shapes]
         for i in range(0, th.shape[0], 4096):
             blk = th[i : i + 4096]

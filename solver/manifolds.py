@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .cache import LRU
 from .errors import InvalidInputError, SolverFailedError, UnreachableTargetError
 from .kinematics import SPIRAL_CHUNK, TRACE_CHUNK, Kinematics, kinematics
 from .robots import Robot, fold_into_limits, joint_difference, normalize, within_limits, wrap_angle
@@ -137,6 +138,22 @@ def random_configurations(robot: Robot, count: int, rng: np.random.Generator) ->
     return lo + (hi - lo) * rng.random((count, robot.n))
 
 
+#: the multi-start seeds drawn so far, by (joint limits, continuity, count, seed): the draw is a
+#: pure function of these, and a plan asks for the same 32 or 256 seeds twice or more
+_SEEDS = LRU(64)
+
+
+def _seed_configurations(robot: Robot, count: int, seed: int) -> np.ndarray:
+    """``random_configurations(robot, count, np.random.default_rng(seed))`` (read-only, remembered)."""
+    key = (robot.lower.tobytes(), robot.upper.tobytes(), np.asarray(robot.continuous, bool).tobytes(), int(count), int(seed))
+    got = _SEEDS.get(key)
+    if got is None:
+        got = random_configurations(robot, count, np.random.default_rng(seed))
+        got.flags.writeable = False
+        _SEEDS.put(key, got)
+    return got
+
+
 def task_tolerance(robot: Robot) -> float:
     """Residual norm accepted as 'on the manifold': 1e-9 of the reach (position units)."""
     return 1e-9 * max(robot.reach, 1.0)
@@ -151,9 +168,7 @@ def ik_solutions(
     """
     kin = kin or kinematics(robot)
     xp = kin.target_param(target)
-    rng = np.random.default_rng(seed)
-    starts = random_configurations(robot, count, rng)
-    sols = kin.newton_ik_many(starts, xp)
+    sols = kin.newton_ik_many(_seed_configurations(robot, count, seed), xp)
     if not np.any(np.isfinite(sols)):
         raise SolverFailedError(
             "the kinematics produced NaN for every inverse-kinematics seed", status="nan", target=np.asarray(target).tolist()
@@ -357,13 +372,17 @@ def _limit_point(kin: Kinematics, inside: np.ndarray, outside: np.ndarray, xp: n
     return p
 
 
-def _trace_component(kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float, max_steps: int) -> Component:
+def _trace_component(
+    kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float, max_steps: int, J: np.ndarray | None = None
+) -> Component:
+    """The component through ``seed`` traced with step ``h`` (``J``: the Jacobian at ``seed``, when
+    the caller has it)."""
     robot = kin.robot
-    J = kin.at("jac", seed)[0]
+    J = kin.at("jac", seed)[0] if J is None else J
     t0 = _null_vector(J)
     fwd, why = _trace_direction(kin, seed, t0, xp, h, max_steps)
     if why == "closed" and len(fwd) < _MIN_LOOP_SAMPLES and h > _MIN_STEP:
-        return _trace_component(kin, seed, xp, h / 4, max_steps * 4)
+        return _trace_component(kin, seed, xp, h / 4, max_steps * 4, J)
     closed = why == "closed"
     ends = (False, why == "limit")
     if closed:
@@ -381,7 +400,7 @@ def _trace_component(kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float
         ok = nrm > 1e-12
         u = d[ok] / nrm[ok, None]
         if len(u) > 1 and float(np.min(np.einsum("ij,ij->i", u[:-1], u[1:]))) < _MAX_TURN_COS:
-            return _trace_component(kin, seed, xp, h / 4, max_steps * 4)
+            return _trace_component(kin, seed, xp, h / 4, max_steps * 4, J)
     length = float(np.linalg.norm(d, axis=1).sum())
     if closed and len(samples) > 1:
         length += float(np.linalg.norm(joint_difference(robot, samples[-1], samples[0])))
@@ -808,13 +827,15 @@ def self_motion(
     while len(pending):
         s = _polish(kin, pending[0], xp)
         point = None
-        if _near_singular(kin.at("jac", s)[0]):
+        Js: np.ndarray | None = kin.at("jac", s)[0]
+        if _near_singular(Js):
             s, point = _singular_seed(kin, s, xp, h, target)
+            Js = None  # s moved
         if point is not None:
             comp = point
             on = np.linalg.norm(joint_difference(robot, point.samples[0][None, :], pending), axis=1) < _PROBE_RADIUS
         elif robot.r == 1:
-            comp = _trace_component(kin, s, xp, h, max_steps)
+            comp = _trace_component(kin, s, xp, h, max_steps, Js)
             on = near_polyline(robot, pending, comp.samples, comp.closed, 0.25 * comp.step)
         else:
             comp = _spiral_component(kin, s, xp, h, spacing, max_steps)
