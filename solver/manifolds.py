@@ -196,13 +196,45 @@ def _polish(kin: Kinematics, theta: np.ndarray, xp: np.ndarray, fixed: int | Non
     return th
 
 
+def _raise_lstsq(err: str, flag: int) -> None:
+    raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
+
+
+def lstsq_many(A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """``np.linalg.lstsq(A[k], b[k], rcond=None)[0]`` for every k of ``A`` (K, m, p) and ``b`` (K,
+    m), the same bits: numpy's least-squares gufunc (LAPACK ``dgelsd``), which ``lstsq`` calls for
+    one matrix, loops over a stack one matrix at a time with the same workspace, so one call does
+    all K.  None where ``lstsq`` would raise for some matrix, or without the gufunc (the caller then
+    solves them one by one)."""
+    if _LSTSQ is None or A.ndim != 3 or 0 in A.shape:
+        return None
+    K, m, p = A.shape
+    rcond = np.finfo(np.float64).eps * max(m, p)
+    try:
+        with np.errstate(call=_raise_lstsq, invalid="call", over="ignore", divide="ignore", under="ignore"):
+            x = _LSTSQ(np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64)[..., None], rcond, signature="ddd->ddid")[0]
+    except (np.linalg.LinAlgError, ValueError, TypeError):
+        return None
+    return np.array(x[..., 0], dtype=np.float64)
+
+
+try:  # numpy's private gufunc behind np.linalg.lstsq (numpy 1.x and 2.x)
+    from numpy.linalg import _umath_linalg
+
+    _LSTSQ = getattr(_umath_linalg, "lstsq", None)
+except ImportError:  # pragma: no cover - then every least-squares step is solved alone
+    _LSTSQ = None
+
+
 def polish_many(
     kin: Kinematics, Q: np.ndarray, xp: np.ndarray, fixed: list[int | None], iters: int = 8
 ) -> tuple[np.ndarray, list[Exception | None]]:
     """:func:`_polish` of each row of ``Q`` (K, n) with its own ``fixed`` joint, the task errors and
     Jacobians of the rows still moving evaluated in one call per iteration; each row takes exactly
-    the steps :func:`_polish` takes.  Returns the rows and, per row, the exception its least-squares
-    step raised (that row then stops; None: none)."""
+    the steps :func:`_polish` takes.  The least-squares steps of the rows with the same number of
+    free joints are one :func:`lstsq_many` call (the same bits as one ``lstsq`` per row; where it
+    declines, one ``lstsq`` per row).  Returns the rows and, per row, the exception its
+    least-squares step raised (that row then stops; None: none)."""
     out = np.array(Q, dtype=float)
     n = out.shape[1]
     frees = [[j for j in range(n) if j != f] for f in fixed]
@@ -214,17 +246,28 @@ def polish_many(
         if not len(rows):
             break
         E, J = kin.residuals_jacobians(out[rows], xp)
-        for r, e, Jr in zip(rows, E, J):
-            e = np.ascontiguousarray(e)
-            if np.linalg.norm(e) < tol:
+        moving: dict[int, list[int]] = {}  # number of free joints -> positions in rows
+        for i, r in enumerate(rows.tolist()):
+            if np.linalg.norm(np.ascontiguousarray(E[i])) < tol:
                 active[r] = False
-                continue
-            try:
-                dq = np.linalg.lstsq(Jr[:, frees[r]], e, rcond=None)[0]
-            except (np.linalg.LinAlgError, ValueError) as exc:
-                errors[r], active[r] = exc, False
-                continue
-            out[r, frees[r]] += dq
+            else:
+                moving.setdefault(len(frees[r]), []).append(i)
+        for pos in moving.values():
+            cols = np.array([frees[rows[i]] for i in pos], dtype=np.intp)  # (k, p)
+            sel = np.array(pos, dtype=np.intp)
+            Jf = np.take_along_axis(J[sel], cols[:, None, :], axis=2)  # (k, m, p): Jr[:, frees[r]]
+            dqs = lstsq_many(Jf, E[sel]) if len(pos) > 1 else None
+            for k, i in enumerate(pos):
+                r = int(rows[i])
+                if dqs is not None:
+                    dq = dqs[k]
+                else:
+                    try:
+                        dq = np.linalg.lstsq(J[i][:, frees[r]], np.ascontiguousarray(E[i]), rcond=None)[0]
+                    except (np.linalg.LinAlgError, ValueError) as exc:
+                        errors[r], active[r] = exc, False
+                        continue
+                out[r, frees[r]] += dq
     return out, errors
 
 

@@ -324,3 +324,37 @@ def test_distance_to_polyline_matches_a_loop_over_segments(limits):
                 u = min(max(float(v @ w) / float(w @ w), 0.0), 1.0)
                 best = min(best, float(np.linalg.norm(v - u * w)))
             assert g == pytest.approx(best, abs=1e-9)
+
+
+def test_stacked_least_squares_are_numpys_bits():
+    from ftplan.solver.manifolds import lstsq_many
+
+    rng = np.random.default_rng(1)
+    for shape in [(2, 2), (2, 3), (3, 2), (6, 6), (6, 7), (5, 6)]:
+        for trial in range(40):
+            K = int(rng.integers(2, 9))
+            A = rng.normal(size=(K, *shape)) * 10.0 ** rng.uniform(-8, 3)
+            if trial % 3 == 0:
+                A[0, :, -1] = 3 * A[0, :, 0]  # rank deficient
+            if trial % 4 == 0:
+                A[1] = 0.0
+            b = rng.normal(size=(K, shape[0]))
+            ref = np.stack([np.linalg.lstsq(A[k], b[k], rcond=None)[0] for k in range(K)])
+            assert np.array_equal(lstsq_many(A, b), ref)
+
+
+@pytest.mark.parametrize("name", ["planar3-100", "panda"])
+def test_batched_polish_takes_each_rows_own_steps(name):
+    from ftplan.solver.manifolds import polish, polish_many
+
+    robot = preset(name)
+    kin = kinematics(robot)
+    rng = np.random.default_rng(3)
+    q0 = rng.uniform(-1.5, 1.5, robot.n)
+    xp = kin.target_param(kin.task_vector(q0[None])[0])
+    Q = q0 + rng.normal(0, 0.05, (12, robot.n))
+    fixed = [None if k % 4 == 3 else k % robot.n for k in range(len(Q))]
+    got, errors = polish_many(kin, Q, xp, fixed)
+    assert errors == [None] * len(Q)
+    for k in range(len(Q)):
+        assert np.array_equal(got[k], polish(kin, Q[k], xp, fixed=fixed[k]))
