@@ -140,7 +140,7 @@ def random_configurations(robot: Robot, count: int, rng: np.random.Generator) ->
 
 #: the multi-start seeds drawn so far, by (joint limits, continuity, count, seed): the draw is a
 #: pure function of these, and a plan asks for the same 32 or 256 seeds twice or more
-_SEEDS = LRU(64)
+_SEEDS: LRU[tuple, np.ndarray] = LRU(64)
 
 
 def _seed_configurations(robot: Robot, count: int, seed: int) -> np.ndarray:
@@ -870,8 +870,9 @@ def self_motion(
     while len(pending):
         s = _polish(kin, pending[0], xp)
         point = None
-        Js: np.ndarray | None = kin.at("jac", s)[0]
-        if _near_singular(Js):
+        J0 = kin.at("jac", s)[0]
+        Js: np.ndarray | None = J0
+        if _near_singular(J0):
             s, point = _singular_seed(kin, s, xp, h, target)
             Js = None  # s moved
         if point is not None:
