@@ -33,17 +33,37 @@ _SOURCE = r"""
 typedef struct { double L; long long r, k; } ftplan_line;
 typedef struct { long long r; double p; long long k; } ftplan_event;
 
-static int ftplan_line_cmp(const void* x, const void* y) {
-  double a = ((const ftplan_line*)x)->L, b = ((const ftplan_line*)y)->L;
-  return (a > b) - (a < b);
-}
-
 static int ftplan_event_cmp(const void* x, const void* y) {
   const ftplan_event* a = (const ftplan_event*)x;
   const ftplan_event* b = (const ftplan_event*)y;
   if (a->r != b->r) return a->r < b->r ? -1 : 1;
   if (a->p != b->p) return a->p < b->p ? -1 : 1;
   if (a->k != b->k) return a->k < b->k ? -1 : 1;
+  return 0;
+}
+
+/* lines sorted by L: a bottom-up merge sort with the comparison inline (the order among equal L
+   does not matter: the events are sorted again by (r, p, k)); 1 when memory ran out */
+static int ftplan_sort_lines(ftplan_line* a, long long n) {
+  long long w, i, l, r, e, o;
+  ftplan_line* buf = (ftplan_line*)malloc((size_t)(n ? n : 1) * sizeof(ftplan_line));
+  ftplan_line *src = a, *dst = buf, *t;
+  if (!buf) return 1;
+  for (w = 1; w < n; w *= 2) {
+    for (i = 0; i < n; i += 2 * w) {
+      l = i, r = i + w < n ? i + w : n, e = i + 2 * w < n ? i + 2 * w : n, o = i;
+      {
+        long long m = r;
+        while (l < m && r < e) dst[o++] = src[r].L < src[l].L ? src[r++] : src[l++];
+        while (l < m) dst[o++] = src[l++];
+        while (r < e) dst[o++] = src[r++];
+      }
+    }
+    t = src, src = dst, dst = t;
+  }
+  if (src != a)
+    for (i = 0; i < n; ++i) a[i] = src[i];
+  free(buf);
   return 0;
 }
 
@@ -115,7 +135,7 @@ long long ftplan_crossings(const double* values, long long N, const double* leve
       ++n_lines;
     }
   }
-  qsort(lines, (size_t)n_lines, sizeof(ftplan_line), ftplan_line_cmp);
+  if (ftplan_sort_lines(lines, n_lines)) { free(lines); return -1; }
   for (z = 0; z < N; ++z) { /* zeros: lines equal to a sample value */
     long long a = ftplan_bound(lines, n_lines, values[z], 0), b = ftplan_bound(lines, n_lines, values[z], 1);
     for (j = a; j < b; ++j)
@@ -132,7 +152,24 @@ long long ftplan_crossings(const double* values, long long N, const double* leve
     }
   }
   free(lines);
-  if (n_ev) qsort(ev, (size_t)n_ev, sizeof(ftplan_event), ftplan_event_cmp);
+  /* sort by (r, p, k): a counting sort by r (0 <= r < R), then each level's few events by (p, k)
+     by insertion (the order is total up to repeats, which are dropped: any sort gives it) */
+  {
+    long long* start = (long long*)calloc((size_t)R + 1, sizeof(long long));
+    ftplan_event* sorted = (ftplan_event*)malloc((size_t)(n_ev ? n_ev : 1) * sizeof(ftplan_event));
+    if (!start || !sorted) { free(start); free(sorted); free(ev); return -1; }
+    for (i = 0; i < n_ev; ++i) ++start[ev[i].r + 1];
+    for (i = 0; i < R; ++i) start[i + 1] += start[i];
+    for (i = 0; i < n_ev; ++i) sorted[start[ev[i].r]++] = ev[i];
+    free(ev);
+    ev = sorted;
+    for (i = 1, j = 0; i < n_ev; ++i) { /* start[r] is now the end of level r's run */
+      ftplan_event x = ev[i];
+      for (j = i; j > 0 && ev[j - 1].r == x.r && ftplan_event_cmp(&ev[j - 1], &x) > 0; --j) ev[j] = ev[j - 1];
+      ev[j] = x;
+    }
+    free(start);
+  }
   m = 0;
   for (i = 0; i < n_ev; ++i) {
     if (m && ev[i].r == ev[m - 1].r && ev[i].p == ev[m - 1].p && ev[i].k == ev[m - 1].k) continue;
