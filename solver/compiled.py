@@ -14,11 +14,11 @@ multiply-adds, no ``-ffast-math`` reassociation; ``-O3 -march=native`` on x86-64
   in the caller's thread).
 - Cache: ``$FTPLAN_CACHE_DIR`` or ``$XDG_CACHE_HOME/ftplan`` or ``~/.cache/ftplan``, under
   ``kernels/``; a kernel's file name is the SHA-256 of the CasADi version, the compiler command, the
-  CPU (:func:`_cpu_id`) and the function's serialization (which holds the robot's whole kinematics: a robot key that cannot
-  go stale).
+  CPU (:func:`_cpu_id`) and the function's serialization (which holds the robot's whole
+  kinematics: a robot key that cannot go stale).
 - :func:`library` compiles a small hand-written C source (the same flags and cache; the file name
-  is the SHA-256 of the compiler command, the CPU and the source) and loads it with ``ctypes``; its callers
-  keep a numpy path that performs the same IEEE operations.
+  is the SHA-256 of the compiler command, the CPU and the source) and loads it with ``ctypes``;
+  its callers keep a numpy path that performs the same IEEE operations.
 - The pure path runs when ``FTPLAN_NO_CODEGEN=1``, when no C compiler is found (``$CC`` or ``cc``)
   or when a compilation fails; :func:`status` says which path runs and why.
 """
@@ -174,7 +174,7 @@ class Kernel:
         the same values), ``inputs[i]`` holding exactly ``nnz_i`` values: one call with none of
         :meth:`batch`'s shape handling (the planner's Newton loops evaluate one point at a time)."""
         base_arg, base_res, astride, addr, _ = self._work()
-        keep = []
+        keep = []  # the converted inputs stay alive until the call returns (their addresses are passed)
         for i, x in enumerate(inputs):
             a = np.ascontiguousarray(x, dtype=np.float64)
             if a.size != self.in_nnz[i]:

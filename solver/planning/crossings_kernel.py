@@ -163,7 +163,7 @@ long long ftplan_crossings(const double* values, long long N, const double* leve
     for (i = 0; i < n_ev; ++i) sorted[start[ev[i].r]++] = ev[i];
     free(ev);
     ev = sorted;
-    for (i = 1, j = 0; i < n_ev; ++i) { /* start[r] is now the end of level r's run */
+    for (i = 1; i < n_ev; ++i) { /* insertion within each level's run (the runs are in order of r) */
       ftplan_event x = ev[i];
       for (j = i; j > 0 && ev[j - 1].r == x.r && ftplan_event_cmp(&ev[j - 1], &x) > 0; --j) ev[j] = ev[j - 1];
       ev[j] = x;

@@ -46,9 +46,9 @@ def shared_manifolds() -> Iterator[None]:
     """Within the block (one plan request), :func:`manifold` traces each (robot, task point, step)
     once and hands the same :class:`SelfMotion` to every later caller: the repositioning's inner
     plans, the diagnosis and the complete method ask again for manifolds the plan already traced.
-    Tracing is deterministic, so the shared manifold is the one a new trace returns; its components'
-    samples are made read-only, so that no caller can change what another one reads.  A nested block shares
-    the outer one's manifolds; the memo ends with the outermost block."""
+    Tracing is deterministic, so the shared manifold is the one a new trace returns; its
+    components' samples are made read-only, so that no caller can change what another one reads.
+    A nested block shares the outer one's manifolds; the memo ends with the outermost block."""
     if _SHARED.get() is not None:
         yield
         return
