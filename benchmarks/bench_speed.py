@@ -5,7 +5,9 @@ Every measurement runs in a fresh worker process (``--worker``), one per code va
 the variants alternating: ``new`` (this tree, compiled kernels when a C compiler is there), ``pure``
 (this tree with ``FTPLAN_NO_CODEGEN=1``) and ``old`` (``--old REV`` of this repository, extracted
 and put first on ``PYTHONPATH``).  Medians and 90th percentiles per aim, ratios old/new of the
-medians measured in the same run.
+medians measured in the same run.  Each process also times a fixed numpy workload before and after
+its measurement (:func:`calibrate`); the last line gives its median per variant, so that a run where
+the machine was slower for one variant than for another shows it.
 
 Run: ``.venv/bin/python benchmarks/bench_speed.py [--old REV] [--rounds 2] [--per-count 30]
 [--growth] [--png docs/speed-growth.png] [--aims planar]`` (``--aims``: only the aims whose name
@@ -61,6 +63,22 @@ def _plans(robot, cases, opts) -> list[dict]:
     return out
 
 
+def calibrate() -> float:
+    """The time [ms] of a fixed workload that uses no ftplan code (numpy SVDs and norms of 3 x 3
+    matrices, a Python loop): the machine's speed in this process.  Some machines run at one of two
+    speeds for minutes at a time; equal calibrations of the old and new processes mean that their
+    comparison is fair.  The median of three runs."""
+    A = np.random.default_rng(0).normal(size=(3, 3))
+    runs = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(400):
+            np.linalg.svd(A)
+            np.linalg.norm(A, axis=1)
+        runs.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(runs)
+
+
 def worker(task: dict) -> dict:
     from ftplan.solver import preset, self_motion
     from ftplan.solver.geometry import Obstacles
@@ -83,6 +101,7 @@ def worker(task: dict) -> dict:
     if kind == "panda_cells":  # the CasADi functions and the compiled kernels built first
         _, robot, start, goal, obs, allowed = panda_cases()[1]
         plan(robot, start, goal, obs, PlanOptions(time_limit_s=60), allowed=allowed)
+    calib = calibrate()  # before and after the measurement
     rows: list[dict] = []
     if kind in ("planar", "complete", "obstacles", "step"):
         method = "complete" if kind == "complete" else "surface"
@@ -130,7 +149,7 @@ def worker(task: dict) -> dict:
                 t0 = time.perf_counter()
                 p = plan(robot, start, goal, obs, PlanOptions(time_limit_s=60, max_pairs=10))
                 rows.append({"tag": count, "status": p.status, "wall_ms": (time.perf_counter() - t0) * 1e3, **p.timings_ms})
-    return {"rows": rows, "code_path": _code_path()}
+    return {"rows": rows, "code_path": _code_path(), "calib_ms": (calib + calibrate()) / 2}
 
 
 def panda_cell_cases(kinds: list[str], seeds: list[int], short_norm: float) -> list[tuple]:
@@ -221,6 +240,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         old_path = _extract(args.old, Path(tmp)) if args.old else None
         results: dict[str, dict[str, list[dict]]] = {a: {v: [] for v in variants} for a in aims}
+        calib: dict[str, list[float]] = {v: [] for v in variants}
         paths: dict[str, str] = {}
         for rnd in range(args.rounds):
             for aim, task in aims.items():
@@ -228,6 +248,7 @@ def main() -> None:
                     got = run(task, v, old_path)
                     results[aim][v] += got["rows"]
                     paths[v] = got["code_path"]
+                    calib[v].append(got["calib_ms"])
     print(f"old: {args.old or '-'}; rounds {args.rounds}; code paths: " + "; ".join(f"{v}: {p}" for v, p in paths.items()))
     print(f"{'aim':<44} {'variant':<6} {'n':>4} {'median ms':>10} {'p90 ms':>10} {'old/this':>9}")
 
@@ -264,6 +285,12 @@ def main() -> None:
                 line(aim, key, lambda r, c=cell_kind: r["cell"] == c, f"cells: {cell_kind}")
         line(aim, "total", label="cells: all kinds")
         line(aim, "wall_ms", label="cells: all kinds")
+    if aims:
+        cells = "; ".join(
+            f"{v} {statistics.median(c):.2f} ({min(c):.2f}-{max(c):.2f})" for v, c in calib.items() if c
+        )
+        print(f"machine speed per process (calibrate(), fixed numpy workload, ms; median (min-max) over {args.rounds * len(aims)} "
+              f"processes per variant; equal medians: a fair comparison): {cells}")
     statuses = {v: sorted((str(r.get("tag")), str(r.get("status"))) for a in aims for r in results[a][v] if "status" in r) for v in variants}
     same = all(statuses[v] == statuses[variants[0]] for v in variants)
     print(f"statuses identical across variants: {same}")
