@@ -131,6 +131,8 @@ def test_one_point_evaluation_gives_the_batch_values(cache):
         pe, pJ = k.point(th[i], xp)
         assert pe.flags.c_contiguous and pJ.flags.c_contiguous and pJ.shape == J.shape[1:]
         assert np.array_equal(pe, e[i]) and np.array_equal(pJ, J[i])
+        ce, cJ = kin.res_jac(th[i], xp)  # CasADi's own evaluation
+        assert np.array_equal(pe, np.asarray(ce)) and np.array_equal(pJ, np.asarray(cJ))
     with pytest.raises(ValueError):
         k.point(th[0][:3], xp)  # a wrong size goes through batch's shape check
 
