@@ -93,6 +93,18 @@ static int ftplan_push(ftplan_event** ev, long long* n, long long* cap, long lon
   return 0;
 }
 
+/* the lifts k0..k1 of a level v whose lines v + 2 pi k meet the polyline's range [lo, hi] (a limited
+   joint: k = 0 only, when lo <= v <= hi; none: k1 < k0) */
+static void ftplan_lifts(double v, double lo, double hi, int continuous, double twopi, long long* k0, long long* k1) {
+  if (continuous) {
+    *k0 = (long long)ceil((lo - v) / twopi);
+    *k1 = (long long)floor((hi - v) / twopi);
+  } else {
+    *k0 = 0;
+    *k1 = (lo <= v && v <= hi) ? 0 : -1;
+  }
+}
+
 /* Returns the number of events (after dropping repeats), the first min(count, cap) written to
    out_r, out_p, out_k; -1 when memory ran out. */
 long long ftplan_crossings(const double* values, long long N, const double* levels, long long R, int continuous,
@@ -107,13 +119,7 @@ long long ftplan_crossings(const double* values, long long N, const double* leve
   }
   for (i = 0; i < R; ++i) {
     long long k0, k1;
-    if (continuous) {
-      k0 = (long long)ceil((lo - levels[i]) / twopi);
-      k1 = (long long)floor((hi - levels[i]) / twopi);
-    } else {
-      k0 = 0;
-      k1 = (lo <= levels[i] && levels[i] <= hi) ? 0 : -1;
-    }
+    ftplan_lifts(levels[i], lo, hi, continuous, twopi, &k0, &k1);
     if (k1 >= k0) n_lines += k1 - k0 + 1;
   }
   lines = (ftplan_line*)malloc((size_t)(n_lines ? n_lines : 1) * sizeof(ftplan_line));
@@ -121,13 +127,7 @@ long long ftplan_crossings(const double* values, long long N, const double* leve
   n_lines = 0;
   for (i = 0; i < R; ++i) {
     long long k0, k1, k;
-    if (continuous) {
-      k0 = (long long)ceil((lo - levels[i]) / twopi);
-      k1 = (long long)floor((hi - levels[i]) / twopi);
-    } else {
-      k0 = 0;
-      k1 = (lo <= levels[i] && levels[i] <= hi) ? 0 : -1;
-    }
+    ftplan_lifts(levels[i], lo, hi, continuous, twopi, &k0, &k1);
     for (k = k0; k <= k1; ++k) {
       lines[n_lines].L = levels[i] + twopi * (double)k;
       lines[n_lines].r = i;
