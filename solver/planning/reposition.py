@@ -328,8 +328,10 @@ def maybe_reposition(
     coverable = all(f.reason == "other_segment" for f in base.diagnosis.failed_joints)
     t0 = time.perf_counter()
     rep = suggest(base.robot, start, base.goal, base.environment, options, theta0, deadline, coverable)
-    through = options.reposition and rep is not None and rep.guaranteed_from_there and rep.covered
-    out = applied(base, rep) if through and rep is not None else with_suggestion(base, rep)
+    if options.reposition and rep is not None and rep.guaranteed_from_there and rep.covered:
+        out = applied(base, rep)
+    else:
+        out = with_suggestion(base, rep)
     # the timings are the whole request's: the plan from theta_0, then the suggestion (its inner plans)
     spent = (time.perf_counter() - t0) * 1e3
     out.timings_ms = {**base.timings_ms, "reposition": spent, "total": base.timings_ms.get("total", 0.0) + spent}
