@@ -39,9 +39,14 @@ SEED = 7
 PER_COUNT = 18
 
 
+def _circles(obs) -> list[dict]:
+    """The discs of ``obs`` as the plan request's circle obstacles."""
+    return [{"type": "circle", "center": c.tolist(), "radius": float(r)} for c, r in zip(obs.centers, obs.radii)]
+
+
 def requests():
     for i, (count, xs, g, obs) in enumerate(planning_scenarios(PER_COUNT, SEED)):
-        circles = [{"type": "circle", "center": c.tolist(), "radius": float(r)} for c, r in zip(obs.centers, obs.radii)]
+        circles = _circles(obs)
         base = {"robot": {"preset": "planar3-100"}, "start": xs.tolist(), "goal": g.tolist(), "obstacles": circles}
         yield f"002-{count}-{i}-surface", {**base, "options": {"method": "surface", "include_surface": True, "time_limit_s": 120}}
         if i % PER_COUNT < 2:
@@ -79,7 +84,7 @@ def start_configuration_requests():
         free = free[free >= len(S_all) // 3]
         if not len(free):
             continue
-        circles = [{"type": "circle", "center": c.tolist(), "radius": float(r)} for c, r in zip(obs.centers, obs.radii)]
+        circles = _circles(obs)
         req = {"robot": {"preset": "planar3-100"}, "start_configuration": S_all[free[0]].tolist(), "goal": g.tolist(),
                "obstacles": circles, "options": {"method": "surface", "include_surface": True, "time_limit_s": 120,
                                                  "reposition": i % PER_COUNT == 1}}
