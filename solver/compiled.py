@@ -29,6 +29,7 @@ import ctypes
 import hashlib
 import os
 import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -68,22 +69,118 @@ _BATCH_C = """
 int ftplan_batch(const casadi_real** base_arg, casadi_real** base_res, const casadi_real** arg, casadi_real** res,
                  const casadi_int* astride, const casadi_int* rstride, casadi_int n_in, casadi_int n_out, casadi_int K,
                  casadi_int* iw, casadi_real* w) {
-  casadi_int i, k;
-  for (k = 0; k < K; ++k) {
+  casadi_int i, k = 0;
+#ifdef FTPLAN_V4
+  for (; k + 4 <= K; k += 4) ftplan_v4(base_arg, base_res, astride, rstride, k);
+#endif
+  for (; k < K; ++k) {
     for (i = 0; i < n_in; ++i) arg[i] = base_arg[i] ? base_arg[i] + k * astride[i] : 0;
     for (i = 0; i < n_out; ++i) res[i] = base_res[i] + k * rstride[i];
     if (%(name)s(arg, res, iw, w, 0)) return 1;
   }
   return 0;
 }
+int ftplan_lanes(void) {
+#ifdef FTPLAN_V4
+  return 4;
+#else
+  return 1;
+#endif
+}
 """
+
+#: the lane type of :func:`vectorize` (GCC and Clang vector extensions): four doubles, and the
+#: integer vector of the same size that a lane-wise comparison returns (-1 true, 0 false)
+_V4_HEAD = r"""
+typedef double ftv4 __attribute__((vector_size(32)));
+typedef long long ftv4i __attribute__((vector_size(32)));
+#define FTV_ONE ((ftv4i){0x3FF0000000000000LL, 0x3FF0000000000000LL, 0x3FF0000000000000LL, 0x3FF0000000000000LL})
+#define FTV_B(m) ((ftv4)((m) & FTV_ONE))
+#define FTV_C(c) ((ftv4){c, c, c, c})
+#define FTV_MAP(f, x) ((ftv4){f(x[0]), f(x[1]), f(x[2]), f(x[3])})
+#define FTV_IN(i, j) (base_arg[i] ? (ftv4){base_arg[i][k * astride[i] + j], base_arg[i][(k + 1) * astride[i] + j], \
+    base_arg[i][(k + 2) * astride[i] + j], base_arg[i][(k + 3) * astride[i] + j]} : FTV_C(0.0))
+#define FTV_OUT(i, j, x) do { if (base_res[i]) { casadi_real* p_ = base_res[i] + k * rstride[i] + j; \
+    p_[0] = x[0]; p_[rstride[i]] = x[1]; p_[2 * rstride[i]] = x[2]; p_[3 * rstride[i]] = x[3]; } } while (0)
+#define FTPLAN_V4 1
+"""
+_ID = r"a\d+"
+_NUM = r"-?\d+(?:\.\d*)?(?:e[-+]?\d+)?"
+#: functions of one argument (libm's, and CasADi's ``casadi_fabs`` of the generated file), called
+#: lane by lane: the same calls as the scalar code
+_LANE_FNS = frozenset(
+    {"sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "exp", "log", "sqrt", "fabs", "floor", "ceil", "casadi_fabs"}
+)
+#: (statement of CasADi's generated SX code, its four-lane form); the lane form performs, in each
+#: lane, the IEEE operation the statement performs: + - * / and negation are lane-wise and
+#: correctly rounded; a comparison gives 1.0 or 0.0 (C's int result, converted); ``!x`` is
+#: ``x == 0``; ``c ? x : 0`` keeps x's bits where ``c != 0`` (NaN counts as true, as in C), else
+#: +0.0; ``casadi_sq(x)`` is ``x * x`` (its definition)
+_CALL = re.compile(rf"({_ID})=([a-z_]+)\(({_ID})\);")
+_V4_RULES: list[tuple[re.Pattern, str]] = [
+    (re.compile(rf"({_ID})=\(({_ID})([-+*/])({_ID})\);"), r"\1=(\2\3\4);"),
+    (re.compile(rf"({_ID})=casadi_sq\(({_ID})\);"), r"\1=(\2*\2);"),
+    (_CALL, r"\1=FTV_MAP(\2,\3);"),
+    (re.compile(rf"({_ID})=\(({_ID})(<|<=|==|!=)({_ID})\);"), r"\1=FTV_B(\2\3\4);"),
+    (re.compile(rf"({_ID})=\(!({_ID})\);"), r"\1=FTV_B(\2==0);"),
+    (re.compile(rf"({_ID})=\(-({_ID})\);"), r"\1=(-\2);"),
+    (re.compile(rf"({_ID})=\(({_ID})\?({_ID}):0\);"), r"\1=(ftv4)((ftv4i)\3&(\2!=0));"),
+    (re.compile(rf"({_ID})=({_NUM});"), r"\1=FTV_C(\2);"),
+    (re.compile(rf"({_ID})=({_ID});"), r"\1=\2;"),
+    (re.compile(rf"({_ID})=arg\[(\d+)\]\? arg\[\2\]\[(\d+)\] : 0;"), r"\1=FTV_IN(\2,\3);"),
+    (re.compile(rf"if \(res\[(\d+)\]!=0\) res\[\1\]\[(\d+)\]=({_ID});"), r"FTV_OUT(\1,\2,\3);"),
+    (re.compile(r"return 0;"), r"return 0;"),
+]
+
+
+def vectorize(source: str) -> str | None:
+    """The generated function of ``source`` (CasADi's C code of one SX function) rewritten to
+    evaluate four points at once, one per lane of a vector of four doubles, or None when the code
+    holds anything but the straight-line statements of :data:`_V4_RULES` (the batch then calls the
+    scalar function for every point).
+
+    The result defines ``static int ftplan_v4(base_arg, base_res, astride, rstride, k)``, which
+    writes the outputs of points k..k+3 exactly as four scalar calls would (input i of point k at
+    ``base_arg[i] + k astride[i]``).  Every lane performs the scalar code's IEEE operations in the
+    same order, and the kernels are compiled without contraction or reassociation, so each lane's
+    bits are the scalar call's (tests/test_compiled.py compares them on random, huge and non-finite
+    inputs).  What it saves is instruction count: the four points share each instruction."""
+    if source.count("static int casadi_f") != 1 or "static int casadi_f0(" not in source:
+        return None
+    i = source.index("static int casadi_f0(")
+    j = source.find("\n}\n", i)
+    if j < 0:
+        return None
+    out = []
+    for line in source[i:j].splitlines()[1:]:
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("casadi_real a") and s.endswith(";") and re.fullmatch(rf"casadi_real {_ID}(, {_ID})*;", s):
+            out.append("  ftv4 " + s[len("casadi_real ") :])
+            continue
+        for rx, form in _V4_RULES:
+            m = rx.fullmatch(s)
+            if m:
+                if rx is _CALL and m[2] not in _LANE_FNS:
+                    return None
+                out.append("  " + m.expand(form))
+                break
+        else:
+            return None
+    head = (
+        "static int ftplan_v4(const casadi_real** base_arg, casadi_real** base_res, const casadi_int* astride,"
+        " const casadi_int* rstride, casadi_int k) {"
+    )
+    return _V4_HEAD + head + "\n" + "\n".join(out) + "\n}\n"
+
 
 _LOCK = threading.Lock()
 _KERNELS: dict[str, Future | Kernel | None] = {}
 _POOL: ThreadPoolExecutor | None = None
 _FAILED: list[str] = []
 _WHICH: dict[str, str | None] = {}
-_KEYS: dict[int, tuple[ca.Function, str]] = {}
+_KEYS: dict[tuple[int, str, bool], tuple[ca.Function, str]] = {}
 _LIBS: dict[str, ctypes.CDLL | None] = {}
 _LIB_MEMO: dict[tuple[str, str, str | None, str | None], ctypes.CDLL | None] = {}
 _TYPED: dict[tuple[int, str], tuple[ctypes.CDLL, dict]] = {}
@@ -134,6 +231,8 @@ class Kernel:
         vp, ll = ctypes.c_void_p, ctypes.c_longlong
         self._batch.argtypes = [vp, vp, vp, vp, vp, vp, ll, ll, ll, vp, vp]
         self._batch.restype = ctypes.c_int
+        #: points per call of the batch loop: 4 with a :func:`vectorize`d copy, else 1
+        self.lanes = int(self.lib.ftplan_lanes())
         sz = [ctypes.c_longlong() for _ in range(4)]
         getattr(self.lib, f"{self.name}_work")(*[ctypes.byref(s) for s in sz])
         self.sz_arg, self.sz_res, self.sz_iw, self.sz_w = (max(1, int(s.value)) for s in sz)
@@ -246,23 +345,24 @@ class Kernel:
         return dense
 
 
-def _key(fn: ca.Function, extra: str = "") -> str:
+def _key(fn: ca.Function, extra: str = "", vector: bool = False) -> str:
     """The kernel's cache key (module docstring), remembered per function object."""
-    got = _KEYS.get(id(fn))
+    got = _KEYS.get((id(fn), extra, vector))
     if got is not None and got[0] is fn:
         return got[1]
     h = hashlib.sha256()
     version = str(getattr(ca, "__version__", ""))
-    for part in (version, _compiler() or "", " ".join(_FLAGS), _CPU, _BATCH_C, extra, fn.serialize()):
+    lanes = _V4_HEAD + repr([(rx.pattern, form) for rx, form in _V4_RULES]) + repr(sorted(_LANE_FNS)) if vector else ""
+    for part in (version, _compiler() or "", " ".join(_FLAGS), _CPU, _BATCH_C, extra, lanes, fn.serialize()):
         h.update(part.encode())
         h.update(b"\0")
     key = h.hexdigest()[:32]
     with _LOCK:
-        _KEYS[id(fn)] = (fn, key)  # holding fn keeps its id from being reused
+        _KEYS[(id(fn), extra, vector)] = (fn, key)  # holding fn keeps its id from being reused
     return key
 
 
-def _build(fn: ca.Function, path: Path, extra: str = "") -> Kernel | None:
+def _build(fn: ca.Function, path: Path, extra: str = "", vector: bool = False) -> Kernel | None:
     try:
         if not path.exists():
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -271,9 +371,19 @@ def _build(fn: ca.Function, path: Path, extra: str = "") -> Kernel | None:
                 gen = ca.CodeGenerator(src.name, {"with_header": False})
                 gen.add(fn)
                 gen.generate(tmp + os.sep)
-                src.write_text(src.read_text() + (_BATCH_C + extra) % {"name": fn.name()})
+                code = src.read_text()
+                lanes = vectorize(code) if vector else None
+                tail = (_BATCH_C + extra) % {"name": fn.name()}
                 out = Path(tmp) / "kernel.so"
-                subprocess.run([_compiler() or "cc", *_FLAGS, str(src), "-o", str(out), "-lm"], check=True, capture_output=True, timeout=600)
+                cmd = [_compiler() or "cc", *_FLAGS, str(src), "-o", str(out), "-lm"]
+                src.write_text(code + (lanes or "") + tail)
+                try:
+                    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+                except subprocess.CalledProcessError:
+                    if lanes is None:  # a compiler without vector extensions: the scalar batch
+                        raise
+                    src.write_text(code + tail)
+                    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
                 os.replace(out, path)  # atomic: concurrent builders of one kernel write the same bytes
         return Kernel(fn, path)
     except (OSError, subprocess.SubprocessError, AttributeError, RuntimeError) as exc:
@@ -287,18 +397,21 @@ def _done(slot: str, fut: Future) -> None:
         _KERNELS[slot] = fut.result()
 
 
-def kernel(fn: ca.Function, wait: bool = False, extra: str = "") -> Kernel | None:
+def kernel(fn: ca.Function, wait: bool = False, extra: str = "", vector: bool = False) -> Kernel | None:
     """The compiled kernel of ``fn``, or None (pure path: disabled, not ready yet, or failed).
 
     ``extra``: more C source compiled into the same library after the generated code (``%(name)s``
     is the function's C name), e.g. a loop that calls the function many times
-    (:mod:`ftplan.solver.trace_kernel`); its symbols are reached through :attr:`Kernel.lib`.  The
+    (:mod:`ftplan.solver.trace_kernel`); its symbols are reached through :attr:`Kernel.lib`.
+    ``vector``: :meth:`Kernel.batch` also evaluates four points per call of a :func:`vectorize`d
+    copy (for functions evaluated at many points; the same values, and about twice the compile
+    time).  The
     first request starts the compilation (in a background thread unless ``wait``; a kernel in the
     disk cache is loaded at once)."""
     global _POOL
     if not enabled():
         return None
-    path = cache_dir() / f"{fn.name()}-{_key(fn, extra)}.so"
+    path = cache_dir() / f"{fn.name()}-{_key(fn, extra, vector)}.so"
     slot = str(path)
     with _LOCK:
         got = _KERNELS.get(slot, False)
@@ -307,7 +420,7 @@ def kernel(fn: ca.Function, wait: bool = False, extra: str = "") -> Kernel | Non
     if isinstance(got, Future):
         return got.result() if wait else None
     if wait or path.exists():
-        k = _build(fn, path, extra)
+        k = _build(fn, path, extra, vector)
         with _LOCK:
             _KERNELS[slot] = k
         return k
@@ -315,7 +428,7 @@ def kernel(fn: ca.Function, wait: bool = False, extra: str = "") -> Kernel | Non
         if slot not in _KERNELS:
             if _POOL is None:
                 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ftplan-cc")
-            fut = _POOL.submit(_build, fn, path, extra)
+            fut = _POOL.submit(_build, fn, path, extra, vector)
             _KERNELS[slot] = fut
             fut.add_done_callback(partial(_done, slot))
     return None

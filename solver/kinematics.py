@@ -47,6 +47,9 @@ WALK_NEWTON = 4
 _CHUNK_STEPS = {"trace": "null_step", "spiral": "spiral_step", "walk": "walk_step"}
 #: C compiled into a function's kernel beside it (:func:`ftplan.solver.compiled.kernel` ``extra``)
 _KERNEL_EXTRA = {"null_step": TRACE_DRIVER_C}
+#: the functions evaluated at many points at once (multi-start IK, samples, polishing, fans):
+#: their kernels also get a four-lane copy (:func:`ftplan.solver.compiled.vectorize`)
+_VECTOR = frozenset({"newton_ik", "residual", "jac", "res_jac", "_task_raw", "hyperplane_kkt_step"})
 
 
 class Kinematics:
@@ -129,7 +132,7 @@ class Kinematics:
             return None
         k = self._kernels.get(name)
         if k is None:
-            k = compiled_kernel(self._function(name), wait=wait, extra=_KERNEL_EXTRA.get(name, ""))
+            k = compiled_kernel(self._function(name), wait=wait, extra=_KERNEL_EXTRA.get(name, ""), vector=name in _VECTOR)
             if k is not None:
                 self._kernels[name] = k
         return k

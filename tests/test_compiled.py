@@ -206,3 +206,86 @@ def test_near_polyline_is_numpys_verdict(limits):
             assert np.all(np.abs(d[~sure] - thr) <= 1e-9)  # undecided only within the band
             assert np.array_equal(near_polyline(robot, P, S, closed, thr), d < thr)
             assert d0.max() < 2e-3
+
+
+def _every_rule():
+    """An SX function whose generated code holds every statement :func:`compiled.vectorize`
+    rewrites: + - * /, casadi_sq, libm calls and casadi_fabs, the four comparisons, !, negation,
+    if_else (``c ? x : 0`` twice and a sum), constants, -0.0 and outputs that are inputs."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", 3)
+    e = [x[0] + x[1], x[0] - x[1], x[0] * x[1], x[0] / x[1], x[0] ** 2, ca.sin(x[0]), ca.cos(x[1]), ca.sqrt(x[2]),
+         ca.fabs(x[1]), x[0] < x[1], x[0] <= x[1], x[0] == x[1], x[0] != x[1], ca.logic_not(x[2]), -x[0],
+         ca.if_else(x[2], x[0], x[1]), 2.5 + 0 * x[0], ca.SX(-0.0), x[1], ca.exp(x[0]), ca.log(x[1]),
+         ca.floor(x[0]), ca.tanh(x[2]), ca.atan(x[1]), ca.sin(x[0] * x[2]) / (ca.cos(x[1]) + 2)]
+    return ca.Function("every_rule", [x], [ca.vertcat(*e)], {"cse": True})
+
+
+@needs_cc
+def test_four_lane_batch_gives_the_scalar_bits(cache):
+    # every rewritten statement, on special values (signed zeros, subnormals, huge, infinite, NaN)
+    # and random ones, in every lane (K = 4 m + 3: the tail runs the scalar code)
+    import casadi as ca
+
+    f = _every_rule()
+    k = compiled.kernel(f, wait=True, vector=True)
+    assert k is not None and k.lanes == 4
+    special = np.array([0.0, -0.0, 1.0, -1.0, 0.5, 5e-324, 1e-310, 1e300, -1e300, np.inf, -np.inf, np.nan, np.pi])
+    grid = np.stack(np.meshgrid(special, special, special, indexing="ij"), axis=-1).reshape(-1, 3)
+    X = np.concatenate([grid, np.random.default_rng(3).uniform(-4, 4, (400, 3))])
+    X = X[: 4 * (len(X) // 4) - 1]
+    with np.errstate(all="ignore"):
+        (out,) = k.batch(X)
+        for i in range(len(X)):
+            one = k.point(X[i])[0]
+            assert one.tobytes() == out[i].tobytes(), X[i]  # the scalar C code, bit for bit
+            ref = np.asarray(f(ca.DM(X[i]))).ravel()  # CasADi's own evaluation
+            assert np.array_equal(ref, out[i].ravel(), equal_nan=True), X[i]
+            assert np.array_equal(np.signbit(ref), np.signbit(out[i].ravel())) or np.isnan(ref).any()
+    assert compiled.vectorize("static int casadi_f0(const casadi_real** arg) {\n  a1=atan2(a0,a2);\n  return 0;\n}\n") is None
+    scalar = compiled.kernel(f, wait=True)  # not asked for lanes: the plain batch
+    assert scalar is not None and scalar.lanes == 1 and scalar.batch(X[:9])[0].tobytes() == out[:9].tobytes()
+
+
+@needs_cc
+def test_code_outside_the_rules_keeps_the_scalar_batch(cache):
+    import casadi as ca
+
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("two_arg", [x], [ca.atan2(x[0], x[1]) + ca.fmin(x[0], x[1])])
+    k = compiled.kernel(f, wait=True, vector=True)
+    assert k is not None and k.lanes == 1
+    X = np.random.default_rng(6).uniform(-2, 2, (9, 2))
+    np.testing.assert_array_equal(k.batch(X)[0][:, 0, 0], np.arctan2(X[:, 0], X[:, 1]) + np.minimum(X[:, 0], X[:, 1]))
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["planar3-100", "panda"])
+def test_kinematics_batches_four_points_per_call(name, monkeypatch):
+    # the many-point functions get their four-lane copy; the multi-start IK of 256 seeds and the
+    # task errors of the solutions are CasADi's own values bit for bit (pure path), and the
+    # solutions reach the target by an independent forward kinematics
+    from ftplan.solver.kinematics import _VECTOR
+    from ftplan.solver.manifolds import random_configurations
+
+    robot = preset(name)
+    kin = kinematics(robot)
+    kin.warm()
+    for f in ("newton_ik", "residual", "jac", "res_jac", "_task_raw"):
+        assert f in _VECTOR and kin.kernel(f).lanes == 4
+    starts = random_configurations(robot, 258, np.random.default_rng(7))
+    x = kin.task_vector(starts[:1])[0]
+    xp = kin.target_param(x)
+
+    def run():
+        sols = kin.newton_ik_many(starts, xp)
+        return sols, kin.residuals(sols, xp), kin.jacobians(sols)
+
+    fast, pure = _both(monkeypatch, run)
+    for a, b in zip(fast, pure):
+        assert a.shape == b.shape and a.tobytes() == b.tobytes()
+    ok = np.linalg.norm(fast[1], axis=1) < 1e-9 * max(robot.reach, 1)
+    assert ok.sum() > 10
+    tip = robot.joint_points(fast[0][ok])[:, -1]  # numpy forward kinematics, not CasADi's
+    assert np.max(np.linalg.norm(tip - x[: robot.dim], axis=1)) < 1e-6 * max(robot.reach, 1)
