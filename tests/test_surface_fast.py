@@ -315,3 +315,54 @@ def test_compiled_crossings_equal_the_numpy_path(monkeypatch):
     vals = np.tile([0.0, 1.0], 500)
     got = crossings_many(robot, vals, np.array([0.5]), 0)
     assert len(got[0]) == 999 and all(np.array_equal(x, y) for x, y in zip(got, _numpy_crossings(monkeypatch, robot, vals, np.array([0.5]), 0)))
+
+
+def test_compiled_windows_equal_the_numpy_sweep_and_choice():
+    """crossings_kernel.windows_native (the merge, the sweep and the three shortest windows per
+    start in C) returns what the numpy path of steps.arc_pairs returns (lexsort, window_sweep,
+    _three_shortest_arrays), bit for bit: on the crossings of random walks with 3 and 7 joints
+    (exact zeros, repeated positions, open and closed arcs' window caps), and None exactly where two
+    distinct windows of a start tie in (length, lo) (positions a rounding apart)."""
+    from ftplan.solver import compiled
+    from ftplan.solver.planning.crossings_kernel import windows_native
+    from ftplan.solver.planning.steps import _sweep, _three_shortest_arrays, crossings_many
+
+    if not compiled.enabled() or windows_native([(np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))], 1.0) is None:
+        pytest.skip("no compiled code on this machine")
+    rng = np.random.default_rng(29)
+    compared = declined = 0
+    for trial in range(300):
+        robot = preset("planar3-100") if trial % 2 else preset("panda-dh")
+        N = int(rng.integers(2, 120))
+        R = int(rng.integers(1, 40))
+        found = []
+        for i in range(robot.n):
+            vals = np.cumsum(rng.choice([-0.25, 0.0, 0.25, 0.5], size=N)) + rng.uniform(-1, 1)
+            levels = np.concatenate([rng.choice(vals, R // 2 + 1), rng.uniform(vals.min() - 1, vals.max() + 1, R - R // 2 - 1)])
+            found.append(crossings_many(robot, vals, levels[:R], i))  # limited joints of the Panda too
+        if trial % 5 == 0:
+            # one more start whose windows (lo, h1) and (lo, h2) tie: h2 - lo == h1 - lo, h2 != h1
+            # (joint 0 crosses at lo and h2, joint 2 at h1, every other joint at lo)
+            lo0, h1 = 0.32973171649909216, 1.7884287034284043
+            at = {0: [lo0, float(np.nextafter(h1, 3.0))], 2: [h1]}
+            for i, (r, p, k) in enumerate(found):
+                extra = np.array(at.get(i, [lo0]))
+                more = np.full(len(extra), R)
+                found[i] = (np.concatenate([r, more]), np.concatenate([p, extra]), np.concatenate([k, 0 * more]))
+        max_len = float(rng.choice([N - 1, N, 3.0]))
+        ss = np.arange(R + 1) * 2 + 1
+        want = _three_shortest_arrays(ss, *_sweep(found, robot.n, max_len))
+        got = windows_native(found, max_len)
+        if got is None:
+            declined += 1
+            # declined: the numpy choice met a tie, i.e. _shortest decides some start
+            wr, lo, hi = _sweep(found, robot.n, max_len)
+            key = np.stack([wr.astype(float), hi - lo, lo], axis=1)
+            _, first = np.unique(key, axis=0, return_index=True)
+            distinct = {(float(a), float(b), float(c), float(d)) for a, b, c, d in zip(wr, hi - lo, lo, hi)}
+            assert len(distinct) > len(first)
+            continue
+        rows, lo, hi = got
+        assert np.array_equal(ss[rows], want[0]) and lo.tobytes() == want[1].tobytes() and hi.tobytes() == want[2].tobytes()
+        compared += 1
+    assert compared > 200 and declined > 0

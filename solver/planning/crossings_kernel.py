@@ -12,6 +12,11 @@ The events ``(r, position, k)`` are sorted by r, position, k and repeats dropped
 one IEEE operation of the numpy path on the same operands (compiled with ``-ffp-contract=off``,
 without fast-math), the searches and the sort compare exactly, so both paths return the same
 arrays (tests/test_surface_fast.py compares them).  Non-finite input takes the numpy path.
+
+The searches walk from the previous sample's bounds (consecutive samples are close), which ends on
+the same index as a binary search.  :func:`windows_native` continues in C from one arc's
+crossings to the three shortest windows per start (the merge, sweep and choice of
+:func:`ftplan.solver.planning.steps.arc_pairs`).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import numpy as np
 
 from ..compiled import c_functions
 
-__all__ = ["crossings_native"]
+__all__ = ["crossings_native", "windows_native"]
 
 _SOURCE = r"""
 #include <math.h>
@@ -76,6 +81,23 @@ static long long ftplan_bound(const ftplan_line* lines, long long n, double x, i
     if (before) lo = mid + 1; else hi = mid;
   }
   return lo;
+}
+
+/* ftplan_bound, found by walking from the index ``g`` (the bound of a nearby x): the predicate
+   "lines[j].L before x" is monotone in j (the lines are sorted), so the first j where it fails is
+   unique and the walk ends on it; consecutive samples of a polyline are close, so the walk is
+   mostly a step or two where the search takes log2(n) */
+static long long ftplan_bound_from(const ftplan_line* lines, long long n, double x, int strict, long long g) {
+  if (g < 0) g = 0;
+  if (g > n) g = n;
+  if (strict) {
+    while (g < n && lines[g].L <= x) ++g;
+    while (g > 0 && !(lines[g - 1].L <= x)) --g;
+  } else {
+    while (g < n && lines[g].L < x) ++g;
+    while (g > 0 && !(lines[g - 1].L < x)) --g;
+  }
+  return g;
 }
 
 static int ftplan_push(ftplan_event** ev, long long* n, long long* cap, long long r, double p, long long k) {
@@ -136,15 +158,16 @@ long long ftplan_crossings(const double* values, long long N, const double* leve
     }
   }
   if (ftplan_sort_lines(lines, n_lines)) { free(lines); return -1; }
+  long long ga = ftplan_bound(lines, n_lines, values[0], 0), gb = ga, gf = ga, gl = ga;
   for (z = 0; z < N; ++z) { /* zeros: lines equal to a sample value */
-    long long a = ftplan_bound(lines, n_lines, values[z], 0), b = ftplan_bound(lines, n_lines, values[z], 1);
+    long long a = ga = ftplan_bound_from(lines, n_lines, values[z], 0, ga), b = gb = ftplan_bound_from(lines, n_lines, values[z], 1, gb);
     for (j = a; j < b; ++j)
       if (ftplan_push(&ev, &n_ev, &ev_cap, lines[j].r, (double)z, lines[j].k)) { free(lines); free(ev); return -1; }
   }
   for (s = 0; s + 1 < N; ++s) { /* sign changes: lines strictly inside the segment's range */
     double a = values[s], b = values[s + 1];
     double mn = a < b ? a : b, mx = a < b ? b : a;
-    long long first = ftplan_bound(lines, n_lines, mn, 1), last = ftplan_bound(lines, n_lines, mx, 0);
+    long long first = gf = ftplan_bound_from(lines, n_lines, mn, 1, gf), last = gl = ftplan_bound_from(lines, n_lines, mx, 0, gl);
     for (j = first; j < last; ++j) {
       double d0 = a - lines[j].L, d1 = b - lines[j].L;
       if (d0 * d1 < 0)
@@ -183,10 +206,134 @@ long long ftplan_crossings(const double* values, long long N, const double* leve
   free(ev);
   return m;
 }
+
+/* ---- the windows of one arc (steps.arc_windows + steps._three_shortest_arrays) ---- */
+
+typedef struct { double len, lo, hi; } ftplan_window;
+
+static int ftplan_window_cmp(const ftplan_window* a, const ftplan_window* b) {
+  if (a->len != b->len) return a->len < b->len ? -1 : 1;
+  if (a->lo != b->lo) return a->lo < b->lo ? -1 : 1;
+  if (a->hi != b->hi) return a->hi < b->hi ? -1 : 1;
+  return 0;
+}
+
+/* a[0..n) sorted by (len, lo, hi): bottom-up merge sort through buf (n entries) */
+static void ftplan_sort_windows(ftplan_window* a, ftplan_window* buf, long long n) {
+  long long w, i;
+  ftplan_window *src = a, *dst = buf, *t;
+  for (w = 1; w < n; w *= 2) {
+    for (i = 0; i < n; i += 2 * w) {
+      long long l = i, m = i + w < n ? i + w : n, r = m, e = i + 2 * w < n ? i + 2 * w : n, o = i;
+      while (l < m && r < e) dst[o++] = ftplan_window_cmp(&src[r], &src[l]) < 0 ? src[r++] : src[l++];
+      while (l < m) dst[o++] = src[l++];
+      while (r < e) dst[o++] = src[r++];
+    }
+    t = src, src = dst, dst = t;
+  }
+  if (src != a)
+    for (i = 0; i < n; ++i) a[i] = src[i];
+}
+
+/* The crossings of n joints with the start rows (joint j: cnt[j] events, rows r and positions p,
+   each list sorted by (r, p), concatenated joint after joint) merged into the order of
+   lexsort((joint, p, r)) (stable: equal (r, p) by joint, then by place in the joint's list); swept
+   into windows as steps.window_sweep does (per row, for every left end l the nearest right end r
+   with [l, r] holding every joint, kept when p_r - p_l <= max_len); then per row, its windows
+   sorted by (p_r - p_l, p_l, p_r), repeats dropped, the first three written to out_row, out_lo,
+   out_hi (rows in order).  Returns their number; -1 when out of memory, -2 when a row has two
+   distinct windows tying in (length, lo) (the caller's own loop then decides), -3 when the events
+   are not sorted as promised. */
+long long ftplan_windows(long long n, const long long* cnt, const long long* r, const double* p, double max_len,
+                         long long* out_row, double* out_lo, double* out_hi) {
+  long long m = 0, j, i, q, head[16], end[16], last[16], row_start = 0, lmax_prev = -1, n_out = 0, n_win = 0, win_cap;
+  long long *er, *ej;
+  double* ep;
+  ftplan_window* win;
+  if (n < 1 || n > 16) return -3;
+  for (j = 0; j < n; ++j) head[j] = m, m += cnt[j], end[j] = m, last[j] = -1;
+  er = (long long*)malloc((size_t)(m ? m : 1) * sizeof(long long));
+  ej = (long long*)malloc((size_t)(m ? m : 1) * sizeof(long long));
+  ep = (double*)malloc((size_t)(m ? m : 1) * sizeof(double));
+  win_cap = 4 * m + 16;
+  win = (ftplan_window*)malloc((size_t)win_cap * sizeof(ftplan_window));
+  if (!er || !ej || !ep || !win) { free(er); free(ej); free(ep); free(win); return -1; }
+  for (j = 0; j < n; ++j)
+    for (i = head[j] + 1; i < end[j]; ++i)
+      if (r[i] < r[i - 1] || (r[i] == r[i - 1] && p[i] < p[i - 1])) { free(er); free(ej); free(ep); free(win); return -3; }
+  for (i = 0; i < m; ++i) { /* n-way merge: the least (r, p), the lowest joint on ties */
+    long long b = -1;
+    for (j = 0; j < n; ++j) {
+      if (head[j] == end[j]) continue;
+      if (b < 0 || r[head[j]] < r[head[b]] || (r[head[j]] == r[head[b]] && p[head[j]] < p[head[b]])) b = j;
+    }
+    er[i] = r[head[b]], ep[i] = p[head[b]], ej[i] = b;
+    ++head[b];
+  }
+  /* the sweep, one row's windows at a time, each row's sorted and its first three kept */
+  {
+    long long run_first = 0;
+    for (i = 0; i <= m; ++i) {
+      if (i == m || (i > 0 && er[i] != er[i - 1])) { /* the row of events run_first..i-1 is complete */
+        long long k, kept = 0;
+        if (n_win) {
+          ftplan_window* tmp = (ftplan_window*)malloc((size_t)n_win * sizeof(ftplan_window));
+          if (!tmp) { free(er); free(ej); free(ep); free(win); return -1; }
+          ftplan_sort_windows(win, tmp, n_win);
+          free(tmp);
+        }
+        for (k = 0; k < n_win && kept < 3; ++k) {
+          if (k && ftplan_window_cmp(&win[k], &win[k - 1]) == 0) continue;
+          out_row[n_out] = er[run_first], out_lo[n_out] = win[k].lo, out_hi[n_out] = win[k].hi;
+          ++n_out, ++kept;
+        }
+        for (k = 1; k < n_win; ++k)
+          if (win[k].len == win[k - 1].len && win[k].lo == win[k - 1].lo && win[k].hi != win[k - 1].hi) {
+            free(er); free(ej); free(ep); free(win);
+            return -2;
+          }
+        n_win = 0;
+        run_first = i;
+        if (i == m) break;
+      }
+      if (i == 0 || er[i] != er[i - 1]) row_start = i;
+      last[ej[i]] = i;
+      {
+        long long lmax = last[0], before, c;
+        int covered = 1;
+        for (j = 0; j < n; ++j) {
+          if (last[j] < row_start) covered = 0;
+          if (last[j] < lmax) lmax = last[j];
+        }
+        if (!covered) lmax = row_start - 1;
+        before = row_start == i ? row_start - 1 : lmax_prev;
+        lmax_prev = lmax;
+        c = lmax - before;
+        if (c < 0) { free(er); free(ej); free(ep); free(win); return -3; }
+        for (q = before + 1; q <= lmax; ++q) {
+          double lo = ep[q], hi = ep[i];
+          if (!(hi - lo <= max_len)) continue;
+          if (n_win == win_cap) {
+            ftplan_window* grown = (ftplan_window*)realloc(win, (size_t)(2 * win_cap) * sizeof(ftplan_window));
+            if (!grown) { free(er); free(ej); free(ep); free(win); return -1; }
+            win = grown, win_cap *= 2;
+          }
+          win[n_win].len = hi - lo, win[n_win].lo = lo, win[n_win].hi = hi;
+          ++n_win;
+        }
+      }
+    }
+  }
+  free(er); free(ej); free(ep); free(win);
+  return n_out;
+}
 """
 
 _VP, _LL = ctypes.c_void_p, ctypes.c_longlong
-_SIG = {"ftplan_crossings": ([_VP, _LL, _VP, _LL, ctypes.c_int, ctypes.c_double, _LL, _VP, _VP, _VP], _LL)}
+_SIG = {
+    "ftplan_crossings": ([_VP, _LL, _VP, _LL, ctypes.c_int, ctypes.c_double, _LL, _VP, _VP, _VP], _LL),
+    "ftplan_windows": ([_LL, _VP, _VP, _VP, ctypes.c_double, _VP, _VP, _VP], _LL),
+}
 
 
 def _function() -> Callable[..., int] | None:
@@ -217,3 +364,33 @@ def crossings_native(values: np.ndarray, levels: np.ndarray, continuous: bool) -
         if m <= cap:
             return r[:m], p[:m], k[:m]
         cap = m
+
+
+def windows_native(
+    found: list[tuple[np.ndarray, np.ndarray, np.ndarray]], max_len: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The first three windows per start row, ``(row, lo, hi)`` (rows in order, each row's windows
+    by (length, lo, hi)), of the crossings ``found[j] = (r, position, k)`` of each joint j (as
+    :func:`crossings_native` returns them): what :func:`ftplan.solver.planning.steps.arc_windows`
+    and ``_three_shortest_arrays`` give (with the start rows for starts), from ``ftplan_windows``
+    in C: the same merge order, the same sweep, the same comparisons and subtractions.  None
+    without compiled code, for non-finite positions, or when a row has two distinct windows tying
+    in (length, lo) (the caller's own loop decides those)."""
+    n = len(found)
+    if not 1 <= n <= 16:
+        return None
+    fns = c_functions("crossings", _SOURCE, _SIG)
+    if fns is None:
+        return None
+    r = np.ascontiguousarray(np.concatenate([f[0] for f in found]), dtype=np.int64)
+    p = np.ascontiguousarray(np.concatenate([f[1] for f in found]), dtype=np.float64)
+    if not (np.isfinite(p).all() and math.isfinite(max_len)):
+        return None
+    cnt = np.array([len(f[0]) for f in found], dtype=np.int64)
+    cap = 3 * len(r) + 3
+    rows, lo, hi = np.empty(cap, np.int64), np.empty(cap), np.empty(cap)
+    fn = fns["ftplan_windows"]
+    m = int(fn(n, cnt.ctypes.data, r.ctypes.data, p.ctypes.data, float(max_len), rows.ctypes.data, lo.ctypes.data, hi.ctypes.data))
+    if m < 0:
+        return None
+    return rows[:m], lo[:m], hi[:m]

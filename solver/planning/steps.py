@@ -29,7 +29,7 @@ from ..errors import InvalidInputError, UnreachableTargetError
 from ..manifolds import Component, SelfMotion, self_motion
 from ..robots import Robot, joint_difference
 from .common import Environment, clearances
-from .crossings_kernel import crossings_native
+from .crossings_kernel import crossings_native, windows_native
 from .types import Arc
 
 #: a candidate pair: (window length along gamma_g [rad], start sample index, arc index, window (lo, hi) in sample positions)
@@ -380,16 +380,40 @@ def arc_windows(robot: Robot, arc: Arc, starts: np.ndarray) -> tuple[np.ndarray,
     windows of the start configurations ``starts`` (k, n) on the arc: the crossings of every joint's
     failure hyperplane (:func:`crossings_many`), ordered by (start, position, joint), swept by
     :func:`window_sweep` into ``(wr, lo, hi)`` (start row, window ends as sample positions)."""
+    cum, max_len, found = _arc_crossings(robot, arc, starts)
+    return (cum, *_sweep(found, robot.n, max_len))
+
+
+def _arc_crossings(robot: Robot, arc: Arc, starts: np.ndarray) -> tuple[np.ndarray, float, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """``cum`` of :func:`arc_windows`, the longest window (one lap, less a sample on an open arc)
+    and each joint's crossings (:func:`crossings_many` with the starts' joint values as levels)."""
     seg = np.linalg.norm(np.diff(arc.samples, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     max_len = arc.lap - 1 if not arc.closed_loop else arc.lap
     found = [crossings_many(robot, arc.samples[:, i], starts[:, i], i) for i in range(robot.n)]
+    return cum, max_len, found
+
+
+def _sweep(found: list[tuple[np.ndarray, np.ndarray, np.ndarray]], n: int, max_len: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The windows ``(wr, lo, hi)`` of :func:`arc_windows` from the crossings of its joints."""
     rows = np.concatenate([r for r, _, _ in found])
     pos = np.concatenate([p for _, p, _ in found])
-    joint = np.repeat(np.arange(robot.n), [len(r) for r, _, _ in found])
+    joint = np.repeat(np.arange(n), [len(r) for r, _, _ in found])
     order = np.lexsort((joint, pos, rows))
-    wr, lo, hi = window_sweep(rows[order], pos[order], joint[order], robot.n, max_len)
-    return cum, wr, lo, hi
+    return window_sweep(rows[order], pos[order], joint[order], n, max_len)
+
+
+def arc_pairs(robot: Robot, arc: Arc, starts: np.ndarray, ss: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``cum`` and the three shortest windows per start, ``(start, lo, hi)``: :func:`arc_windows`
+    of ``starts`` = the starts ``ss`` (indices) then :func:`_three_shortest_arrays`; the merge, the
+    sweep and the choice in one compiled call where it is available
+    (:func:`~ftplan.solver.planning.crossings_kernel.windows_native`, the same arrays)."""
+    cum, max_len, found = _arc_crossings(robot, arc, starts)
+    native = windows_native(found, max_len)
+    if native is not None:
+        rows, lo, hi = native
+        return cum, np.asarray(ss[rows], dtype=np.int64), lo, hi
+    return (cum, *_three_shortest_arrays(ss, *_sweep(found, robot.n, max_len)))
 
 
 def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.ndarray) -> PairList:
@@ -410,8 +434,7 @@ def candidate_pairs(robot: Robot, starts: np.ndarray, arcs: list[Arc], nc: np.nd
         ss = np.flatnonzero(nc[:, a])
         if not len(ss):
             continue
-        cum, wr, lo, hi = arc_windows(robot, arc, starts[ss])
-        cs, clo, chi = _three_shortest_arrays(ss, wr, lo, hi)
+        cum, cs, clo, chi = arc_pairs(robot, arc, starts[ss], ss)
         xp = np.arange(len(cum))
         Ls.append(np.interp(chi, xp, cum) - np.interp(clo, xp, cum))
         Ss.append(cs)
