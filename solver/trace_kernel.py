@@ -171,20 +171,21 @@ static double seg_dist(const double* p, const double* S, long long N, long long 
 
 /* For each point p_j (k of them, n values each): out_j = 1 when some d_i < thr - guard, 0 when
    every d_i > thr + guard, -1 otherwise (the caller decides those points with its own
-   arithmetic).  A segment is skipped when |ap| - |ab| > thr + 2 guard (then d_i >= |ap| - t |ab|
-   exceeds thr + guard, rounding included), and the two segments at the sample nearest to p are
-   tried first; the vertex distances |ap| here wrap by +-2 pi only where the difference is outside
-   [-pi, pi) and are used only for that order and those skips.  Returns 1 on success, 0 when out
-   of memory. */
+   arithmetic).  The segments are visited in order, skipping those that cannot come near: with
+   |ap_i| the (wrapped) distance from p to the sample s_i and c_i the polyline's length up to s_i,
+   every point of a segment i' >= i is within c_{i'+1} - c_i of s_i along the polyline, so
+   d_{i'} >= |ap_i| - (c_{i'+1} - c_i) (the triangle inequality of the wrapped distance); the
+   segments i' with c_{i'+1} - c_i < |ap_i| - thr - 2 guard are passed over (then d_{i'} >
+   thr + guard, rounding included: the sums' rounding is far below guard).  The verdict does not
+   depend on the order the segments are visited in.  Returns 1 on success, 0 when out of memory. */
 #include <stdlib.h>
 int ftplan_near_polyline(const double* P, long long k, const double* S, long long N, long long n, int closed,
                          const long long* cont, double thr, double guard, signed char* out) {
   const double two_pi = 6.283185307179586, pi = 3.141592653589793;
   long long j, i, c, segs = N == 1 ? 1 : (closed ? N : N - 1);
-  double* len = malloc(sizeof(double) * (size_t)(2 * N));
-  double* vd;
-  if (!len) return 0;
-  vd = len + N;
+  double* cum = malloc(sizeof(double) * (size_t)(segs + 1));
+  if (!cum) return 0;
+  cum[0] = 0.0;
   for (i = 0; i < segs; ++i) {
     double s = 0.0;
     if (N > 1)
@@ -193,37 +194,38 @@ int ftplan_near_polyline(const double* P, long long k, const double* S, long lon
         if (cont[c]) v = v - two_pi * floor((v + pi) * (0.5 / pi));
         s += v * v;
       }
-    len[i] = sqrt(s);
+    cum[i + 1] = cum[i] + sqrt(s);
   }
   for (j = 0; j < k; ++j) {
     const double* p = P + j * n;
     int verdict = 0;
-    long long best = 0, tries[2], q;
-    double bd = INFINITY;
-    for (i = 0; i < N; ++i) {
-      double s = 0.0;
+    i = 0;
+    while (i < segs && verdict != 1) {
+      double s = 0.0, need, d;
       for (c = 0; c < n; ++c) {
         double u = p[c] - S[i * n + c];
         if (cont[c] && (u >= pi || u < -pi)) u = u - two_pi * floor((u + pi) * (0.5 / pi));
         s += u * u;
       }
-      vd[i] = sqrt(s);
-      if (s < bd) bd = s, best = i;
-    }
-    tries[0] = best < segs ? best : segs - 1;
-    tries[1] = best > 0 ? best - 1 : (closed ? segs - 1 : 0);
-    for (q = 0; q < 2 && verdict != 1; ++q)
-      if (seg_dist(p, S, N, n, tries[q], cont) < thr - guard) verdict = 1;
-    for (i = 0; i < segs && verdict != 1; ++i) {
-      double d;
-      if (vd[i] - len[i] > thr + 2.0 * guard) continue;
+      need = sqrt(s) - (thr + 2.0 * guard);
+      if (cum[i + 1] - cum[i] < need) { /* segment i is far: pass every segment i' with c_{i'+1} < c_i + need */
+        long long lo = i + 1, hi = segs;
+        double reach = cum[i] + need;
+        while (lo < hi) {
+          long long mid = lo + (hi - lo) / 2;
+          if (cum[mid + 1] < reach) lo = mid + 1; else hi = mid;
+        }
+        i = lo;
+        continue;
+      }
       d = seg_dist(p, S, N, n, i, cont);
       if (d < thr - guard) verdict = 1;
       else if (!(d > thr + guard)) verdict = -1;
+      ++i;
     }
     out[j] = (signed char)verdict;
   }
-  free(len);
+  free(cum);
   return 1;
 }
 """

@@ -206,6 +206,20 @@ def test_near_polyline_is_numpys_verdict(limits):
             assert np.all(np.abs(d[~sure] - thr) <= 1e-9)  # undecided only within the band
             assert np.array_equal(near_polyline(robot, P, S, closed, thr), d < thr)
             assert d0.max() < 2e-3
+    # long traced curves (the segments passed over by the arc-length bound): points on them, near
+    # them at every scale, and on the threshold itself
+    for x in (np.array([120.0, 35.0]), np.array([40.0, -150.0])):
+        for comp in self_motion(robot, x).components:
+            S = comp.samples
+            k = len(S)
+            P = S[rng.integers(0, k, 300)] + rng.normal(0, 1, (300, 3)) * rng.choice([1e-3, 0.03, 0.3, 2.0], (300, 1))
+            P = np.concatenate([P, S[:3] + np.array([thr, 0, 0])])
+            for closed in (comp.closed, not comp.closed):
+                d = _distance_to_polyline(robot, P, S, closed)
+                v = near_polyline_native(P, S, closed, robot.continuous, thr)
+                sure = v >= 0
+                assert k > 100 and np.all((v[sure] == 1) == (d[sure] < thr)) and np.all(np.abs(d[~sure] - thr) <= 1e-9)
+                assert 0 < np.count_nonzero(v == 1) < len(P) - 10
 
 
 def _every_rule():
