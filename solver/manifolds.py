@@ -160,14 +160,15 @@ def task_tolerance(robot: Robot) -> float:
 
 
 def ik_solutions(
-    robot: Robot, target: np.ndarray, count: int = 32, seed: int = 0, kin: Kinematics | None = None
+    robot: Robot, target: np.ndarray, count: int = 32, seed: int = 0, kin: Kinematics | None = None, xp: np.ndarray | None = None
 ) -> np.ndarray:
     """Multi-start IK: up to ``count`` converged configurations inside the limits, (k, n).
 
     Deterministic for a given ``seed``.  May return an empty array (unreachable, or unlucky seeds).
+    ``xp``: ``kin.target_param(target)``, when the caller has it.
     """
     kin = kin or kinematics(robot)
-    xp = kin.target_param(target)
+    xp = kin.target_param(target) if xp is None else xp
     sols = kin.newton_ik_many(_seed_configurations(robot, count, seed), xp)
     if not np.any(np.isfinite(sols)):
         raise SolverFailedError(
@@ -854,9 +855,9 @@ def self_motion(
     h = step_deg * DEG
     if seeds is None:  # more joints, more (and smaller) components to find
         seeds = 32 if robot.n <= 3 else 256
-    sols = ik_solutions(robot, target, seeds, seed, kin)
+    sols = ik_solutions(robot, target, seeds, seed, kin, xp)
     if len(sols) == 0:
-        sols = ik_solutions(robot, target, 4 * seeds, seed + 1, kin)
+        sols = ik_solutions(robot, target, 4 * seeds, seed + 1, kin, xp)
     if len(sols) == 0:
         raise UnreachableTargetError(
             f"target {target.tolist()} has no inverse-kinematics solution within the joint limits "
