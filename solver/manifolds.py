@@ -325,11 +325,42 @@ def near_polyline(robot: Robot, points: np.ndarray, samples: np.ndarray, closed:
 # --------------------------------------------------------------------------------------------
 
 
+def _block_event(robot: Robot, S: np.ndarray, prev: np.ndarray, theta0: np.ndarray, travelled0: int, h: float) -> tuple[int, int]:
+    """The tracer's test of one block of states ``S`` (2n, B) (``prev``: the theta before it;
+    ``travelled0`` steps before it), first event first: ``(1, k)`` a non-finite state first at
+    column k (a singular Jacobian makes the tangent or the corrector blow up); ``(2, k)`` a jump
+    ``|theta_k - theta_{k-1}| > 3 h`` first at k (the corrector converged to a different branch:
+    treated as singular); ``(3, k)`` a limited joint outside its limits first at k, before any
+    return to the start; ``(4, keep)`` a return within ``h`` of ``theta0`` after at least 3 steps,
+    ``keep`` the samples kept (the returning one too unless it is on ``theta0``); ``(0, 0)`` none.
+    :func:`ftplan.solver.trace_kernel.drive` makes the same test in C."""
+    B = S.shape[1]
+    th = S[: robot.n].T
+    bad = ~np.all(np.isfinite(S), axis=0)
+    if np.any(bad):
+        return 1, int(np.argmax(bad))
+    jumps = np.linalg.norm(np.diff(np.vstack([prev[None, :], th]), axis=0), axis=1)
+    if np.any(jumps > 3 * h):
+        return 2, int(np.argmax(jumps > 3 * h))
+    d = np.linalg.norm(joint_difference(robot, theta0[None, :], th), axis=1)
+    travelled = travelled0 + np.arange(1, B + 1)
+    closing = (travelled >= 3) & (d <= h * (1 + 1e-9))
+    inside = within_limits(robot, th, tol=0.0)
+    first_close = int(np.argmax(closing)) if np.any(closing) else B
+    first_out = int(np.argmax(~inside)) if np.any(~inside) else B
+    if first_out < first_close:
+        return 3, first_out
+    if first_close < B:
+        return 4, first_close + 1 if d[first_close] > 1e-3 * h else first_close
+    return 0, 0
+
+
 def _trace_direction(
     kin: Kinematics, theta0: np.ndarray, t0: np.ndarray, xp: np.ndarray, h: float, max_steps: int
 ) -> tuple[np.ndarray, str]:
     """Trace from ``theta0`` with initial direction ``t0``; returns samples (first = theta0) and why
-    it stopped: ``"closed"``, ``"limit"``, ``"singular"`` or ``"max_steps"``."""
+    it stopped: ``"closed"``, ``"limit"``, ``"singular"`` or ``"max_steps"`` (the events of
+    :func:`_block_event`, tested block by block of :data:`_CHUNK` steps)."""
     robot = kin.robot
     n = robot.n
     state = np.concatenate([theta0, t0])
@@ -339,51 +370,45 @@ def _trace_direction(
     while steps < max_steps:
         run = None
         if loop is not None:
-            # the steps up to the first loosely flagged block in one call; the blocks before it
-            # hold none of the events checked below (trace_kernel), the last one is checked here
+            # the steps up to the first event in one call: every block before the last holds none
+            # (trace_kernel tests each flagged block as _block_event does); the last one's event
+            # comes back decided, or (code -1) is decided here
             kmax = min(-(-(max_steps - steps) // _CHUNK), _DRIVE_BLOCKS) * _CHUNK
             run = drive(loop, state, xp, h, kmax, _CHUNK, steps, theta0, robot.lower, robot.upper, robot.continuous)
             loop = loop if run is not None else None
         if run is not None:  # (2n, k), laid out as the chunk's output
-            quiet = run.shape[1] - _CHUNK
+            states, code, at = run
+            if code == 0:
+                out.append(states[:n].T)
+                steps += states.shape[1]
+                state = states[:, -1]
+                continue
+            quiet = states.shape[1] - _CHUNK
             if quiet:
-                out.append(run[:n, :quiet].T)
+                out.append(states[:n, :quiet].T)
                 steps += quiet
-            S = run[:, quiet:]
+            S = states[:, quiet:]
         else:
             S = kin.at(_TRACE, state, xp, h)[0]
+            code = -1
+        if code < 0:
+            code, at = _block_event(robot, S, out[-1][-1], theta0, steps, h)
         th = S[:n].T
         steps += _CHUNK
-        bad = ~np.all(np.isfinite(S), axis=0)
-        # a singular Jacobian makes the tangent or the corrector blow up
-        if np.any(bad):
-            k = int(np.argmax(bad))
-            if k:
-                out.append(th[:k])
+        if code in (1, 2):
+            if at:
+                out.append(th[:at])
             return np.concatenate(out), "singular"
-        jumps = np.linalg.norm(np.diff(np.vstack([out[-1][-1:], th]), axis=0), axis=1)
-        if np.any(jumps > 3 * h):  # corrector converged to a different branch: treat as singular
-            k = int(np.argmax(jumps > 3 * h))
-            if k:
-                out.append(th[:k])
-            return np.concatenate(out), "singular"
-        d = np.linalg.norm(joint_difference(robot, theta0[None, :], th), axis=1)
-        travelled = (steps - _CHUNK) + np.arange(1, _CHUNK + 1)
-        closing = (travelled >= 3) & (d <= h * (1 + 1e-9))
-        inside = within_limits(robot, th, tol=0.0)
-        first_close = int(np.argmax(closing)) if np.any(closing) else _CHUNK
-        first_out = int(np.argmax(~inside)) if np.any(~inside) else _CHUNK
-        if first_out < first_close:
-            prev = out[-1][-1] if first_out == 0 else th[first_out - 1]
-            if first_out:
-                out.append(th[:first_out])
-            end = _limit_point(kin, prev, th[first_out], xp)
+        if code == 3:
+            prev = out[-1][-1] if at == 0 else th[at - 1]
+            if at:
+                out.append(th[:at])
+            end = _limit_point(kin, prev, th[at], xp)
             if end is not None:
                 out.append(end[None, :])
             return np.concatenate(out), "limit"
-        if first_close < _CHUNK:
-            keep = first_close + 1 if d[first_close] > 1e-3 * h else first_close
-            out.append(th[:keep])
+        if code == 4:
+            out.append(th[:at])
             return np.concatenate(out), "closed"
         out.append(th)
         state = S[:, -1]

@@ -14,10 +14,14 @@ step), so the states have the same bits.  After every block it tests the block's
 same four events with *looser* thresholds (``3h (1 - 1e-6)``, ``h (1 + 1e-9)(1 + 1e-6)``, the
 limits themselves, any non-finite component): a block with no such flag has none of the tracer's
 events (each loose test holds wherever the tracer's holds, whatever the last-bit rounding of the
-norms), so the tracer may append it unchecked.  The loop stops after the first flagged block (or
-at ``kmax`` steps); the tracer then checks that block exactly as before, and calls again from its
-last state when the flag was a false alarm.  The tracer's answer is therefore the one it gives on
-the chunk path, bit for bit (tests/test_manifolds.py compares both).
+norms), so the tracer may append it unchecked.  A flagged block gets the tracer's own test
+(:func:`ftplan.solver.manifolds._block_event`: the same priorities, the same elementwise
+arithmetic, the norms summed in C's order) wherever each distance is further than a relative
+1e-12 from its threshold, far more than the few ulps the two summation orders can differ by; a
+false alarm lets the loop go on, an event ends it, and a distance within that band hands the
+block back to the tracer, which tests it with numpy.  The tracer's answer is therefore the one it
+gives on the chunk path, bit for bit (tests/test_compiled.py compares both, and the C test with
+``_block_event`` block by block).
 """
 
 from __future__ import annotations
@@ -33,27 +37,83 @@ __all__ = ["TRACE_DRIVER_C", "drive", "near_polyline_native"]
 #: :func:`ftplan.solver.compiled.kernel`)
 TRACE_DRIVER_C = r"""
 #include <math.h>
+/* |x - t| within a relative 1e-12 of t: a test of x against t that the caller's numpy arithmetic
+   (the same terms, perhaps summed in another order: a few ulps apart) might decide otherwise */
+static int ftplan_near(double x, double t) { return fabs(x - t) <= 1e-12 * fabs(t); }
+
+/* The tracer's exact test of one flagged block (manifolds._trace_direction), columns b0..b0+B-1
+   of out, prev the theta before the block: returns 1 (a non-finite state first at column
+   *idx), 2 (a jump |theta_c - theta_{c-1}| > jump_x first at *idx), 3 (a limited joint outside
+   its limits first at *idx, before any return to the start), 4 (a return to the start,
+   |wrap(theta_c - theta0)| <= close_x after travelled0 + c + 1 >= 3 steps, *idx the samples kept:
+   c + 1 when that distance exceeds keep_x, else c), 0 (none) or -1 when a distance lies within
+   ftplan_near of its threshold (the caller decides the block).  The priorities are the
+   tracer's: non-finite, then jump, then whichever of limit and return comes first. */
+static int ftplan_block_event(const casadi_real* out, long long kmax, long long b0, long long B, long long n, const casadi_real* prev,
+                              const casadi_real* th0, const casadi_real* lo, const casadi_real* hi, const long long* cont,
+                              long long travelled0, double jump_x, double close_x, double keep_x, long long* idx) {
+  const double two_pi = 6.283185307179586, pi = 3.141592653589793;
+  long long c, i, first_jump = -1, first_close = B, first_out = B;
+  double d_close = 0.0;
+  for (c = 0; c < B; ++c)
+    for (i = 0; i < 2 * n; ++i)
+      if (!isfinite(out[i * kmax + b0 + c])) { *idx = c; return 1; }
+  for (c = 0; c < B; ++c) {
+    double jj = 0.0, dd = 0.0, dj, d;
+    int inside = 1;
+    for (i = 0; i < n; ++i) {
+      double x = out[i * kmax + b0 + c], xp = c ? out[i * kmax + b0 + c - 1] : prev[i], d0 = x - th0[i];
+      dj = x - xp;
+      jj += dj * dj;
+      if (cont[i]) d0 = d0 - two_pi * floor((d0 + pi) * (0.5 / pi));
+      else if (!(x >= lo[i] && x <= hi[i])) inside = 0;
+      dd += d0 * d0;
+    }
+    dj = sqrt(jj), d = sqrt(dd);
+    if (ftplan_near(dj, jump_x)) return -1;
+    if (dj > jump_x && first_jump < 0) first_jump = c;
+    if (travelled0 + b0 + c + 1 >= 3) {
+      if (ftplan_near(d, close_x)) return -1;
+      if (d <= close_x && first_close == B) first_close = c, d_close = d;
+    }
+    if (!inside && first_out == B) first_out = c;
+  }
+  if (first_jump >= 0) { *idx = first_jump; return 2; }
+  if (first_out < first_close) { *idx = first_out; return 3; }
+  if (first_close < B) {
+    if (ftplan_near(d_close, keep_x)) return -1;
+    *idx = d_close > keep_x ? first_close + 1 : first_close;
+    return 4;
+  }
+  return 0;
+}
+
 /* Steps s_{k+1} = step(s_k, xp, h) for k = 0, 1, ..., writing s_1, s_2, ... as the columns of
    out (ns rows of kmax values: out[i * kmax + k] is component i of s_{k+1}, the layout of the
-   chunk's (ns, B) output), in blocks of B steps; stops after the first block holding a flagged
-   state, or at kmax steps.  theta = the first n of a state.  Flags: a non-finite component;
-   |theta_k - theta_{k-1}| > jump; |wrap(theta_k - theta0)| <= close once travelled0 + k >= 3
-   (k from 1); a limited joint (cont[i] == 0) outside [lo_i, hi_i].  Returns the number of steps
-   written, or -1 when the step function fails. */
+   chunk's (ns, B) output), in blocks of B steps (kmax a multiple of B).  theta = the first n of a
+   state.  A block is flagged when a state in it has a non-finite component, |theta_k -
+   theta_{k-1}| > jump, |wrap(theta_k - theta0)| <= close once travelled0 + k >= 3 (k from 1), or
+   a limited joint (cont[i] == 0) outside [lo_i, hi_i] (loose thresholds: an unflagged block holds
+   none of the tracer's events).  A flagged block gets the tracer's exact test
+   (ftplan_block_event): an event, or an undecided test, ends the loop after that block with
+   info = {code, index}; a false alarm lets it go on.  Returns the number of steps written (info
+   = {0, 0} when the loop reached kmax with no event), or -1 when the step function fails. */
 long long ftplan_trace_drive(const casadi_real* s0, const casadi_real* xp, casadi_real h, long long n, long long kmax,
                              long long B, long long travelled0, const casadi_real* th0, const casadi_real* lo,
                              const casadi_real* hi, const long long* cont, casadi_real jump, casadi_real close,
-                             casadi_real* out, casadi_int* iw, casadi_real* w) {
+                             casadi_real* out, casadi_int* iw, casadi_real* w, casadi_real jump_x, casadi_real close_x,
+                             casadi_real keep_x, long long* info) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   long long k, i, ns = 2 * n;
   const double two_pi = 6.283185307179586, pi = 3.141592653589793;
   %(name)s_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  info[0] = 0, info[1] = 0;
   {
     const casadi_real* arg[sz_arg > 3 ? sz_arg : 3];
     casadi_real* res[sz_res > 1 ? sz_res : 1];
-    casadi_real buf[2][ns];
+    casadi_real buf[2][ns], before[ns];
     int flagged = 0;
-    for (i = 0; i < ns; ++i) buf[0][i] = s0[i];
+    for (i = 0; i < ns; ++i) buf[0][i] = s0[i], before[i] = s0[i];
     for (k = 0; k < kmax; ++k) {
       const casadi_real* prev = buf[k & 1];
       casadi_real* cur = buf[(k + 1) & 1];
@@ -76,7 +136,18 @@ long long ftplan_trace_drive(const casadi_real* s0, const casadi_real* xp, casad
       }
       if (sqrt(jj) > jump) flagged = 1;
       if (travelled0 + k + 1 >= 3 && sqrt(dd) <= close) flagged = 1;
-      if (flagged && (k + 1) %% B == 0) return k + 1;
+      if ((k + 1) %% B == 0) {
+        if (flagged) {
+          long long idx = 0;
+          int code = ftplan_block_event(out, kmax, k + 1 - B, B, n, before, th0, lo, hi, cont, travelled0, jump_x, close_x, keep_x, &idx);
+          if (code) {
+            info[0] = code, info[1] = idx;
+            return k + 1;
+          }
+          flagged = 0;
+        }
+        for (i = 0; i < ns; ++i) before[i] = cur[i];
+      }
     }
     return kmax;
   }
@@ -92,7 +163,7 @@ def _function(lib: ctypes.CDLL) -> Callable[..., int]:
     if got is None or got[0] is not lib:
         fn = lib.ftplan_trace_drive
         vp, ll, d = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double
-        fn.argtypes = [vp, vp, d, ll, ll, ll, ll, vp, vp, vp, vp, d, d, vp, vp, vp]
+        fn.argtypes = [vp, vp, d, ll, ll, ll, ll, vp, vp, vp, vp, d, d, vp, vp, vp, d, d, d, vp]
         fn.restype = ll
         got = _FNS[id(lib)] = (lib, fn)
     return got[1]
@@ -110,15 +181,19 @@ def drive(
     lower: np.ndarray,
     upper: np.ndarray,
     continuous: np.ndarray,
-) -> np.ndarray | None:
-    """States (2n, k) (one column per step) of the steps from ``s0`` = [theta; t_prev] at step ``h`` [rad], ``k <= kmax``
-    a multiple of ``block`` unless ``kmax`` is reached (module docstring: the loop ends after the
-    first block with a loosely flagged state); ``travelled0`` steps were taken before ``s0``.
-    ``kernel`` is the compiled :attr:`null_step` with :data:`TRACE_DRIVER_C`; None if its step
-    failed (the caller then takes the chunk path)."""
+) -> tuple[np.ndarray, int, int] | None:
+    """The steps from ``s0`` = [theta; t_prev] at step ``h`` [rad] up to the tracer's first event:
+    ``(states, code, index)``, states (2n, k) one column per step, ``k <= kmax`` a multiple of
+    ``block``; ``travelled0`` steps were taken before ``s0``.  ``code`` (module docstring): 0 no
+    event in any of the k steps (k = kmax); 1 a non-finite state, 2 a jump, 3 a joint limit, each
+    first at column ``index`` of the last block; 4 a return to the start, ``index`` the last
+    block's samples kept; -1 the last block is for the caller to test.  ``kernel`` is the compiled
+    :attr:`null_step` with :data:`TRACE_DRIVER_C`; None if its step failed (the caller then takes
+    the chunk path)."""
     n = len(theta0)
     fn = _function(kernel.lib)
     out = np.empty((2 * n, kmax))
+    info = np.zeros(2, dtype=np.int64)
     _, _, _, _, (_, _, iw, w) = kernel._work()
     args = [np.ascontiguousarray(a, dtype=np.float64) for a in (s0, xp, theta0, lower, upper)]
     cont = np.ascontiguousarray(continuous, dtype=np.int64)
@@ -126,10 +201,11 @@ def drive(
         args[0].ctypes.data, args[1].ctypes.data, float(h), n, kmax, block, travelled0,
         args[2].ctypes.data, args[3].ctypes.data, args[4].ctypes.data, cont.ctypes.data,
         3 * h * (1 - 1e-6), h * (1 + 1e-9) * (1 + 1e-6), out.ctypes.data, iw.ctypes.data, w.ctypes.data,
-    )
+        3 * h, h * (1 + 1e-9), 1e-3 * h, info.ctypes.data,
+    )  # fmt: skip
     if k < 0:
         return None
-    return out[:, :k]
+    return out[:, :k], int(info[0]), int(info[1])
 
 
 # --------------------------------------------------------------------------------------------

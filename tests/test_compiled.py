@@ -303,3 +303,50 @@ def test_kinematics_batches_four_points_per_call(name, monkeypatch):
     assert ok.sum() > 10
     tip = robot.joint_points(fast[0][ok])[:, -1]  # numpy forward kinematics, not CasADi's
     assert np.max(np.linalg.norm(tip - x[: robot.dim], axis=1)) < 1e-6 * max(robot.reach, 1)
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["planar3", "planar3-100", "panda-dh"])
+def test_step_loops_block_test_is_the_tracers(name):
+    # trace_kernel.drive decides the tracer's events in C: on manifolds of random targets (with
+    # joint limits, and near the workspace boundary, where the corrector blows up or jumps), every
+    # block it passes has no event by manifolds._block_event, and the last block's event is the one
+    # _block_event finds (code -1: left to it)
+    import ftplan.solver.manifolds as M
+    from ftplan.solver.trace_kernel import drive
+
+    robot = preset(name)
+    kin = kinematics(robot)
+    kin.warm()
+    loop = kin.kernel("null_step")
+    rng = np.random.default_rng(11)
+    Q = M.random_configurations(robot, 40, rng)
+    X = kin.task_vector(Q)
+    if robot.dim == 2:  # targets within a hair of the reach: singular manifolds
+        X[:10] *= (robot.reach * (1 - rng.uniform(1e-9, 1e-4, 10)) / np.linalg.norm(X[:10], axis=1))[:, None]
+    seen = set()
+    for x, q in zip(X, Q):
+        xp = kin.target_param(x)
+        seed = M._polish(kin, q, xp)
+        t0 = M._null_vector(kin.at("jac", seed)[0])
+        for sign in (1.0, -1.0):
+            h = float(rng.choice([0.5, 2.0, 6.0])) * np.pi / 180
+            state, prev, steps = np.concatenate([seed, sign * t0]), seed, 0
+            for _ in range(6):
+                states, code, at = drive(loop, state, xp, h, 4 * M._CHUNK, M._CHUNK, steps, seed, robot.lower, robot.upper, robot.continuous)
+                blocks = states.shape[1] // M._CHUNK
+                for b in range(blocks):
+                    S = states[:, b * M._CHUNK : (b + 1) * M._CHUNK]
+                    want = M._block_event(robot, S, prev, seed, steps + b * M._CHUNK, h)
+                    if b < blocks - 1 or code == 0:
+                        assert want == (0, 0)
+                    elif code > 0:
+                        assert want == (code, at)
+                    prev = S[: robot.n, -1]
+                seen.add(code)
+                if code != 0:
+                    break
+                state, steps = states[:, -1], steps + states.shape[1]
+    assert {"planar3": {3, 4}, "planar3-100": {4}, "panda-dh": {3}}[name] <= seen, seen
+    if name == "planar3-100":
+        assert seen & {1, 2}, seen  # the singular targets: a blow-up or a jump decided in C
