@@ -272,6 +272,15 @@ def polish_many(
     return out, errors
 
 
+def _svd_or_none(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``np.linalg.svd(J)``, or None where it fails (the callers then take their own calls)."""
+    try:
+        U, S, Vt = np.linalg.svd(J)
+    except np.linalg.LinAlgError:
+        return None
+    return U, S, Vt
+
+
 def _null_vector(J: np.ndarray) -> np.ndarray:
     """Unit vector spanning the null space of an (n-1, n) Jacobian (last right singular vector)."""
     return np.linalg.svd(J)[2][-1]
@@ -442,16 +451,16 @@ def _limit_point(kin: Kinematics, inside: np.ndarray, outside: np.ndarray, xp: n
 
 
 def _trace_component(
-    kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float, max_steps: int, J: np.ndarray | None = None
+    kin: Kinematics, seed: np.ndarray, xp: np.ndarray, h: float, max_steps: int, J: np.ndarray | None = None, t0: np.ndarray | None = None
 ) -> Component:
-    """The component through ``seed`` traced with step ``h`` (``J``: the Jacobian at ``seed``, when
-    the caller has it)."""
+    """The component through ``seed`` traced with step ``h`` (``J``: the Jacobian at ``seed`` and
+    ``t0`` its :func:`_null_vector`, when the caller has them)."""
     robot = kin.robot
     J = kin.at("jac", seed)[0] if J is None else J
-    t0 = _null_vector(J)
+    t0 = _null_vector(J) if t0 is None else t0
     fwd, why = _trace_direction(kin, seed, t0, xp, h, max_steps)
     if why == "closed" and len(fwd) < _MIN_LOOP_SAMPLES and h > _MIN_STEP:
-        return _trace_component(kin, seed, xp, h / 4, max_steps * 4, J)
+        return _trace_component(kin, seed, xp, h / 4, max_steps * 4, J, t0)
     closed = why == "closed"
     ends = (False, why == "limit")
     if closed:
@@ -469,8 +478,10 @@ def _trace_component(
         ok = nrm > 1e-12
         u = d[ok] / nrm[ok, None]
         if len(u) > 1 and float(np.min(np.einsum("ij,ij->i", u[:-1], u[1:]))) < _MAX_TURN_COS:
-            return _trace_component(kin, seed, xp, h / 4, max_steps * 4, J)
-    length = float(np.linalg.norm(d, axis=1).sum())
+            return _trace_component(kin, seed, xp, h / 4, max_steps * 4, J, t0)
+    else:
+        nrm = np.linalg.norm(d, axis=1)
+    length = float(nrm.sum())
     if closed and len(samples) > 1:
         length += float(np.linalg.norm(joint_difference(robot, samples[-1], samples[0])))
     err = np.linalg.norm(kin.residuals(samples, xp), axis=1)
@@ -747,8 +758,17 @@ def _rank(robot: Robot, J: np.ndarray) -> int:
     return int(np.count_nonzero(sv > _RANK_TOL * max(robot.reach, 1.0)))
 
 
-def _near_singular(J: np.ndarray) -> bool:
-    """Smallest of the m singular values below ``_NEAR_SINGULAR`` times the largest (or J = 0)."""
+def _near_singular(J: np.ndarray, sv_full: np.ndarray | None = None) -> bool:
+    """Smallest of the m singular values below ``_NEAR_SINGULAR`` times the largest (or J = 0), the
+    singular values computed alone (``np.linalg.svd(J, compute_uv=False)``).  ``sv_full``: the
+    singular values of the full decomposition ``np.linalg.svd(J)``, when the caller has it: they
+    decide wherever they are further than 1e-9 of the largest from the threshold (the two
+    LAPACK paths agree to a few ulps of the largest), and J = 0 and the band take the values
+    computed alone."""
+    if sv_full is not None and sv_full[0] > 0.0:
+        gap = sv_full[-1] - _NEAR_SINGULAR * sv_full[0]
+        if abs(gap) > 1e-9 * sv_full[0]:
+            return bool(gap < 0)
     sv = np.linalg.svd(J, compute_uv=False)
     return bool(sv[0] == 0.0 or sv[-1] < _NEAR_SINGULAR * sv[0])
 
@@ -898,14 +918,15 @@ def self_motion(
         point = None
         J0 = kin.at("jac", s)[0]
         Js: np.ndarray | None = J0
-        if _near_singular(J0):
+        full = _svd_or_none(J0) if robot.r == 1 else None  # the null vector and the singular values at once
+        if _near_singular(J0, None if full is None else full[1]):
             s, point = _singular_seed(kin, s, xp, h, target)
-            Js = None  # s moved
+            Js = full = None  # s moved
         if point is not None:
             comp = point
             on = np.linalg.norm(joint_difference(robot, point.samples[0][None, :], pending), axis=1) < _PROBE_RADIUS
         elif robot.r == 1:
-            comp = _trace_component(kin, s, xp, h, max_steps, Js)
+            comp = _trace_component(kin, s, xp, h, max_steps, Js, None if full is None else full[2][-1])
             on = near_polyline(robot, pending, comp.samples, comp.closed, 0.25 * comp.step)
         else:
             comp = _spiral_component(kin, s, xp, h, spacing, max_steps)

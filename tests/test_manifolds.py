@@ -358,3 +358,28 @@ def test_batched_polish_takes_each_rows_own_steps(name):
     assert errors == [None] * len(Q)
     for k in range(len(Q)):
         assert np.array_equal(got[k], polish(kin, Q[k], xp, fixed=fixed[k]))
+
+
+def test_near_singular_from_the_full_svd_is_the_values_alone():
+    # the singular values of the full decomposition decide only away from the threshold; at it
+    # (ratios a few ulps from 1e-3), at J = 0 and with a zero row the values computed alone do
+    from ftplan.solver.manifolds import _NEAR_SINGULAR, _near_singular
+
+    rng = np.random.default_rng(12)
+    count = 0
+    for k in range(3000):
+        m, n = (2, 3) if k % 2 else (6, 7)
+        U, _ = np.linalg.qr(rng.normal(size=(m, m)))
+        V, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        s = np.sort(rng.uniform(0.1, 10, m))[::-1]
+        if k % 3 == 0:
+            s[-1] = s[0] * _NEAR_SINGULAR * (1 + rng.choice([-1, 1]) * rng.uniform(0, 1e-12))
+        J = U @ np.diag(s) @ V[:m]
+        if k % 97 == 0:
+            J = np.zeros((m, n))
+        elif k % 89 == 0:
+            J[-1] = 0.0
+        alone = _near_singular(J)
+        assert _near_singular(J, np.linalg.svd(J)[1]) == alone
+        count += alone
+    assert 100 < count < 2900
