@@ -366,10 +366,11 @@ def _block_event(robot: Robot, S: np.ndarray, prev: np.ndarray, theta0: np.ndarr
 
 def _trace_direction(
     kin: Kinematics, theta0: np.ndarray, t0: np.ndarray, xp: np.ndarray, h: float, max_steps: int
-) -> tuple[np.ndarray, str]:
-    """Trace from ``theta0`` with initial direction ``t0``; returns samples (first = theta0) and why
+) -> tuple[np.ndarray, str, tuple[np.ndarray, np.ndarray] | None]:
+    """Trace from ``theta0`` with initial direction ``t0``; returns samples (first = theta0), why
     it stopped: ``"closed"``, ``"limit"``, ``"singular"`` or ``"max_steps"`` (the events of
-    :func:`_block_event`, tested block by block of :data:`_CHUNK` steps)."""
+    :func:`_block_event`, tested block by block of :data:`_CHUNK` steps), and at a limit the last
+    sample inside and the first outside (the caller adds their :func:`_limit_points`)."""
     robot = kin.robot
     n = robot.n
     state = np.concatenate([theta0, t0])
@@ -407,47 +408,67 @@ def _trace_direction(
         if code in (1, 2):
             if at:
                 out.append(th[:at])
-            return np.concatenate(out), "singular"
+            return np.concatenate(out), "singular", None
         if code == 3:
             prev = out[-1][-1] if at == 0 else th[at - 1]
             if at:
                 out.append(th[:at])
-            end = _limit_point(kin, prev, th[at], xp)
-            if end is not None:
-                out.append(end[None, :])
-            return np.concatenate(out), "limit"
+            return np.concatenate(out), "limit", (prev, th[at].copy())
         if code == 4:
             out.append(th[:at])
-            return np.concatenate(out), "closed"
+            return np.concatenate(out), "closed", None
         out.append(th)
         state = S[:, -1]
-    return np.concatenate(out), "max_steps"
+    return np.concatenate(out), "max_steps", None
 
 
-def _limit_point(kin: Kinematics, inside: np.ndarray, outside: np.ndarray, xp: np.ndarray) -> np.ndarray | None:
-    """The manifold point where the chord from ``inside`` to ``outside`` first meets a joint limit,
-    projected back onto the manifold with that joint held at its limit."""
+def _limit_points(kin: Kinematics, chords: list[tuple[np.ndarray, np.ndarray]], xp: np.ndarray) -> list[np.ndarray | None]:
+    """For each chord ``(inside, outside)`` the manifold point where it first meets a joint limit,
+    projected back onto the manifold with that joint held at its limit (:func:`_polish` with the
+    joint fixed; all chords' projections in one :func:`polish_many`, the same steps), or None
+    (no limit crossed, no convergence, or too far from the chord).  A projection whose
+    least-squares step failed raises that error, the first chord's first."""
     robot = kin.robot
-    delta = outside - inside
-    alphas = np.full(robot.n, np.inf)
-    for i in np.flatnonzero(robot.limited):
-        for bound in (robot.lower[i], robot.upper[i]):
-            if delta[i] != 0:
-                a = (bound - inside[i]) / delta[i]
-                if 0 <= a <= 1 and (outside[i] > robot.upper[i] or outside[i] < robot.lower[i]):
-                    alphas[i] = min(alphas[i], a)
-    j = int(np.argmin(alphas))
-    if not np.isfinite(alphas[j]):
-        return None
-    guess = inside + alphas[j] * delta
-    guess[j] = robot.upper[j] if outside[j] > robot.upper[j] else robot.lower[j]
-    p = _polish(kin, guess, xp, fixed=j)
-    err = np.linalg.norm(kin.at("residual", p, xp)[0].ravel())
-    if not np.isfinite(err) or err > 1e3 * task_tolerance(robot) or not within_limits(robot, p, tol=1e-9):
-        return None
-    if np.linalg.norm(p - inside) > 2 * np.linalg.norm(delta) + 1e-12:
-        return None
-    return p
+    guesses, fixed, keep = [], [], []
+    for inside, outside in chords:
+        delta = outside - inside
+        alphas = np.full(robot.n, np.inf)
+        for i in np.flatnonzero(robot.limited):
+            for bound in (robot.lower[i], robot.upper[i]):
+                if delta[i] != 0:
+                    a = (bound - inside[i]) / delta[i]
+                    if 0 <= a <= 1 and (outside[i] > robot.upper[i] or outside[i] < robot.lower[i]):
+                        alphas[i] = min(alphas[i], a)
+        j = int(np.argmin(alphas))
+        if not np.isfinite(alphas[j]):
+            keep.append(False)
+            continue
+        guess = inside + alphas[j] * delta
+        guess[j] = robot.upper[j] if outside[j] > robot.upper[j] else robot.lower[j]
+        guesses.append(guess)
+        fixed.append(j)
+        keep.append(True)
+    polished: list[np.ndarray] = []
+    if guesses:
+        P, errors = polish_many(kin, np.array(guesses), xp, list(fixed))
+        for exc in errors:
+            if exc is not None:
+                raise exc
+        polished = list(P)
+    out: list[np.ndarray | None] = []
+    for (inside, outside), kept in zip(chords, keep):
+        if not kept:
+            out.append(None)
+            continue
+        p = polished.pop(0)
+        err = np.linalg.norm(kin.at("residual", p, xp)[0].ravel())
+        if not np.isfinite(err) or err > 1e3 * task_tolerance(robot) or not within_limits(robot, p, tol=1e-9):
+            out.append(None)
+        elif np.linalg.norm(p - inside) > 2 * np.linalg.norm(outside - inside) + 1e-12:
+            out.append(None)
+        else:
+            out.append(p)
+    return out
 
 
 def _trace_component(
@@ -458,7 +479,7 @@ def _trace_component(
     robot = kin.robot
     J = kin.at("jac", seed)[0] if J is None else J
     t0 = _null_vector(J) if t0 is None else t0
-    fwd, why = _trace_direction(kin, seed, t0, xp, h, max_steps)
+    fwd, why, cut = _trace_direction(kin, seed, t0, xp, h, max_steps)
     if why == "closed" and len(fwd) < _MIN_LOOP_SAMPLES and h > _MIN_STEP:
         return _trace_component(kin, seed, xp, h / 4, max_steps * 4, J, t0)
     closed = why == "closed"
@@ -466,7 +487,15 @@ def _trace_component(
     if closed:
         samples = fwd
     else:
-        bwd, why_b = _trace_direction(kin, seed, -t0, xp, h, max_steps)
+        bwd, why_b, cut_b = _trace_direction(kin, seed, -t0, xp, h, max_steps)
+        chords = [c for c in (cut, cut_b) if c is not None]
+        ends_at = iter(_limit_points(kin, chords, xp) if chords else [])
+        end_f = next(ends_at) if cut is not None else None
+        end_b = next(ends_at) if cut_b is not None else None
+        if end_f is not None:
+            fwd = np.concatenate([fwd, end_f[None, :]])
+        if end_b is not None:
+            bwd = np.concatenate([bwd, end_b[None, :]])
         samples = np.concatenate([bwd[::-1], fwd[1:]])
         ends = (why_b == "limit", why == "limit")
     samples = normalize(robot, samples)

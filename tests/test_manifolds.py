@@ -383,3 +383,53 @@ def test_near_singular_from_the_full_svd_is_the_values_alone():
         assert _near_singular(J, np.linalg.svd(J)[1]) == alone
         count += alone
     assert 100 < count < 2900
+
+
+@pytest.mark.parametrize("name", ["planar3", "panda-dh", "panda"])
+def test_limit_points_of_both_ends_are_the_one_by_one_projections(name):
+    # _limit_points projects all chords of a component in one polish_many; each end is bit for bit
+    # what _polish with the limit joint fixed gives from the same guess, with the same checks
+    import ftplan.solver.manifolds as M
+
+    robot = preset(name)
+    kin = kinematics(robot)
+    rng = np.random.default_rng(13)
+    Q = M.random_configurations(robot, 12, rng)
+    X = kin.task_vector(Q)
+
+    def one(inside, outside, xp):  # the projection written out, one chord at a time
+        delta = outside - inside
+        alphas = np.full(robot.n, np.inf)
+        for i in np.flatnonzero(robot.limited):
+            for bound in (robot.lower[i], robot.upper[i]):
+                if delta[i] != 0:
+                    a = (bound - inside[i]) / delta[i]
+                    if 0 <= a <= 1 and (outside[i] > robot.upper[i] or outside[i] < robot.lower[i]):
+                        alphas[i] = min(alphas[i], a)
+        j = int(np.argmin(alphas))
+        if not np.isfinite(alphas[j]):
+            return None
+        guess = inside + alphas[j] * delta
+        guess[j] = robot.upper[j] if outside[j] > robot.upper[j] else robot.lower[j]
+        p = M._polish(kin, guess, xp, fixed=j)
+        err = np.linalg.norm(kin.residuals(p[None], xp)[0])
+        ok = np.isfinite(err) and err <= 1e3 * M.task_tolerance(robot) and M.within_limits(robot, p, tol=1e-9)
+        return p if ok and np.linalg.norm(p - inside) <= 2 * np.linalg.norm(delta) + 1e-12 else None
+
+    ends = 0
+    for x, q in zip(X, Q):
+        xp = kin.target_param(x)
+        seed = M._polish(kin, q, xp)
+        t0 = M._null_vector(kin.at("jac", seed)[0])
+        chords = [c for sign in (1.0, -1.0) if (c := M._trace_direction(kin, seed, sign * t0, xp, 2 * np.pi / 180, 5000)[2]) is not None]
+        if not chords:
+            continue
+        got = M._limit_points(kin, chords, xp)
+        for (inside, outside), p in zip(chords, got):
+            want = one(inside, outside, xp)
+            assert (p is None) == (want is None)
+            if p is not None:
+                assert p.tobytes() == want.tobytes()
+                assert abs(p - np.clip(p, robot.lower, robot.upper)).max() <= 1e-9
+                ends += 1
+    assert ends >= 6
