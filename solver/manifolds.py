@@ -422,6 +422,25 @@ def _trace_direction(
     return np.concatenate(out), "max_steps", None
 
 
+def _limit_guess(robot: Robot, inside: np.ndarray, outside: np.ndarray) -> tuple[np.ndarray, int] | None:
+    """Where the chord from ``inside`` to ``outside`` first meets a limit of a joint that
+    ``outside`` violates, with that joint set to the limit, and the joint; None if it meets none."""
+    delta = outside - inside
+    alphas = np.full(robot.n, np.inf)
+    for i in np.flatnonzero(robot.limited):
+        for bound in (robot.lower[i], robot.upper[i]):
+            if delta[i] != 0:
+                a = (bound - inside[i]) / delta[i]
+                if 0 <= a <= 1 and (outside[i] > robot.upper[i] or outside[i] < robot.lower[i]):
+                    alphas[i] = min(alphas[i], a)
+    j = int(np.argmin(alphas))
+    if not np.isfinite(alphas[j]):
+        return None
+    guess = inside + alphas[j] * delta
+    guess[j] = robot.upper[j] if outside[j] > robot.upper[j] else robot.lower[j]
+    return guess, j
+
+
 def _limit_points(kin: Kinematics, chords: list[tuple[np.ndarray, np.ndarray]], xp: np.ndarray) -> list[np.ndarray | None]:
     """For each chord ``(inside, outside)`` the manifold point where it first meets a joint limit,
     projected back onto the manifold with that joint held at its limit (:func:`_polish` with the
@@ -431,23 +450,11 @@ def _limit_points(kin: Kinematics, chords: list[tuple[np.ndarray, np.ndarray]], 
     robot = kin.robot
     guesses, fixed, keep = [], [], []
     for inside, outside in chords:
-        delta = outside - inside
-        alphas = np.full(robot.n, np.inf)
-        for i in np.flatnonzero(robot.limited):
-            for bound in (robot.lower[i], robot.upper[i]):
-                if delta[i] != 0:
-                    a = (bound - inside[i]) / delta[i]
-                    if 0 <= a <= 1 and (outside[i] > robot.upper[i] or outside[i] < robot.lower[i]):
-                        alphas[i] = min(alphas[i], a)
-        j = int(np.argmin(alphas))
-        if not np.isfinite(alphas[j]):
-            keep.append(False)
-            continue
-        guess = inside + alphas[j] * delta
-        guess[j] = robot.upper[j] if outside[j] > robot.upper[j] else robot.lower[j]
-        guesses.append(guess)
-        fixed.append(j)
-        keep.append(True)
+        got = _limit_guess(robot, inside, outside)
+        keep.append(got is not None)
+        if got is not None:
+            guesses.append(got[0])
+            fixed.append(got[1])
     polished: list[np.ndarray] = []
     if guesses:
         P, errors = polish_many(kin, np.array(guesses), xp, list(fixed))

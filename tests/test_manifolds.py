@@ -397,20 +397,12 @@ def test_limit_points_of_both_ends_are_the_one_by_one_projections(name):
     Q = M.random_configurations(robot, 12, rng)
     X = kin.task_vector(Q)
 
-    def one(inside, outside, xp):  # the projection written out, one chord at a time
-        delta = outside - inside
-        alphas = np.full(robot.n, np.inf)
-        for i in np.flatnonzero(robot.limited):
-            for bound in (robot.lower[i], robot.upper[i]):
-                if delta[i] != 0:
-                    a = (bound - inside[i]) / delta[i]
-                    if 0 <= a <= 1 and (outside[i] > robot.upper[i] or outside[i] < robot.lower[i]):
-                        alphas[i] = min(alphas[i], a)
-        j = int(np.argmin(alphas))
-        if not np.isfinite(alphas[j]):
+    def one(inside, outside, xp):  # the projection, one chord at a time, by _polish
+        got = M._limit_guess(robot, inside, outside)
+        if got is None:
             return None
-        guess = inside + alphas[j] * delta
-        guess[j] = robot.upper[j] if outside[j] > robot.upper[j] else robot.lower[j]
+        guess, j = got
+        delta = outside - inside
         p = M._polish(kin, guess, xp, fixed=j)
         err = np.linalg.norm(kin.residuals(p[None], xp)[0])
         ok = np.isfinite(err) and err <= 1e3 * M.task_tolerance(robot) and M.within_limits(robot, p, tol=1e-9)
