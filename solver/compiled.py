@@ -14,7 +14,8 @@ multiply-adds, no ``-ffast-math`` reassociation; ``-O3 -march=native`` on x86-64
   in the caller's thread).
 - Cache: ``$FTPLAN_CACHE_DIR`` or ``$XDG_CACHE_HOME/ftplan`` or ``~/.cache/ftplan``, under
   ``kernels/``; a kernel's file name is the SHA-256 of the CasADi version, the compiler command, the
-  CPU (:func:`_cpu_id`) and the function's serialization (which holds the robot's whole
+  CPU (:func:`_cpu_id`), the C appended to the generated code (the batch loop, a step loop, the
+  four-lane rules and :data:`_V4_VERSION`) and the function's serialization (which holds the robot's whole
   kinematics: a robot key that cannot go stale).
 - :func:`library` compiles a small hand-written C source (the same flags and cache; the file name
   is the SHA-256 of the compiler command, the CPU and the source) and loads it with ``ctypes``;
@@ -104,6 +105,9 @@ typedef long long ftv4i __attribute__((vector_size(32)));
     p_[0] = x[0]; p_[rstride[i]] = x[1]; p_[2 * rstride[i]] = x[2]; p_[3 * rstride[i]] = x[3]; } } while (0)
 #define FTPLAN_V4 1
 """
+#: part of the cache key of the four-lane kernels: raise it whenever :func:`vectorize` changes in a
+#: way its rules and header do not show (the key hashes those two)
+_V4_VERSION = 1
 _ID = r"a\d+"
 _NUM = r"-?\d+(?:\.\d*)?(?:e[-+]?\d+)?"
 #: functions of one argument (libm's, and CasADi's ``casadi_fabs`` of the generated file), called
@@ -352,7 +356,7 @@ def _key(fn: ca.Function, extra: str = "", vector: bool = False) -> str:
         return got[1]
     h = hashlib.sha256()
     version = str(getattr(ca, "__version__", ""))
-    lanes = _V4_HEAD + repr([(rx.pattern, form) for rx, form in _V4_RULES]) + repr(sorted(_LANE_FNS)) if vector else ""
+    lanes = f"{_V4_VERSION}" + _V4_HEAD + repr([(rx.pattern, form) for rx, form in _V4_RULES]) + repr(sorted(_LANE_FNS)) if vector else ""
     for part in (version, _compiler() or "", " ".join(_FLAGS), _CPU, _BATCH_C, extra, lanes, fn.serialize()):
         h.update(part.encode())
         h.update(b"\0")

@@ -340,8 +340,9 @@ def _block_event(robot: Robot, S: np.ndarray, prev: np.ndarray, theta0: np.ndarr
     column k (a singular Jacobian makes the tangent or the corrector blow up); ``(2, k)`` a jump
     ``|theta_k - theta_{k-1}| > 3 h`` first at k (the corrector converged to a different branch:
     treated as singular); ``(3, k)`` a limited joint outside its limits first at k, before any
-    return to the start; ``(4, keep)`` a return within ``h`` of ``theta0`` after at least 3 steps,
-    ``keep`` the samples kept (the returning one too unless it is on ``theta0``); ``(0, 0)`` none.
+    return to the start; ``(4, keep)`` a return within ``h (1 + 1e-9)`` of ``theta0`` after at least 3 steps,
+    ``keep`` the samples kept (the returning one too unless it is within ``1e-3 h`` of ``theta0``);
+    ``(0, 0)`` none.
     :func:`ftplan.solver.trace_kernel.drive` makes the same test in C."""
     B = S.shape[1]
     th = S[: robot.n].T

@@ -253,13 +253,16 @@ static double seg_dist(const double* p, const double* S, long long N, long long 
    d_{i'} >= |ap_i| - (c_{i'+1} - c_i) (the triangle inequality of the wrapped distance); the
    segments i' with c_{i'+1} - c_i < |ap_i| - thr - 2 guard are passed over (then d_{i'} >
    thr + guard, rounding included: the sums' rounding is far below guard).  The verdict does not
-   depend on the order the segments are visited in.  Returns 1 on success, 0 when out of memory. */
+   depend on the order the segments are visited in.  Returns 1 on success, 0 without samples or when
+   out of memory. */
 #include <stdlib.h>
 int ftplan_near_polyline(const double* P, long long k, const double* S, long long N, long long n, int closed,
                          const long long* cont, double thr, double guard, signed char* out) {
   const double two_pi = 6.283185307179586, pi = 3.141592653589793;
   long long j, i, c, segs = N == 1 ? 1 : (closed ? N : N - 1);
-  double* cum = malloc(sizeof(double) * (size_t)(segs + 1));
+  double* cum;
+  if (N < 1) return 0; /* no samples: the caller decides */
+  cum = malloc(sizeof(double) * (size_t)(segs + 1));
   if (!cum) return 0;
   cum[0] = 0.0;
   for (i = 0; i < segs; ++i) {

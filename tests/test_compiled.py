@@ -223,16 +223,19 @@ def test_near_polyline_is_numpys_verdict(limits):
 
 
 def _every_rule():
-    """An SX function whose generated code holds every statement :func:`compiled.vectorize`
+    """An SX function whose generated code holds the statements :func:`compiled.vectorize`
     rewrites: + - * /, casadi_sq, libm calls and casadi_fabs, the four comparisons, !, negation,
-    if_else (``c ? x : 0`` twice and a sum), constants, -0.0 and outputs that are inputs."""
+    if_else (``c ? x : 0`` twice and a sum, one branch a negative constant), positive and negative
+    constants, and outputs that are inputs.  (CasADi folds -0.0 to ``0.`` and never writes a plain
+    copy ``a = b;`` here, so those two rules go untested: both are the scalar statement itself.)"""
     import casadi as ca
 
     x = ca.SX.sym("x", 3)
     e = [x[0] + x[1], x[0] - x[1], x[0] * x[1], x[0] / x[1], x[0] ** 2, ca.sin(x[0]), ca.cos(x[1]), ca.sqrt(x[2]),
          ca.fabs(x[1]), x[0] < x[1], x[0] <= x[1], x[0] == x[1], x[0] != x[1], ca.logic_not(x[2]), -x[0],
          ca.if_else(x[2], x[0], x[1]), 2.5 + 0 * x[0], ca.SX(-0.0), x[1], ca.exp(x[0]), ca.log(x[1]),
-         ca.floor(x[0]), ca.tanh(x[2]), ca.atan(x[1]), ca.sin(x[0] * x[2]) / (ca.cos(x[1]) + 2)]
+         ca.floor(x[0]), ca.tanh(x[2]), ca.atan(x[1]), ca.sin(x[0] * x[2]) / (ca.cos(x[1]) + 2), x[0] * -2.5,
+         ca.if_else(x[0] < x[1], x[2], -1.5)]
     return ca.Function("every_rule", [x], [ca.vertcat(*e)], {"cse": True})
 
 

@@ -367,22 +367,27 @@ def test_near_singular_from_the_full_svd_is_the_values_alone():
 
     rng = np.random.default_rng(12)
     count = 0
+    band = {True: 0, False: 0}
     for k in range(3000):
         m, n = (2, 3) if k % 2 else (6, 7)
         U, _ = np.linalg.qr(rng.normal(size=(m, m)))
         V, _ = np.linalg.qr(rng.normal(size=(n, n)))
         s = np.sort(rng.uniform(0.1, 10, m))[::-1]
-        if k % 3 == 0:
-            s[-1] = s[0] * _NEAR_SINGULAR * (1 + rng.choice([-1, 1]) * rng.uniform(0, 1e-12))
+        if k % 3 == 0:  # near the threshold, at every scale: inside the 1e-9 band, at its edge and outside it
+            s[-1] = s[0] * (_NEAR_SINGULAR + rng.choice([-1, 1]) * 10 ** rng.uniform(-16, -7))
         J = U @ np.diag(s) @ V[:m]
         if k % 97 == 0:
             J = np.zeros((m, n))
         elif k % 89 == 0:
             J[-1] = 0.0
         alone = _near_singular(J)
-        assert _near_singular(J, np.linalg.svd(J)[1]) == alone
+        sv = np.linalg.svd(J)[1]
+        assert _near_singular(J, sv) == alone
         count += alone
+        if k % 3 == 0 and sv[0] > 0:
+            band[abs(sv[-1] - _NEAR_SINGULAR * sv[0]) > 1e-9 * sv[0]] += 1
     assert 100 < count < 2900
+    assert band[True] > 100 and band[False] > 100  # decided by the full values, and by the values alone
 
 
 @pytest.mark.parametrize("name", ["planar3", "panda-dh", "panda"])

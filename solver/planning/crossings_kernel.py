@@ -242,8 +242,8 @@ static void ftplan_sort_windows(ftplan_window* a, ftplan_window* buf, long long 
    with [l, r] holding every joint, kept when p_r - p_l <= max_len); then per row, its windows
    sorted by (p_r - p_l, p_l, p_r), repeats dropped, the first three written to out_row, out_lo,
    out_hi (rows in order).  Returns their number; -1 when out of memory, -2 when a row has two
-   distinct windows tying in (length, lo) (the caller's own loop then decides), -3 when the events
-   are not sorted as promised. */
+   distinct windows tying in (length, lo) (the caller's own loop then decides), -3 when n is not
+   in 1..16 or the events are not sorted as promised. */
 long long ftplan_windows(long long n, const long long* cnt, const long long* r, const double* p, double max_len,
                          long long* out_row, double* out_lo, double* out_hi) {
   long long m = 0, j, i, q, head[16], end[16], last[16], row_start = 0, lmax_prev = -1, n_out = 0, n_win = 0, win_cap;
@@ -374,8 +374,9 @@ def windows_native(
     :func:`crossings_native` returns them): what :func:`ftplan.solver.planning.steps.arc_windows`
     and ``_three_shortest_arrays`` give (with the start rows for starts), from ``ftplan_windows``
     in C: the same merge order, the same sweep, the same comparisons and subtractions.  None
-    without compiled code, for non-finite positions, or when a row has two distinct windows tying
-    in (length, lo) (the caller's own loop decides those)."""
+    (the caller's numpy path then decides) without compiled code, for more than 16 joints, for
+    non-finite positions or window cap, for crossings not sorted by (row, position), when memory
+    runs out, or when a row has two distinct windows tying in (length, lo)."""
     n = len(found)
     if not 1 <= n <= 16:
         return None
