@@ -33,10 +33,16 @@ import numpy as np
 
 __all__ = ["TRACE_DRIVER_C", "drive", "near_polyline_native"]
 
+#: the wrap of continuous joints' differences in both C sources below
+_WRAP_C = r"""
+#include <math.h>
+/* x wrapped to [-pi, pi): the operations of robots.base.wrap_angle */
+static double ftplan_wrap(double x) { return x - 6.283185307179586 * floor((x + 3.141592653589793) * (0.5 / 3.141592653589793)); }
+"""
+
 #: appended to the compiled :attr:`null_step` (``%(name)s`` is its C name; see
 #: :func:`ftplan.solver.compiled.kernel`)
-TRACE_DRIVER_C = r"""
-#include <math.h>
+TRACE_DRIVER_C = _WRAP_C + r"""
 /* |x - t| within a relative 1e-12 of t: a test of x against t that the caller's numpy arithmetic
    (the same terms, perhaps summed in another order: a few ulps apart) might decide otherwise */
 static int ftplan_near(double x, double t) { return fabs(x - t) <= 1e-12 * fabs(t); }
@@ -52,7 +58,6 @@ static int ftplan_near(double x, double t) { return fabs(x - t) <= 1e-12 * fabs(
 static int ftplan_block_event(const casadi_real* out, long long kmax, long long b0, long long B, long long n, const casadi_real* prev,
                               const casadi_real* th0, const casadi_real* lo, const casadi_real* hi, const long long* cont,
                               long long travelled0, double jump_x, double close_x, double keep_x, long long* idx) {
-  const double two_pi = 6.283185307179586, pi = 3.141592653589793;
   long long c, i, first_jump = -1, first_close = B, first_out = B;
   double d_close = 0.0;
   for (c = 0; c < B; ++c)
@@ -65,7 +70,7 @@ static int ftplan_block_event(const casadi_real* out, long long kmax, long long 
       double x = out[i * kmax + b0 + c], xp = c ? out[i * kmax + b0 + c - 1] : prev[i], d0 = x - th0[i];
       dj = x - xp;
       jj += dj * dj;
-      if (cont[i]) d0 = d0 - two_pi * floor((d0 + pi) * (0.5 / pi));
+      if (cont[i]) d0 = ftplan_wrap(d0);
       else if (!(x >= lo[i] && x <= hi[i])) inside = 0;
       dd += d0 * d0;
     }
@@ -105,7 +110,6 @@ long long ftplan_trace_drive(const casadi_real* s0, const casadi_real* xp, casad
                              casadi_real keep_x, long long* info) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   long long k, i, ns = 2 * n;
-  const double two_pi = 6.283185307179586, pi = 3.141592653589793;
   %(name)s_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   info[0] = 0, info[1] = 0;
   {
@@ -130,7 +134,7 @@ long long ftplan_trace_drive(const casadi_real* s0, const casadi_real* xp, casad
       for (i = 0; i < n; ++i) {
         double dj = cur[i] - prev[i], d0 = cur[i] - th0[i];
         jj += dj * dj;
-        if (cont[i]) d0 = d0 - two_pi * floor((d0 + pi) * (0.5 / pi));
+        if (cont[i]) d0 = ftplan_wrap(d0);
         else if (!(cur[i] >= lo[i] && cur[i] <= hi[i])) flagged = 1;
         dd += d0 * d0;
       }
@@ -212,14 +216,12 @@ def drive(
 # which points lie on a traced curve
 # --------------------------------------------------------------------------------------------
 
-_NEAR_SOURCE = r"""
-#include <math.h>
+_NEAR_SOURCE = _WRAP_C + r"""
 /* The distance from p to segment i of the polyline through the samples s_0..s_{N-1} (closed: also
    s_{N-1} -> s_0), with a = s_i, ab = wrap(s_{i+1} - s_i), ap = wrap(p - a) (wrap on continuous
    joints, cont[c] != 0, to [-pi, pi)):  t = clip(ap.ab / max(ab.ab, 1e-300), 0, 1),
    d_i = |ap - t ab|  (N == 1: d = |wrap(p - s_0)|). */
 static double seg_dist(const double* p, const double* S, long long N, long long n, long long i, const long long* cont) {
-  const double two_pi = 6.283185307179586, pi = 3.141592653589793;
   const double* a = S + i * n;
   const double* b = S + ((i + 1) % N) * n;
   double ap[16], ab[16], aa = 0.0, pb = 0.0, t, s = 0.0;
@@ -227,8 +229,8 @@ static double seg_dist(const double* p, const double* S, long long N, long long 
   for (c = 0; c < n; ++c) {
     double u = p[c] - a[c], v = N == 1 ? 0.0 : b[c] - a[c];
     if (cont[c]) {
-      u = u - two_pi * floor((u + pi) * (0.5 / pi));
-      v = v - two_pi * floor((v + pi) * (0.5 / pi));
+      u = ftplan_wrap(u);
+      v = ftplan_wrap(v);
     }
     ap[c] = u;
     ab[c] = v;
@@ -258,7 +260,7 @@ static double seg_dist(const double* p, const double* S, long long N, long long 
 #include <stdlib.h>
 int ftplan_near_polyline(const double* P, long long k, const double* S, long long N, long long n, int closed,
                          const long long* cont, double thr, double guard, signed char* out) {
-  const double two_pi = 6.283185307179586, pi = 3.141592653589793;
+  const double pi = 3.141592653589793;
   long long j, i, c, segs = N == 1 ? 1 : (closed ? N : N - 1);
   double* cum;
   if (N < 1) return 0; /* no samples: the caller decides */
@@ -270,7 +272,7 @@ int ftplan_near_polyline(const double* P, long long k, const double* S, long lon
     if (N > 1)
       for (c = 0; c < n; ++c) {
         double v = S[((i + 1) % N) * n + c] - S[i * n + c];
-        if (cont[c]) v = v - two_pi * floor((v + pi) * (0.5 / pi));
+        if (cont[c]) v = ftplan_wrap(v);
         s += v * v;
       }
     cum[i + 1] = cum[i] + sqrt(s);
@@ -283,7 +285,7 @@ int ftplan_near_polyline(const double* P, long long k, const double* S, long lon
       double s = 0.0, need, d;
       for (c = 0; c < n; ++c) {
         double u = p[c] - S[i * n + c];
-        if (cont[c] && (u >= pi || u < -pi)) u = u - two_pi * floor((u + pi) * (0.5 / pi));
+        if (cont[c] && (u >= pi || u < -pi)) u = ftplan_wrap(u);
         s += u * u;
       }
       need = sqrt(s) - (thr + 2.0 * guard);
