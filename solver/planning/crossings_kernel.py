@@ -247,9 +247,9 @@ static void ftplan_sort_windows(ftplan_window* a, ftplan_window* buf, long long 
 long long ftplan_windows(long long n, const long long* cnt, const long long* r, const double* p, double max_len,
                          long long* out_row, double* out_lo, double* out_hi) {
   long long m = 0, j, i, q, head[16], end[16], last[16], row_start = 0, lmax_prev = -1, n_out = 0, n_win = 0, win_cap;
-  long long *er, *ej;
+  long long *er, *ej, ret = -1;
   double* ep;
-  ftplan_window* win;
+  ftplan_window *win, *tmp;
   if (n < 1 || n > 16) return -3;
   for (j = 0; j < n; ++j) head[j] = m, m += cnt[j], end[j] = m, last[j] = -1;
   er = (long long*)malloc((size_t)(m ? m : 1) * sizeof(long long));
@@ -257,10 +257,11 @@ long long ftplan_windows(long long n, const long long* cnt, const long long* r, 
   ep = (double*)malloc((size_t)(m ? m : 1) * sizeof(double));
   win_cap = 4 * m + 16;
   win = (ftplan_window*)malloc((size_t)win_cap * sizeof(ftplan_window));
-  if (!er || !ej || !ep || !win) { free(er); free(ej); free(ep); free(win); return -1; }
+  tmp = (ftplan_window*)malloc((size_t)win_cap * sizeof(ftplan_window)); /* the sort's buffer, as long as win */
+  if (!er || !ej || !ep || !win || !tmp) goto done;
   for (j = 0; j < n; ++j)
     for (i = head[j] + 1; i < end[j]; ++i)
-      if (r[i] < r[i - 1] || (r[i] == r[i - 1] && p[i] < p[i - 1])) { free(er); free(ej); free(ep); free(win); return -3; }
+      if (r[i] < r[i - 1] || (r[i] == r[i - 1] && p[i] < p[i - 1])) { ret = -3; goto done; }
   for (i = 0; i < m; ++i) { /* n-way merge: the least (r, p), the lowest joint on ties */
     long long b = -1;
     for (j = 0; j < n; ++j) {
@@ -276,12 +277,7 @@ long long ftplan_windows(long long n, const long long* cnt, const long long* r, 
     for (i = 0; i <= m; ++i) {
       if (i == m || (i > 0 && er[i] != er[i - 1])) { /* the row of events run_first..i-1 is complete */
         long long k, kept = 0;
-        if (n_win) {
-          ftplan_window* tmp = (ftplan_window*)malloc((size_t)n_win * sizeof(ftplan_window));
-          if (!tmp) { free(er); free(ej); free(ep); free(win); return -1; }
-          ftplan_sort_windows(win, tmp, n_win);
-          free(tmp);
-        }
+        ftplan_sort_windows(win, tmp, n_win);
         for (k = 0; k < n_win && kept < 3; ++k) {
           if (k && ftplan_window_cmp(&win[k], &win[k - 1]) == 0) continue;
           out_row[n_out] = er[run_first], out_lo[n_out] = win[k].lo, out_hi[n_out] = win[k].hi;
@@ -289,8 +285,8 @@ long long ftplan_windows(long long n, const long long* cnt, const long long* r, 
         }
         for (k = 1; k < n_win; ++k)
           if (win[k].len == win[k - 1].len && win[k].lo == win[k - 1].lo && win[k].hi != win[k - 1].hi) {
-            free(er); free(ej); free(ep); free(win);
-            return -2;
+            ret = -2;
+            goto done;
           }
         n_win = 0;
         run_first = i;
@@ -309,14 +305,17 @@ long long ftplan_windows(long long n, const long long* cnt, const long long* r, 
         before = row_start == i ? row_start - 1 : lmax_prev;
         lmax_prev = lmax;
         c = lmax - before;
-        if (c < 0) { free(er); free(ej); free(ep); free(win); return -3; }
+        if (c < 0) { ret = -3; goto done; }
         for (q = before + 1; q <= lmax; ++q) {
           double lo = ep[q], hi = ep[i];
           if (!(hi - lo <= max_len)) continue;
           if (n_win == win_cap) {
             ftplan_window* grown = (ftplan_window*)realloc(win, (size_t)(2 * win_cap) * sizeof(ftplan_window));
-            if (!grown) { free(er); free(ej); free(ep); free(win); return -1; }
-            win = grown, win_cap *= 2;
+            if (!grown) goto done;
+            win = grown;
+            grown = (ftplan_window*)realloc(tmp, (size_t)(2 * win_cap) * sizeof(ftplan_window));
+            if (!grown) goto done;
+            tmp = grown, win_cap *= 2;
           }
           win[n_win].len = hi - lo, win[n_win].lo = lo, win[n_win].hi = hi;
           ++n_win;
@@ -324,8 +323,10 @@ long long ftplan_windows(long long n, const long long* cnt, const long long* r, 
       }
     }
   }
-  free(er); free(ej); free(ep); free(win);
-  return n_out;
+  ret = n_out;
+done: /* every exit after the allocations: free them all (free(0) does nothing) */
+  free(er); free(ej); free(ep); free(win); free(tmp);
+  return ret;
 }
 """
 
