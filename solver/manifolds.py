@@ -442,32 +442,28 @@ def _limit_guess(robot: Robot, inside: np.ndarray, outside: np.ndarray) -> tuple
     return guess, j
 
 
-def _limit_points(kin: Kinematics, chords: list[tuple[np.ndarray, np.ndarray]], xp: np.ndarray) -> list[np.ndarray | None]:
+def _limit_points(kin: Kinematics, chords: list[tuple[np.ndarray, np.ndarray] | None], xp: np.ndarray) -> list[np.ndarray | None]:
     """For each chord ``(inside, outside)`` the manifold point where it first meets a joint limit,
     projected back onto the manifold with that joint held at its limit (:func:`_polish` with the
-    joint fixed; all chords' projections in one :func:`polish_many`, the same steps), or None
-    (no limit crossed, no convergence, or too far from the chord).  A projection whose
+    joint fixed; all chords' projections in one :func:`polish_many`, the same steps), or None (no
+    chord, no limit crossed, no convergence, or too far from the chord).  A projection whose
     least-squares step failed raises that error, the first chord's first."""
     robot = kin.robot
-    guesses, fixed, keep = [], [], []
-    for inside, outside in chords:
-        got = _limit_guess(robot, inside, outside)
-        keep.append(got is not None)
-        if got is not None:
-            guesses.append(got[0])
-            fixed.append(got[1])
+    guesses = [None if c is None else _limit_guess(robot, *c) for c in chords]
+    todo = [g for g in guesses if g is not None]
     polished: list[np.ndarray] = []
-    if guesses:
-        P, errors = polish_many(kin, np.array(guesses), xp, list(fixed))
+    if todo:
+        P, errors = polish_many(kin, np.array([g[0] for g in todo]), xp, [g[1] for g in todo])
         for exc in errors:
             if exc is not None:
                 raise exc
         polished = list(P)
     out: list[np.ndarray | None] = []
-    for (inside, outside), kept in zip(chords, keep):
-        if not kept:
+    for chord, guess in zip(chords, guesses):
+        if chord is None or guess is None:
             out.append(None)
             continue
+        inside, outside = chord
         p = polished.pop(0)
         err = np.linalg.norm(kin.at("residual", p, xp)[0].ravel())
         if not np.isfinite(err) or err > 1e3 * task_tolerance(robot) or not within_limits(robot, p, tol=1e-9):
@@ -496,10 +492,7 @@ def _trace_component(
         samples = fwd
     else:
         bwd, why_b, cut_b = _trace_direction(kin, seed, -t0, xp, h, max_steps)
-        chords = [c for c in (cut, cut_b) if c is not None]
-        ends_at = iter(_limit_points(kin, chords, xp) if chords else [])
-        end_f = next(ends_at) if cut is not None else None
-        end_b = next(ends_at) if cut_b is not None else None
+        end_f, end_b = _limit_points(kin, [cut, cut_b], xp)
         if end_f is not None:
             fwd = np.concatenate([fwd, end_f[None, :]])
         if end_b is not None:
