@@ -8,10 +8,10 @@ for), never a string such as ``"150"`` or a boolean.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from ftplan.solver.units import MAX_JOINTS, PRESET_NAMES
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Strict, Tag
+from pydantic import AfterValidator, BaseModel, ConfigDict, Discriminator, Field, Strict, Tag
 
 #: a strict number: ints and floats, no strings or booleans (pydantic's strict float accepts ints)
 Num = Annotated[float, Strict()]
@@ -44,6 +44,29 @@ StepDeg = Annotated[
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+#: deepest nesting of a planning scene mapping (a moveit_msgs/PlanningScene nests about 8 levels)
+MAX_SCENE_DEPTH = 32
+
+
+def _shallow(value: dict[str, Any]) -> dict[str, Any]:
+    """Refuse a mapping nested deeper than :data:`MAX_SCENE_DEPTH` (walked without recursion, so a
+    deep document is an error that says so, not a recursion failure later)."""
+    stack: list[tuple[Any, int]] = [(value, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_SCENE_DEPTH:
+            raise ValueError(f"the planning scene is nested more than {MAX_SCENE_DEPTH} levels deep")
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1) for v in node.values())
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1) for v in node)
+    return value
+
+
+#: a moveit_msgs/PlanningScene as a JSON mapping (its fields are read by the solver's scene import)
+SceneMapping = Annotated[dict[str, Any], AfterValidator(_shallow)]
 
 
 # ------------------------------------------------------------------------------------ robots
@@ -123,6 +146,8 @@ def _robot_kind(v) -> str | None:
     return "preset" if isinstance(v, PresetRobot) else getattr(v, "type", None)
 
 
+#: the tags of :data:`RobotSpec` (what :func:`_robot_kind` answers)
+ROBOT_TAGS = Literal["preset", "planar", "dh", "urdf"]
 RobotSpec = Annotated[
     Annotated[PresetRobot, Tag("preset")]
     | Annotated[PlanarRobot, Tag("planar")]
@@ -321,7 +346,7 @@ class PlanRequest(_Model):
     )
     goal: TaskVector
     obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
-    moveit_scene: dict | None = Field(
+    moveit_scene: SceneMapping | None = Field(
         default=None,
         description="a moveit_msgs/PlanningScene as a mapping (boxes, spheres, cylinders; its allowed collision matrix), "
         f"instead of obstacles; at most {MAX_SCENE_OBSTACLES} primitives",
@@ -435,7 +460,7 @@ class FTWorkspaceRequest(_Model):
         "axis task: the unit tool axis); default: those of the start",
     )
     obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
-    moveit_scene: dict | None = Field(default=None, description="a moveit_msgs/PlanningScene instead of obstacles")
+    moveit_scene: SceneMapping | None = Field(default=None, description="a moveit_msgs/PlanningScene instead of obstacles")
     options: FTWorkspaceOptions = FTWorkspaceOptions()
 
 
@@ -471,7 +496,7 @@ class TaskLocationsRequest(_Model):
     )
     start_configuration: Configuration | None = Field(default=None, description="optional start joint state (radians), instead of start")
     obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
-    moveit_scene: dict | None = None
+    moveit_scene: SceneMapping | None = None
     options: FTWorkspaceOptions = FTWorkspaceOptions()
     ik_samples: Annotated[Int, Field(ge=8, le=2048, description="inverse-kinematics samples of a pre-image for r > 2")] = 256
 
@@ -577,8 +602,8 @@ class CellRequest(_Model):
 
     robot: RobotSpec
     kind: Literal["table", "shelf", "bin", "wall"] = Field(description="what stands in front of the arm")
-    seed: int = Field(default=0, ge=0, le=2**31 - 1, description="the random seed: the same request gives the same cell")
-    goals: int = Field(default=4, ge=1, le=32, description="goal configurations wanted (fewer when hard to reach)")
+    seed: Int = Field(default=0, ge=0, le=2**31 - 1, description="the random seed: the same request gives the same cell")
+    goals: Int = Field(default=4, ge=1, le=32, description="goal configurations wanted (fewer when hard to reach)")
 
 
 class CellResponse(BaseModel):
@@ -609,7 +634,7 @@ class GeometryRequest(_Model):
     configurations: Annotated[list[Configuration], Field(max_length=MAX_GEOMETRY_CONFIGURATIONS)] = Field(
         description=f"joint states [rad]; at most {MAX_GEOMETRY_CONFIGURATIONS}; empty: the robot's description only"
     )
-    moveit_scene: dict | None = Field(
+    moveit_scene: SceneMapping | None = Field(
         default=None, description="a moveit_msgs/PlanningScene mapping: its primitives are answered as obstacles (to draw them)"
     )
 

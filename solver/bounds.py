@@ -164,7 +164,9 @@ def bounding_box(
                         best = Extremum(float(th[i]), th, True, err)
             ext.append(best)
         minima[i], maxima[i] = ext
-        lo, hi = ext[0].value, ext[1].value
+        # the box holds every sample: an NLP optimum accepted within 1e-12 of the sampled extreme
+        # (or rounding on a component where theta_i is constant) must not shrink it below them
+        lo, hi = min(ext[0].value, float(pts[:, i].min())), max(ext[1].value, float(pts[:, i].max()))
         if robot.continuous[i] and (winding[i] != 0 or hi - lo >= TWO_PI - 1e-12):
             full[i] = True
             lo, hi = -math.pi, math.pi

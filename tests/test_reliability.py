@@ -149,7 +149,9 @@ def test_manifold_samples_satisfy_kinematics_and_boxes_contain_them(rho, ang):
         assert np.max(np.linalg.norm(tip(comp.samples) - x, axis=1)) < 1e-6
         for i in range(3):
             lo, hi = box.bounds[i]
-            v = lo + (comp.samples[:, i] - lo) % (2 * math.pi)  # the arc from lo
+            assert lo <= hi
+            # the arc from lo, measured from 1e-9 before it (a sample 1e-16 below lo across the +-pi seam is inside)
+            v = lo - 1e-9 + (comp.samples[:, i] - lo + 1e-9) % (2 * math.pi)
             assert np.all(v <= hi + 1e-9)
 
 

@@ -15,7 +15,7 @@ stable machine-readable ``code``; validation problems add ``errors``, solver pro
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, get_args
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -24,6 +24,7 @@ from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from ..pool import PoolSaturated, PoolTimeout, WorkerDied
+from ..schemas import ROBOT_TAGS
 
 PROBLEM_JSON = "application/problem+json"
 
@@ -118,6 +119,17 @@ def solver_problem(code: str, message: str, data: dict | None) -> ApiError:
 
 
 # ------------------------------------------------------------------------------ handlers
+#: the tags of the tagged unions, by the field holding the union: pydantic puts the chosen tag into
+#: an error's location (``body.robot.preset.preset``), a step the request does not have
+_UNION_TAGS = {"robot": frozenset(get_args(ROBOT_TAGS))}
+
+
+def _location(loc: Any) -> list[str]:
+    """An error location as the request's path: the union tags pydantic inserts are dropped."""
+    parts = [str(p) for p in loc]
+    return [p for i, p in enumerate(parts) if not (i and p in _UNION_TAGS.get(parts[i - 1], ()))]
+
+
 def install(app: FastAPI) -> None:
     """Register the problem+json handlers.  Unhandled exceptions (500) are answered by the
     request-context middleware, which wraps these handlers, so that every response is counted."""
@@ -134,13 +146,18 @@ def install(app: FastAPI) -> None:
             # FastAPI reports an unparsable body as a validation error: it is a malformed request (400)
             why = (bad_json[0].get("ctx") or {}).get("error", bad_json[0].get("msg"))
             return problem_response(request, 400, "malformed-body", "Malformed body", f"the body is not valid JSON: {why}")
-        errors = [{"loc": [str(p) for p in e.get("loc", ())], "msg": str(e.get("msg")), "type": str(e.get("type"))} for e in raw[:20]]
+        errors = [{"loc": _location(e.get("loc", ())), "msg": str(e.get("msg")), "type": str(e.get("type"))} for e in raw[:20]]
         first = errors[0] if errors else {"loc": [], "msg": "invalid request"}
         detail = f"{'.'.join(first['loc'])}: {first['msg']}"
         return problem_response(request, 422, "invalid-request", "Invalid request", detail, errors=errors)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400 and exc.__cause__ is not None:
+            # FastAPI's body parser: json.loads failed on something that is not a JSONDecodeError
+            # (invalid UTF-8, an integer literal over Python's digit limit, nesting past the recursion limit)
+            why = f"{type(exc.__cause__).__name__}: {str(exc.__cause__)[:200]}"
+            return problem_response(request, 400, "malformed-body", "Malformed body", f"the body could not be parsed as JSON ({why})")
         code, title = _HTTP_PROBLEMS.get(exc.status_code, (f"http-{exc.status_code}", str(exc.detail)))
         return problem_response(request, exc.status_code, code, title, str(exc.detail), getattr(exc, "headers", None))
 

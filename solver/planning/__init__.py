@@ -79,7 +79,7 @@ def plan(
     robot: Robot,
     start: np.ndarray | None,
     goal: np.ndarray,
-    obstacles: Obstacles | Scene,
+    obstacles: Obstacles | Scene | None,
     options: PlanOptions | None = None,
     *,
     start_configuration: np.ndarray | None = None,
@@ -90,7 +90,7 @@ def plan(
     by ``options.method``.
 
     ``obstacles``: discs / balls or a :class:`~ftplan.solver.shapes.Scene` (planar arms: circles
-    and rectangles; spatial arms: spheres, boxes, cylinders, capsules); ``allowed``: name pairs
+    and rectangles; spatial arms: spheres, boxes, cylinders, capsules), or None for none; ``allowed``: name pairs
     that may touch (a MoveIt allowed collision matrix, :class:`.common.Environment`).  Every proof
     uses the clearance of :class:`.common.Environment` (obstacles and self-collision).
     ``start_configuration`` (n,) [rad]: plan from this joint state instead of from ``start``
@@ -113,7 +113,7 @@ def _plan(
     robot: Robot,
     start: np.ndarray | None,
     goal: np.ndarray,
-    obstacles: Obstacles | Scene,
+    obstacles: Obstacles | Scene | None,
     options: PlanOptions | None,
     start_configuration: np.ndarray | None,
     allowed: AllowedPairs | None,
@@ -265,7 +265,7 @@ def cached_plan(
     robot: Robot,
     start: np.ndarray | None,
     goal: np.ndarray,
-    obstacles: Obstacles | Scene,
+    obstacles: Obstacles | Scene | None,
     options: PlanOptions | None = None,
     *,
     start_configuration: np.ndarray | None = None,

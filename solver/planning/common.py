@@ -68,7 +68,9 @@ class Environment:
     unchanged; c > 0 iff ``c_obs > 0`` and ``c_self > 0``, so "free" keeps its meaning.
     """
 
-    def __init__(self, robot: Robot, obstacles: Obstacles | Scene, allowed: AllowedPairs | None = None) -> None:
+    def __init__(self, robot: Robot, obstacles: Obstacles | Scene | None, allowed: AllowedPairs | None = None) -> None:
+        if obstacles is None:
+            obstacles = Obstacles.empty(robot.dim)
         if len(obstacles) and obstacles.dim != robot.dim:
             raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
         allowed = frozenset() if allowed is None else frozenset(allowed)

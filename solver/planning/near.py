@@ -107,7 +107,7 @@ def trivial_plan(
         if not len(keep):
             continue
         tried += len(keep)
-        proven = chords_free(robot, S[keep], P[keep], mg.xp, env)
+        proven = chords_free(robot, S[keep], P[keep], mg.xp, env, certify=True)
         unproven = int(np.argmax(proven)) if proven.any() else len(keep)
         stats.paths_tried += unproven + (1 if proven.any() else 0)
         stats.pairs_tried += unproven + (1 if proven.any() else 0)

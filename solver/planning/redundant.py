@@ -239,7 +239,7 @@ def _trivial(
         return None
     stats.paths_tried += 1
     stats.pairs_tried += 1
-    if not chords_free(robot, theta_s[None], P, xp, env)[0]:
+    if not chords_free(robot, theta_s[None], P, xp, env, certify=True)[0]:
         stats.reject("near_corrections_not_proven")
         return None
     g = P[0]

@@ -368,8 +368,6 @@ def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, env: Envir
     corrections are free when that bound exceeds ``sum_i lever_i eps_i``."""
     if len(nodes) < 2:
         return True
-    if len(env) == 0:
-        return True
     if cache is not None:
         keys = [(a_.tobytes(), b_.tobytes()) for a_, b_ in zip(nodes[:-1], nodes[1:])]
         known = [cache.get(k) for k in keys]
@@ -385,17 +383,78 @@ def corrections_free(robot: Robot, nodes: np.ndarray, xp: np.ndarray, env: Envir
     return bool(np.all(chords_free(robot, nodes[:-1], nodes[1:], xp, env)))
 
 
-def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env: Environment) -> np.ndarray:
-    """Per chord (a_r, b_r): the correction proof of :func:`corrections_free`, (R,) bool."""
+def newton_certificates(robot: Robot, chord: np.ndarray, xp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Kantorovich certificates for the locked-joint corrections from every point of the chords.
+
+    ``chord`` (R, M, n): M equally spaced samples of each of R straight chords.  For a point c of a
+    chord, within ``delta`` (half the sample spacing) of a sample c_k, and a locked joint j, let
+    ``F(q_free) = e(c with q_free)`` (the task error, joint j held at c_j) and ``L`` the Lipschitz
+    bound of the Jacobian (:meth:`~ftplan.solver.robots.tasks.TaskKind.jacobian_lipschitz`).  By Weyl's
+    inequality ``s = sigma_min(J_free(c)) >= sigma_min(J_free(c_k)) - L delta``, and by Taylor's
+    theorem along the chord (step ``d``, ``c = c_k + t d``, ``|t| <= 1/2``, the error's linear part
+    convex in t, so largest at an end) ``|e(c)| <= max(|e_k|, |e_k - J_k d / 2|, |e_k + J_k d / 2|) + L delta^2 / 2
+    =: e_bar``.  For r = 1 (J_free square) the Kantorovich theorem with ``beta = 1 / s``,
+    ``eta <= e_bar / s`` and ``h = beta L eta <= 1/2``, i.e. ``2 L e_bar <= s^2``, gives a solution of
+    F = 0 within ``rho = 2 e_bar / s`` of c to which Newton's iteration from c converges.  For r >= 2
+    (the least-norm step ``J_free^+ e``) its form for the Moore-Penrose Newton iteration needs a bound
+    of ``|J_free^+|`` on the whole ball: with ``8 L e_bar <= s^2`` the smallest singular value stays above
+    ``s / 2`` within ``rho = 4 e_bar / s`` of c, so ``beta = 2 / s`` there and ``h <= 1/2``.  This is
+    what a recovery computes from c, so the certificate makes the
+    correction exist and bounds its size at *every* chord point, not only at the samples; near a
+    singularity of the locked arm (an elbow stretched or folded, a tangency of M_g to the failure
+    hyperplane) it fails, and so does the proof.
+
+    Returns (R,) bool (every point of the chord certified for every joint) and (R,) rho [rad] (the
+    largest correction radius over the chord's samples and joints; inf where not certified)."""
+    R, M, n = chord.shape
+    kin = kinematics(robot)
+    L = robot.task_kind.jacobian_lipschitz(kin.lever_arms)
+    flat = chord.reshape(-1, n)
+    E, J = kin.residuals_jacobians(flat, xp)
+    half = np.repeat((chord[:, -1] - chord[:, 0]) / (2 * max(M - 1, 1)), M, axis=0)  # (R M, n): d / 2
+    delta = np.linalg.norm(half, axis=1)
+    Jh = np.einsum("kmn,kn->km", J, half)
+    e_lin = np.maximum(np.linalg.norm(E, axis=1), np.maximum(np.linalg.norm(E - Jh, axis=1), np.linalg.norm(E + Jh, axis=1)))
+    e_bar = e_lin + L * delta**2 / 2
+    # h <= 1/2 at c (square) or on the ball (least norm), and the radius the solution lies within
+    factor, radius = (2.0, 2.0) if robot.r == 1 else (8.0, 4.0)
+    rho = np.zeros(R * M)
+    ok = np.isfinite(e_bar)
+    for j in range(n):
+        free = [i for i in range(n) if i != j]
+        sv = np.linalg.svd(np.nan_to_num(J[:, :, free]), compute_uv=False)
+        s = sv[:, -1] - L * delta
+        good = (s > 0) & (factor * L * e_bar <= s * s)
+        ok &= good
+        rho = np.maximum(rho, np.where(good, radius * e_bar / np.where(s > 0, s, 1.0), np.inf))
+    ok_r = np.all(ok.reshape(R, M), axis=1)
+    return ok_r, np.where(ok_r, rho.reshape(R, M).max(axis=1), np.inf)
+
+
+def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env: Environment, certify: bool = False) -> np.ndarray:
+    """Per chord (a_r, b_r): the correction proof of :func:`corrections_free`, (R,) bool: the
+    locked-joint corrections computed at the chord's samples converge, and none meets an obstacle
+    or leaves the joint limits.  ``certify``: also every correction from every point of the chord
+    exists within the Kantorovich radius (:func:`newton_certificates`), which then bounds its size.
+    The near plan certifies (its chord may start at a singular configuration of the locked arm,
+    where the corrections do not exist); the goal segments' chords, between neighbouring samples
+    of M_g, do not (the certificate cannot hold next to an extremum of a joint along M_g, where the
+    hyperplane is tangent to M_g: module docstring, "Soundness")."""
     lever = kinematics(robot).lever_arms
     R, n = a.shape
     u = np.linspace(0.0, 1.0, _CHORD_SAMPLES)
     chord = a[:, None, :] + u[None, :, None] * (b - a)[:, None, :]  # (R, M, n)
+    if certify:
+        certified, rho = newton_certificates(robot, chord, xp)
+        if not certified.any():
+            return certified
+    else:
+        certified, rho = np.ones(R, dtype=bool), np.zeros(R)
     flat = chord.reshape(-1, n)
     cl = clearances(robot, flat, env).reshape(R, -1)
     delta = np.abs(np.diff(chord, axis=1)) @ lever  # (R, M-1)
     lower = np.min((cl[:, :-1] + cl[:, 1:] - delta) / 2, axis=1)
-    ok = np.all(cl > 0, axis=1) & (lower > 0)
+    ok = certified & np.all(cl > 0, axis=1) & (lower > 0)
     if not ok.any():
         return ok
     idx = np.flatnonzero(ok)
@@ -407,13 +466,17 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
     conv = np.all(np.isfinite(errs) & (errs <= 1e-6 * max(robot.reach, 1.0)), axis=(0, 2))
     dq = np.nan_to_num(np.abs(Qall - sub[None]), nan=np.inf)
     eps = dq.reshape(n, len(idx), -1, n).max(axis=(0, 2))
-    ok[idx] = conv & (lower[idx] > (2 * eps) @ lever)
-    if robot.r >= 2 and np.any(robot.limited):
-        # every correction stays within 2 eps of its chord point, so inside the limits when the
-        # chord's range widened by 2 eps is (r = 1 keeps its proof as it was)
+    # every correction stays within the certified radius of its chord point (and, as measured,
+    # within twice the largest correction at the samples): the larger of the two bounds it
+    reach = np.maximum(2 * eps, rho[idx, None])
+    ok[idx] = conv & (lower[idx] > reach @ lever)
+    if np.any(robot.limited):
+        # inside the limits when the chord's range widened by that bound is (a chord end on a
+        # limit, e.g. at the +-pi seam of a joint limited to [-pi, pi], is proven only when no
+        # correction crosses it)
         lim = np.asarray(robot.limited)
-        lo = np.minimum(a[idx], b[idx]) - 2 * eps
-        hi = np.maximum(a[idx], b[idx]) + 2 * eps
+        lo = np.minimum(a[idx], b[idx]) - reach
+        hi = np.maximum(a[idx], b[idx]) + reach
         inside = (lo >= robot.lower - 1e-9) & (hi <= robot.upper + 1e-9)
         ok[idx] &= np.all(inside | ~lim, axis=1)
     return ok

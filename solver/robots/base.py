@@ -36,7 +36,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..errors import InvalidRobotError
-from ..units import MAX_LENGTH_RATIO, TWO_PI
+from ..units import MAX_ANGLE, MAX_LENGTH_RATIO, TWO_PI
 from .tasks import Chain, TaskKind, task_kind
 
 Task = Literal["position", "pose", "axis"]
@@ -220,6 +220,8 @@ def limits(n: int, joint_limits: Sequence[Sequence[float] | None] | None) -> tup
         if lim is None:
             continue
         lo, hi = finite(lim, f"joint_limits[{i}]")
+        if max(abs(lo), abs(hi)) > MAX_ANGLE:
+            raise InvalidRobotError(f"joint_limits[{i}] = [{lo:g}, {hi:g}] must lie within +-{MAX_ANGLE:g} rad")
         if not lo < hi:
             raise InvalidRobotError(f"joint_limits[{i}] = [{lo}, {hi}] needs lo < hi")
         lower[i], upper[i], continuous[i] = lo, hi, False

@@ -216,6 +216,24 @@ class TaskKind:
     def segment(self, x_a: np.ndarray, x_b: np.ndarray) -> Segment:
         return Segment(self, x_a, x_b)
 
+    def jacobian_lipschitz(self, lever: np.ndarray) -> float:
+        """A bound L with ``||J(a) - J(b)||_2 <= L ||a - b||_2`` for the Jacobian of :meth:`build`, on a
+        chain of revolute joints with lever arms ``lever`` (n,) (bounds on the distance from joint i's
+        axis to the tip).  Column i of J is ``w_i x (p - o_i)``; its derivative along joint k is
+        ``w_k x J_i`` (k < i, norm <= lever[i]) or ``w_i x (w_k x (p - o_k))`` (k >= i, norm <= lever[k]),
+        at most ``Lambda_ik = lever[max(i, k)]`` either way, so ``||dJ[d]||_2 <= ||dJ[d]||_F <=
+        ||Lambda |d| ||_2 <= ||Lambda||_2 ||d||_2``."""
+        lever = np.asarray(lever, dtype=float)
+        idx = np.arange(len(lever))
+        return float(np.linalg.norm(lever[np.maximum.outer(idx, idx)], ord=2))
+
+    @property
+    def exact_jacobian(self) -> bool:
+        """Whether the Jacobian of :meth:`build` is the exact derivative of the error (so Newton's
+        method, and its Kantorovich certificate, apply as they stand); False where the orientation
+        rows are the geometric Jacobian's joint axes, the derivative of the error only at the target."""
+        return True
+
 
 class PlanarPose(TaskKind):
     """``(x, y, phi)`` with ``phi = sum(theta)``; the angle error is wrapped to (-pi, pi]."""
@@ -277,6 +295,15 @@ class SpatialPose(TaskKind):
 
     def segment(self, x_a: np.ndarray, x_b: np.ndarray) -> Segment:
         return _RotationSegment(self, x_a, x_b)
+
+    def jacobian_lipschitz(self, lever: np.ndarray) -> float:
+        """The position rows' bound plus the joint axes': ``d z_i / d theta_k`` has norm at most 1
+        (k < i), so the axis block changes by at most ``n ||d||_2`` (Frobenius)."""
+        return super().jacobian_lipschitz(lever) + len(lever)
+
+    @property
+    def exact_jacobian(self) -> bool:
+        return False
 
 
 #: a direction shorter than this is no direction (axis targets)
@@ -386,6 +413,15 @@ class SpatialAxis(TaskKind):
 
     def segment(self, x_a: np.ndarray, x_b: np.ndarray) -> Segment:
         return _AxisSegment(self, x_a, x_b)
+
+    def jacobian_lipschitz(self, lever: np.ndarray) -> float:
+        """The position rows' bound plus the axis rows' (``y^T z_k``, ``-x^T z_k``: products of
+        unit vectors that each turn at most at unit rate, so at most ``2 n ||d||_2``)."""
+        return super().jacobian_lipschitz(lever) + 2 * len(lever)
+
+    @property
+    def exact_jacobian(self) -> bool:
+        return False
 
 
 def task_kind(dim: int, task: str) -> TaskKind:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InvalidRobotError
+from ..units import MAX_LENGTH
 from . import collision_fit as cf
 
 #: caps of a URDF robot
@@ -30,8 +32,21 @@ MAX_MESH_BYTES = 50_000_000
 _JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 
 
+#: the XML declaration's encoding (the text is passed on as UTF-8, which every other encoding would misread)
+_DECLARED_ENCODING = re.compile(r"""^\ufeff?\s*<\?xml[^>]*?\bencoding\s*=\s*["']([^"']*)["']""", re.IGNORECASE)
+_ACCEPTED_ENCODINGS = ("utf-8", "utf8", "us-ascii", "ascii")
+
+
 def check_xml(text: str, what: str) -> ET.Element:
-    """Refuse DOCTYPE/ENTITY declarations and malformed XML; the parsed root."""
+    """Refuse an XML declaration naming an encoding other than UTF-8 (or ASCII), DOCTYPE/ENTITY
+    declarations and malformed XML; the parsed root.  The text is handed to every parser as UTF-8:
+    a declared UTF-7 (say) would make lxml decode a DOCTYPE that this check cannot see."""
+    declared = _DECLARED_ENCODING.match(text)
+    if declared and declared.group(1).strip().lower() not in _ACCEPTED_ENCODINGS:
+        raise InvalidRobotError(
+            f"the {what} declares encoding {declared.group(1)!r}; only UTF-8 (or ASCII) is accepted: "
+            "re-encode it and drop or correct the XML declaration"
+        )
     low = text.lower()
     if "<!doctype" in low or "<!entity" in low:
         raise InvalidRobotError(f"the {what} has a DOCTYPE or ENTITY declaration; these are refused (no entity expansion)")
@@ -89,7 +104,22 @@ def _origin(T: np.ndarray | None, what: str) -> np.ndarray:
     T = np.asarray(T, dtype=float)
     if not np.all(np.isfinite(T)):
         raise InvalidRobotError(f"the origin of {what} has a non-finite value (NaN or inf in xyz/rpy)")
+    if np.any(np.abs(T[:3, 3]) > MAX_LENGTH):
+        raise InvalidRobotError(f"the origin of {what} has xyz {T[:3, 3].tolist()}; each coordinate must lie within +-{MAX_LENGTH:g}")
     return T
+
+
+def unit_vector(a: Any, what: str) -> np.ndarray:
+    """A URDF ``xyz`` direction (3 finite values, not all zero) scaled to unit length; scaled by its
+    largest entry first, so that huge entries (1e308) do not overflow the norm to inf."""
+    a = np.asarray(a, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise InvalidRobotError(f"{what} is {a.tolist()}; it needs 3 finite values")
+    big = float(np.max(np.abs(a)))
+    if not big > 0.0:
+        raise InvalidRobotError(f"{what} is {a.tolist()}; it needs a non-zero vector")
+    a = a / big
+    return a / float(np.linalg.norm(a))
 
 
 @dataclass
@@ -106,6 +136,10 @@ class UrdfChain:
 def find_chain(robot: Any, base: str, tip: str) -> UrdfChain:
     """The joints from ``base`` down to ``tip`` (revolute/continuous: the arm's joints; fixed: folded)."""
     names = [lk.name for lk in robot.links]
+    for kind, seen in (("link", names), ("joint", [j.name for j in robot.joints])):
+        dup = sorted({x for x in seen if seen.count(x) > 1})
+        if dup:
+            raise InvalidRobotError(f"the URDF has more than one {kind} named {', '.join(map(repr, dup[:5]))}; {kind} names must be unique")
     for what, link in (("base_link", base), ("tip_link", tip)):
         if link not in names:
             raise InvalidRobotError(
@@ -146,11 +180,7 @@ def find_chain(robot: Any, base: str, tip: str) -> UrdfChain:
         if j.type == "fixed":
             axes.append(None)
             continue
-        a = np.asarray(j.axis, dtype=float)
-        nrm = float(np.linalg.norm(a)) if np.all(np.isfinite(a)) else math.nan
-        if not nrm > 1e-12:
-            raise InvalidRobotError(f"joint {j.name!r} has axis {a.tolist()}; it needs a finite non-zero vector")
-        axes.append(a / nrm)
+        axes.append(unit_vector(j.axis, f"the axis of joint {j.name!r}"))
     if all(a is None for a in axes):
         raise InvalidRobotError(f"the chain {base!r} -> {tip!r} has no revolute or continuous joint")
     return UrdfChain(path, origins, axes, [base] + [j.child for j in path], children)
@@ -213,6 +243,8 @@ def mesh_geometry(filename: str, scale: Any, mesh_dir: str | None) -> tuple[np.n
         if not np.all(np.isfinite(s)):
             raise InvalidRobotError(f"collision mesh {filename!r} has a non-finite scale")
         V = V * s
+    if np.max(np.abs(V)) > MAX_LENGTH:
+        raise InvalidRobotError(f"collision mesh {filename!r} has (scaled) vertices beyond +-{MAX_LENGTH:g}")
     if len(F) and (F.min() < 0 or F.max() >= len(V)):
         raise InvalidRobotError(f"collision mesh {filename!r} has triangles with invalid vertex indices")
     return V, F
@@ -224,8 +256,8 @@ def _geometry_elements(link: str, c: Any, mesh_dir: str | None, mesh_slabs: int)
     what = f"a collision of link {link!r}"
 
     def dims(*v: float) -> None:
-        if not all(math.isfinite(float(x)) and float(x) >= 0 for x in v):
-            raise InvalidRobotError(f"{what} has sizes {list(v)}; they must be finite and >= 0")
+        if not all(math.isfinite(float(x)) and 0 <= float(x) <= MAX_LENGTH for x in v):
+            raise InvalidRobotError(f"{what} has sizes {list(v)}; they must be finite, >= 0 and <= {MAX_LENGTH:g}")
 
     if g.sphere is not None:
         dims(g.sphere.radius)
@@ -262,10 +294,13 @@ def link_elements(robot: Any, chain: UrdfChain, link: str, mesh_dir: str | None,
                 lim = j.limit
                 if lim is None or lim.lower is None or lim.upper is None:
                     raise InvalidRobotError(f"prismatic joint {j.name!r} (off the chain) needs <limit lower= upper=> to bound its links")
-                a = np.asarray(j.axis, dtype=float)
-                if not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 0:
-                    raise InvalidRobotError(f"joint {j.name!r} has axis {a.tolist()}; it needs a finite non-zero vector")
-                el = cf.sweep_translation(el, a / np.linalg.norm(a), float(lim.lower), float(lim.upper))
+                a = unit_vector(j.axis, f"the axis of joint {j.name!r}")
+                lo, hi = float(lim.lower), float(lim.upper)
+                if not (math.isfinite(lo) and math.isfinite(hi) and max(abs(lo), abs(hi)) <= MAX_LENGTH):
+                    raise InvalidRobotError(
+                        f"prismatic joint {j.name!r} has limits [{lo:g}, {hi:g}]; they must be finite within +-{MAX_LENGTH:g}"
+                    )
+                el = cf.sweep_translation(el, a, lo, hi)
             elif j.type in ("revolute", "continuous"):
                 el = cf.sweep_rotation(el)
             elif j.type != "fixed":

@@ -1,0 +1,175 @@
+"""A guarantee is proven, or not given: random start ~ goal pairs everywhere (at the +-pi seam of
+joints limited to [-pi, pi], at joint limits, at folded and stretched singular configurations, at
+the reach boundary), on presets and custom robots; every guaranteed plan's path and every joint's
+recovery at many points checked by a forward kinematics and joint limits written here.
+
+Regressions: planar3 start ~ goal in the left half-plane answered ``guaranteed`` with joint 0 at
+pi + 3e-8 (outside [-pi, pi]) and recoveries that left the limits; planar3-100 with the elbow folded
+(theta_1 = pi) answered ``guaranteed`` with locked-joint corrections that do not exist (the locked
+arm's Jacobian is singular there)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from ftplan import solver
+from ftplan.solver import FtplanError, PlanOptions, plan, recovery_path
+from ftplan.solver.robots.urdf import urdf_robot
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+PI = math.pi
+
+# ---------------------------------------------------------------- robots and their own kinematics
+URDF4 = """<robot name="r4">
+<link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+  <limit lower="-2.9" upper="2.9" effort="1" velocity="1"/></joint>
+<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
+  <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>
+  <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint>
+<joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/><origin xyz="0 0 0.25"/><axis xyz="1 0 0"/>
+  <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+</robot>"""
+URDF4_AXES = [(0, 0, 1), (0, 1, 0), (0, 1, 0), (1, 0, 0)]
+URDF4_OFFSETS = [0.1, 0.2, 0.3, 0.25]
+URDF4_TOOL = (0.0, 0.0, 0.15)
+
+
+def _axis_angle(axis, t: float) -> np.ndarray:
+    """Rodrigues' rotation matrix about a unit axis."""
+    a = np.asarray(axis, float)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
+
+
+def urdf4_tip(q: np.ndarray) -> np.ndarray:
+    R, p = np.eye(3), np.zeros(3)
+    for axis, off, t in zip(URDF4_AXES, URDF4_OFFSETS, q):
+        p = p + R @ np.array([0.0, 0.0, off])
+        R = R @ _axis_angle(axis, t)
+    return p + R @ np.array(URDF4_TOOL)
+
+
+def planar_tip(lengths):
+    L = np.asarray(lengths, float)
+
+    def tip(q: np.ndarray) -> np.ndarray:
+        c = np.cumsum(q)
+        return np.array([np.sum(L * np.cos(c)), np.sum(L * np.sin(c))])
+
+    return tip
+
+
+PLANAR4_LIMITS = [(-2.5, 2.5), (-2.0, 2.0), (-PI, PI), (-1.5, 1.5)]
+ROBOTS = {
+    "planar3": (lambda: solver.preset("planar3"), planar_tip([1, 1, 1]), [(-PI, PI)] * 3),
+    "planar3-100": (lambda: solver.preset("planar3-100"), planar_tip([100] * 3), [None] * 3),
+    "planar4": (
+        lambda: solver.planar_robot([1.0, 0.8, 0.6, 0.4], joint_limits=PLANAR4_LIMITS), planar_tip([1.0, 0.8, 0.6, 0.4]), PLANAR4_LIMITS
+    ),
+    "urdf4": (lambda: urdf_robot(URDF4, "base", "l4", tool=URDF4_TOOL), urdf4_tip, [(-2.9, 2.9), (-2, 2), (-2.5, 2.5), (-3, 3)]),
+}
+_BUILT: dict[str, object] = {}
+
+
+def _robot(name: str):
+    if name not in _BUILT:
+        _BUILT[name] = ROBOTS[name][0]()
+    return _BUILT[name]
+
+
+def _inside(Q: np.ndarray, limits) -> bool:
+    return all(lim is None or (Q[:, i].min() >= lim[0] - 1e-9 and Q[:, i].max() <= lim[1] + 1e-9) for i, lim in enumerate(limits))
+
+
+def _distance_to_polyline(x: np.ndarray, path: np.ndarray) -> float:
+    if len(path) == 1:
+        return float(np.linalg.norm(x - path[0]))
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    u = np.clip(np.einsum("ij,ij->i", x - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + u[:, None] * ab - x, axis=1)))
+
+
+def check_guarantee(robot, tip, limits, start: np.ndarray, goal: np.ndarray, points: int = 9) -> None:
+    """Plan start -> goal; if guaranteed, check the path and every joint's recovery at ``points``
+    points by the test's own kinematics and limits."""
+    try:
+        p = plan(robot, start, goal, None, PlanOptions(time_limit_s=30))
+    except FtplanError:
+        return  # unreachable start or goal: a clear error, no guarantee
+    if p.status != "guaranteed":
+        return
+    tol = 1e-6 * robot.reach
+    path = np.asarray(p.path)
+    assert _inside(path, limits), "the guaranteed path leaves the joint limits"
+    assert np.linalg.norm(tip(path[0]) - start) < tol and np.linalg.norm(tip(path[-1]) - goal) < tol
+    for j in range(robot.n):
+        for at in np.linspace(0.0, 1.0, points):
+            rec = recovery_path(p, j, at=float(at))  # raises if the guarantee's recovery fails
+            R = np.asarray(rec.path)
+            assert np.ptp(R[:, j]) <= 1e-12, "the locked joint moves"
+            assert _inside(R, limits), f"the recovery of joint {j} at {at} leaves the joint limits"
+            assert np.linalg.norm(tip(R[-1]) - goal) < tol, f"the recovery of joint {j} at {at} misses the goal"
+            assert _distance_to_polyline(R[0], path) < 1e-9, "the recovery does not start on the nominal path"
+            if len(R) > 1:
+                assert np.abs(np.diff(R, axis=0)).max() < 0.1, "the recovery jumps"
+
+
+def test_the_reported_seam_case_keeps_its_guarantee_inside_the_limits():
+    """The reported request: planar3, start ~ goal at the +-pi seam of joint 0."""
+    name = "planar3"
+    check_guarantee(_robot(name), ROBOTS[name][1], ROBOTS[name][2], np.array([-1.8292562583836889, 0.9152423866738422]),
+                    np.array([-1.8292564413093149, 0.9152422951496035]), points=17)
+
+
+@pytest.mark.parametrize(
+    "q",
+    [
+        [1.4599661990481847, PI, -1.3344505277563043],
+        [-2.7529968979564754, -2.557306731609128, PI],
+        [-2.344792089977312, 1.9248471254171005, -PI],
+    ],
+)
+def test_folded_joints_give_no_guarantee_that_cannot_recover(q):
+    """planar3-100 with a joint folded at pi: found by the fuzz below; the locked elbow at pi keeps
+    the tip on a circle, so its corrections to a goal 1e-6 off it do not exist."""
+    name = "planar3-100"
+    tip = ROBOTS[name][1]
+    s = tip(np.array(q))
+    d = np.array([0.6, 0.8])
+    check_guarantee(_robot(name), tip, ROBOTS[name][2], s, s + 1e-8 * 300 * d)
+
+
+@st.composite
+def near_pairs(draw, name: str):
+    """A joint state (uniform, or one joint at a limit / at +-pi, or stretched), its tip as the
+    start and a goal 1e-9 to 3e-2 reach away in a random direction."""
+    robot = _robot(name)
+    limits = ROBOTS[name][2]
+    box = [lim or (-PI, PI) for lim in limits]
+    q = np.array([draw(st.floats(lo, hi)) for lo, hi in box])
+    kind = draw(st.sampled_from(["uniform", "at-limit", "stretched"]))
+    if kind == "at-limit":
+        i = draw(st.integers(0, len(q) - 1))
+        q[i] = box[i][draw(st.integers(0, 1))]
+    elif kind == "stretched":
+        q[1:] *= draw(st.floats(0.0, 0.05))
+    start = ROBOTS[name][1](q)
+    off = 10 ** draw(st.floats(-9.0, -1.5)) * robot.reach
+    direction = np.array([draw(st.floats(-1.0, 1.0)) for _ in start])
+    if np.linalg.norm(direction) < 1e-3:
+        direction = np.eye(len(start))[0]
+    return start, start + off * direction / np.linalg.norm(direction)
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_random_near_pairs_are_guaranteed_only_when_every_recovery_succeeds(name, data):
+    start, goal = data.draw(near_pairs(name))
+    check_guarantee(_robot(name), ROBOTS[name][1], ROBOTS[name][2], start, goal)

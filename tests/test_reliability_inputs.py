@@ -1,0 +1,137 @@
+"""Regressions of an outside attack on the API's input handling: each request below was answered
+500, or accepted although wrong, or answered with the wrong problem code.  Each is now a 4xx
+problem+json that says what is wrong, and the server keeps answering."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from fastapi.testclient import TestClient
+from ftplan.service.app import create_app
+from ftplan.service.settings import Settings
+
+ARM = """<?xml version="1.0"?>
+<robot name="r4">
+<link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/>
+<link name="l4"><collision><origin xyz="0 0 0.05"/><geometry><sphere radius="0.02"/></geometry></collision></link>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+  <limit lower="-2.9" upper="2.9" effort="1" velocity="1"/></joint>
+<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
+  <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>
+  <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint>
+<joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/><origin xyz="0 0 0.25"/><axis xyz="1 0 0"/>
+  <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+</robot>"""
+
+
+def _robot(urdf: str) -> dict:
+    return {"type": "urdf", "urdf": urdf, "base_link": "base", "tip_link": "l4"}
+
+
+@pytest.fixture(scope="module")
+def client():
+    app = create_app(Settings(workers=1, max_queue=8, warm_workers=False))
+    with TestClient(app) as c:
+        yield c
+
+
+def _problem(r, status: int, code: str, *needles: str) -> dict:
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    body = r.json()
+    assert body["code"] == code, body
+    for needle in needles:
+        assert needle in body["detail"], body
+    return body
+
+
+def _ft(robot: dict) -> dict:
+    return {"robot": robot, "configurations": [[0.1, 0.2, 0.3, 0.4]]}
+
+
+def test_the_arm_itself_is_accepted(client):
+    r = client.post("/v1/failure-tolerance", json=_ft(_robot(ARM)))
+    assert r.status_code == 200, r.text
+
+
+@pytest.mark.parametrize(
+    "old, new, needle",
+    [
+        ('<axis xyz="1 0 0"/>', '<axis xyz="0 1"/>', "needs 3 finite values"),  # was a CasADi error, 500
+        ('<axis xyz="1 0 0"/>', '<axis xyz="1e308 1e308 1e308"/>', None),  # was normalised to a zero axis
+        ('lower="-3" upper="3"', 'lower="-1e308" upper="1e308"', "within +-100"),  # was "kinematics produced NaN"
+        ('<sphere radius="0.02"/>', '<sphere radius="1e308"/>', "<= 1e+06"),
+        ('<origin xyz="0 0 0.05"/>', '<origin xyz="1e308 0 0.05"/>', "within +-1e+06"),
+        ('<link name="l3"/>', '<link name="l3"/><link name="l3"/>', "more than one link named 'l3'"),
+    ],
+)
+def test_urdf_values_out_of_range_are_refused_or_read_right(client, old, new, needle):
+    assert old in ARM
+    r = client.post("/v1/failure-tolerance", json=_ft(_robot(ARM.replace(old, new, 1))))
+    if needle is None:
+        # a huge axis is a direction like any other: the joint turns about x, the same answer as (1, 0, 0)
+        assert r.status_code == 200, r.text
+        ref = client.post("/v1/failure-tolerance", json=_ft(_robot(ARM)))
+        assert r.json()["k_fm"] == pytest.approx(ref.json()["k_fm"], rel=1e-12)
+        return
+    _problem(r, 422, "invalid-robot", needle)
+
+
+def test_a_doctype_written_in_utf7_is_refused(client):
+    """The DOCTYPE check read the text as it is; lxml, which reads the URDF, honours a declared
+    UTF-7 and would see the entity declaration.  Any declared encoding but UTF-8/ASCII is refused."""
+    hidden = "+ADw-+ACE-DOCTYPE robot +AFs-+ADw-+ACE-ENTITY x +ACI-boom+ACI-+AD4-+AF0-+AD4-"
+    urdf = '<?xml version="1.0" encoding="UTF-7"?>' + hidden + ARM.split("?>", 1)[1]
+    _problem(client.post("/v1/failure-tolerance", json=_ft(_robot(urdf))), 422, "invalid-robot", "encoding 'UTF-7'")
+    # the same document declared as UTF-8 is fine
+    ok = '<?xml version="1.0" encoding="utf-8"?>' + ARM.split("?>", 1)[1]
+    assert client.post("/v1/failure-tolerance", json=_ft(_robot(ok))).status_code == 200
+
+
+def _deep(levels: int) -> dict:
+    node: dict = {"name": "leaf"}
+    for _ in range(levels):
+        node = {"a": node}
+    return node
+
+
+@pytest.mark.parametrize("levels", [210, 260, 600])
+def test_a_deeply_nested_scene_is_a_clear_422(client, levels):
+    scene = _deep(levels)
+    body = {"robot": {"preset": "panda"}, "start_configuration": [0, -0.785, 0, -2.356, 0, 1.571, 0.785], "goal": [0.3, 0, 0.5, 3.14, 0, 0],
+            "moveit_scene": scene}
+    _problem(client.post("/v1/plans", json=body), 422, "invalid-request", "nested more than 32 levels")
+    geo = {"robot": {"preset": "panda"}, "configurations": [[0, 0, 0, -1.5, 0, 1.5, 0]], "moveit_scene": scene}
+    _problem(client.post("/v1/robots/geometry", json=geo), 422, "invalid-request", "nested more than 32 levels")
+
+
+@pytest.mark.parametrize("seed", ['"5"', "5.0", "true"])
+def test_cell_seed_is_a_strict_integer(client, seed):
+    body = '{"robot": {"preset": "panda"}, "kind": "table", "seed": ' + seed + '}'
+    _problem(client.post("/v1/cells", content=body, headers={"content-type": "application/json"}), 422, "invalid-request", "seed")
+
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        (b'{"robot": {"preset": "planar3"}, "configurations": [[' + b"1" * 5000 + b", 0, 0]]}", "digits"),
+        (b'{"robot": {"preset": "planar3\xff\xfe"}, "configurations": [[0, 0, 0]]}', "utf-8"),
+        (b"[" * 5000 + b"]" * 5000, "recursion"),
+    ],
+)
+def test_unparsable_bodies_are_malformed_body(client, content, needle):
+    r = client.post("/v1/failure-tolerance", content=content, headers={"content-type": "application/json"})
+    body = _problem(r, 400, "malformed-body")
+    assert needle in body["detail"].lower()
+
+
+def test_a_validation_location_does_not_repeat_itself(client):
+    r = client.post("/v1/failure-tolerance", json={"robot": {"preset": "nope"}, "configurations": [[0, 0, 0]]})
+    body = _problem(r, 422, "invalid-request")
+    for err in body["errors"]:
+        loc = err["loc"]
+        assert all(a != b for a, b in zip(loc, loc[1:])), loc
+    assert client.get("/livez").status_code == 200
+    json.dumps(body)
