@@ -343,8 +343,10 @@ class WorkerPool:
                 fut.add_done_callback(functools.partial(self._settle_later, w))
                 raise PoolTimeout("running" if w.started else "queued", budget_s, time.monotonic() - t0) from None
             except asyncio.CancelledError:
-                # the caller went away: let the worker finish, then settle it in the background
-                fut.add_done_callback(functools.partial(self._settle_later, w))
+                # the caller went away (its client disconnected): nobody waits for this work, so the
+                # worker is stopped now and replaced, rather than left busy until its deadline
+                self._retire(w)
+                fut.add_done_callback(lambda _f: None)
                 raise
             self._settle(w, outcome)
             kind, detail = outcome

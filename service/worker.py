@@ -14,6 +14,7 @@ from ftplan.solver.errors import FtplanError
 from pydantic import BaseModel, ValidationError
 
 from . import operations
+from .figure_ops import parse_figure_operation
 from .pool import STARTED
 
 
@@ -41,13 +42,20 @@ def _jsonable(data: dict) -> dict:
 
 
 def handle(operation: str, payload: str, budget_s: float) -> tuple:
-    """Run one operation on a JSON request (already validated by the app) and encode the reply."""
-    if operation not in operations.OPERATIONS:
+    """Run one operation on a JSON request (already validated by the app) and encode the reply:
+    the response JSON, or for a figure operation (:mod:`.figure_ops`) the figure's bytes, drawn here
+    within the same budget."""
+    figure = parse_figure_operation(operation)
+    data_op = figure[0] if figure is not None else operation
+    if data_op not in operations.OPERATIONS:
         return ("error", "internal", f"unknown operation {operation!r}", {})
-    model, handler = operations.OPERATIONS[operation]
+    model, handler = operations.OPERATIONS[data_op]
     try:
         req = cast("type[BaseModel]", model).model_validate_json(payload)
         resp = operations.call_with_budget(handler, req, budget_s)
+        if figure is not None:
+            _, draw, fmt = figure
+            return ("ok", draw(resp.model_dump(mode="json"), req, fmt))
         return ("ok", resp.model_dump_json())
     except FtplanError as exc:
         return ("error", exc.code, exc.message, _jsonable(exc.data))

@@ -5,11 +5,15 @@ problem+json that says what is wrong, and the server keeps answering."""
 from __future__ import annotations
 
 import json
+import socket
+import time
 
+import httpx
 import pytest
 from fastapi.testclient import TestClient
 from ftplan.service.app import create_app
 from ftplan.service.settings import Settings
+from live_server import live_server
 
 ARM = """<?xml version="1.0"?>
 <robot name="r4">
@@ -135,3 +139,72 @@ def test_a_validation_location_does_not_repeat_itself(client):
         assert all(a != b for a, b in zip(loc, loc[1:])), loc
     assert client.get("/livez").status_code == 200
     json.dumps(body)
+
+
+# ---------------------------------------------------------------- figures inside the pool and its budget
+def _cylinder_scene(count: int) -> dict:
+    """``count`` small cylinders (MoveIt primitive type 3) far below the arm's reach."""
+    objs = [{"id": f"c{i}", "primitives": [{"type": 3, "dimensions": [0.01, 0.005]}],
+             "primitive_poses": [{"position": {"x": 3.0 + 0.02 * (i % 40), "y": 0.02 * (i // 40), "z": -2.0},
+                                  "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}]} for i in range(count)]
+    return {"world": {"collision_objects": objs}}
+
+
+PANDA_PLAN = {"robot": {"preset": "panda"}, "start_configuration": [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
+              "goal": [0.307, 0.03, 0.59, 3.1416, 0.0, 0.0]}
+
+
+def test_a_figure_of_a_large_scene_is_capped_and_drawn_within_the_budget(client):
+    """A plan among 2,000 cylinders: its SVG took 37 s of the API process's CPU (7.7 MB) while the
+    JSON took 1.2 s.  Now the worker draws it, within the request's budget, at most 200 obstacles."""
+    body = PANDA_PLAN | {"moveit_scene": _cylinder_scene(2000)}
+    t0 = time.monotonic()
+    r = client.post("/v1/plans?time_limit_s=20", json=body, headers={"accept": "image/svg+xml"})
+    took = time.monotonic() - t0
+    assert took < 20 + 3, took
+    if r.status_code == 504:  # a slow machine: the budget stopped it, as it must
+        _problem(r, 504, "time-budget-exceeded")
+        return
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"].startswith("image/svg+xml")
+    assert "200 of 2000 obstacles drawn" in r.text
+    assert len(r.content) < 4_000_000
+
+
+def test_a_figure_past_its_budget_is_a_504_at_the_budget(client):
+    """A figure that cannot be drawn within its budget is stopped at the budget (it ran in the API
+    process, outside any budget, before)."""
+    body = PANDA_PLAN | {"moveit_scene": _cylinder_scene(2000)}
+    t0 = time.monotonic()
+    r = client.post("/v1/plans?time_limit_s=0.5", json=body, headers={"accept": "image/svg+xml"})
+    assert time.monotonic() - t0 < 0.5 + 3
+    _problem(r, 504, "time-budget-exceeded")
+    assert client.post("/v1/failure-tolerance", json={"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]}).status_code == 200
+
+
+# ---------------------------------------------------------------- abandoned requests give the pool back
+def test_abandoned_requests_stop_and_a_cheap_request_is_answered():
+    """Ten heavy requests whose clients close their sockets after 0.3 s held both workers until their
+    budget (everyone else got 503 for 10 s).  Now their work stops when the client goes."""
+    heavy = json.dumps({"robot": {"preset": "planar3"}, "x_range": [-2.9, 2.9], "y_range": [-2.9, 2.9],
+                        "nx": 200, "ny": 200, "step_deg": 0.25, "refine_bounds": True}).encode()
+    cheap = {"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]}
+    with live_server(FTPLAN_WORKERS="2", FTPLAN_MAX_QUEUE="16") as base:
+        host, port = base.removeprefix("http://").split(":")
+        socks = []
+        for _ in range(10):
+            s = socket.create_connection((host, int(port)))
+            s.sendall(b"POST /v1/workspace-map?time_limit_s=10 HTTP/1.1\r\nHost: x\r\ncontent-type: application/json\r\n"
+                      b"content-length: %d\r\n\r\n" % len(heavy) + heavy)
+            socks.append(s)
+        time.sleep(0.3)
+        for s in socks:
+            s.close()
+        t0 = time.monotonic()
+        r = httpx.post(base + "/v1/failure-tolerance?time_limit_s=30", json=cheap, timeout=60)
+        took = time.monotonic() - t0
+        assert r.status_code == 200, r.text
+        assert took < 8.0, f"a cheap request waited {took:.1f} s behind abandoned ones"
+        metrics = httpx.get(base + "/metrics").text
+        abandoned = float(next(ln.split()[-1] for ln in metrics.splitlines() if ln.startswith("ftplan_requests_abandoned_total")))
+        assert abandoned >= 8

@@ -12,9 +12,12 @@ server default; above the server maximum it is a 422.  The pool counts queue tim
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import hmac
 import logging
-from typing import Annotated
+from collections.abc import Coroutine
+from typing import Annotated, Any
 
 from fastapi import Depends, Query, Request
 from fastapi.security import HTTPBearer
@@ -76,8 +79,11 @@ class Solver:
     """The worker pool as seen by one request: runs an operation within the request's budget and
     turns every failure into a problem (:mod:`.problems`)."""
 
-    def __init__(self, pool: WorkerPool, settings: Settings, metrics: Metrics, time_limit_s: float | None) -> None:
+    def __init__(
+        self, pool: WorkerPool, settings: Settings, metrics: Metrics, time_limit_s: float | None, request: Request | None = None
+    ) -> None:
         self.pool, self.settings, self.metrics, self.time_limit_s = pool, settings, metrics, time_limit_s
+        self.request = request
 
     def budget(self, req: BaseModel) -> float:
         """Seconds: the query's ``time_limit_s``, else the body's ``options.time_limit_s`` if given, else the default."""
@@ -91,11 +97,12 @@ class Solver:
                            f"time_limit_s = {budget:g} exceeds the server maximum of {self.settings.max_time_limit_s:g} s")
         return budget
 
-    async def run(self, operation: str, req: BaseModel) -> str:
-        """The response JSON of ``operation`` on the validated request ``req``."""
+    async def run(self, operation: str, req: BaseModel) -> str | bytes:
+        """The response JSON of ``operation`` on the validated request ``req`` (a figure operation:
+        the figure's bytes, :mod:`ftplan.service.figure_ops`)."""
         budget = self.budget(req)
         try:
-            reply = await self.pool.run(operation, req.model_dump_json(), budget)
+            reply = await self._unless_abandoned(self.pool.run(operation, req.model_dump_json(), budget))
         except (PoolSaturated, PoolTimeout, WorkerDied) as exc:
             raise pool_problem(exc, budget) from None
         finally:
@@ -110,9 +117,41 @@ class Solver:
         raise problem
 
 
+    async def _unless_abandoned(self, work: Coroutine[Any, Any, tuple]) -> tuple:
+        """Await ``work``, cancelling it when the client disconnects first (polled every
+        :data:`DISCONNECT_POLL_S`): a request nobody waits for gives its queue place or its worker
+        back (the pool stops a running worker, :meth:`WorkerPool.run`), and the answer is a 499
+        that no one reads."""
+        task = asyncio.ensure_future(work)
+        if self.request is None:
+            return await task
+        watcher = asyncio.ensure_future(_disconnected(self.request))
+        try:
+            await asyncio.wait({task, watcher}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            watcher.cancel()
+        if not task.done():
+            task.cancel()
+            self.metrics.abandoned.inc()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+            raise ApiError(499, "client-closed", "Client closed request", "the client disconnected before the answer")
+        return task.result()
+
+
+#: seconds between two checks whether a waiting request's client is still connected
+DISCONNECT_POLL_S = 0.2
+
+
+async def _disconnected(request: Request) -> None:
+    """Return once the client of ``request`` has disconnected."""
+    while not await request.is_disconnected():
+        await asyncio.sleep(DISCONNECT_POLL_S)
+
+
 def solver(request: Request, time_limit_s: TimeLimit = None) -> Solver:
     state = request.app.state
-    return Solver(state.pool, state.settings, state.metrics, time_limit_s)
+    return Solver(state.pool, state.settings, state.metrics, time_limit_s, request)
 
 
 SolverDep = Annotated[Solver, Depends(solver)]

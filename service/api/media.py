@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import asyncio
-import json
-from collections.abc import Callable
 from typing import Any
 
 from fastapi import Request
 from fastapi.responses import Response
+from pydantic import BaseModel
 
 from .. import figures
+from ..figure_ops import figure_operation
+from .deps import Solver
 
 #: OpenAPI content of a 200 that may be a figure
 IMAGE_CONTENT: dict[str, Any] = {
@@ -19,7 +19,7 @@ IMAGE_CONTENT: dict[str, Any] = {
 }
 
 
-def json_response(text: str) -> Response:
+def json_response(text: str | bytes) -> Response:
     return Response(content=text, media_type="application/json")
 
 
@@ -45,13 +45,16 @@ def wants_image(request: Request) -> str | None:
     return best
 
 
-async def figure_response(media: str, draw: Callable[[dict, str], bytes], text: str) -> Response:
-    """Draw ``draw(response_dict, fmt)`` in a thread (matplotlib's object API is thread-safe)."""
-    loop = asyncio.get_running_loop()
-    data = await loop.run_in_executor(None, draw, json.loads(text), figures.MEDIA[media])
+async def figure_response(solver: Solver, name: str, req: BaseModel, media: str) -> Response:
+    """Figure ``name`` (:data:`~ftplan.service.figure_ops.FIGURES`) of ``req``, drawn by a solver
+    worker within the request's budget, as ``media``."""
+    data = await solver.run(figure_operation(name, figures.MEDIA[media]), req)
     return Response(content=data, media_type=media)
 
 
-async def json_or_figure(request: Request, text: str, draw: Callable[[dict, str], bytes]) -> Response:
+async def json_or_figure(request: Request, solver: Solver, operation: str, req: BaseModel, figure: str) -> Response:
+    """The JSON answer of ``operation``, or its figure when the request's Accept prefers one."""
     media = wants_image(request)
-    return json_response(text) if media is None else await figure_response(media, draw, text)
+    if media is None:
+        return json_response(await solver.run(operation, req))
+    return await figure_response(solver, figure, req, media)

@@ -37,6 +37,11 @@ class Metrics:
         self.latency = Histogram("ftplan_request_seconds", "HTTP request latency", ["route"], registry=self.registry)
         self.busy = Gauge("ftplan_workers_busy", "solver workers busy", registry=self.registry)
         self.replaced = Gauge("ftplan_workers_replaced", "solver workers replaced after a timeout or crash", registry=self.registry)
+        self.abandoned = Counter(
+            "ftplan_requests_abandoned_total",
+            "requests whose client disconnected before the answer (their work was stopped)",
+            registry=self.registry,
+        )
 
 
 class _JsonFormatter(logging.Formatter):

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
-from ... import figures
 from ... import schemas as S
 from ..deps import SolverDep
 from ..media import IMAGE_CONTENT, json_or_figure, json_response
@@ -23,13 +22,13 @@ async def failure_tolerance(req: S.FailureToleranceRequest, solver: SolverDep):
 @router.post("/self-motion", operation_id="compute_self_motion", response_model=S.SelfMotionResponse,
              summary="Self-motion manifold components and their bounding boxes", responses={200: IMAGE_CONTENT})
 async def self_motion(req: S.SelfMotionRequest, request: Request, solver: SolverDep):
-    return await json_or_figure(request, await solver.run("self-motion", req), figures.self_motion)
+    return await json_or_figure(request, solver, "self-motion", req, "self-motion")
 
 
 @router.post("/workspace-map", operation_id="compute_workspace_map", response_model=S.WorkspaceMapResponse,
              summary="Best k_fm and bounding-box size over a grid of task positions", responses={200: IMAGE_CONTENT})
 async def workspace_map(req: S.WorkspaceMapRequest, request: Request, solver: SolverDep):
-    return await json_or_figure(request, await solver.run("workspace-map", req), figures.workspace_map)
+    return await json_or_figure(request, solver, "workspace-map", req, "workspace-map")
 
 
 @router.post("/joint-constraints", operation_id="compute_joint_constraints", response_model=S.JointConstraintsResponse,
@@ -42,7 +41,7 @@ async def joint_constraints(req: S.JointConstraintsRequest, solver: SolverDep):
              summary="Where a goal satisfies 002's necessary condition from a start (every single locked joint still reaches it)",
              responses={200: IMAGE_CONTENT})
 async def failure_tolerant_workspace(req: S.FTWorkspaceRequest, request: Request, solver: SolverDep):
-    return await json_or_figure(request, await solver.run("failure-tolerant-workspace", req), figures.ft_workspace)
+    return await json_or_figure(request, solver, "failure-tolerant-workspace", req, "failure-tolerant-workspace")
 
 
 @router.post("/task-locations/rank", operation_id="rank_task_locations", response_model=S.TaskLocationsResponse,

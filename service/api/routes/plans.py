@@ -6,7 +6,6 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request
 
-from ... import figures
 from ... import schemas as S
 from ..deps import SolverDep
 from ..media import IMAGE_CONTENT, figure_response, json_response, wants_image
@@ -26,19 +25,8 @@ async def create_plan(req: S.PlanRequest, request: Request, solver: SolverDep, v
     if view == "joint_space":
         if not req.options.include_surface:
             req = req.model_copy(update={"options": req.options.model_copy(update={"include_surface": True})})
-        return await figure_response(media, lambda plan, fmt: figures.plan_joint_space(plan, None, fmt), await solver.run("plan", req))
-    # planar arms: the workspace view draws circles (other shapes and MoveIt scenes are not drawn);
-    # spatial arms: the 3-D figure draws the collision model and every obstacle
-    obstacles = [o.model_dump() for o in req.obstacles if isinstance(o, S.CircleObstacle)]
-
-    def draw(figure: dict, fmt: str) -> bytes:
-        if figure.get("spatial"):
-            return figures.plan_spatial(figure, fmt)
-        tips = figure["tip_path"]
-        start = req.start if req.start is not None else (tips[0] if tips else [float("nan")] * 2)
-        return figures.plan_workspace(figure, obstacles, start, req.goal, fmt)
-
-    return await figure_response(media, draw, await solver.run("plan-workspace-figure", req))
+        return await figure_response(solver, "plan-joint-space", req, media)
+    return await figure_response(solver, "plan-workspace", req, media)
 
 
 @router.post("/plans/recovery", operation_id="create_recovery", response_model=S.RecoveryResponse | S.RecoveriesResponse,
@@ -48,4 +36,4 @@ async def create_recovery(req: S.RecoveryRequest, request: Request, solver: Solv
     if media is None:
         return json_response(await solver.run("recovery", req))
     # spatial arms: the 3-D workspace with the recoveries; planar arms: joint space with the surface
-    return await figure_response(media, figures.plan_recovery, await solver.run("recovery-figure", req))
+    return await figure_response(solver, "recovery", req, media)
