@@ -36,4 +36,4 @@ USER 10001:10001
 EXPOSE 8000
 HEALTHCHECK --interval=15s --timeout=3s --start-period=60s --retries=3 \
   CMD ["/usr/bin/curl", "-fsS", "http://127.0.0.1:8000/livez"]
-CMD ["/bin/sh", "-c", "exec /opt/venv/bin/uvicorn ftplan.service.app:create_app --factory --host 0.0.0.0 --port \"$PORT\" --workers \"$UVICORN_WORKERS\""]
+CMD ["/bin/sh", "-c", "exec /opt/venv/bin/uvicorn ftplan.service.app:create_app --factory --host 0.0.0.0 --port \"$PORT\" --workers \"$UVICORN_WORKERS\" --timeout-keep-alive 5 --h11-max-incomplete-event-size 16384"]

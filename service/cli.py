@@ -273,8 +273,10 @@ def main(argv: list[str] | None = None) -> int:
             import uvicorn
 
             print(f"ftplan: serving http://{args.host}:{args.port} (docs at /docs)", file=sys.stderr)
+            # idle keep-alive connections close after 5 s; a request head may hold at most 16 KiB
+            # (h11's buffer: a longer one is refused); a body pausing past FTPLAN_READ_TIMEOUT_S is a 408
             uvicorn.run("ftplan.service.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers,
-                        log_level="warning")
+                        log_level="warning", timeout_keep_alive=5, h11_max_incomplete_event_size=16 * 1024)
             return 0
         if args.command == "study" and study_cli is not None:
             return study_cli.run(args)

@@ -20,6 +20,8 @@ class Settings(BaseSettings):
     default_time_limit_s: float = Field(default=10.0, gt=0)
     max_time_limit_s: float = Field(default=60.0, gt=0)
     max_body_bytes: int = Field(default=1 << 20, ge=1024)
+    #: seconds a request body may pause between two chunks before the request is answered 408 and closed
+    read_timeout_s: float = Field(default=10.0, gt=0)
     log_level: str = "INFO"
     warm_workers: bool = True
 

@@ -208,3 +208,32 @@ def test_abandoned_requests_stop_and_a_cheap_request_is_answered():
         metrics = httpx.get(base + "/metrics").text
         abandoned = float(next(ln.split()[-1] for ln in metrics.splitlines() if ln.startswith("ftplan_requests_abandoned_total")))
         assert abandoned >= 8
+
+
+# ---------------------------------------------------------------- slow bodies
+def test_a_body_that_stalls_is_answered_408_and_closed():
+    """Sixteen slow-body connections stayed open 60 s.  A body that pauses past the read timeout
+    (FTPLAN_READ_TIMEOUT_S) is now answered 408 and its connection closed."""
+    with live_server(FTPLAN_READ_TIMEOUT_S="1.0") as base:
+        host, port = base.removeprefix("http://").split(":")
+        socks = []
+        for _ in range(4):
+            s = socket.create_connection((host, int(port)))
+            head = b"POST /v1/failure-tolerance HTTP/1.1\r\nHost: x\r\ncontent-type: application/json\r\ncontent-length: 100\r\n\r\n"
+            s.sendall(head + b'{"robot"')
+            s.settimeout(10)
+            socks.append(s)
+        t0 = time.monotonic()
+        for s in socks:
+            data = b""
+            while True:
+                chunk = s.recv(65536)
+                if not chunk:
+                    break
+                data += chunk
+            assert data.startswith(b"HTTP/1.1 408"), data[:200]
+            assert b"read-timeout" in data
+            s.close()
+        assert time.monotonic() - t0 < 5
+        assert httpx.post(base + "/v1/failure-tolerance", json={"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]},
+                          timeout=60).status_code == 200

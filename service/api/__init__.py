@@ -66,7 +66,7 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
         middleware=[
             Middleware(RequestContext, metrics=metrics),
             Middleware(AuthGate, keys=settings.keys),
-            Middleware(BodyCap, limit=settings.max_body_bytes),
+            Middleware(BodyCap, limit=settings.max_body_bytes, read_timeout_s=settings.read_timeout_s),
         ],
     )
     app.state.settings = settings

@@ -5,6 +5,7 @@ authentication gate included, so every response is counted and logged with its r
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 import re
@@ -114,13 +115,23 @@ class BodyTooLarge(StarletteHTTPException):
         super().__init__(413, f"the body is larger than the limit of {limit} bytes", headers=CLOSE)
 
 
+class BodyTimeout(StarletteHTTPException):
+    """Raised from ``receive`` when the body pauses longer than the read timeout (answered 408)."""
+
+    def __init__(self, timeout_s: float) -> None:
+        super().__init__(408, f"the body paused for more than {timeout_s:g} s between two chunks", headers=CLOSE)
+
+
 class BodyCap:
     """At most ``limit`` body bytes: a ``Content-Length`` over it is answered 413 before anything is
-    read; a body without one (chunked) is counted while it streams and cut at the limit."""
+    read; a body without one (chunked) is counted while it streams and cut at the limit.  A body
+    that pauses longer than ``read_timeout_s`` between two chunks is answered 408 and its
+    connection closed (a slow client does not hold a connection open for ever)."""
 
-    def __init__(self, app: ASGIApp, limit: int) -> None:
+    def __init__(self, app: ASGIApp, limit: int, read_timeout_s: float = 10.0) -> None:
         self.app = app
         self.limit = limit
+        self.read_timeout_s = read_timeout_s
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -139,14 +150,21 @@ class BodyCap:
                 await response(scope, receive, send)
                 return
         seen = 0
+        complete = False
 
         async def capped() -> Message:
-            nonlocal seen
-            message = await receive()
+            nonlocal seen, complete
+            if complete:  # after the body: only the disconnect is left to wait for, without a timeout
+                return await receive()
+            try:
+                message = await asyncio.wait_for(receive(), timeout=self.read_timeout_s)
+            except TimeoutError:
+                raise BodyTimeout(self.read_timeout_s) from None
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
                 if seen > self.limit:
                     raise BodyTooLarge(self.limit)
+                complete = not message.get("more_body", False)
             return message
 
         await self.app(scope, capped, send)

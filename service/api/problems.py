@@ -41,7 +41,7 @@ SOLVER_PROBLEMS: dict[str, tuple[int, str]] = {
 
 #: HTTP status -> (code, title) of Starlette's own errors (unknown path, wrong method, body cut at the cap)
 _HTTP_PROBLEMS = {404: ("not-found", "Not found"), 405: ("method-not-allowed", "Method not allowed"),
-                  413: ("body-too-large", "Request body too large")}
+                  408: ("read-timeout", "Request timeout"), 413: ("body-too-large", "Request body too large")}
 
 
 class Problem(BaseModel):
