@@ -173,3 +173,28 @@ def near_pairs(draw, name: str):
 def test_random_near_pairs_are_guaranteed_only_when_every_recovery_succeeds(name, data):
     start, goal = data.draw(near_pairs(name))
     check_guarantee(_robot(name), ROBOTS[name][1], ROBOTS[name][2], start, goal)
+
+
+@pytest.mark.parametrize("name", ["planar3", "planar3-100", "planar4", "urdf4", "puma560", "panda"])
+def test_the_jacobian_lipschitz_bound_holds(name):
+    """The certificate's L: ``|J(a) - J(b)|_2 <= L |a - b|_2`` over random pairs, near and far (the
+    spectral norm by numpy's SVD, the Jacobians by finite differences of the tip written here for
+    the position tasks, by the solver's for the others)."""
+    from ftplan.solver.kinematics import kinematics
+
+    robot = _robot(name) if name in ROBOTS else solver.preset(name)
+    kin = kinematics(robot)
+    L = robot.task_kind.jacobian_lipschitz(kin.lever_arms)
+    rng = np.random.default_rng(3)
+    A = rng.uniform(-PI, PI, (300, robot.n))
+    B = A + rng.normal(size=A.shape) * rng.choice([1e-3, 1e-1, 1.0], size=(300, 1))
+    JA, JB = kin.jacobians(A), kin.jacobians(B)
+    if name in ROBOTS:  # the solver's Jacobian is the derivative of the tip (central differences here)
+        tip = ROBOTS[name][1]
+        for k in range(5):
+            fd = np.stack([(tip(A[k] + d) - tip(A[k] - d)) / 2e-6 for d in np.eye(robot.n) * 1e-6], axis=1)
+            np.testing.assert_allclose(JA[k][: fd.shape[0]], fd, atol=1e-6 * robot.reach)
+    gap = np.linalg.norm(JA - JB, ord=2, axis=(1, 2))
+    dist = np.linalg.norm(A - B, axis=1)
+    assert np.all(gap <= L * dist * (1 + 1e-9) + 1e-12), float(np.max(gap / dist) / L)
+    assert float(np.max(gap / dist)) > 0.1 * L  # the bound is not vacuous (within a factor of ten)

@@ -31,7 +31,8 @@ ARM = """<?xml version="1.0"?>
 
 
 def _robot(urdf: str) -> dict:
-    return {"type": "urdf", "urdf": urdf, "base_link": "base", "tip_link": "l4"}
+    # the tool off joint 4's axis, so that every joint moves the task point
+    return {"type": "urdf", "urdf": urdf, "base_link": "base", "tip_link": "l4", "tool": [0.0, 0.0, 0.15]}
 
 
 @pytest.fixture(scope="module")
@@ -75,9 +76,10 @@ def test_urdf_values_out_of_range_are_refused_or_read_right(client, old, new, ne
     assert old in ARM
     r = client.post("/v1/failure-tolerance", json=_ft(_robot(ARM.replace(old, new, 1))))
     if needle is None:
-        # a huge axis is a direction like any other: the joint turns about x, the same answer as (1, 0, 0)
+        # a huge axis is a direction like any other: the same answer as the axis (1, 1, 1)
         assert r.status_code == 200, r.text
-        ref = client.post("/v1/failure-tolerance", json=_ft(_robot(ARM)))
+        ref = client.post("/v1/failure-tolerance", json=_ft(_robot(ARM.replace(old, '<axis xyz="1 1 1"/>', 1))))
+        assert ref.json()["k_fm"][0] > 1e-3  # a zero axis would make k_fm 0
         assert r.json()["k_fm"] == pytest.approx(ref.json()["k_fm"], rel=1e-12)
         return
     _problem(r, 422, "invalid-robot", needle)
