@@ -3,10 +3,13 @@ compiler and called through ``ctypes`` on numpy buffers.
 
 Why: the planner evaluates small CasADi functions (3 x 3 Newton steps, task errors and Jacobians)
 tens of thousands of times per plan; CasADi's virtual machine and its numpy <-> ``DM`` conversions
-cost far more than the arithmetic.  The C code CasADi generates performs the same IEEE operations
-in the same order as its virtual machine (compiled with ``-ffp-contract=off``: no fused
-multiply-adds, no ``-ffast-math`` reassociation; ``-O3 -march=native`` on x86-64, see
-:func:`_native`), so a compiled kernel returns the same bits; the tests compare both paths.
+cost far more than the arithmetic.  The C code CasADi generates performs the IEEE operations of its
+virtual machine in the same order, compiled with portable flags (``-O3 -ffp-contract=off
+-fno-fast-math``: the architecture's baseline instruction set, no fused multiply-adds, no
+reassociation), so the compiled and pure paths agree to rounding: the tests compare them within a
+stated tolerance (a few ulps; libm and numpy's vectorised transcendental functions may differ by
+an ulp on some CPUs), and every proof is sound on either path on its own (its margins do not rely
+on the other path's bits).
 
 - :func:`kernel` returns the :class:`Kernel` of a ``casadi.Function`` (all inputs dense): compiled
   and loaded from the disk cache when it is there, else compiled in a background thread while the
@@ -14,12 +17,12 @@ multiply-adds, no ``-ffast-math`` reassociation; ``-O3 -march=native`` on x86-64
   in the caller's thread).
 - Cache: ``$FTPLAN_CACHE_DIR`` or ``$XDG_CACHE_HOME/ftplan`` or ``~/.cache/ftplan``, under
   ``kernels/``; a kernel's file name is the SHA-256 of the CasADi version, the compiler command, the
-  CPU (:func:`_cpu_id`), the C appended to the generated code (the batch loop, a step loop, the
+  architecture (:func:`_cpu_id`), the C appended to the generated code (the batch loop, a step loop, the
   four-lane rules and :data:`_V4_VERSION`) and the function's serialization (which holds the robot's whole
   kinematics: a robot key that cannot go stale).
 - :func:`library` compiles a small hand-written C source (the same flags and cache; the file name
-  is the SHA-256 of the compiler command, the CPU and the source) and loads it with ``ctypes``;
-  its callers keep a numpy path that performs the same IEEE operations.
+  is the SHA-256 of the compiler command, the architecture and the source) and loads it with
+  ``ctypes``; its callers keep a numpy path that computes the same quantities.
 - The pure path runs when ``FTPLAN_NO_CODEGEN=1``, when no C compiler is found (``$CC`` or ``cc``)
   or when a compilation fails; :func:`status` says which path runs and why.
 """
@@ -44,27 +47,15 @@ import numpy as np
 
 __all__ = ["Kernel", "c_functions", "cache_dir", "enabled", "kernel", "library", "status"]
 
-def _native() -> list[str]:
-    """``-march=native`` on x86-64 (GCC and Clang both take it there): the compiler may use this
-    CPU's vector instructions.  Without ``-ffast-math`` and with ``-ffp-contract=off`` they perform
-    the same IEEE operations in the same order (no reassociation, no fused multiply-adds), so the
-    bits do not change; the kernels take about 15 % less time.  The kernels then run on this CPU
-    only, so the cache key holds the CPU's identity (:func:`_cpu_id`)."""
-    return ["-march=native"] if platform.machine().lower() in ("x86_64", "amd64") else []
-
-
 def _cpu_id() -> str:
-    """The CPU's model and instruction-set flags (Linux ``/proc/cpuinfo``; elsewhere the platform's
-    processor string): a kernel compiled for one CPU is never loaded on another."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            lines = [ln for ln in f.read().splitlines() if ln.startswith(("model name", "flags", "Features", "CPU part"))]
-        return "\n".join(sorted(set(lines)))
-    except OSError:
-        return platform.processor() + platform.machine()
+    """The instruction-set architecture the kernels are compiled for (``platform.machine()``): the
+    flags name no CPU model (:data:`_FLAGS`), so a kernel runs on any CPU of the architecture."""
+    return platform.machine() or "unknown"
 
 
-_FLAGS = ["-O3", *_native(), "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
+#: portable flags: the architecture's baseline instruction set (no ``-march=native``), no fused
+#: multiply-adds, no reassociation
+_FLAGS = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
 _CPU = _cpu_id()
 _BATCH_C = """
 int ftplan_batch(const casadi_real** base_arg, casadi_real** base_res, const casadi_real** arg, casadi_real** res,

@@ -1,5 +1,7 @@
-"""Compiled kinematics kernels (ftplan.solver.compiled): the same bits as CasADi's own evaluation,
-the pure path when switched off, the disk cache."""
+"""Compiled kinematics kernels (ftplan.solver.compiled): CasADi's own evaluation to rounding (the
+kernels perform its IEEE operations in its order; compared here bit for bit where both call the
+same libm, within a few ulps where numpy's functions stand for it), the pure path when switched
+off, the disk cache."""
 
 from __future__ import annotations
 
@@ -274,7 +276,8 @@ def test_code_outside_the_rules_keeps_the_scalar_batch(cache):
     k = compiled.kernel(f, wait=True, vector=True)
     assert k is not None and k.lanes == 1
     X = np.random.default_rng(6).uniform(-2, 2, (9, 2))
-    np.testing.assert_array_equal(k.batch(X)[0][:, 0, 0], np.arctan2(X[:, 0], X[:, 1]) + np.minimum(X[:, 0], X[:, 1]))
+    # libm's atan2 (the C) and numpy's (vectorised on CPUs with AVX-512) may differ by an ulp
+    np.testing.assert_allclose(k.batch(X)[0][:, 0, 0], np.arctan2(X[:, 0], X[:, 1]) + np.minimum(X[:, 0], X[:, 1]), rtol=4e-16, atol=4e-16)
 
 
 @needs_cc
