@@ -28,10 +28,12 @@ import functools
 import math
 import multiprocessing as mp
 import os
+import signal
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
 from typing import Any, Literal
 
 #: the acknowledgement a worker sends when it takes a request, before it starts on it
@@ -70,11 +72,26 @@ class WorkerDied(Exception):
 
 
 def _worker_main(conn: Connection, warm: bool) -> None:  # pragma: no cover - runs in a child process
+    # a process group of its own: retiring the worker kills the group, so a compiler it started
+    # (kernels compiled in the background, ftplan.solver.compiled) dies with it
+    with contextlib.suppress(OSError, AttributeError):
+        os.setpgid(0, 0)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from . import worker
 
     worker.serve(conn, warm)
+
+
+def _kill_group(process: BaseProcess) -> None:
+    """SIGKILL a worker and its process group (its compiler children, :func:`_worker_main`)."""
+    pid = process.pid
+    if pid is not None and hasattr(os, "killpg"):
+        with contextlib.suppress(OSError):
+            if os.getpgid(pid) == pid:
+                os.killpg(pid, signal.SIGKILL)
+    with contextlib.suppress(Exception):
+        process.kill()
 
 
 State = Literal["starting", "idle", "busy", "gone"]
@@ -169,7 +186,7 @@ class WorkerPool:
         for w in self._workers:
             await loop.run_in_executor(None, w.process.join, 2)
             if w.process.is_alive():
-                w.process.kill()
+                _kill_group(w.process)
                 await loop.run_in_executor(None, w.process.join, 5)
         await asyncio.gather(*tasks, return_exceptions=True)
         if self._threads is not None:
@@ -217,8 +234,7 @@ class WorkerPool:
         if w.state == "gone":
             return
         w.state = "gone"
-        with contextlib.suppress(Exception):
-            w.process.kill()
+        _kill_group(w.process)
         if self._stopping:
             return
         new = self._spawn()
@@ -235,6 +251,11 @@ class WorkerPool:
         await loop.run_in_executor(self._threads, old.process.join, 5)
         with contextlib.suppress(Exception):
             old.conn.close()
+        # the build directory of a compilation the old worker was running (its compiler died with it)
+        from ftplan.solver.compiled import remove_orphan_builds
+
+        with contextlib.suppress(OSError):
+            await loop.run_in_executor(self._threads, remove_orphan_builds)
         pause = 0.5
         while True:
             ready = await loop.run_in_executor(self._threads, self._await_ready, new)
@@ -246,8 +267,7 @@ class WorkerPool:
                 self._idle.put_nowait(new)
                 return
             new.state = "gone"
-            with contextlib.suppress(Exception):
-                new.process.kill()
+            _kill_group(new.process)
             await loop.run_in_executor(self._threads, new.process.join, 5)
             await asyncio.sleep(pause)
             pause = min(2 * pause, 30.0)

@@ -29,6 +29,7 @@ on the other path's bits).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import os
@@ -36,8 +37,11 @@ import platform
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
+import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
 from pathlib import Path
@@ -45,7 +49,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["Kernel", "c_functions", "cache_dir", "enabled", "kernel", "library", "status"]
+__all__ = ["Kernel", "c_functions", "cache_dir", "enabled", "evict", "kernel", "library", "remove_orphan_builds", "status", "verified"]
 
 def _cpu_id() -> str:
     """The instruction-set architecture the kernels are compiled for (``platform.machine()``): the
@@ -357,29 +361,198 @@ def _key(fn: ca.Function, extra: str = "", vector: bool = False) -> str:
     return key
 
 
-def _build(fn: ca.Function, path: Path, extra: str = "", vector: bool = False) -> Kernel | None:
+#: default size bound of the kernel cache on disk [MB] (``FTPLAN_KERNEL_CACHE_MB``)
+DEFAULT_CACHE_MB = 512
+#: a compilation is stopped after this long [s] (``FTPLAN_COMPILE_TIMEOUT_S``) ...
+DEFAULT_COMPILE_TIMEOUT_S = 300
+#: ... or when its address space passes this [MB] (``FTPLAN_COMPILE_MEMORY_MB``)
+DEFAULT_COMPILE_MEMORY_MB = 2048
+#: a ``tmp*`` build directory older than this [s] was left by a process that died while compiling
+_STALE_TMP_S = 3600
+
+
+def _setting(name: str, default: float) -> float:
     try:
-        if not path.exists():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-                src = Path(tmp) / f"{fn.name()}.c"
-                gen = ca.CodeGenerator(src.name, {"with_header": False})
-                gen.add(fn)
-                gen.generate(tmp + os.sep)
-                code = src.read_text()
-                lanes = vectorize(code) if vector else None
-                tail = (_BATCH_C + extra) % {"name": fn.name()}
-                out = Path(tmp) / "kernel.so"
-                cmd = [_compiler() or "cc", *_FLAGS, str(src), "-o", str(out), "-lm"]
-                src.write_text(code + (lanes or "") + tail)
-                try:
-                    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
-                except subprocess.CalledProcessError:
-                    if lanes is None:  # a compiler without vector extensions: the scalar batch
-                        raise
-                    src.write_text(code + tail)
-                    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
-                os.replace(out, path)  # atomic: concurrent builders of one kernel write the same bytes
+        v = float(os.environ.get(name, default))
+    except ValueError:
+        return float(default)
+    return v if v > 0 else float(default)
+
+
+def _digest(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _cache_root(path: Path) -> Path:
+    """``path``'s directory, created with mode 0700 (only this user may write what is loaded)."""
+    d = path.parent
+    d.mkdir(mode=0o700, parents=True, exist_ok=True)
+    with contextlib.suppress(OSError):
+        if d.stat().st_mode & 0o077:
+            d.chmod(0o700)
+    return d
+
+
+def _sidecar(path: Path) -> Path:
+    return path.with_name(path.name + ".sha256")
+
+
+def verified(path: Path) -> bool:
+    """Whether the artefact ``path`` is whole: non-empty, with the SHA-256 recorded when it was
+    written.  A truncated, swapped or empty artefact (or one without its record) is removed, with
+    its record, and False returned: it is rebuilt, never loaded.  A verified one is marked used
+    (its modification time), for the least-recently-used eviction."""
+    side = _sidecar(path)
+    try:
+        data = path.read_bytes()
+        want = side.read_text().strip()
+    except OSError:
+        data, want = b"", ""
+    if data and want and _digest(data) == want:
+        with contextlib.suppress(OSError):
+            os.utime(path)
+        return True
+    for p in (path, side):
+        with contextlib.suppress(OSError):
+            p.unlink()
+    return False
+
+
+def _store(built: Path, path: Path) -> None:
+    """Move the freshly built ``built`` to ``path``: its SHA-256 record first, then the artefact,
+    each written under a temporary name and renamed (a reader sees a whole artefact with its
+    record, or none); then evict the least recently used artefacts beyond the size setting."""
+    data = built.read_bytes()
+    side_tmp = built.with_name(built.name + ".sha256")
+    side_tmp.write_text(_digest(data) + "\n")
+    os.replace(side_tmp, _sidecar(path))
+    os.replace(built, path)
+    evict(path.parent)
+
+
+def evict(directory: Path, keep_mb: float | None = None) -> list[Path]:
+    """Remove the least recently used artefacts (``*.so`` and their records) of ``directory`` until
+    the rest holds at most ``keep_mb`` (``FTPLAN_KERNEL_CACHE_MB``, default :data:`DEFAULT_CACHE_MB`);
+    also the build directories left by processes that died compiling.  Returns the removed
+    artefacts.  A process that has one loaded keeps its mapping (unlinking does not truncate)."""
+    limit = (keep_mb if keep_mb is not None else _setting("FTPLAN_KERNEL_CACHE_MB", DEFAULT_CACHE_MB)) * 1e6
+    remove_orphan_builds(directory)
+    files = []
+    for f in directory.glob("*.so"):
+        with contextlib.suppress(OSError):
+            st = f.stat()
+            files.append((st.st_mtime, st.st_size, f))
+    total = sum(size for _, size, _ in files)
+    removed = []
+    for _, size, f in sorted(files, key=lambda t: (t[0], str(t[2]))):
+        if total <= limit:
+            break
+        for p in (f, _sidecar(f)):
+            with contextlib.suppress(OSError):
+                p.unlink()
+        total -= size
+        removed.append(f)
+    return removed
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # alive, another user's
+    return True
+
+
+def remove_orphan_builds(directory: Path | None = None) -> int:
+    """Remove the build directories (``tmp<pid>-*``) of processes that died while compiling (a worker
+    killed at its budget cannot clean up), and any ``tmp*`` older than an hour; returns how many."""
+    directory = cache_dir() if directory is None else directory
+    now, count = time.time(), 0
+    for tmp in directory.glob("tmp*"):
+        with contextlib.suppress(OSError, ValueError):
+            if not tmp.is_dir():
+                continue
+            head = tmp.name[3:].split("-", 1)[0]
+            dead = head.isdigit() and int(head) != os.getpid() and not _pid_alive(int(head))
+            if dead or now - tmp.stat().st_mtime > _STALE_TMP_S:
+                shutil.rmtree(tmp, ignore_errors=True)
+                count += 1
+    return count
+
+
+def _limit_child() -> None:  # pragma: no cover - runs in the compiler's process before exec
+    """The compiler's limits: its address space (``FTPLAN_COMPILE_MEMORY_MB``), and on Linux a kill
+    when its parent dies (a worker stopped at its budget takes its compilation with it)."""
+    import resource
+
+    mb = _setting("FTPLAN_COMPILE_MEMORY_MB", DEFAULT_COMPILE_MEMORY_MB)
+    with contextlib.suppress(ValueError, OSError):
+        resource.setrlimit(resource.RLIMIT_AS, (int(mb * 2**20), int(mb * 2**20)))
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, 9)  # PR_SET_PDEATHSIG, SIGKILL
+
+
+@contextlib.contextmanager
+def _host_lock(directory: Path):
+    """At most one compilation per cache directory (per host) at a time: an exclusive ``flock``."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    with open(directory / ".compile.lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _compile(cmd: list[str]) -> None:
+    """Run the compiler with its time and memory limits (:func:`_limit_child`)."""
+    subprocess.run(cmd, check=True, capture_output=True, timeout=_setting("FTPLAN_COMPILE_TIMEOUT_S", DEFAULT_COMPILE_TIMEOUT_S),
+                   preexec_fn=_limit_child)
+
+
+def _produce(path: Path, write_sources: Callable[[Path], list[str]]) -> None:
+    """Make the artefact ``path`` unless a verified one is there: under the host lock, in a
+    temporary build directory removed on every exit, ``write_sources(tmp)`` writes the sources and
+    returns the compiler's source arguments; the result is stored by :func:`_store`."""
+    if verified(path):
+        return
+    directory = _cache_root(path)
+    with _host_lock(directory):
+        if verified(path):  # built by another process while this one waited
+            return
+        with tempfile.TemporaryDirectory(prefix=f"tmp{os.getpid()}-", dir=directory) as tmp:
+            out = Path(tmp) / "built.so"
+            sources = write_sources(Path(tmp))
+            _compile([_compiler() or "cc", *_FLAGS, *sources, "-o", str(out), "-lm"])
+            _store(out, path)
+
+
+def _build(fn: ca.Function, path: Path, extra: str = "", vector: bool = False) -> Kernel | None:
+    def sources(tmp: Path) -> list[str]:
+        src = tmp / f"{fn.name()}.c"
+        gen = ca.CodeGenerator(src.name, {"with_header": False})
+        gen.add(fn)
+        gen.generate(str(tmp) + os.sep)
+        code = src.read_text()
+        lanes = vectorize(code) if vector else None
+        tail = (_BATCH_C + extra) % {"name": fn.name()}
+        src.write_text(code + (lanes or "") + tail)
+        if lanes is not None:
+            try:  # a compiler without vector extensions: the scalar batch
+                _compile([_compiler() or "cc", *_FLAGS, "-fsyntax-only", str(src)])
+            except subprocess.CalledProcessError:
+                src.write_text(code + tail)
+        return [str(src)]
+
+    try:
+        _produce(path, sources)
         return Kernel(fn, path)
     except (OSError, subprocess.SubprocessError, AttributeError, RuntimeError) as exc:
         with _LOCK:
@@ -414,7 +587,7 @@ def kernel(fn: ca.Function, wait: bool = False, extra: str = "", vector: bool = 
         return got
     if isinstance(got, Future):
         return got.result() if wait else None
-    if wait or path.exists():
+    if wait or verified(path):
         k = _build(fn, path, extra, vector)
         with _LOCK:
             _KERNELS[slot] = k
@@ -455,15 +628,14 @@ def _load_library(name: str, source: str) -> ctypes.CDLL | None:
         if slot in _LIBS:
             return _LIBS[slot]
     lib: ctypes.CDLL | None = None
+
+    def sources(tmp: Path) -> list[str]:
+        src = tmp / f"{name}.c"
+        src.write_text(source)
+        return [str(src)]
+
     try:
-        if not path.exists():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-                src = Path(tmp) / f"{name}.c"
-                src.write_text(source)
-                out = Path(tmp) / "lib.so"
-                subprocess.run([_compiler() or "cc", *_FLAGS, str(src), "-o", str(out), "-lm"], check=True, capture_output=True, timeout=600)
-                os.replace(out, path)  # atomic: concurrent builders write the same bytes
+        _produce(path, sources)
         lib = ctypes.CDLL(str(path))
     except (OSError, subprocess.SubprocessError) as exc:
         with _LOCK:

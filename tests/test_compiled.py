@@ -6,6 +6,7 @@ off, the disk cache."""
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -100,26 +101,30 @@ def test_no_compiler_means_pure(cache, monkeypatch):
 def test_disk_cache_reused(cache):
     fn = Kinematics(preset("planar3-100")).res_jac
     k1 = compiled.kernel(fn, wait=True)
-    files = sorted(cache.iterdir())
-    assert k1 is not None and len(files) == 1 and files[0].suffix == ".so"
-    mtime = files[0].stat().st_mtime_ns
+    files = sorted(f for f in cache.iterdir() if not f.name.startswith("."))
+    assert k1 is not None and [f.suffix for f in files] == [".so", ".sha256"]
+    inode = files[0].stat().st_ino
     fn2 = Kinematics(preset("planar3-100")).res_jac  # the same function built again: the same key
     k2 = compiled.kernel(fn2)
-    assert k2 is not None and sorted(cache.iterdir()) == files and files[0].stat().st_mtime_ns == mtime
+    # loaded, not rebuilt: the same file (a rebuild renames a new one into place)
+    assert k2 is not None and sorted(f for f in cache.iterdir() if not f.name.startswith(".")) == files
+    assert files[0].stat().st_ino == inode
 
 
 @needs_cc
-def test_a_kernel_built_on_another_cpu_is_not_loaded(cache, monkeypatch):
+def test_a_kernel_built_for_another_architecture_is_not_loaded(cache, monkeypatch):
+    """The flags are portable, so the key names the architecture, not the CPU model."""
     fn = Kinematics(preset("planar3-100")).res_jac
     assert compiled.kernel(fn, wait=True) is not None
-    files = sorted(cache.iterdir())
+    files = list(cache.glob("*.so"))
     here = compiled._key(fn)
-    # the same function, the same compiler and flags, a different CPU: a different file name
-    monkeypatch.setattr(compiled, "_CPU", compiled._CPU + "\nflags: another instruction set")
+    assert "model name" not in compiled._CPU and "flags" not in compiled._CPU
+    # the same function, the same compiler and flags, another architecture: a different file name
+    monkeypatch.setattr(compiled, "_CPU", "riscv64")
     monkeypatch.setattr(compiled, "_KEYS", {})
     fn2 = Kinematics(preset("planar3-100")).res_jac
     assert compiled._key(fn2) != here
-    assert compiled.kernel(fn2, wait=True) is not None and len(list(cache.iterdir())) == len(files) + 1
+    assert compiled.kernel(fn2, wait=True) is not None and len(list(cache.glob("*.so"))) == len(files) + 1
 
 
 @needs_cc
@@ -356,3 +361,138 @@ def test_step_loops_block_test_is_the_tracers(name):
     assert {"planar3": {3, 4}, "planar3-100": {4}, "panda-dh": {3}}[name] <= seen, seen
     if name == "planar3-100":
         assert seen & {1, 2}, seen  # the singular targets: a blow-up or a jump decided in C
+
+
+# ---------------------------------------------------------------- a cache that cannot be poisoned or filled
+_PROBE = """
+import json, sys
+import numpy as np
+from ftplan.solver import compiled, preset
+from ftplan.solver.kinematics import Kinematics
+robot = preset(sys.argv[1])
+kin = Kinematics(robot)
+k = kin.kernel("jac", wait=True)
+Q = np.random.default_rng(0).uniform(-3, 3, (5, robot.n))
+path = next(slot for slot, v in compiled._KERNELS.items() if v is k)
+print(json.dumps({"compiled": k is not None, "J": kin.jacobians(Q).tolist(), "path": path}))
+"""
+
+
+def _probe(name: str, env: dict) -> dict:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _PROBE, name], capture_output=True, text=True, env={**os.environ, **env}, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@needs_cc
+@pytest.mark.parametrize("damage", ["swapped", "truncated", "empty"])
+def test_the_cache_refuses_a_damaged_artefact_and_rebuilds_it(tmp_path, damage):
+    """Copying one robot's kernel over another's made failure-tolerance answer 200 with a k_fm 100x
+    wrong; a truncated file crashed the workers that loaded it; an empty one meant the pure path for
+    ever.  Each artefact's SHA-256 is recorded at write and checked before it is loaded."""
+    env = {"FTPLAN_CACHE_DIR": str(tmp_path), "FTPLAN_NO_CODEGEN": "0"}
+    small = _probe("planar3", env)  # links 1: one robot's kernel
+    big = _probe("planar3-100", env)  # links 100: another's
+    assert small["compiled"] and big["compiled"]
+    path = Path(big["path"])
+    if damage == "swapped":
+        path.write_bytes(Path(small["path"]).read_bytes())
+    elif damage == "truncated":
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 3])
+    else:
+        path.write_bytes(b"")
+    again = _probe("planar3-100", env)
+    assert again["compiled"]
+    np.testing.assert_allclose(np.array(again["J"]), np.array(big["J"]), rtol=1e-13, atol=1e-12)
+    assert compiled.verified(path)  # rebuilt, with its record
+
+
+@needs_cc
+def test_the_cache_stays_under_its_size_setting(cache, monkeypatch):
+    import casadi as ca
+
+    monkeypatch.setenv("FTPLAN_KERNEL_CACHE_MB", "0.05")
+    x = ca.SX.sym("x", 3)
+    for i in range(8):  # distinct functions: distinct artefacts
+        fn = ca.Function(f"probe{i}", [x], [ca.sin(x) * (i + 1) + ca.cos(x[0] * x[1])])
+        assert compiled.kernel(fn, wait=True) is not None
+        sizes = [f.stat().st_size for f in cache.glob("*.so")]
+        assert sum(sizes) <= 0.05e6 or len(sizes) == 1, sizes
+        assert any(f.name.startswith(f"probe{i}-") for f in cache.glob("*.so"))  # the newest is kept
+    assert len(list(cache.glob("*.so"))) < 8  # some were evicted
+    assert all(compiled.verified(f) for f in cache.glob("*.so"))
+
+
+def test_orphan_build_directories_are_removed(cache):
+    import subprocess
+
+    cache.mkdir(parents=True, exist_ok=True)
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    orphan = cache / f"tmp{dead.pid}-abc"
+    orphan.mkdir()
+    (orphan / "built.so").write_bytes(b"x" * 100)
+    mine = cache / f"tmp{__import__('os').getpid()}-def"
+    mine.mkdir()
+    assert compiled.remove_orphan_builds(cache) == 1
+    assert not orphan.exists() and mine.exists()
+
+
+def _running(fragment: str) -> list[int]:
+    """Pids of live processes whose command line holds ``fragment`` (read from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                state = next((ln for ln in (d / "status").read_text().splitlines() if ln.startswith("State:")), "")
+            except OSError:
+                continue
+            if fragment in cmd and "zombie" not in state:
+                out.append(int(d.name))
+    return out
+
+
+def _compile_forever(cache: str, cc: str) -> None:  # runs in a spawned child, like a pool worker
+    import os
+
+    os.environ["FTPLAN_CACHE_DIR"] = cache
+    os.environ["CC"] = cc
+    os.environ.pop("FTPLAN_NO_CODEGEN", None)
+    os.setpgid(0, 0)
+    from ftplan.solver import compiled as c
+
+    c.library("forever", "int f(void) { return 1; }\n")
+
+
+def test_a_killed_worker_leaves_no_compiler_and_no_build_directory(tmp_path):
+    """A worker killed at its budget left its cc1 running with parent 1 and its kernels/tmp* behind."""
+    import multiprocessing as mp
+    import os
+    import time
+
+    from ftplan.service.pool import _kill_group
+
+    cc = tmp_path / "slow-cc"
+    cc.write_text("#!/bin/sh\nsleep 120\n")
+    cc.chmod(0o755)
+    cache = tmp_path / "cache"
+    proc = mp.get_context("spawn").Process(target=_compile_forever, args=(str(cache), str(cc)))
+    proc.start()
+    kernels = cache / "kernels"
+    for _ in range(600):
+        if list(kernels.glob("tmp*")) and _running(str(cc)):
+            break
+        time.sleep(0.05)
+    assert list(kernels.glob("tmp*")), "the compilation did not start"
+    assert os.getpgid(proc.pid) == proc.pid
+    _kill_group(proc)
+    proc.join(10)
+    time.sleep(0.5)
+    assert not _running(str(cc)), "the compiler outlived its worker"
+    assert compiled.remove_orphan_builds(kernels) == 1 and not list(kernels.glob("tmp*"))
