@@ -53,4 +53,26 @@ echo "$answer" | grep -q '"status":"guaranteed"' || { echo "smoke: plan not guar
 version=$(curl -fsS "http://127.0.0.1:$PORT/v1/version")
 echo "$version"
 echo "$version" | grep -q '"version":"' || { echo "smoke: no version"; exit 1; }
+echo "$version" | grep -q '"kernels":"compiled"' || { echo "smoke: the image does not run the compiled kernels"; exit 1; }
+
+# 4. a Panda plan inside the container at most 1.5x the checkout's on this machine (medians of 5)
+PANDA='{"robot": {"preset": "panda"}, "start_configuration": [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785], "goal": [0.33, 0.05, 0.55, 3.1416, 0.0, 0.0], "obstacles": [{"type": "box", "center": [0.5, 0.0, 0.1], "half_extents": [0.2, 0.3, 0.1]}]}'
+inside=$(for _ in 1 2 3 4 5 6; do
+  curl -fsS -o /dev/null -w '%{time_total}\n' -X POST "http://127.0.0.1:$PORT/v1/plans?time_limit_s=30" -H 'content-type: application/json' -d "$PANDA"
+done | tail -n 5 | sort -n | sed -n 3p)
+if [ -x .venv/bin/python ]; then
+  outside=$(PANDA="$PANDA" .venv/bin/python - <<'PY'
+import json, os, statistics, time
+from ftplan.service import operations, schemas as S
+req = S.PlanRequest.model_validate(json.loads(os.environ["PANDA"]))
+operations.OPERATIONS["plan"][1](req)  # warm (and compile) first
+ts = []
+for _ in range(5):
+    t0 = time.perf_counter(); operations.OPERATIONS["plan"][1](req); ts.append(time.perf_counter() - t0)
+print(statistics.median(ts))
+PY
+)
+  echo "smoke: Panda plan median ${inside} s in the container (HTTP), ${outside} s in the checkout (in process)"
+  awk -v a="$inside" -v b="$outside" 'BEGIN { exit !(a <= 1.5 * b + 0.02) }' || { echo "smoke: the container is more than 1.5x slower"; exit 1; }
+fi
 echo "smoke: OK"

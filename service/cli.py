@@ -252,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     scene = sub.add_parser("scene", help="print the ftplan obstacles of a MoveIt planning scene file (YAML or JSON)",
                            epilog=EXIT_STATUS_HELP)
     scene.add_argument("file", help="a moveit_msgs/PlanningScene as YAML or JSON, or - for stdin")
+    kernels = sub.add_parser("kernels", help="compile the presets' kernels into a directory (for hosts without a C compiler)")
+    kernels.add_argument("--out", required=True, help="the directory (then set FTPLAN_KERNEL_DIRS to it where ftplan runs)")
     serve = sub.add_parser("serve", help="serve the HTTP API with uvicorn")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
@@ -278,6 +280,12 @@ def main(argv: list[str] | None = None) -> int:
             uvicorn.run("ftplan.service.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers,
                         log_level="warning", timeout_keep_alive=5, h11_max_incomplete_event_size=16 * 1024)
             return 0
+        if args.command == "kernels":
+            from pathlib import Path
+
+            from .kernels_cli import build
+
+            return 0 if build(Path(args.out)) else EXIT_INTERNAL
         if args.command == "study" and study_cli is not None:
             return study_cli.run(args)
         if args.command == "robots":

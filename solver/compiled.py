@@ -49,7 +49,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["Kernel", "c_functions", "cache_dir", "enabled", "evict", "kernel", "library", "remove_orphan_builds", "status", "verified"]
+__all__ = [
+    "Kernel", "c_functions", "cache_dir", "enabled", "evict", "kernel", "library", "mode", "prebuilt_dirs", "remove_orphan_builds",
+    "status", "verified",
+]
 
 def _cpu_id() -> str:
     """The instruction-set architecture the kernels are compiled for (``platform.machine()``): the
@@ -186,8 +189,29 @@ _TYPED: dict[tuple[int, str], tuple[ctypes.CDLL, dict]] = {}
 
 
 def enabled() -> bool:
-    """Whether compiled kernels may be used: ``FTPLAN_NO_CODEGEN`` unset (or 0) and a C compiler found."""
-    return os.environ.get("FTPLAN_NO_CODEGEN", "0") in ("", "0") and _compiler() is not None
+    """Whether compiled kernels may be used: ``FTPLAN_NO_CODEGEN`` unset (or 0), and a C compiler
+    found or a directory of prebuilt kernels given (:func:`prebuilt_dirs`: then kernels built there
+    are loaded, and any other function runs on the pure path)."""
+    return os.environ.get("FTPLAN_NO_CODEGEN", "0") in ("", "0") and (_compiler() is not None or bool(prebuilt_dirs()))
+
+
+def prebuilt_dirs() -> list[Path]:
+    """Read-only directories of prebuilt kernels, searched before the cache: ``FTPLAN_KERNEL_DIRS``
+    (separated by ``os.pathsep``; e.g. the container image's, made by ``ftplan kernels --out``) and
+    the package's own ``native/prebuilt`` when a build put kernels there.  Their artefacts are
+    verified like the cache's (:func:`verified`) but never removed."""
+    dirs = [Path(d) for d in os.environ.get("FTPLAN_KERNEL_DIRS", "").split(os.pathsep) if d]
+    dirs.append(Path(__file__).resolve().parent / "native" / "prebuilt")
+    return [d for d in dirs if d.is_dir()]
+
+
+def _prebuilt(filename: str) -> Path | None:
+    """The first verified prebuilt artefact named ``filename``, or None."""
+    for d in prebuilt_dirs():
+        path = d / filename
+        if path.exists() and verified(path, remove=False):
+            return path
+    return None
 
 
 def _compiler() -> str | None:
@@ -208,12 +232,22 @@ def status() -> str:
     if os.environ.get("FTPLAN_NO_CODEGEN", "0") not in ("", "0"):
         return "pure (FTPLAN_NO_CODEGEN set)"
     cc = _compiler()
-    if cc is None:
-        return "pure (no C compiler found)"
+    shipped = prebuilt_dirs()
+    if cc is None and not shipped:
+        return "pure (no C compiler found and no prebuilt kernels)"
     with _LOCK:
         ready = sum(isinstance(v, Kernel) for v in _KERNELS.values()) + sum(v is not None for v in _LIBS.values())
     failed = f"; {len(_FAILED)} failed: {_FAILED[0]}" if _FAILED else ""
-    return f"compiled ({cc} {' '.join(_FLAGS[:-2])}; {ready} kernels loaded from {cache_dir()}{failed})"
+    where = f"prebuilt in {', '.join(map(str, shipped))}" + ("" if cc is None else f", else built by {cc} into {cache_dir()}")
+    if not shipped:
+        where = f"built by {cc} into {cache_dir()}"
+    return f"compiled ({' '.join(_FLAGS[:-2])}; {ready} kernels loaded; {where}{failed})"
+
+
+def mode() -> str:
+    """``compiled`` (kernels are loaded or built), or ``pure`` (switched off, or no compiler and no
+    prebuilt kernels): what ``GET /v1/version`` reports."""
+    return "compiled" if enabled() else "pure"
 
 
 class Kernel:
@@ -352,7 +386,7 @@ def _key(fn: ca.Function, extra: str = "", vector: bool = False) -> str:
     h = hashlib.sha256()
     version = str(getattr(ca, "__version__", ""))
     lanes = f"{_V4_VERSION}" + _V4_HEAD + repr([(rx.pattern, form) for rx, form in _V4_RULES]) + repr(sorted(_LANE_FNS)) if vector else ""
-    for part in (version, _compiler() or "", " ".join(_FLAGS), _CPU, _BATCH_C, extra, lanes, fn.serialize()):
+    for part in (version, " ".join(_FLAGS), _CPU, _BATCH_C, extra, lanes, fn.serialize()):
         h.update(part.encode())
         h.update(b"\0")
     key = h.hexdigest()[:32]
@@ -397,11 +431,12 @@ def _sidecar(path: Path) -> Path:
     return path.with_name(path.name + ".sha256")
 
 
-def verified(path: Path) -> bool:
+def verified(path: Path, remove: bool = True) -> bool:
     """Whether the artefact ``path`` is whole: non-empty, with the SHA-256 recorded when it was
     written.  A truncated, swapped or empty artefact (or one without its record) is removed, with
-    its record, and False returned: it is rebuilt, never loaded.  A verified one is marked used
-    (its modification time), for the least-recently-used eviction."""
+    its record (unless ``remove`` is False: a prebuilt directory), and False returned: it is
+    rebuilt, never loaded.  A verified cache artefact is marked used (its modification time), for
+    the least-recently-used eviction."""
     side = _sidecar(path)
     try:
         data = path.read_bytes()
@@ -409,9 +444,12 @@ def verified(path: Path) -> bool:
     except OSError:
         data, want = b"", ""
     if data and want and _digest(data) == want:
-        with contextlib.suppress(OSError):
-            os.utime(path)
+        if remove:  # a cache artefact (prebuilt directories are read-only)
+            with contextlib.suppress(OSError):
+                os.utime(path)
         return True
+    if not remove:
+        return False
     for p in (path, side):
         with contextlib.suppress(OSError):
             p.unlink()
@@ -560,6 +598,15 @@ def _build(fn: ca.Function, path: Path, extra: str = "", vector: bool = False) -
         return None
 
 
+def _load(fn: ca.Function, path: Path) -> Kernel | None:
+    try:
+        return Kernel(fn, path)
+    except (OSError, AttributeError) as exc:
+        with _LOCK:
+            _FAILED.append(f"{fn.name()}: {type(exc).__name__}: {str(exc)[:200]}")
+        return None
+
+
 def _done(slot: str, fut: Future) -> None:
     with _LOCK:
         _KERNELS[slot] = fut.result()
@@ -579,7 +626,8 @@ def kernel(fn: ca.Function, wait: bool = False, extra: str = "", vector: bool = 
     global _POOL
     if not enabled():
         return None
-    path = cache_dir() / f"{fn.name()}-{_key(fn, extra, vector)}.so"
+    filename = f"{fn.name()}-{_key(fn, extra, vector)}.so"
+    path = cache_dir() / filename
     slot = str(path)
     with _LOCK:
         got = _KERNELS.get(slot, False)
@@ -587,6 +635,17 @@ def kernel(fn: ca.Function, wait: bool = False, extra: str = "", vector: bool = 
         return got
     if isinstance(got, Future):
         return got.result() if wait else None
+    shipped = _prebuilt(filename)
+    if shipped is not None:
+        k = _load(fn, shipped)
+        with _LOCK:
+            _KERNELS[slot] = k
+        return k
+    if _compiler() is None:  # nothing to build with: a verified cache artefact, else the pure path
+        k = _load(fn, path) if verified(path) else None
+        with _LOCK:
+            _KERNELS[slot] = k
+        return k
     if wait or verified(path):
         k = _build(fn, path, extra, vector)
         with _LOCK:
@@ -619,15 +678,28 @@ def library(name: str, source: str) -> ctypes.CDLL | None:
 
 def _load_library(name: str, source: str) -> ctypes.CDLL | None:
     h = hashlib.sha256()
-    for part in (_compiler() or "", " ".join(_FLAGS), _CPU, source):
+    for part in (" ".join(_FLAGS), _CPU, source):
         h.update(part.encode())
         h.update(b"\0")
-    path = cache_dir() / f"{name}-{h.hexdigest()[:32]}.so"
+    filename = f"{name}-{h.hexdigest()[:32]}.so"
+    path = cache_dir() / filename
     slot = str(path)
     with _LOCK:
         if slot in _LIBS:
             return _LIBS[slot]
     lib: ctypes.CDLL | None = None
+    shipped = _prebuilt(filename)
+    if shipped is None and _compiler() is None and verified(path):
+        shipped = path  # built here before, while a compiler was on PATH
+    if shipped is not None or _compiler() is None:
+        try:
+            lib = None if shipped is None else ctypes.CDLL(str(shipped))
+        except OSError as exc:
+            with _LOCK:
+                _FAILED.append(f"{name}: {type(exc).__name__}: {str(exc)[:200]}")
+        with _LOCK:
+            _LIBS[slot] = lib
+        return lib
 
     def sources(tmp: Path) -> list[str]:
         src = tmp / f"{name}.c"

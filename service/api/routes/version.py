@@ -13,4 +13,7 @@ router = APIRouter(tags=["meta"])
 @router.get("/version", operation_id="get_version", response_model=S.VersionResponse, summary="The running version")
 @router.head("/version", include_in_schema=False)
 async def get_version() -> S.VersionResponse:
-    return S.VersionResponse(version=package_version(), commit=running_commit(), api="v1")
+    from ftplan.solver import compiled
+
+    return S.VersionResponse(version=package_version(), commit=running_commit(), api="v1", kernels=compiled.mode(),
+                             kernels_detail=compiled.status())
