@@ -50,9 +50,20 @@ import casadi as ca
 import numpy as np
 
 __all__ = [
-    "Kernel", "c_functions", "cache_dir", "enabled", "evict", "kernel", "library", "mode", "prebuilt_dirs", "remove_orphan_builds",
-    "status", "verified",
+    "Kernel", "c_functions", "cache_dir", "enabled", "evict", "kernel", "library", "mode", "native_source", "prebuilt_dirs",
+    "remove_orphan_builds", "status", "verified",
 ]
+
+#: the C sources of the native code (robot-independent loops, and the templates appended to the
+#: CasADi-generated kernels), shipped as package data beside this module
+NATIVE_DIR = Path(__file__).resolve().parent / "native"
+
+
+def native_source(name: str) -> str:
+    """The text of the C source ``name`` in :data:`NATIVE_DIR` (``*.c``, ``*.h``, and ``*.c.in``
+    templates whose ``%(name)s`` is a generated function's C name)."""
+    return (NATIVE_DIR / name).read_text()
+
 
 def _cpu_id() -> str:
     """The instruction-set architecture the kernels are compiled for (``platform.machine()``): the
@@ -64,45 +75,11 @@ def _cpu_id() -> str:
 #: multiply-adds, no reassociation
 _FLAGS = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
 _CPU = _cpu_id()
-_BATCH_C = """
-int ftplan_batch(const casadi_real** base_arg, casadi_real** base_res, const casadi_real** arg, casadi_real** res,
-                 const casadi_int* astride, const casadi_int* rstride, casadi_int n_in, casadi_int n_out, casadi_int K,
-                 casadi_int* iw, casadi_real* w) {
-  casadi_int i, k = 0;
-#ifdef FTPLAN_V4
-  for (; k + 4 <= K; k += 4) ftplan_v4(base_arg, base_res, astride, rstride, k);
-#endif
-  for (; k < K; ++k) {
-    for (i = 0; i < n_in; ++i) arg[i] = base_arg[i] ? base_arg[i] + k * astride[i] : 0;
-    for (i = 0; i < n_out; ++i) res[i] = base_res[i] + k * rstride[i];
-    if (%(name)s(arg, res, iw, w, 0)) return 1;
-  }
-  return 0;
-}
-int ftplan_lanes(void) {
-#ifdef FTPLAN_V4
-  return 4;
-#else
-  return 1;
-#endif
-}
-"""
+_BATCH_C = native_source("batch.c.in")
 
 #: the lane type of :func:`vectorize` (GCC and Clang vector extensions): four doubles, and the
 #: integer vector of the same size that a lane-wise comparison returns (-1 true, 0 false)
-_V4_HEAD = r"""
-typedef double ftv4 __attribute__((vector_size(32)));
-typedef long long ftv4i __attribute__((vector_size(32)));
-#define FTV_ONE ((ftv4i){0x3FF0000000000000LL, 0x3FF0000000000000LL, 0x3FF0000000000000LL, 0x3FF0000000000000LL})
-#define FTV_B(m) ((ftv4)((m) & FTV_ONE))
-#define FTV_C(c) ((ftv4){c, c, c, c})
-#define FTV_MAP(f, x) ((ftv4){f(x[0]), f(x[1]), f(x[2]), f(x[3])})
-#define FTV_IN(i, j) (base_arg[i] ? (ftv4){base_arg[i][k * astride[i] + j], base_arg[i][(k + 1) * astride[i] + j], \
-    base_arg[i][(k + 2) * astride[i] + j], base_arg[i][(k + 3) * astride[i] + j]} : FTV_C(0.0))
-#define FTV_OUT(i, j, x) do { if (base_res[i]) { casadi_real* p_ = base_res[i] + k * rstride[i] + j; \
-    p_[0] = x[0]; p_[rstride[i]] = x[1]; p_[2 * rstride[i]] = x[2]; p_[3 * rstride[i]] = x[3]; } } while (0)
-#define FTPLAN_V4 1
-"""
+_V4_HEAD = native_source("v4_head.h")
 #: part of the cache key of the four-lane kernels: raise it whenever :func:`vectorize` changes in a
 #: way its rules and header do not show (the key hashes those two)
 _V4_VERSION = 1

@@ -373,7 +373,7 @@ robot = preset(sys.argv[1])
 kin = Kinematics(robot)
 k = kin.kernel("jac", wait=True)
 Q = np.random.default_rng(0).uniform(-3, 3, (5, robot.n))
-path = next(slot for slot, v in compiled._KERNELS.items() if v is k)
+path = next((slot for slot, v in compiled._KERNELS.items() if v is k and k is not None), "")
 print(json.dumps({"compiled": k is not None, "J": kin.jacobians(Q).tolist(), "path": path}))
 """
 
@@ -496,3 +496,27 @@ def test_a_killed_worker_leaves_no_compiler_and_no_build_directory(tmp_path):
     time.sleep(0.5)
     assert not _running(str(cc)), "the compiler outlived its worker"
     assert compiled.remove_orphan_builds(kernels) == 1 and not list(kernels.glob("tmp*"))
+
+
+@needs_cc
+def test_prebuilt_kernels_run_where_no_compiler_is(tmp_path):
+    """Kernels built where a compiler is (here: a first run) and shipped in a directory load on a host
+    without one (CC pointing nowhere, an empty cache): the compiled path, CasADi's values; a damaged
+    prebuilt artefact is not loaded (and, the directory being read-only to ftplan, not removed)."""
+    built = _probe("planar3-100", {"FTPLAN_CACHE_DIR": str(tmp_path / "build"), "FTPLAN_NO_CODEGEN": "0"})
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    for f in (tmp_path / "build" / "kernels").glob("*.so*"):
+        shutil.copy2(f, shipped / f.name)
+    nocc = {"FTPLAN_CACHE_DIR": str(tmp_path / "empty"), "FTPLAN_NO_CODEGEN": "0", "CC": str(tmp_path / "no-such-cc"),
+            "FTPLAN_KERNEL_DIRS": str(shipped)}
+    there = _probe("planar3-100", nocc)
+    assert there["compiled"] and Path(there["path"]).name == Path(built["path"]).name
+    np.testing.assert_allclose(np.array(there["J"]), np.array(built["J"]), rtol=1e-13, atol=1e-12)
+    assert not (tmp_path / "empty" / "kernels").exists() or not list((tmp_path / "empty" / "kernels").glob("*.so"))
+    # a damaged prebuilt kernel: the pure path answers (the same values to rounding), the file stays
+    victim = shipped / Path(built["path"]).name
+    victim.write_bytes(victim.read_bytes()[:1000])
+    damaged = _probe("planar3-100", nocc)
+    assert not damaged["compiled"] and victim.exists()
+    np.testing.assert_allclose(np.array(damaged["J"]), np.array(built["J"]), rtol=1e-13, atol=1e-12)
