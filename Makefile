@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint bench wheel clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,5 +30,12 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_core.py
 
+# a wheel that carries the presets' compiled kernels (solver/native/prebuilt, built here with the C
+# compiler): installed where no compiler is, the presets still run compiled
+wheel: $(STAMP)
+	rm -rf solver/native/prebuilt dist
+	$(BIN)/ftplan kernels --out solver/native/prebuilt
+	$(BIN)/python -m pip wheel --quiet --no-deps -w dist .
+
 clean:
-	rm -rf $(VENV) .pytest_cache
+	rm -rf $(VENV) .pytest_cache dist solver/native/prebuilt

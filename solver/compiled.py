@@ -161,7 +161,7 @@ _FAILED: list[str] = []
 _WHICH: dict[str, str | None] = {}
 _KEYS: dict[tuple[int, str, bool], tuple[ca.Function, str]] = {}
 _LIBS: dict[str, ctypes.CDLL | None] = {}
-_LIB_MEMO: dict[tuple[str, str, str | None, str | None], ctypes.CDLL | None] = {}
+_LIB_MEMO: dict[tuple[str, str, str | None, str | None, str | None], ctypes.CDLL | None] = {}
 _TYPED: dict[tuple[int, str], tuple[ctypes.CDLL, dict]] = {}
 
 
@@ -642,10 +642,10 @@ def library(name: str, source: str) -> ctypes.CDLL | None:
     """The C ``source`` compiled with the kernels' flags and loaded, or None (pure path: disabled,
     or the compilation failed; then :func:`status` says why).  Compiled in the caller's thread on
     first use (a small file: well under a second), then loaded from the disk cache; later calls
-    with the same ``FTPLAN_NO_CODEGEN`` and ``$CC`` return the loaded library at once (a library
+    with the same ``FTPLAN_NO_CODEGEN``, ``$CC`` and ``FTPLAN_KERNEL_DIRS`` return the loaded library at once (a library
     loaded from another cache directory is the same code: the hot loops call this every time)."""
     get = os.environ.get
-    memo = (name, source, get("FTPLAN_NO_CODEGEN"), get("CC"))
+    memo = (name, source, get("FTPLAN_NO_CODEGEN"), get("CC"), get("FTPLAN_KERNEL_DIRS"))
     if memo in _LIB_MEMO:
         return _LIB_MEMO[memo]
     lib = _load_library(name, source) if enabled() else None
