@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 wheel=$(ls dist/ftplan-*.whl | head -n 1)
 venv=$(mktemp -d)/venv
 python3 -m venv "$venv"
-"$venv/bin/pip" install --quiet "$wheel"
+"$venv/bin/pip" install --quiet "$wheel" 2>/dev/null
 echo "# wheel vs checkout: $wheel"
 echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores"
 echo "checkout (editable, compiler on PATH, warm cache):"

@@ -174,11 +174,15 @@ def enabled() -> bool:
 
 def prebuilt_dirs() -> list[Path]:
     """Read-only directories of prebuilt kernels, searched before the cache: ``FTPLAN_KERNEL_DIRS``
-    (separated by ``os.pathsep``; e.g. the container image's, made by ``ftplan kernels --out``) and
-    the package's own ``native/prebuilt`` when a build put kernels there.  Their artefacts are
+    when set (separated by ``os.pathsep``; e.g. the container image's, made by ``ftplan kernels
+    --out``; set empty: none), else the package's own ``native/prebuilt`` when a build put kernels
+    there (``make wheel``).  Their artefacts are
     verified like the cache's (:func:`verified`) but never removed."""
-    dirs = [Path(d) for d in os.environ.get("FTPLAN_KERNEL_DIRS", "").split(os.pathsep) if d]
-    dirs.append(Path(__file__).resolve().parent / "native" / "prebuilt")
+    given = os.environ.get("FTPLAN_KERNEL_DIRS")
+    if given is not None:  # set (even empty): exactly these
+        dirs = [Path(d) for d in given.split(os.pathsep) if d]
+    else:
+        dirs = [NATIVE_DIR / "prebuilt"]
     return [d for d in dirs if d.is_dir()]
 
 

@@ -19,6 +19,7 @@ needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler:
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("FTPLAN_KERNEL_DIRS", "")  # nothing prebuilt: the cache under test builds everything
     monkeypatch.delenv("FTPLAN_NO_CODEGEN", raising=False)
     return tmp_path / "kernels"
 
@@ -395,7 +396,7 @@ def test_the_cache_refuses_a_damaged_artefact_and_rebuilds_it(tmp_path, damage):
     """Copying one robot's kernel over another's made failure-tolerance answer 200 with a k_fm 100x
     wrong; a truncated file crashed the workers that loaded it; an empty one meant the pure path for
     ever.  Each artefact's SHA-256 is recorded at write and checked before it is loaded."""
-    env = {"FTPLAN_CACHE_DIR": str(tmp_path), "FTPLAN_NO_CODEGEN": "0"}
+    env = {"FTPLAN_CACHE_DIR": str(tmp_path), "FTPLAN_NO_CODEGEN": "0", "FTPLAN_KERNEL_DIRS": ""}
     small = _probe("planar3", env)  # links 1: one robot's kernel
     big = _probe("planar3-100", env)  # links 100: another's
     assert small["compiled"] and big["compiled"]
@@ -503,7 +504,7 @@ def test_prebuilt_kernels_run_where_no_compiler_is(tmp_path):
     """Kernels built where a compiler is (here: a first run) and shipped in a directory load on a host
     without one (CC pointing nowhere, an empty cache): the compiled path, CasADi's values; a damaged
     prebuilt artefact is not loaded (and, the directory being read-only to ftplan, not removed)."""
-    built = _probe("planar3-100", {"FTPLAN_CACHE_DIR": str(tmp_path / "build"), "FTPLAN_NO_CODEGEN": "0"})
+    built = _probe("planar3-100", {"FTPLAN_CACHE_DIR": str(tmp_path / "build"), "FTPLAN_NO_CODEGEN": "0", "FTPLAN_KERNEL_DIRS": ""})
     shipped = tmp_path / "shipped"
     shipped.mkdir()
     for f in (tmp_path / "build" / "kernels").glob("*.so*"):
