@@ -31,7 +31,7 @@ from .figure_data import obstacles_out, spatial_scene
 def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
     """The solver's robot from its API description (raises InvalidRobotError)."""
     if isinstance(spec, S.PresetRobot):
-        return solver.preset(spec.preset)
+        return solver.preset(spec.preset, spec.task)
     if isinstance(spec, S.URDFRobot):  # no mesh_dir: a request cannot make the server read its files
         return solver.urdf_robot(
             spec.urdf,
@@ -577,7 +577,8 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
 def robots() -> S.RobotsResponse:
     return S.RobotsResponse(
         robots=[
-            S.RobotInfo(name=name, description=solver.PRESET_NOTES[name], parameters=solver.preset(name).describe())
+            S.RobotInfo(name=name, description=solver.PRESET_NOTES[name], tasks=list(solver.PRESET_TASKS[name]),
+                        parameters=solver.preset(name).describe())
             for name in sorted(solver.PRESETS)
         ]
     )

@@ -74,9 +74,11 @@ JointLimit = Annotated[list[Angle], Field(min_length=2, max_length=2)]
 
 
 class PresetRobot(_Model):
-    """A robot by preset name (see ``GET /v1/robots`` or ``ftplan robots``)."""
+    """A robot by preset name (see ``GET /v1/robots`` or ``ftplan robots``), with its default task
+    or another one it takes (the 7-joint arms: pose, position or axis)."""
 
     preset: PresetName
+    task: Literal["position", "pose", "axis"] | None = Field(default=None, description="the task; default: the preset's own")
 
 
 class PlanarRobot(_Model):
@@ -248,6 +250,7 @@ class WorkspaceMapResponse(BaseModel):
 class RobotInfo(BaseModel):
     name: str
     description: str
+    tasks: list[str] = Field(description="the tasks the preset takes (robot.task), its default first")
     parameters: dict
 
 

@@ -37,6 +37,7 @@ from .measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspa
 from .planning import Environment, Plan, PlanOptions, Recovery, plan, recovery_path, recovery_paths
 from .robots import (
     PRESET_NOTES,
+    PRESET_TASKS,
     PRESETS,
     DHLink,
     DHRobot,
@@ -82,6 +83,7 @@ __all__ = [
     "Trajectory",
     "PRESETS",
     "PRESET_NOTES",
+    "PRESET_TASKS",
     "Robot",
     "SelfMotion",
     "SolverFailedError",

@@ -339,3 +339,14 @@ def test_console_script_reads_bytes():
         assert p.returncode == code, p.stderr
         assert b"Traceback" not in p.stderr
         assert len(p.stderr.strip().splitlines()) == (1 if code else 0)
+
+
+def test_the_core_install_command_line_says_which_extra_to_install():
+    """Without the service extra (pydantic missing here) ``ftplan`` printed a pydantic traceback."""
+    import subprocess
+    import sys
+
+    code = "import sys; sys.modules['pydantic'] = None; from ftplan.service.entry import main; sys.exit(main(['robots']))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert "pip install 'ftplan[service]'" in out.stderr and "Traceback" not in out.stderr

@@ -198,3 +198,22 @@ def test_the_jacobian_lipschitz_bound_holds(name):
     dist = np.linalg.norm(A - B, axis=1)
     assert np.all(gap <= L * dist * (1 + 1e-9) + 1e-12), float(np.max(gap / dist) / L)
     assert float(np.max(gap / dist)) > 0.1 * L  # the bound is not vacuous (within a factor of ten)
+
+
+def test_a_start_in_collision_names_the_pair_and_the_real_depth():
+    """The error said only 'clearance -0.0104678 <= 0' (half the real self-overlap), named no pair
+    and gave no way out.  It names the pairs, their real depths, and how to allow a pair."""
+    from ftplan.solver.errors import InvalidInputError
+
+    arm = solver.planar_robot([1.0, 1.0, 1.0], link_radii=[0.05, 0.05, 0.05])
+    q = np.array([0.0, 0.0, 0.0])  # stretched along x
+    center, radius = np.array([1.5, 0.08]), 0.1
+    depth = radius + 0.05 - 0.08  # the link on the x axis: distance from the disc's centre 0.08
+    with pytest.raises(InvalidInputError) as err:
+        plan(arm, None, np.array([2.0, 1.0]), solver.Obstacles(center[None], np.array([radius])), start_configuration=q)
+    msg = str(err.value)
+    assert "link1 and obstacle 0 overlap by" in msg
+    assert float(msg.split("link1 and obstacle 0 overlap by ")[1].split(";")[0].split()[0]) == pytest.approx(depth, rel=1e-3)
+    panda = solver.preset("panda")
+    with pytest.raises(InvalidInputError, match=r'panda_link\d and panda_link\d overlap by .*"allowed_collisions": \[\["panda_link'):
+        plan(panda, None, np.array([0.3, 0.0, 0.5, 3.14, 0.0, 0.0]), None, start_configuration=np.array([0, 0, 0, -3.0, 0, 0.0, 0]))

@@ -171,8 +171,25 @@ def check_start_configuration(robot: Robot, theta: np.ndarray, env: Environment)
         )
     c = float(env.clearance(q[None])[0])
     if not c > 0:
-        raise InvalidInputError(f"start_configuration is in collision (clearance {c:.6g} <= 0)")
+        raise InvalidInputError(collision_message("start_configuration", env, q, c))
     return q
+
+
+def collision_message(what: str, env: Environment, q: np.ndarray, clearance: float) -> str:
+    """``what`` is in collision: which link pairs or link-obstacle pairs, by how much (the real
+    penetration), and how to allow a pair that may touch."""
+    hits = env.contacts(q)
+    if not hits:  # only the certified bound is <= 0 (a scene's lower bound): say so
+        return f"{what} is not proven collision-free (clearance lower bound {clearance:.6g} <= 0)"
+    listed = "; ".join(f"{a} and {b} overlap by {depth:.4g}" for a, b, depth in hits)
+    links = set(env.robot.collision_model().link)
+    self_pairs = [(a, b) for a, b, _ in hits if a in links and b in links]
+    how = ""
+    if self_pairs:
+        a, b = self_pairs[0]
+        how = (f"; if these links may touch (e.g. neighbours in the real arm), allow the pair: "
+               f'"allowed_collisions": [["{a}", "{b}"]], or an SRDF <disable_collisions link1="{a}" link2="{b}"/>')
+    return f"{what} is in collision: {listed}{how}"
 
 
 def _plan_surface_then_complete(

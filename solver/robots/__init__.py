@@ -10,7 +10,7 @@ from ..units import DEG, MAX_LENGTH
 from .base import Robot, Task, fold_into_limits, joint_difference, normalize, within_limits, wrap_angle
 from .dh import Convention, DHLink, DHRobot, dh_robot
 from .planar import PlanarRobot, planar_robot
-from .presets import PRESET_NOTES, PRESETS, PUMA560_TOOL_OFFSET, preset
+from .presets import PRESET_NOTES, PRESET_TASKS, PRESETS, PUMA560_TOOL_OFFSET, preset
 from .tasks import Chain, TaskKind, matrix_to_rotation_vector, rotation_vector_to_matrix, task_kind
 from .urdf import URDFRobot, urdf_robot
 
@@ -19,6 +19,7 @@ __all__ = [
     "MAX_LENGTH",
     "PRESETS",
     "PRESET_NOTES",
+    "PRESET_TASKS",
     "PUMA560_TOOL_OFFSET",
     "Chain",
     "Convention",

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..errors import InvalidRobotError
 from ..units import DEG, PRESET_NAMES
-from .base import Robot
+from .base import Robot, Task
 from .dh import DHLink, dh_robot
 from .planar import planar_robot
 from .urdf import urdf_robot
@@ -51,17 +51,17 @@ _PANDA_LIMITS = (
 )
 
 
-def _puma560() -> Robot:
+def _puma560(task: Task = "position") -> Robot:
     # Joint 6 rotates about z5; a tool point (0, 0, t) in frame 5 lies on that axis, so the
     # position task depends on joints 1-5 only: the task is posed on those five (r = 2).
     lims = [(lo * DEG, hi * DEG) for lo, hi in _PUMA560_LIMITS_DEG[:5]]
     return dh_robot(
-        _PUMA560_LINKS[:5], convention="standard", tool=(0.0, 0.0, PUMA560_TOOL_OFFSET), joint_limits=lims, task="position", name="puma560"
+        _PUMA560_LINKS[:5], convention="standard", tool=(0.0, 0.0, PUMA560_TOOL_OFFSET), joint_limits=lims, task=task, name="puma560"
     )
 
 
-def _panda_dh() -> Robot:
-    return dh_robot(_PANDA_LINKS, convention="modified", tool=(0.0, 0.0, 0.107), joint_limits=_PANDA_LIMITS, task="pose", name="panda-dh")
+def _panda_dh(task: Task = "pose") -> Robot:
+    return dh_robot(_PANDA_LINKS, convention="modified", tool=(0.0, 0.0, 0.107), joint_limits=_PANDA_LIMITS, task=task, name="panda-dh")
 
 
 def _read(path: str) -> str:
@@ -69,29 +69,39 @@ def _read(path: str) -> str:
 
 
 @cache  # robots are immutable; reading the files and fitting the meshes is done once
-def _panda() -> Robot:
+def _panda(task: Task = "pose") -> Robot:
     # panda_link8 is the flange (0.107 m along joint 7's axis, frame rotation as link 7's): the URDF
     # link frames are Craig's DH frames of _PANDA_LINKS, so this preset's kinematics equal panda-dh's.
     urdf, srdf = _read("panda/panda_collision.urdf"), _read("panda/panda.srdf")
-    return urdf_robot(urdf, "panda_link0", "panda_link8", task="pose", srdf=srdf, name="panda", mesh_dir=str(DATA_DIR / "panda"))
+    return urdf_robot(urdf, "panda_link0", "panda_link8", task=task, srdf=srdf, name="panda", mesh_dir=str(DATA_DIR / "panda"))
 
 
 @cache
-def _xarm7() -> Robot:
+def _xarm7(task: Task = "pose") -> Robot:
     urdf, srdf = _read("xarm7/xarm7.urdf"), _read("xarm7/xarm7.srdf")
-    return urdf_robot(urdf, "link_base", "link_eef", task="pose", srdf=srdf, name="xarm7", mesh_dir=str(DATA_DIR / "xarm7"))
+    return urdf_robot(urdf, "link_base", "link_eef", task=task, srdf=srdf, name="xarm7", mesh_dir=str(DATA_DIR / "xarm7"))
 
 
-_BUILDERS: dict[str, Callable[[], Robot]] = {
-    "planar3": lambda: planar_robot([1.0, 1.0, 1.0], joint_limits=[(-math.pi, math.pi)] * 3, name="planar3"),
-    "planar3-100": lambda: planar_robot([100.0, 100.0, 100.0], joint_limits=None, name="planar3-100"),
+_BUILDERS: dict[str, Callable[..., Robot]] = {
+    "planar3": lambda task="position": planar_robot([1.0, 1.0, 1.0], joint_limits=[(-math.pi, math.pi)] * 3, task=task, name="planar3"),
+    "planar3-100": lambda task="position": planar_robot([100.0, 100.0, 100.0], joint_limits=None, task=task, name="planar3-100"),
     "puma560": _puma560,
     "panda": _panda,
     "panda-dh": _panda_dh,
     "xarm7": _xarm7,
 }
 #: preset name -> builder, in the order of :data:`~ftplan.solver.units.PRESET_NAMES`
-PRESETS: dict[str, Callable[[], Robot]] = {name: _BUILDERS[name] for name in PRESET_NAMES}
+PRESETS: dict[str, Callable[..., Robot]] = {name: _BUILDERS[name] for name in PRESET_NAMES}
+#: the tasks each preset takes (the first is its default): the planar arms' tip position or pose,
+#: the PUMA's five joints only the position, the 7-joint arms the flange's pose, position or axis
+PRESET_TASKS: dict[str, tuple[str, ...]] = {
+    "planar3": ("position",),
+    "planar3-100": ("position",),
+    "puma560": ("position",),
+    "panda": ("pose", "position", "axis"),
+    "panda-dh": ("pose", "position", "axis"),
+    "xarm7": ("pose", "position", "axis"),
+}
 
 PRESET_NOTES = {
     "planar3": "planar 3R, links 1, 1, 1 (000, Fig. 1), joints limited to [-pi, pi], tip position task",
@@ -106,9 +116,14 @@ PRESET_NOTES = {
 }
 
 
-def preset(name: str) -> Robot:
-    """A robot by preset name: one of :data:`PRESETS`."""
-    try:
+def preset(name: str, task: Task | None = None) -> Robot:
+    """A robot by preset name: one of :data:`PRESETS`, with its default task or ``task`` (one of
+    :data:`PRESET_TASKS` of the preset)."""
+    if name not in PRESETS:
+        raise InvalidRobotError(f"unknown preset {name!r}; valid presets: {', '.join(sorted(PRESETS))}")
+    tasks = PRESET_TASKS[name]
+    if task is None or task == tasks[0]:
         return PRESETS[name]()
-    except KeyError:
-        raise InvalidRobotError(f"unknown preset {name!r}; valid presets: {', '.join(sorted(PRESETS))}") from None
+    if task not in tasks:
+        raise InvalidRobotError(f"preset {name!r} takes the task {' or '.join(map(repr, tasks))}, not {task!r}")
+    return PRESETS[name](task)
