@@ -20,7 +20,7 @@ from ftplan.solver.planning import STATUS_GUARANTEED, Diagnosis, Plan, PlanOptio
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.locations import rank_locations
 from ftplan.solver.planning.workspace import failure_tolerant_workspace, grid_points
-from ftplan.solver.scene import AllowedPairs, load_scene_text, scene_from_moveit
+from ftplan.solver.scene import AllowedPairs, frames_for, load_scene_text, scene_document, scene_from_moveit
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
 
@@ -180,6 +180,14 @@ def _shape(robot: solver.Robot, k: int, o: S.BoxObstacle | S.CylinderObstacle | 
         raise InvalidInputError(f"obstacle {k} ({o.type}): {exc.message}") from None
 
 
+def _moveit_scene(robot: solver.Robot, scene: dict | str, base_pose: S.BasePose | None) -> tuple[Scene, AllowedPairs]:
+    """A request's MoveIt scene (a mapping, or scene text) in the robot's base frame: objects in the
+    base link's frame (or none) as they are, in ``world`` through ``base_pose``, others refused."""
+    doc = scene_document(scene) if isinstance(scene, str) else scene
+    pose = None if base_pose is None else (base_pose.position, base_pose.orientation)
+    return scene_from_moveit(doc, frames_for(str(getattr(robot, "base_link", "")), pose))
+
+
 def _obstacles(
     robot: solver.Robot, req: S.PlanRequest | S.FTWorkspaceRequest | S.TaskLocationsRequest
 ) -> tuple[Obstacles | Scene, AllowedPairs | None]:
@@ -189,7 +197,7 @@ def _obstacles(
     if req.moveit_scene is not None:
         if req.obstacles:
             raise InvalidInputError("give either obstacles or moveit_scene, not both")
-        scene, allowed = scene_from_moveit(req.moveit_scene)
+        scene, allowed = _moveit_scene(robot, req.moveit_scene, req.base_pose)
         if len(scene) > S.MAX_SCENE_OBSTACLES:
             raise InvalidInputError(f"the MoveIt scene has {len(scene)} primitives; at most {S.MAX_SCENE_OBSTACLES} are accepted")
         if len(scene) and scene.dim != d:
@@ -484,7 +492,7 @@ def geometry_op(req: S.GeometryRequest) -> S.GeometryResponse:
             configs.append(S.ConfigurationGeometry(capsules=capsules, joint_points=_rows(points[k]), tool=frame, task=task[k].tolist()))
     obstacles = None
     if req.moveit_scene is not None:
-        scene, _ = scene_from_moveit(req.moveit_scene)
+        scene, _ = _moveit_scene(robot, req.moveit_scene, req.base_pose)
         if len(scene) > S.MAX_SCENE_OBSTACLES:
             raise InvalidInputError(f"the MoveIt scene has {len(scene)} primitives; at most {S.MAX_SCENE_OBSTACLES} are accepted")
         obstacles = obstacles_out(scene)

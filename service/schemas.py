@@ -65,8 +65,20 @@ def _shallow(value: dict[str, Any]) -> dict[str, Any]:
     return value
 
 
-#: a moveit_msgs/PlanningScene as a JSON mapping (its fields are read by the solver's scene import)
-SceneMapping = Annotated[dict[str, Any], AfterValidator(_shallow)]
+#: a moveit_msgs/PlanningScene as a JSON mapping (its fields are read by the solver's scene import),
+#: or as the text of a scene file: JSON, MoveIt's .scene format (RViz "Export"), or YAML with one or
+#: more documents (``ros2 topic echo`` output; the last document is taken)
+SceneMapping = Annotated[dict[str, Any], AfterValidator(_shallow)] | Annotated[
+    str, Field(max_length=20_000_000, description="scene text: JSON, a MoveIt .scene file, or YAML (the last of several documents)")
+]
+
+
+class BasePose(_Model):
+    """The robot base's pose in a scene's ``world`` frame: objects given in ``world`` are moved into
+    the base frame by its inverse (without it, the base stands at the world's origin)."""
+
+    position: Annotated[list[Finite], Field(min_length=3, max_length=3)]
+    orientation: Annotated[list[Finite], Field(min_length=4, max_length=4, description="quaternion [x, y, z, w]")] = [0.0, 0.0, 0.0, 1.0]
 
 
 # ------------------------------------------------------------------------------------ robots
@@ -351,9 +363,11 @@ class PlanRequest(_Model):
     obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
     moveit_scene: SceneMapping | None = Field(
         default=None,
-        description="a moveit_msgs/PlanningScene as a mapping (boxes, spheres, cylinders; its allowed collision matrix), "
-        f"instead of obstacles; at most {MAX_SCENE_OBSTACLES} primitives",
+        description="a moveit_msgs/PlanningScene as a mapping (boxes, spheres, cylinders; its allowed collision matrix) or as scene "
+        f"text (JSON, a MoveIt .scene file, YAML), instead of obstacles; at most {MAX_SCENE_OBSTACLES} primitives; each object's "
+        "header.frame_id is honoured: the robot's base link (or empty) as it is, 'world' through base_pose, any other frame refused",
     )
+    base_pose: BasePose | None = Field(default=None, description="the robot base's pose in the scene's world frame")
     options: PlanOptionsModel = PlanOptionsModel()
 
 
@@ -463,7 +477,8 @@ class FTWorkspaceRequest(_Model):
         "axis task: the unit tool axis); default: those of the start",
     )
     obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
-    moveit_scene: SceneMapping | None = Field(default=None, description="a moveit_msgs/PlanningScene instead of obstacles")
+    moveit_scene: SceneMapping | None = Field(default=None, description="a moveit_msgs/PlanningScene (mapping or text) instead of obstacles")
+    base_pose: BasePose | None = Field(default=None, description="the robot base's pose in the scene's world frame")
     options: FTWorkspaceOptions = FTWorkspaceOptions()
 
 
@@ -500,6 +515,7 @@ class TaskLocationsRequest(_Model):
     start_configuration: Configuration | None = Field(default=None, description="optional start joint state (radians), instead of start")
     obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = []
     moveit_scene: SceneMapping | None = None
+    base_pose: BasePose | None = Field(default=None, description="the robot base's pose in the scene's world frame")
     options: FTWorkspaceOptions = FTWorkspaceOptions()
     ik_samples: Annotated[Int, Field(ge=8, le=2048, description="inverse-kinematics samples of a pre-image for r > 2")] = 256
 
@@ -638,8 +654,9 @@ class GeometryRequest(_Model):
         description=f"joint states [rad]; at most {MAX_GEOMETRY_CONFIGURATIONS}; empty: the robot's description only"
     )
     moveit_scene: SceneMapping | None = Field(
-        default=None, description="a moveit_msgs/PlanningScene mapping: its primitives are answered as obstacles (to draw them)"
+        default=None, description="a moveit_msgs/PlanningScene (mapping or text): its primitives are answered as obstacles (to draw them)"
     )
+    base_pose: BasePose | None = Field(default=None, description="the robot base's pose in the scene's world frame")
 
 
 class CapsuleOut(BaseModel):

@@ -39,7 +39,10 @@ import yaml
 from .errors import InvalidInputError
 from .shapes import Box, Cylinder, Scene, Shape, Sphere
 
-__all__ = ["scene_from_moveit", "load_scene_text", "AllowedPairs", "MAX_PRIMITIVES", "MAX_ACM_ENTRIES", "MAX_TEXT_CHARS"]
+__all__ = [
+    "scene_from_moveit", "load_scene_text", "scene_document", "dot_scene_document", "frames_for", "AllowedPairs", "MAX_PRIMITIVES",
+    "MAX_ACM_ENTRIES", "MAX_TEXT_CHARS",
+]
 
 #: most primitives a scene may hold
 MAX_PRIMITIVES = 10_000
@@ -159,7 +162,7 @@ def _inverse(pose: _Pose) -> _Pose:
     return -_rotate(qc, p), qc
 
 
-def _collision_objects(world: dict) -> tuple[list[Shape], list[str], str]:
+def _collision_objects(world: dict, frame_poses: dict[str, _Pose] | None = None) -> tuple[list[Shape], list[str], str]:
     """Apply the collision objects' operations in order; shapes posed in the objects' frame.
 
     Each object keeps its pose and its primitives' poses in the frame (so APPEND places new
@@ -188,6 +191,16 @@ def _collision_objects(world: dict) -> tuple[list[Shape], list[str], str]:
             raise InvalidInputError(f"{name} has {len(prims)} primitives but {len(poses)} primitive_poses")
         obj_pose = _pose(obj.get("pose"), f"{name} pose")
         frame = str(_mapping(obj.get("header"), f"{name} header").get("frame_id", ""))
+        if frame_poses is not None:
+            key = frame.lstrip("/")
+            if key not in frame_poses:
+                listed = ", ".join(repr(f) for f in sorted(frame_poses) if f) or "none"
+                raise InvalidInputError(
+                    f"{name} is given in frame '{frame}', which is not the robot's base frame nor the world frame "
+                    f"(known frames: {listed}); give the scene in one of them (and base_pose for 'world')", frame=frame
+                )
+            obj_pose = _compose(frame_poses[key], obj_pose)  # now in the robot's base frame
+            frame = ""
         known = oid in objects
         if known and op in ("APPEND", "MOVE") and frames[oid] != frame:
             raise InvalidInputError(f"{name}: {op} in frame '{frame}' of an object given in frame '{frames[oid]}'")
@@ -246,15 +259,39 @@ def _allowed_pairs(acm: dict) -> AllowedPairs:
     )
 
 
-def scene_from_moveit(doc: Any) -> tuple[Scene, AllowedPairs]:
+def frames_for(base_link: str, base_pose: tuple[Any, Any] | None = None, world: str = "world") -> dict[str, _Pose]:
+    """The frames a scene's objects may be given in, as poses in the robot's base frame: the base
+    link (and ``""``, the planning frame of a ``.scene`` file) as the identity; ``world`` as the inverse
+    of ``base_pose`` (the base's position [x, y, z] and quaternion [x, y, z, w] in the world; the
+    identity when not given: the base at the world's origin)."""
+    identity = (np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))
+    frames = {"": identity, "base_link": identity}
+    if base_link:
+        frames[base_link] = identity
+    if base_pose is None:
+        frames[world] = identity
+    else:
+        pos = np.asarray(base_pose[0], dtype=float).reshape(3)
+        quat = np.asarray(base_pose[1], dtype=float).reshape(4)
+        norm = float(np.linalg.norm(quat))
+        if not (np.all(np.isfinite(pos)) and np.isfinite(norm) and norm > 1e-9):
+            raise InvalidInputError(f"base_pose must be a finite position and a non-zero quaternion, got {pos.tolist()}, {quat.tolist()}")
+        frames[world] = _inverse((pos, quat / norm))
+    return frames
+
+
+def scene_from_moveit(doc: Any, frames: dict[str, _Pose] | None = None) -> tuple[Scene, AllowedPairs]:
     """Obstacles and allowed collision pairs of a ``moveit_msgs/PlanningScene`` dict.
 
     Returns ``(scene, allowed_pairs)``: a 3-D :class:`Scene` with one shape per primitive
     (named by its object's id, in the objects' frame, ``scene.frame``), after applying the
     collision objects' operations in order (ADD replaces an object of the same id, APPEND
     adds primitives to it, MOVE sets its pose, REMOVE deletes it); and the pairs of the
-    allowed collision matrix (see the module docstring).  Anything that cannot be read
-    as primitives, or would be read unsafely, raises :class:`InvalidInputError`.
+    allowed collision matrix (see the module docstring).  ``frames`` (:func:`frames_for`): the
+    frames the objects may be given in, each object posed into the robot's base frame by its
+    ``header.frame_id`` (an unknown frame is an error naming it); None: every object in one frame,
+    taken as it is.  Anything that cannot be read as primitives, or would be read unsafely, raises
+    :class:`InvalidInputError`.
     """
     doc = _mapping(doc, "planning scene")
     if doc.get("is_diff") is True:
@@ -267,22 +304,153 @@ def scene_from_moveit(doc: Any) -> tuple[Scene, AllowedPairs]:
     octomap = _mapping(_mapping(world.get("octomap"), "world.octomap").get("octomap"), "world.octomap.octomap")
     if _sequence(octomap.get("data"), "world.octomap.octomap.data"):
         raise InvalidInputError("world has an octomap: give primitives instead", part="octomap")
-    shapes, names, frame = _collision_objects(world)
+    shapes, names, frame = _collision_objects(world, frames)
     scene = Scene(shapes, names=names, dim=3, frame=frame)
     return scene, _allowed_pairs(_mapping(doc.get("allowed_collision_matrix"), "allowed_collision_matrix"))
 
 
-def load_scene_text(text: str) -> tuple[Scene, AllowedPairs]:
-    """:func:`scene_from_moveit` of a planning scene written as JSON or YAML text."""
+def scene_document(text: str) -> dict:
+    """A ``moveit_msgs/PlanningScene`` mapping from scene text: JSON; MoveIt's ``.scene`` format (what
+    RViz's "Export" and ``PlanningScene::saveGeometryToStream`` write: :func:`dot_scene_document`);
+    or YAML, one document or several separated by ``---`` (``ros2 topic echo`` prints one message
+    per document: the last one, the latest scene, is taken)."""
     if not isinstance(text, str):
         raise InvalidInputError(f"scene text must be a string, got {type(text).__name__}")
     if len(text) > MAX_TEXT_CHARS:
         raise InvalidInputError(f"scene text is longer than {MAX_TEXT_CHARS} characters", limit=MAX_TEXT_CHARS)
+    text = text.lstrip("\ufeff")
     try:
-        doc = json.loads(text)
+        return _mapping(json.loads(text), "planning scene")
     except ValueError:
+        pass
+    if _looks_like_dot_scene(text):
+        return dot_scene_document(text)
+    try:
+        docs = [d for d in yaml.safe_load_all(text) if d is not None]
+    except yaml.YAMLError as exc:
+        raise InvalidInputError(f"scene text is neither JSON, a .scene file nor YAML: {exc}") from exc
+    if not docs:
+        raise InvalidInputError("the scene text holds no document")
+    if not isinstance(docs[-1], dict):
+        raise InvalidInputError(
+            f"the scene text is not JSON, a MoveIt .scene file (a name line, then '* object id' lines) or a YAML mapping "
+            f"(it reads as a YAML {type(docs[-1]).__name__})"
+        )
+    return docs[-1]
+
+
+def load_scene_text(text: str, frames: dict[str, _Pose] | None = None) -> tuple[Scene, AllowedPairs]:
+    """:func:`scene_from_moveit` of a planning scene written as text (:func:`scene_document`)."""
+    return scene_from_moveit(scene_document(text), frames)
+
+
+def _looks_like_dot_scene(text: str) -> bool:
+    """A ``.scene`` file: an object line (``* id``) after the name line, or a name line and the closing
+    ``.`` (an empty scene); YAML has neither (an alias ``*a`` takes no space)."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return bool(lines) and (any(ln.startswith("* ") or ln == "*" for ln in lines[1:]) or (len(lines) == 2 and lines[-1] == "."))
+
+
+#: the words of MoveIt's .scene shapes and the numbers of their dimensions (geometric_shapes'
+#: saveAsText: box x y z (full sides), sphere r, cylinder r l, cone r l)
+_DOT_SHAPES = {"box": 3, "sphere": 1, "cylinder": 2, "cone": 2}
+
+
+def dot_scene_document(text: str) -> dict:
+    """MoveIt's ``.scene`` text as a ``moveit_msgs/PlanningScene`` mapping, objects in the planning
+    frame (``frame_id`` ``""``).  The format (``PlanningScene::saveGeometryToStream``): the scene name;
+    per object ``* id``, in the newer format its pose (``x y z`` and ``qx qy qz qw``), the number of
+    shapes, per shape its word and dimensions, its pose and a colour ``r g b a``, in the newer format
+    the subframes (count, then name and pose each, ignored); a ``.`` ends it.  The newer format is
+    told from the older as MoveIt does: the line after the first ``*`` holds spaces.  Meshes and
+    planes are refused (primitives only)."""
+    lines = text.splitlines()
+    name = lines[0].strip() if lines else ""
+    # tokens as MoveIt's reader takes them: whitespace-separated, but an object's id is the rest of its "*" line
+    tokens: list[str | tuple[str, str]] = []
+    for ln in lines[1:]:
+        st = ln.strip()
+        if st.startswith("*"):
+            tokens.append(("*", st[1:].strip()))
+        else:
+            tokens.extend(st.split())
+    stars = [k for k, t in enumerate(tokens) if isinstance(t, tuple)]
+    newer = bool(stars) and stars[0] + 1 < len(tokens) and _line_after_star_has_spaces(lines)
+    pos = 0
+
+    def take(k: int, what: str) -> list[str]:
+        nonlocal pos
+        if pos + k > len(tokens):
+            raise InvalidInputError(f".scene file: it ends inside {what}")
+        out = tokens[pos : pos + k]
+        pos += k
+        if any(isinstance(t, tuple) for t in out):
+            raise InvalidInputError(f".scene file: a new object starts inside {what}")
+        return [str(t) for t in out]
+
+    def numbers(k: int, what: str) -> list[float]:
+        vals = take(k, what)
         try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise InvalidInputError(f"scene text is neither JSON nor YAML: {exc}") from exc
-    return scene_from_moveit(doc)
+            got = [float(v) for v in vals]
+        except ValueError:
+            raise InvalidInputError(f".scene file: {what} must be {k} numbers, got {' '.join(vals)!r}") from None
+        if not all(math.isfinite(v) for v in got):
+            raise InvalidInputError(f".scene file: {what} must be finite, got {' '.join(vals)!r}")
+        return got
+
+    def pose(what: str) -> dict:
+        x, y, z = numbers(3, f"the position of {what}")
+        qx, qy, qz, qw = numbers(4, f"the orientation of {what}")
+        return {"position": {"x": x, "y": y, "z": z}, "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}
+
+    objects = []
+    count = 0
+    while True:
+        if pos >= len(tokens):
+            raise InvalidInputError(".scene file: it ends without the closing '.'")
+        marker = tokens[pos]
+        pos += 1
+        if marker == ".":
+            break
+        if not isinstance(marker, tuple):
+            raise InvalidInputError(f".scene file: expected '* object id' or '.', got {marker!r}")
+        oid = marker[1]
+        what = f"object '{oid}'"
+        obj_pose = pose(what) if newer else {}
+        n_shapes = numbers(1, f"the shape count of {what}")[0]
+        if n_shapes != int(n_shapes) or n_shapes < 0:
+            raise InvalidInputError(f".scene file: the shape count of {what} must be a whole number, got {n_shapes}")
+        prims, poses = [], []
+        for j in range(int(n_shapes)):
+            word = take(1, f"shape {j} of {what}")[0].lower()
+            if word not in _DOT_SHAPES:
+                raise InvalidInputError(f".scene file: shape {j} of {what} is a {word}; only box, sphere, cylinder are read (give primitives)",
+                                        object=oid)
+            dims = numbers(_DOT_SHAPES[word], f"the dimensions of shape {j} of {what}")
+            if word == "cylinder" or word == "cone":
+                dims = [dims[1], dims[0]]  # .scene: radius length; SolidPrimitive: height radius
+            prims.append({"type": word.upper(), "dimensions": dims})
+            poses.append(pose(f"shape {j} of {what}"))
+            numbers(4, f"the colour of shape {j} of {what}")
+            count += 1
+            if count > MAX_PRIMITIVES:
+                raise InvalidInputError(f"the scene has more than {MAX_PRIMITIVES} primitives", limit=MAX_PRIMITIVES)
+        if newer:
+            n_sub = numbers(1, f"the subframe count of {what}")[0]
+            for k in range(int(n_sub)):
+                take(1, f"subframe {k} of {what}")
+                pose(f"subframe {k} of {what}")
+        entry: dict[str, Any] = {"id": oid, "header": {"frame_id": ""}, "primitives": prims, "primitive_poses": poses}
+        if obj_pose:
+            entry["pose"] = obj_pose
+        objects.append(entry)
+    return {"name": name, "world": {"collision_objects": objects}}
+
+
+def _line_after_star_has_spaces(lines: list[str]) -> bool:
+    """MoveIt's test for the newer format: the line after the first object marker holds a space (a
+    position ``x y z``) rather than a lone shape count."""
+    for k, ln in enumerate(lines[1:], start=1):
+        if ln.strip().startswith("*"):
+            return k + 1 < len(lines) and " " in lines[k + 1].strip()
+    return False
