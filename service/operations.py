@@ -5,6 +5,8 @@ The command line and the HTTP app both call these, so they cannot drift apart.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import math
 import time
 from collections.abc import Callable
@@ -28,11 +30,19 @@ from . import schemas as S
 from .figure_data import obstacles_out, spatial_scene
 
 
+def _base64(name: str, data: str) -> bytes:
+    try:
+        return base64.b64decode(data, validate=True)
+    except (binascii.Error, ValueError):
+        raise solver.InvalidRobotError(f"mesh {name!r} is not valid base64") from None
+
+
 def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
     """The solver's robot from its API description (raises InvalidRobotError)."""
     if isinstance(spec, S.PresetRobot):
         return solver.preset(spec.preset, spec.task)
     if isinstance(spec, S.URDFRobot):  # no mesh_dir: a request cannot make the server read its files
+        meshes = None if spec.meshes is None else {name: _base64(name, data) for name, data in spec.meshes.items()}
         return solver.urdf_robot(
             spec.urdf,
             spec.base_link,
@@ -43,6 +53,7 @@ def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -
             allowed_collisions=[(a, b) for a, b in spec.allowed_collisions],
             srdf=spec.srdf,
             name="urdf",
+            meshes=meshes,
         )
     if isinstance(spec, S.PlanarRobot):
         return solver.planar_robot(

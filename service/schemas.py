@@ -137,7 +137,9 @@ class URDFRobot(_Model):
     """A chain read from a URDF: revolute and continuous joints from ``base_link`` to ``tip_link``
     are the arm's joints (fixed joints folded in; links hanging off the chain move with their
     parent); each link's ``<collision>`` primitives are its collision model, covered conservatively
-    by capsules.  Meshes cannot be read over HTTP: give primitives (or a spherized URDF) instead."""
+    by capsules.  Mesh collision geometry comes in ``meshes``: each file's bytes in base64, keyed by its
+    filename exactly as the URDF writes it (``package://robot/meshes/link1.stl``); the request body cap
+    (``FTPLAN_MAX_BODY_BYTES``) bounds their size."""
 
     type: Literal["urdf"]
     urdf: Annotated[str, Field(min_length=1, max_length=2_000_000, description="the URDF text (XML)")]
@@ -152,6 +154,10 @@ class URDFRobot(_Model):
         default=[], description="link pairs that may touch (not checked for self-collision)"
     )
     srdf: Annotated[str, Field(max_length=1_000_000, description="SRDF text; its disable_collisions pairs are allowed pairs")] | None = None
+    meshes: Annotated[dict[Annotated[str, Field(max_length=1000)], str], Field(max_length=500)] | None = Field(
+        default=None,
+        description="collision mesh files (STL, OBJ, DAE, PLY, OFF) in base64, keyed by the filename exactly as written in the URDF",
+    )
 
 
 def _robot_kind(v) -> str | None:

@@ -35,7 +35,7 @@ every configuration; :attr:`URDFRobot.reach` is the same bound measured from the
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -276,13 +276,16 @@ def urdf_robot(
     name: str = "urdf",
     mesh_dir: str | None = None,
     mesh_slabs: int = 4,
+    meshes: Mapping[str, bytes] | None = None,
 ) -> URDFRobot:
     """A robot from a URDF text: the chain ``base_link`` -> ``tip_link`` (see the module docstring).
 
     ``tool`` the task point in the tip link's frame; ``joint_limits`` None (the URDF's: revolute
     ``<limit lower upper>`` [rad], continuous joints continuous) or one ``[lo, hi]``/None per moving
     joint; ``allowed_collisions`` link-name pairs never checked against each other, as are the SRDF's
-    ``<disable_collisions>`` pairs; ``mesh_dir`` the folder that ``package://`` and relative mesh
+    ``<disable_collisions>`` pairs; ``meshes`` the collision meshes' files themselves (bytes, STL, OBJ,
+    DAE, PLY or OFF), keyed by each filename exactly as the URDF writes it (instead of ``mesh_dir``);
+    ``mesh_dir`` the folder that ``package://`` and relative mesh
     names are resolved in (meshes are read from nowhere else); ``mesh_slabs`` capsules cover each
     mesh (:func:`~ftplan.solver.robots.collision_fit.mesh_capsules`; 1: one capsule containing its
     convex hull).  Caps: URDF text <= 2 MB, <= 200
@@ -316,7 +319,7 @@ def urdf_robot(
         if k > 0:
             rel = np.eye(4) if ch.axes[k - 1] is not None else rel @ ch.origins[k - 1]
             body += ch.axes[k - 1] is not None
-        for owner, el in link_elements(robot, ch, link, mesh_dir, mesh_slabs):
+        for owner, el in link_elements(robot, ch, link, meshes if meshes is not None else mesh_dir, mesh_slabs):
             p0, p1, r = cf.transform(rel, el)
             links.append(owner)
             bodies.append(body)

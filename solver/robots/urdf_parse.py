@@ -12,6 +12,7 @@ import io
 import math
 import re
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -220,15 +221,45 @@ def _mesh_file(filename: str, mesh_dir: str | None) -> Path:
     raise InvalidRobotError(f"collision mesh {filename!r} cannot be read: no such file under {str(root)!r}{hint}")
 
 
-def mesh_geometry(filename: str, scale: Any, mesh_dir: str | None) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (V, 3), scaled, in the mesh's frame, and triangles (F, 3) of a collision mesh."""
-    path = _mesh_file(filename, mesh_dir)
-    if path.stat().st_size > MAX_MESH_BYTES:
-        raise InvalidRobotError(f"collision mesh {filename!r} has more than {MAX_MESH_BYTES} bytes")
+#: the mesh formats read from bytes (the file name's extension says which)
+MESH_TYPES = ("stl", "obj", "dae", "ply", "off")
+#: most triangles one collision mesh may have
+MAX_MESH_TRIANGLES = 1_000_000
+
+#: where meshes come from: a folder (``mesh_dir``), or the files themselves by the name written in the URDF
+MeshSource = str | Mapping[str, bytes] | None
+
+
+def _mesh_bytes(filename: str, meshes: Mapping[str, bytes]) -> tuple[bytes, str]:
+    """A mesh given by its bytes, under the name exactly as the URDF writes it, and its type."""
+    if filename not in meshes:
+        given = ", ".join(repr(k) for k in sorted(meshes)[:10]) or "none"
+        raise InvalidRobotError(f"collision mesh {filename!r} is not among the meshes given (given: {given}); "
+                                "key each mesh by its filename exactly as written in the URDF")
+    ext = PurePosixPath(filename).suffix.lower().lstrip(".")
+    if ext not in MESH_TYPES:
+        raise InvalidRobotError(f"collision mesh {filename!r}: the type {ext!r} is not read; give one of {', '.join(MESH_TYPES)}")
+    data = meshes[filename]
+    if len(data) > MAX_MESH_BYTES:
+        raise InvalidRobotError(f"collision mesh {filename!r} has {len(data)} bytes; at most {MAX_MESH_BYTES} are accepted")
+    return data, ext
+
+
+def mesh_geometry(filename: str, scale: Any, mesh_dir: MeshSource) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3), scaled, in the mesh's frame, and triangles (F, 3) of a collision mesh, read
+    from ``mesh_dir`` (a folder) or from the given files' bytes."""
     import trimesh
 
+    if isinstance(mesh_dir, Mapping):
+        data, ext = _mesh_bytes(filename, mesh_dir)
+        source: Any = {"file_obj": io.BytesIO(data), "file_type": ext}
+    else:
+        path = _mesh_file(filename, mesh_dir)
+        if path.stat().st_size > MAX_MESH_BYTES:
+            raise InvalidRobotError(f"collision mesh {filename!r} has more than {MAX_MESH_BYTES} bytes")
+        source = {"file_obj": str(path)}
     try:
-        mesh: Any = trimesh.load(str(path), force="mesh", process=False)  # a Trimesh with force="mesh"
+        mesh: Any = trimesh.load(**source, force="mesh", process=False)  # a Trimesh with force="mesh"
         V = np.asarray(mesh.vertices, dtype=float)
         F = np.asarray(mesh.faces).astype(int).reshape(-1, 3)
     except Exception as e:  # trimesh raises many types on unreadable files
@@ -245,12 +276,14 @@ def mesh_geometry(filename: str, scale: Any, mesh_dir: str | None) -> tuple[np.n
         V = V * s
     if np.max(np.abs(V)) > MAX_LENGTH:
         raise InvalidRobotError(f"collision mesh {filename!r} has (scaled) vertices beyond +-{MAX_LENGTH:g}")
+    if len(F) > MAX_MESH_TRIANGLES:
+        raise InvalidRobotError(f"collision mesh {filename!r} has {len(F)} triangles; at most {MAX_MESH_TRIANGLES} are accepted")
     if len(F) and (F.min() < 0 or F.max() >= len(V)):
         raise InvalidRobotError(f"collision mesh {filename!r} has triangles with invalid vertex indices")
     return V, F
 
 
-def _geometry_elements(link: str, c: Any, mesh_dir: str | None, mesh_slabs: int) -> list[cf.Element]:
+def _geometry_elements(link: str, c: Any, mesh_dir: MeshSource, mesh_slabs: int) -> list[cf.Element]:
     T = _origin(c.origin, f"a collision of link {link!r}")
     g = c.geometry
     what = f"a collision of link {link!r}"
@@ -277,7 +310,7 @@ def _geometry_elements(link: str, c: Any, mesh_dir: str | None, mesh_slabs: int)
     raise InvalidRobotError(f"{what} has no geometry")
 
 
-def link_elements(robot: Any, chain: UrdfChain, link: str, mesh_dir: str | None, mesh_slabs: int) -> list[tuple[str, cf.Element]]:
+def link_elements(robot: Any, chain: UrdfChain, link: str, mesh_dir: MeshSource, mesh_slabs: int) -> list[tuple[str, cf.Element]]:
     """Elements (owner link, element in ``link``'s frame) of ``link`` and every link hanging off it
     through joints not on the chain: fixed ones rigidly, prismatic ones swept over their limits,
     revolute/continuous ones covered by a sphere about the joint origin (collision_fit); meshes

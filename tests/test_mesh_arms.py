@@ -1,0 +1,162 @@
+"""Arms that are not presets, with mesh collision geometry sent over HTTP (``meshes``: base64 STL
+keyed by the filename as the URDF writes it): a 7-joint and a 6-joint arm whose link meshes are
+made here (trimesh cylinders written as STL; no third-party files, so no licence to record).  Plans
+from a joint state to a nearby goal; every recovery of every guaranteed plan is checked by a forward
+kinematics written here from the URDF's numbers and by a dense sampling of the meshes' surfaces
+against the obstacle box (distances by clamping, tests/independent.py)."""
+
+from __future__ import annotations
+
+import base64
+import io
+import math
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from ftplan.service.app import create_app
+from ftplan.service.settings import Settings
+from independent import box_point_distance
+
+trimesh = pytest.importorskip("trimesh")
+
+# (joint axis in the parent frame, origin xyz of the joint in the parent frame, link length along z)
+ARM7 = [((0, 0, 1), (0, 0, 0.10), 0.20), ((0, 1, 0), (0, 0, 0.20), 0.30), ((0, 0, 1), (0, 0, 0.30), 0.10),
+        ((0, 1, 0), (0, 0, 0.10), 0.25), ((0, 0, 1), (0, 0, 0.25), 0.10), ((0, 1, 0), (0, 0, 0.10), 0.10),
+        ((0, 0, 1), (0, 0, 0.10), 0.08)]
+ARM6 = [((0, 0, 1), (0, 0, 0.10), 0.20), ((0, 1, 0), (0, 0, 0.20), 0.35), ((0, 1, 0), (0, 0, 0.35), 0.30),
+        ((0, 0, 1), (0, 0, 0.30), 0.10), ((0, 1, 0), (0, 0, 0.10), 0.10), ((1, 0, 0), (0, 0, 0.10), 0.08)]
+RADIUS = 0.03
+LIMIT = 2.8
+
+
+def _mesh(length: float) -> trimesh.Trimesh:
+    """A link: a cylinder of RADIUS along z from 0.02 to length - 0.02 (gaps at the joints)."""
+    m = trimesh.creation.cylinder(radius=RADIUS, height=length - 0.04, sections=16)
+    m.apply_translation([0, 0, length / 2])
+    return m
+
+
+def arm_urdf(chain) -> tuple[str, dict[str, str]]:
+    links = ['<link name="base"/>']
+    joints = []
+    meshes = {}
+    for i, (axis, xyz, length) in enumerate(chain):
+        name = f"package://meshbot/meshes/link{i + 1}.stl"
+        buf = io.BytesIO()
+        _mesh(length).export(buf, file_type="stl")
+        meshes[name] = base64.b64encode(buf.getvalue()).decode()
+        links.append(f'<link name="l{i + 1}"><collision><geometry><mesh filename="{name}"/></geometry></collision></link>')
+        parent = "base" if i == 0 else f"l{i}"
+        joints.append(f'<joint name="j{i + 1}" type="revolute"><parent link="{parent}"/><child link="l{i + 1}"/>'
+                      f'<origin xyz="{" ".join(map(str, xyz))}"/><axis xyz="{" ".join(map(str, axis))}"/>'
+                      f'<limit lower="{-LIMIT}" upper="{LIMIT}" effort="1" velocity="1"/></joint>')
+    return f'<robot name="meshbot">{"".join(links)}{"".join(joints)}</robot>', meshes
+
+
+def _rot(axis, t):
+    a = np.asarray(axis, float)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
+
+
+def frames(chain, q):
+    """World pose (R, p) of every link frame at q (the test's own forward kinematics)."""
+    R, p, out = np.eye(3), np.zeros(3), []
+    for (axis, xyz, _), t in zip(chain, q):
+        p = p + R @ np.asarray(xyz, float)
+        R = R @ _rot(axis, t)
+        out.append((R.copy(), p.copy()))
+    return out
+
+
+def tip(chain, q, tool):
+    R, p = frames(chain, q)[-1]
+    return p + R @ np.asarray(tool, float)
+
+
+BOX = {"type": "box", "center": [0.35, -0.25, 0.35], "half_extents": [0.08, 0.08, 0.08]}
+_SAMPLES: dict[int, list[np.ndarray]] = {}
+
+
+def mesh_clearance(chain, q) -> float:
+    """The smallest distance of densely sampled mesh surface points (and vertices) to the box."""
+    key = id(chain)
+    if key not in _SAMPLES:
+        pts = []
+        for (_, _, length) in chain:
+            m = _mesh(length)
+            pts.append(np.vstack([m.vertices, trimesh.sample.sample_surface_even(m, 3000, seed=1)[0]]))
+        _SAMPLES[key] = pts
+    best = np.inf
+    for (R, p), P in zip(frames(chain, q), _SAMPLES[key]):
+        W = P @ R.T + p
+        best = min(best, float(np.min(box_point_distance(W, BOX["center"], BOX["half_extents"], np.eye(3)))))
+    return best
+
+
+@pytest.fixture(scope="module")
+def client():
+    app = create_app(Settings(workers=1, max_queue=8, warm_workers=False, max_body_bytes=8 << 20))
+    with TestClient(app) as c:
+        yield c
+
+
+@pytest.mark.parametrize("name, chain, task, offset, guaranteed", [
+    ("7-joint", ARM7, "position", [0.0, 0.05, 0.0], True),
+    ("7-joint", ARM7, "position", [-0.04, 0.0, 0.03], True),
+    ("7-joint", ARM7, "pose", [0.0, 0.05, 0.0], False),  # r = 1: locked joints 1, 3, 5 lose the goal, and the answer says so
+    ("6-joint", ARM6, "position", [0.03, 0.02, -0.02], True),
+])
+def test_a_mesh_arm_over_http_plans_and_every_recovery_checks(client, name, chain, task, offset, guaranteed):
+    tool = [0.0, 0.0, 0.08]
+    urdf, meshes = arm_urdf(chain)
+    robot = {"type": "urdf", "urdf": urdf, "base_link": "base", "tip_link": f"l{len(chain)}", "task": task, "tool": tool,
+             "meshes": meshes}
+    q0 = [0.3, 0.5, 0.2, 0.9, -0.2, 0.6, 0.1][: len(chain)]
+    geo = client.post("/v1/robots/geometry", json={"robot": robot, "configurations": [q0]})
+    assert geo.status_code == 200, geo.text
+    # the tool point of the service equals the test's own kinematics
+    np.testing.assert_allclose(geo.json()["configurations"][0]["task"][:3], tip(chain, q0, tool), atol=1e-9)
+    assert mesh_clearance(chain, q0) > 0
+    goal = list(tip(chain, q0, tool) + np.array(offset))
+    if task == "pose":
+        goal += geo.json()["configurations"][0]["task"][3:]
+    body = {"robot": robot, "start_configuration": q0, "goal": goal, "obstacles": [BOX], "options": {"time_limit_s": 60}}
+    r = client.post("/v1/plans?time_limit_s=60", json=body)
+    assert r.status_code == 200, r.text
+    plan = r.json()
+    assert (plan["status"] == "guaranteed") == guaranteed, plan["reason"]
+    if not guaranteed:
+        assert plan["status"] == "necessary_condition_failed" and "locked" in plan["reason"]
+        return
+    path = np.array(plan["path"])
+    assert np.all(np.abs(path) <= LIMIT + 1e-9)
+    np.testing.assert_allclose(tip(chain, path[-1], tool), goal[:3], atol=1e-6)
+    assert all(mesh_clearance(chain, q) > 0 for q in path)
+    failures = [{"joint": j, "at": float(a)} for j in range(len(chain)) for a in np.linspace(0, 1, 5)]
+    rec = client.post("/v1/plans/recovery?time_limit_s=60", json=body | {"failures": failures})
+    assert rec.status_code == 200, rec.text
+    for f, one in zip(failures, rec.json()["recoveries"]):
+        R = np.array(one["path"])
+        assert np.ptp(R[:, f["joint"]]) <= 1e-12
+        assert np.all(np.abs(R) <= LIMIT + 1e-9)
+        np.testing.assert_allclose(tip(chain, R[-1], tool), goal[:3], atol=1e-6)
+        for q in R:  # every configuration of the dense recovery path
+            assert mesh_clearance(chain, q) > 0, (f, q)
+
+
+def test_mesh_errors_say_which(client):
+    urdf, meshes = arm_urdf(ARM6)
+    base = {"type": "urdf", "urdf": urdf, "base_link": "base", "tip_link": "l6"}
+    body = {"configurations": [[0.0] * 6]}
+    missing = dict(meshes)
+    missing.pop("package://meshbot/meshes/link3.stl")
+    r = client.post("/v1/failure-tolerance", json=body | {"robot": base | {"meshes": missing}})
+    assert r.status_code == 422 and "link3.stl" in r.json()["detail"] and "not among the meshes given" in r.json()["detail"]
+    bad = dict(meshes)
+    bad["package://meshbot/meshes/link2.stl"] = "not base64!"
+    r = client.post("/v1/failure-tolerance", json=body | {"robot": base | {"meshes": bad}})
+    assert r.status_code == 422 and "not valid base64" in r.json()["detail"]
+    r = client.post("/v1/failure-tolerance", json=body | {"robot": base})
+    assert r.status_code == 422 and "link1.stl" in r.json()["detail"]
