@@ -93,7 +93,8 @@ def test_no_compiler_means_pure(cache, monkeypatch):
     monkeypatch.setenv("CC", "/nonexistent/cc-for-ftplan-tests")
     kin = Kinematics(preset("planar3-100"))
     assert kin.kernel("res_jac", wait=True) is None
-    assert compiled.status() == "pure (no C compiler found)"
+    assert compiled.status() == "pure (no C compiler found and no prebuilt kernels)"
+    assert compiled.mode() == "pure"
     e = kin.residuals(np.zeros((2, 3)), kin.target_param(np.array([300.0, 0.0])))
     np.testing.assert_allclose(e, 0.0, atol=1e-9)  # stretched out along x: the tip is at (300, 0)
 
