@@ -22,6 +22,7 @@ from ftplan.solver.planning import STATUS_GUARANTEED, Diagnosis, Plan, PlanOptio
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.locations import rank_locations
 from ftplan.solver.planning.workspace import failure_tolerant_workspace, grid_points
+from ftplan.solver.robots.urdf import URDFRobot
 from ftplan.solver.scene import AllowedPairs, frames_for, load_scene_text, scene_document, scene_from_moveit
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
@@ -593,6 +594,20 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
     )
 
 
+def srdf_op(req: S.SrdfRequest) -> S.SrdfResponse:
+    """The self-collision defaults of a URDF robot given without an SRDF or allowed pairs, as an SRDF."""
+    robot = build_robot(req.robot)
+    if not isinstance(robot, URDFRobot):
+        raise InvalidInputError("an SRDF is for a URDF robot (type 'urdf', or the presets panda and xarm7)")
+    spec = req.robot
+    if isinstance(spec, S.URDFRobot) and (spec.srdf is not None or spec.allowed_collisions):
+        raise InvalidInputError("the robot already has an SRDF or allowed pairs: give the URDF alone to get the defaults")
+    if isinstance(spec, S.PresetRobot):
+        raise InvalidInputError(f"preset {spec.preset!r} comes with its vendor's SRDF; give its URDF alone to get the defaults")
+    return S.SrdfResponse(srdf=robot.srdf(), disabled={k: [list(p) for p in v] for k, v in robot.collision_defaults},
+                          checked_pairs=len(robot.element_pairs))
+
+
 def robots() -> S.RobotsResponse:
     return S.RobotsResponse(
         robots=[
@@ -618,6 +633,7 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "trajectory": (S.TrajectoryRequest, trajectory_op),
     "cell": (S.CellRequest, cell_op),
     "geometry": (S.GeometryRequest, geometry_op),
+    "srdf": (S.SrdfRequest, srdf_op),
 }
 
 

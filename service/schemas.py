@@ -652,6 +652,23 @@ MAX_GEOMETRY_CONFIGURATIONS = 1000
 MAX_GEOMETRY_CAPSULES = 100_000
 
 
+class SrdfRequest(_Model):
+    """A URDF robot whose self-collision defaults (no SRDF, no allowed pairs given) are wanted as an SRDF."""
+
+    robot: RobotSpec
+
+
+class SrdfResponse(BaseModel):
+    """The SRDF of the pairs left out of the self-collision check, as the MoveIt Setup Assistant would
+    write them, and the pairs by reason."""
+
+    srdf: str
+    disabled: dict[str, list[list[str]]] = Field(
+        description="reason (default: in collision at the default state; always: in >= 95 % of 1000 random states) -> link pairs"
+    )
+    checked_pairs: int = Field(description="element pairs still checked for self-collision")
+
+
 class GeometryRequest(_Model):
     """The arm's collision model and tool frame at each configuration, for drawing it."""
 

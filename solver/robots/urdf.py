@@ -35,6 +35,7 @@ every configuration; :attr:`URDFRobot.reach` is the same bound measured from the
 from __future__ import annotations
 
 import hashlib
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -94,6 +95,9 @@ class URDFRobot(Robot):
     element_ends: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
     element_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
     element_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int))
+    #: link pairs left out of the self-collision check by :func:`default_disabled_pairs` (no SRDF and
+    #: no allowed pairs given): reason ("adjacent", "default", "always") -> sorted pairs
+    collision_defaults: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = ()
 
     # ------------------------------------------------------------------ protocol
     @property
@@ -261,7 +265,15 @@ class URDFRobot(Robot):
             "urdf_sha256": self.urdf_sha256,
             "collision_elements": len(self.element_link),
             "self_collision_pairs": len(self.element_pairs),
+            **({"self_collision_defaults": {k: [list(p) for p in v] for k, v in self.collision_defaults}} if self.collision_defaults else {}),
         }
+
+    def srdf(self) -> str:
+        """An SRDF holding the ``<disable_collisions>`` pairs of :attr:`collision_defaults` (what the
+        MoveIt Setup Assistant would write for them), to keep and edit."""
+        rows = [f'  <disable_collisions link1="{a}" link2="{b}" reason="{reason.capitalize()}"/>'
+                for reason, pairs in self.collision_defaults for a, b in pairs]
+        return f'<?xml version="1.0" encoding="utf-8"?>\n<robot name="{self.name}">\n' + "\n".join(rows) + "\n</robot>\n"
 
 
 def urdf_robot(
@@ -349,36 +361,96 @@ def urdf_robot(
     digest = hashlib.sha256(urdf.encode()).hexdigest()
     ends_arr = np.asarray(ends, dtype=float).reshape(-1, 2, 3)
     rad_arr = np.asarray(rad, dtype=float)
-    pairs_arr = np.asarray(pairs, dtype=int).reshape(-1, 2)
-    model_digest = hashlib.sha256(ends_arr.tobytes() + rad_arr.tobytes() + pairs_arr.tobytes()).hexdigest()
-    key = (
-        "urdf",
-        digest,
-        base_link,
-        tip_link,
-        task,
-        tuple(float(v) for v in tool_arr),
-        tuple(lower),
-        tuple(upper),
-        tuple(continuous),
-        tuple(sorted(tuple(sorted(p)) for p in allowed)),
-        model_digest,
-    )
-    return URDFRobot(
-        name=name,
-        task=task,
-        lower=freeze(lower),
-        upper=freeze(upper),
-        continuous=freeze(continuous),
-        key=key,
-        joints=tuple(ChainJoint(j.name, freeze(O), None if a is None else freeze(a)) for j, O, a in zip(ch.joints, ch.origins, ch.axes)),
-        tool=(float(tool_arr[0]), float(tool_arr[1]), float(tool_arr[2])),
-        base_link=base_link,
-        tip_link=tip_link,
-        urdf_sha256=digest,
-        element_link=tuple(links),
-        element_body=freeze(b),
-        element_ends=freeze(ends_arr),
-        element_radius=freeze(rad_arr),
-        element_pairs=freeze(pairs_arr),
-    )
+
+    def make(pairs: list[tuple[int, int]], allowed: set, defaults: tuple = ()) -> URDFRobot:
+        pairs_arr = np.asarray(pairs, dtype=int).reshape(-1, 2)
+        model_digest = hashlib.sha256(ends_arr.tobytes() + rad_arr.tobytes() + pairs_arr.tobytes()).hexdigest()
+        key = (
+            "urdf",
+            digest,
+            base_link,
+            tip_link,
+            task,
+            tuple(float(v) for v in tool_arr),
+            tuple(lower),
+            tuple(upper),
+            tuple(continuous),
+            tuple(sorted(tuple(sorted(p)) for p in allowed)),
+            model_digest,
+        )
+        return URDFRobot(
+            name=name,
+            task=task,
+            lower=freeze(lower),
+            upper=freeze(upper),
+            continuous=freeze(continuous),
+            key=key,
+            joints=tuple(ChainJoint(j.name, freeze(O), None if a is None else freeze(a)) for j, O, a in zip(ch.joints, ch.origins, ch.axes)),
+            tool=(float(tool_arr[0]), float(tool_arr[1]), float(tool_arr[2])),
+            base_link=base_link,
+            tip_link=tip_link,
+            urdf_sha256=digest,
+            element_link=tuple(links),
+            element_body=freeze(b),
+            element_ends=freeze(ends_arr),
+            element_radius=freeze(rad_arr),
+            element_pairs=freeze(pairs_arr),
+            collision_defaults=defaults,
+        )
+
+    robot_ = make(pairs, allowed)
+    if srdf is not None or allowed_collisions or not pairs:
+        return robot_
+    # neither an SRDF nor allowed pairs: the Setup Assistant's defaults (default_disabled_pairs)
+    defaults = default_disabled_pairs(robot_)
+    off = {frozenset(p) for _, ps in defaults for p in ps}
+    kept = [(i, j) for i, j in pairs if frozenset((links[i], links[j])) not in off]
+    return make(kept, allowed | off, defaults) if defaults else robot_
+
+
+#: random joint states sampled by :func:`default_disabled_pairs`
+DEFAULT_SAMPLES = 1000
+#: a link pair in collision in at least this share of the samples is "always" in collision (the MoveIt
+#: Setup Assistant's default "min. collisions for always-colliding pairs", 95 %)
+ALWAYS_FRACTION = 0.95
+
+
+def default_disabled_pairs(robot: URDFRobot, samples: int = DEFAULT_SAMPLES) -> tuple[tuple[str, tuple[tuple[str, str], ...]], ...]:
+    """The self-collision pairs the MoveIt Setup Assistant would disable when neither an SRDF nor
+    allowed pairs are given, beyond the adjacent ones (links of neighbouring bodies, never checked
+    here): ``default`` (in collision at the default state: every joint at 0, or at the middle of its
+    limits where 0 is outside them) and ``always`` (in collision in at least :data:`ALWAYS_FRACTION`
+    of ``samples`` seeded random joint states, the Setup Assistant's default).  The Setup Assistant also disables pairs *never* seen in collision in its
+    samples; ftplan keeps checking those (a pair unseen in samples may still touch along a path, and
+    a guarantee must hold for the model as given).  Link pairs: one is disabled when some pair of
+    its elements qualifies."""
+    from ..shapes import segment_segment_distance
+
+    pairs = np.asarray(robot.element_pairs, dtype=int).reshape(-1, 2)
+    if not len(pairs):
+        return ()
+    lo = np.where(robot.continuous, -math.pi, robot.lower)
+    hi = np.where(robot.continuous, math.pi, robot.upper)
+    home = np.where((lo <= 0) & (0 <= hi), 0.0, (lo + hi) / 2)
+    Q = np.vstack([home[None], np.random.default_rng(0).uniform(lo, hi, (samples, robot.n))])
+    W = robot.collision_segments(Q)  # (K, E, 2, 3)
+    I, J = pairs[:, 0], pairs[:, 1]
+    radius = np.asarray(robot.element_radius, dtype=float)
+    hit = segment_segment_distance(W[:, I, 0], W[:, I, 1], W[:, J, 0], W[:, J, 1]) - radius[I] - radius[J] <= 0  # (K, P)
+    by_link: dict[tuple[str, str], list[int]] = {}
+    for k, (i, j) in enumerate(pairs):
+        a, c = sorted((robot.element_link[i], robot.element_link[j]))
+        by_link.setdefault((a, c), []).append(k)
+    default_, always = [], []
+    for lp, ks in sorted(by_link.items()):
+        any_hit = hit[:, ks].any(axis=1)
+        if any_hit[1:].mean() >= ALWAYS_FRACTION:
+            always.append(lp)
+        elif any_hit[0]:
+            default_.append(lp)
+    out = []
+    if default_:
+        out.append(("default", tuple(default_)))
+    if always:
+        out.append(("always", tuple(always)))
+    return tuple(out)
