@@ -502,10 +502,13 @@ def remove_orphan_builds(directory: Path | None = None) -> int:
 
 
 def _limit_child() -> None:  # pragma: no cover - runs in the compiler's process before exec
-    """The compiler's limits: its address space (``FTPLAN_COMPILE_MEMORY_MB``), and on Linux a kill
-    when its parent dies (a worker stopped at its budget takes its compilation with it)."""
+    """The compiler's limits: a lower priority than the requests (nice 10), its address space
+    (``FTPLAN_COMPILE_MEMORY_MB``), and on Linux a kill when its parent dies (a worker stopped at its
+    budget takes its compilation with it)."""
     import resource
 
+    with contextlib.suppress(OSError, AttributeError):
+        os.nice(10)  # below the requests it runs beside
     mb = _setting("FTPLAN_COMPILE_MEMORY_MB", DEFAULT_COMPILE_MEMORY_MB)
     with contextlib.suppress(ValueError, OSError):
         resource.setrlimit(resource.RLIMIT_AS, (int(mb * 2**20), int(mb * 2**20)))

@@ -60,7 +60,8 @@ def brute_force(samples: int = 3000):
     for i in range(7):
         for j in range(i + 2, 7):
             r = RADII[i] + RADII[j]
-            out[(f"l{i + 1}", f"l{j + 1}")] = (bool(np.linalg.norm(C0[i] - C0[j]) < r), float(np.mean(np.linalg.norm(C[:, i] - C[:, j], axis=1) < r)))
+            share = float(np.mean(np.linalg.norm(C[:, i] - C[:, j], axis=1) < r))
+            out[(f"l{i + 1}", f"l{j + 1}")] = (bool(np.linalg.norm(C0[i] - C0[j]) < r), share)
     return out
 
 

@@ -420,7 +420,8 @@ def default_disabled_pairs(robot: URDFRobot, samples: int = DEFAULT_SAMPLES) -> 
     allowed pairs are given, beyond the adjacent ones (links of neighbouring bodies, never checked
     here): ``default`` (in collision at the default state: every joint at 0, or at the middle of its
     limits where 0 is outside them) and ``always`` (in collision in at least :data:`ALWAYS_FRACTION`
-    of ``samples`` seeded random joint states, the Setup Assistant's default).  The Setup Assistant also disables pairs *never* seen in collision in its
+    of ``samples`` seeded random joint states, the Setup Assistant's default).  The Setup Assistant
+    also disables pairs *never* seen in collision in its
     samples; ftplan keeps checking those (a pair unseen in samples may still touch along a path, and
     a guarantee must hold for the model as given).  Link pairs: one is disabled when some pair of
     its elements qualifies."""
