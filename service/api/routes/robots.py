@@ -19,7 +19,7 @@ async def list_robots() -> S.RobotsResponse:
     return operations.robots()
 
 
-@router.post("/robots/srdf", operation_id="default_srdf", response_model=S.SrdfResponse, responses=responses(422),
+@router.post("/robots/srdf", operation_id="default_srdf", response_model=S.SrdfResponse, responses=responses(422, 503, 504),
              summary="The self-collision defaults of a URDF robot as an SRDF (as the MoveIt Setup Assistant would write them)")
 async def default_srdf(req: S.SrdfRequest, solver: SolverDep):
     return json_response(await solver.run("srdf", req))
