@@ -38,8 +38,25 @@ def _base64(name: str, data: str) -> bytes:
         raise solver.InvalidRobotError(f"mesh {name!r} is not valid base64") from None
 
 
+#: the robot the last request built (in a worker: the request being answered), for the kernel path it reports
+LAST_ROBOT: list[solver.Robot] = []
+
+
+def kernel_path() -> tuple[str, str] | None:
+    """(path, why) of the kinematics kernels of the robot the last request built, or None."""
+    if not LAST_ROBOT:
+        return None
+    return solver.kinematics(LAST_ROBOT[0]).kernel_path()
+
+
 def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
     """The solver's robot from its API description (raises InvalidRobotError)."""
+    robot = _build_robot(spec)
+    LAST_ROBOT[:] = [robot]
+    return robot
+
+
+def _build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
     if isinstance(spec, S.PresetRobot):
         return solver.preset(spec.preset, spec.task)
     if isinstance(spec, S.URDFRobot):  # no mesh_dir: a request cannot make the server read its files

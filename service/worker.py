@@ -41,6 +41,13 @@ def _jsonable(data: dict) -> dict:
         return {k: repr(v) for k, v in data.items()}
 
 
+def _meta() -> dict:
+    """What the reply says beside the answer: the kernel path of the request's robot (``kernels``,
+    ``kernels_reason``), when the request built one."""
+    got = operations.kernel_path()
+    return {} if got is None else {"kernels": got[0], "kernels_reason": got[1]}
+
+
 def handle(operation: str, payload: str, budget_s: float) -> tuple:
     """Run one operation on a JSON request (already validated by the app) and encode the reply:
     the response JSON, or for a figure operation (:mod:`.figure_ops`) the figure's bytes, drawn here
@@ -50,13 +57,15 @@ def handle(operation: str, payload: str, budget_s: float) -> tuple:
     if data_op not in operations.OPERATIONS:
         return ("error", "internal", f"unknown operation {operation!r}", {})
     model, handler = operations.OPERATIONS[data_op]
+    operations.LAST_ROBOT.clear()
     try:
         req = cast("type[BaseModel]", model).model_validate_json(payload)
         resp = operations.call_with_budget(handler, req, budget_s)
+        meta = _meta()
         if figure is not None:
             _, draw, fmt = figure
-            return ("ok", draw(resp.model_dump(mode="json"), req, fmt))
-        return ("ok", resp.model_dump_json())
+            return ("ok", draw(resp.model_dump(mode="json"), req, fmt), meta)
+        return ("ok", resp.model_dump_json(), meta)
     except FtplanError as exc:
         return ("error", exc.code, exc.message, _jsonable(exc.data))
     except ValidationError as exc:

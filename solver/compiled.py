@@ -50,7 +50,7 @@ import casadi as ca
 import numpy as np
 
 __all__ = [
-    "Kernel", "c_functions", "cache_dir", "enabled", "evict", "kernel", "library", "mode", "native_source", "prebuilt_dirs",
+    "Kernel", "c_functions", "cache_dir", "enabled", "evict", "kernel", "library", "mode", "native_source", "pending", "prebuilt_dirs",
     "remove_orphan_builds", "status", "verified",
 ]
 
@@ -223,6 +223,12 @@ def status() -> str:
     if not shipped:
         where = f"built by {cc} into {cache_dir()}"
     return f"compiled ({' '.join(_FLAGS[:-2])}; {ready} kernels loaded; {where}{failed})"
+
+
+def pending() -> bool:
+    """Whether a kernel compilation of this process is in flight (started by :func:`kernel`)."""
+    with _LOCK:
+        return any(isinstance(v, Future) and not v.done() for v in _KERNELS.values())
 
 
 def mode() -> str:

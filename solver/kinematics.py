@@ -27,6 +27,8 @@ from .cache import SlotView, robot_cache
 from .compiled import Kernel
 from .compiled import enabled as compiled_enabled
 from .compiled import kernel as compiled_kernel
+from .compiled import pending as compiled_pending
+from .compiled import status as compiled_status
 from .errors import InvalidInputError, UnreachableTargetError
 from .robots import Robot
 from .robots.tasks import matrix_to_rotation_vector, rotation_vector_to_matrix
@@ -136,6 +138,18 @@ class Kinematics:
             if k is not None:
                 self._kernels[name] = k
         return k
+
+    def kernel_path(self) -> tuple[str, str]:
+        """Which path this robot's kinematics take, and why: ``compiled`` (its kernels are loaded),
+        ``pending`` (being compiled in the background; the pure path answers meanwhile) or ``pure``
+        (switched off, no compiler and nothing prebuilt, or the compilation failed)."""
+        if self._kernels:
+            return "compiled", f"{len(self._kernels)} kernels loaded"
+        if not compiled_enabled():
+            return "pure", compiled_status()
+        if compiled_pending():
+            return "pending", "this robot's kernels are being compiled off the request path; the pure path answers meanwhile"
+        return "pure", "no kernel of this robot is loaded: " + compiled_status()
 
     def warm(self, names: tuple[str, ...] = ("res_jac", "residual", "jac", "newton_ik", "_task_raw")) -> None:
         """Compile (or load) the kernels of ``names`` now, in this thread (no-op on the pure path);

@@ -109,6 +109,10 @@ class Solver:
             self.metrics.busy.set(self.pool.busy)
             self.metrics.replaced.set(self.pool.replaced)
         if reply[0] == "ok":
+            meta = reply[2] if len(reply) > 2 else {}
+            if meta.get("kernels") and self.request is not None:
+                self.request.state.kernels = (meta["kernels"], meta.get("kernels_reason", ""))
+                self.metrics.kernel_path.labels(meta["kernels"]).inc()
             return reply[1]
         _, code, message, data = reply
         problem = solver_problem(code, message, data)

@@ -38,6 +38,10 @@ class Metrics:
         self.latency = Histogram("ftplan_request_seconds", "HTTP request latency", ["route"], registry=self.registry)
         self.busy = Gauge("ftplan_workers_busy", "solver workers busy", registry=self.registry)
         self.replaced = Gauge("ftplan_workers_replaced", "solver workers replaced after a timeout or crash", registry=self.registry)
+        self.kernel_path = Counter(
+            "ftplan_requests_by_kernel_path_total", "answered requests by the kinematics kernels' path (compiled, pending, pure)",
+            ["path"], registry=self.registry,
+        )
         self.abandoned = Counter(
             "ftplan_requests_abandoned_total",
             "requests whose client disconnected before the answer (their work was stopped)",
@@ -85,7 +89,12 @@ class RequestContext:
             nonlocal status
             if message["type"] == "http.response.start":
                 status = message["status"]
-                MutableHeaders(scope=message)["x-request-id"] = rid
+                headers = MutableHeaders(scope=message)
+                headers["x-request-id"] = rid
+                kernels = scope.get("state", {}).get("kernels")
+                if kernels:  # which path served the request (the JSON stays identical for identical requests)
+                    headers["x-ftplan-kernels"] = kernels[0]
+                    headers["x-ftplan-kernels-reason"] = kernels[1][:200].encode("ascii", "replace").decode()
             await send(message)
 
         try:
