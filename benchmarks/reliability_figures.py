@@ -7,7 +7,6 @@ before its 408; the near-plan property fuzz (guaranteed plans whose recoveries a
 
 from __future__ import annotations
 
-import json
 import socket
 import statistics
 import sys
@@ -20,12 +19,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import header  # noqa: E402
-from live_server import live_server  # noqa: E402
+from live_server import abandon, live_server  # noqa: E402
 from test_reliability_inputs import PANDA_PLAN, _cylinder_scene  # noqa: E402
 
 CHEAP = {"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]}
-HEAVY = json.dumps({"robot": {"preset": "planar3"}, "x_range": [-2.9, 2.9], "y_range": [-2.9, 2.9],
-                    "nx": 200, "ny": 200, "step_deg": 0.25, "refine_bounds": True}).encode()
 
 
 def main() -> None:
@@ -43,15 +40,7 @@ def main() -> None:
             print(f"2000-cylinder plan, {accept}: {status}, median {statistics.median(times):.2f} s, {size} bytes")
         waits = []
         for _ in range(3):
-            socks = []
-            for _ in range(10):
-                s = socket.create_connection((host, int(port)))
-                s.sendall(b"POST /v1/workspace-map?time_limit_s=10 HTTP/1.1\r\nHost: x\r\ncontent-type: application/json\r\n"
-                          b"content-length: %d\r\n\r\n" % len(HEAVY) + HEAVY)
-                socks.append(s)
-            time.sleep(0.3)
-            for s in socks:
-                s.close()
+            abandon(base, 10)
             t0 = time.monotonic()
             r = httpx.post(base + "/v1/failure-tolerance?time_limit_s=30", json=CHEAP, timeout=60)
             waits.append(time.monotonic() - t0)

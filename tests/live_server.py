@@ -51,3 +51,28 @@ def live_server(**env_overrides: str):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(timeout=10)
+
+
+#: a heavy request: a 200 x 200 workspace map at a 0.25 degree step with refined boxes (seconds of work)
+HEAVY_MAP = {"robot": {"preset": "planar3"}, "x_range": [-2.9, 2.9], "y_range": [-2.9, 2.9],
+             "nx": 200, "ny": 200, "step_deg": 0.25, "refine_bounds": True}
+
+
+def abandon(base: str, count: int, body: dict = HEAVY_MAP, path: str = "/v1/workspace-map?time_limit_s=10", after_s: float = 0.3) -> None:
+    """Send ``count`` requests of ``body`` to ``path`` on raw sockets and close them after ``after_s``
+    seconds without reading an answer (clients that went away)."""
+    import json
+    import socket
+    import time
+
+    host, port = base.removeprefix("http://").split(":")
+    data = json.dumps(body).encode()
+    head = f"POST {path} HTTP/1.1\r\nHost: x\r\ncontent-type: application/json\r\ncontent-length: {len(data)}\r\n\r\n".encode()
+    socks = []
+    for _ in range(count):
+        s = socket.create_connection((host, int(port)))
+        s.sendall(head + data)
+        socks.append(s)
+    time.sleep(after_s)
+    for s in socks:
+        s.close()

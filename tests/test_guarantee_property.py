@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from arms import FOUR_JOINTS, four_joint_urdf
 from ftplan import solver
 from ftplan.solver import FtplanError, PlanOptions, plan, recovery_path
 from ftplan.solver.robots.urdf import urdf_robot
@@ -23,19 +24,9 @@ from hypothesis import strategies as st
 PI = math.pi
 
 # ---------------------------------------------------------------- robots and their own kinematics
-URDF4 = """<robot name="r4">
-<link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/>
-<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
-  <limit lower="-2.9" upper="2.9" effort="1" velocity="1"/></joint>
-<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
-  <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
-<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>
-  <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint>
-<joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/><origin xyz="0 0 0.25"/><axis xyz="1 0 0"/>
-  <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-</robot>"""
-URDF4_AXES = [(0, 0, 1), (0, 1, 0), (0, 1, 0), (1, 0, 0)]
-URDF4_OFFSETS = [0.1, 0.2, 0.3, 0.25]
+URDF4 = four_joint_urdf()
+URDF4_AXES = [axis for axis, _, _ in FOUR_JOINTS]
+URDF4_OFFSETS = [off for _, off, _ in FOUR_JOINTS]
 URDF4_TOOL = (0.0, 0.0, 0.15)
 
 
@@ -71,7 +62,7 @@ ROBOTS = {
     "planar4": (
         lambda: solver.planar_robot([1.0, 0.8, 0.6, 0.4], joint_limits=PLANAR4_LIMITS), planar_tip([1.0, 0.8, 0.6, 0.4]), PLANAR4_LIMITS
     ),
-    "urdf4": (lambda: urdf_robot(URDF4, "base", "l4", tool=URDF4_TOOL), urdf4_tip, [(-2.9, 2.9), (-2, 2), (-2.5, 2.5), (-3, 3)]),
+    "urdf4": (lambda: urdf_robot(URDF4, "base", "l4", tool=URDF4_TOOL), urdf4_tip, [lim for _, _, lim in FOUR_JOINTS]),
 }
 _BUILT: dict[str, object] = {}
 

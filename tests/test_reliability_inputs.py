@@ -10,24 +10,13 @@ import time
 
 import httpx
 import pytest
+from arms import four_joint_urdf
 from fastapi.testclient import TestClient
 from ftplan.service.app import create_app
 from ftplan.service.settings import Settings
-from live_server import live_server
+from live_server import abandon, live_server
 
-ARM = """<?xml version="1.0"?>
-<robot name="r4">
-<link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/>
-<link name="l4"><collision><origin xyz="0 0 0.05"/><geometry><sphere radius="0.02"/></geometry></collision></link>
-<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
-  <limit lower="-2.9" upper="2.9" effort="1" velocity="1"/></joint>
-<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
-  <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
-<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>
-  <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint>
-<joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/><origin xyz="0 0 0.25"/><axis xyz="1 0 0"/>
-  <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-</robot>"""
+ARM = four_joint_urdf('<collision><origin xyz="0 0 0.05"/><geometry><sphere radius="0.02"/></geometry></collision>', declaration=True)
 
 
 def _robot(urdf: str) -> dict:
@@ -66,7 +55,7 @@ def test_the_arm_itself_is_accepted(client):
     [
         ('<axis xyz="1 0 0"/>', '<axis xyz="0 1"/>', "needs 3 finite values"),  # was a CasADi error, 500
         ('<axis xyz="1 0 0"/>', '<axis xyz="1e308 1e308 1e308"/>', None),  # was normalised to a zero axis
-        ('lower="-3" upper="3"', 'lower="-1e308" upper="1e308"', "within +-100"),  # was "kinematics produced NaN"
+        ('lower="-3.0" upper="3.0"', 'lower="-1e308" upper="1e308"', "within +-100"),  # was "kinematics produced NaN"
         ('<sphere radius="0.02"/>', '<sphere radius="1e308"/>', "<= 1e+06"),
         ('<origin xyz="0 0 0.05"/>', '<origin xyz="1e308 0 0.05"/>', "within +-1e+06"),
         ('<link name="l3"/>', '<link name="l3"/><link name="l3"/>', "more than one link named 'l3'"),
@@ -188,20 +177,9 @@ def test_a_figure_past_its_budget_is_a_504_at_the_budget(client):
 def test_abandoned_requests_stop_and_a_cheap_request_is_answered():
     """Ten heavy requests whose clients close their sockets after 0.3 s held both workers until their
     budget (everyone else got 503 for 10 s).  Now their work stops when the client goes."""
-    heavy = json.dumps({"robot": {"preset": "planar3"}, "x_range": [-2.9, 2.9], "y_range": [-2.9, 2.9],
-                        "nx": 200, "ny": 200, "step_deg": 0.25, "refine_bounds": True}).encode()
     cheap = {"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]}
     with live_server(FTPLAN_WORKERS="2", FTPLAN_MAX_QUEUE="16") as base:
-        host, port = base.removeprefix("http://").split(":")
-        socks = []
-        for _ in range(10):
-            s = socket.create_connection((host, int(port)))
-            s.sendall(b"POST /v1/workspace-map?time_limit_s=10 HTTP/1.1\r\nHost: x\r\ncontent-type: application/json\r\n"
-                      b"content-length: %d\r\n\r\n" % len(heavy) + heavy)
-            socks.append(s)
-        time.sleep(0.3)
-        for s in socks:
-            s.close()
+        abandon(base, 10)
         t0 = time.monotonic()
         r = httpx.post(base + "/v1/failure-tolerance?time_limit_s=30", json=cheap, timeout=60)
         took = time.monotonic() - t0
