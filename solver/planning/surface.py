@@ -31,8 +31,13 @@ Each triangle of S lies in the box of its three corners; it is proven free by th
 test fails but no corner touches an obstacle (conservative advancement in two dimensions).  The far
 edge is joined to the manifold by the short locked-joint correction, proven free by
 :func:`corrections_free` (a clearance lower bound along each chord against the size of the
-corrections).  Paths are checked with :meth:`ftplan.solver.planning.common.Environment.segments_free` (the
-one-dimensional version of the same lemma).  Every proof uses the one clearance of
+corrections).  That the corrections exist is checked at the chord's samples (Newton converges
+there); a near plan's chord, which may start at a singular configuration of the locked arm, is
+certified at every point (:func:`newton_certificates`).  The goal segments' chords are not: next
+to an extremum of a joint along M_g the failure hyperplane is tangent to M_g and no certificate of
+this kind can hold, even where the corrections exist.  Paths are checked
+with :meth:`ftplan.solver.planning.common.Environment.segments_free` (the one-dimensional version
+of the same lemma).  Every proof uses the one clearance of
 :class:`~ftplan.solver.planning.common.Environment` (obstacles, scenes and self-collision).
 """
 
@@ -403,6 +408,11 @@ def newton_certificates(robot: Robot, chord: np.ndarray, xp: np.ndarray) -> tupl
     correction exist and bounds its size at *every* chord point, not only at the samples; near a
     singularity of the locked arm (an elbow stretched or folded, a tangency of M_g to the failure
     hyperplane) it fails, and so does the proof.
+
+    Exact for the position tasks and the planar pose (their Jacobian is the error's derivative).
+    For the spatial pose and axis tasks the orientation rows are the geometric Jacobian's joint
+    axes, the error's derivative only at the target, so the iteration is a quasi-Newton one and
+    the certificate holds to first order in the orientation error (small on a near plan's chord).
 
     Returns (R,) bool (every point of the chord certified for every joint) and (R,) rho [rad] (the
     largest correction radius over the chord's samples and joints; inf where not certified)."""

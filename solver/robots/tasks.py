@@ -227,13 +227,6 @@ class TaskKind:
         idx = np.arange(len(lever))
         return float(np.linalg.norm(lever[np.maximum.outer(idx, idx)], ord=2))
 
-    @property
-    def exact_jacobian(self) -> bool:
-        """Whether the Jacobian of :meth:`build` is the exact derivative of the error (so Newton's
-        method, and its Kantorovich certificate, apply as they stand); False where the orientation
-        rows are the geometric Jacobian's joint axes, the derivative of the error only at the target."""
-        return True
-
 
 class PlanarPose(TaskKind):
     """``(x, y, phi)`` with ``phi = sum(theta)``; the angle error is wrapped to (-pi, pi]."""
@@ -300,10 +293,6 @@ class SpatialPose(TaskKind):
         """The position rows' bound plus the joint axes': ``d z_i / d theta_k`` has norm at most 1
         (k < i), so the axis block changes by at most ``n ||d||_2`` (Frobenius)."""
         return super().jacobian_lipschitz(lever) + len(lever)
-
-    @property
-    def exact_jacobian(self) -> bool:
-        return False
 
 
 #: a direction shorter than this is no direction (axis targets)
@@ -418,10 +407,6 @@ class SpatialAxis(TaskKind):
         """The position rows' bound plus the axis rows' (``y^T z_k``, ``-x^T z_k``: products of
         unit vectors that each turn at most at unit rate, so at most ``2 n ||d||_2``)."""
         return super().jacobian_lipschitz(lever) + 2 * len(lever)
-
-    @property
-    def exact_jacobian(self) -> bool:
-        return False
 
 
 def task_kind(dim: int, task: str) -> TaskKind:
