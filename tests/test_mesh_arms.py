@@ -129,6 +129,12 @@ def test_a_mesh_arm_over_http_plans_and_every_recovery_checks(client, name, chai
     assert (plan["status"] == "guaranteed") == guaranteed, plan["reason"]
     if not guaranteed:
         assert plan["status"] == "necessary_condition_failed" and "locked" in plan["reason"]
+        # the locked joints are named as the URDF names them, beside their 0-based index
+        import re
+
+        for j, name in re.findall(r"joint (\d) locked at [-+.\de]+ rad \((j\d)\)", plan["reason"]):
+            assert name == f"j{int(j) + 1}"
+        assert re.search(r"joint \d locked at [-+.\de]+ rad \(j\d\)", plan["reason"]), plan["reason"]
         return
     path = np.array(plan["path"])
     assert np.all(np.abs(path) <= LIMIT + 1e-9)

@@ -167,7 +167,8 @@ def check_start_configuration(robot: Robot, theta: np.ndarray, env: Environment)
     if out:
         i = out[0]
         raise InvalidInputError(
-            f"start_configuration joint {i} = {q[i]:.6g} rad is outside its limits [{robot.lower[i]:.6g}, {robot.upper[i]:.6g}]"
+            f"start_configuration joint {i}{robot.joint_name(i)} = {q[i]:.6g} rad is outside its limits "
+            f"[{robot.lower[i]:.6g}, {robot.upper[i]:.6g}]"
         )
     c = float(env.clearance(q[None])[0])
     if not c > 0:

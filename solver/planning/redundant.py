@@ -187,7 +187,7 @@ def _try_start(
     missing = gc.missing
     if missing:
         clock.lap("obstacle_free")
-        names = ", ".join(f"joint {j} at {float(theta_s[j]):.6g} rad" for j in missing)
+        names = ", ".join(f"joint {j} at {float(theta_s[j]):.6g} rad{robot.joint_name(j)}" for j in missing)
         return None, f"no collision-free goal configuration found on the failure hyperplane of {names}", missing
     stats.Ms_nc_fraction += 1.0
     curve = goal_curve(robot, [g for g in gc.configs if g is not None], xp, env, options.step_deg * DEG)
@@ -322,7 +322,8 @@ def plan_redundant(
                 j, ivs = proof
                 return finish(
                     STATUS_NC_FAILED,
-                    f"from the given start configuration, joint {j} locked at {float(theta_s[j]):.6g} rad cannot reach the goal: "
+                    f"from the given start configuration, joint {j} locked at {float(theta_s[j]):.6g} rad{robot.joint_name(j)} "
+                    "cannot reach the goal: "
                     f"the projection of the goal self-motion manifold onto joint {j} is {ivs} (000's bounding boxes)",
                     diagnosis=Diagnosis("necessary", theta_s.copy(), (FailedJoint(j, float(theta_s[j]), "unreachable"),)),
                 )

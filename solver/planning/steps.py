@@ -204,7 +204,7 @@ def given_start_reason(robot: Robot, theta_s: np.ndarray, arcs: list[Arc]) -> st
     met = hyperplanes_met(robot, np.asarray(theta_s, float)[None], arcs)[0]  # (A, n)
     never = [i for i in range(robot.n) if not met[:, i].any()]
     if never:
-        locks = ", ".join(f"joint {j} locked at {float(theta_s[j]):.6g} rad" for j in never)
+        locks = ", ".join(f"joint {j} locked at {float(theta_s[j]):.6g} rad{robot.joint_name(j)}" for j in never)
         return (
             f"from the given start configuration, {locks} cannot reach the goal: its failure hyperplane meets no "
             "collision-free part of the goal self-motion manifold (002, eq. (6))"

@@ -170,6 +170,16 @@ class Robot(ABC):
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Robot) and self.key == other.key
 
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the n joints, base to tip (a URDF's; none for robots described by numbers)."""
+        return ()
+
+    def joint_name(self, j: int) -> str:
+        """`` (name)`` of joint j for messages beside its 0-based index, or ``""`` without names."""
+        names = self.joint_names
+        return f" ({names[j]})" if 0 <= j < len(names) else ""
+
     def describe(self) -> dict[str, Any]:
         """Plain-data description (JSON-ready) of the robot's parameters."""
         out: dict[str, Any] = {
