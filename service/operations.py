@@ -613,14 +613,15 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
 
 def srdf_op(req: S.SrdfRequest) -> S.SrdfResponse:
     """The self-collision defaults of a URDF robot given without an SRDF or allowed pairs, as an SRDF."""
-    robot = build_robot(req.robot)
-    if not isinstance(robot, URDFRobot):
-        raise InvalidInputError("an SRDF is for a URDF robot (type 'urdf', or the presets panda and xarm7)")
     spec = req.robot
-    if isinstance(spec, S.URDFRobot) and (spec.srdf is not None or spec.allowed_collisions):
-        raise InvalidInputError("the robot already has an SRDF or allowed pairs: give the URDF alone to get the defaults")
     if isinstance(spec, S.PresetRobot):
         raise InvalidInputError(f"preset {spec.preset!r} comes with its vendor's SRDF; give its URDF alone to get the defaults")
+    if not isinstance(spec, S.URDFRobot):
+        raise InvalidInputError("an SRDF is for a URDF robot (type 'urdf')")
+    if spec.srdf is not None or spec.allowed_collisions:
+        raise InvalidInputError("the robot already has an SRDF or allowed pairs: give the URDF alone to get the defaults")
+    robot = build_robot(spec)
+    assert isinstance(robot, URDFRobot)
     return S.SrdfResponse(srdf=robot.srdf(), disabled={k: [list(p) for p in v] for k, v in robot.collision_defaults},
                           checked_pairs=len(robot.element_pairs))
 

@@ -366,7 +366,6 @@ class WorkerPool:
                 # the caller went away (its client disconnected): nobody waits for this work, so the
                 # worker is stopped now and replaced, rather than left busy until its deadline
                 self._retire(w)
-                fut.add_done_callback(lambda _f: None)
                 raise
             self._settle(w, outcome)
             kind, detail = outcome

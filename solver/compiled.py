@@ -195,6 +195,24 @@ def _prebuilt(filename: str) -> Path | None:
     return None
 
 
+def _without_build(path: Path) -> tuple[bool, Path | None]:
+    """Whether the artefact for the cache path ``path`` is settled without compiling, and which to
+    load: a prebuilt one; else, with no compiler to build one, the verified cache artefact (built
+    here while a compiler was on PATH) or None (the pure path).  ``(False, None)``: compile it."""
+    shipped = _prebuilt(path.name)
+    if shipped is not None:
+        return True, shipped
+    if _compiler() is None:
+        return True, path if verified(path) else None
+    return False, None
+
+
+def _failed(name: str, exc: BaseException) -> None:
+    """Record why ``name`` takes the pure path (:func:`status` names the first)."""
+    with _LOCK:
+        _FAILED.append(f"{name}: {type(exc).__name__}: {str(exc)[:200]}")
+
+
 def _compiler() -> str | None:
     cc = os.environ.get("CC", "cc")
     if cc not in _WHICH:
@@ -219,9 +237,8 @@ def status() -> str:
     with _LOCK:
         ready = sum(isinstance(v, Kernel) for v in _KERNELS.values()) + sum(v is not None for v in _LIBS.values())
     failed = f"; {len(_FAILED)} failed: {_FAILED[0]}" if _FAILED else ""
-    where = f"prebuilt in {', '.join(map(str, shipped))}" + ("" if cc is None else f", else built by {cc} into {cache_dir()}")
-    if not shipped:
-        where = f"built by {cc} into {cache_dir()}"
+    built = f"built by {cc} into {cache_dir()}"
+    where = built if not shipped else f"prebuilt in {', '.join(map(str, shipped))}" + ("" if cc is None else f", else {built}")
     return f"compiled ({' '.join(_FLAGS[:-2])}; {ready} kernels loaded; {where}{failed})"
 
 
@@ -583,8 +600,7 @@ def _build(fn: ca.Function, path: Path, extra: str = "", vector: bool = False) -
         _produce(path, sources)
         return Kernel(fn, path)
     except (OSError, subprocess.SubprocessError, AttributeError, RuntimeError) as exc:
-        with _LOCK:
-            _FAILED.append(f"{fn.name()}: {type(exc).__name__}: {str(exc)[:200]}")
+        _failed(fn.name(), exc)
         return None
 
 
@@ -592,8 +608,7 @@ def _load(fn: ca.Function, path: Path) -> Kernel | None:
     try:
         return Kernel(fn, path)
     except (OSError, AttributeError) as exc:
-        with _LOCK:
-            _FAILED.append(f"{fn.name()}: {type(exc).__name__}: {str(exc)[:200]}")
+        _failed(fn.name(), exc)
         return None
 
 
@@ -616,8 +631,7 @@ def kernel(fn: ca.Function, wait: bool = False, extra: str = "", vector: bool = 
     global _POOL
     if not enabled():
         return None
-    filename = f"{fn.name()}-{_key(fn, extra, vector)}.so"
-    path = cache_dir() / filename
+    path = cache_dir() / f"{fn.name()}-{_key(fn, extra, vector)}.so"
     slot = str(path)
     with _LOCK:
         got = _KERNELS.get(slot, False)
@@ -625,14 +639,9 @@ def kernel(fn: ca.Function, wait: bool = False, extra: str = "", vector: bool = 
         return got
     if isinstance(got, Future):
         return got.result() if wait else None
-    shipped = _prebuilt(filename)
-    if shipped is not None:
-        k = _load(fn, shipped)
-        with _LOCK:
-            _KERNELS[slot] = k
-        return k
-    if _compiler() is None:  # nothing to build with: a verified cache artefact, else the pure path
-        k = _load(fn, path) if verified(path) else None
+    settled, found = _without_build(path)
+    if settled:
+        k = None if found is None else _load(fn, found)
         with _LOCK:
             _KERNELS[slot] = k
         return k
@@ -671,25 +680,12 @@ def _load_library(name: str, source: str) -> ctypes.CDLL | None:
     for part in (" ".join(_FLAGS), _CPU, source):
         h.update(part.encode())
         h.update(b"\0")
-    filename = f"{name}-{h.hexdigest()[:32]}.so"
-    path = cache_dir() / filename
+    path = cache_dir() / f"{name}-{h.hexdigest()[:32]}.so"
     slot = str(path)
     with _LOCK:
         if slot in _LIBS:
             return _LIBS[slot]
     lib: ctypes.CDLL | None = None
-    shipped = _prebuilt(filename)
-    if shipped is None and _compiler() is None and verified(path):
-        shipped = path  # built here before, while a compiler was on PATH
-    if shipped is not None or _compiler() is None:
-        try:
-            lib = None if shipped is None else ctypes.CDLL(str(shipped))
-        except OSError as exc:
-            with _LOCK:
-                _FAILED.append(f"{name}: {type(exc).__name__}: {str(exc)[:200]}")
-        with _LOCK:
-            _LIBS[slot] = lib
-        return lib
 
     def sources(tmp: Path) -> list[str]:
         src = tmp / f"{name}.c"
@@ -697,11 +693,13 @@ def _load_library(name: str, source: str) -> ctypes.CDLL | None:
         return [str(src)]
 
     try:
-        _produce(path, sources)
-        lib = ctypes.CDLL(str(path))
+        settled, found = _without_build(path)
+        if not settled:
+            _produce(path, sources)
+            found = path
+        lib = None if found is None else ctypes.CDLL(str(found))
     except (OSError, subprocess.SubprocessError) as exc:
-        with _LOCK:
-            _FAILED.append(f"{name}: {type(exc).__name__}: {str(exc)[:200]}")
+        _failed(name, exc)
     with _LOCK:
         _LIBS[slot] = lib
     return lib

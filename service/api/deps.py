@@ -120,7 +120,6 @@ class Solver:
             log.error("solver bug", extra={"fields": {"error": message, "data": data}})
         raise problem
 
-
     async def _unless_abandoned(self, work: Coroutine[Any, Any, tuple]) -> tuple:
         """Await ``work``, cancelling it when the client disconnects first (polled every
         :data:`DISCONNECT_POLL_S`): a request nobody waits for gives its queue place or its worker

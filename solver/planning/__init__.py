@@ -38,7 +38,7 @@ from ..shapes import Scene
 from .auto import plan_auto
 from .common import Environment
 from .complete import plan_complete
-from .diagnosis import complete_diagnosis, with_diagnosis
+from .diagnosis import complete_diagnosis, contacts, with_diagnosis
 from .grid import Grid, Transversal
 from .pipeline import plan_surface
 from .recovery import recover_complete, recover_on_surface
@@ -179,7 +179,7 @@ def check_start_configuration(robot: Robot, theta: np.ndarray, env: Environment)
 def collision_message(what: str, env: Environment, q: np.ndarray, clearance: float) -> str:
     """``what`` is in collision: which link pairs or link-obstacle pairs, by how much (the real
     penetration), and how to allow a pair that may touch."""
-    hits = env.contacts(q)
+    hits = contacts(env, q)
     if not hits:  # only the certified bound is <= 0 (a scene's lower bound): say so
         return f"{what} is not proven collision-free (clearance lower bound {clearance:.6g} <= 0)"
     listed = "; ".join(f"{a} and {b} overlap by {depth:.4g}" for a, b, depth in hits)

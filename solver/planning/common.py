@@ -21,7 +21,7 @@ from ..robots import Robot
 from ..robots.base import CollisionModel
 from ..scene import AllowedPairs
 from ..self_distance import min_pair_clearance
-from ..shapes import Circle, Scene, Sphere, segment_segment_distance
+from ..shapes import Circle, Scene, Sphere
 
 #: refinement rounds of the scene's box and cylinder distance bounds: at most |b - a| / (16 * 4**2)
 #: below the true distance (``shapes.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
@@ -170,39 +170,6 @@ class Environment:
         if len(self.pairs):
             out = np.minimum(out, 0.5 * self.self_clearance(seg))
         return out
-
-    def contacts(self, theta: np.ndarray, limit: int = 3) -> list[tuple[str, str, float]]:
-        """The collisions of the configuration ``theta`` (n,) [rad], deepest first (at most
-        ``limit``): ``(link, link or obstacle name, penetration depth [length])``.  The depth is the
-        real one: ``r_a + r_b - dist`` for two links (not halved as in :meth:`clearance`), the
-        obstacle's certified bound for an obstacle, per element of the collision model."""
-        model = self.robot.collision_model()
-        q = np.asarray(theta, dtype=float).reshape(1, -1)
-        seg = self.robot.collision_segments(q)[0]  # (E, 2, d)
-        out: list[tuple[str, str, float]] = []
-        for i, j in self.pairs:
-            d = float(segment_segment_distance(seg[i, 0], seg[i, 1], seg[j, 0], seg[j, 1])) - self.radius[i] - self.radius[j]
-            if d <= 0:
-                out.append((model.link[i], model.link[j], -d))
-        obs = self.obstacles
-        if len(obs):
-            names = list(obs.names) if isinstance(obs, Scene) else [f"obstacle {k}" for k in range(len(obs))]
-            for e in range(len(seg)):
-                a, b = seg[None, e : e + 1, 0], seg[None, e : e + 1, 1]
-                for k in range(len(obs)):
-                    if isinstance(obs, Obstacles):
-                        one = Obstacles(obs.centers[k : k + 1], obs.radii[k : k + 1])
-                        c = float(segment_clearance(a, b, one, self.radius[e : e + 1])[0])
-                    else:
-                        if self.skip is not None and self.skip[e, k]:
-                            continue
-                        c = float(Scene([obs.shapes[k]], dim=obs.dim).distance_lower_bound(a, b, self.radius[e : e + 1])[0])
-                    if c <= 0:
-                        out.append((model.link[e], names[k], -c))
-        deepest: dict[tuple[str, str], float] = {}
-        for a, b, depth in out:  # a link has several elements: its deepest overlap per pair
-            deepest[(a, b)] = max(depth, deepest.get((a, b), 0.0))
-        return sorted(((a, b, d) for (a, b), d in deepest.items()), key=lambda t: -t[2])[:limit]
 
     def self_clearance(self, seg: np.ndarray) -> np.ndarray:
         """(K, E, 2, d) element segments -> (K,) ``min over pairs of dist - r_a - r_b`` (+inf without

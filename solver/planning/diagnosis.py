@@ -64,6 +64,43 @@ def obstacle_clearances(env: Environment, thetas: np.ndarray) -> np.ndarray:
     return out
 
 
+def contacts(env: Environment, theta: np.ndarray, limit: int = 3) -> list[tuple[str, str, float]]:
+    """The collisions of the configuration ``theta`` (n,) [rad], deepest first (at most ``limit``):
+    ``(link, link or obstacle name, penetration depth [length])``.  The depth is the real one:
+    ``r_a + r_b - dist`` for two checked links (not halved as in :meth:`Environment.clearance`), and
+    for an obstacle hit (:func:`obstacle_clearances`) its certified bound against each element;
+    per link pair, the deepest of its elements'."""
+    from ..geometry import segment_clearance
+    from ..shapes import segment_segment_distance
+
+    model = env.robot.collision_model()
+    q = np.asarray(theta, dtype=float).reshape(1, -1)
+    seg = env.robot.collision_segments(q)[0]  # (E, 2, d)
+    out: list[tuple[str, str, float]] = []
+    for i, j in env.pairs:
+        d = float(segment_segment_distance(seg[i, 0], seg[i, 1], seg[j, 0], seg[j, 1])) - env.radius[i] - env.radius[j]
+        if d <= 0:
+            out.append((model.link[i], model.link[j], -d))
+    obs = env.obstacles
+    for k in np.flatnonzero(obstacle_clearances(env, q)[0] <= 0) if len(obs) else []:
+        for e in range(len(seg)):
+            a, b, r = seg[None, e : e + 1, 0], seg[None, e : e + 1, 1], env.radius[e : e + 1]
+            if isinstance(obs, Obstacles):
+                c = float(segment_clearance(a, b, Obstacles(obs.centers[k : k + 1], obs.radii[k : k + 1]), r)[0])
+                name = f"obstacle {k}"
+            elif env.skip is not None and env.skip[e, k]:
+                continue
+            else:
+                c = float(Scene([obs.shapes[k]], dim=obs.dim).distance_lower_bound(a, b, r)[0])
+                name = obs.names[k]
+            if c <= 0:
+                out.append((model.link[e], name, -c))
+    deepest: dict[tuple[str, str], float] = {}
+    for a_, b_, depth in out:
+        deepest[(a_, b_)] = max(depth, deepest.get((a_, b_), 0.0))
+    return sorted(((a_, b_, d) for (a_, b_), d in deepest.items()), key=lambda t: -t[2])[:limit]
+
+
 #: (configuration, capsule, obstacle) terms per chunk of :func:`disc_clearances`
 _TERMS = 50_000
 
