@@ -12,7 +12,7 @@ RUN apt-get update \
  && apt-get install -y --no-install-recommends python3 python3-venv ca-certificates gcc libc6-dev \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /opt/ftplan
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY solver ./solver
 COPY service ./service
 # Behind a TLS-inspecting proxy, mount the host's CA bundle at /run/host-ca.crt for the build.
@@ -35,6 +35,7 @@ ENV FTPLAN_GIT_COMMIT=${FTPLAN_GIT_COMMIT} \
     MKL_NUM_THREADS=1 \
     FTPLAN_WORKERS=2 \
     FTPLAN_KERNEL_DIRS=/opt/ftplan-kernels \
+    FTPLAN_DATA_DIR=/var/lib/ftplan \
     UVICORN_WORKERS=1 \
     PORT=8000
 RUN apt-get update \
@@ -42,6 +43,9 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 COPY --from=build /opt/venv /opt/venv
 COPY --from=build /opt/ftplan-kernels /opt/ftplan-kernels
+# the registered robots (POST /v1/robots): a volume, which replicas may share (docker/compose.yaml)
+RUN mkdir -p /var/lib/ftplan && chown 10001:10001 /var/lib/ftplan && chmod 0700 /var/lib/ftplan
+VOLUME /var/lib/ftplan
 
 USER 10001:10001
 EXPOSE 8000

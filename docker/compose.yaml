@@ -10,10 +10,17 @@ services:
     environment:
       FTPLAN_WORKERS: "2"
       UVICORN_WORKERS: "1"
+      # registered robots: every replica that mounts this volume knows every robot registered on any of them
+      FTPLAN_DATA_DIR: /var/lib/ftplan
       # FTPLAN_API_KEYS: "change-me"
+    volumes:
+      - ftplan-data:/var/lib/ftplan
     healthcheck:
       test: ["CMD", "/usr/bin/curl", "-fsS", "http://127.0.0.1:8000/livez"]
       interval: 15s
       timeout: 3s
       start_period: 60s
       retries: 3
+
+volumes:
+  ftplan-data:

@@ -55,6 +55,16 @@ echo "$version"
 echo "$version" | grep -q '"version":"' || { echo "smoke: no version"; exit 1; }
 echo "$version" | grep -q '"kernels":"compiled"' || { echo "smoke: the image does not run the compiled kernels"; exit 1; }
 
+# a registered robot: stored in the image's data volume (FTPLAN_DATA_DIR, writable by the service's user) and used by id
+reg=$(curl -fsS -X POST "http://127.0.0.1:$PORT/v1/robots" -H 'content-type: application/json' \
+  -d '{"robot": {"type": "planar", "link_lengths": [1.0, 0.9, 0.8]}}')
+rid=$(echo "$reg" | sed -n 's/.*"robot_id":"\([0-9a-f]*\)".*/\1/p')
+[ -n "$rid" ] || { echo "smoke: registration failed: $reg"; exit 1; }
+curl -fsS -X POST "http://127.0.0.1:$PORT/v1/plans" -H 'content-type: application/json' \
+  -d "{\"robot\": {\"robot_id\": \"$rid\"}, \"start\": [1.5, 0.5], \"goal\": [-0.5, 1.6]}" | grep -q '"status":"' \
+  || { echo "smoke: no plan for the registered robot"; exit 1; }
+echo "smoke: registered robot $rid plans"
+
 # 4. a Panda plan inside the container at most 1.5x the checkout's on this machine (medians of 5)
 PANDA='{"robot": {"preset": "panda"}, "start_configuration": [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785], "goal": [0.33, 0.05, 0.55, 3.1416, 0.0, 0.0], "obstacles": [{"type": "box", "center": [0.5, 0.0, 0.1], "half_extents": [0.2, 0.3, 0.1]}]}'
 inside=$(for _ in 1 2 3 4 5 6; do

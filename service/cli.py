@@ -288,8 +288,15 @@ def main(argv: list[str] | None = None) -> int:
             return 0 if build(Path(args.out)) else EXIT_INTERNAL
         if args.command == "study" and study_cli is not None:
             return study_cli.run(args)
-        if args.command == "robots":
-            print(operations.robots().model_dump_json(indent=2))
+        if args.command == "robots":  # the presets and the robots registered in this machine's data directory
+            from .robot_store import store
+
+            try:
+                registered = [store().summary(rid) for rid in store().ids()]
+            except FtplanError as exc:
+                print(f"ftplan: {_one_line(exc.message)}", file=sys.stderr)
+                registered = []
+            print(operations.robots(registered).model_dump_json(indent=2))
             return 0
         if args.command == "demo":
             return demo()

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -17,7 +18,7 @@ from ftplan.solver import control
 from ftplan.solver.cells import generate_cell
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
-from ftplan.solver.kinematics import kinematics, rotation_vector_to_matrix
+from ftplan.solver.kinematics import TRACE_CHUNK, kinematics, rotation_vector_to_matrix
 from ftplan.solver.planning import STATUS_GUARANTEED, Diagnosis, Plan, PlanOptions, Recovery, cached_plan, plan, recovery_path, recovery_paths
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.locations import rank_locations
@@ -27,6 +28,7 @@ from ftplan.solver.scene import AllowedPairs, frames_for, load_scene_text, scene
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Scene, Shape, Sphere
 from pydantic import BaseModel
 
+from . import robot_store
 from . import schemas as S
 from .figure_data import obstacles_out, spatial_scene
 
@@ -49,16 +51,26 @@ def kernel_path() -> tuple[str, str] | None:
     return solver.kinematics(LAST_ROBOT[0]).kernel_path()
 
 
-def build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
-    """The solver's robot from its API description (raises InvalidRobotError)."""
+AnyRobot = S.PresetRobot | S.RegisteredRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot
+
+
+def build_robot(spec: AnyRobot) -> solver.Robot:
+    """The solver's robot from its API description (raises InvalidRobotError; for a registered
+    robot: its built model from the store, or UnknownRobotError)."""
     robot = _build_robot(spec)
     LAST_ROBOT[:] = [robot]
     return robot
 
 
-def _build_robot(spec: S.PresetRobot | S.PlanarRobot | S.DHRobot | S.URDFRobot) -> solver.Robot:
+def _from_description(description: dict) -> solver.Robot:
+    return _build_robot(S.RegistrationRequest.model_validate({"robot": description}).robot)
+
+
+def _build_robot(spec: AnyRobot) -> solver.Robot:
     if isinstance(spec, S.PresetRobot):
         return solver.preset(spec.preset, spec.task)
+    if isinstance(spec, S.RegisteredRobot):
+        return robot_store.store().robot(spec.robot_id, _from_description)
     if isinstance(spec, S.URDFRobot):  # no mesh_dir: a request cannot make the server read its files
         meshes = None if spec.meshes is None else {name: _base64(name, data) for name, data in spec.meshes.items()}
         return solver.urdf_robot(
@@ -626,14 +638,76 @@ def srdf_op(req: S.SrdfRequest) -> S.SrdfResponse:
                           checked_pairs=len(robot.element_pairs))
 
 
-def robots() -> S.RobotsResponse:
+def robots(registered: list[dict] | None = None) -> S.RobotsResponse:
     return S.RobotsResponse(
         robots=[
             S.RobotInfo(name=name, description=solver.PRESET_NOTES[name], tasks=list(solver.PRESET_TASKS[name]),
                         parameters=solver.preset(name).describe())
             for name in sorted(solver.PRESETS)
-        ]
+        ],
+        registered=[S.RegisteredRobotInfo.model_validate(r) for r in registered or []],
     )
+
+
+def _summary(spec: S.PlanarRobot | S.DHRobot | S.URDFRobot, robot: solver.Robot, kernels: str) -> dict:
+    """What a registered robot is (:class:`~.schemas.RegisteredRobotInfo`, without id and time)."""
+    model = robot.collision_model()
+    if isinstance(robot, URDFRobot):
+        source = "srdf" if spec.srdf else "allowed_collisions" if spec.allowed_collisions else "defaults" if robot.collision_defaults else "none"  # type: ignore[union-attr]
+        disabled = {k: [list(p) for p in v] for k, v in robot.collision_defaults}
+        pairs = len(robot.element_pairs)
+    else:
+        source, disabled, pairs = "none", {}, len(model.pairs)
+    return {
+        "name": robot.name, "kind": robot.kind, "task": robot.task, "n": robot.n, "m": robot.m, "r": robot.r,
+        "joint_names": list(robot.joint_names) or [f"joint{j}" for j in range(robot.n)],
+        "joint_limits": [None if c else [float(lo), float(hi)] for lo, hi, c in zip(robot.lower, robot.upper, robot.continuous)],
+        "links": sorted(set(model.link)), "checked_pairs": pairs, "self_collision": source, "disabled_pairs": disabled,
+        "kernels": kernels,
+    }
+
+
+def _compile_kernels(robot: solver.Robot, budget_s: float) -> str:
+    """Build the robot's kinematics kernels now (what its first plan would start), waiting at most
+    ``budget_s``: ``compiled``, ``pending`` (still compiling, off the request path) or ``pure``."""
+    from ftplan.solver import compiled
+
+    kin = solver.kinematics(robot)
+    names = ("res_jac", "residual", "jac", "newton_ik", "_task_raw") + ((f"trace:{TRACE_CHUNK}", "null_step") if robot.r == 1 else ())
+    for name in names:
+        kin.kernel(name)  # starts its compilation in the background (or loads it from the cache)
+    deadline = time.monotonic() + max(0.0, budget_s)
+    while compiled.pending() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for name in names:
+        kin.kernel(name)
+    return kin.kernel_path()[0]
+
+
+def register_robot(req: S.RegistrationRequest, budget_s: float = 10.0) -> S.RegistrationResponse:
+    """Build the robot (its collision model, self-collision defaults, kinematics kernels) and store it."""
+    description = req.robot.model_dump(mode="json")
+    st = robot_store.store()
+    rid = robot_store.robot_id(description)
+    with contextlib.suppress(robot_store.UnknownRobotError):
+        return S.RegistrationResponse(**st.summary(rid), created=False)
+    t0 = time.monotonic()
+    robot = build_robot(req.robot)
+    kernels = _compile_kernels(robot, 0.6 * budget_s - (time.monotonic() - t0))
+    rid, created, summary = st.add(description, robot, _summary(req.robot, robot, kernels))
+    return S.RegistrationResponse(**summary, created=created)
+
+
+def registered_srdf(req: S.RegisteredRobot) -> S.SrdfResponse:
+    """The self-collision defaults of a registered URDF robot as an SRDF."""
+    robot = build_robot(req)
+    if not isinstance(robot, URDFRobot):
+        raise InvalidInputError(f"robot {req.robot_id} is not a URDF robot: it has no SRDF")
+    source = robot_store.store().summary(req.robot_id).get("self_collision")
+    if source in ("srdf", "allowed_collisions"):
+        raise InvalidInputError(f"robot {req.robot_id} was registered with its own {source.replace('_', ' ')}: it has no defaults")
+    return S.SrdfResponse(srdf=robot.srdf(), disabled={k: [list(p) for p in v] for k, v in robot.collision_defaults},
+                          checked_pairs=len(robot.element_pairs))
 
 
 #: operation name -> (request model, handler)
@@ -652,12 +726,16 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "cell": (S.CellRequest, cell_op),
     "geometry": (S.GeometryRequest, geometry_op),
     "srdf": (S.SrdfRequest, srdf_op),
+    "register-robot": (S.RegistrationRequest, register_robot),
+    "robot-srdf": (S.RegisteredRobot, registered_srdf),
 }
 
 
 def call_with_budget(handler: Callable, req, budget_s: float):
     """Run a handler with the solver's own time budget capped at ``budget_s`` (plans check it
     between (start, goal segment) pairs and stop cleanly with TimeBudgetExceededError)."""
+    if handler is register_robot:
+        return handler(req, budget_s)
     opts = getattr(req, "options", None)
     if opts is not None and hasattr(opts, "time_limit_s"):
         req = req.model_copy(update={"options": opts.model_copy(update={"time_limit_s": min(opts.time_limit_s, budget_s)})})

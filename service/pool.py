@@ -71,7 +71,8 @@ class WorkerDied(Exception):
     """The worker process died while running the request; it is being replaced."""
 
 
-def _worker_main(conn: Connection, warm: bool) -> None:  # pragma: no cover - runs in a child process
+def _worker_main(conn: Connection, warm: bool, env: dict[str, str] | None = None) -> None:  # pragma: no cover - a child process
+    os.environ.update(env or {})  # the server's settings the solver side reads (the robot store's directory)
     # a process group of its own: retiring the worker kills the group, so a compiler it started
     # (kernels compiled in the background, ftplan.solver.compiled) dies with it
     with contextlib.suppress(OSError, AttributeError):
@@ -124,8 +125,9 @@ class WorkerPool:
     Every state change happens on the event loop of :meth:`start`; threads only block on pipes."""
 
     def __init__(self, size: int = 2, max_queue: int = 8, grace_s: float = 1.0, warm: bool = True,
-                 monitor_interval_s: float = 0.2) -> None:
+                 monitor_interval_s: float = 0.2, env: dict[str, str] | None = None) -> None:
         self.size = max(1, size)
+        self.env = dict(env or {})
         self.max_queue = max(0, max_queue)
         self.grace_s = max(0.0, grace_s)
         self.warm = warm
@@ -144,7 +146,7 @@ class WorkerPool:
     # ------------------------------------------------------------------ lifecycle
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe()
-        proc = self._ctx.Process(target=_worker_main, args=(child, self.warm), daemon=True)
+        proc = self._ctx.Process(target=_worker_main, args=(child, self.warm, self.env), daemon=True)
         proc.start()
         child.close()
         return _Worker(proc, parent)

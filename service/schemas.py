@@ -160,20 +160,41 @@ class URDFRobot(_Model):
     )
 
 
+#: a registered robot's id: the first 32 hex digits of the SHA-256 of its canonical description
+RobotId = Annotated[str, Field(pattern=r"^[0-9a-f]{32}$", description="the id POST /v1/robots answered")]
+
+
+class RegisteredRobot(_Model):
+    """A robot registered with ``POST /v1/robots``, by its id (its collision model and kernels were
+    built at registration)."""
+
+    robot_id: RobotId
+
+
 def _robot_kind(v) -> str | None:
     if isinstance(v, dict):
-        return "preset" if "preset" in v else v.get("type")
+        return "preset" if "preset" in v else "registered" if "robot_id" in v else v.get("type")
+    if isinstance(v, RegisteredRobot):
+        return "registered"
     return "preset" if isinstance(v, PresetRobot) else getattr(v, "type", None)
 
 
 #: the tags of :data:`RobotSpec` (what :func:`_robot_kind` answers)
-ROBOT_TAGS = Literal["preset", "planar", "dh", "urdf"]
+ROBOT_TAGS = Literal["preset", "registered", "planar", "dh", "urdf"]
 RobotSpec = Annotated[
     Annotated[PresetRobot, Tag("preset")]
+    | Annotated[RegisteredRobot, Tag("registered")]
     | Annotated[PlanarRobot, Tag("planar")]
     | Annotated[DHRobot, Tag("dh")]
     | Annotated[URDFRobot, Tag("urdf")],
-    Discriminator(_robot_kind, custom_error_type="robot", custom_error_message='robot needs "preset", or "type": "planar" | "dh" | "urdf"'),
+    Discriminator(_robot_kind, custom_error_type="robot",
+                  custom_error_message='robot needs "preset", "robot_id", or "type": "planar" | "dh" | "urdf"'),
+]
+#: what can be registered: a robot given in full
+RobotDescription = Annotated[
+    Annotated[PlanarRobot, Tag("planar")] | Annotated[DHRobot, Tag("dh")] | Annotated[URDFRobot, Tag("urdf")],
+    Discriminator(_robot_kind, custom_error_type="robot",
+                  custom_error_message='a registration needs a robot in full: "type": "planar" | "dh" | "urdf"'),
 ]
 
 TaskVector = Annotated[list[Finite], Field(min_length=2, max_length=6)]
@@ -272,8 +293,42 @@ class RobotInfo(BaseModel):
     parameters: dict
 
 
+class RegisteredRobotInfo(BaseModel):
+    """What a registered robot is (``GET /v1/robots/{robot_id}``)."""
+
+    robot_id: str
+    name: str
+    kind: str = Field(description="planar, dh or urdf")
+    task: str
+    n: int = Field(description="joints")
+    m: int = Field(description="task coordinates")
+    r: int = Field(description="degrees of redundancy, n - m")
+    joint_names: list[str]
+    joint_limits: list[list[float] | None] = Field(description="[lo, hi] radians per joint, null: continuous")
+    links: list[str] = Field(description="links of the collision model")
+    checked_pairs: int = Field(description="element pairs checked for self-collision")
+    self_collision: str = Field(description="where the allowed pairs come from: srdf, allowed_collisions, defaults (as MoveIt's "
+                                            "setup assistant makes them: say so, and fetch them with GET /v1/robots/{id}/srdf) or none")
+    disabled_pairs: dict[str, list[list[str]]] = Field(default={}, description="the defaults' left-out link pairs by reason")
+    kernels: str = Field(description="the kinematics kernels at registration: compiled, pending (compiling) or pure")
+    registered_at: str = Field(description="UTC, ISO 8601")
+    bytes: int = Field(description="the stored description's size")
+
+
+class RegistrationRequest(_Model):
+    """A robot to register: its description in full (a URDF with its meshes and SRDF, or a DH or
+    planar chain).  The same description always gets the same id."""
+
+    robot: RobotDescription
+
+
+class RegistrationResponse(RegisteredRobotInfo):
+    created: bool = Field(description="false: this description was registered before (the same id)")
+
+
 class RobotsResponse(BaseModel):
     robots: list[RobotInfo]
+    registered: list[RegisteredRobotInfo] = Field(default=[], description="the robots registered with POST /v1/robots")
 
 
 # ------------------------------------------------------------------------------- planning

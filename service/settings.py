@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -10,7 +12,9 @@ class Settings(BaseSettings):
     """``FTPLAN_API_KEYS`` (comma-separated bearer tokens; authentication is off when empty),
     ``FTPLAN_WORKERS`` (solver processes per server process), ``FTPLAN_MAX_QUEUE`` (requests that may
     wait for a worker before the server answers 503), ``FTPLAN_DEFAULT_TIME_LIMIT_S``,
-    ``FTPLAN_MAX_TIME_LIMIT_S``, ``FTPLAN_MAX_BODY_BYTES``, ``FTPLAN_LOG_LEVEL``."""
+    ``FTPLAN_MAX_TIME_LIMIT_S``, ``FTPLAN_MAX_BODY_BYTES``, ``FTPLAN_LOG_LEVEL``; the robot store:
+    ``FTPLAN_DATA_DIR`` (registered robots; replicas may share it), ``FTPLAN_ROBOT_STORE_MB`` (its
+    quota), ``FTPLAN_MAX_REGISTRATION_BYTES`` (the body cap of ``POST /v1/robots``, which carries meshes)."""
 
     model_config = SettingsConfigDict(env_prefix="FTPLAN_", extra="ignore")
 
@@ -23,7 +27,16 @@ class Settings(BaseSettings):
     #: seconds a request body may pause between two chunks before the request is answered 408 and closed
     read_timeout_s: float = Field(default=10.0, gt=0)
     log_level: str = "INFO"
+    data_dir: Path | None = None
+    robot_store_mb: float = Field(default=2048.0, ge=0)
+    max_registration_bytes: int = Field(default=64 << 20, ge=1024)
     warm_workers: bool = True
+
+    def store_env(self) -> dict[str, str]:
+        """The robot store's settings as the workers read them (their environment)."""
+        from .robot_store import default_data_dir
+
+        return {"FTPLAN_DATA_DIR": str(self.data_dir or default_data_dir()), "FTPLAN_ROBOT_STORE_MB": repr(self.robot_store_mb)}
 
     @property
     def keys(self) -> list[str]:

@@ -59,6 +59,11 @@ class LRU(Generic[K, V]):
         with self._lock:
             return self._entries.get(key)
 
+    def pop(self, key: K) -> V | None:
+        """Remove ``key``; its value, or None."""
+        with self._lock:
+            return self._entries.pop(key, None)
+
     def put(self, key: K, value: V) -> None:
         with self._lock:
             self._entries[key] = value

@@ -5,6 +5,7 @@ off, the disk cache."""
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -13,7 +14,9 @@ import pytest
 from ftplan.solver import compiled, preset, self_motion
 from ftplan.solver.kinematics import Kinematics, kinematics
 
-needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler: only the pure path exists here")
+needs_cc = pytest.mark.skipif(
+    shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the pure path exists here"
+)
 
 
 @pytest.fixture

@@ -6,6 +6,7 @@ independent one."""
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections import deque
 
@@ -18,7 +19,9 @@ from ftplan.solver.planning.complete import plan_complete
 from ftplan.solver.planning.grid import _offsets, bfs, label, link_margins, make_grid, occupancy
 from ftplan.solver.study import draw_scenario
 
-needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler: only the numpy path exists here")
+needs_cc = pytest.mark.skipif(
+    shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the numpy path exists here"
+)
 ROBOT = preset("planar3-100")
 
 

@@ -42,7 +42,7 @@ def test_spec_declares_security_and_the_error_responses():
                 assert op["security"] == [{"HTTPBearer": []}, {}] and {"401", "413"} <= codes, (path, method)
             if method == "post":
                 assert {"400", "422", "503", "504"} <= codes, (path, method)
-            for code in codes - {"200"}:
+            for code in {c for c in codes if not c.startswith("2")}:
                 assert op["responses"][code]["content"]["application/problem+json"] is not None
     assert "code" in spec["components"]["schemas"]["Problem"]["required"]
 

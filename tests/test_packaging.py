@@ -58,3 +58,32 @@ def test_wheel_imports_without_the_source_tree(wheel: Path, tmp_path: Path) -> N
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() in ("guaranteed", "necessary_condition_failed", "no_failure_surface")
+
+
+def _tag(whl: Path) -> str:
+    meta = zipfile.ZipFile(whl).read(next(n for n in zipfile.ZipFile(whl).namelist() if n.endswith(".dist-info/WHEEL")))
+    return next(ln.split(":", 1)[1].strip() for ln in meta.decode().splitlines() if ln.startswith("Tag:"))
+
+
+def test_a_wheel_with_prebuilt_kernels_is_tagged_for_its_platform(wheel: Path, tmp_path: Path) -> None:
+    """Prebuilt shared objects run only on the platform they were built for: such a wheel is
+    ``py3-none-<platform>``, one without them ``py3-none-any``."""
+    import sysconfig
+
+    plat = sysconfig.get_platform().replace("-", "_").replace(".", "_")
+    prebuilt = any((ROOT / "solver" / "native" / "prebuilt").glob("*.so"))
+    assert _tag(wheel) == (f"py3-none-{plat}" if prebuilt else "py3-none-any")
+    tree = tmp_path / "tree"
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    for f in files:
+        if (ROOT / f).is_file():
+            (tree / f).parent.mkdir(parents=True, exist_ok=True)
+            (tree / f).write_bytes((ROOT / f).read_bytes())
+    (tree / "solver" / "native" / "prebuilt").mkdir(parents=True, exist_ok=True)
+    (tree / "solver" / "native" / "prebuilt" / "k-0.so").write_bytes(b"\x7fELF")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(tree)]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    (whl,) = out.glob("ftplan-*.whl")
+    assert _tag(whl) == f"py3-none-{plat}" and whl.name.endswith(f"-py3-none-{plat}.whl")
+    assert "ftplan/solver/native/prebuilt/k-0.so" in zipfile.ZipFile(whl).namelist()

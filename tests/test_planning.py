@@ -292,3 +292,19 @@ def test_cached_plan_reuses_the_same_request_only():
     for k in range(planning.CACHE_SIZE + 2):
         planning.cached_plan(ROBOT, xs, g + np.array([0.0, k + 1.0]), Obstacles.empty(2), opts)
     assert planning.cached_plans() == planning.CACHE_SIZE
+
+
+def test_obstacles_as_none_an_empty_list_or_a_list_of_shapes():
+    from ftplan.solver import InvalidInputError
+    from ftplan.solver.shapes import Circle, Scene
+
+    robot = preset("planar3-100")
+    start, goal = np.array([150.0, 0.0]), np.array([100.0, 120.0])
+    none, empty = plan(robot, start, goal, None), plan(robot, start, goal, [])
+    assert none.status == empty.status and np.array_equal(none.path, empty.path)
+    disc = Circle(np.array([-150.0, 50.0]), 20.0)
+    listed, scene = plan(robot, start, goal, [disc]), plan(robot, start, goal, Scene([disc]))
+    assert listed.status == scene.status and np.array_equal(listed.path, scene.path)
+    for bad in ("circle", 3, [1.0, 2.0]):
+        with pytest.raises(InvalidInputError):
+            plan(robot, start, goal, bad)  # type: ignore[arg-type]

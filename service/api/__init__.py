@@ -21,6 +21,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware import Middleware
 
 from ..pool import WorkerPool
+from ..robot_store import RobotStore
 from ..settings import Settings
 from ..version import package_version
 from . import openapi, problems
@@ -46,7 +47,8 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
     settings = settings or Settings()
     setup_logging(settings.log_level)
     own_pool = pool is None
-    worker_pool = WorkerPool(settings.workers, settings.max_queue, warm=settings.warm_workers) if pool is None else pool
+    worker_pool = (WorkerPool(settings.workers, settings.max_queue, warm=settings.warm_workers, env=settings.store_env())
+                   if pool is None else pool)
     metrics = Metrics()
 
     @asynccontextmanager
@@ -66,12 +68,14 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
         middleware=[
             Middleware(RequestContext, metrics=metrics),
             Middleware(AuthGate, keys=settings.keys),
-            Middleware(BodyCap, limit=settings.max_body_bytes, read_timeout_s=settings.read_timeout_s),
+            Middleware(BodyCap, limit=settings.max_body_bytes, read_timeout_s=settings.read_timeout_s,
+                       routes={("POST", PREFIX + "/robots"): settings.max_registration_bytes}),
         ],
     )
     app.state.settings = settings
     app.state.pool = worker_pool
     app.state.metrics = metrics
+    app.state.store = RobotStore(Path(settings.store_env()["FTPLAN_DATA_DIR"]), settings.robot_store_mb)
     problems.install(app)
 
     v1 = APIRouter(prefix=PREFIX, dependencies=[Security(bearer)], responses=responses(400, 401, 413, 500))

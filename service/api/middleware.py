@@ -137,15 +137,18 @@ class BodyCap:
     that pauses longer than ``read_timeout_s`` between two chunks is answered 408 and its
     connection closed (a slow client does not hold a connection open for ever)."""
 
-    def __init__(self, app: ASGIApp, limit: int, read_timeout_s: float = 10.0) -> None:
+    def __init__(self, app: ASGIApp, limit: int, read_timeout_s: float = 10.0, routes: dict[tuple[str, str], int] | None = None) -> None:
         self.app = app
         self.limit = limit
         self.read_timeout_s = read_timeout_s
+        #: (method, path) -> its own cap (the robot registration, which carries meshes)
+        self.routes = dict(routes or {})
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self.routes.get((scope.get("method", ""), scope.get("path", "")), self.limit)
         length = Headers(scope=scope).get("content-length")
         if length is not None:
             declared = int(length) if length.strip().isdigit() else -1
@@ -153,8 +156,8 @@ class BodyCap:
                 response = problem_response(Request(scope), 400, "bad-request", "Bad request", "invalid Content-Length header", CLOSE)
                 await response(scope, receive, send)
                 return
-            if declared > self.limit:
-                detail = f"the body has {declared} bytes; the limit is {self.limit}"
+            if declared > limit:
+                detail = f"the body has {declared} bytes; the limit is {limit}"
                 response = problem_response(Request(scope), 413, "body-too-large", "Request body too large", detail, CLOSE)
                 await response(scope, receive, send)
                 return
@@ -171,8 +174,8 @@ class BodyCap:
                 raise BodyTimeout(self.read_timeout_s) from None
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
-                if seen > self.limit:
-                    raise BodyTooLarge(self.limit)
+                if seen > limit:
+                    raise BodyTooLarge(limit)
                 complete = not message.get("more_body", False)
             return message
 

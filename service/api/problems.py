@@ -36,6 +36,9 @@ SOLVER_PROBLEMS: dict[str, tuple[int, str]] = {
     "not-guaranteed": (409, "Plan not guaranteed"),
     "solver-failed": (422, "Solver failed"),
     "time-budget-exceeded": (504, "Time budget exceeded"),
+    "unknown-robot": (404, "Unknown robot"),
+    "store-full": (507, "Robot store full"),
+    "store-unavailable": (503, "Robot store unavailable"),
     "internal": (500, "Internal error"),
 }
 
@@ -170,11 +173,12 @@ def responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
 _DESCRIPTIONS = {
     400: "The body could not be parsed (not JSON)",
     401: "Missing or invalid bearer token (when the server has API keys)",
-    404: "No such resource",
+    404: "No such resource (a robot id that is not registered: register it with POST /v1/robots)",
     409: "The plan is not guaranteed (no recovery exists to ask for)",
     413: "Request body too large",
     422: "Invalid request, robot or target",
     500: "Internal error, or the solver process died while running the request",
-    503: "Server saturated or not ready: retry later (Retry-After)",
+    503: "Server saturated or not ready, or the robot store cannot be written: retry later (Retry-After)",
     504: "Time budget exceeded (queue time counts against the budget)",
+    507: "The robot store is full (its quota FTPLAN_ROBOT_STORE_MB, or the disk)",
 }

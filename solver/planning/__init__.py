@@ -34,7 +34,7 @@ from ..kinematics import kinematics
 from ..manifolds import DEG
 from ..robots import Robot
 from ..scene import AllowedPairs
-from ..shapes import Scene
+from ..shapes import Scene, Shape
 from .auto import plan_auto
 from .common import Environment
 from .complete import plan_complete
@@ -79,7 +79,7 @@ def plan(
     robot: Robot,
     start: np.ndarray | None,
     goal: np.ndarray,
-    obstacles: Obstacles | Scene | None,
+    obstacles: Obstacles | Scene | Sequence[Shape] | None,
     options: PlanOptions | None = None,
     *,
     start_configuration: np.ndarray | None = None,
@@ -90,7 +90,8 @@ def plan(
     by ``options.method``.
 
     ``obstacles``: discs / balls or a :class:`~ftplan.solver.shapes.Scene` (planar arms: circles
-    and rectangles; spatial arms: spheres, boxes, cylinders, capsules), or None for none; ``allowed``: name pairs
+    and rectangles; spatial arms: spheres, boxes, cylinders, capsules), a list of such shapes, or
+    None (or ``[]``) for none; ``allowed``: name pairs
     that may touch (a MoveIt allowed collision matrix, :class:`.common.Environment`).  Every proof
     uses the clearance of :class:`.common.Environment` (obstacles and self-collision).
     ``start_configuration`` (n,) [rad]: plan from this joint state instead of from ``start``
@@ -113,7 +114,7 @@ def _plan(
     robot: Robot,
     start: np.ndarray | None,
     goal: np.ndarray,
-    obstacles: Obstacles | Scene | None,
+    obstacles: Obstacles | Scene | Sequence[Shape] | None,
     options: PlanOptions | None,
     start_configuration: np.ndarray | None,
     allowed: AllowedPairs | None,

@@ -10,7 +10,7 @@ configuration in it has clearance greater than ``sum_i lever_arms[i] W_i`` (``W`
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from ..robots import Robot
 from ..robots.base import CollisionModel
 from ..scene import AllowedPairs
 from ..self_distance import min_pair_clearance
-from ..shapes import Circle, Scene, Sphere
+from ..shapes import Circle, Scene, Shape, Sphere
 
 #: refinement rounds of the scene's box and cylinder distance bounds: at most |b - a| / (16 * 4**2)
 #: below the true distance (``shapes.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
@@ -68,9 +68,14 @@ class Environment:
     unchanged; c > 0 iff ``c_obs > 0`` and ``c_self > 0``, so "free" keeps its meaning.
     """
 
-    def __init__(self, robot: Robot, obstacles: Obstacles | Scene | None, allowed: AllowedPairs | None = None) -> None:
+    def __init__(self, robot: Robot, obstacles: Obstacles | Scene | Sequence[Shape] | None, allowed: AllowedPairs | None = None) -> None:
         if obstacles is None:
             obstacles = Obstacles.empty(robot.dim)
+        elif not isinstance(obstacles, Obstacles | Scene):
+            if isinstance(obstacles, str | bytes) or not isinstance(obstacles, Iterable):
+                raise InvalidInputError(f"obstacles must be Obstacles, a Scene, a list of shapes or None, got {type(obstacles).__name__}")
+            shapes = list(obstacles)  # a list of shapes: their scene ([] or () for none)
+            obstacles = Scene(shapes, dim=robot.dim) if shapes else Obstacles.empty(robot.dim)
         if len(obstacles) and obstacles.dim != robot.dim:
             raise InvalidInputError(f"obstacles are {obstacles.dim}-D but the robot's workspace is {robot.dim}-D")
         allowed = frozenset() if allowed is None else frozenset(allowed)
