@@ -208,3 +208,36 @@ def test_a_start_in_collision_names_the_pair_and_the_real_depth():
     panda = solver.preset("panda")
     with pytest.raises(InvalidInputError, match=r'panda_link\d and panda_link\d overlap by .*"allowed_collisions": \[\["panda_link'):
         plan(panda, None, np.array([0.3, 0.0, 0.5, 3.14, 0.0, 0.0]), None, start_configuration=np.array([0, 0, 0, -3.0, 0, 0.0, 0]))
+
+
+@pytest.mark.parametrize("name", ["panda", "xarm7"])
+def test_self_distances_are_one_lipschitz_in_the_motion_bound(name):
+    """Every proof takes ``c = min(c_obs, c_self)`` as 1-Lipschitz in ``D = sum_i lever_i |dtheta_i|``
+    (``planning.common.Environment``): a distance between two links moves by at most the lever
+    arms of the joints between them, not 2 D.  Checked on sampled straight segments for every checked
+    pair: the change of each pair's distance never exceeds D, and comes close to it (the bound is not
+    loose by the factor the old ``c_self / 2`` rule paid)."""
+    from ftplan.solver.kinematics import kinematics
+    from ftplan.solver.shapes import segment_segment_distance
+
+    robot = solver.preset(name, "position")
+    lever = kinematics(robot).lever_arms
+    pairs = np.asarray(robot.element_pairs)
+    I, J = pairs[:, 0], pairs[:, 1]
+    rng = np.random.default_rng(5)
+    lo, hi = robot.lower, robot.upper
+    worst = 0.0
+    for _ in range(200):
+        q0 = rng.uniform(lo, hi)
+        u = rng.normal(size=robot.n)
+        u[rng.random(robot.n) < 0.5] = 0.0  # often only some joints move (those between a pair, say)
+        q1 = np.clip(q0 + rng.uniform(0.01, 0.4) * u / max(np.linalg.norm(u), 1e-12), lo, hi)
+        t = np.linspace(0.0, 1.0, 9)[:, None]
+        Q = q0 + t * (q1 - q0)
+        W = robot.collision_segments(Q)  # (9, E, 2, 3)
+        d = segment_segment_distance(W[:, I, 0], W[:, I, 1], W[:, J, 0], W[:, J, 1])  # (9, P)
+        D = np.abs(Q - q0) @ lever  # (9,)
+        change = np.abs(d - d[0]).max(axis=1)
+        assert np.all(change <= D * (1 + 1e-9) + 1e-12), (q0, q1, change, D)
+        worst = max(worst, float(np.max(change[1:] / D[1:])))
+    assert worst > 0.5  # some pair moves at more than half the bound: c_self / 2 would not have been tight

@@ -53,19 +53,30 @@ class Environment:
 
     The clearance of a configuration theta [length] is
 
-        c(theta) = min(c_obs(theta), c_self(theta) / 2),
+        c(theta) = min(c_obs(theta), c_self(theta)),
 
     ``c_obs`` the clearance of the model's capsules to the obstacles (discs / balls: signed,
     :func:`~ftplan.solver.geometry.clearance`; scenes: the certified lower bound
     ``Scene.distance_lower_bound``) and ``c_self = min over the checked pairs (a, b) of
     dist(segment_a, segment_b) - r_a - r_b`` (exact, ``segment_segment_distance``).  Positive
-    means free.  Why the half: the lever arms bound the displacement of every model point by
-    ``D = sum_i lever_i |dtheta_i|`` (``motion_bound``).  A distance from a moving set to a fixed
-    obstacle changes by at most D, so ``c_obs`` is 1-Lipschitz in D; a distance between two
-    moving sets changes by at most ``D + D = 2 D`` (each set moves by at most D), so ``c_self / 2``
-    is 1-Lipschitz in D.  The minimum of 1-Lipschitz functions is 1-Lipschitz, so the lemma of
-    ``geometry.segments_free_by`` (``c0 + c1 > D`` proves a piece free) and the box lemma hold for c
-    unchanged; c > 0 iff ``c_obs > 0`` and ``c_self > 0``, so "free" keeps its meaning.
+    means free.  Both are 1-Lipschitz in the motion bound ``D = sum_i lever_i |dtheta_i|`` of a
+    straight joint-space segment (``motion_bound``; ``lever_i`` bounds ``|dx/dtheta_i|``, the distance
+    from joint i's axis, for every model point x distal to joint i at every configuration):
+
+    - a distance from a moving set to a fixed obstacle changes by at most the largest displacement of
+      the set's points, at most D;
+    - a distance between the elements of two bodies a and b (body indices ``i_a <= i_b`` along the
+      chain) is the distance between A and ``y(theta) = T_a(theta)^-1 x(theta)``, b's points seen
+      from a's frame, because rigid motions keep distances.  Joints ``i <= i_a`` move both bodies
+      rigidly together (``dy/dtheta_i = 0``), joints ``i > i_b`` move neither, and each joint between
+      moves y at the speed it moves x (a's frame stands still), at most ``lever_i``.  So the
+      distance changes by at most ``sum over the joints between of lever_i |dtheta_i| <= D``: not the
+      ``2 D`` of two sets moving independently, which would call for ``c_self / 2``.
+
+    The minimum of 1-Lipschitz functions is 1-Lipschitz, so the lemma of ``geometry.segments_free_by``
+    (``c0 + c1 > D`` proves a piece free) and the box lemma hold for c; c > 0 iff ``c_obs > 0`` and
+    ``c_self > 0``, so "free" keeps its meaning (``tests/test_guarantee_property.py`` checks the bound
+    on sampled segments).
     """
 
     def __init__(self, robot: Robot, obstacles: Obstacles | Scene | Sequence[Shape] | None, allowed: AllowedPairs | None = None) -> None:
@@ -173,7 +184,7 @@ class Environment:
         else:
             out = obs.distance_lower_bound(a, b, self.radius, rounds=SCENE_ROUNDS, skip=self.skip)
         if len(self.pairs):
-            out = np.minimum(out, 0.5 * self.self_clearance(seg))
+            out = np.minimum(out, self.self_clearance(seg))
         return out
 
     def self_clearance(self, seg: np.ndarray) -> np.ndarray:
