@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench wheel clean
+.PHONY: run test test-wheel lint bench wheel clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,5 +37,14 @@ wheel: $(STAMP)
 	$(BIN)/ftplan kernels --out solver/native/prebuilt
 	$(BIN)/python -m pip wheel --quiet --no-deps -w dist .
 
+# every test against the wheel installed into a fresh virtual environment, with no C compiler
+# (CC names none): the presets run on the wheel's prebuilt kernels, other robots on the pure path
+test-wheel: wheel
+	rm -rf build/wheel-venv build/wheel-cache
+	$(PYTHON) -m venv build/wheel-venv
+	build/wheel-venv/bin/python -m pip install --quiet --upgrade pip
+	build/wheel-venv/bin/python -m pip install --quiet "$$(ls dist/ftplan-*.whl)[dev]"
+	CC=/nonexistent FTPLAN_CACHE_DIR=$(CURDIR)/build/wheel-cache build/wheel-venv/bin/python -m pytest -q -p no:cacheprovider
+
 clean:
-	rm -rf $(VENV) .pytest_cache dist solver/native/prebuilt
+	rm -rf $(VENV) .pytest_cache dist build solver/native/prebuilt

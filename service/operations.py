@@ -459,6 +459,17 @@ def recovery_op(req: S.RecoveryRequest) -> S.RecoveryResponse | S.RecoveriesResp
     return S.RecoveriesResponse(recoveries=[_recovery_out(r) for r in recs])
 
 
+def recovery_table_op(req: S.PlanRequest) -> S.RecoveryTableResponse:
+    """The recovery table of the request's plan (:mod:`ftplan.solver.motion.recovery_table`); 409
+    when the plan is not guaranteed."""
+    from ftplan.solver.motion.recovery_table import recovery_table
+
+    _, p = _plan(req, reuse=True)
+    if p.status != STATUS_GUARANTEED:
+        raise NotGuaranteedError(f"no recovery table: the plan is not guaranteed ({p.status}: {p.reason})", status=p.status)
+    return S.RecoveryTableResponse.model_validate(recovery_table(p))
+
+
 def recovery_figure_op(req: S.RecoveryRequest) -> S.PlanFigure:
     """The plan and its recoveries for the recovery figure: with the 3-D scene of a spatial arm;
     for a planar arm with the failure surface (the joint-space figure draws it)."""
@@ -722,6 +733,7 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),
     "recovery-figure": (S.RecoveryRequest, recovery_figure_op),
+    "recovery-table": (S.PlanRequest, recovery_table_op),
     "trajectory": (S.TrajectoryRequest, trajectory_op),
     "cell": (S.CellRequest, cell_op),
     "geometry": (S.GeometryRequest, geometry_op),

@@ -612,6 +612,49 @@ class RecoveryRequest(PlanRequest):
     )
 
 
+class ChainStep(BaseModel):
+    """One step of the chain walked from the base: ``fixed`` (rotation ``R``, row-major 3x3, then
+    translation ``p`` in the current frame) or ``joint`` (a turn by theta_i + ``offset`` about the unit ``axis``)."""
+
+    kind: Literal["fixed", "joint"]
+    R: list[float] | None = None
+    p: list[float] | None = None
+    axis: list[float] | None = None
+    offset: float | None = None
+
+
+class ChainOut(BaseModel):
+    steps: list[ChainStep]
+    tool: list[float] = Field(description="the task point in the last frame")
+    task: str
+    dim: int
+    pole_zone: float
+    pole_offset: float
+
+
+class RecoveryTableResponse(BaseModel):
+    """What a robot needs to compute every recovery of a guaranteed plan on board, without the
+    planner (``ftplan.solver.motion.onboard.recover``, numpy only): the failure surface as proven
+    (fan vertices [path][parameter][joint], rad), the chain and task, the limits and tolerances.
+    ``Accept: application/x-npz`` gives the same table as a compressed .npz."""
+
+    format: Literal["ftplan-recovery-table/1"]
+    robot: str
+    joint_names: list[str]
+    chain: ChainOut
+    vertices: list[list[list[float]]]
+    crossing: list[int] = Field(description="per fan node: the joint whose failure hyperplane it lies on, or -1")
+    nominal: int = Field(description="the index of the nominal path among the fan's paths")
+    trivial: bool
+    xp: list[float] = Field(description="the goal's task parameter")
+    lower: list[float]
+    upper: list[float]
+    continuous: list[bool]
+    step: float = Field(description="the recovery's densification step, rad")
+    newton_tolerance: float
+    accept_error: float
+
+
 class RecoveryResponse(BaseModel):
     locked_joint: int
     locked_value: float

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tomllib
@@ -31,5 +32,9 @@ def test_openapi_and_version_route_agree() -> None:
     with TestClient(create_app(Settings(warm_workers=False), pool=Pool())) as client:  # type: ignore[arg-type]
         body = client.get("/v1/version").json()
     assert body["version"] == VERSION and body["api"] == "v1"
-    if head:  # a git checkout: the commit is its HEAD (possibly marked as having local changes)
+    from ftplan.service.version import SOURCE_ROOT
+
+    if head and (SOURCE_ROOT / ".git").exists():  # run from a git checkout: its HEAD (possibly marked as changed)
         assert body["commit"].startswith(head)
+    elif not os.environ.get("FTPLAN_GIT_COMMIT"):  # an installed wheel knows no commit
+        assert body["commit"] is None

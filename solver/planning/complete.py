@@ -85,9 +85,10 @@ from ..errors import InvalidInputError, SolverFailedError, TimeBudgetExceededErr
 from ..geometry import Obstacles
 from ..kinematics import kinematics
 from ..manifolds import DEG
+from ..motion.onboard import densify
 from ..robots import Robot
 from . import grid_kernel
-from .common import Environment, clearances, densify
+from .common import Environment, clearances
 from .grid import Grid, Transversal, bfs, label, link_margins, make_grid, occupancy, shortcut, unwrap_cells
 from .steps import manifold
 from .types import STATUS_GUARANTEED, STATUS_NC_FAILED, STATUS_NO_SURFACE, CompleteData, CompleteStats, Plan, PlanOptions, PlanStats, Status

@@ -31,8 +31,9 @@ import numpy as np
 from ..errors import InvalidInputError, SolverFailedError
 from ..kinematics import kinematics
 from ..manifolds import DEG, polish
+from ..motion import onboard
+from ..motion.onboard import densify, nearest_on_path, point_on_path
 from ..robots import within_limits
-from .common import densify, nearest_on_path, point_on_path
 from .grid import bfs, containing_cells, label, shortcut, unwrap_cells
 from .types import STATUS_GUARANTEED, Plan, Recovery, Surface
 
@@ -179,87 +180,21 @@ def _recover_trivial(plan: Plan, joint: int, p: np.ndarray, v: float) -> Recover
     return Recovery(joint, v, dense, err)
 
 
-def _nearest_on_hyperplane(surf: Surface, j: int) -> int:
-    """Index of the window node on ``H_j`` nearest (by index) to the nominal path."""
-    hs = np.flatnonzero(surf.crossing == j)
-    if len(hs) == 0:
-        raise SolverFailedError(f"internal error: the surface has no node on H_{j}", status="recovery")
-    return int(hs[np.argmin(np.abs(hs - surf.nominal))])
-
-
 def march(V: np.ndarray, j: int, v: float, p: np.ndarray, k0: int, i0: int, surf: Surface) -> np.ndarray:
-    """March the level set ``theta_j = v`` over the fan mesh from p (on path k0, segment i0) to the
-    far edge (parameter index T-1).  Vertices above the level are those with ``theta_j >= v``."""
-    K, T, n = V.shape
-    val = V[..., j]
-    up = val >= v
+    """The level set ``theta_j = v`` over the fan mesh from p to the far edge
+    (:func:`ftplan.solver.motion.onboard.march`, the robot's own copy of this step)."""
+    try:
+        return onboard.march(V, j, v, p, k0, i0, surf.crossing)
+    except onboard.RecoveryError as exc:
+        raise SolverFailedError(f"internal error: {exc}", status="recovery") from None
 
-    def crossing(a: tuple[int, int], b: tuple[int, int]) -> np.ndarray:
-        va, vb = val[a], val[b]
-        if va == vb:
-            return V[a].copy()
-        u = (v - va) / (vb - va)
-        q = V[a] + u * (V[b] - V[a])
-        q[j] = v
-        return q
 
-    # entry edge on the nominal path: the crossed segment nearest p
-    cands = [(abs(i - i0), i) for i in range(T - 1) if up[k0, i] != up[k0, i + 1]]
-    if not cands:
-        raise SolverFailedError("internal error: the level set does not cross the nominal path", status="recovery")
-    _, ie = min(cands)
-    # direction toward the nearest node on H_j
-    h = _nearest_on_hyperplane(surf, j)
-    direction = 1 if h > k0 else -1
-    pts = [p.copy()]
-    # a triangle is (quad k, l, which): which 0 -> (A,B,C) = ((k,l),(k+1,l),(k+1,l+1)); 1 -> (A,C,D)
-    edge = ((k0, ie), (k0, ie + 1))
-    k = k0 if direction > 0 else k0 - 1
-    if not 0 <= k < K - 1:
-        raise SolverFailedError("internal error: the level set leaves the surface", status="recovery")
-    tri = (k, ie, 1 if direction > 0 else 0)  # the triangle on that side holding the entry edge
-    for _ in range(4 * K * T + 10):
-        kq, l, w = tri
-        A, B, C, D = (kq, l), (kq + 1, l), (kq + 1, l + 1), (kq, l + 1)
-        verts = (A, B, C) if w == 0 else (A, C, D)
-        edges = [(verts[0], verts[1]), (verts[1], verts[2]), (verts[2], verts[0])]
-        nxt = None
-        for e in edges:
-            if set(e) == set(edge):
-                continue
-            if up[e[0]] != up[e[1]]:
-                nxt = e
-                break
-        if nxt is None:
-            raise SolverFailedError("internal error: lost the level set", status="recovery")
-        pts.append(crossing(*nxt))
-        a, b = sorted(nxt)
-        edge = nxt
-        # far edge reached?
-        if a[1] == T - 1 and b[1] == T - 1:
-            return np.array(pts)
-        # neighbour across the edge
-        if w == 0:
-            if set(nxt) == {A, B}:  # rung l: quad (kq, l-1) triangle 1
-                if l == 0:
-                    break
-                tri = (kq, l - 1, 1)
-            elif set(nxt) == {B, C}:  # path kq+1: next strip, triangle 1
-                if kq + 1 >= K - 1:
-                    break
-                tri = (kq + 1, l, 1)
-            else:  # diagonal
-                tri = (kq, l, 1)
-        else:
-            if set(nxt) == {C, D}:  # rung l+1
-                tri = (kq, l + 1, 0)
-            elif set(nxt) == {A, D}:  # path kq: previous strip, triangle 0
-                if kq == 0:
-                    break
-                tri = (kq - 1, l, 0)
-            else:
-                tri = (kq, l, 0)
-    raise SolverFailedError("internal error: the level set left the surface before the goal segment", status="recovery")
+def _nearest_on_hyperplane(surf: Surface, j: int) -> int:
+    try:
+        return onboard.nearest_on_hyperplane(surf.crossing, surf.nominal, j)
+    except onboard.RecoveryError as exc:
+        raise SolverFailedError(f"internal error: {exc}", status="recovery") from None
+
 
 # ----------------------------------------------------------------------------- complete
 def recover_complete(plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None) -> Recovery:

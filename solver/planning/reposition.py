@@ -41,8 +41,9 @@ import numpy as np
 from ..errors import InvalidInputError, SolverFailedError, TimeBudgetExceededError
 from ..kinematics import kinematics
 from ..manifolds import DEG, polish
+from ..motion.onboard import densify, nearest_on_path, point_on_path
 from ..robots import Robot
-from .common import Environment, box_free, densify, nearest_on_path, point_on_path
+from .common import Environment, box_free
 from .pipeline import plan_surface
 from .steps import manifold, necessary_condition, obstacle_free_parts
 from .surface import chords_free

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Query, Request, Response
 
 from ... import schemas as S
 from ..deps import SolverDep
@@ -27,6 +27,23 @@ async def create_plan(req: S.PlanRequest, request: Request, solver: SolverDep, v
             req = req.model_copy(update={"options": req.options.model_copy(update={"include_surface": True})})
         return await figure_response(solver, "plan-joint-space", req, media)
     return await figure_response(solver, "plan-workspace", req, media)
+
+
+NPZ = "application/x-npz"
+
+
+@router.post("/plans/recovery-table", operation_id="create_recovery_table", response_model=S.RecoveryTableResponse,
+             summary="A guaranteed plan's recovery table, for recoveries computed on board without the planner",
+             responses={**responses(409), 200: {"content": {NPZ: {}}, "description": "the table (JSON, or .npz for Accept: application/x-npz)"}})
+async def create_recovery_table(req: S.PlanRequest, request: Request, solver: SolverDep):
+    text = await solver.run("recovery-table", req)
+    if NPZ in request.headers.get("accept", ""):
+        import json
+
+        from ftplan.solver.motion.recovery_table import table_bytes
+
+        return Response(content=table_bytes(json.loads(text)), media_type=NPZ)
+    return json_response(text)
 
 
 @router.post("/plans/recovery", operation_id="create_recovery", response_model=S.RecoveryResponse | S.RecoveriesResponse,
