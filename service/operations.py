@@ -375,7 +375,7 @@ def _plan_out(p: Plan, include_surface: bool) -> S.PlanResponse:
         surface=surface,
         stats=p.stats.to_dict(),
         timings_ms=p.timings_ms,
-        diagnosis=_diagnosis_out(p.diagnosis),
+        diagnosis=_diagnosis_out(p.diagnosis, p.robot),
         reposition=None if p.reposition is None else S.RepositionOut(
             configuration=p.reposition.configuration.tolist(), self_motion=_rows(p.reposition.path),
             length_rad=p.reposition.length_rad, guaranteed_from_there=p.reposition.guaranteed_from_there,
@@ -384,13 +384,15 @@ def _plan_out(p: Plan, include_surface: bool) -> S.PlanResponse:
     )
 
 
-def _diagnosis_out(d: Diagnosis | None) -> S.DiagnosisOut | None:
+def _diagnosis_out(d: Diagnosis | None, robot: solver.Robot) -> S.DiagnosisOut | None:
     if d is None:
         return None
+    names = robot.joint_names
     return S.DiagnosisOut(
         step=d.step,
         start_configuration=None if d.start_configuration is None else d.start_configuration.tolist(),
-        failed_joints=[S.FailedJointOut(joint=f.joint, locked_value_rad=f.locked_value_rad, reason=f.reason) for f in d.failed_joints],
+        failed_joints=[S.FailedJointOut(joint=f.joint, joint_name=names[f.joint] if 0 <= f.joint < len(names) else None,
+                                        locked_value_rad=f.locked_value_rad, reason=f.reason) for f in d.failed_joints],
         blocking_obstacles=list(d.blocking_obstacles),
         self_collision=d.self_collision,
         rejection=d.rejection,

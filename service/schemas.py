@@ -444,6 +444,7 @@ class FailedJointOut(BaseModel):
     """A single locked-joint failure that loses the goal from the diagnosed start configuration."""
 
     joint: int = Field(description="0-based index of the joint")
+    joint_name: str | None = Field(default=None, description="the joint's name as the URDF names it (null for robots without names)")
     locked_value_rad: float = Field(description="the joint's value in the diagnosed start configuration, radians")
     reason: Literal["unreachable", "in_collision", "other_segment", "not_found"] = Field(
         description="unreachable: the failure hyperplane meets no part of the goal self-motion manifold within the joint "

@@ -135,6 +135,8 @@ def test_a_mesh_arm_over_http_plans_and_every_recovery_checks(client, name, chai
         for j, name in re.findall(r"joint (\d) locked at [-+.\de]+ rad \((j\d)\)", plan["reason"]):
             assert name == f"j{int(j) + 1}"
         assert re.search(r"joint \d locked at [-+.\de]+ rad \(j\d\)", plan["reason"]), plan["reason"]
+        failed = plan["diagnosis"]["failed_joints"]
+        assert failed and all(f["joint_name"] == f"j{f['joint'] + 1}" for f in failed), failed
         return
     path = np.array(plan["path"])
     assert np.all(np.abs(path) <= LIMIT + 1e-9)

@@ -26,7 +26,7 @@ from ..settings import Settings
 from ..version import package_version
 from . import openapi, problems
 from .deps import PREFIX, AuthGate, bearer
-from .middleware import BodyCap, Metrics, RequestContext, setup_logging
+from .middleware import BodyCap, Metrics, RequestContext, YamlBody, setup_logging
 from .problems import responses
 from .routes import analysis, cells, geometry, health, plans, robots, trajectories, version
 
@@ -70,6 +70,7 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
             Middleware(AuthGate, keys=settings.keys),
             Middleware(BodyCap, limit=settings.max_body_bytes, read_timeout_s=settings.read_timeout_s,
                        routes={("POST", PREFIX + "/robots"): settings.max_registration_bytes}),
+            Middleware(YamlBody),
         ],
     )
     app.state.settings = settings

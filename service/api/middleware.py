@@ -180,3 +180,79 @@ class BodyCap:
             return message
 
         await self.app(scope, capped, send)
+
+
+#: media types taken as YAML request bodies (turned into JSON by :class:`YamlBody`)
+YAML_TYPES = frozenset({"application/yaml", "application/x-yaml", "text/yaml", "text/x-yaml"})
+
+
+def yaml_to_json(data: bytes) -> bytes:
+    """One YAML document (UTF-8) as JSON bytes; ValueError that says what is wrong.  Anchors and
+    aliases are refused (an alias is a reference: a few bytes could stand for gigabytes of JSON),
+    as are values JSON has no form for (dates, binary, NaN) and more than one document."""
+    import yaml
+
+    try:
+        text = data.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"the body is not UTF-8 (byte {exc.start})") from None
+    try:
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
+                raise ValueError("YAML anchors and aliases are not accepted")
+        docs = list(yaml.safe_load_all(text))
+    except yaml.YAMLError as exc:
+        raise ValueError(f"the body is not valid YAML: {' '.join(str(exc).split())[:300]}") from None
+    except RecursionError:
+        raise ValueError("the YAML is nested too deeply") from None
+    if len(docs) != 1:
+        raise ValueError(f"the body holds {len(docs)} YAML documents; a request is one")
+    try:
+        return json.dumps(docs[0], allow_nan=False).encode()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"the YAML holds a value JSON cannot carry ({exc})") from None
+
+
+class YamlBody:
+    """A request body sent as YAML (``Content-Type: application/yaml``, :data:`YAML_TYPES`) is read
+    whole (within the body cap, which wraps this), converted to JSON (:func:`yaml_to_json`) and passed
+    on as ``application/json``; a body that is not valid YAML is a 400."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        ctype = Headers(scope=scope).get("content-type", "").split(";")[0].strip().lower() if scope["type"] == "http" else ""
+        if ctype not in YAML_TYPES:
+            await self.app(scope, receive, send)
+            return
+        chunks: list[bytes] = []
+        try:
+            while True:
+                message = await receive()
+                if message["type"] == "http.disconnect":
+                    return
+                chunks.append(message.get("body", b""))
+                if not message.get("more_body", False):
+                    break
+        except (BodyTooLarge, BodyTimeout) as exc:
+            code, title = ("body-too-large", "Request body too large") if exc.status_code == 413 else ("read-timeout", "Request timeout")
+            await problem_response(Request(scope), exc.status_code, code, title, str(exc.detail), CLOSE)(scope, receive, send)
+            return
+        try:
+            body = yaml_to_json(b"".join(chunks))
+        except ValueError as exc:
+            await problem_response(Request(scope), 400, "malformed-body", "Malformed body", str(exc))(scope, receive, send)
+            return
+        headers = [(k, v) for k, v in scope["headers"] if k not in (b"content-type", b"content-length")]
+        headers += [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+        replayed = False
+
+        async def replay() -> Message:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app({**scope, "headers": headers}, replay, send)
