@@ -21,8 +21,10 @@ from ..robots import Robot
 from ..robots.base import CollisionModel
 from ..scene import AllowedPairs
 from ..self_distance import min_pair_clearance
-from ..shapes import Circle, Scene, Shape, Sphere
+from ..shapes import Circle, Scene, Shape, Sphere, segment_segment_distance
 
+#: configurations per block of :meth:`Environment.channel_clearances` (bounds the (block, pairs) arrays)
+CHANNEL_BLOCK = 256
 #: refinement rounds of the scene's box and cylinder distance bounds: at most |b - a| / (16 * 4**2)
 #: below the true distance (``shapes.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
 #: bound keeps every proof sound and costs about 40 % less than the default four rounds
@@ -107,6 +109,7 @@ class Environment:
             self.skip = skip.reshape(len(model.link), len(obstacles)) if skip.any() else None
         self._polyline = type(robot).collision_segments is Robot.collision_segments
         self._memo: dict[bytes, float] = {}
+        self._spans, self._pair_span = _pair_spans(robot, self.pairs)
 
     def __len__(self) -> int:
         """Obstacles plus checked self-collision pairs (0: every configuration is free)."""
@@ -187,6 +190,40 @@ class Environment:
             out = np.minimum(out, self.self_clearance(seg))
         return out
 
+    def channel_levers(self) -> np.ndarray | None:
+        """(1 + S, n) lever arms of the clearance's channels (:meth:`channel_clearances`), or None
+        when the robot's elements carry no body index (one channel: the clearance itself).  Row 0
+        is the obstacles' (every joint's lever arm); row 1 + s the self pairs of span s = (a, b),
+        bodies a <= b: the lever arms of the joints between them (joints a .. b - 1, the others
+        zero), by the argument of the class docstring."""
+        if self._spans is None:
+            return None
+        lever = kinematics(self.robot).lever_arms
+        idx = np.arange(self.robot.n)
+        return np.array([lever] + [np.where((idx >= lo) & (idx < hi), lever, 0.0) for lo, hi in self._spans])
+
+    def channel_clearances(self, thetas: np.ndarray) -> np.ndarray:
+        """(K, n) -> (K, 1 + S): column 0 the obstacles' clearance (+inf without obstacles), column
+        1 + s the smallest clearance of the self pairs of span s (exact segment distances).  Each
+        column is 1-Lipschitz in its own motion bound ``sum_i channel_levers()[k, i] |dtheta_i|``,
+        and their minimum is :meth:`clearance`: a proof may take each column with its own bound."""
+        th = np.atleast_2d(np.asarray(thetas, dtype=float))
+        assert self._spans is not None and self._pair_span is not None
+        out = np.full((len(th), 1 + len(self._spans)), np.inf)
+        I, J = self.pairs[:, 0], self.pairs[:, 1]
+        obs = self.obstacles
+        for k0 in range(0, len(th), CHANNEL_BLOCK):
+            seg = self.robot.collision_segments(th[k0 : k0 + CHANNEL_BLOCK])
+            a, b = seg[:, :, 0], seg[:, :, 1]
+            if len(obs) and isinstance(obs, Obstacles):
+                out[k0 : k0 + len(seg), 0] = segment_clearance(a, b, obs, self.radius)
+            elif len(obs) and isinstance(obs, Scene):
+                out[k0 : k0 + len(seg), 0] = obs.distance_lower_bound(a, b, self.radius, rounds=SCENE_ROUNDS, skip=self.skip)
+            d = segment_segment_distance(a[:, I], b[:, I], a[:, J], b[:, J]) - self.radius[I] - self.radius[J]  # (k, P)
+            rows = np.arange(k0, k0 + len(seg))[:, None]
+            np.minimum.at(out, (rows, 1 + self._pair_span[None, :]), d)
+        return out
+
     def self_clearance(self, seg: np.ndarray) -> np.ndarray:
         """(K, E, 2, d) element segments -> (K,) ``min over pairs of dist - r_a - r_b`` (+inf without
         pairs; :func:`~ftplan.solver.self_distance.min_pair_clearance`)."""
@@ -196,6 +233,18 @@ class Environment:
         """The sound motion check (:func:`ftplan.solver.geometry.segments_free_by`) of the straight
         joint-space segments theta_a -> theta_b (S, n) [rad] under :meth:`clearance`."""
         return segments_free_by(theta_a, theta_b, self.clearance, kinematics(self.robot).lever_arms, max_step=max_step)
+
+
+def _pair_spans(robot: Robot, pairs: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The distinct (proximal, distal) body spans of the self pairs (S, 2) and each pair's span
+    (P,), or (None, None) without body indices (robots whose model is their polyline) or pairs."""
+    body = getattr(robot, "element_body", None)
+    if body is None or not len(pairs):
+        return None, None
+    body = np.asarray(body, dtype=np.int64)
+    a, b = body[pairs[:, 0]], body[pairs[:, 1]]
+    spans, inv = np.unique(np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1), axis=0, return_inverse=True)
+    return spans, inv.reshape(-1)
 
 
 def clearances(robot: Robot, thetas: np.ndarray, env: Environment) -> np.ndarray:

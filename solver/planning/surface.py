@@ -211,6 +211,25 @@ def _quadratic_candidates(theta_s: np.ndarray, g: np.ndarray, U: np.ndarray, t: 
     return P[dense] if dense.any() else None
 
 
+def _channels_prove(env: Environment, ends: list[np.ndarray], W: np.ndarray, pieces: bool) -> np.ndarray:
+    """(R,) bool: proven free by the clearance's channels (:meth:`Environment.channel_clearances`,
+    each 1-Lipschitz in its own motion bound ``W @ lever_k``), where the one clearance with every
+    joint's lever arm did not prove it.  ``pieces``: segments between ``ends = [a, b]`` (R, n), proven
+    when ``c_k(a) + c_k(b) > |b - a| @ lever_k`` for every channel k (the lemma of
+    :func:`ftplan.solver.geometry.segments_free_by`, channel by channel); else boxes of widths ``W``
+    (R, n) with corners ``ends``, proven when ``max over the corners of c_k > W @ lever_k`` for every
+    k (the box lemma, channel by channel).  Since c = min over k of c_k, every point is free."""
+    levers = env.channel_levers()
+    R = len(W)
+    if levers is None or not R:
+        return np.zeros(R, dtype=bool)
+    ch = env.channel_clearances(np.concatenate(ends)).reshape(len(ends), R, -1)
+    bound = W @ levers.T  # (R, channels)
+    if pieces:
+        return np.all((ch > 0).all(axis=0) & (ch.sum(axis=0) > bound), axis=1)
+    return np.all((ch > 0).all(axis=0) & (ch.max(axis=0) > bound), axis=1)
+
+
 def _paths_free(robot: Robot, P: np.ndarray, env: Environment, step: float, C: np.ndarray | None = None) -> np.ndarray:
     """(B, T, n) polylines -> (B,) proven free.  With the vertex clearances ``C`` (B, T) known, a
     segment is proven at once when ``c_a + c_b > sum_i lever_i |b_i - a_i|`` (the lemma of
@@ -228,6 +247,10 @@ def _paths_free(robot: Robot, P: np.ndarray, env: Environment, step: float, C: n
     if len(todo):
         a = P[todo[:, 0], todo[:, 1]]
         b = P[todo[:, 0], todo[:, 1] + 1]
+        by_channel = _channels_prove(env, [a, b], np.abs(b - a), pieces=True)
+        ok[todo[by_channel, 0], todo[by_channel, 1]] = True
+        todo, a, b = todo[~by_channel], a[~by_channel], b[~by_channel]
+    if len(todo):
         chk = env.segments_free(a, b, max_step=step)
         ok[todo[:, 0], todo[:, 1]] = chk.free
     return ok.all(axis=1) & ~bad_vertex
@@ -262,6 +285,10 @@ def _triangles_free(robot: Robot, V: np.ndarray, C: np.ndarray, env: Environment
             return False, point_ok
         W = np.maximum(np.maximum(p0, p1), p2) - np.minimum(np.minimum(p0, p1), p2)
         bad = ~(np.maximum(np.maximum(q0, q1), q2) > W @ lever)
+        if bad.any() and env.channel_levers() is not None:
+            idx = np.flatnonzero(bad)
+            budget -= 3 * len(idx)
+            bad[idx[_channels_prove(env, [p0[idx], p1[idx], p2[idx]], W[idx], pieces=False)]] = False
         if not bad.any():
             return True, point_ok
         p0, p1, p2, q0, q1, q2 = p0[bad], p1[bad], p2[bad], q0[bad], q1[bad], q2[bad]
