@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 from ftplan import solver
-from ftplan.solver import control
+from ftplan.solver import control, motion
 from ftplan.solver.cells import generate_cell
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
@@ -329,10 +329,13 @@ def rank_task_locations_op(req: S.TaskLocationsRequest) -> S.TaskLocationsRespon
     )
 
 
-def _plan(req: S.PlanRequest, reuse: bool = False) -> tuple[solver.Robot, Plan]:
+def _plan(req: S.PlanRequest, reuse: bool = False, check: Callable[[solver.Robot], object] | None = None) -> tuple[solver.Robot, Plan]:
     """The plan of a request; ``reuse``: answer from the solver's cache of recent plans when the
-    same request was planned before (:func:`ftplan.solver.planning.cached_plan`)."""
+    same request was planned before (:func:`ftplan.solver.planning.cached_plan`); ``check``: called
+    with the robot before planning (to refuse the rest of the request first)."""
     robot = build_robot(req.robot)
+    if check is not None:
+        check(robot)
     if (req.start is None) == (req.start_configuration is None):
         raise InvalidInputError("give exactly one of start (a task point) and start_configuration (a joint state)")
     start = None if req.start is None else _check_target(robot, req.start, "start")
@@ -465,6 +468,40 @@ def recovery_figure_op(req: S.RecoveryRequest) -> S.PlanFigure:
     robot, p, recs = _recoveries(req)
     spatial = None if robot.dim != 3 else spatial_scene(robot, p.environment.obstacles, p.path, [r.path for r in recs])
     return S.PlanFigure(plan=_plan_out(p, robot.dim != 3), recoveries=[_recovery_out(r) for r in recs], spatial=spatial)
+
+
+def _timed_out(tp: motion.TimedPath, names: tuple[str, ...]) -> S.TimedTrajectoryOut:
+    return S.TimedTrajectoryOut(
+        duration=tp.duration, corners=tp.corners,
+        samples=S.TrajectorySamples(t=tp.t.tolist(), q=_rows(tp.q), qd=_rows(tp.qd), qdd=_rows(tp.qdd)),
+        joint_trajectory=S.JointTrajectoryOut.model_validate(motion.joint_trajectory(tp, names)),
+    )
+
+
+def plan_trajectory_op(req: S.PlanTrajectoryRequest) -> S.PlanTrajectoryResponse:
+    """The plan of the request (re-planned, as for the recovery operation) and its nominal path and
+    the recoveries of ``timing.failures`` timed by TOPP-RA (:func:`ftplan.solver.motion.time_plan`);
+    the limits and the failures are checked before planning, a plan that is not guaranteed is refused (409)."""
+    tm = req.timing
+    failures: list[tuple[int, float | np.ndarray]] = []
+
+    def check(robot: solver.Robot) -> None:
+        motion.motion_limits(robot, tm.velocity_limits, tm.acceleration_limits)
+        failures.extend(_failure(robot, f, f"timing.failures[{k}]") for k, f in enumerate(tm.failures))
+
+    _, p = _plan(req, reuse=True, check=check)
+    t0 = time.perf_counter()
+    pt = motion.time_plan(p, failures, tm.velocity_limits, tm.acceleration_limits, tm.samples_dt)
+    nominal, recs = _timed_out(pt.nominal, pt.joint_names), [_timed_out(r.trajectory, pt.joint_names) for r in pt.recoveries]
+    lim = pt.limits
+    return S.PlanTrajectoryResponse(
+        status="guaranteed", method=p.stats.method, path=_rows(p.path), joint_names=list(pt.joint_names),
+        limits=S.TimingLimitsOut(velocity=lim.velocity.tolist(), acceleration=lim.acceleration.tolist(),
+                                 limits_source=S.LimitsSource(**lim.source)),
+        nominal=nominal,
+        recoveries=[S.TimedRecoveryOut(**_recovery_out(r.recovery).model_dump(), trajectory=t) for r, t in zip(pt.recoveries, recs)],
+        timing_ms=(time.perf_counter() - t0) * 1e3,
+    )
 
 
 def scene_obstacles(text: str) -> S.SceneObstaclesResponse:
@@ -722,6 +759,7 @@ OPERATIONS: dict[str, tuple[type[BaseModel], Callable[..., BaseModel]]] = {
     "plan-workspace-figure": (S.PlanRequest, plan_workspace_figure_op),
     "recovery": (S.RecoveryRequest, recovery_op),
     "recovery-figure": (S.RecoveryRequest, recovery_figure_op),
+    "plan-trajectory": (S.PlanTrajectoryRequest, plan_trajectory_op),
     "trajectory": (S.TrajectoryRequest, trajectory_op),
     "cell": (S.CellRequest, cell_op),
     "geometry": (S.GeometryRequest, geometry_op),

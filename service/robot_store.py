@@ -6,10 +6,10 @@ A robot registered with ``POST /v1/robots`` is stored under ``<data dir>/robots/
   spaces); its SHA-256 gives the id (the first 32 hex digits), so the same description always gets
   the same id and a stored description can be checked against its id;
 - ``summary.json`` — what ``GET /v1/robots/{id}`` answers;
-- ``model-<ftplan version>.pickle`` and its ``.sha256`` — the solver's robot as built at registration
-  (collision model fitted to the meshes, self-collision defaults), loaded by the workers instead of
-  building it again; a digest that does not match, or another version's file, means the model is
-  built again from the description (and written back).
+- ``model-<ftplan version>-m<MODEL_FORMAT>.pickle`` and its ``.sha256`` — the solver's robot as built
+  at registration (collision model fitted to the meshes, self-collision defaults), loaded by the
+  workers instead of building it again; a digest that does not match, or another version's or
+  format's file, means the model is built again from the description (and written back).
 
 Every entry is written into a temporary directory beside the others and renamed into place, so a
 reader (another worker, another replica sharing the directory) sees a whole entry or none; a
@@ -74,6 +74,16 @@ def default_data_dir() -> Path:
 def canonical(description: dict[str, Any]) -> bytes:
     """The canonical JSON of a robot description (sorted keys, no spaces, UTF-8)."""
     return json.dumps(description, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
+
+
+#: the format of the stored models: raised when the solver's robots gain or change fields, so that a
+#: model pickled before is built again (2: ``Robot.velocity_limits``, read from the URDF)
+MODEL_FORMAT = 2
+
+
+def model_name() -> str:
+    """The file name of a stored model for this version and format."""
+    return f"model-{package_version()}-m{MODEL_FORMAT}.pickle"
 
 
 def robot_id(description: dict[str, Any]) -> str:
@@ -151,7 +161,7 @@ class RobotStore:
         got = self._models.get(rid)
         if got is not None:
             return got
-        model = entry / f"model-{package_version()}.pickle"
+        model = entry / model_name()
         robot = self._read_model(model)
         if robot is None:
             robot = build(self.description(rid))
@@ -178,7 +188,7 @@ class RobotStore:
     @staticmethod
     def _write_model(entry: Path, robot: Robot) -> None:
         data = pickle.dumps(robot, protocol=pickle.HIGHEST_PROTOCOL)
-        name = f"model-{package_version()}.pickle"
+        name = model_name()
         fd, tmp = tempfile.mkstemp(dir=entry, prefix=".tmp-")
         try:
             with os.fdopen(fd, "wb") as f:
@@ -224,7 +234,7 @@ class RobotStore:
             tmp = Path(tempfile.mkdtemp(dir=self.dir, prefix=".tmp-"))
             (tmp / "description.json").write_bytes(text)
             (tmp / "summary.json").write_text(json.dumps(summary, sort_keys=True))
-            name = f"model-{package_version()}.pickle"
+            name = model_name()
             (tmp / name).write_bytes(data)
             (tmp / (name + ".sha256")).write_text(hashlib.sha256(data).hexdigest() + "\n")
             for f in tmp.iterdir():

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
+from ftplan.solver.motion.limits import DEFAULT_ACCELERATION, DEFAULT_VELOCITY, MAX_RATE
 from ftplan.solver.units import MAX_JOINTS, PRESET_NAMES
 from pydantic import AfterValidator, BaseModel, ConfigDict, Discriminator, Field, Strict, Tag
 
@@ -627,6 +628,90 @@ class RecoveryResponse(BaseModel):
 
 class RecoveriesResponse(BaseModel):
     recoveries: list[RecoveryResponse] = Field(description="one recovery per failure of the request, in order")
+
+
+# ------------------------------------------------------------------------- timed trajectories
+#: a joint velocity [rad/s] or acceleration [rad/s^2] limit
+RateLimit = Annotated[Num, Field(allow_inf_nan=False, gt=0.0, le=MAX_RATE)]
+
+
+class TimingOptions(_Model):
+    velocity_limits: Annotated[list[RateLimit], Field(min_length=1, max_length=MAX_JOINTS)] | None = Field(
+        default=None, description=f"rad/s, one per joint; default: the URDF's <limit velocity>, else {DEFAULT_VELOCITY:g} rad/s"
+    )
+    acceleration_limits: Annotated[list[RateLimit], Field(min_length=1, max_length=MAX_JOINTS)] | None = Field(
+        default=None, description=f"rad/s^2, one per joint; default {DEFAULT_ACCELERATION:g} rad/s^2 (a URDF carries none)"
+    )
+    samples_dt: Annotated[Num, Field(allow_inf_nan=False, ge=1e-3, le=1.0, description="sampling period, seconds")] = 0.01
+    failures: Annotated[list[Failure], Field(max_length=MAX_FAILURES)] = Field(
+        default=[], description="locked-joint failures whose recoveries are timed too, in order"
+    )
+
+
+class PlanTrajectoryRequest(PlanRequest):
+    timing: TimingOptions = TimingOptions()
+
+
+class TrajectorySamples(BaseModel):
+    t: list[float] = Field(description="seconds from the start, increasing")
+    q: list[list[float]] = Field(description="configurations, rad, on the proven polyline")
+    qd: list[list[float]] = Field(description="joint velocities, rad/s")
+    qdd: list[list[float]] = Field(description="joint accelerations, rad/s^2 (0 at the rests, where they jump)")
+
+
+class TimeFromStart(BaseModel):
+    sec: int
+    nanosec: int
+
+
+class JointTrajectoryPointOut(BaseModel):
+    positions: list[float]
+    velocities: list[float]
+    accelerations: list[float]
+    time_from_start: TimeFromStart
+
+
+class JointTrajectoryOut(BaseModel):
+    """A ``trajectory_msgs/JointTrajectory`` as JSON (no header: the sender stamps it)."""
+
+    joint_names: list[str]
+    points: list[JointTrajectoryPointOut]
+
+
+class TimedTrajectoryOut(BaseModel):
+    duration: float = Field(description="seconds, rest to rest")
+    corners: int = Field(description="rests between start and end: the polyline's corners, where its direction changes")
+    samples: TrajectorySamples
+    joint_trajectory: JointTrajectoryOut
+
+
+class TimedRecoveryOut(RecoveryResponse):
+    trajectory: TimedTrajectoryOut = Field(description="the recovery path timed from rest at the failure configuration")
+
+
+class LimitsSource(BaseModel):
+    velocity: str = Field(description="'request', 'urdf', or 'default: ...' saying why")
+    acceleration: str = Field(description="'request' or 'default: ...' saying why")
+
+
+class TimingLimitsOut(BaseModel):
+    velocity: list[float] = Field(description="rad/s per joint")
+    acceleration: list[float] = Field(description="rad/s^2 per joint")
+    limits_source: LimitsSource
+
+
+class PlanTrajectoryResponse(BaseModel):
+    """The guaranteed plan's paths timed by TOPP-RA within the limits: the geometric paths (and so
+    their proof) unchanged, at rest at every corner."""
+
+    status: Literal["guaranteed"]
+    method: str
+    path: list[list[float]] = Field(description="the nominal path, rad (the plan's)")
+    joint_names: list[str]
+    limits: TimingLimitsOut
+    nominal: TimedTrajectoryOut
+    recoveries: list[TimedRecoveryOut] = Field(description="one per failure of timing.failures, in order")
+    timing_ms: float = Field(description="wall time of the timing (TOPP-RA and sampling), ms: differs between identical requests")
 
 
 class PlanWorkspaceFigure(BaseModel):

@@ -31,6 +31,7 @@ def warm_up() -> None:
             _ = kin.null_step
         extremum_solver(robot)
     solver.self_motion(solver.preset("planar3-100"), np.array([150.0, 0.0]))
+    from ftplan.solver.motion import topp  # noqa: F401 - toppra, and the matplotlib it imports (about 1 s)
 
 
 def _jsonable(data: dict) -> dict:

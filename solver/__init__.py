@@ -14,6 +14,8 @@ papers, module by module:
 - :mod:`ftplan.solver.geometry`     obstacles, collision checks, sound motion checks
 - :mod:`ftplan.solver.planning`     002: the pipeline of steps, failure surface, complete grid method, recovery
 - :mod:`ftplan.solver.control`      OSQP null-space velocity control inside the joint constraints; locked joints
+- :mod:`ftplan.solver.motion`       timed trajectories of a plan's paths (TOPP-RA along the proven polyline; not
+  re-exported here: ``from ftplan.solver.motion import time_plan``)
 """
 
 from .bounds import BoundingBox, bounding_box, manifold_boxes

@@ -71,6 +71,10 @@ class Robot(ABC):
     continuous: np.ndarray
     link_radii: tuple[float, ...] | None = None
     key: tuple[Any, ...] = field(default=(), compare=False)
+    #: joint velocity limits [rad/s] per joint (NaN where none is known; a URDF's ``<limit
+    #: velocity>``), or None when the description gives none (planar and DH robots); the planner does
+    #: not use them (:mod:`ftplan.solver.motion` times paths with them), so they are not in ``key``
+    velocity_limits: np.ndarray | None = field(default=None, compare=False)
 
     # ------------------------------------------------------------------ per implementation
     @property

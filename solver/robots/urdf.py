@@ -53,6 +53,7 @@ from .collision_fit import point_segment_distance
 from .tasks import Chain
 from .urdf_parse import MAX_ELEMENTS, disabled_pairs, find_chain, link_elements, read_urdf
 from .urdf_parse import joint_limits as urdf_limits
+from .urdf_parse import velocity_limits as urdf_velocities
 
 
 @dataclass(frozen=True)
@@ -294,7 +295,8 @@ def urdf_robot(
 
     ``tool`` the task point in the tip link's frame; ``joint_limits`` None (the URDF's: revolute
     ``<limit lower upper>`` [rad], continuous joints continuous) or one ``[lo, hi]``/None per moving
-    joint; ``allowed_collisions`` link-name pairs never checked against each other, as are the SRDF's
+    joint (the joints' ``<limit velocity>`` [rad/s] become :attr:`Robot.velocity_limits`, NaN where
+    a joint gives none, None when no joint does); ``allowed_collisions`` link-name pairs never checked against each other, as are the SRDF's
     ``<disable_collisions>`` pairs; ``meshes`` the collision meshes' files themselves (bytes, STL, OBJ,
     DAE, PLY or OFF), keyed by each filename exactly as the URDF writes it (instead of ``mesh_dir``);
     ``mesh_dir`` the folder that ``package://`` and relative mesh
@@ -323,6 +325,8 @@ def urdf_robot(
         raise InvalidRobotError(f"a joint origin of the chain is farther than {MAX_LENGTH:g} from its parent")
     check_length_ratio(np.asarray(offsets + [float(np.linalg.norm(tool_arr))]), "joint origins and tool")
     lower, upper, continuous = limits(n, joint_limits if joint_limits is not None else urdf_limits(ch))
+    given = [math.nan if v is None else v for v in urdf_velocities(ch)]
+    velocities = None if all(math.isnan(v) for v in given) else freeze(np.asarray(given, dtype=float))
 
     # collision elements, in body frames
     links, bodies, ends, rad = [], [], [], []
@@ -396,6 +400,7 @@ def urdf_robot(
             element_radius=freeze(rad_arr),
             element_pairs=freeze(pairs_arr),
             collision_defaults=defaults,
+            velocity_limits=velocities,
         )
 
     robot_ = make(pairs, allowed)

@@ -203,6 +203,19 @@ def joint_limits(chain: UrdfChain) -> list[tuple[float, float] | None]:
     return out
 
 
+def velocity_limits(chain: UrdfChain) -> list[float | None]:
+    """``<limit velocity=...>`` [rad/s] of the chain's moving joints, None where the URDF gives none
+    (no ``<limit>``, no ``velocity``, or a value that is not a positive finite number: URDFs write
+    ``velocity="0"`` for "unspecified")."""
+    out: list[float | None] = []
+    for j, a in zip(chain.joints, chain.axes):
+        if a is None:
+            continue
+        v = None if j.limit is None else j.limit.velocity
+        out.append(float(v) if v is not None and math.isfinite(float(v)) and float(v) > 0 else None)
+    return out
+
+
 def _mesh_file(filename: str, mesh_dir: str | None) -> Path:
     hint = "; give mesh_dir (the folder holding the meshes) or primitive collision geometry (box, cylinder, sphere) instead"
     if mesh_dir is None:

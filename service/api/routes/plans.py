@@ -37,3 +37,10 @@ async def create_recovery(req: S.RecoveryRequest, request: Request, solver: Solv
         return json_response(await solver.run("recovery", req))
     # spatial arms: the 3-D workspace with the recoveries; planar arms: joint space with the surface
     return await figure_response(solver, "recovery", req, media)
+
+
+@router.post("/plans/trajectory", operation_id="create_plan_trajectory", response_model=S.PlanTrajectoryResponse,
+             summary="The guaranteed plan's nominal path and recoveries timed within joint velocity and acceleration limits (TOPP-RA)",
+             responses=responses(409))
+async def create_plan_trajectory(req: S.PlanTrajectoryRequest, solver: SolverDep):
+    return json_response(await solver.run("plan-trajectory", req))
