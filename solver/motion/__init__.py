@@ -1,3 +1,35 @@
-"""From a plan to a motion: the recovery table a robot takes on board
-(:mod:`.recovery_table`) and the numpy-only module that computes its recoveries (:mod:`.onboard`).
-Nothing is imported here, so that :mod:`.onboard` loads with numpy alone."""
+"""From plan to motion: timed trajectories along proven paths, and the recovery a robot computes on board.
+
+- :mod:`ftplan.solver.motion.limits`    joint velocity and acceleration limits and their sources (URDF, request, default)
+- :mod:`ftplan.solver.motion.polyline`  the proven polyline, collinear pieces merged, parametrised by arc length
+- :mod:`ftplan.solver.motion.topp`      the TOPP-RA call (``toppra``, imported only when a path is timed)
+- :mod:`ftplan.solver.motion.timing`    the time law and its samples (t, q, qd, qdd), JointTrajectory-shaped output
+- :mod:`ftplan.solver.motion.plans`     a guaranteed plan's nominal path and recoveries, timed
+- :mod:`ftplan.solver.motion.recovery_table`  a guaranteed plan's recovery table (JSON, .npz)
+- :mod:`ftplan.solver.motion.onboard`   numpy only: any recovery from a recovery table, on the robot
+
+The names below are loaded on first use (PEP 562), so that importing :mod:`.onboard` needs numpy
+alone and the planner, which uses :mod:`.onboard`, does not import itself through this package.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "DEFAULT_ACCELERATION": "limits", "DEFAULT_VELOCITY": "limits", "Limits": "limits", "motion_limits": "limits",
+    "MAX_SAMPLES": "plans", "PlanTiming": "plans", "TimedRecovery": "plans", "time_plan": "plans",
+    "merge_collinear": "polyline",
+    "DEFAULT_DT": "timing", "TimedPath": "timing", "TimeLaw": "timing", "joint_trajectory": "timing", "parametrize": "timing",
+    "sample": "timing", "time_path": "timing",
+    "read_table": "recovery_table", "recovery_table": "recovery_table", "table_bytes": "recovery_table",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
