@@ -95,13 +95,10 @@ def test_the_chain_gives_the_planners_task_errors_and_jacobians(name, task):
 
 def _table_for(robot) -> dict:
     """A table of ``robot`` with a placeholder surface (only its chain is used)."""
-    from ftplan.solver.motion.recovery_table import chain_steps
-    from ftplan.solver.robots.tasks import _POLE_OFFSET, _POLE_ZONE
+    from ftplan.solver.motion.recovery_table import chain_table
 
-    tool = [float(v) for v in getattr(robot, "tool", (0.0, 0.0, 0.0))]
     n = robot.n
-    return {"format": "ftplan-recovery-table/1", "chain": {"steps": chain_steps(robot), "tool": tool, "task": robot.task,
-            "dim": robot.dim, "pole_zone": _POLE_ZONE, "pole_offset": _POLE_OFFSET}, "vertices": np.zeros((2, 2, n)).tolist(),
+    return {"format": "ftplan-recovery-table/1", "chain": chain_table(robot), "vertices": np.zeros((2, 2, n)).tolist(),
             "crossing": [-1, -1], "xp": [0.0], "lower": [0.0] * n, "upper": [0.0] * n, "continuous": [True] * n}
 
 

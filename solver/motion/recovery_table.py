@@ -26,7 +26,7 @@ from ..kinematics import kinematics
 from ..manifolds import DEG, task_tolerance
 from ..planning.types import STATUS_GUARANTEED, Plan
 from ..robots import DHRobot, PlanarRobot, Robot
-from ..robots.tasks import _POLE_OFFSET, _POLE_ZONE
+from ..robots.tasks import POLE_OFFSET, POLE_ZONE
 from ..robots.urdf import URDFRobot
 from . import onboard
 
@@ -73,10 +73,10 @@ def chain_steps(robot: Robot) -> list[dict[str, Any]]:
     raise InvalidInputError(f"no recovery table for a robot of kind {robot.kind!r}")
 
 
-def _tool(robot: Robot) -> list[float]:
-    if isinstance(robot, URDFRobot | DHRobot):
-        return [float(v) for v in robot.tool]
-    return [0.0, 0.0, 0.0]
+def chain_table(robot: Robot) -> dict[str, Any]:
+    """The ``chain`` entry of a table: :func:`chain_steps`, the tool point, the task and its constants."""
+    tool = [float(v) for v in robot.tool] if isinstance(robot, URDFRobot | DHRobot) else [0.0, 0.0, 0.0]
+    return {"steps": chain_steps(robot), "tool": tool, "task": robot.task, "dim": robot.dim, "pole_zone": POLE_ZONE, "pole_offset": POLE_OFFSET}
 
 
 def recovery_table(plan: Plan) -> dict[str, Any]:
@@ -93,8 +93,7 @@ def recovery_table(plan: Plan) -> dict[str, Any]:
         "format": FORMAT,
         "robot": robot.name,
         "joint_names": list(robot.joint_names) or [f"joint{j}" for j in range(robot.n)],
-        "chain": {"steps": chain_steps(robot), "tool": _tool(robot), "task": robot.task, "dim": robot.dim,
-                  "pole_zone": _POLE_ZONE, "pole_offset": _POLE_OFFSET},
+        "chain": chain_table(robot),
         "vertices": np.asarray(surf.vertices, float).tolist(),
         "crossing": np.asarray(surf.crossing, int).tolist(),
         "nominal": int(surf.nominal),

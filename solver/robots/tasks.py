@@ -298,9 +298,9 @@ class SpatialPose(TaskKind):
 #: a direction shorter than this is no direction (axis targets)
 MIN_AXIS_NORM = 1e-9
 #: axis error: ``1 + z . z*`` below this is the zone around the pole ``z = -z*`` ...
-_POLE_ZONE = 1e-6
+POLE_ZONE = 1e-6
 #: ... where this constant is added to the first direction component (module docstring)
-_POLE_OFFSET = 1e4
+POLE_OFFSET = 1e4
 
 
 def unit_axis(u: np.ndarray, what: str = "axis") -> np.ndarray:
@@ -391,8 +391,8 @@ class SpatialAxis(TaskKind):
         zs = xp[3:6]
         u = ca.vertcat(ca.dot(x, zs), ca.dot(y, zs))
         c1 = 1 + ca.dot(z, zs)
-        pole = ca.vertcat(ca.if_else(c1 < _POLE_ZONE, _POLE_OFFSET, 0.0), 0.0)
-        e = ca.vertcat(xp[:3] - chain.tip, 2 * u / ca.fmax(c1, _POLE_ZONE) + pole)
+        pole = ca.vertcat(ca.if_else(c1 < POLE_ZONE, POLE_OFFSET, 0.0), 0.0)
+        e = ca.vertcat(xp[:3] - chain.tip, 2 * u / ca.fmax(c1, POLE_ZONE) + pole)
         Jw = ca.horzcat(*chain.z_axes)
         J = ca.vertcat(ca.jacobian(chain.tip, chain.q), y.T @ Jw, -x.T @ Jw)
         return ca.vertcat(chain.tip, z), e, J
