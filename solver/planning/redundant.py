@@ -15,12 +15,15 @@ from every goal sample likely misses M_g) and the best
 :data:`MAX_STARTS`, at least 10 degrees apart, are tried in that order.
 
 Statuses.  ``necessary_condition_failed`` only where it is proven: joint j's failure hyperplane
-misses M_g because theta_s,j lies outside the projection of every component of M_g onto theta_j
-(from a start task point: the projections of M_s and M_g onto theta_j are disjoint), the
-projections being 000's bounding boxes from NLP extrema (:mod:`ftplan.solver.bounds`, on the
-components the tracer finds; r <= 2 only, where M_g can be traced).  Every other failure is
-``no_failure_surface`` with the reason (the joint without a goal configuration, the connection
-that failed, or the surface search's rejections).
+misses M_g.  From a start configuration, for a joint without a goal configuration on its
+hyperplane: the branch and bound of :mod:`ftplan.solver.planning.exclusion` proves that joint j
+locked at theta_s,j cannot put the tool point at the goal's position (any r; for r <= 2 a short
+first try, position tasks only), else (r <= 2) theta_s,j lies outside the projection of every
+component of M_g onto theta_j.  From a start task point (r <= 2): the projections of M_s and M_g
+onto theta_j are disjoint.  The projections are 000's bounding boxes from NLP extrema
+(:mod:`ftplan.solver.bounds`, on the components the tracer finds; r <= 2 only, where M_g can be
+traced).  Every other failure is ``no_failure_surface`` with the reason (the joint without a goal
+configuration, the connection that failed, or the surface search's rejections).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from ..manifolds import DEG, SelfMotion, ik_solutions
 from ..robots import Robot, joint_difference
 from . import near, pipeline
 from .common import Environment
+from .exclusion import locked_unreachable
 from .goal_curve import goal_configurations, goal_curve
 from .steps import candidate_pairs, manifold
 from .surface import SurfaceFound, chords_free, sufficient_condition
@@ -65,6 +69,10 @@ START_SAMPLES = 256
 PROOF_STEP_DEG = 5.0
 #: a start value closer than this to a projection of M_g [rad] does not count as outside it
 NC_TOLERANCE = 1e-6
+#: time budget of one locked-joint exclusion proof (:mod:`.exclusion`) for r >= 3 [s]
+EXCLUSION_BUDGET_S = 2.0
+#: its budget for r <= 2, tried before the bounding boxes (position tasks only) [s]
+EXCLUSION_FIRST_TRY_S = 0.25
 
 
 class AccumulatingClock(pipeline.Clock):
@@ -139,16 +147,36 @@ def _text(intervals: list[tuple[float, float]]) -> str:
     return ", ".join(f"[{lo:.6g}, {hi:.6g}]" for lo, hi in intervals)
 
 
-def _proven_outside(robot: Robot, goal: np.ndarray, theta_s: np.ndarray, joints: list[int]) -> tuple[int, str] | None:
-    """A joint among ``joints`` whose start value lies outside the projection of M_g, with the
-    interval list as text, or None (nothing proven; r >= 3 is never traced)."""
-    if robot.r > 2:
+def _excluded(robot: Robot, goal: np.ndarray, theta_s: np.ndarray, joints: list[int], deadline: float) -> tuple[int, str] | None:
+    """A joint among ``joints`` that :func:`~ftplan.solver.planning.exclusion.locked_unreachable`
+    proves unable to reach the goal's position locked at its start value, with the argument as
+    text, or None.  For r <= 2 only for position tasks (the bounding boxes below use the whole
+    task), with a shorter budget."""
+    if robot.r <= 2 and robot.task != "position":
         return None
+    budget = EXCLUSION_BUDGET_S if robot.r > 2 else EXCLUSION_FIRST_TRY_S
+    for j in joints:
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            return None
+        proof = locked_unreachable(robot, j, float(theta_s[j]), goal, min(budget, left))
+        if proof is not None:
+            return j, proof.text()
+    return None
+
+
+def _proven_outside(robot: Robot, goal: np.ndarray, theta_s: np.ndarray, joints: list[int], deadline: float) -> tuple[int, str] | None:
+    """A joint among ``joints`` proven unable to reach the goal locked at its start value, with the
+    argument as text: the exclusion of :func:`_excluded`, else (r <= 2) a start value outside the
+    projection of M_g onto the joint; or None (nothing proven)."""
+    excluded = _excluded(robot, goal, theta_s, joints, deadline)
+    if excluded is not None or robot.r > 2:
+        return excluded
     proj = _projections(robot, manifold(robot, goal, "goal", PROOF_STEP_DEG), joints)
     for j in joints:
         cont = bool(robot.continuous[j])
         if not any(contains(iv, float(theta_s[j]), cont) for iv in proj[j]):
-            return j, _text(proj[j])
+            return j, f"the projection of the goal self-motion manifold onto joint {j} is {_text(proj[j])} (000's bounding boxes)"
     return None
 
 
@@ -316,15 +344,14 @@ def plan_redundant(
             first = _diagnosis(theta_s, missing, rejections_before, stats)
         all_missing &= bool(missing)
         if start_configuration is not None and missing:
-            proof = _proven_outside(robot, goal, theta_s, missing)
+            proof = _proven_outside(robot, goal, theta_s, missing, deadline)
             clock.lap("necessary")
             if proof is not None:
-                j, ivs = proof
+                j, why = proof
                 return finish(
                     STATUS_NC_FAILED,
                     f"from the given start configuration, joint {j} locked at {float(theta_s[j]):.6g} rad{robot.joint_name(j)} "
-                    "cannot reach the goal: "
-                    f"the projection of the goal self-motion manifold onto joint {j} is {ivs} (000's bounding boxes)",
+                    f"cannot reach the goal: {why}",
                     diagnosis=Diagnosis("necessary", theta_s.copy(), (FailedJoint(j, float(theta_s[j]), "unreachable"),)),
                 )
     if start_configuration is None and all_missing:
