@@ -7,24 +7,37 @@ none, by branch and bound over the free joints' box with a certified enclosure o
 on every sub-box; it never traces the goal self-motion manifold, so r does not matter.  Only the
 tool *position* is used: for pose and axis tasks the position is part of the task, so a position
 that cannot be reached is a sound proof for them too (weaker: the orientation is not used).
+``docs/exclusion.md`` has the argument at length.
 
-*Eliminated joint.*  Let e be the first free joint whose axis is fixed in the world (joint 0, or
-joint 1 when joint 0 is the locked one: its axis is then fixed by ``theta_0 = v``).  Turning joint
-e turns every distal point rigidly about that axis, so a point's distance ``rho`` from the axis and
-its height ``z`` along it do not depend on ``theta_e``.  The goal x is reachable only if some
-configuration of the other free joints puts the tool at ``q_x = (rho(x), z(x))``; and for two
-points ``|p - x| >= |q(p) - q(x)|`` (cylindrical coordinates), so a lower bound of
-``|q(theta) - q_x|`` over the box is one of the distance.  Joint e's limits are dropped (a
-relaxation: what is unreachable for every ``theta_e`` is unreachable within its limits).
+*Kinematics.*  The chain is written as a product of exponentials about theta = 0 (each joint
+turns the distal part about its axis there), taken from the robot's own symbolic chain and checked
+against it (tool point and Jacobian) and against its polyline; any disagreement and no proof is
+attempted.
 
-*Enclosure on a box* ``c +- h`` (the free joints but e; j at v).  With ``V_i = dp/dtheta_i =
+*Invariants* (tried in this order; the first that proves wins).  A flat F (a point S or a line) and
+the tool's distance ``rho`` from F with its coordinates along F, ``q(p)``; for two points
+``|p - x| >= |q(p) - q(x)|``, so a lower bound of ``|q(theta) - q_x|`` is one of the distance.
+
+- spherical: the leading free joints whose axes meet in one point S (a spherical shoulder): their
+  rotations keep ``|p - S|``, so they leave the box (axes passing S at most eps away: invariant up
+  to ``(3^m - 1) eps`` for m joints, taken off);
+- cylindrical: the first free joint e whose axis is fixed in the world (joint 0, or joint 1 when
+  joint 0 is the locked one): its rotation keeps the distance from that axis and the height along
+  it, so it leaves the box;
+- none: the tool point itself, every free joint in the box.
+
+The eliminated joints' limits are not used (a relaxation: what is unreachable for every value of
+theirs is unreachable within their limits); "none" uses every limit.
+
+*Enclosure on a box* ``c +- h`` (j at v, eliminated joints fixed).  With ``V_i = dp/dtheta_i =
 a_i x (p - o_i)`` (``|V_i|`` is the tool's distance from joint i's axis, which depends on the joints
 distal to i only):
 
 - ``|V_i| <= L_i`` everywhere, ``L_i`` the length of the arm polyline from joint i's axis point to
   the tool point (its segments are rigid), and on the box ``|V_i| <= rho_i = min(L_i, |V_i(c)| +
   sum_{l > i} rho_l h_l)`` (from the last joint back: the tool moves relative to joint i's axis by
-  at most that much);
+  at most that much); a joint whose axis passes through the tool point gets ``rho_i ~ 0`` and is
+  never halved;
 - first order: ``|p(theta) - p(c)| <= D1 = sum_i rho_i h_i`` (mean value along the segment c -> theta);
 - second order: ``|d^2 p / dtheta_i dtheta_k| <= rho_max(i,k)`` (the derivative of ``V_i`` along joint
   k is ``a_k x V_i`` for ``k <= i`` and ``a_i x V_k`` for ``k > i``), so by Taylor's theorem with the
@@ -33,26 +46,29 @@ distal to i only):
 Two lower bounds of ``|q(theta) - q_x|`` on the box, both sound, the larger counts:
 
 - Lipschitz: ``|q(c) - q_x| - min(D1, sum_i |V_i(c)| h_i + R2)`` (q is 1-Lipschitz in p);
-- support: with ``u = (u_rho, u_z)`` the unit vector from ``q_x`` to ``q(c)``, w the unit radial
-  direction of p(c), ``t = a x w`` and ``U = u_rho w + u_z a``: ``|q - q_x| >= u . (q - q_x)``; if
-  ``u_rho >= 0``, ``rho >= w . (p - o)`` makes it at least ``U . (p - o) - u . q_x``, linear in p,
-  hence at least ``|q(c) - q_x| - sum_i |U . V_i(c)| h_i - R2``; if ``u_rho < 0``, ``rho <= s +
-  t^2 / (2 s)`` (s, t the components of ``p - o`` along w and t, ``s >= s_min > 0``, ``|t| <= T``)
-  costs the extra ``|u_rho| T^2 / (2 s_min)``.  This bound is second order in h where the distance
-  is smooth, so the boxes near the closest approach need halving only until ``h ~ sqrt(gap)``.
+- support: with u the unit vector from ``q_x`` to ``q(c)`` (``u_rho`` its radial component, ``u_F``
+  the rest), w the unit radial direction of p(c) and ``U = u_rho w + B u_F`` (B an orthonormal basis
+  of F's directions): ``|q - q_x| >= u . (q - q_x)``; if ``u_rho >= 0``, ``rho >= w . (p - o)`` makes
+  it at least ``U . (p - o) - u . q_x``, linear in p, hence at least ``|q(c) - q_x| - sum_i |U .
+  V_i(c)| h_i - R2``; if ``u_rho < 0``, ``rho <= s + |t|^2 / (2 s)`` (s the component of ``p - o``
+  along w, t the rest off F, ``s >= s_min > 0``, ``|t| <= T``, both bounded like p) costs the extra
+  ``|u_rho| T^2 / (2 s_min)``.  This bound is second order in h where the distance is smooth, so
+  the boxes near the closest approach need halving only until ``h ~ sqrt(gap)``.
 
-A box is excluded when its bound exceeds a threshold (half the smallest distance met at any box
-centre or local search, at least :data:`MIN_GAP` times the reach); every bound has
-:data:`ROUNDING` times the reach taken off for floating-point error (the values are computed to
-~1e-14 of the reach).  A box that is not excluded is halved along the joint with the largest
-``rho_i h_i``.  The proof holds when every box is excluded: the boxes cover the free joints'
-limits (continuous joints: a full turn), so every configuration lies in an excluded box.  The
-certified bound is the least bound of the excluded boxes.
+A box is excluded when its bound exceeds a threshold (:data:`TARGET_SHARE` of the smallest
+distance met at any box centre or by the local search, at least :data:`MIN_GAP` times the reach);
+every bound has the slack (:data:`ROUNDING` times the reach for floating-point error, the values
+being computed to ~1e-14 of it; plus the spherical allowance) taken off.  A box that is not
+excluded is halved along the joint with the largest ``rho_i h_i``.  The proof holds when every box
+is excluded: the boxes cover the free joints' limits (continuous joints: a full turn), so every
+configuration lies in an excluded box.  The certified bound is the least bound of the excluded
+boxes.
 
-Before the search, a local search (damped Gauss-Newton from seeded random configurations, in
-``q``) looks for a configuration reaching the goal; one within :data:`REACHED` times the reach
-answers None at once (the goal is reachable, or too close to be proven), and the nearest distance
-it finds sets the first threshold.  None also when the time budget runs out.
+Before the search, a local search (damped Gauss-Newton in q from seeded random configurations)
+looks for a configuration reaching the goal; one within :data:`REACHED` times the reach ends the
+attempt with this invariant (the goal is reachable, or too close to be proven), and the nearest
+distance it finds sets the first threshold.  None when every invariant fails or the time budget
+runs out.
 """
 
 from __future__ import annotations
@@ -79,7 +95,7 @@ MIN_GAP = 1e-7
 #: a configuration of the local search this close to the goal (times the reach) ends the attempt
 REACHED = 1e-6
 #: boxes are excluded above this share of the smallest distance met
-TARGET_SHARE = 0.5
+TARGET_SHARE = 0.75
 #: seeds and damped Gauss-Newton iterations of the local search
 SEEDS = 128
 GAUSS_NEWTON_STEPS = 25
@@ -197,7 +213,7 @@ def _consistent(robot: Robot, chain: _Chain, f: ca.Function, seg: np.ndarray) ->
     p, J = chain.evaluate(Q)
     P = robot.joint_points(Q)
     last = np.concatenate([P[:, -1], np.zeros((len(Q), 3 - robot.dim))], axis=1)
-    tol = 1e-9 * robot.reach
+    tol = ROUNDING * robot.reach
     ok = bool(np.all(np.abs(np.linalg.norm(np.diff(P, axis=1), axis=2) - seg) <= tol) and np.all(np.abs(p - last) <= tol))
     for k in range(len(Q)):
         tip, jac = (np.asarray(v, dtype=float) for v in f(Q[k])[:2])
