@@ -114,9 +114,9 @@ class Exclusion:
     bound: certified lower bound of the distance between the tool point and the goal position over
     every configuration of the other joints within their limits [length]; boxes: boxes evaluated;
     invariant: ``"spherical"`` (the distance from the point where the axes of the ``eliminated``
-    joints meet) or ``"cylindrical"`` (distance from and height along the ``eliminated`` joint's
-    axis), whose joints' limits the proof does not use; seconds: time taken; method: the
-    argument's name."""
+    joints meet), ``"cylindrical"`` (distance from and height along the ``eliminated`` joint's
+    axis), whose joints' limits the proof does not use, or ``"none"`` (the tool point itself, every
+    limit used); seconds: time taken; method: the argument's name."""
 
     joint: int
     value: float
@@ -429,7 +429,8 @@ def locked_unreachable(robot: Robot, j: int, v: float, goal: np.ndarray, time_bu
     the other joints within their limits (an :class:`Exclusion`), or None: not proven (reachable,
     too close to tell, or out of time).  ``goal`` a task vector of the robot's task (its first
     ``dim`` numbers are the position).  The spherical invariant is tried first where the robot has
-    one (fewest box joints), then the cylindrical one, then none (every joint limit used).  Never a false proof (module docstring)."""
+    one (fewest box joints), then the cylindrical one, then none (every joint limit used).  Never a
+    false proof (module docstring)."""
     t0 = time.perf_counter()
     deadline = t0 + time_budget_s
     chain = _chain(robot)
@@ -439,6 +440,8 @@ def locked_unreachable(robot: Robot, j: int, v: float, goal: np.ndarray, time_bu
         pb = make(robot, chain, j, float(v), goal)
         if pb is None:
             continue
+        if time.perf_counter() > deadline:
+            return None
         best = _local_search(chain, pb)
         found = _branch_and_bound(chain, pb, best, t0, deadline)
         if found is not None:
