@@ -67,7 +67,7 @@ def obstacle_clearances(env: Environment, thetas: np.ndarray) -> np.ndarray:
 def contacts(env: Environment, theta: np.ndarray, limit: int = 3) -> list[tuple[str, str, float]]:
     """The collisions of the configuration ``theta`` (n,) [rad], deepest first (at most ``limit``):
     ``(link, link or obstacle name, penetration depth [length])``.  The depth is the real one:
-    ``r_a + r_b - dist`` for two checked links (not halved as in :meth:`Environment.clearance`), and
+    ``r_a + r_b - dist`` for two checked links (as in :meth:`Environment.clearance`), and
     for an obstacle hit (:func:`obstacle_clearances`) its certified bound against each element;
     per link pair, the deepest of its elements'."""
     from ..geometry import segment_clearance
