@@ -106,6 +106,7 @@ def client():
     ("7-joint", ARM7, "position", [0.0, 0.05, 0.0], True),
     ("7-joint", ARM7, "position", [-0.04, 0.0, 0.03], True),
     ("7-joint", ARM7, "pose", [0.0, 0.05, 0.0], False),  # r = 1: locked joints 1, 3, 5 lose the goal, and the answer says so
+    ("7-joint", ARM7, "axis", [0.0, 0.05, 0.0], False),  # r = 2: the same tool axis 5 cm away; locked joint 1 loses it
     ("6-joint", ARM6, "position", [0.03, 0.02, -0.02], True),
 ])
 def test_a_mesh_arm_over_http_plans_and_every_recovery_checks(client, name, chain, task, offset, guaranteed):
@@ -120,7 +121,7 @@ def test_a_mesh_arm_over_http_plans_and_every_recovery_checks(client, name, chai
     np.testing.assert_allclose(geo.json()["configurations"][0]["task"][:3], tip(chain, q0, tool), atol=1e-9)
     assert mesh_clearance(chain, q0) > 0
     goal = list(tip(chain, q0, tool) + np.array(offset))
-    if task == "pose":
+    if task in ("pose", "axis"):
         goal += geo.json()["configurations"][0]["task"][3:]
     body = {"robot": robot, "start_configuration": q0, "goal": goal, "obstacles": [BOX], "options": {"time_limit_s": 60}}
     r = client.post("/v1/plans?time_limit_s=60", json=body)
