@@ -1,5 +1,5 @@
 """The segment-disc / segment-ball clearance of :func:`ftplan.solver.geometry.segment_clearance`
-as a compiled C loop (:func:`ftplan.solver.compiled.library`), with the same result bit for bit.
+as a compiled C loop (:func:`ftplan.solver.compiled.library`), equal to the numpy path's to rounding.
 
 For every configuration k, link l (segment start ``a``, vector ``ab = b - a``, ``inv = 1 / |ab|^2``
 or 0 for a zero-length link) and obstacle p (center ``c``, radius ``r_p``; capsule radius ``rho_l``)::
@@ -8,12 +8,15 @@ or 0 for a zero-length link) and obstacle p (center ``c``, radius ``r_p``; capsu
     s  = (c_0 - a_0 - t ab_0)^2 + (c_1 - a_1 - t ab_1)^2 [+ ...]      (squared distance)
     out_k = min_{l, p} sqrt(s) - r_p - rho_l
 
-the sums added left to right, as the numpy path adds them; with one radius for all obstacles and
+the sums added left to right; with one radius for all obstacles and
 one for all capsules (``uniform``) the minimum is taken over ``s`` and ``sqrt(min s) - r - rho``
 returned (equal, since sqrt and the subtractions are correctly rounded and so monotonic).  A NaN
 anywhere in a configuration's terms makes its clearance NaN, as numpy's ``min`` does.  Compiled
-with ``-ffp-contract=off`` and without fast-math, every operation is the IEEE operation numpy
-performs, so both paths return the same bits (tests/test_geometry.py compares them).
+with ``-ffp-contract=off`` and without fast-math, each operation is an IEEE double operation, so
+the result is within a few ulps of the lengths of the numpy path's (which evaluates the same
+formula with elementwise operations); tests/test_geometry.py compares them within ``1e-12 (1 +
+|c|)`` and both with a brute-force reference.  The bits may differ, and nothing relies on them:
+either path's value is the clearance up to its own rounding.
 """
 
 from __future__ import annotations

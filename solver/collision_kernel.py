@@ -1,34 +1,42 @@
 """Compiled C loops of the collision model's clearance (:func:`ftplan.solver.compiled.library`),
-each performing the IEEE operations of its numpy path in the same order, so both return the same
-bits (tests/test_collision_kernel.py compares them).  Every function returns None when no compiled
-code is available; its caller then runs the numpy path.  All lengths are in the caller's unit.
+each performing its numpy path's method (the same formulas, candidates, pruning and samples) in
+IEEE double arithmetic summed in its own order, so both agree to rounding: a few ulps of the
+coordinates' magnitude (tests/test_collision_kernel.py compares them within ``1e-12 (1 + |x|)`` for
+lengths of order 1 m, and against brute force and exact arithmetic).  Neither path relies on the
+other's bits: the pruning of each is justified by its own values (a skipped pair's lower bound
+exceeds a value that path computed), and each returns its own evaluation of the same clearance
+or lower bound, which is all the proofs that use it need.  Every function returns None when no
+compiled code is available; its caller then runs the numpy path.  All lengths are in the caller's
+unit.
 
-Notation: ``dot(u, v) = (u0 v0 + u2 v2) + u1 v1`` (:func:`ftplan.solver.shapes._dot`, the order of
-numpy's einsum on a contiguous axis), ``sum3(y) = (y0 + y1) + y2`` (numpy's ``sum`` over a length-3
-axis), ``norm(u) = sqrt(dot(u, u))``, ``clip(x) = min(max(x, 0), 1)``.
+Notation (the C's own orders): ``dot(u, v) = (u0 v0 + u2 v2) + u1 v1`` (numpy:
+:func:`ftplan.solver.shapes._dot`, left to right), ``sum3(y) = (y0 + y1) + y2``, ``norm(u) =
+sqrt(dot(u, u))``, ``clip(x) = min(max(x, 0), 1)``.
 
 * :func:`element_segments` -- the world coordinates of the elements' core ends, body frame
   ``T = [R o]`` and body-frame end p: ``x_i = ((R_i0 p_0 + R_i2 p_2) + R_i1 p_1) + o_i``
-  (``URDFRobot.collision_segments``).
+  (numpy: ``R p + o`` by matmul in ``URDFRobot.collision_segments``).
 * :func:`self_min` -- per configuration the smallest ``dist(segment_i, segment_j) - r_i - r_j``
   over the checked pairs, pruned as ``self_distance._block`` prunes (midpoint bounds ``l_ij``
   with ``sum3``; the pair of smallest ``l`` exactly, then every pair with ``l <= best + tol``):
-  the minimum of the same exact values.
+  the minimum of its own exact values over all pairs.
 * :func:`scene_lower_bound` -- ``Scene.distance_lower_bound`` for 3-D scenes, boxes and cylinders
-  of any rotation R: the local coordinates ``q = R^T (x - c)`` are summed in our fixed order
-  ``q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j``, ``v = x - c`` (:func:`ftplan.solver.shapes._local`, the
-  numpy path's order; no BLAS, whose order and fused multiply-adds depend on the CPU; for a
-  signed-permutation R the sum is ``+-v_{pi(j)}`` exactly, as in any order).  The same centre distances, upper
-  bound, cheap rejection, axis-aligned-box pruning, sampled lower bounds (``_convex_segment_lb``:
-  N = 9 samples per round at ``lo + w i / 8``, first minimiser, bracket
-  ``clip(best - h, 0, max(1 - 2h, 0))``, Lipschitz cones ``0.5 ((g_i + g_{i+1}) - |ab| h)``) and
-  exact capsule distances as the numpy path, in the same order of operations.
+  of any rotation R: the local coordinates ``q = R^T (x - c)`` summed as
+  ``q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j``, ``v = x - c`` (numpy: :func:`ftplan.solver.shapes._local`,
+  matmul; for a signed-permutation R both give ``+-v_{pi(j)}`` exactly, as any order does).  The
+  same centre distances, upper bound, cheap rejection, axis-aligned-box pruning, sampled lower
+  bounds (``_convex_segment_lb``: N = 9 samples per round at ``lo + w i / 8``, first minimiser,
+  bracket ``clip(best - h, 0, max(1 - 2h, 0))``, Lipschitz cones ``0.5 ((g_i + g_{i+1}) - |ab| h)``)
+  and exact capsule distances as the numpy path.  (Where two samples of a round tie to rounding the
+  paths may keep different brackets; both bounds are then still within the method's
+  ``|ab| / (16 4**rounds)`` of the distance, so the two may differ by that much there.)
 
 Segment-segment distance (``shapes.segment_segment_distance``): with ``d1 = p1 - p0``,
 ``d2 = q1 - q0``, ``r = p0 - q0`` and ``a, b, c, e, f`` their dots, ``det = a e - b b``; when
 ``det > (1e-14 a) e`` the interior candidate ``|(r + s d1) - t d2|``, ``s = clip((b f - c e) / det)``,
 ``t = clip((a f - b c) / det)``; then the four edge candidates (point-segment distances), the
-minimum of all.  Compiled with ``-O2 -ffp-contract=off -fno-fast-math`` (no fused multiply-adds).
+minimum of all.  Compiled with the kernels' flags (``-ffp-contract=off -fno-fast-math``: no fused
+multiply-adds, no reassociation), so a result does not depend on the CPU.
 """
 
 from __future__ import annotations
@@ -94,8 +102,7 @@ def self_min(seg: np.ndarray, i: np.ndarray, j: np.ndarray, rr: np.ndarray, tol:
 def signed_permutation(rot: np.ndarray) -> np.ndarray | None:
     """(3,) ``pi`` with ``|rot[pi[j], j]| = 1`` and every other entry of column j zero, when the
     rotation (3, 3) is a signed permutation (then ``(R^T (x - c))_j = +-(x - c)_{pi(j)}`` exactly, in
-    any order of the sum); else None.  (The compiled scene loop took only such rotations before it
-    summed the local coordinates in its own order; kept for the tests of that exactness.)"""
+    any order of the sum and on both paths); else None.  (Kept for the tests of that exactness.)"""
     rot = np.asarray(rot, dtype=np.float64)
     if rot.shape != (3, 3) or not np.all((rot == 0.0) | (np.abs(rot) == 1.0)):
         return None

@@ -16,8 +16,10 @@ Conventions
   positive means free, ``<= 0`` means touching or penetrating.
 
 Everything is vectorized with numpy; Python loops only run over memory chunks and
-over rounds of subdivision.  The segment clearance also has a compiled C loop with the same
-result bit for bit (:mod:`ftplan.solver.clearance_kernel`), used when a C compiler is there.
+over rounds of subdivision.  The segment clearance also has a compiled C loop of the same formula
+(:mod:`ftplan.solver.clearance_kernel`), used when a C compiler is there; the two agree to
+rounding (a few ulps of the lengths), each exact to its own rounding, so a proof built on the
+clearances holds on either path.
 """
 from __future__ import annotations
 
@@ -154,7 +156,12 @@ def _segment_clearance(
     short last axis), the temporaries reused in place.  With one obstacle radius r and one capsule
     radius rho for all, the minimum is taken over the squared distances: ``sqrt`` and the
     subtractions are correctly rounded, hence monotonic, so ``min sqrt(s) - r - rho = sqrt(min s) -
-    r - rho`` exactly.  Both paths perform the same IEEE operations: the same bits."""
+    r - rho`` exactly.  The compiled loop evaluates the same formula in the order written here, in
+    IEEE double arithmetic without fused multiply-adds; the paths agree to rounding, within a few
+    ulps of the lengths involved (tests/test_geometry.py: ``1e-12 (1 + |c|)`` in units of order 100),
+    and need not give the same bits.  Each path's value is an exact distance up to its own
+    rounding, so a proof built on either (``segments_free``: ``c0 + c1 > D``) is as sound on one
+    as on the other."""
     K, Lp, d = a.shape
     out = np.full(K, np.inf)
     if len(obstacles) and obstacles.dim != d:
@@ -233,7 +240,8 @@ def clearance(
 
     Computation is a compiled loop (:mod:`ftplan.solver.clearance_kernel`) or, on the pure path,
     numpy chunked over configurations and obstacles so that each (K, L, P, d) temporary holds at
-    most ~5e4 float64; both give the same bits.
+    most ~5e4 float64; the two agree to rounding (:func:`_segment_clearance`), and on the numpy path
+    the chunking changes no bit.
     """
     return _clearance_chunked(points, obstacles, link_radii, skip_first_link)
 

@@ -26,6 +26,18 @@ Distances here, per (element, obstacle) pair (``dist`` = Euclidean set distance)
 
 Everything is vectorised with numpy over K configurations x L elements x P obstacles;
 Python loops only run over memory chunks, shape groups and refinement rounds.
+
+Two paths
+---------
+3-D scenes also have a compiled loop (:func:`~ftplan.solver.collision_kernel.scene_lower_bound`)
+of the same method: the same candidates, samples, brackets and Lipschitz cones, summed in its own
+orders (its dot products ``(u0 v0 + u2 v2) + u1 v1``, its local coordinates without BLAS), where
+numpy sums as written here and multiplies matrices with ``matmul``.  The two paths agree in
+decisions and, in value, to rounding: a few ulps of the coordinates' magnitude, each rounding of
+the formulas below being a relative ``2**-53`` (tests/test_collision_kernel.py compares them
+within ``1e-12 (1 + |x|)`` for coordinates of order 1 m).  Neither path needs the other's bits:
+each returns its own evaluation of the same lower bound, and every proof built on it
+(``geometry.segments_free``) takes its margins from the values of the path that computed them.
 """
 from __future__ import annotations
 
@@ -273,13 +285,12 @@ def aabb(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
 
 # --------------------------------------------------------------------------- kernels
 def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Dot products over the last axis (2 or 3 coordinates), broadcast over the others.
-
-    Summed per element in a fixed order, ``(u0 v0 + u2 v2) + u1 v1`` in 3-D and ``u0 v0 + u1 v1`` in
-    2-D (the order numpy's einsum uses on a contiguous axis), so a result does not depend on the
-    arrays' memory layout or on how a batch is split."""
-    if u.shape[-1] == 3:
-        return (u[..., 0] * v[..., 0] + u[..., 2] * v[..., 2]) + u[..., 1] * v[..., 1]
+    """Dot products over the last axis (2 or 3 coordinates), broadcast over the others: the plain
+    sum ``u0 v0 + u1 v1 [+ u2 v2]`` left to right (the value ``(u * v).sum(axis=-1)`` gives, without
+    its (..., d) temporary).  Every step is an elementwise numpy operation, so an entry does not
+    depend on the arrays' memory layout or on how a batch is split (tests/test_shapes.py slices
+    batches); the compiled loops may sum in another order and differ in the last bits (module
+    docstring, "Two paths")."""
     out = u[..., 0] * v[..., 0]
     for i in range(1, u.shape[-1]):
         out = out + u[..., i] * v[..., i]
@@ -343,24 +354,12 @@ def segment_segment_distance(p0, p1, q0, q1) -> np.ndarray:
 
 def _local(x: np.ndarray, c: np.ndarray, rot: np.ndarray) -> np.ndarray:
     """Local coordinates ``q = R^T (x - c)`` (n, m, d) of points x (n, m, d) in the frames of n shapes
-    (centres c (n, d), rotations rot (n, d, d), local -> parent), summed in a fixed order of our own:
-    with ``v = x - c``, ``q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j`` in 3-D (``v_0 R_0j + v_1 R_1j`` in
-    2-D), each product and sum rounded on its own.  The compiled scene loop
-    (:mod:`~ftplan.solver.collision_kernel`, built with ``-ffp-contract=off``) performs the same
-    operations, so both give the same bits on any CPU (numpy's matmul would call BLAS, whose order
-    and fused multiply-adds are chosen per CPU).  For a signed-permutation rotation the extra terms
-    are products with 0, so ``|q_j| = |v_{pi(j)}|`` exactly, as with any order of the sum."""
-    v = x - c[:, None, :]
-    R = rot[:, None, :, :]  # (n, 1, d, d): R[..., i, j] = R_ij
-    q = np.empty(v.shape)
-    tmp = np.empty(v.shape[:-1])
-    for j in range(v.shape[-1]):
-        qj = q[..., j]
-        np.multiply(v[..., 0], R[..., 0, j], out=qj)
-        for i in range(1, v.shape[-1]):
-            np.multiply(v[..., i], R[..., i, j], out=tmp)
-            qj += tmp
-    return q
+    (centres c (n, d), rotations rot (n, d, d), local -> parent): ``q_j = sum_i v_i R_ij`` with
+    ``v = x - c``, one matrix product per shape (``v @ R``, numpy's matmul: its order of summation and
+    its use of fused multiply-adds are numpy's and the CPU's, so the last bits may differ from the
+    compiled scene loop's; module docstring, "Two paths").  For a signed-permutation rotation the
+    other terms are products with 0, so ``|q_j| = |v_{pi(j)}|`` exactly whatever the order."""
+    return np.matmul(x - c[:, None, :], rot)
 
 
 def _box_point(x: np.ndarray, c: np.ndarray, rot: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -610,9 +609,9 @@ class Scene:
         spheres, capsules, circles, by sampling for the others).  Memory is chunked over
         configurations and obstacles (temporaries of at most ~5e5 float64 each).
 
-        Compiled path (:func:`~ftplan.solver.collision_kernel.scene_lower_bound`, 3-D scenes; the
-        local coordinates of boxes and cylinders in the fixed order of :func:`_local` on both
-        paths): the same values by the same operations, with one more rejection that cannot change the minimum: a candidate's value
+        Compiled path (:func:`~ftplan.solver.collision_kernel.scene_lower_bound`, 3-D scenes): the
+        same bound by the same method, equal to rounding (module docstring, "Two paths"), with one
+        more rejection that cannot change the minimum of its own values: a candidate's value
         ``max(lb, cheap) - rho`` is at least its key ``max(cheap - rho, aabb_gap - rho - slack)``
         (``lb`` is at most ``tol`` below the distance, the gap is at most the distance), so the
         candidate of smallest key is refined first and a candidate whose key exceeds the smallest

@@ -1,10 +1,14 @@
-"""The compiled loops of solver.collision_kernel give the numpy paths' bits, and the clearance memo
+"""The compiled loops of solver.collision_kernel agree with the numpy paths, and the clearance memo
 of planning.common.Environment gives the bits of a new computation.
 
-Each compiled result is compared, as bytes, with the numpy path run with ``FTPLAN_NO_CODEGEN=1``
-(and with independent brute-force minima where the pruning is the claim), on random inputs with
-degenerate cases: point segments, parallel and crossing segments, touching and penetrating pairs,
-allowed (skipped) pairs, every kind of obstacle, every signed-permutation orientation kind and random orientations.
+Each compiled result is compared with the numpy path run with ``FTPLAN_NO_CODEGEN=1`` within
+``two_paths.LENGTH_TOL`` (the two sum in their own orders: a few ulps apart), with the same sign
+wherever the value is not within that tolerance of 0, and with independent computations (brute-force
+minima where the pruning is the claim, exact rational arithmetic for local coordinates, dense samples
+for the lower bounds); within one path (a batch against its rows, a memo against a new computation)
+the bits are compared.  Random inputs with degenerate cases: point segments, parallel and crossing
+segments, touching and penetrating pairs, allowed (skipped) pairs, every kind of obstacle, every
+signed-permutation orientation kind and random orientations.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from ftplan.solver.planning.common import Environment
 from ftplan.solver.self_distance import min_pair_clearance
 from ftplan.solver.shapes import Box, Capsule, Circle, Cylinder, Scene, Sphere, quaternion_to_matrix
 from test_self_distance import brute_force  # every pair, one at a time, then the minimum
+from two_paths import assert_close, assert_same_decisions
 
 compiler = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the numpy path exists here")
 
@@ -46,7 +51,14 @@ def both(tmp_path, monkeypatch):
 
 
 def same_bits(x: np.ndarray, y: np.ndarray) -> bool:
+    """Within one path: the same bytes."""
     return x.shape == y.shape and x.dtype == y.dtype and x.tobytes() == y.tobytes()
+
+
+def agree(fast: np.ndarray, pure: np.ndarray) -> None:
+    """Across the paths: clearances within the tolerance, free / not free alike (two_paths)."""
+    assert_close(fast, pure)
+    assert_same_decisions(fast, pure)
 
 
 def panda_configurations(robot, K: int, seed: int) -> np.ndarray:
@@ -62,20 +74,30 @@ def test_element_segments_compiled_equals_numpy(both):
     robot = preset("panda")
     th = panda_configurations(robot, 2500, 1)
     fast, pure = both(lambda: robot.collision_segments(th))
-    assert same_bits(fast, pure)
+    assert_close(fast, pure)
     one, one_pure = both(lambda: robot.collision_segments(th[:1]))
-    assert same_bits(one, one_pure) and same_bits(one, fast[:1])
+    assert same_bits(one, fast[:1]) and same_bits(one_pure, pure[:1])  # each path: a row is the batch's row
 
 
-def test_element_segments_numpy_path_sums_as_einsum(monkeypatch):
-    # the written-out sum is the order numpy's einsum sums in (so the paths match the older code)
+def test_element_segments_numpy_path_is_a_rigid_motion(monkeypatch):
+    # R p + o against einsum (another summation) and against the rigid motion's invariants: the
+    # length of each core and the distances between the ends of one body's elements
     monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
     robot = preset("panda")
+    p = np.asarray(robot.element_ends)
+    body = np.asarray(robot.element_body)
+    same = [(e, f) for e in range(len(body)) for f in range(e) if body[e] == body[f]]
     for K in (1, 7, 3000):
         th = panda_configurations(robot, K, 20 + K)
         T = robot.body_frames(th)[:, robot.element_body]
-        want = np.einsum("keij,epj->kepi", T[:, :, :3, :3], robot.element_ends) + T[:, :, None, :3, 3]
-        assert same_bits(robot.collision_segments(th), want)
+        got = robot.collision_segments(th)
+        want = np.einsum("keij,epj->kepi", T[:, :, :3, :3], p) + T[:, :, None, :3, 3]
+        assert_close(got, want)
+        lengths = np.broadcast_to(np.linalg.norm(p[:, 1] - p[:, 0], axis=-1), (K, len(p)))
+        assert_close(np.linalg.norm(got[:, :, 1] - got[:, :, 0], axis=-1), lengths)
+        for e, f in same[:20]:
+            assert_close(np.linalg.norm(got[:, e, 0] - got[:, f, 1], axis=-1), np.full(K, np.linalg.norm(p[e, 0] - p[f, 1])))
+        assert same_bits(robot.collision_segments(th[-1:]), got[-1:])  # a row does not depend on the batch
 
 
 # ----------------------------------------------------------------------------- self collision
@@ -85,8 +107,9 @@ def test_self_min_compiled_equals_numpy_and_brute_force(both):
     seg = robot.collision_segments(panda_configurations(robot, 3000, 2))
     pairs, radius = np.asarray(robot.element_pairs), np.asarray(robot.element_radius)
     fast, pure = both(lambda: min_pair_clearance(seg, pairs, radius))
-    assert same_bits(fast, pure)
-    assert same_bits(fast, brute_force(seg, pairs, radius))
+    agree(fast, pure)
+    assert same_bits(pure, brute_force(seg, pairs, radius))  # the numpy path's pruning changes no bit
+    agree(fast, brute_force(seg, pairs, radius))
     assert np.any(fast < 0) and np.any(fast > 0)
 
 
@@ -104,8 +127,12 @@ def test_self_min_degenerate_segments(both):
     pairs = np.array(list(itertools.combinations(range(E), 2)))
     radius = rng.uniform(0, 0.2, E)
     fast, pure = both(lambda: min_pair_clearance(seg, pairs, radius))
-    assert same_bits(fast, pure)
-    assert same_bits(fast, brute_force(seg, pairs, radius))
+    agree(fast, pure)
+    assert same_bits(pure, brute_force(seg, pairs, radius))
+    agree(fast, brute_force(seg, pairs, radius))
+    # coincident segments are at distance 0 exactly on both paths (every difference is 0)
+    fast, pure = both(lambda: min_pair_clearance(seg[:50], np.array([[3, 4]]), radius))
+    assert np.all(fast == -(radius[3] + radius[4])) and np.all(pure == fast)
 
 
 # ----------------------------------------------------------------------------- scenes
@@ -152,14 +179,14 @@ def test_scene_lower_bound_compiled_equals_numpy(both, rounds):
     skip = rng.random((len(rho), len(scene))) < 0.2
     for kw in ({}, {"skip": skip}):
         fast, pure = both(lambda kw=kw: scene.distance_lower_bound(a, b, rho, rounds=rounds, **kw))
-        assert same_bits(fast, pure)
+        agree(fast, pure)
         assert np.any(fast < 0) and np.any(fast > 0)
     # random segments, point segments among them, and zero radii
     A = rng.uniform(-1, 1, (300, 5, 3))
     B = A + rng.normal(0, 0.3, A.shape)
     B[:, 0] = A[:, 0]
     fast, pure = both(lambda: scene.distance_lower_bound(A, B, None, rounds=rounds))
-    assert same_bits(fast, pure)
+    agree(fast, pure)
 
 
 def rotated_scene(rng, count: int = 12) -> Scene:
@@ -197,25 +224,40 @@ def test_rotated_scenes_take_the_compiled_path():
     assert Scene([Circle(np.zeros(2), 1.0)])._native_tables() is None  # 2-D: numpy only
 
 
-def test_local_coordinates_fixed_order():
-    # _local sums q_j = (v0 R0j + v1 R1j) + v2 R2j one rounding at a time (a scalar loop of Python
-    # floats, independent of numpy), and for signed permutations gives |v_pi(j)| exactly as a matmul
+def test_local_coordinates_within_rounding_of_the_exact_product():
+    # _local against R^T (x - c) in exact rational arithmetic on the same differences v = x - c:
+    # a dot product of 3 terms is within gamma_3 = 3u / (1 - 3u) of sum |v_i R_ij| (u = 2**-53,
+    # Higham, Accuracy and Stability, 3.1), whatever the order and with or without fused
+    # multiply-adds; for signed permutations |q_j| = |v_pi(j)| exactly (the other products are 0)
+    from fractions import Fraction
+
     from ftplan.solver.shapes import _local
 
     rng = np.random.default_rng(3)
     n, m = 6, 5
     x, c = rng.normal(size=(n, m, 3)), rng.normal(size=(n, 3))
+    x[0] *= 1e3
     rot = np.array([quaternion_to_matrix(q) for q in rng.normal(size=(n, 4))])
     got = _local(x, c, rot)
+    u = 2.0**-53
+    gamma3 = 3 * u / (1 - 3 * u)
     for k in range(n):
         for i in range(m):
             v = [float(x[k, i, t]) - float(c[k, t]) for t in range(3)]
             for j in range(3):
-                want = (v[0] * float(rot[k, 0, j]) + v[1] * float(rot[k, 1, j])) + v[2] * float(rot[k, 2, j])
-                assert got[k, i, j].tobytes() == np.float64(want).tobytes()
+                exact = sum(Fraction(v[t]) * Fraction(float(rot[k, t, j])) for t in range(3))
+                bound = gamma3 * sum(abs(v[t] * float(rot[k, t, j])) for t in range(3))
+                assert abs(Fraction(float(got[k, i, j])) - exact) <= Fraction(bound)
+    # a row does not depend on the batch it is in, nor on the memory layout
+    assert same_bits(np.concatenate([_local(x[k : k + 1], c[k : k + 1], rot[k : k + 1]) for k in range(n)]), got)
+    assert same_bits(_local(np.asfortranarray(x), c, np.asfortranarray(rot)), got)
+    assert same_bits(_local(x[:, :2], c, rot), got[:, :2])
     perms = np.array([quaternion_to_matrix(q) for q in PERM_QUATS])
     xp, cp = rng.normal(size=(len(perms), m, 3)), rng.normal(size=(len(perms), 3))
-    assert same_bits(np.abs(_local(xp, cp, perms)), np.abs((xp - cp[:, None, :]) @ perms))
+    vp = xp - cp[:, None, :]
+    pi = [signed_permutation(R) for R in perms]
+    want = np.stack([np.abs(vp[k][:, pi[k]]) for k in range(len(perms))])
+    assert same_bits(np.abs(_local(xp, cp, perms)), want)
 
 
 @compiler
@@ -230,13 +272,13 @@ def test_rotated_scene_lower_bound_compiled_equals_numpy(both, rounds):
     skip = rng.random((len(rho), len(scene))) < 0.2
     for kw in ({}, {"skip": skip}):
         fast, pure = both(lambda kw=kw: scene.distance_lower_bound(a, b, rho, rounds=rounds, **kw))
-        assert same_bits(fast, pure)
+        agree(fast, pure)
         assert np.any(fast < 0) and np.any(fast > 0)
     A = rng.uniform(-1, 1, (300, 5, 3))
     B = A + rng.normal(0, 0.3, A.shape)
     B[:, 0] = A[:, 0]
     fast, pure = both(lambda: scene.distance_lower_bound(A, B, None, rounds=rounds))
-    assert same_bits(fast, pure)
+    agree(fast, pure)
 
 
 @compiler
@@ -249,7 +291,7 @@ def test_generated_cell_clearance_compiled_equals_numpy(both, kind):
     th = np.concatenate([cell.start_configuration + np.random.default_rng(5).normal(0, 0.3, (600, robot.n)),
                          panda_configurations(robot, 600, 6)])
     fast, pure = both(lambda: Environment(robot, cell.scene)._computed(th))
-    assert same_bits(fast, pure)
+    agree(fast, pure)
 
 
 def _independent_point_distance(shape, x: np.ndarray) -> np.ndarray:

@@ -153,12 +153,13 @@ def test_guaranteed_plans_carry_no_diagnosis_and_the_response_carries_it():
 
 @pytest.mark.parametrize("name", ["planar3-100", "panda-dh", "panda"])
 def test_per_obstacle_clearances_equal_one_obstacle_at_a_time(name):
-    """The vectorised per-obstacle clearances (diagnosis.disc_clearances) equal, bit for bit, the
-    clearance of an environment holding that obstacle alone, on both the compiled and the numpy path
-    of the segment clearance, NaN and zero-length cores included."""
+    """The vectorised per-obstacle clearances (diagnosis.disc_clearances, numpy) equal, bit for bit, the
+    clearance of an environment holding that obstacle alone on the numpy path of the segment
+    clearance, and within two_paths.LENGTH_TOL on its compiled path, NaN and zero-length cores included."""
     from ftplan.solver import geometry
     from ftplan.solver.planning.common import Environment
     from ftplan.solver.planning.diagnosis import obstacle_clearances
+    from two_paths import assert_close
 
     robot = solver.preset(name)
     rng = np.random.default_rng(7)
@@ -182,7 +183,13 @@ def test_per_obstacle_clearances_equal_one_obstacle_at_a_time(name):
             seg = robot.collision_segments(Q)
             rho = geometry._link_radii_array(one.radius, seg.shape[1])
             want[:, k] = geometry._segment_clearance(seg[:, :, 0], seg[:, :, 1], one.obstacles, rho, geometry._CHUNK_ELEMS, native)
-            if not len(env.pairs):
-                np.testing.assert_array_equal(want[:, k], one.clearance(Q))
-        assert np.array_equal(got, want, equal_nan=True)
+            if not len(env.pairs):  # the environment's clearance takes the compiled loop where it runs
+                if native:
+                    np.testing.assert_array_equal(want[:, k], one.clearance(Q))
+                else:
+                    assert_close(want[:, k], one.clearance(Q), scale=scale)
+        if native:
+            assert_close(got, want, scale=scale)
+        else:
+            assert np.array_equal(got, want, equal_nan=True)
         assert np.isnan(got[5]).all()

@@ -267,9 +267,12 @@ def test_clearance_with_one_radius_for_all_vs_bruteforce(d, monkeypatch):
 @pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the numpy path exists here")
 @pytest.mark.parametrize("d", [2, 3])
 @pytest.mark.parametrize("uniform", [True, False])
-def test_compiled_clearance_gives_the_numpy_bits(d, uniform, tmp_path, monkeypatch):
-    # the compiled loop of clearance_kernel against the numpy path (same IEEE operations) and the
-    # brute-force reference; zero-length links, touching and NaN configurations included
+def test_compiled_clearance_agrees_with_numpy(d, uniform, tmp_path, monkeypatch):
+    # the compiled loop of clearance_kernel against the numpy path (the same formula: within
+    # two_paths.LENGTH_TOL relative, lengths of order 100 here, with the same signs off the tolerance
+    # of 0) and the brute-force reference; zero-length links, touching and NaN configurations included
+    from two_paths import assert_close, assert_same_decisions
+
     monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("FTPLAN_NO_CODEGEN", raising=False)
     rng = np.random.default_rng(80 + d + 2 * uniform)
@@ -288,7 +291,9 @@ def test_compiled_clearance_gives_the_numpy_bits(d, uniform, tmp_path, monkeypat
     monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
     pure = [clearance(pts, ob, rho), clearance(nan_pts, ob, rho), clearance(pts[:1], ob, rho)]
     for f, p in zip(fast, pure):
-        assert f.tobytes() == p.tobytes()
+        assert_close(f, p, scale=100.0)
+        assert_same_decisions(f, p, scale=100.0)
+    assert fast[2].tobytes() == fast[0][:1].tobytes() and pure[2].tobytes() == pure[0][:1].tobytes()  # a row alone, each path
     assert np.isnan(fast[1][11]) and np.isfinite(np.delete(fast[1], 11)).all()
     np.testing.assert_allclose(fast[0], ref_clearance(pts, centers, radii, rho), rtol=0, atol=1e-9)
 

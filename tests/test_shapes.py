@@ -240,6 +240,42 @@ def test_segment_segment_parallel_and_crossing():
     assert segment_segment_distance([-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0]) <= 1e-12
 
 
+@pytest.mark.parametrize("d", [2, 3])
+def test_dot_and_distances_do_not_depend_on_the_batch_or_the_layout(d):
+    # _dot is the plain left-to-right sum (the value of (u * v).sum(-1) to rounding), the same bits
+    # for a row alone, a slice, a strided view and a Fortran-ordered copy; so are the exact
+    # segment distances built on it (the planner's memos rely on a row's value not depending on
+    # the batch it was computed in); signed zeros and a NaN stay where they are
+    from ftplan.solver.shapes import _dot
+
+    rng = np.random.default_rng(60 + d)
+    u = rng.normal(size=(40, 7, d)) * 10.0 ** rng.uniform(-3, 3, (40, 7, 1))
+    v = rng.normal(size=(40, 7, d))
+    u[0, 0] = -0.0
+    v[0, 1] = 0.0
+    u[1, 2, 0] = np.nan
+    got = _dot(u, v)
+    np.testing.assert_allclose(got, (u * v).sum(axis=-1), rtol=4e-16 * d, atol=1e-300)
+    zero = float(u[0, 0, 0]) * float(v[0, 0, 0])  # the sign of a sum of signed zeros, left to right
+    for i in range(1, d):
+        zero = zero + float(u[0, 0, i]) * float(v[0, 0, i])
+    assert np.isnan(got[1, 2]) and got[0, 0] == 0.0 and np.signbit(got[0, 0]) == np.signbit(zero)
+    rows = np.stack([_dot(u[k : k + 1], v[k : k + 1])[0] for k in range(len(u))])
+    assert rows.tobytes() == got.tobytes()
+    assert _dot(u[::3], v[::3]).tobytes() == got[::3].tobytes()
+    assert _dot(np.asfortranarray(u), np.asfortranarray(v)).tobytes() == got.tobytes()
+    big = np.concatenate([u] * 5)
+    assert _dot(big, np.concatenate([v] * 5))[-40:].tobytes() == got.tobytes()
+    p0, p1, q0, q1 = (rng.uniform(-1, 1, (300, d)) for _ in range(4))
+    p1[:30] = p0[:30]  # points
+    q1[30:60] = q0[30:60] + 0.5 * (p1[30:60] - p0[30:60])  # parallel
+    whole = segment_segment_distance(p0, p1, q0, q1)
+    one = np.array([segment_segment_distance(p0[k], p1[k], q0[k], q1[k]) for k in range(300)])
+    assert one.tobytes() == whole.tobytes()
+    T = [np.asfortranarray(np.stack([x, x])).transpose(1, 0, 2)[:, 0] for x in (p0, p1, q0, q1)]  # strided views
+    assert segment_segment_distance(*T).tobytes() == whole.tobytes()
+
+
 @pytest.mark.parametrize("kind", ["sphere", "capsule"])
 def test_segment_distance_round_shapes_exact(kind):
     rng = np.random.default_rng(7)

@@ -188,16 +188,17 @@ class URDFRobot(Robot):
 
     def collision_segments(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, E, 2, 3) world coordinates of each element's core segment ends: body frame
-        ``[R o]`` and body-frame end p give ``((R_i0 p_0 + R_i2 p_2) + R_i1 p_1) + o_i`` (the order in
-        which ``np.einsum("keij,epj->kepi", R, p) + o`` sums, written out; the compiled loop of
-        :func:`~ftplan.solver.collision_kernel.element_segments` performs the same operations)."""
+        ``[R o]`` and body-frame end p give ``R p + o``.  The compiled loop of
+        :func:`~ftplan.solver.collision_kernel.element_segments` when it runs, else numpy's matmul
+        (one (2, 3) x (3, 3) product per configuration and element, so a configuration's value does
+        not depend on the batch); the two may differ in the last bits of the coordinates (a few
+        ulps of the reach)."""
         frames = self.body_frames(thetas)  # (K, n + 1, 4, 4)
         got = element_segments(frames, self.element_body, self.element_ends)
         if got is not None:
             return got
-        T = frames[:, self.element_body, None]  # (K, E, 1, 4, 4)
-        p = self.element_ends  # (E, 2, 3)
-        return ((T[..., :3, 0] * p[..., 0, None] + T[..., :3, 2] * p[..., 2, None]) + T[..., :3, 1] * p[..., 1, None]) + T[..., :3, 3]
+        T = frames[:, self.element_body]  # (K, E, 4, 4)
+        return np.matmul(self.element_ends, np.swapaxes(T[..., :3, :3], -1, -2)) + T[:, :, None, :3, 3]
 
     def _polyline_local(self) -> tuple[np.ndarray, np.ndarray]:
         """Per polyline segment: its body (S,) and its two ends in that body's frame (S, 2, 3)."""
