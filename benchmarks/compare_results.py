@@ -1,4 +1,5 @@
-"""Before/after check of a speed change: every plan response byte-identical except ``timings_ms``.
+"""Before/after check of a change: every plan response's status identical, and how many responses
+differ in any byte (``timings_ms`` aside) reported; ``--strict`` also fails on those.
 
 Plans ~200 held-out 002-protocol scenarios (planar3-100, seed 7, 18 per obstacle count 0..20: the
 study and the benchmarks use seed 0) through the service's plan operation with the surface
@@ -8,8 +9,11 @@ pose plans of :mod:`workloads`, and plans from a start joint state
 response JSON without ``timings_ms`` (statuses, reasons, paths, surfaces, statistics).
 
 Run: ``.venv/bin/python benchmarks/compare_results.py --write benchmarks/reference/heldout.jsonl``
-on the old code, ``... --check benchmarks/reference/heldout.jsonl`` on the new (exit 1 on any
-difference).  ``FTPLAN_NO_CODEGEN=1`` checks the pure path.
+on the old code, ``... --check benchmarks/reference/heldout.jsonl`` on the new (exit 1 on a
+different status or a missing response; with ``--strict`` on any difference).  ``FTPLAN_NO_CODEGEN=1``
+checks the pure path.  The compiled and pure paths agree in status and in numbers to rounding, not
+bit for bit (docs/native-code.md), so a response's digest may differ between the paths, machines
+and versions while its status may not.
 
 The bits of a response depend on the CPU (numpy picks its SIMD kernels by the instruction set) and
 on the versions of numpy, SciPy and CasADi, so write the reference with the old code on the machine
@@ -125,6 +129,7 @@ def main() -> None:
     g = ap.add_mutually_exclusive_group(required=True)
     g.add_argument("--write", type=Path)
     g.add_argument("--check", type=Path)
+    ap.add_argument("--strict", action="store_true", help="with --check: fail on any byte of difference, not only on statuses")
     args = ap.parse_args()
     header("before/after: plan responses without timings_ms")
     reqs = itertools.chain(requests(), start_configuration_requests())
@@ -135,11 +140,12 @@ def main() -> None:
         return
     ref = {r["id"]: r for r in map(json.loads, args.check.read_text().splitlines())}
     diff = [r for r in rows if ref.get(r["id"]) != r]
+    status_diff = [r for r in rows if (ref.get(r["id"]) or {}).get("status") != r["status"]]
     statuses = {s: sum(r["status"] == s for r in rows) for s in sorted({r["status"] for r in rows})}
-    print(f"{len(rows)} responses, statuses {statuses}; {len(diff)} differ from {args.check}")
-    for r in diff[:20]:
+    print(f"{len(rows)} responses, statuses {statuses}; {len(status_diff)} statuses and {len(diff)} responses differ from {args.check}")
+    for r in (status_diff + [r for r in diff if r not in status_diff])[:20]:
         print(f"  {r['id']}: {ref.get(r['id'])} -> {r}")
-    if diff or len(ref) != len(rows):
+    if status_diff or len(ref) != len(rows) or (args.strict and diff):
         sys.exit(1)
 
 

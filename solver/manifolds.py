@@ -197,34 +197,40 @@ def _polish(kin: Kinematics, theta: np.ndarray, xp: np.ndarray, fixed: int | Non
     return th
 
 
-def _raise_lstsq(err: str, flag: int) -> None:
-    raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
-
-
 def lstsq_many(A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """``np.linalg.lstsq(A[k], b[k], rcond=None)[0]`` for every k of ``A`` (K, m, p) and ``b`` (K,
-    m), the same bits: numpy's least-squares gufunc (LAPACK ``dgelsd``), which ``lstsq`` calls for
-    one matrix, loops over a stack one matrix at a time with the same workspace, so one call does
-    all K.  None where ``lstsq`` would raise for some matrix, or without the gufunc (the caller then
-    solves them one by one)."""
-    if _LSTSQ is None or A.ndim != 3 or 0 in A.shape:
+    """The minimum-norm least-squares solutions ``x_k`` of ``A[k] x = b[k]`` (K, p) for every k of
+    ``A`` (K, m, p) and ``b`` (K, m), from one stacked SVD (``np.linalg.svd``, LAPACK ``dgesdd`` per
+    matrix): ``x = V diag(1 / s) U^T b`` over the singular values ``s > rcond s_max``, ``rcond = eps
+    max(m, p)``, the cut of ``np.linalg.lstsq(A[k], b[k], rcond=None)`` (LAPACK ``dgelsd``, also an
+    SVD).  The two are backward stable solutions of the same problem, so they agree within rounding
+    amplified by the conditioning, ``|x - x_lstsq| <~ eps (kappa |x| + kappa^2 |r| / |A|)`` (``kappa``
+    the ratio of the extreme kept singular values, ``r`` the residual), wherever no singular value
+    lies near the cut (tests/test_manifolds.py); not bit for bit.  Each matrix is decomposed alone,
+    so a row's solution does not depend on the others in the stack.  A row it cannot answer (a
+    non-finite entry, an SVD that does not converge) is NaN: the caller then solves that one with
+    ``lstsq``.  None for input that is not a non-empty stack."""
+    A = np.asarray(A, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if A.ndim != 3 or b.ndim != 2 or 0 in A.shape or b.shape != A.shape[:2]:
         return None
     K, m, p = A.shape
-    rcond = np.finfo(np.float64).eps * max(m, p)
+    x = np.full((K, p), np.nan)
+    rows = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(b), axis=1))
+    if not len(rows):
+        return x
     try:
-        with np.errstate(call=_raise_lstsq, invalid="call", over="ignore", divide="ignore", under="ignore"):
-            x = _LSTSQ(np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64)[..., None], rcond, signature="ddd->ddid")[0]
-    except (np.linalg.LinAlgError, ValueError, TypeError):
-        return None
-    return np.array(x[..., 0], dtype=np.float64)
-
-
-try:  # numpy's private gufunc behind np.linalg.lstsq (numpy 1.x and 2.x)
-    from numpy.linalg import _umath_linalg
-
-    _LSTSQ = getattr(_umath_linalg, "lstsq", None)
-except ImportError:  # pragma: no cover - then every least-squares step is solved alone
-    _LSTSQ = None
+        U, S, Vt = np.linalg.svd(A[rows], full_matrices=False)  # (k, m, r), (k, r), (k, r, p), r = min(m, p)
+    except np.linalg.LinAlgError:  # some matrix did not converge: each alone (the same per-matrix call)
+        for r in rows.tolist():
+            got = lstsq_many(A[r : r + 1], b[r : r + 1]) if len(rows) > 1 else None
+            if got is not None:
+                x[r] = got[0]
+        return x
+    keep = S > (np.finfo(np.float64).eps * max(m, p)) * S[:, :1]
+    inv = np.where(keep, 1.0 / np.where(keep, S, 1.0), 0.0)
+    c = np.matmul(b[rows, None, :], U)[:, 0] * inv  # (k, r): (U^T b) / s
+    x[rows] = np.matmul(c[:, None, :], Vt)[:, 0]
+    return x
 
 
 def polish_many(
@@ -232,10 +238,14 @@ def polish_many(
 ) -> tuple[np.ndarray, list[Exception | None]]:
     """:func:`_polish` of each row of ``Q`` (K, n) with its own ``fixed`` joint, the task errors and
     Jacobians of the rows still moving evaluated in one call per iteration; each row takes exactly
-    the steps :func:`_polish` takes.  The least-squares steps of the rows with the same number of
-    free joints are one :func:`lstsq_many` call (the same bits as one ``lstsq`` per row; where it
-    declines, one ``lstsq`` per row).  Returns the rows and, per row, the exception its
-    least-squares step raised (that row then stops; None: none)."""
+    the steps :func:`_polish` takes, to rounding.  The least-squares steps of the rows with the same
+    number of free joints are one :func:`lstsq_many` call (the minimum-norm solution as ``lstsq``
+    gives it, within rounding amplified by the Jacobian's conditioning; a row it declines takes
+    ``lstsq``), so a row's iterates agree with :func:`_polish`'s to that rounding and both reach
+    the same task tolerance: Newton's iteration contracts such differences once near the manifold
+    (a row that does not converge is not contracted, and may end elsewhere).  A row's result does
+    not depend on the other rows.  Returns the rows and, per row, the exception its least-squares
+    step raised (that row then stops; None: none)."""
     out = np.array(Q, dtype=float)
     n = out.shape[1]
     frees = [[j for j in range(n) if j != f] for f in fixed]
@@ -257,10 +267,10 @@ def polish_many(
             cols = np.array([frees[rows[i]] for i in pos], dtype=np.intp)  # (k, p)
             sel = np.array(pos, dtype=np.intp)
             Jf = np.take_along_axis(J[sel], cols[:, None, :], axis=2)  # (k, m, p): Jr[:, frees[r]]
-            dqs = lstsq_many(Jf, E[sel]) if len(pos) > 1 else None
+            dqs = lstsq_many(Jf, E[sel])
             for k, i in enumerate(pos):
                 r = int(rows[i])
-                if dqs is not None:
+                if dqs is not None and np.all(np.isfinite(dqs[k])):
                     dq = dqs[k]
                 else:
                     try:

@@ -326,26 +326,85 @@ def test_distance_to_polyline_matches_a_loop_over_segments(limits):
             assert g == pytest.approx(best, abs=1e-9)
 
 
-def test_stacked_least_squares_are_numpys_bits():
+def test_stacked_least_squares_agree_with_numpys_lstsq():
+    # lstsq_many (one stacked SVD) against np.linalg.lstsq(rcond=None) (LAPACK dgelsd) matrix by
+    # matrix.  Both are backward stable minimum-norm solutions with the same cut (rcond = eps max(m, p)),
+    # so they differ by the perturbation bound of least squares (Golub & Van Loan 5.3.8):
+    # |x - x'| <= c eps (kappa |x| + kappa^2 |r| / |A|), kappa = s_max / s_rank, r = b - A x (r = 0 for
+    # the consistent wide systems); c = 10 max(m, p) (seen: c < 5).  Square, wide and tall shapes,
+    # scales 1e-8 to 1e3, rank-deficient (dependent columns, rank one, all zero) and ill-conditioned
+    # (kappa = 1e10) matrices; a matrix with a singular value within a factor 4 of the cut has no
+    # well-defined answer at this precision (keeping or dropping it changes x by 1 / s) and is left out.
     from ftplan.solver.manifolds import lstsq_many
 
     rng = np.random.default_rng(1)
-    for shape in [(2, 2), (2, 3), (3, 2), (6, 6), (6, 7), (5, 6)]:
+    eps = np.finfo(np.float64).eps
+    checked = {"full": 0, "deficient": 0, "zero": 0}
+    near = 0
+    for shape in [(2, 2), (2, 3), (3, 2), (6, 6), (6, 7), (5, 6), (7, 6), (3, 7)]:
+        m, p = shape
+        cut = eps * max(m, p)
         for trial in range(40):
-            K = int(rng.integers(2, 9))
+            K = int(rng.integers(3, 9))
             A = rng.normal(size=(K, *shape)) * 10.0 ** rng.uniform(-8, 3)
             if trial % 3 == 0:
-                A[0, :, -1] = 3 * A[0, :, 0]  # rank deficient
+                A[0, :, -1] = 3 * A[0, :, 0]  # dependent columns
             if trial % 4 == 0:
                 A[1] = 0.0
-            b = rng.normal(size=(K, shape[0]))
-            ref = np.stack([np.linalg.lstsq(A[k], b[k], rcond=None)[0] for k in range(K)])
-            assert np.array_equal(lstsq_many(A, b), ref)
+            if trial % 5 == 0:
+                A[2] = rng.normal(size=(m, 1)) @ rng.normal(size=(1, p))  # rank one
+            if trial % 7 == 0:
+                U, _ = np.linalg.qr(rng.normal(size=(m, m)))
+                V, _ = np.linalg.qr(rng.normal(size=(p, p)))
+                r = min(m, p)
+                A[-1] = U[:, :r] @ np.diag(np.logspace(0, -10, r)) @ V[:r]
+            b = rng.normal(size=(K, m))
+            got = lstsq_many(A, b)
+            assert got is not None and got.shape == (K, p)
+            for k in range(K):
+                x, _, rank, sv = np.linalg.lstsq(A[k], b[k], rcond=None)
+                if sv[0] == 0.0:
+                    assert np.all(got[k] == 0.0)  # the zero matrix: x = 0
+                    checked["zero"] += 1
+                    continue
+                rel = sv / sv[0]
+                if np.any((rel > cut / 4) & (rel < 4 * cut)):
+                    near += 1
+                    continue
+                kappa = sv[0] / sv[rank - 1]
+                res = np.linalg.norm(b[k] - A[k] @ x)
+                bound = 10 * max(m, p) * eps * (kappa * np.linalg.norm(x) + kappa**2 * res / sv[0])
+                assert np.linalg.norm(got[k] - x) <= bound, (shape, trial, k)
+                checked["full" if rank == min(m, p) else "deficient"] += 1
+    assert checked["full"] > 1000 and checked["deficient"] > 100 and checked["zero"] > 50 and near <= 5
+    # a row's solution does not depend on the stack it is solved in (each matrix is decomposed
+    # alone); a row it cannot answer is NaN (the caller then calls lstsq for it), the others unchanged
+    A = rng.normal(size=(5, 2, 3))
+    b = rng.normal(size=(5, 2))
+    whole = lstsq_many(A, b)
+    assert whole is not None and np.isfinite(whole).all()
+    for k in range(5):
+        assert lstsq_many(A[k : k + 1], b[k : k + 1]).tobytes() == whole[k : k + 1].tobytes()
+    assert lstsq_many(A[1::2], b[1::2]).tobytes() == whole[1::2].tobytes()
+    for bad in (np.nan, np.inf):
+        A2 = A.copy()
+        A2[1, 0, 0] = bad
+        b2 = b.copy()
+        b2[3, 1] = bad
+        for got, k in ((lstsq_many(A2, b), 1), (lstsq_many(A, b2), 3)):
+            assert np.isnan(got[k]).all()
+            assert np.delete(got, k, axis=0).tobytes() == np.delete(whole, k, axis=0).tobytes()
+    assert lstsq_many(A[:0], b[:0]) is None and lstsq_many(A[0], b[0]) is None
 
 
 @pytest.mark.parametrize("name", ["planar3-100", "panda"])
-def test_batched_polish_takes_each_rows_own_steps(name):
-    from ftplan.solver.manifolds import polish, polish_many
+def test_batched_polish_agrees_with_each_rows_polish(name):
+    # polish_many against _polish row by row: the same rows converge to the task (residual below
+    # the polish's own tolerance, 1e-3 task_tolerance), at configurations 1e-9 rad apart at most
+    # (the two least-squares solvers agree to rounding, and Newton's steps contract what rounding
+    # leaves: seen 3e-14); a row that does not converge in the 8 steps (a Panda row with a joint
+    # held, near a singularity) is not contracted, and only its failing is compared
+    from ftplan.solver.manifolds import polish, polish_many, task_tolerance
 
     robot = preset(name)
     kin = kinematics(robot)
@@ -356,8 +415,18 @@ def test_batched_polish_takes_each_rows_own_steps(name):
     fixed = [None if k % 4 == 3 else k % robot.n for k in range(len(Q))]
     got, errors = polish_many(kin, Q, xp, fixed)
     assert errors == [None] * len(Q)
+    tol = 1e-3 * task_tolerance(robot)
+    converged = 0
     for k in range(len(Q)):
-        assert np.array_equal(got[k], polish(kin, Q[k], xp, fixed=fixed[k]))
+        want = polish(kin, Q[k], xp, fixed=fixed[k])
+        ok = np.linalg.norm(kin.residuals(got[k][None], xp)[0]) < tol
+        assert ok == (np.linalg.norm(kin.residuals(want[None], xp)[0]) < tol)
+        if ok:
+            np.testing.assert_allclose(got[k], want, rtol=0, atol=1e-9)
+            converged += 1
+        if fixed[k] is not None:
+            assert got[k][fixed[k]] == Q[k][fixed[k]]  # the fixed joint never moves
+    assert converged >= len(Q) - 3
 
 
 def test_near_singular_from_the_full_svd_is_the_values_alone():
@@ -392,8 +461,9 @@ def test_near_singular_from_the_full_svd_is_the_values_alone():
 
 @pytest.mark.parametrize("name", ["planar3", "panda-dh", "panda"])
 def test_limit_points_of_both_ends_are_the_one_by_one_projections(name):
-    # _limit_points projects all chords of a component in one polish_many; each end is bit for bit
-    # what _polish with the limit joint fixed gives from the same guess, with the same checks
+    # _limit_points projects all chords of a component in one polish_many; each end is, to rounding
+    # (1e-9 rad: the two least-squares solvers agree to rounding, Newton contracts it), what _polish
+    # with the limit joint fixed gives from the same guess, with the same checks
     import ftplan.solver.manifolds as M
 
     robot = preset(name)
@@ -426,7 +496,7 @@ def test_limit_points_of_both_ends_are_the_one_by_one_projections(name):
             want = one(inside, outside, xp)
             assert (p is None) == (want is None)
             if p is not None:
-                assert p.tobytes() == want.tobytes()
+                np.testing.assert_allclose(p, want, rtol=0, atol=1e-9)
                 assert abs(p - np.clip(p, robot.lower, robot.upper)).max() <= 1e-9
                 ends += 1
     assert ends >= 6
