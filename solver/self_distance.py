@@ -18,10 +18,11 @@ distance is the length of a difference of two points of the segments (up to a fe
 last place of the coordinates) and l is rounded likewise, so with the coordinates and radii at
 most S in magnitude both err by far less than ``tol = 1e-12 S`` [length].
 
-With a C compiler the block runs as a compiled loop of the same operations
-(:func:`~ftplan.solver.collision_kernel.self_min`) that lowers the threshold to ``U' + tol`` as the
-computed minimum U' falls: a pair it leaves out has ``c_ij >= l_ij - tol > U'``, so the minimum is
-the same number.
+With a C compiler the block runs as a compiled loop of the same method
+(:func:`~ftplan.solver.collision_kernel.self_min`, its dot products summed in its own order) that
+lowers the threshold to ``U' + tol`` as the computed minimum U' falls: a pair it leaves out has
+``c_ij >= l_ij - tol > U'`` (all three the C's own values), so the result is the minimum of the C's
+values over all pairs, within a few ulps of the numpy path's.
 """
 
 from __future__ import annotations
@@ -44,8 +45,9 @@ _MAX_SCALE = 1e100
 def min_pair_clearance(seg: np.ndarray, pairs: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """(K, E, 2, d) element core segments, (P, 2) checked pairs, (E,) radii [length] -> (K,)
     ``min over pairs (i, j) of dist(segment_i, segment_j) - r_i - r_j`` [length] (``+inf``
-    without pairs); equal, bit for bit, to the minimum of :func:`segment_segment_distance` over
-    all pairs (module docstring)."""
+    without pairs); on the numpy path equal, bit for bit, to the minimum of
+    :func:`segment_segment_distance` over all pairs (module docstring); on the compiled path to the
+    minimum of the C's own pair distances, which agree with those to rounding."""
     seg = np.asarray(seg, dtype=np.float64)
     K = seg.shape[0]
     out = np.full(K, np.inf)

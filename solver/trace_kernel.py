@@ -19,9 +19,11 @@ norms), so the tracer may append it unchecked.  A flagged block gets the tracer'
 arithmetic, the norms summed in C's order) wherever each distance is further than a relative
 1e-12 from its threshold, far more than the few ulps the two summation orders can differ by; a
 false alarm lets the loop go on, an event ends it, and a distance within that band hands the
-block back to the tracer, which tests it with numpy.  The tracer's answer is therefore the one it
-gives on the chunk path, bit for bit (tests/test_compiled.py compares both, and the C test with
-``_block_event`` block by block).
+block back to the tracer, which tests it with numpy.  The decisions thus rely on the C and numpy
+norms agreeing within that relative 1e-12, not on their bits.  The tracer's answer is therefore the
+one it gives on the chunk path (compiled too: the same generated step), bit for bit
+(tests/test_compiled.py compares both, and the C test with ``_block_event`` block by block); on
+the pure path (CasADi's virtual machine) the states agree with these to rounding.
 """
 
 from __future__ import annotations

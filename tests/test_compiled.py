@@ -1,7 +1,9 @@
 """Compiled kinematics kernels (ftplan.solver.compiled): CasADi's own evaluation to rounding (the
-kernels perform its IEEE operations in its order; compared here bit for bit where both call the
-same libm, within a few ulps where numpy's functions stand for it), the pure path when switched
-off, the disk cache."""
+kernels perform its IEEE operations in its order; compared here within ``two_paths.LENGTH_TOL`` of
+the robot's reach, the same tolerance as the collision loops, and with the same decisions: which
+IK seeds converge, which manifold components close), the pure path when switched off, the disk
+cache.  Within the compiled path (a point against the batch, four lanes against the scalar code,
+the step loop against the chunk) the bits are compared."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import numpy as np
 import pytest
 from ftplan.solver import compiled, preset, self_motion
 from ftplan.solver.kinematics import Kinematics, kinematics
+from two_paths import LENGTH_TOL, assert_close
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler: only the pure path exists here")
 
@@ -35,7 +38,7 @@ def _both(monkeypatch, fn):
 
 @needs_cc
 @pytest.mark.parametrize("name", ["planar3-100", "puma560"])
-def test_kernels_give_casadis_bits(name, cache, monkeypatch):
+def test_kernels_give_casadis_values(name, cache, monkeypatch):
     robot = preset(name)
     kin = Kinematics(robot)  # a fresh instance: nothing compiled yet
     for f in ("res_jac", "residual", "jac", "_task_raw"):
@@ -50,8 +53,8 @@ def test_kernels_give_casadis_bits(name, cache, monkeypatch):
         return [e, J, kin.residuals(Q, xp), kin.jacobians(Q), kin.task_vector(Q), one[0], one[1], kin.at("jac", Q[5])[0]]
 
     fast, pure = _both(monkeypatch, run)
-    for a, b in zip(fast, pure):
-        assert a.shape == b.shape and a.tobytes() == b.tobytes()
+    for a, b in zip(fast, pure):  # task errors, positions [length] and Jacobians [length / rad]
+        assert_close(a, b, scale=max(robot.reach, 1.0))
     # the Jacobian is the derivative of the task error (central differences; the error is x* - f)
     h = 1e-6
     for k in range(3):
@@ -63,7 +66,10 @@ def test_kernels_give_casadis_bits(name, cache, monkeypatch):
 
 
 @needs_cc
-def test_traced_manifold_and_ik_identical_on_both_paths(cache, monkeypatch):
+def test_traced_manifold_and_ik_agree_on_both_paths(cache, monkeypatch):
+    # the same components, closed alike, with as many samples; the samples within 1e-9 rad (the
+    # corrector projects each step back onto the manifold, so rounding does not grow along the curve
+    # beyond a few ulps per step); the IK seeds that converge alike, to within 1e-9 rad
     robot = preset("planar3-100")
     kin = kinematics(robot)
     kin.warm()
@@ -73,12 +79,24 @@ def test_traced_manifold_and_ik_identical_on_both_paths(cache, monkeypatch):
     fast, pure = _both(monkeypatch, lambda: (self_motion(robot, x), kin.newton_ik_many(starts, kin.target_param(x))))
     assert len(fast[0].components) == len(pure[0].components)
     for a, b in zip(fast[0].components, pure[0].components):
-        assert a.samples.tobytes() == b.samples.tobytes() and a.closed == b.closed
-    assert fast[1].tobytes() == pure[1].tobytes()
+        assert a.samples.shape == b.samples.shape and a.closed == b.closed
+        np.testing.assert_allclose(a.samples, b.samples, rtol=0, atol=1e-9)
+    _same_ik(kin, fast[1], pure[1], kin.target_param(x))
     # the samples are on the manifold: forward kinematics at the target (independent of the tracer)
     for c in fast[0].components:
         pts = robot.joint_points(c.samples)[:, -1]
         assert np.max(np.linalg.norm(pts - x, axis=1)) < 1e-6
+
+
+def _same_ik(kin, fast: np.ndarray, pure: np.ndarray, xp) -> None:
+    """IK results of both paths: the same seeds converge (task error below 1e-9 reach), their
+    solutions within 1e-9 rad; a seed that does not converge is compared by that alone (Newton's
+    iteration far from a solution amplifies rounding)."""
+    scale = 1e-9 * max(kin.robot.reach, 1.0)
+    ok_f = np.linalg.norm(kin.residuals(fast, xp), axis=1) < scale
+    ok_p = np.linalg.norm(kin.residuals(pure, xp), axis=1) < scale
+    assert np.array_equal(ok_f, ok_p) and ok_f.any()
+    np.testing.assert_allclose(fast[ok_f], pure[ok_f], rtol=0, atol=1e-9)
 
 
 def test_switched_off_means_pure(cache, monkeypatch):
@@ -140,8 +158,9 @@ def test_one_point_evaluation_gives_the_batch_values(cache):
         pe, pJ = k.point(th[i], xp)
         assert pe.flags.c_contiguous and pJ.flags.c_contiguous and pJ.shape == J.shape[1:]
         assert np.array_equal(pe, e[i]) and np.array_equal(pJ, J[i])
-        ce, cJ = kin.res_jac(th[i], xp)  # CasADi's own evaluation
-        assert np.array_equal(pe, np.asarray(ce)) and np.array_equal(pJ, np.asarray(cJ))
+        ce, cJ = kin.res_jac(th[i], xp)  # CasADi's own evaluation (the pure path): to rounding
+        assert_close(pe, np.asarray(ce), scale=max(kin.robot.reach, 1.0))
+        assert_close(pJ, np.asarray(cJ), scale=max(kin.robot.reach, 1.0))
     with pytest.raises(ValueError):
         k.point(th[0][:3], xp)  # a wrong size goes through batch's shape check
 
@@ -266,9 +285,14 @@ def test_four_lane_batch_gives_the_scalar_bits(cache):
         for i in range(len(X)):
             one = k.point(X[i])[0]
             assert one.tobytes() == out[i].tobytes(), X[i]  # the scalar C code, bit for bit
-            ref = np.asarray(f(ca.DM(X[i]))).ravel()  # CasADi's own evaluation
-            assert np.array_equal(ref, out[i].ravel(), equal_nan=True), X[i]
-            assert np.array_equal(np.signbit(ref), np.signbit(out[i].ravel())) or np.isnan(ref).any()
+            # CasADi's own evaluation (the pure path): NaN, the infinities and signed zeros alike
+            # (each a single IEEE operation's special case), finite values within 4 ulps (the
+            # same libm on this machine; another libm may round a transcendental an ulp apart)
+            ref = np.asarray(f(ca.DM(X[i]))).ravel()
+            got = out[i].ravel()
+            np.testing.assert_allclose(got, ref, rtol=4 * np.finfo(float).eps, atol=0, err_msg=str(X[i]))
+            zero = ref == 0
+            assert np.array_equal(np.signbit(ref[zero]), np.signbit(got[zero])) or np.isnan(ref).any()
     assert compiled.vectorize("static int casadi_f0(const casadi_real** arg) {\n  a1=atan2(a0,a2);\n  return 0;\n}\n") is None
     scalar = compiled.kernel(f, wait=True)  # not asked for lanes: the plain batch
     assert scalar is not None and scalar.lanes == 1 and scalar.batch(X[:9])[0].tobytes() == out[:9].tobytes()
@@ -290,9 +314,10 @@ def test_code_outside_the_rules_keeps_the_scalar_batch(cache):
 @needs_cc
 @pytest.mark.parametrize("name", ["planar3-100", "panda"])
 def test_kinematics_batches_four_points_per_call(name, monkeypatch):
-    # the many-point functions get their four-lane copy; the multi-start IK of 256 seeds and the
-    # task errors of the solutions are CasADi's own values bit for bit (pure path), and the
-    # solutions reach the target by an independent forward kinematics
+    # the many-point functions get their four-lane copy; the multi-start IK of 256 seeds agrees
+    # with CasADi's own evaluation (pure path: the same seeds converge, to the same solutions within
+    # 1e-9 rad), the task errors and Jacobians at the solutions to rounding, and the solutions reach
+    # the target by an independent forward kinematics
     from ftplan.solver.kinematics import _VECTOR
     from ftplan.solver.manifolds import random_configurations
 
@@ -310,8 +335,11 @@ def test_kinematics_batches_four_points_per_call(name, monkeypatch):
         return sols, kin.residuals(sols, xp), kin.jacobians(sols)
 
     fast, pure = _both(monkeypatch, run)
-    for a, b in zip(fast, pure):
-        assert a.shape == b.shape and a.tobytes() == b.tobytes()
+    _same_ik(kin, fast[0], pure[0], xp)
+    for a, b in zip(fast[1:], pure[1:]):  # at the same configurations only where they agree
+        ok = np.linalg.norm(fast[1], axis=1) < 1e-9 * max(robot.reach, 1)
+        assert a.shape == b.shape
+        assert_close(a[ok], b[ok], tol=max(LENGTH_TOL, 1e-9), scale=max(robot.reach, 1.0))
     ok = np.linalg.norm(fast[1], axis=1) < 1e-9 * max(robot.reach, 1)
     assert ok.sum() > 10
     tip = robot.joint_points(fast[0][ok])[:, -1]  # numpy forward kinematics, not CasADi's

@@ -1,8 +1,10 @@
 """The compiled loops of the complete method (ftplan.solver.planning.grid_kernel) against the numpy
-computations they replace: occupancy bit for bit, the failure slices and the search's connectivity
-test against scipy labellings (themselves checked against a brute-force flood fill in
-test_complete.py), whole plans identical on both paths, and the breadth-first search against an
-independent one."""
+computations they replace: occupancy the same cells (a cell may differ only where its clearance is
+within rounding of its margin, and none does here), the failure slices and the search's
+connectivity test against scipy labellings (themselves checked against a brute-force flood fill in
+test_complete.py), whole plans with the same statuses, reasons, statistics and cells on both paths
+(their paths within 1e-12 rad), and the breadth-first search against an independent one (integer
+work: the same arrays)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from ftplan.solver import planar_robot, preset
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.planning import grid_kernel
 from ftplan.solver.planning.complete import plan_complete
-from ftplan.solver.planning.grid import _offsets, bfs, label, link_margins, make_grid, occupancy
+from ftplan.solver.planning.grid import _offsets, _seg_clear, bfs, label, link_margins, make_grid, occupancy
 from ftplan.solver.study import draw_scenario
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler: only the numpy path exists here")
@@ -40,8 +42,30 @@ def kernels(tmp_path, monkeypatch):
     return Switch
 
 
+def _margin_gap(robot, grid, obs, margin, cells: np.ndarray) -> np.ndarray:
+    """Per cell (k, 3): the smallest ``|clearance of link i - margin of link i|`` at the cell's
+    centre over the three links (numpy, written apart from occupancy's separable evaluation)."""
+    L = np.linalg.norm(np.diff(robot.joint_points(np.zeros((1, 3)))[0], axis=0), axis=1)
+    rho = np.zeros(3) if robot.segment_radii() is None else np.asarray(robot.segment_radii(), float)
+    t = np.stack([grid.lo[i] + (cells[:, i] + 0.5) * grid.h[i] for i in range(3)], axis=1)
+    phi = np.cumsum(t, axis=1)
+    pts = np.concatenate([np.zeros((len(t), 1, 2)), np.cumsum(L[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=2), axis=1)], axis=1)
+    if isinstance(margin, tuple):
+        ms = np.stack([np.full(len(t), float(margin[0])), np.asarray(margin[1])[cells[:, 1]], np.asarray(margin[2])[cells[:, 1]]], axis=1)
+    else:
+        ms = np.full((len(t), 3), float(margin))
+    gap = np.full(len(t), np.inf)
+    for k in range(3):
+        a, b = pts[:, k, None, :], pts[:, k + 1, None, :]
+        d = _seg_clear(a[..., 0], a[..., 1], b[..., 0], b[..., 1], obs.centers[None, :, 0], obs.centers[None, :, 1]) - obs.radii - rho[k]
+        gap = np.minimum(gap, np.abs(d.min(axis=1) - ms[:, k]))
+    return gap
+
+
 @needs_cc
 def test_occupancy_compiled_equals_numpy(kernels):
+    # the same cells; a cell whose clearance is within rounding (1e-9 of lengths of order 100, the
+    # cone boundaries of link 3 going through arcsin) of its margin may differ, rarely
     rng = np.random.default_rng(21)
     box = planar_robot([1, 1, 1], joint_limits=[(-2.5, 2.5), (-2.8, 2.8), (-3.0, 3.0)])
     for robot, scale, res in ((ROBOT, 1.0, 2.0), (ROBOT, 1.0, 5.0), (box, 100.0, 3.0)):
@@ -55,7 +79,10 @@ def test_occupancy_compiled_equals_numpy(kernels):
                 fast = occupancy(robot, grid, obs, m)
                 kernels.pure()
                 slow = occupancy(robot, grid, obs, m)
-                assert fast.shape == slow.shape and np.array_equal(fast, slow)
+                assert fast.shape == slow.shape
+                differ = np.argwhere(fast != slow)
+                assert len(differ) <= 1e-4 * fast.size
+                assert np.all(_margin_gap(robot, grid, obs, m, differ) <= 1e-9 * (1.0 + 100.0 / scale))
 
 
 def _transversals(rng, free, j, count):
@@ -133,6 +160,8 @@ def test_reach_3d_equals_labelling(kernels):
 
 @needs_cc
 def test_plans_identical_on_both_paths(kernels):
+    # statuses, reasons, statistics and the grid's cells alike; the paths (cell centres and their
+    # shortcuts, the same few operations on both paths) within 1e-12 rad
     rng = np.random.default_rng(8)
     seen = set()
     for k in range(8):
@@ -144,7 +173,8 @@ def test_plans_identical_on_both_paths(kernels):
         b = plan_complete(ROBOT, xs, g, obs, resolution_deg=3.0)
         seen.add(a.status)
         assert (a.status, a.reason, repr(a.stats)) == (b.status, b.reason, repr(b.stats))
-        assert np.array_equal(a.path, b.path) and a.path.tobytes() == b.path.tobytes()
+        assert a.path.shape == b.path.shape
+        np.testing.assert_allclose(a.path, b.path, rtol=0, atol=1e-12)
         if a.complete is not None:
             assert np.array_equal(a.complete.free, b.complete.free) and np.array_equal(a.complete.F, b.complete.F)
             assert len(a.complete.transversals) == len(b.complete.transversals)

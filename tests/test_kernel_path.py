@@ -1,6 +1,8 @@
 """Which path served a request: the kinematics kernels' ``compiled``, ``pending`` or ``pure``, in the
-``x-ftplan-kernels`` response header (with its reason) and in ``/metrics``; the JSON answer stays
-identical for identical requests whatever the path."""
+``x-ftplan-kernels`` response header (with its reason) and in ``/metrics``; the JSON answer of
+identical requests does not depend on the path: identical on one path, and where the path changes
+between requests (``pending``, then ``compiled``) the same statuses and strings with numbers to
+rounding (two_paths.assert_same_answer)."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 from ftplan.service.app import create_app
 from ftplan.service.settings import Settings
+from two_paths import assert_same_answer
 
 FT = {"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]}
 
@@ -35,7 +38,11 @@ def test_the_kernel_path_is_in_the_headers_and_metrics(monkeypatch, switched_off
             paths.append(r.headers["x-ftplan-kernels"])
             assert r.headers["x-ftplan-kernels-reason"]
             answers.append({k: v for k, v in r.json().items() if k != "timing_ms"})
-        assert all(a == answers[0] for a in answers)  # the path is not part of the answer
+        for a, p in zip(answers, paths):  # the path is not part of the answer
+            if p == paths[0]:
+                assert a == answers[0]
+            else:
+                assert_same_answer(a, answers[0])
         if switched_off:
             assert paths == ["pure"] * 3 and "FTPLAN_NO_CODEGEN" in r.headers["x-ftplan-kernels-reason"]
         else:

@@ -322,7 +322,9 @@ def test_compiled_windows_equal_the_numpy_sweep_and_choice():
     start in C) returns what the numpy path of steps.arc_pairs returns (lexsort, window_sweep,
     _three_shortest_arrays), bit for bit: on the crossings of random walks with 3 and 7 joints
     (exact zeros, repeated positions, open and closed arcs' window caps), and None exactly where two
-    distinct windows of a start tie in (length, lo) (positions a rounding apart)."""
+    distinct windows of a start tie in (length, lo) (positions a rounding apart).  Compared bit for
+    bit although the C is the other path: every value is a copy or one correctly rounded operation
+    on the same operands (crossings_kernel's docstring), so the arithmetic itself makes them equal."""
     from ftplan.solver import compiled
     from ftplan.solver.planning.crossings_kernel import windows_native
     from ftplan.solver.planning.steps import _sweep, _three_shortest_arrays, crossings_many

@@ -37,3 +37,23 @@ def assert_same_decisions(fast, pure, threshold: float = 0.0, tol: float = LENGT
     assert np.all(np.abs(pure[differ] - threshold) <= tol * (scale + abs(threshold))), pure[differ]
     assert differ.sum() <= rare * max(differ.size, 1)
     return int(differ.sum())
+
+
+def assert_same_answer(a, b, rel: float = 1e-9, path: str = "") -> None:
+    """Two JSON answers (dicts, lists, strings, numbers) alike: the same keys, lengths, strings and
+    booleans (statuses, reasons, kinds), numbers within ``rel`` relative (``rel`` absolute below 1):
+    answers derived from traced manifolds, whose samples agree between the paths within 1e-9 rad
+    (tests/test_compiled.py)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and sorted(a) == sorted(b), path
+        for k in a:
+            assert_same_answer(a[k], b[k], rel, f"{path}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same_answer(x, y, rel, f"{path}[{i}]")
+    elif isinstance(a, bool) or not isinstance(a, int | float):
+        assert a == b, path
+    else:
+        assert isinstance(b, int | float) and not isinstance(b, bool), path
+        assert abs(a - b) <= rel * max(1.0, abs(a), abs(b)), (path, a, b)

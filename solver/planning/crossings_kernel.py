@@ -1,5 +1,6 @@
 """The hyperplane crossings of :func:`ftplan.solver.planning.steps.crossings_many` as a compiled C
-loop (:func:`ftplan.solver.compiled.library`), with the same result bit for bit.
+loop (:func:`ftplan.solver.compiled.library`), with the same result: here the arithmetic itself
+makes the two equal, not a rule that the paths share bits (below).
 
 For a polyline ``values`` (N,) of joint i and levels ``v_r`` (R,) [rad]: the lifts
 ``k0 = ceil((lo - v) / 2 pi) .. k1 = floor((hi - v) / 2 pi)`` (``lo``, ``hi`` the polyline's range;
@@ -9,9 +10,10 @@ line crosses at sample z where ``values[z] = L`` (position z) and on segment s w
 d1)``); only lines strictly between the segment's two values are tested (found by binary search in
 the sorted lines; in floating point ``x - L > 0`` iff ``x > L``, so no other line passes the test).
 The events ``(r, position, k)`` are sorted by r, position, k and repeats dropped.  Every value is
-one IEEE operation of the numpy path on the same operands (compiled with ``-ffp-contract=off``,
-without fast-math), the searches and the sort compare exactly, so both paths return the same
-arrays (tests/test_surface_fast.py compares them).  Non-finite input takes the numpy path.
+one correctly rounded IEEE operation on the same operands as on the numpy path, with no sum to
+reorder and nothing to fuse (compiled with ``-ffp-contract=off``, without fast-math), and the
+searches and the sort compare exactly, so both paths return the same arrays whatever their
+summation orders elsewhere (tests/test_surface_fast.py compares them exactly for that reason).  Non-finite input takes the numpy path.
 
 The searches walk from the previous sample's bounds (consecutive samples are close), which ends on
 the same index as a binary search.  :func:`windows_native` continues in C from one arc's

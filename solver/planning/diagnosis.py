@@ -108,8 +108,9 @@ _TERMS = 50_000
 def disc_clearances(a: np.ndarray, b: np.ndarray, obstacles: Obstacles, rho: np.ndarray) -> np.ndarray:
     """(K, L, d) capsule core segments ``a -> b`` with radii ``rho`` (L,) among P discs / balls ->
     (K, P) clearance [length] to each obstacle alone: column p is, bit for bit, the clearance of
-    :func:`ftplan.solver.geometry.segment_clearance` with obstacle p alone (which
-    :func:`obstacle_clearances` computed one obstacle at a time).
+    :func:`ftplan.solver.geometry.segment_clearance`'s numpy path with obstacle p alone (which
+    :func:`obstacle_clearances` computed one obstacle at a time), and within rounding its compiled
+    path's (a report: it attributes contacts, it proves nothing).
 
     Per term: ``w = c_p - a_l``, ``t = clip((w_0 ab_0 + w_1 ab_1 [+ w_2 ab_2]) inv_l, 0, 1)`` with
     ``inv_l = 1 / |ab_l|^2`` (0 for a zero-length core), ``s = (w_0 - t ab_0)^2 + ...`` (sums left

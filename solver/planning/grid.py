@@ -13,8 +13,9 @@ point of link k moves at ``|dp/dt| <= sum_i |delta_i| |p - J_i|`` along the stra
 
 With a C compiler the heavy loops of :func:`occupancy` (link 2 per pair and disc, link 3's reach
 test and the painting of its blocked intervals) run in :mod:`.grid_kernel` with the same
-floating-point operations in the same order (the inverse trigonometric functions stay in numpy), so
-both paths give the same cells.
+floating-point formulas (the inverse trigonometric functions stay in numpy), so both paths give the
+same cells but where a clearance lies within rounding of its margin (each path's free cells are
+free by its own clearances).
 """
 
 from __future__ import annotations

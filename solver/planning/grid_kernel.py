@@ -1,18 +1,23 @@
 """Compiled loops of the complete method's grid (:mod:`ftplan.solver.planning.grid`) through
-:func:`ftplan.solver.compiled.library`, each with the same result as the numpy path it replaces:
+:func:`ftplan.solver.compiled.library`, each computing what the numpy path it replaces computes:
 the floating-point operations moved into C are the IEEE basic operations (``+ - * /``, ``sqrt``,
-``floor``, ``ceil``, compiled with ``-ffp-contract=off`` and without fast-math) in the numpy path's
-order; the trigonometric functions stay in numpy.  Every function returns None / False when no
-compiled code runs (``FTPLAN_NO_CODEGEN=1``, no C compiler): the caller then runs its numpy path.
+``floor``, ``ceil``, compiled with ``-ffp-contract=off`` and without fast-math), written in the
+numpy path's order; the trigonometric functions stay in numpy.  The two agree to rounding, so a
+cell's verdict may differ between them only where its clearance lies within rounding of its margin
+(tests/test_complete_kernels.py allows exactly that, and sees no such cell); each path's free cells
+are free by that path's own clearances.  The integer work (slices, labels, searches) is exact.
+Every function returns None / False when no compiled code runs (``FTPLAN_NO_CODEGEN=1``, no C
+compiler): the caller then runs its numpy path.
 
 - :func:`link2_ok`: link 2 of :func:`.grid.occupancy` (which ``(theta_0, theta_1)`` pairs are
-  clear): the arithmetic of ``grid._seg_clear`` per pair and disc in the same order, stopping at
+  clear): the arithmetic of ``grid._seg_clear`` per pair and disc, stopping at
   the first disc that blocks (the numpy path's ``min > m2`` fails iff some term fails, a NaN
   included).
 - :func:`link3_candidates`: a superset of the (elbow, disc) pairs within link 3's reach, from
   squared distances with a relative slack of 1e-9 (far above the few ulps by which they and
-  ``hypot`` can differ); the caller applies the numpy path's exact ``hypot`` test to them, which
-  selects the same pairs in the same (row-major) order.
+  numpy's ``hypot`` can differ: this superset relies on the paths agreeing within that tolerance,
+  not on their bits); the caller applies the numpy path's ``hypot`` test to them, which selects
+  the same pairs in the same (row-major) order.
 - :func:`paint_link3`: the link-3 stage of :func:`.grid.occupancy`.  Row ``r`` of the grid
   (the ``(theta_0, theta_1)`` pair ``pairs[r]``) is set free, then every blocked interval
   ``[klo, khi]`` (cell indices of ``theta_2``, inclusive, from the cone's start and half-width
@@ -91,7 +96,8 @@ def _f64(x) -> np.ndarray:
 
 def link2_ok(p1x, p1y, p2x, p2y, cx, cy, R, rho: float, m2, ok1) -> np.ndarray | None:
     """(N0, N1) bool of :func:`.grid.occupancy`'s link 2 (``ok1`` and every disc's clearance of
-    the segment ``p1 -> p2`` above ``m2``), bit for bit; None when no compiled code runs."""
+    the segment ``p1 -> p2`` above ``m2``), the numpy path's verdicts but where a clearance lies
+    within rounding of ``m2``; None when no compiled code runs."""
     fns = _functions()
     if fns is None:
         return None

@@ -239,7 +239,8 @@ def crossings_many(robot: Robot, values: np.ndarray, levels: np.ndarray, i: int)
     ``values[z]``, a sign change on segment s needs a level strictly between its two values (in
     floating point ``x - L > 0`` iff ``x > L``), found by binary search, and the product test is
     then applied to these candidates only.  The compiled loop of
-    :mod:`ftplan.solver.planning.crossings_kernel` returns the same arrays when it is available."""
+    :mod:`ftplan.solver.planning.crossings_kernel` returns the same arrays when it is available
+    (each value is one correctly rounded operation on the same operands: its docstring)."""
     levels = np.asarray(levels, dtype=float)
     native = crossings_native(values, levels, bool(robot.continuous[i]))
     if native is not None:
