@@ -283,7 +283,8 @@ def test_compiled_crossings_equal_the_numpy_path(monkeypatch):
     """The C loop of crossings_kernel returns crossings_many's numpy arrays exactly (values and
     dtypes): random walks on a coarse grid (exact zeros, repeated values, several turns) against
     many levels, the goal arcs and start samples of real plans, and a limited joint; skipped
-    without a C compiler."""
+    without a C compiler.  Exact although the C is the other path: each value is one correctly
+    rounded operation on the same operands (crossings_kernel's docstring)."""
     from ftplan.solver import compiled
     from ftplan.solver.planning.crossings_kernel import crossings_native
     from ftplan.solver.planning.steps import crossings_many

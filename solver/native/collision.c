@@ -114,7 +114,8 @@ static double point_segment(const double* x, const double* a, const double* b) {
 }
 
 /* exact distance of x to a box (kind 1) or cylinder (kind 2) with rotation R (row-major, R[3 i + j] =
-   R_ij): local coordinates q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j, v = x - c (shapes._local) */
+   R_ij): local coordinates q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j, v = x - c (this loop's own order;
+   numpy's shapes._local takes matmul's: the two agree to rounding) */
 static double convex_point(int kind, const double* x, const double* c, const double* R, const double* size) {
   double v[3], q[3];
   int i;
@@ -243,7 +244,8 @@ void ftplan_scene_lb(const double* a, const double* b, long long K, long long L,
     }
     /* the value max(lb, cheap) - rho of every candidate whose key is <= the smallest value found so
        far, the candidate of smallest key first: a skipped candidate's value exceeds a value found
-       (key <= value, see pair_value), so the minimum is the numpy path's */
+       (key <= value, see pair_value), so the minimum is the one over every candidate, as on the
+       numpy path (to rounding) */
     if (n) {
       long long first = 0, c;
       for (c = 1; c < n; ++c)
