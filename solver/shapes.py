@@ -32,10 +32,11 @@ Two paths
 3-D scenes also have a compiled loop (:func:`~ftplan.solver.collision_kernel.scene_lower_bound`)
 of the same method: the same candidates, samples, brackets and Lipschitz cones, summed in its own
 orders (its dot products ``(u0 v0 + u2 v2) + u1 v1``, its local coordinates without BLAS), where
-numpy sums as written here and multiplies matrices with ``matmul``.  The two paths agree in
-decisions and, in value, to rounding: a few ulps of the coordinates' magnitude, each rounding of
-the formulas below being a relative ``2**-53`` (tests/test_collision_kernel.py compares them
-within ``1e-12 (1 + |x|)`` for coordinates of order 1 m).  Neither path needs the other's bits:
+numpy sums as written here and multiplies matrices with ``matmul``.  The two paths agree to
+rounding: a few ulps of the coordinates' magnitude, each rounding of the formulas below being a
+relative ``2**-53`` (tests/test_collision_kernel.py compares them within ``1e-12 (1 + |x|)`` for
+coordinates of order 1 m), so a verdict (free or not) can differ only for a value within rounding
+of its threshold.  Neither path needs the other's bits:
 each returns its own evaluation of the same lower bound, and every proof built on it
 (``geometry.segments_free``) takes its margins from the values of the path that computed them.
 """
@@ -357,7 +358,8 @@ def _local(x: np.ndarray, c: np.ndarray, rot: np.ndarray) -> np.ndarray:
     (centres c (n, d), rotations rot (n, d, d), local -> parent): ``q_j = sum_i v_i R_ij`` with
     ``v = x - c``, one matrix product per shape (``v @ R``, numpy's matmul: its order of summation and
     its use of fused multiply-adds are numpy's and the CPU's, so the last bits may differ from the
-    compiled scene loop's; module docstring, "Two paths").  For a signed-permutation rotation the
+    compiled scene loop's; module docstring, "Two paths").  Each shape's product is its own, so its
+    coordinates do not depend on the other shapes of the batch (tests/test_collision_kernel.py).  For a signed-permutation rotation the
     other terms are products with 0, so ``|q_j| = |v_{pi(j)}|`` exactly whatever the order."""
     return np.matmul(x - c[:, None, :], rot)
 
