@@ -418,18 +418,19 @@ def self_distance(q: np.ndarray, radius: float) -> np.ndarray:
     return d - 2 * radius
 
 
-def test_self_collision_clearance_is_half_the_link_distance():
+def test_self_collision_clearance_is_the_link_distance():
     r = _self_checked(30.0)
     env = Environment(r, Scene([], dim=2))
     folded = np.array([[0.0, 2.6, 2.6]])  # link 2 folds back across link 0
     stretched = np.array([[0.0, 0.3, 0.3]])
     assert self_distance(folded, 30.0)[0] < 0 < env.clearance(stretched)[0]
     assert env.clearance(folded)[0] <= 0
-    # against the closed form of two segments: c = (dist - r0 - r2) / 2
+    # against the closed form of two segments: c = dist - r0 - r2 (not halved: the distance moves
+    # only with the joints between the two links, planning.common.Environment)
     P = planar_points(stretched)[0]
     from ftplan.solver.shapes import segment_segment_distance
 
-    expected = (float(segment_segment_distance(P[0], P[1], P[2], P[3])) - 60.0) / 2
+    expected = float(segment_segment_distance(P[0], P[1], P[2], P[3])) - 60.0
     assert env.clearance(stretched)[0] == pytest.approx(expected, rel=1e-12)
     with pytest.raises(InvalidInputError, match="in collision"):
         plan(r, None, np.array([0.0, 150.0]), Scene([], dim=2), start_configuration=folded[0])

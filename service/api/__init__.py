@@ -79,7 +79,7 @@ def create_app(settings: Settings | None = None, pool: WorkerPool | None = None)
     app.state.store = RobotStore(Path(settings.store_env()["FTPLAN_DATA_DIR"]), settings.robot_store_mb)
     problems.install(app)
 
-    v1 = APIRouter(prefix=PREFIX, dependencies=[Security(bearer)], responses=responses(400, 401, 413, 500))
+    v1 = APIRouter(prefix=PREFIX, dependencies=[Security(bearer)], responses=responses(400, 401, 404, 413, 500))
     for router in (robots.router, geometry.router, analysis.router, plans.router, trajectories.router, cells.router, version.router):
         v1.include_router(router)
     app.include_router(health.router, responses=responses(500))

@@ -173,7 +173,7 @@ def responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
 _DESCRIPTIONS = {
     400: "The body could not be parsed (not JSON)",
     401: "Missing or invalid bearer token (when the server has API keys)",
-    404: "No such resource (a robot id that is not registered: register it with POST /v1/robots)",
+    404: "No such resource, or a robot id that is not registered (register it with POST /v1/robots)",
     409: "The plan is not guaranteed (no recovery exists to ask for)",
     413: "Request body too large",
     422: "Invalid request, robot or target",
