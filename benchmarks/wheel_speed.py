@@ -1,6 +1,12 @@
 """Medians of the 002 protocol's plans (planar3-100, 40 scenarios of seed 7) and of Panda plans
-from a table cell's start state, with the kernels' mode: run by ``benchmarks/bench_wheel.sh`` in
-the checkout and in a fresh virtual environment holding the wheel."""
+from a table cell's start state to its 4 goals, for the pose and the position task, with the
+kernels' mode; medians of 3 rounds after a warm-up.
+
+Run by ``benchmarks/bench_wheel.sh`` in the checkout and in a fresh virtual environment holding the
+wheel; and for a before/after comparison of two checkouts on one machine in one run, alternately
+with the older code first on ``PYTHONPATH`` (a folder whose ``ftplan/solver`` and ``ftplan/service``
+link to that checkout's ``solver/`` and ``service/``) and without:
+``PYTHONPATH=/tmp/oldpkg .venv/bin/python benchmarks/wheel_speed.py``."""
 
 from __future__ import annotations
 
@@ -14,7 +20,7 @@ from ftplan.solver.study import draw_scenario
 
 
 def _median_ms(calls, repeat: int = 3) -> float:
-    for c in calls:  # warm: kernels loaded (or compiled)
+    for c in calls:
         c()
     ts = []
     for _ in range(repeat):
@@ -25,6 +31,16 @@ def _median_ms(calls, repeat: int = 3) -> float:
     return statistics.median(ts)
 
 
+def _panda(task: str):
+    try:
+        return solver.preset("panda", task)
+    except TypeError:  # older checkouts: presets take no task; the same URDF and SRDF
+        from ftplan.solver.robots.presets import DATA_DIR, _read
+
+        return solver.urdf_robot(_read("panda/panda_collision.urdf"), "panda_link0", "panda_link8", task=task,
+                                 srdf=_read("panda/panda.srdf"), name="panda", mesh_dir=str(DATA_DIR / "panda"))
+
+
 def main() -> None:
     robot = solver.preset("planar3-100")
     rng = np.random.default_rng(7)
@@ -33,12 +49,14 @@ def main() -> None:
         xs, g, c, r = draw_scenario(rng, i % 11)
         obs = solver.Obstacles(c.reshape(-1, 2), r)
         planar.append(lambda xs=xs, g=g, obs=obs: solver.plan(robot, xs, g, obs))
-    panda = solver.preset("panda")
-    cell = cells.generate_cell(panda, "table", seed=0, goals=4)
-    pandas = [lambda g=g: solver.plan(panda, None, g, cell.scene, start_configuration=cell.start_configuration) for g in cell.goals]
-    a = _median_ms(planar)
-    b = _median_ms(pandas)
-    print(f"  002 plans median {a:.1f} ms, Panda cell plans median {b:.1f} ms; kernels {compiled.mode()}: {compiled.status()[:120]}")
+    out = [f"002 {_median_ms(planar):.1f} ms"]
+    for task in ("pose", "position"):
+        panda = _panda(task)
+        cell = cells.generate_cell(panda, "table", seed=0, goals=4)
+        calls = [lambda g=g, p=panda, c=cell: solver.plan(p, None, g, c.scene, start_configuration=c.start_configuration) for g in cell.goals]
+        out.append(f"Panda {task} {_median_ms(calls):.1f} ms")
+    mode = compiled.mode() if hasattr(compiled, "mode") else ("compiled" if compiled.enabled() else "pure")
+    print(f"{solver.__file__.rsplit('/solver/', 1)[0]}: " + ", ".join(out) + f"; kernels {mode}")
 
 
 if __name__ == "__main__":
