@@ -17,6 +17,8 @@ line; the exit status at the end is 70 if any line failed internally, else 2 if 
 input, else 0.
 
 Other commands: ``ftplan robots`` (the presets), ``ftplan demo`` (a printed self-motion analysis),
+``ftplan simulate FILE [--out DIR]`` (the ``plan-simulate`` operation: the plan executed in MuJoCo; with
+``--out`` also its JSON and the figures ``joints``, ``task_error`` and ``distance`` written to DIR),
 ``ftplan scene FILE`` (the ftplan obstacles of a MoveIt planning scene file, YAML or JSON: the
 ``obstacles`` a plan request takes, the object names, the allowed collision pairs; exit status 2 for
 an unreadable file or a scene the reader refuses).
@@ -233,6 +235,36 @@ def _scene(path: str) -> int:
     return 0
 
 
+def _simulate(args: argparse.Namespace) -> int:
+    """``ftplan simulate FILE [--out DIR] [--format svg|png]`` (module docstring)."""
+    try:
+        with _open(args.file) as f:
+            data = f.read()
+    except OSError as exc:
+        print(f"ftplan: cannot read {args.file}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out, failure = run_request("plan-simulate", data)
+    if failure is not None:
+        print(f"ftplan simulate: {failure.line()}", file=sys.stderr)
+        return EXIT_INTERNAL if failure.internal else EXIT_BAD_INPUT
+    assert out is not None
+    if args.out:
+        from pathlib import Path
+
+        from . import figures
+
+        folder = Path(args.out)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "simulation.json").write_text(out)
+        resp = json.loads(out)
+        for panel in figures.SIMULATION_PANELS:
+            (folder / f"{panel}.{args.format}").write_bytes(figures.simulation(resp, args.format, (panel,)))
+        print(f"ftplan simulate: wrote simulation.json and {', '.join(figures.SIMULATION_PANELS)} ({args.format}) to {folder}",
+              file=sys.stderr)
+    print(out)
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ftplan", description="failure-tolerant motion planning for redundant arms",
                                      epilog=EXIT_STATUS_HELP)
@@ -252,6 +284,11 @@ def main(argv: list[str] | None = None) -> int:
     scene = sub.add_parser("scene", help="print the ftplan obstacles of a MoveIt planning scene file (YAML or JSON)",
                            epilog=EXIT_STATUS_HELP)
     scene.add_argument("file", help="a moveit_msgs/PlanningScene as YAML or JSON, or - for stdin")
+    simulate = sub.add_parser("simulate", help="execute a guaranteed plan and a joint failure in MuJoCo (the plan-simulate operation)",
+                              epilog=EXIT_STATUS_HELP)
+    simulate.add_argument("file", nargs="?", default="-", help="a plan-simulate request file, or - for stdin (default)")
+    simulate.add_argument("--out", help="also write simulation.json and the figures joints, task_error, distance to this directory")
+    simulate.add_argument("--format", choices=("svg", "png"), default="svg", help="format of the figures (default svg)")
     kernels = sub.add_parser("kernels", help="compile the presets' kernels into a directory (for hosts without a C compiler)")
     kernels.add_argument("--out", required=True, help="the directory (then set FTPLAN_KERNEL_DIRS to it where ftplan runs)")
     serve = sub.add_parser("serve", help="serve the HTTP API with uvicorn")
@@ -302,6 +339,8 @@ def main(argv: list[str] | None = None) -> int:
             return demo()
         if args.command == "scene":
             return _scene(args.file)
+        if args.command == "simulate":
+            return _simulate(args)
         return _serve_operation(args)
     except KeyboardInterrupt:
         return 130

@@ -62,6 +62,7 @@ FIGURES: dict[str, tuple[str, Draw]] = {
     "plan-joint-space": ("plan", lambda resp, _req, fmt: figures.plan_joint_space(resp, None, fmt)),
     "plan-workspace": ("plan-workspace-figure", _plan_workspace),
     "recovery": ("recovery-figure", lambda resp, _req, fmt: figures.plan_recovery(_capped(resp), fmt)),
+    "simulation": ("plan-simulate", lambda resp, _req, fmt: figures.simulation(resp, fmt)),
 }
 
 

@@ -10,6 +10,8 @@
   path; the locked joints named in the title);
 - :func:`plan_recovery` — the figure of a recovery answer: :func:`plan_spatial` for spatial arms,
   :func:`plan_joint_space` for planar ones;
+- :func:`simulation` — a MuJoCo run over time: joint angles with the failure marked, the task error,
+  the smallest distance over the checked pairs and the contacts;
 - :func:`workspace_map` — the best k_fm over each point's self-motion manifold;
 - :func:`self_motion` — the self-motion curves projected on theta2-theta3 with their bounding boxes
   (the analogue of Fig. 2 of 000).
@@ -282,3 +284,68 @@ def plan_recovery(figure: dict, fmt: str = "svg") -> bytes:
     if figure.get("spatial"):
         return plan_spatial(figure, fmt)
     return plan_joint_space(figure["plan"], figure.get("recoveries", []), fmt)
+
+
+#: the panels of :func:`simulation`, in order
+SIMULATION_PANELS = ("joints", "task_error", "distance")
+
+
+def _sim_marks(ax: Any, resp: dict) -> None:
+    """The failure's lock time and the held stop, on one panel."""
+    f = resp.get("failure")
+    if f:
+        ax.axvline(f["time"], color="tab:red", lw=1, ls="--", label=f"joint {f['joint']} ({f['joint_name']}) locks")
+    for ph in resp.get("phases", []):
+        if ph["name"] == "stop":
+            ax.axvspan(ph["start"], ph["end"], color="0.85", lw=0, label="stop (set points held)")
+
+
+def _sim_joints(ax: Any, resp: dict) -> None:
+    s = resp["samples"]
+    t, q, ref = np.asarray(s["t"]), np.degrees(np.asarray(s["q"])), np.degrees(np.asarray(s["q_ref"]))
+    for i, name in enumerate(resp["joint_names"]):
+        line = ax.plot(t, q[:, i], lw=1.2, label=name)[0]
+        ax.plot(t, ref[:, i], lw=0.8, ls=":", color=line.get_color())
+    ax.set_ylabel("joint angle [deg]")
+    ax.set_title("joint angles (dotted: reference)")
+
+
+def _sim_task_error(ax: Any, resp: dict) -> None:
+    s = resp["samples"]
+    err = np.maximum(np.asarray(s["task_error"], float), 1e-12)
+    ax.semilogy(s["t"], err, color="tab:blue", lw=1, label="tool point vs reference")
+    ax.axhline(resp["goal_tolerance"], color="tab:green", lw=0.8, ls="--", label="goal tolerance")
+    ax.set_ylabel("task error [length]")
+    ax.set_title(f"task error (final {resp['final_task_error']:.3g}; max joint error {resp['max_joint_error']:.3g} rad)")
+
+
+def _sim_distance(ax: Any, resp: dict) -> None:
+    s = resp["samples"]
+    d = np.array([np.nan if v is None else v for v in s["distance"]], float)
+    ax.plot(s["t"], d, color="tab:purple", lw=1, label="smallest distance, checked pairs")
+    ax.axhline(0.0, color="k", lw=0.8)
+    for c in resp.get("contacts", []):
+        ax.plot([c["first_time"], c["last_time"]], [c["deepest"]] * 2, color="tab:red", lw=3)
+    ax.set_ylabel("distance [length]")
+    n, md = len(resp.get("contacts", [])), resp["min_distance"]
+    shown = "none" if md is None else f"{md:.4g}"
+    ax.set_title(f"smallest distance (min {shown}); " + (f"{n} pair(s) in contact" if n else "no contact"))
+
+
+_SIM_DRAW = {"joints": _sim_joints, "task_error": _sim_task_error, "distance": _sim_distance}
+
+
+def simulation(resp: dict, fmt: str = "svg", panels: tuple[str, ...] = SIMULATION_PANELS) -> bytes:
+    """A simulation answer (``PlanSimulateResponse``) over time, one panel each of ``panels``: the
+    joint angles with their reference (degrees), the task error, the smallest distance over the
+    checked pairs with the contacts (red bars at their depth); the lock and the stop marked."""
+    fig = Figure(figsize=(8, 2.8 * len(panels)))
+    axes = [fig.add_subplot(len(panels), 1, k + 1) for k in range(len(panels))]
+    for ax, name in zip(axes, panels):
+        _SIM_DRAW[name](ax, resp)
+        _sim_marks(ax, resp)
+        ax.legend(loc="best", fontsize=7)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    return _render(fig, fmt)

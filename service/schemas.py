@@ -758,6 +758,122 @@ class PlanTrajectoryResponse(BaseModel):
     timing_ms: float = Field(description="wall time of the timing (TOPP-RA and sampling), ms: differs between identical requests")
 
 
+
+# ------------------------------------------------------------------------- simulation (MuJoCo)
+class SimulationFailure(_Model):
+    """The joint that locks and when: ``at`` (fraction of the nominal path by arc length, as for a
+    recovery: the lock comes when the timed motion passes there) or ``time`` (seconds into the nominal
+    motion, at most its duration)."""
+
+    joint: Annotated[Int, Field(ge=0, le=MAX_JOINTS - 1, description="0-based index of the locked joint")]
+    at: Annotated[Num, Field(allow_inf_nan=False, ge=0.0, le=1.0, description="fraction of the nominal path (arc length)")] | None = None
+    time: Annotated[Num, Field(allow_inf_nan=False, ge=0.0, le=1e4, description="seconds into the nominal motion")] | None = None
+
+
+class SimulationTiming(_Model):
+    velocity_limits: Annotated[list[RateLimit], Field(min_length=1, max_length=MAX_JOINTS)] | None = Field(
+        default=None, description=f"rad/s, one per joint; default: the URDF's <limit velocity>, else {DEFAULT_VELOCITY:g} rad/s"
+    )
+    acceleration_limits: Annotated[list[RateLimit], Field(min_length=1, max_length=MAX_JOINTS)] | None = Field(
+        default=None, description=f"rad/s^2, one per joint; default {DEFAULT_ACCELERATION:g} rad/s^2 (a URDF carries none)"
+    )
+
+
+class SimulationOptions(_Model):
+    failure: SimulationFailure | None = Field(default=None, description="the joint that locks; none: the nominal motion alone")
+    timing: SimulationTiming = SimulationTiming()
+    dt: Annotated[Num, Field(allow_inf_nan=False, ge=1e-4, le=0.005, description="simulation step, seconds")] = 0.002
+    record_dt: Annotated[Num, Field(allow_inf_nan=False, ge=1e-3, le=1.0, description="period of the answered samples, seconds")] = 0.01
+    stop_time: Annotated[Num, Field(allow_inf_nan=False, ge=0.0, le=5.0, description="seconds the arm is held after the lock")] = 0.2
+    settle_time: Annotated[Num, Field(allow_inf_nan=False, ge=0.0, le=5.0, description="seconds at the goal before the final error")] = 0.3
+    include_mjcf: bool = Field(default=False, description="answer the MuJoCo model's MJCF text too")
+
+
+class PlanSimulateRequest(PlanRequest):
+    simulation: SimulationOptions = SimulationOptions()
+
+
+class SimulationControlOut(BaseModel):
+    kp: list[float] = Field(description="position servo stiffness per joint (joint-space inertia at the start x omega^2)")
+    kv: list[float] = Field(description="servo damping per joint (2 zeta omega x inertia)")
+    omega: float = Field(description="servo natural frequency, rad/s")
+    zeta: float
+    dt: float = Field(description="simulation step, seconds")
+    gravity: Literal["off"]
+    feedforward: str
+    lock_mechanism: str
+
+
+class SimulationLockOut(BaseModel):
+    joint: int
+    joint_name: str
+    time: float = Field(description="seconds: when the brake engaged")
+    at: float = Field(description="fraction of the nominal path (arc length) reached then")
+    planned_value: float = Field(description="rad: the joint's angle in the failure configuration (the reference)")
+    locked_value: float = Field(description="rad: the measured angle the brake held")
+    drift: float = Field(description="rad: the largest change of the joint's angle after the lock")
+
+
+class SimulationPhaseOut(BaseModel):
+    name: Literal["nominal", "stop", "recovery", "settle"]
+    start: float
+    end: float
+    max_joint_error: float = Field(description="rad: largest |q_i - q_ref,i|")
+    max_task_error: float = Field(description="length: largest distance of the tool point from the reference's")
+    min_distance: float | None = Field(description="length: smallest distance over the checked pairs (null: no pairs)")
+
+
+class SimulationContactOut(BaseModel):
+    """MuJoCo's contacts of one checked pair (margin 0: touching or penetrating)."""
+
+    kind: Literal["obstacle", "self"]
+    a: str = Field(description="link#element of the arm")
+    b: str = Field(description="the obstacle's name, or link#element")
+    first_time: float
+    last_time: float
+    steps: int
+    deepest: float = Field(description="length: the most negative contact.dist (penetration depth, negative)")
+
+
+class SimulationSamples(BaseModel):
+    t: list[float]
+    q: list[list[float]] = Field(description="rad, simulated")
+    q_ref: list[list[float]] = Field(description="rad, the reference")
+    joint_error: list[float]
+    task_error: list[float]
+    distance: list[float | None] = Field(description="smallest distance over the checked pairs (null: no pairs)")
+    phase: list[Literal["nominal", "stop", "recovery", "settle"]]
+
+
+class PlanSimulateResponse(BaseModel):
+    """The guaranteed plan executed in MuJoCo: the timed nominal path, the lock and the timed
+    recovery tracked by position servos, with every contact and the smallest distance."""
+
+    status: Literal["guaranteed"]
+    method: str
+    joint_names: list[str]
+    limits: TimingLimitsOut
+    control: SimulationControlOut
+    failure: SimulationLockOut | None
+    recovery: RecoveryResponse | None
+    phases: list[SimulationPhaseOut]
+    contacts: list[SimulationContactOut]
+    min_distance: float | None
+    min_distance_time: float
+    min_distance_pair: list[str] | None
+    max_joint_error: float
+    max_task_error: float
+    final_task_error: float = Field(description="the planner's task error at the final configuration (as a recovery's goal_error)")
+    final_joint_error: float
+    goal_tolerance: float
+    penetration_tolerance: float
+    reached_goal: bool = Field(description="final_task_error <= goal_tolerance")
+    clean: bool = Field(description="no contact deeper than penetration_tolerance")
+    samples: SimulationSamples
+    mjcf: str | None = None
+    timing_ms: float = Field(description="wall time of the simulation, ms")
+
+
 class PlanWorkspaceFigure(BaseModel):
     """What the workspace figure of a planar plan needs, computed in the worker (not part of the
     HTTP API: the API answers the figure itself)."""

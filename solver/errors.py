@@ -108,3 +108,15 @@ class TimeBudgetExceededError(FtplanError):
             data["time_limit_s"] = time_limit_s
         super().__init__(message, **data)
         self.time_limit_s = time_limit_s
+
+
+class MissingDependencyError(FtplanError):
+    """An optional package the computation needs is not installed (``package`` names it)."""
+
+    code = "missing-dependency"
+
+    def __init__(self, message: str, package: str | None = None, **data: Any) -> None:
+        if package is not None:
+            data["package"] = package
+        super().__init__(message, **data)
+        self.package = package

@@ -39,6 +39,7 @@ SOLVER_PROBLEMS: dict[str, tuple[int, str]] = {
     "unknown-robot": (404, "Unknown robot"),
     "store-full": (507, "Robot store full"),
     "store-unavailable": (503, "Robot store unavailable"),
+    "missing-dependency": (501, "Not available on this server"),
     "internal": (500, "Internal error"),
 }
 
@@ -178,6 +179,7 @@ _DESCRIPTIONS = {
     413: "Request body too large",
     422: "Invalid request, robot or target",
     500: "Internal error, or the solver process died while running the request",
+    501: "The server lacks an optional package the request needs (e.g. MuJoCo for a simulation)",
     503: "Server saturated or not ready, or the robot store cannot be written: retry later (Retry-After)",
     504: "Time budget exceeded (queue time counts against the budget)",
     507: "The robot store is full (its quota FTPLAN_ROBOT_STORE_MB, or the disk)",

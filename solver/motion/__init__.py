@@ -7,6 +7,8 @@
 - :mod:`ftplan.solver.motion.plans`     a guaranteed plan's nominal path and recoveries, timed
 - :mod:`ftplan.solver.motion.recovery_table`  a guaranteed plan's recovery table (JSON, .npz)
 - :mod:`ftplan.solver.motion.onboard`   numpy only: any recovery from a recovery table, on the robot
+- :mod:`ftplan.solver.motion.mjcf`      a MuJoCo model (MJCF text) of the robot's chain, collision model and obstacles
+- :mod:`ftplan.solver.motion.simulate`  a plan and a failure executed in MuJoCo (``mujoco`` imported only when one runs)
 
 The names below are loaded on first use (PEP 562), so that importing :mod:`.onboard` needs numpy
 alone and the planner, which uses :mod:`.onboard`, does not import itself through this package.
@@ -22,7 +24,8 @@ _EXPORTS = {
     "MAX_SAMPLES": "plans", "PlanTiming": "plans", "TimedRecovery": "plans", "time_plan": "plans",
     "merge_collinear": "polyline",
     "DEFAULT_DT": "timing", "TimedPath": "timing", "TimeLaw": "timing", "joint_trajectory": "timing", "parametrize": "timing",
-    "sample": "timing", "time_path": "timing",
+    "evaluate": "timing", "sample": "timing", "time_at": "timing", "time_path": "timing",
+    "SimOptions": "simulate", "Simulation": "simulate", "simulate": "simulate", "simulate_motion": "simulate",
     "read_table": "recovery_table", "recovery_table": "recovery_table", "table_bytes": "recovery_table",
 }
 

@@ -116,13 +116,13 @@ def sample_times(law: TimeLaw, dt: float) -> np.ndarray:
     return np.sort(np.concatenate([grid[~near], rest_t]))
 
 
-def sample(law: TimeLaw, dt: float = DEFAULT_DT) -> TimedPath:
-    """The samples of the law every ``dt`` seconds and at every rest (module docstring)."""
-    t = sample_times(law, dt)
+def evaluate(law: TimeLaw, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(q, qd, qdd)`` (K, n) of the law at the times ``t`` (K,) [s], clipped to ``[0, duration]``
+    (module docstring); at a rest's time the rest's vertex, velocity and acceleration 0."""
+    t = np.clip(np.asarray(t, dtype=float), 0.0, law.duration)
     n = law.line.V.shape[1]
     if len(law.u) == 0:
-        z = np.zeros((1, n))
-        return TimedPath(t, law.line.V[:1].copy(), z, z.copy(), 0.0, 0, len(law.s))
+        return np.repeat(law.line.V[:1], len(t), axis=0), np.zeros((len(t), n)), np.zeros((len(t), n))
     i = np.clip(np.searchsorted(law.ts, t, side="right") - 1, 0, len(law.u) - 1)
     tau = t - law.ts[i]
     u = law.u[i]
@@ -131,8 +131,28 @@ def sample(law: TimeLaw, dt: float = DEFAULT_DT) -> TimedPath:
     sd = np.clip(law.sd[i] + u * tau, lo, hi)
     k = law.piece[i]
     q, qd, qdd = law.line.at(s, k), law.line.U[k] * sd[:, None], law.line.U[k] * u[:, None]
-    at_rest = np.isin(t, law.ts[law.rest])
-    q[at_rest], qd[at_rest], qdd[at_rest] = law.line.V, 0.0, 0.0
+    rest_t = law.ts[law.rest]
+    at_rest = np.isin(t, rest_t)
+    q[at_rest], qd[at_rest], qdd[at_rest] = law.line.V[np.searchsorted(rest_t, t[at_rest])], 0.0, 0.0
+    return q, qd, qdd
+
+
+def time_at(law: TimeLaw, s: float) -> float:
+    """The time [s] at which the law reaches arc length ``s`` (clipped to the path): the root of
+    ``s_i + sd_i tau + u_i tau^2 / 2 = s`` on the grid interval holding s."""
+    if len(law.u) == 0:
+        return 0.0
+    s = min(max(float(s), 0.0), float(law.s[-1]))
+    i = int(np.clip(np.searchsorted(law.s, s, side="right") - 1, 0, len(law.u) - 1))
+    ds, v, u = s - float(law.s[i]), float(law.sd[i]), float(law.u[i])
+    tau = ds / v if u == 0.0 else (math.sqrt(max(v * v + 2.0 * u * ds, 0.0)) - v) / u
+    return float(min(law.ts[i] + max(tau, 0.0), law.ts[i + 1]))
+
+
+def sample(law: TimeLaw, dt: float = DEFAULT_DT) -> TimedPath:
+    """The samples of the law every ``dt`` seconds and at every rest (module docstring)."""
+    t = sample_times(law, dt)
+    q, qd, qdd = evaluate(law, t)
     return TimedPath(t, q, qd, qdd, law.duration, law.corners, len(law.s))
 
 

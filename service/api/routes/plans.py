@@ -61,3 +61,14 @@ async def create_recovery(req: S.RecoveryRequest, request: Request, solver: Solv
              responses=responses(409))
 async def create_plan_trajectory(req: S.PlanTrajectoryRequest, solver: SolverDep):
     return json_response(await solver.run("plan-trajectory", req))
+
+
+@router.post("/plans/simulate", operation_id="create_plan_simulation", response_model=S.PlanSimulateResponse,
+             summary="The guaranteed plan executed in MuJoCo: a joint locks on the way, the recovery runs; tracking errors, contacts, distances",
+             responses={**responses(409, 501), 200: IMAGE_CONTENT})
+async def create_plan_simulation(req: S.PlanSimulateRequest, request: Request, solver: SolverDep):
+    media = wants_image(request)
+    if media is None:
+        return json_response(await solver.run("plan-simulate", req))
+    # joint angles with the failure marked, the task error and the smallest distance over time
+    return await figure_response(solver, "simulation", req, media)
