@@ -13,14 +13,16 @@ most the reach turns that into at most 1e-5 x reach, the servos' residual at res
 No contact may be deeper than ``PENETRATION_TOLERANCE`` x reach (1e-4): the plans are proven free
 with positive clearance, and the tracking error (<= 2e-4 rad while moving, the stop's excursion
 <= 1e-2 rad) is much smaller than the clearances of these scenes.  The locked joint may move
-while its brake catches it at speed (at most 5e-3 rad, the equality's time constant 2 dt), then
-stays within 2e-4 rad of the angle it locked at.
+while its brake catches it at speed (at most 5e-3 rad in these scenes, the equality's time constant
+2 dt; docs/study/simulation/ saw up to 7.6e-3 rad on other planar scenes), then stays within 2e-4 rad
+of the angle it locked at.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+import time
 
 import mujoco  # the dev and sim extras install it
 import numpy as np
@@ -28,10 +30,11 @@ import pytest
 from fastapi.testclient import TestClient
 from ftplan import solver
 from ftplan.service import cli, figures
+from ftplan.service.api.problems import SOLVER_PROBLEMS
 from ftplan.service.app import create_app
 from ftplan.service.settings import Settings
 from ftplan.solver.cells import READY_7, generate_cell
-from ftplan.solver.errors import InvalidInputError, MissingDependencyError, NotGuaranteedError
+from ftplan.solver.errors import InvalidInputError, MissingDependencyError, NotGuaranteedError, TimeBudgetExceededError
 from ftplan.solver.geometry import Obstacles
 from ftplan.solver.kinematics import kinematics
 from ftplan.solver.motion import mjcf as mjcf_mod
@@ -227,6 +230,12 @@ def test_without_mujoco_the_error_says_so(planar_plan, monkeypatch):
         simulate(planar_plan, 0, at=0.5)
     out, failure = cli.run_request("plan-simulate", json.dumps({**PLAN, "simulation": {"failure": {"joint": 0, "at": 0.5}}}).encode())
     assert out is None and failure.code == "missing-dependency"
+    assert SOLVER_PROBLEMS[failure.code][0] == 501  # the HTTP answer
+
+
+def test_a_run_stops_at_its_deadline(planar_plan):
+    with pytest.raises(TimeBudgetExceededError):
+        simulate(planar_plan, 0, at=0.5, options=SimOptions(deadline=time.monotonic()))
 
 
 # ------------------------------------------------------------------ HTTP and the command line
