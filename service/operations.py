@@ -152,19 +152,53 @@ def failure_tolerance(req: S.FailureToleranceRequest) -> S.FailureToleranceRespo
 
 
 def joint_constraints(req: S.JointConstraintsRequest) -> S.JointConstraintsResponse:
+    """000's joint constraints (:func:`ftplan.solver.constraints.joint_constraints`), among the
+    request's obstacles when it has any (the planner's :class:`Environment`: obstacles and
+    self-collision pairs)."""
     robot = build_robot(req.robot)
     pts = np.array([_check_target(robot, p, f"task point {k}") for k, p in enumerate(req.task_points)])
-    jc = solver.joint_constraints(robot, pts, step_deg=req.step_deg)
+    env = None
+    if req.obstacles or req.moveit_scene is not None:
+        obstacles, allowed = _obstacles(robot, req)
+        env = Environment(robot, obstacles, allowed)
+    elif req.check_self_collision:
+        env = Environment(robot, None)
+    if env is not None and not len(env):
+        env = None  # nothing to check (an empty scene on an arm without self-collision pairs)
+    jc = solver.joint_constraints(robot, pts, step_deg=req.step_deg, method=req.method, env=env, seeds=req.seeds)
     per_point = [
         S.PointOut(
-            bounds=_rows(a.bounds),
+            bounds=[None if not np.all(np.isfinite(b)) else b.tolist() for b in a.bounds],
             coverage=[[list(p) for p in pieces] for pieces in a.coverage],
             components=[_rows(b.bounds) for b in a.boxes],
             k_fm_max=a.k_fm_max,
             k_fm_min=a.k_fm_min,
+            method=a.method,
+            certified=list(a.certified),
+            ranges=[
+                [
+                    S.JointRangeOut(interval=[r.lo, r.hi], lo_configuration=r.lo_theta.tolist(), hi_configuration=r.hi_theta.tolist(),
+                                    lo_stop=r.lo_reason, hi_stop=r.hi_reason)
+                    for r in sorted(rs, key=lambda r: r.lo)
+                ]
+                for rs in a.ranges
+            ],
+            samples=0 if a.samples is None else len(a.samples),
+            timing_ms=a.timing_ms,
         )
         for a in jc.per_point
     ]
+    names = list(robot.joint_names) if getattr(robot, "joint_names", None) else [None] * robot.n
+    joints = []
+    for i in range(robot.n):
+        iv = None if jc.constraints is None else [float(jc.constraints[i, 0]), float(jc.constraints[i, 1])]
+        lows, highs = jc.binding[i] if jc.binding else ([], [])
+        joints.append(S.JointConstraintOut(
+            joint=i, name=names[i] if i < len(names) else None, constraint=iv,
+            limits=None if robot.continuous[i] else [float(robot.lower[i]), float(robot.upper[i])],
+            constrained=bool(jc.constrained[i]) if jc.constrained else False,
+            width=None if iv is None else iv[1] - iv[0], lo_set_by=list(lows), hi_set_by=list(highs),
+        ))
     return S.JointConstraintsResponse(
         per_point=per_point,
         constraints=None if jc.constraints is None else _rows(jc.constraints),
@@ -175,6 +209,11 @@ def joint_constraints(req: S.JointConstraintsRequest) -> S.JointConstraintsRespo
         ranking=jc.ranking,
         reason=jc.reason,
         timing_ms=jc.timing_ms,
+        method=jc.per_point[0].method if jc.per_point else req.method,
+        certified=jc.certified,
+        collision_checked=jc.collision_checked,
+        joints=joints,
+        notes=jc.notes,
     )
 
 
@@ -230,7 +269,7 @@ def _moveit_scene(robot: solver.Robot, scene: dict | str, base_pose: S.BasePose 
 
 
 def _obstacles(
-    robot: solver.Robot, req: S.PlanRequest | S.FTWorkspaceRequest | S.TaskLocationsRequest
+    robot: solver.Robot, req: S.PlanRequest | S.FTWorkspaceRequest | S.TaskLocationsRequest | S.JointConstraintsRequest
 ) -> tuple[Obstacles | Scene, AllowedPairs | None]:
     """The request's obstacles: discs / balls as before when they are all circles or spheres, a
     scene otherwise or for a MoveIt scene (with its allowed collision pairs)."""

@@ -240,33 +240,6 @@ class FailureToleranceResponse(BaseModel):
     timing_ms: float
 
 
-# ------------------------------------------------------------------------ joint constraints
-class JointConstraintsRequest(_Model):
-    robot: RobotSpec
-    task_points: Annotated[list[TaskVector], Field(min_length=1, max_length=MAX_TASK_POINTS)]
-    step_deg: StepDeg = 2.0
-
-
-class PointOut(BaseModel):
-    bounds: list[Interval]
-    coverage: list[list[Interval]] = Field(description="per joint, the union of the components' ranges")
-    components: list[list[Interval]]
-    k_fm_max: float
-    k_fm_min: float
-
-
-class JointConstraintsResponse(BaseModel):
-    per_point: list[PointOut]
-    constraints: list[Interval] | None
-    feasible: bool
-    witnesses: list[list[float] | None]
-    margins: list[float | None] = Field(description="distance of each witness from the nearest constraint face, rad")
-    unreachable: list[int]
-    ranking: list[int] = Field(description="task point indices, most failure tolerant (best k_fm) first")
-    reason: str
-    timing_ms: float
-
-
 # --------------------------------------------------------------------------- workspace map
 class WorkspaceMapRequest(_Model):
     robot: RobotSpec
@@ -508,6 +481,96 @@ class PlanResponse(BaseModel):
     reposition: RepositionOut | None = Field(
         default=None, description="from a start_configuration: the suggested (or, with option reposition, applied) self-motion"
     )
+
+
+# ------------------------------------------------------------------------ joint constraints
+class JointConstraintsRequest(_Model):
+    """000's joint constraints for critical task points: per joint an interval such that a single
+    joint locked at any value inside it still leaves every critical point reachable."""
+
+    robot: RobotSpec
+    task_points: Annotated[list[TaskVector], Field(min_length=1, max_length=MAX_TASK_POINTS)]
+    step_deg: StepDeg = 2.0
+    method: Literal["auto", "traced", "paths"] = Field(
+        default="auto",
+        description="how each point's joint ranges are found: 'traced' (the traced self-motion manifold and its NLP-refined "
+        "boxes; r <= 2), 'paths' (certified walks on the pre-image from multi-start IK seeds along which each joint rises "
+        "and falls; any r); 'auto': traced for r = 1, paths otherwise",
+    )
+    seeds: Annotated[Int, Field(ge=1, le=32, description="multi-start IK seeds per point (method 'paths')")] = 8
+    obstacles: Annotated[list[Obstacle], Field(max_length=MAX_OBSTACLES)] = Field(
+        default=[], description="obstacles as for plans: the ranges and the witnesses are restricted to collision-free "
+        "configurations (the planner's clearance, self-collision included)",
+    )
+    moveit_scene: SceneMapping | None = Field(default=None, description="a moveit_msgs/PlanningScene (mapping or text) instead of obstacles")
+    base_pose: BasePose | None = Field(default=None, description="the robot base's pose in the scene's world frame")
+    check_self_collision: bool = Field(
+        default=False, description="without obstacles, still keep the arm's self-collision pairs clear (with obstacles they always are)"
+    )
+
+
+class JointRangeOut(BaseModel):
+    """A certified range of one joint over one connected part of a point's pre-image."""
+
+    interval: Interval = Field(description="[lo, hi] radians: every value inside is attained by a configuration of the part")
+    lo_configuration: list[float] = Field(description="a configuration of the part at (within 1e-9 rad of) lo, radians")
+    hi_configuration: list[float] = Field(description="a configuration of the part at (within 1e-9 rad of) hi, radians")
+    lo_stop: str = Field(description="why the walk stopped there: extremum (a local one), limit, full_turn, not_certified, budget, "
+                         "or path (the end lies on another walk)")
+    hi_stop: str
+
+
+class PointOut(BaseModel):
+    bounds: list[Interval | None] = Field(description="per joint, the hull of the coverage (null where it is empty)")
+    coverage: list[list[Interval]] = Field(
+        description="per joint, the values attained on the point's pre-image (the union of the components' or the certified ranges)"
+    )
+    components: list[list[Interval]] = Field(
+        description="the traced components' boxes (method 'traced', obstacles not applied); empty for method 'paths'"
+    )
+    k_fm_max: float
+    k_fm_min: float
+    method: str = Field(default="traced", description="'traced' or 'paths'")
+    certified: list[bool] = Field(
+        default=[], description="per joint: every value of the coverage is proven attained (certified paths on the pre-image)"
+    )
+    ranges: list[list[JointRangeOut]] = Field(default=[], description="per joint, the certified ranges of the connected parts found")
+    samples: int = Field(default=0, description="configurations of the pre-image found (the witnesses' seeds)")
+    timing_ms: float = 0.0
+
+
+class JointConstraintOut(BaseModel):
+    """One joint of the answer: its constraint, limits, whether it is constrained and by which points."""
+
+    joint: int = Field(description="0-based index")
+    name: str | None = Field(default=None, description="the joint's name (URDF robots)")
+    constraint: Interval | None = Field(description="[lo, hi] radians (null when the boxes do not intersect)")
+    limits: Interval | None = Field(description="the joint's limits, radians (null for a continuous joint)")
+    constrained: bool = Field(description="the constraint is narrower than the joint's limits")
+    width: float | None = Field(description="hi - lo, radians: the room the joint keeps")
+    lo_set_by: list[int] = Field(description="task points whose coverage sets lo (empty: the joint's own limit)")
+    hi_set_by: list[int] = Field(description="task points whose coverage sets hi (empty: the joint's own limit)")
+
+
+class JointConstraintsResponse(BaseModel):
+    per_point: list[PointOut]
+    constraints: list[Interval] | None
+    feasible: bool
+    witnesses: list[list[float] | None]
+    margins: list[float | None] = Field(description="distance of each witness from the nearest constraint face, rad")
+    unreachable: list[int]
+    ranking: list[int] = Field(description="task point indices, most failure tolerant (best k_fm) first")
+    reason: str
+    timing_ms: float
+    method: str = Field(default="traced", description="the method used ('traced' or 'paths')")
+    certified: bool = Field(
+        default=False,
+        description="every point's coverage of every joint is proven: a single joint locked at any value inside the constraints "
+        "leaves every point reachable (with some configuration, the other joints within their limits)",
+    )
+    collision_checked: bool = Field(default=False, description="the coverages and the witnesses are free of the obstacles (and self-collision)")
+    joints: list[JointConstraintOut] = Field(default=[], description="per joint: constraint, limits, constrained, set by which points")
+    notes: list[str] = Field(default=[], description="what is guaranteed and what is not")
 
 
 # ---------------------------------------------------------------- failure-tolerant workspace

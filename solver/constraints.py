@@ -1,17 +1,35 @@
-"""Critical-task joint constraints: the procedure of 000, Sec. III.
+"""Critical-task joint constraints: the procedure of 000, Sec. III, for any redundancy and among obstacles.
 
-1. For each critical task point ``x_k`` its self-motion manifold and the bounding box of each
-   component (:mod:`ftplan.solver.bounds`); the point's *coverage* of joint i is the union of its
-   components' ranges of ``theta_i``.
+1. For each critical task point ``x_k`` the range of each joint over its pre-image M_k (within the
+   limits; free of the obstacles when a scene is given): the point's *coverage* of joint i, a union
+   of intervals, each *attained*: every value in it is the value of joint i of some configuration of
+   M_k.  Two methods (``method``):
+
+   - ``"paths"`` (default for r >= 2, the only one for r >= 3): :func:`ftplan.solver.preimage.joint_ranges`,
+     walks on M_k from multi-start IK seeds along which ``theta_i`` rises or falls to a local
+     extremum (or a limit), each chord carrying a Kantorovich certificate that a continuous curve of
+     M_k follows it, so every value between the ends of one connected part of the walks is attained
+     (intermediate value theorem).  An inner estimate: a global extremum the walks miss (another
+     component, or past a local extremum) is missing from the coverage, never a value not attained.
+   - ``"traced"`` (default for r = 1; r = 2 on request): 000's traced self-motion manifold and its
+     NLP-refined component boxes (:mod:`ftplan.solver.bounds`); the traced polylines are certified
+     chord by chord afterwards (:func:`ftplan.solver.preimage.polyline_ranges`) and
+     ``PointAnalysis.certified`` says, per joint, whether the coverage is proven that way (the
+     coverage itself is the traced one; among obstacles it is the certified, collision-free part).
+
 2. The joint constraints are the intersection over the points of the coverages, per joint (when an
    intersection falls apart into several intervals, the combinations of one interval per joint are
    tried widest first and the first in which every point is reachable is kept).  If joint i fails and is
    locked at any value ``v`` inside the constraints, every point still has a configuration with
-   ``theta_i = v`` on its manifold (000, Sec. III).
+   ``theta_i = v`` on its manifold (000, Sec. III): proven where ``certified`` holds for every point
+   (always for ``"paths"``); a value just outside the constraints is not proven unreachable.
 3. Each point is checked to be reachable *inside* the constraints with an NLP
    ``max t  s.t.  e(theta, x_k) = 0,  lo_i + t <= theta_i <= hi_i - t`` (constrained joints), seeded
    from the manifold samples with the best margin.  The optimum is a witness configuration as far
    from the faces as possible; ``t < 0`` means the point is not reachable inside the constraints.
+   Among obstacles a witness must be free (clearance > 0, the planner's
+   :class:`~ftplan.solver.planning.common.Environment`); an NLP optimum in collision is rejected
+   for the free sample with the best margin.
 4. Candidate task locations can be ranked by their failure tolerance: the best (and worst) ``k_fm``
    over their self-motion manifolds (000: place critical tasks where ``k_fm`` is high).
 """
@@ -21,44 +39,61 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from .bounds import BoundingBox, as_arcs, intersect, manifold_boxes, union
+from .bounds import BoundingBox, as_arcs, contains, intersect, manifold_boxes, union
 from .cache import SlotView, robot_cache
 from .errors import InvalidInputError, UnreachableTargetError
 from .kinematics import kinematics
 from .manifolds import SelfMotion, ik_solutions, self_motion
 from .measures import failure_tolerance
+from .preimage import JointRange, joint_ranges, polyline_ranges
 from .robots import Robot
 from .units import TWO_PI
 
 _BIG = 1e6
 #: at most this many per-joint interval combinations are tried
 _MAX_COMBOS = 64
+#: the methods of :func:`analyse_point`
+METHODS = ("auto", "traced", "paths")
+#: at most this many samples per point enter its k_fm range
+_KFM_SAMPLES = 1500
+#: a traced coverage counts as certified when the certified ranges reach its ends to within this [rad]
+CERTIFIED_TOL = 1e-9
 
 
 @dataclass
 class PointAnalysis:
-    """One critical point: its manifold, component boxes, per-joint coverage (list of intervals,
-    radians) and the k_fm range over its manifold samples."""
+    """One critical point: its manifold (traced method; None for the paths method), component
+    boxes (traced), per-joint coverage (list of intervals, radians: values attained on the
+    pre-image), the k_fm range over its samples, the method, the samples (configurations on the
+    pre-image, for witnesses), per joint whether the coverage is proven by certified paths, and the
+    certified ranges (:class:`~ftplan.solver.preimage.JointRange`, per joint)."""
 
     target: np.ndarray
-    manifold: SelfMotion
+    manifold: SelfMotion | None
     boxes: list[BoundingBox]
     coverage: list[list[tuple[float, float]]]
     k_fm_max: float
     k_fm_min: float
+    method: str = "traced"
+    samples: np.ndarray | None = None
+    certified: list[bool] = field(default_factory=list)
+    ranges: list[list[JointRange]] = field(default_factory=list)
+    timing_ms: float = 0.0
 
     @property
     def bounds(self) -> np.ndarray:
         """(n, 2) hull of the coverage per joint (the point's bounding box)."""
         out = np.zeros((len(self.coverage), 2))
         for i, pieces in enumerate(self.coverage):
-            if len(pieces) == 1:
+            if not pieces:
+                out[i] = (np.nan, np.nan)
+            elif len(pieces) == 1:
                 out[i] = pieces[0]
             else:  # hull of disjoint pieces on the line; on the circle the arcs are given in order
                 out[i] = (pieces[0][0], pieces[-1][1])
@@ -67,7 +102,12 @@ class PointAnalysis:
 
 @dataclass
 class JointConstraints:
-    """Result of :func:`joint_constraints` (radians; ``constraints`` None when empty)."""
+    """Result of :func:`joint_constraints` (radians; ``constraints`` None when empty).
+
+    ``binding[i] = (lo_points, hi_points)``: the points whose coverage sets the lower and upper face
+    of joint i (empty where the face is the joint's own limit); ``constrained[i]``: the face pair is
+    narrower than the joint's limits; ``certified``: every point's coverage of every joint is proven
+    (module docstring); ``collision_checked``: the coverages and witnesses are free of the scene."""
 
     per_point: list[PointAnalysis]
     constraints: np.ndarray | None
@@ -78,6 +118,11 @@ class JointConstraints:
     ranking: list[int]
     reason: str
     timing_ms: float
+    binding: list[tuple[list[int], list[int]]] = field(default_factory=list)
+    constrained: list[bool] = field(default_factory=list)
+    certified: bool = False
+    collision_checked: bool = False
+    notes: list[str] = field(default_factory=list)
 
 
 def coverage(robot: Robot, boxes: list[BoundingBox]) -> list[list[tuple[float, float]]]:
@@ -89,13 +134,99 @@ def coverage(robot: Robot, boxes: list[BoundingBox]) -> list[list[tuple[float, f
     return out
 
 
-def analyse_point(robot: Robot, target: np.ndarray, step_deg: float = 2.0) -> PointAnalysis:
-    """Manifold, boxes, coverage and k_fm range of one critical point."""
-    sm = self_motion(robot, target, step_deg=step_deg)
-    boxes = manifold_boxes(robot, sm)
-    samples = np.concatenate([c.samples for c in sm.components])
-    k = failure_tolerance(robot, samples).k_fm
-    return PointAnalysis(np.asarray(target, float), sm, boxes, coverage(robot, boxes), float(k.max()), float(k.min()))
+def resolve_method(robot: Robot, method: str) -> str:
+    """``"auto"`` -> ``"traced"`` for r = 1, ``"paths"`` otherwise; ``"traced"`` needs r <= 2."""
+    if method not in METHODS:
+        raise InvalidInputError(f"method must be one of {list(METHODS)}, got {method!r}")
+    if method == "auto":
+        return "traced" if robot.r == 1 else "paths"
+    if method == "traced" and robot.r not in (1, 2):
+        raise InvalidInputError(f"the traced method needs one or two degrees of redundancy, this robot has r = {robot.r}: use method 'paths'")
+    return method
+
+
+def _range_coverage(robot: Robot, ranges: list[list[JointRange]]) -> list[list[tuple[float, float]]]:
+    """Per joint, the union of certified ranges (interval convention of :mod:`ftplan.solver.bounds`)."""
+    out = []
+    for i in range(robot.n):
+        c = bool(robot.continuous[i])
+        ivs = [(-math.pi, math.pi) if r.full else (r.lo, r.hi) for r in ranges[i]]
+        out.append(as_arcs(union(ivs, c), c))
+    return out
+
+
+def _covered(piece: tuple[float, float], pieces: list[tuple[float, float]], continuous: bool, tol: float = CERTIFIED_TOL) -> bool:
+    """Whether ``piece`` (shrunk by ``tol`` at both ends) lies in the union of ``pieces``."""
+    lo, hi = piece[0] + tol, piece[1] - tol
+    if hi <= lo:
+        return True
+    a = union([(lo, hi)], continuous)
+    got = intersect(a, union(pieces, continuous))
+    return sum(h - l_ for l_, h in got) >= sum(h - l_ for l_, h in a) - 1e-12
+
+
+def _traced_polylines(robot: Robot, sm: SelfMotion) -> list[tuple[np.ndarray, bool]]:
+    """The traced samples as polylines in one chart: a 1-D component's curve; a 2-D component's
+    spiral split into runs of consecutive samples within the limits (the spiral leaves them)."""
+    out: list[tuple[np.ndarray, bool]] = []
+    for c in sm.components:
+        if c.dimension == 1:
+            out.append((c.unwrapped(robot), bool(c.closed)))
+        elif c.dimension == 2 and len(c.samples) > 1:
+            S = c.samples
+            inside = c.in_limits if c.in_limits is not None else np.ones(len(S), dtype=bool)
+            d = np.diff(S, axis=0)
+            d = np.where(robot.continuous, (d + math.pi) % TWO_PI - math.pi, d)
+            near = np.linalg.norm(d, axis=1) <= 3 * c.step
+            start = None
+            for i in range(len(S)):
+                joined = start is not None and inside[i] and near[i - 1]
+                if joined:
+                    continue
+                if start is not None and i - start >= 2:
+                    out.append((S[start] + np.concatenate([np.zeros((1, robot.n)), np.cumsum(d[start : i - 1], axis=0)]), False))
+                start = i if inside[i] else None
+            if start is not None and len(S) - start >= 2:
+                out.append((S[start] + np.concatenate([np.zeros((1, robot.n)), np.cumsum(d[start:], axis=0)]), False))
+    return out
+
+
+def analyse_point(
+    robot: Robot, target: np.ndarray, step_deg: float = 2.0, method: str = "auto", env: Any = None, seeds: int = 8,
+    deadline: float | None = None,
+) -> PointAnalysis:
+    """Coverage (values of each joint attained on the pre-image), k_fm range and samples of one
+    critical point by ``method`` (module docstring); ``env`` an
+    :class:`~ftplan.solver.planning.common.Environment`: only free configurations count."""
+    t0 = time.perf_counter()
+    method = resolve_method(robot, method)
+    x = np.asarray(target, float)
+    env = env if env is not None and len(env) else None
+    if method == "paths":
+        pr = joint_ranges(robot, x, env=env, seeds=seeds, deadline=deadline)
+        cov = _range_coverage(robot, pr.ranges)
+        samples = pr.samples
+        sm, boxes, certified, ranges = None, [], [True] * robot.n, pr.ranges
+    else:
+        sm = self_motion(robot, x, step_deg=step_deg)
+        boxes = manifold_boxes(robot, sm)
+        extra = [e.theta for b in boxes for e in b.minima + b.maxima if e is not None and e.refined]
+        pr = polyline_ranges(robot, x, _traced_polylines(robot, sm), extra, env)
+        proven = _range_coverage(robot, pr.ranges)
+        ranges = pr.ranges
+        if env is None:
+            cov = coverage(robot, boxes)
+            certified = [all(_covered(p, proven[i], bool(robot.continuous[i])) for p in cov[i]) for i in range(robot.n)]
+            samples = np.concatenate([c.samples for c in sm.components])
+        else:  # among obstacles only the certified, free parts of the traced curves count
+            cov, certified, samples = proven, [True] * robot.n, pr.samples
+    if len(samples) == 0:
+        raise UnreachableTargetError("no configuration of the traced pre-image is free of the obstacles (every sample is in collision "
+                                     "or no chord of them is certified)", target=x.tolist())
+    pick = samples if len(samples) <= _KFM_SAMPLES else samples[np.linspace(0, len(samples) - 1, _KFM_SAMPLES).astype(int)]
+    k = failure_tolerance(robot, pick).k_fm
+    return PointAnalysis(x, sm, boxes, cov, float(k.max()), float(k.min()), method, samples, certified, ranges,
+                         (time.perf_counter() - t0) * 1e3)
 
 
 def intersect_coverages(robot: Robot, covs: list[list[list[tuple[float, float]]]]) -> list[list[tuple[float, float]]]:
@@ -140,20 +271,23 @@ def margin_nlp(robot: Robot) -> ca.Function:
 
 
 def witness(
-    robot: Robot, point: PointAnalysis, box: np.ndarray, tol: float = 1e-9
+    robot: Robot, point: PointAnalysis, box: np.ndarray, tol: float = 1e-9, env: Any = None
 ) -> tuple[np.ndarray | None, float]:
-    """A configuration reaching ``point`` inside ``box`` (n, 2), as far from the faces as possible.
+    """A configuration reaching ``point`` inside ``box`` (n, 2), as far from the faces as possible
+    (and free of ``env``'s obstacles when given: an optimum in collision gives way to the free
+    sample of the pre-image with the best margin).
 
     Returns ``(theta, margin)``; ``theta`` is None when no such configuration was found (the best
     margin found is then negative).  Continuous joints are expressed in the box's chart.
     """
     kin = kinematics(robot)
     n, m = robot.n, robot.m
-    xp = point.manifold.xp
+    xp = kin.target_param(point.target)
+    env = env if env is not None and len(env) else None
     full = (box[:, 1] - box[:, 0]) >= TWO_PI - 1e-12
     lo = np.where(full, -_BIG, box[:, 0])
     hi = np.where(full, _BIG, box[:, 1])
-    samples = np.concatenate([c.samples for c in point.manifold.components])
+    samples = point.samples if point.samples is not None else np.concatenate([c.samples for c in point.manifold.components])
     chart = samples.copy()
     for i in np.flatnonzero(robot.continuous & ~full):
         chart[:, i] = lo[i] + (samples[:, i] - lo[i]) % TWO_PI
@@ -177,18 +311,64 @@ def witness(
         th = x[:n]
         err = float(np.linalg.norm(np.asarray(kin.residual(th, xp)).ravel()))
         real_margin = float(np.min(np.minimum(th - lo, hi - th)))
-        if err < 1e-8 * max(robot.reach, 1.0) and real_margin > best[1]:
+        free = env is None or float(env.clearance(th[None])[0]) > 0
+        if err < 1e-8 * max(robot.reach, 1.0) and free and real_margin > best[1]:
             best = (th, real_margin)
         elif margin[k] > best[1] and margin[k] >= -tol:
-            # IPOPT did not improve this feasible sample: keep the sample itself as witness
+            # IPOPT did not improve this feasible sample (or ended in collision): keep the sample
+            # itself (the samples of a pre-image among obstacles are free)
             best = (chart[k].copy(), float(margin[k]))
     if best[0] is None or best[1] < -tol:
         return None, float(best[1])
     return best
 
 
-def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2.0) -> JointConstraints:
-    """The procedure of 000, Sec. III, for critical points ``task_points`` (K, x_len) (task vectors)."""
+def _binding(robot: Robot, box: np.ndarray, analyses: list[PointAnalysis]) -> tuple[list[tuple[list[int], list[int]]], list[bool]]:
+    """Per joint: which points' coverage sets the lower and the upper face of ``box`` (none where
+    the face is the joint's limit or the joint is free all round), and whether the joint is
+    constrained (narrower than its limits)."""
+    out, constrained = [], []
+    for i in range(robot.n):
+        lo, hi = box[i]
+        c = bool(robot.continuous[i])
+        width = hi - lo
+        if c:
+            is_free = width >= TWO_PI - 1e-9
+        else:
+            is_free = lo <= robot.lower[i] + 1e-9 and hi >= robot.upper[i] - 1e-9
+        constrained.append(not is_free)
+        lows, highs = [], []
+        if not is_free:
+            for k, a in enumerate(analyses):
+                for plo, phi in a.coverage[i]:
+                    if not contains((plo, phi), lo + 0.5 * width, c, 1e-12):
+                        continue
+                    if c:  # the piece in the box's chart: its start at or below lo
+                        shift = (lo - ((lo - plo) % TWO_PI)) - plo
+                        plo, phi = plo + shift, phi + shift
+                    at_limit_lo = not c and lo <= robot.lower[i] + 1e-9
+                    at_limit_hi = not c and hi >= robot.upper[i] - 1e-9
+                    if abs(plo - lo) <= 1e-12 and not at_limit_lo:
+                        lows.append(k)
+                    if abs(phi - hi) <= 1e-12 and not at_limit_hi:
+                        highs.append(k)
+                    break
+        out.append((lows, highs))
+    return out, constrained
+
+
+def joint_constraints(
+    robot: Robot,
+    task_points: np.ndarray,
+    step_deg: float = 2.0,
+    method: str = "auto",
+    env: Any = None,
+    seeds: int = 8,
+    time_limit_s: float | None = None,
+) -> JointConstraints:
+    """The procedure of 000, Sec. III, for critical points ``task_points`` (K, x_len) (task vectors):
+    ``method`` of :func:`analyse_point`; ``env`` an :class:`~ftplan.solver.planning.common.Environment`
+    whose obstacles the coverages and the witnesses must keep clear of (None: no collision check)."""
     t0 = time.perf_counter()
     pts = np.atleast_2d(np.asarray(task_points, dtype=float))
     x_len = robot.task_kind.x_len
@@ -196,6 +376,11 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
         raise InvalidInputError(f"task points need {x_len} values each (m = {robot.m}), got {pts.shape[1]}")
     if len(pts) == 0:
         raise InvalidInputError("at least one task point is needed")
+    resolved = resolve_method(robot, method)
+    if not (isinstance(seeds, int) and 1 <= seeds <= 64):
+        raise InvalidInputError(f"seeds must be an integer in [1, 64], got {seeds!r}")
+    env = env if env is not None and len(env) else None
+    deadline = None if time_limit_s is None else t0 + float(time_limit_s)
     kin = kinematics(robot)
     for k, x in enumerate(pts):  # cheap reachability checks first, before any manifold is traced
         try:
@@ -207,11 +392,13 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
     analyses = []
     for k, x in enumerate(pts):
         try:
-            analyses.append(analyse_point(robot, x, step_deg))
+            analyses.append(analyse_point(robot, x, step_deg, resolved, env, seeds, deadline))
         except UnreachableTargetError as exc:
             raise UnreachableTargetError(
                 f"task point {k} {x.tolist()} is not reachable: {exc.message}", target=x.tolist(), index=k
             ) from None
+    certified = all(all(a.certified) for a in analyses)
+    notes = _notes(robot, analyses, resolved, env is not None)
     ranking = sorted(range(len(pts)), key=lambda k: -analyses[k].k_fm_max)
     inter = intersect_coverages(robot, [a.coverage for a in analyses])
     empty = [i for i, pieces in enumerate(inter) if not pieces]
@@ -226,6 +413,9 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
             ranking,
             f"the bounding boxes do not intersect on joint(s) {empty} (0-based)",
             (time.perf_counter() - t0) * 1e3,
+            certified=certified,
+            collision_checked=env is not None,
+            notes=notes,
         )
     # One interval per joint: when an intersection falls apart (several branches), try the
     # combinations widest first and keep the first in which every point has a witness.
@@ -233,7 +423,7 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
     tried = []
     for combo in combos:
         box = np.array(combo, dtype=float)
-        found = [witness(robot, a, box) for a in analyses]
+        found = [witness(robot, a, box, env=env) for a in analyses]
         unreachable = [k for k, (th, _) in enumerate(found) if th is None]
         tried.append((box, found, unreachable))
         if not unreachable:
@@ -243,14 +433,38 @@ def joint_constraints(robot: Robot, task_points: np.ndarray, step_deg: float = 2
     witnesses = [th for th, _ in found]
     margins = [mg if th is not None else None for th, mg in found]
     feasible = not unreachable
+    free = " and free of the obstacles" if env is not None else ""
     reason = (
-        "every critical point is reachable inside the joint constraints"
+        f"every critical point is reachable inside the joint constraints{free}"
         if feasible
-        else f"task point(s) {unreachable} cannot be reached inside the joint constraints"
+        else f"task point(s) {unreachable} cannot be reached inside the joint constraints{free}"
     )
+    binding, constrained = _binding(robot, box, analyses)
     return JointConstraints(
-        analyses, box, feasible, witnesses, margins, unreachable, ranking, reason, (time.perf_counter() - t0) * 1e3
+        analyses, box, feasible, witnesses, margins, unreachable, ranking, reason, (time.perf_counter() - t0) * 1e3,
+        binding, constrained, certified, env is not None, notes,
     )
+
+
+def _notes(robot: Robot, analyses: list[PointAnalysis], method: str, collisions: bool) -> list[str]:
+    """What the answer guarantees and what not (plain sentences)."""
+    out = []
+    if method == "paths":
+        out.append("each coverage interval is attained on the point's pre-image: certified paths (Kantorovich) join "
+                   "configurations at its ends; an inner estimate: the true range may be larger")
+    else:
+        bad = [(k, i) for k, a in enumerate(analyses) for i, ok in enumerate(a.certified) if not ok]
+        if bad:
+            out.append(f"traced coverage not proven by certified paths for (point, joint) {bad[:12]}: "
+                       "the guarantee there rests on the traced samples (numerical, not proven)")
+        else:
+            out.append("each coverage interval is attained on the point's pre-image: the traced curves are certified chord by chord")
+    if collisions:
+        out.append("coverages and witnesses are restricted to collision-free configurations (the planner's clearance)")
+    else:
+        out.append("no obstacles given: collisions (and self-collision) are not checked")
+    out.append("values outside the constraints are not proven unreachable")
+    return out
 
 
 def preimage_samples(robot: Robot, x: np.ndarray, step_deg: float = 2.0, ik_samples: int = 256, seed: int = 0) -> np.ndarray:

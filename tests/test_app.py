@@ -76,6 +76,11 @@ def test_identical_requests_identical_responses(client):
         ("/v1/self-motion", {"robot": {"preset": "planar3"}, "target": [1, 2, 3]}, 422, "m = 2"),
         ("/v1/failure-tolerance", {"robot": {"preset": "planar3"}, "configurations": [[0, 0]]}, 422, "n = 3"),
         ("/v1/joint-constraints", {"robot": {"preset": "planar3"}, "task_points": [[1, 0], [9, 9]]}, 422, "task point 1"),
+        ("/v1/joint-constraints", {"robot": {"preset": "panda", "task": "position"}, "task_points": [[0.3, 0, 0.6]], "method": "traced"},
+         422, "method 'paths'"),
+        ("/v1/joint-constraints", {"robot": {"preset": "planar3"}, "task_points": [[1, 0]], "seeds": 0}, 422, "seeds"),
+        ("/v1/joint-constraints", {"robot": {"preset": "planar3"}, "task_points": [[1, 0]],
+                                   "obstacles": [{"type": "sphere", "center": [0, 0, 0], "radius": 0.1}]}, 422, "2-D workspace"),
         ("/v1/plans/recovery", {**PLAN, "obstacles": [{"type": "circle", "center": [0, 0], "radius": 10}],
                                 "failure": {"joint": 0, "at": 0.5}}, 409, "not guaranteed"),
         ("/v1/plans", {**PLAN, "options": {"time_limit_s": 100}}, 422, "server maximum"),
@@ -282,3 +287,29 @@ def test_scene_bad_input_is_problem_json(client, change, needle):
 def test_recovery_failure_and_failures_exclusive(client):
     body = {**PLAN, "failure": {"joint": 0, "at": 0.5}, "failures": [{"joint": 0, "at": 0.5}]}
     assert "exactly one" in _is_problem(client.post("/v1/plans/recovery?time_limit_s=30", json=body), 422)["detail"]
+
+
+# ------------------------------------------------------------------ joint constraints, any r, among obstacles
+def test_joint_constraints_for_the_panda_position_task_among_a_box(client):
+    """r = 4 (the traced method refuses it): certified paths, the joints' table, witnesses free of the box."""
+    body = {"robot": {"preset": "panda", "task": "position"}, "task_points": [[0.307, 0.0, 0.59], [0.33, 0.12, 0.55]],
+            "obstacles": [{"type": "box", "center": [0.3, 0.0, 0.95], "half_extents": [0.2, 0.3, 0.05]}]}
+    r = client.post("/v1/joint-constraints?time_limit_s=30", json=body)
+    assert r.status_code == 200, r.text
+    d = r.json()
+    assert d["feasible"] and d["certified"] and d["collision_checked"] and d["method"] == "paths"
+    assert [j["name"] for j in d["joints"]] == [f"panda_joint{i}" for i in range(1, 8)]
+    assert any(j["constrained"] for j in d["joints"])
+    for j in d["joints"]:
+        lo, hi = j["constraint"]
+        assert j["width"] == pytest.approx(hi - lo)
+        assert j["limits"][0] - 1e-12 <= lo <= hi <= j["limits"][1] + 1e-12
+        assert set(j["lo_set_by"] + j["hi_set_by"]) <= {0, 1}
+    for p in d["per_point"]:
+        assert p["method"] == "paths" and all(p["certified"]) and p["components"] == [] and p["samples"] > 0
+        for rs, cov in zip(p["ranges"], p["coverage"]):
+            for rg in rs:
+                assert any(c[0] - 1e-12 <= rg["interval"][0] and rg["interval"][1] <= c[1] + 1e-12 for c in cov)
+    assert all(w is not None for w in d["witnesses"]) and any("collision-free" in n for n in d["notes"])
+    plain = client.post("/v1/joint-constraints?time_limit_s=30", json={**body, "obstacles": []}).json()
+    assert not plain["collision_checked"] and any("not checked" in n for n in plain["notes"])
