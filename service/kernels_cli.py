@@ -3,7 +3,8 @@ native loops into DIR, for hosts without a C compiler (the container image build
 build stage; point ``FTPLAN_KERNEL_DIRS`` at DIR where they run).
 
 The kernels are made by running the service's own work on every preset (the warm-up, then plans
-with obstacles by each method, a cell plan for the spatial arms, the measures), so that what is
+with obstacles by each method, a cell plan for the spatial arms, the measures, the joint
+constraints' certificate residual of every preset task), so that what is
 compiled is what requests use; every artefact is copied with its SHA-256 record
 (:func:`ftplan.solver.compiled.verified`)."""
 
@@ -45,6 +46,12 @@ def _exercise() -> None:
             for goal in cell.goals[:2]:
                 solver.plan(robot, None, goal, cell.scene, solver.PlanOptions(time_limit_s=60),
                             start_configuration=cell.start_configuration)
+    from ftplan.solver.preimage import certificate
+    from ftplan.solver.robots.presets import PRESET_TASKS
+
+    for name in solver.PRESETS:  # the joint constraints' certificate residual, for every task of every preset
+        for task in PRESET_TASKS[name]:
+            compiled.kernel(certificate(solver.preset(name, task)).fn, wait=True, vector=True)
     if compiled._POOL is not None:  # kernels compiled in the background: wait for them
         compiled._POOL.shutdown(wait=True)
 

@@ -526,13 +526,15 @@ class PointOut(BaseModel):
         description="per joint, the values attained on the point's pre-image (the union of the components' or the certified ranges)"
     )
     components: list[list[Interval]] = Field(
-        description="the traced components' boxes (method 'traced', obstacles not applied); empty for method 'paths'"
+        description="the traced components' boxes (method 'traced', obstacles not applied; not a proof: see certified); empty "
+        "for method 'paths'"
     )
     k_fm_max: float
     k_fm_min: float
     method: str = Field(default="traced", description="'traced' or 'paths'")
     certified: list[bool] = Field(
-        default=[], description="per joint: every value of the coverage is proven attained (certified paths on the pre-image)"
+        default=[], description="per joint: the coverage as found (the traced boxes in full; always for 'paths') is proven attained "
+        "by certified paths on the pre-image; where false, the coverage was cut down to the proven values"
     )
     ranges: list[list[JointRangeOut]] = Field(default=[], description="per joint, the certified ranges of the connected parts found")
     samples: int = Field(default=0, description="configurations of the pre-image found (the witnesses' seeds)")
@@ -565,8 +567,9 @@ class JointConstraintsResponse(BaseModel):
     method: str = Field(default="traced", description="the method used ('traced' or 'paths')")
     certified: bool = Field(
         default=False,
-        description="every point's coverage of every joint is proven: a single joint locked at any value inside the constraints "
-        "leaves every point reachable (with some configuration, the other joints within their limits)",
+        description="every point's coverage was proven as found (per_point.certified all true).  Either way the coverages hold "
+        "proven values only, so a single joint locked at any value inside the constraints leaves every point reachable (with "
+        "some configuration, the other joints within their limits, free of the obstacles when given)",
     )
     collision_checked: bool = Field(default=False, description="the coverages and the witnesses are free of the obstacles (and self-collision)")
     joints: list[JointConstraintOut] = Field(default=[], description="per joint: constraint, limits, constrained, set by which points")

@@ -14,15 +14,18 @@
    - ``"traced"`` (default for r = 1; r = 2 on request): 000's traced self-motion manifold and its
      NLP-refined component boxes (:mod:`ftplan.solver.bounds`); the traced polylines are certified
      chord by chord afterwards (:func:`ftplan.solver.preimage.polyline_ranges`) and
-     ``PointAnalysis.certified`` says, per joint, whether the coverage is proven that way (the
-     coverage itself is the traced one; among obstacles it is the certified, collision-free part).
+     ``PointAnalysis.certified`` says, per joint, whether the traced coverage is proven that way in
+     full; where it is not, the coverage is cut down to the proven values (a 2-D component's
+     samples within the limits may lie on several connected parts of M_k: the Panda's axis task at
+     its ready pose claimed joint 2 over [-2.90, 2.90], while no configuration has it in
+     (0.70, 2.40)).  Among obstacles the coverage is the certified, collision-free part.
 
 2. The joint constraints are the intersection over the points of the coverages, per joint (when an
    intersection falls apart into several intervals, the combinations of one interval per joint are
    tried widest first and the first in which every point is reachable is kept).  If joint i fails and is
    locked at any value ``v`` inside the constraints, every point still has a configuration with
-   ``theta_i = v`` on its manifold (000, Sec. III): proven where ``certified`` holds for every point
-   (always for ``"paths"``); a value just outside the constraints is not proven unreachable.
+   ``theta_i = v`` on its manifold (000, Sec. III): proven (both methods; the coverages hold proven
+   values only); a value just outside the constraints is not proven unreachable.
 3. Each point is checked to be reachable *inside* the constraints with an NLP
    ``max t  s.t.  e(theta, x_k) = 0,  lo_i + t <= theta_i <= hi_i - t`` (constrained joints), seeded
    from the manifold samples with the best margin.  The optimum is a witness configuration as far
@@ -106,8 +109,9 @@ class JointConstraints:
 
     ``binding[i] = (lo_points, hi_points)``: the points whose coverage sets the lower and upper face
     of joint i (empty where the face is the joint's own limit); ``constrained[i]``: the face pair is
-    narrower than the joint's limits; ``certified``: every point's coverage of every joint is proven
-    (module docstring); ``collision_checked``: the coverages and witnesses are free of the scene."""
+    narrower than the joint's limits; ``certified``: every point's coverage was proven as found (the
+    traced boxes in full; always for the paths); the coverages, and so the constraints, hold proven
+    values only either way; ``collision_checked``: the coverages and witnesses are free of the scene."""
 
     per_point: list[PointAnalysis]
     constraints: np.ndarray | None
@@ -215,8 +219,11 @@ def analyse_point(
         proven = _range_coverage(robot, pr.ranges)
         ranges = pr.ranges
         if env is None:
-            cov = coverage(robot, boxes)
-            certified = [all(_covered(p, proven[i], bool(robot.continuous[i])) for p in cov[i]) for i in range(robot.n)]
+            traced = coverage(robot, boxes)
+            certified = [all(_covered(p, proven[i], bool(robot.continuous[i])) for p in traced[i]) for i in range(robot.n)]
+            # where the traced box claims values that no certified path attains (a 2-D component's
+            # samples within the limits may lie on several connected parts), only the proven ones count
+            cov = [traced[i] if certified[i] else proven[i] for i in range(robot.n)]
             samples = np.concatenate([c.samples for c in sm.components])
         else:  # among obstacles only the certified, free parts of the traced curves count
             cov, certified, samples = proven, [True] * robot.n, pr.samples
@@ -453,12 +460,12 @@ def _notes(robot: Robot, analyses: list[PointAnalysis], method: str, collisions:
         out.append("each coverage interval is attained on the point's pre-image: certified paths (Kantorovich) join "
                    "configurations at its ends; an inner estimate: the true range may be larger")
     else:
+        out.append("each coverage interval is attained on the point's pre-image: the traced samples are certified chord by chord")
         bad = [(k, i) for k, a in enumerate(analyses) for i, ok in enumerate(a.certified) if not ok]
         if bad:
-            out.append(f"traced coverage not proven by certified paths for (point, joint) {bad[:12]}: "
-                       "the guarantee there rests on the traced samples (numerical, not proven)")
-        else:
-            out.append("each coverage interval is attained on the point's pre-image: the traced curves are certified chord by chord")
+            out.append(f"the traced boxes claim values no certified chord attains for (point, joint) {bad[:12]}: there the "
+                       "coverage is cut down to the proven values (the traced box is not a proof: the samples within the limits "
+                       "may lie on several connected parts)")
     if collisions:
         out.append("coverages and witnesses are restricted to collision-free configurations (the planner's clearance)")
     else:

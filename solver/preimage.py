@@ -44,9 +44,12 @@ radius ``s^2 / L``; by the implicit function theorem and uniqueness it is contin
 = 2 e_bar / s``.  The bounds hold for every t, not only at samples: the chord is sampled at the
 midpoints ``c_k`` of M equal pieces (every chord point within ``delta`` of one), and
 
-- ``s = min_k sigma_min(J_F(c_k)) - L delta`` (Weyl's inequality; ``||J(x) - J(y)|| <= L |x - y|``),
-- ``e_bar = max_k max(|g_k|, |g_k +- J_k h|) + L delta^2 / 2`` (Taylor along the chord, ``h`` the
-  half piece; the norm of the linear part is convex, so largest at an end of the piece).
+- ``s_k = sigma_min(J_F(c_k)) - L delta`` (Weyl's inequality; ``||J(x) - J(y)|| <= L |x - y|``),
+- ``e_k = max(|g_k|, |g_k +- J_k h|) + L delta^2 / 2`` (Taylor along the chord, ``h`` the half
+  piece; the norm of the linear part is convex, so largest at an end of the piece)
+
+bound ``sigma_min`` and ``|g|`` on piece k, and ``L e_k < s_k^2 / 2`` on every piece is the
+theorem's condition at every t (``rho`` the largest ``2 e_k / s_k``).
 
 The curve stays within the limits when every corrected joint is at least rho from its limits at
 both chord ends (held joints move on the chord, between two values within the limits), and free
@@ -97,7 +100,7 @@ EIG_FLOOR = 1e-12
 #: largest, first and smallest path step [rad]
 STEP_MAX = 0.25
 STEP_FIRST = 0.05
-STEP_MIN = 1e-4
+STEP_MIN = 1e-3
 #: chord samples: the piece half-width is at most ``s / (PIECE_SHARE L)`` of the start node, at most MAX_PIECES pieces
 PIECE_SHARE = 6.0
 MAX_PIECES = 48
@@ -107,6 +110,8 @@ NEWTON_STEPS = 6
 STATIONARY = 1e-7
 #: steps (accepted or not) per path
 MAX_ITERATIONS = 600
+#: steps of a walk joining two seeds
+CONNECT_ITERATIONS = 100
 
 STOP_REASONS = ("extremum", "limit", "full_turn", "not_certified", "budget")
 
@@ -295,9 +300,7 @@ def certify_chords(
     g, G = cert.evaluate(C, pg)
     Gh = np.einsum("kmn,kn->km", G, hvec)
     e_lin = np.maximum(np.linalg.norm(g, axis=1), np.maximum(np.linalg.norm(g - Gh, axis=1), np.linalg.norm(g + Gh, axis=1)))
-    e_bar = np.full(K, -np.inf)
-    np.maximum.at(e_bar, owner, e_lin)
-    e_bar = e_bar + L * delta**2 / 2
+    e_k = e_lin + (L * delta**2 / 2)[owner]  # per piece: the residual bound on it
     margin = np.minimum(_margins(robot, a), _margins(robot, b))  # (K, n)
     free = margin > 0
     ok = np.zeros(K, dtype=bool)
@@ -307,11 +310,12 @@ def certify_chords(
         if not todo.any():
             break
         sq = _sigma_min_sq(G * free[owner][:, None, :])
-        smin = np.full(K, np.inf)
-        np.minimum.at(smin, owner, np.sqrt(np.maximum(sq, 0.0)) - np.where(sq > 0, 0.0, np.inf))
-        s = smin - L * delta
-        good = (s > 0) & (L * e_bar <= H_MAX * s * s)
-        r = np.where(good, 2 * e_bar / np.where(s > 0, s, 1.0), np.inf)
+        s_k = np.sqrt(np.maximum(sq, 0.0)) - L * delta[owner]  # per piece: the singular value bound on it
+        good_k = (sq > 0) & (s_k > 0) & (L * e_k <= H_MAX * s_k * s_k)
+        r_k = np.where(good_k, 2 * e_k / np.where(s_k > 0, s_k, 1.0), np.inf)
+        r = np.full(K, -np.inf)
+        np.maximum.at(r, owner, r_k)  # inf where a piece fails
+        good = np.isfinite(r)
         short = free & (margin < r[:, None])  # corrected joints too near a limit: hold them
         done = todo & good & ~short.any(axis=1)
         ok |= done
@@ -795,16 +799,33 @@ def joint_ranges(
     wj = np.tile(np.repeat(np.arange(n), 2), len(S))
     wsg = np.tile([-1.0, 1.0], n * len(S))
     ends, why, iterations = _walk(graph, ws, wj, wsg, np.full(len(ws), -1), max_iterations, deadline)
-    # walks joining seeds of different parts, nearest pairs first, while parts remain apart
+    # walks joining seeds of different parts whose union would fill a gap in some joint's values
+    # (merging two parts makes their ranges one), the nearest seeds of each pair of parts
     if connect and len(S) > 1:
         lab = graph.labels()
-        pairs = [(a, b) for a in range(len(S)) for b in range(a + 1, len(S))
-                 if lab[sid[a]] != lab[sid[b]] and min(lab[sid[a]], lab[sid[b]]) >= 0]
-        if pairs:
-            pairs.sort(key=lambda p: float(np.linalg.norm(S[p[0]] - S[p[1]])))
-            pa = np.array([sid[a] for a, _ in pairs])
-            pb = np.array([sid[b] for _, b in pairs])
-            _, _, it2 = _walk(graph, pa, np.zeros(len(pa), dtype=np.int64), np.ones(len(pa)), pb, max_iterations, deadline)
+        now, _ = _graph_ranges(graph, {})
+        span: dict[int, dict[int, tuple[float, float]]] = {}
+        for j, rs in enumerate(now):
+            for r in rs:
+                span.setdefault(r.part, {})[j] = (r.lo, r.hi)
+        best: dict[tuple[int, int], tuple[float, int, int]] = {}
+        for a in range(len(S)):
+            for b in range(a + 1, len(S)):
+                pa, pb = int(lab[sid[a]]), int(lab[sid[b]])
+                if pa == pb or min(pa, pb) < 0:
+                    continue
+                A, B = span.get(pa, {}), span.get(pb, {})
+                if not any(j in B and max(A[j][0], B[j][0]) > min(A[j][1], B[j][1]) for j in A):
+                    continue
+                key = (min(pa, pb), max(pa, pb))
+                d = float(np.linalg.norm(S[a] - S[b]))
+                if key not in best or d < best[key][0]:
+                    best[key] = (d, a, b)
+        if best:
+            pa = np.array([sid[a] for _, a, _ in best.values()])
+            pb = np.array([sid[b] for _, _, b in best.values()])
+            _, _, it2 = _walk(graph, pa, np.zeros(len(pa), dtype=np.int64), np.ones(len(pa)), pb,
+                              min(max_iterations, CONNECT_ITERATIONS), deadline)
             iterations += it2
     reasons: dict[tuple[int, int, float], str] = {}
     for w in range(len(ws)):

@@ -293,12 +293,17 @@ def test_chord_between_components_is_refused():
 
 
 def test_graph_does_not_join_components():
-    """Walks from seeds on both components of planar3 at (0.3, 0.1) and connection attempts
-    between them: the parts stay apart (the closed form has two components)."""
+    """Walks from seeds on both components of planar3 at (0.3, 0.1) (closed form: joint 1 in
+    (-2.44, -1.71) on one, (1.71, 2.44) on the other), with connection walks between parts whose
+    union would fill a gap: no connected part of the graph holds values of both."""
     robot = preset("planar3")
     pr = joint_ranges(robot, np.array([0.3, 0.1]), seeds=8)
-    parts = {r.part for rs in pr.ranges for r in rs}
-    assert len(parts) == 2
+    sides = {}
+    for r in pr.ranges[1]:
+        assert r.hi < -1.7 or r.lo > 1.7, (r.lo, r.hi)
+        sides.setdefault(r.part, set()).add(r.lo > 0)
+    assert all(len(v) == 1 for v in sides.values())
+    assert {next(iter(v)) for v in sides.values()} == {True, False}
 
 
 def test_graph_refuses_a_node_in_collision():
@@ -312,3 +317,27 @@ def test_graph_refuses_a_node_in_collision():
     graph = Graph(robot, cert, pg, env)
     ids = graph.add(th, g, G)
     assert not graph.ref_ok[ids[0]]  # the flange is inside the box: no reference, nothing attaches
+
+
+def test_traced_box_claims_are_cut_to_the_proven_values():
+    """The Panda's axis task at the ready pose (r = 2): the traced spiral's box of a component
+    spans joint 2 over its whole range, but its samples within the limits lie on several parts:
+    joint 2 locked at 1.5 rad reaches no configuration (an independent search from 60 random
+    starts stays 0.1 away), and the coverage no longer claims it (the box is not certified there)."""
+    robot = preset("panda", "axis")
+    x = kinematics(robot).task_vector(READY[None])[0]
+    a = analyse_point(robot, x, method="traced")
+    assert not a.certified[2]
+    assert not any(lo <= 1.5 <= hi for lo, hi in a.coverage[2])
+    assert any(lo <= 0.0 <= hi for lo, hi in a.coverage[2])
+    rng = np.random.default_rng(2)
+    free = [i for i in range(robot.n) if i != 2]
+
+    def res(z):
+        q = np.empty(robot.n)
+        q[free], q[2] = z, 1.5
+        return _task(q, "axis") - x
+
+    best = min(np.linalg.norm(least_squares(res, rng.uniform(robot.lower[free], robot.upper[free]),
+                                            bounds=(robot.lower[free], robot.upper[free]), max_nfev=300).fun) for _ in range(60))
+    assert best > 0.1
