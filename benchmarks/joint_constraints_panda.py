@@ -13,6 +13,7 @@ before), the script times what that code does (traced for r <= 2, the position t
 
     OMP_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/joint_constraints_panda.py --repeat 5
     OMP_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/joint_constraints_panda.py --method traced --repeat 1
+    OMP_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/joint_constraints_panda.py --scene --repeat 3
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _common import header  # noqa: E402
 
 READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+#: ``--scene``: a plate above the arm and a wall beside it (centre, half extents) [m]
+SCENE = [((0.3, 0.0, 0.95), (0.2, 0.3, 0.05)), ((0.0, 0.45, 0.5), (0.3, 0.05, 0.5))]
 POINTS = np.array([READY, READY + [0.4, 0, 0, 0, 0, 0, 0.3], READY + [-0.4, 0.05, 0, 0.05, 0, 0, 0]])
 
 
@@ -58,12 +61,14 @@ def main() -> None:
     ap.add_argument("--method", default="auto", choices=("auto", "traced"))
     ap.add_argument("--tasks", default="position,axis")
     ap.add_argument("--counts", default="1,3")
+    ap.add_argument("--scene", action="store_true", help="among two boxes (SCENE), with self-collision: the planner's clearance")
     args = ap.parse_args()
     from ftplan.solver import joint_constraints, kinematics, preset
 
     has_method = "method" in inspect.signature(joint_constraints).parameters
     header("Joint constraints of the Panda (000, Sec. III): one and three critical points")
     print(f"method: {args.method if has_method else 'the code before (no method parameter: traced, r <= 2)'}; "
+          f"scene: {'two boxes (SCENE) and self-collision' if args.scene else 'none'}; "
           f"threads: OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}; affinity: {sorted(os.sched_getaffinity(0))}; "
           f"load average {os.getloadavg()[0]:.1f}")
     print()
@@ -73,8 +78,16 @@ def main() -> None:
         robot = preset("panda", task)
         path = _warm_kernels(robot)
         pts = kinematics(robot).task_vector(POINTS)
+        env = None
+        if args.scene:
+            from ftplan.solver.planning.common import Environment
+            from ftplan.solver.shapes import Box, Scene
+
+            env = Environment(robot, Scene([Box(c, h) for c, h in SCENE], dim=3))
         for count in map(int, args.counts.split(",")):
             kw = {"method": args.method} if has_method else {}
+            if env is not None:
+                kw["env"] = env
 
             def call(robot=robot, pts=pts[:count], kw=kw):
                 return joint_constraints(robot, pts, **kw)

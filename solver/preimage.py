@@ -40,8 +40,8 @@ others are held on the chord), let ``J_F`` be the columns F of ``Dg`` and ``A(t)
 a Lipschitz constant ``K = L ||A||^2 <= L / s^2`` of ``DF_t``.  Kantorovich's theorem: with
 ``h = L eta / s^2 < 1/2`` there is a zero ``delta(t)`` with ``|delta| <= 2 eta``, unique in the ball of
 radius ``s^2 / L``; by the implicit function theorem and uniqueness it is continuous in t.  So
-``z(t) = gamma(t) + A(t) delta(t)`` is a continuous curve in ``g = 0`` with ``|z(t) - gamma(t)| <= rho
-= 2 e_bar / s``.  The bounds hold for every t, not only at samples: the chord is sampled at the
+``z(t) = gamma(t) + A(t) delta(t)`` is a continuous curve in ``g = 0`` with ``|z(t) - gamma(t)| <=
+2 eta / s``.  The bounds hold for every t, not only at samples: the chord is sampled at the
 midpoints ``c_k`` of M equal pieces (every chord point within ``delta`` of one), and
 
 - ``s_k = sigma_min(J_F(c_k)) - L delta`` (Weyl's inequality; ``||J(x) - J(y)|| <= L |x - y|``),
@@ -59,8 +59,10 @@ of the obstacles when ``(c_p + c_q - D_pq) / 2 > |lever_F| rho`` on every piece 
 Junctions: two chords meeting at a node b use different A at b; their zeros near b are joined by
 the curve of zeros of ``g(b + A(s) delta)``, ``A(s) = W(s) (J(b) W(s))^+``, ``W(s) = (1 - s) D_F1 +
 s D_F2``: ``sigma_min(J(b) W(s)) >= sigma_min(J(b) D_{F1 & F2})`` (the weights are at least those of
-the common joints), so the same theorem at b (``eta = |g(b)|``, ~1e-12) proves the join.  A node's
-own zero is within ``2 |g(b)| / s_b`` of it; each range is shrunk by that.
+the common joints), so the same theorem at b (``eta = |g(b)|``, ~1e-12) proves the join.  Each node
+has a reference zero (its joints not within reach of a limit corrected), within ``rho_b = 2 |g(b)| /
+s_b`` of it, and every chord's zero at b is joined to it; so over a connected part of the graph the
+values ``[min_b (b_j + rho_b), max_b (b_j - rho_b)]`` are attained (:class:`Graph`).
 
 Rounding: the smallest singular value is taken from ``eigvalsh(J_F J_F^T)`` less ``1e-12 ||J||_F^2``;
 the Kantorovich ratio must stay below 0.45 (not 0.5) and every node's task error is below
