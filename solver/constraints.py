@@ -294,7 +294,11 @@ def witness(
     full = (box[:, 1] - box[:, 0]) >= TWO_PI - 1e-12
     lo = np.where(full, -_BIG, box[:, 0])
     hi = np.where(full, _BIG, box[:, 1])
-    samples = point.samples if point.samples is not None else np.concatenate([c.samples for c in point.manifold.components])
+    if point.samples is not None:
+        samples = point.samples
+    else:
+        assert point.manifold is not None  # a traced point keeps its manifold
+        samples = np.concatenate([c.samples for c in point.manifold.components])
     chart = samples.copy()
     for i in np.flatnonzero(robot.continuous & ~full):
         chart[:, i] = lo[i] + (samples[:, i] - lo[i]) % TWO_PI

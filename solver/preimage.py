@@ -86,7 +86,7 @@ import numpy as np
 
 from .cache import robot_cache
 from .compiled import kernel as compiled_kernel
-from .errors import UnreachableTargetError
+from .errors import InvalidInputError, UnreachableTargetError
 from .kinematics import kinematics
 from .manifolds import ik_solutions
 from .robots import Robot
@@ -192,16 +192,20 @@ def certificate(robot: Robot) -> Certificate:
         n, d = robot.n, robot.dim
         w = max(robot.reach, 1e-9) / 4.0
         L_pos = TaskKind.jacobian_lipschitz(tk, kin.lever_arms)
-        tip = chain.tip
+        tip, R_tool = chain.tip, chain.R_tool
+        if isinstance(tk, SpatialAxis | SpatialPose) and R_tool is None:
+            raise InvalidInputError("an axis or pose task needs a chain with a tool frame")
         if isinstance(tk, SpatialAxis):
+            assert R_tool is not None
             pg = ca.SX.sym("pg", 9)
-            z = chain.R_tool[:, 2]
+            z = R_tool[:, 2]
             rot = w * ca.vertcat(ca.dot(pg[3:6], z), ca.dot(pg[6:9], z))
             kind, L_rot = "axis", w * n
         elif isinstance(tk, SpatialPose):
+            assert R_tool is not None
             pg = ca.SX.sym("pg", 12)
             Rs = ca.reshape(pg[3:12], 3, 3).T
-            Q = Rs.T @ chain.R_tool
+            Q = Rs.T @ R_tool
             rot = w * ca.vertcat(Q[2, 1] - Q[1, 2], Q[0, 2] - Q[2, 0], Q[1, 0] - Q[0, 1]) / 2
             kind, L_rot = "pose3", math.sqrt(3.0) * w * n
         elif isinstance(tk, PlanarPose):
@@ -425,6 +429,14 @@ class Graph:
         self._grow(256)
 
     _FIELDS = ("_theta", "_g", "_G", "_clear", "_ref_ok", "_ref_rho", "_ref_free", "_parent")
+    _theta: np.ndarray
+    _g: np.ndarray
+    _G: np.ndarray
+    _clear: np.ndarray
+    _ref_ok: np.ndarray
+    _ref_rho: np.ndarray
+    _ref_free: np.ndarray
+    _parent: np.ndarray
 
     def _grow(self, cap: int) -> None:
         n, m = self.robot.n, self.cert.rows
@@ -638,19 +650,19 @@ def _walk(
         accepted = np.zeros(len(A), dtype=bool)
         s_start = np.sqrt(np.maximum(_sigma_min_sq(G[go] * (~hold)[:, None, :]), 0.0))
         if direct.any():
-            k = np.flatnonzero(direct)
-            done = graph.connect(nid[k], target[A[k]], s_start[k])
-            for kk, ok_ in zip(k, done):
+            kd = np.flatnonzero(direct)
+            done = graph.connect(nid[kd], target[A[kd]], s_start[kd])
+            for kk, ok_ in zip(kd, done):
                 if ok_:
                     accepted[kk] = True
                     cur[A[kk]] = target[A[kk]]
                     reason[A[kk]] = "connected"
                     active[A[kk]] = False
         if okp.any():
-            k = np.flatnonzero(okp)
-            ids = graph.add(new[k], gn[k], Gn[k])
-            done = graph.connect(nid[k], ids, s_start[k])
-            for kk, ok_, i_new in zip(k, done, ids):
+            kp = np.flatnonzero(okp)
+            ids = graph.add(new[kp], gn[kp], Gn[kp])
+            done = graph.connect(nid[kp], ids, s_start[kp])
+            for kk, ok_, i_new in zip(kp, done, ids):
                 if not ok_:
                     continue
                 accepted[kk] = True
@@ -790,9 +802,9 @@ def joint_ranges(
     pg = cert.param(xp)
     S, gS, GS, dropped = seeds_on(robot, cert, np.asarray(x, float), pg, env, seeds, ik_samples, seed)
     if not len(S):
-        why = (f"every inverse-kinematics solution found ({dropped}) is in collision"
-               if dropped else f"no inverse-kinematics solution within the joint limits ({ik_samples} multi-start seeds)")
-        raise UnreachableTargetError(f"no configuration of the pre-image found: {why}", target=np.asarray(x).tolist())
+        found = (f"every inverse-kinematics solution found ({dropped}) is in collision"
+                 if dropped else f"no inverse-kinematics solution within the joint limits ({ik_samples} multi-start seeds)")
+        raise UnreachableTargetError(f"no configuration of the pre-image found: {found}", target=np.asarray(x).tolist())
     n = robot.n
     graph = Graph(robot, cert, pg, env)
     sid = graph.add(S, gS, GS)
@@ -824,9 +836,9 @@ def joint_ranges(
                 if key not in best or d < best[key][0]:
                     best[key] = (d, a, b)
         if best:
-            pa = np.array([sid[a] for _, a, _ in best.values()])
-            pb = np.array([sid[b] for _, _, b in best.values()])
-            _, _, it2 = _walk(graph, pa, np.zeros(len(pa), dtype=np.int64), np.ones(len(pa)), pb,
+            froms = np.array([sid[a] for _, a, _ in best.values()])
+            tos = np.array([sid[b] for _, _, b in best.values()])
+            _, _, it2 = _walk(graph, froms, np.zeros(len(froms), dtype=np.int64), np.ones(len(froms)), tos,
                               min(max_iterations, CONNECT_ITERATIONS), deadline)
             iterations += it2
     reasons: dict[tuple[int, int, float], str] = {}
