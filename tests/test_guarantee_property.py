@@ -239,5 +239,7 @@ def test_self_distances_are_one_lipschitz_in_the_motion_bound(name):
         D = np.abs(Q - q0) @ lever  # (9,)
         change = np.abs(d - d[0]).max(axis=1)
         assert np.all(change <= D * (1 + 1e-9) + 1e-12), (q0, q1, change, D)
-        worst = max(worst, float(np.max(change[1:] / D[1:])))
+        moved = D[1:] > 0
+        if moved.any():
+            worst = max(worst, float(np.max(change[1:][moved] / D[1:][moved])))
     assert worst > 0.5  # some pair moves at more than half the bound: c_self / 2 would not have been tight
