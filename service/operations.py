@@ -18,7 +18,7 @@ from ftplan.solver import control, motion
 from ftplan.solver.cells import generate_cell
 from ftplan.solver.errors import InvalidInputError, NotGuaranteedError
 from ftplan.solver.geometry import Obstacles
-from ftplan.solver.kinematics import TRACE_CHUNK, kinematics, rotation_vector_to_matrix
+from ftplan.solver.kinematics import kinematics, rotation_vector_to_matrix
 from ftplan.solver.motion import mjcf
 from ftplan.solver.motion import simulate as sm
 from ftplan.solver.motion.plans import joint_names as plan_joint_names
@@ -779,6 +779,12 @@ def trajectory_op(req: S.TrajectoryRequest) -> S.TrajectoryResponse:
     )
 
 
+def _srdf_response(robot: URDFRobot) -> S.SrdfResponse:
+    """A URDF robot's self-collision defaults as an SRDF, with the pairs by reason."""
+    return S.SrdfResponse(srdf=robot.srdf(), disabled={k: [list(p) for p in v] for k, v in robot.collision_defaults},
+                          checked_pairs=len(robot.element_pairs))
+
+
 def srdf_op(req: S.SrdfRequest) -> S.SrdfResponse:
     """The self-collision defaults of a URDF robot given without an SRDF or allowed pairs, as an SRDF."""
     spec = req.robot
@@ -790,8 +796,7 @@ def srdf_op(req: S.SrdfRequest) -> S.SrdfResponse:
         raise InvalidInputError("the robot already has an SRDF or allowed pairs: give the URDF alone to get the defaults")
     robot = build_robot(spec)
     assert isinstance(robot, URDFRobot)
-    return S.SrdfResponse(srdf=robot.srdf(), disabled={k: [list(p) for p in v] for k, v in robot.collision_defaults},
-                          checked_pairs=len(robot.element_pairs))
+    return _srdf_response(robot)
 
 
 def robots(registered: list[dict] | None = None) -> S.RobotsResponse:
@@ -829,14 +834,11 @@ def _compile_kernels(robot: solver.Robot, budget_s: float) -> str:
     from ftplan.solver import compiled
 
     kin = solver.kinematics(robot)
-    names = ("res_jac", "residual", "jac", "newton_ik", "_task_raw") + ((f"trace:{TRACE_CHUNK}", "null_step") if robot.r == 1 else ())
-    for name in names:
-        kin.kernel(name)  # starts its compilation in the background (or loads it from the cache)
+    kin.warm(wait=False)  # starts their compilation in the background (or loads them from the cache)
     deadline = time.monotonic() + max(0.0, budget_s)
     while compiled.pending() and time.monotonic() < deadline:
         time.sleep(0.05)
-    for name in names:
-        kin.kernel(name)
+    kin.warm(wait=False)  # takes up those that are ready
     return kin.kernel_path()[0]
 
 
@@ -862,8 +864,7 @@ def registered_srdf(req: S.RegisteredRobot) -> S.SrdfResponse:
     source = robot_store.store().summary(req.robot_id).get("self_collision")
     if source in ("srdf", "allowed_collisions"):
         raise InvalidInputError(f"robot {req.robot_id} was registered with its own {source.replace('_', ' ')}: it has no defaults")
-    return S.SrdfResponse(srdf=robot.srdf(), disabled={k: [list(p) for p in v] for k, v in robot.collision_defaults},
-                          checked_pairs=len(robot.element_pairs))
+    return _srdf_response(robot)
 
 
 #: operation name -> (request model, handler)

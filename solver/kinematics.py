@@ -151,13 +151,14 @@ class Kinematics:
             return "pending", "this robot's kernels are being compiled off the request path; the pure path answers meanwhile"
         return "pure", "no kernel of this robot is loaded: " + compiled_status()
 
-    def warm(self, names: tuple[str, ...] = ("res_jac", "residual", "jac", "newton_ik", "_task_raw")) -> None:
+    def warm(self, names: tuple[str, ...] = ("res_jac", "residual", "jac", "newton_ik", "_task_raw"), wait: bool = True) -> None:
         """Compile (or load) the kernels of ``names`` now, in this thread (no-op on the pure path);
         a 1-D tracer also gets its chunk of :data:`TRACE_CHUNK` steps and its step loop
-        (:mod:`ftplan.solver.trace_kernel`)."""
+        (:mod:`ftplan.solver.trace_kernel`).  ``wait=False``: start the compilations in the background
+        and take up the kernels already built."""
         extra = (f"trace:{TRACE_CHUNK}", "null_step") if self.robot.r == 1 else ()
         for name in names + extra:
-            self.kernel(name, wait=True)
+            self.kernel(name, wait=wait)
 
     def evaluate(self, name: str, thetas: np.ndarray, *params) -> list[np.ndarray]:
         """Outputs of function ``name`` at each row of ``thetas`` (K, n) with the same ``params``:

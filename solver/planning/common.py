@@ -110,6 +110,7 @@ class Environment:
         self._polyline = type(robot).collision_segments is Robot.collision_segments
         self._memo: dict[bytes, float] = {}
         self._spans, self._pair_span = _pair_spans(robot, self.pairs)
+        self._levers: np.ndarray | None = None
 
     def __len__(self) -> int:
         """Obstacles plus checked self-collision pairs (0: every configuration is free)."""
@@ -198,9 +199,11 @@ class Environment:
         zero), by the argument of the class docstring."""
         if self._spans is None:
             return None
-        lever = kinematics(self.robot).lever_arms
-        idx = np.arange(self.robot.n)
-        return np.array([lever] + [np.where((idx >= lo) & (idx < hi), lever, 0.0) for lo, hi in self._spans])
+        if self._levers is None:  # built once per environment: the surface's proofs ask every round
+            lever = kinematics(self.robot).lever_arms
+            idx = np.arange(self.robot.n)
+            self._levers = np.array([lever] + [np.where((idx >= lo) & (idx < hi), lever, 0.0) for lo, hi in self._spans])
+        return self._levers
 
     def channel_clearances(self, thetas: np.ndarray) -> np.ndarray:
         """(K, n) -> (K, 1 + S): column 0 the obstacles' clearance (+inf without obstacles), column
