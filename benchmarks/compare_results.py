@@ -6,7 +6,8 @@ study and the benchmarks use seed 0) through the service's plan operation with t
 included (method ``surface``; the first two of each count also with ``complete``), and the Panda
 pose plans of :mod:`workloads`, and plans from a start joint state
 (:func:`start_configuration_requests`).  Per request it records the status and the SHA-256 of the
-response JSON without ``timings_ms`` (statuses, reasons, paths, surfaces, statistics).
+response JSON without ``timings_ms`` and the plan token (statuses, reasons, paths, surfaces,
+statistics; a token holds the time it was issued, so its bytes differ on every run).
 
 Run: ``.venv/bin/python benchmarks/compare_results.py --write benchmarks/reference/heldout.jsonl``
 on the old code, ``... --check benchmarks/reference/heldout.jsonl`` on the new (exit 1 on a
@@ -123,6 +124,8 @@ def start_configuration_requests():
 def digest(req: dict) -> tuple[str, str]:
     resp = operations.plan_op(S.PlanRequest.model_validate(req)).model_dump(mode="json")
     resp.pop("timings_ms")
+    for key in ("plan_token", "plan_token_reason"):  # a token holds its issue time and expiry: never the same bytes twice
+        resp.pop(key, None)
     return resp["status"], hashlib.sha256(json.dumps(resp, sort_keys=True).encode()).hexdigest()
 
 

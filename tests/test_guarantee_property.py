@@ -87,11 +87,11 @@ def _distance_to_polyline(x: np.ndarray, path: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(a + u[:, None] * ab - x, axis=1)))
 
 
-def check_guarantee(robot, tip, limits, start: np.ndarray, goal: np.ndarray, points: int = 9) -> None:
+def check_guarantee(robot, tip, limits, start: np.ndarray, goal: np.ndarray, points: int = 9, options: PlanOptions | None = None) -> None:
     """Plan start -> goal; if guaranteed, check the path and every joint's recovery at ``points``
     points by the test's own kinematics and limits."""
     try:
-        p = plan(robot, start, goal, None, PlanOptions(time_limit_s=30))
+        p = plan(robot, start, goal, None, options or PlanOptions(time_limit_s=30))
     except FtplanError:
         return  # unreachable start or goal: a clear error, no guarantee
     if p.status != "guaranteed":
@@ -127,6 +127,23 @@ def test_a_complete_plan_at_a_joint_limit_recovers_or_is_not_guaranteed():
     name = "planar3"
     check_guarantee(_robot(name), ROBOTS[name][1], ROBOTS[name][2], np.array([-0.7648421853834281, -0.6442176877521005]),
                     np.array([-0.7648421695877314, -0.6442176922310879]), points=17)
+
+
+def test_the_complete_recovery_at_a_folded_elbow_stays_local(monkeypatch):
+    """The same near pair with the complete method's guard switched off: every recovery must be built
+    by the grid argument itself.  With joint 1 locked at -pi (the elbow folded) joints 0 and 2 move
+    the tip alike, and the goal search's Newton step used to divide a 1e-8 task error by a 1e-9
+    singular value and land radians outside the limits (no goal configuration found)."""
+    import ftplan.solver.planning.complete as complete
+
+    monkeypatch.setattr(complete, "GUARD_POINTS", 0)
+    name = "planar3"
+    robot, tip, limits = _robot(name), ROBOTS[name][1], ROBOTS[name][2]
+    start, goal = np.array([-0.7648421853834281, -0.6442176877521005]), np.array([-0.7648421695877314, -0.6442176922310879])
+    p = plan(robot, start, goal, None, PlanOptions(method="complete", time_limit_s=30))
+    assert p.status == "guaranteed"
+    assert abs(abs(np.asarray(p.path)[0, 1]) - PI) < 1e-6  # the case: joint 1 at its limit
+    check_guarantee(robot, tip, limits, start, goal, points=17, options=PlanOptions(method="complete", time_limit_s=30))
 
 
 def test_a_failure_while_the_locked_joint_is_still_at_its_start_value_recovers():
