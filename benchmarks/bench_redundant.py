@@ -60,7 +60,7 @@ def panda_cases(task: str, n: int) -> list[Callable[[], Plan]]:
 
 
 def panda_sphere_cases(task: str) -> list[Callable[[], Plan]]:
-    """The guaranteed Panda plans of tests/test_planning_redundant.py (modified-DH Panda, one ball
+    """The guaranteed Panda plans of tests/solver/planning/test_planning_redundant.py (modified-DH Panda, one ball
     of radius 0.1 m): from Q0 to the task point of q1."""
     from ftplan.solver import dh_robot, preset
     from ftplan.solver.kinematics.model import kinematics

@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/mesh_model_accuracy.py [--samples 2000] [--fits slabs,split] [--no-plans]``
 (needs python-fcl, the ``dev`` extra).  Arms: the ``xarm7`` preset's URDF with its SRDF, and the
-two mesh arms of tests/test_mesh_arms.py (trimesh cylinders, no SRDF: the self-collision defaults);
+two mesh arms of tests/service/api/test_mesh_arms.py (trimesh cylinders, no SRDF: the self-collision defaults);
 each built with every ``mesh_fit``.  For each: the number of elements and checked pairs and the
 build time; the named poses (the SRDF's group states; the mesh arms: the zero state) with their
 model clearance (the smallest over the checked pairs of the capsule distance) and exact mesh

@@ -3,7 +3,7 @@
 Run: ``.venv/bin/python benchmarks/sphere_vs_capsule.py [--urdf SPHERES.urdf] [--srdf] [--seeds 0,1]``.
 The sphere model is ``--urdf`` (a spherized Panda URDF with the preset's link names, e.g. as motion
 planning benchmarks ship it), else one made from the preset's collision URDF (every cylinder a row of
-spheres, tests/test_sphere_arms.py).  Without ``--srdf`` the sphere model gets the self-collision
+spheres, tests/solver/robots/test_sphere_arms.py).  Without ``--srdf`` the sphere model gets the self-collision
 defaults (no vendor SRDF), with it the Panda's SRDF.  Scenes: no obstacles and generated table,
 shelf and bin cells; start: the ready pose; goals: tool positions 5-20 cm away in seeded random
 directions (position task).  Printed: statuses per model, the sphere model's guaranteed share

@@ -1,7 +1,7 @@
 """Fit the xarm7 preset's collision meshes (``mesh_fit="split"``) and write their covers to
 ``solver/robots/data/xarm7/mesh_covers.json``, which the preset reads instead of fitting them (about
 20 s).  Run after a change of ``ftplan.solver.robots.mesh_cover`` that changes the capsules (raise
-its ``COVER_VERSION``): ``python scripts/fit_preset_meshes.py``; tests/test_mesh_cover.py checks that
+its ``COVER_VERSION``): ``python scripts/fit_preset_meshes.py``; tests/solver/robots/test_mesh_cover.py checks that
 the file holds the current fit of every mesh."""
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ def assert_same_answer(a, b, rel: float = 1e-9, path: str = "") -> None:
     """Two JSON answers (dicts, lists, strings, numbers) alike: the same keys, lengths, strings and
     booleans (statuses, reasons, kinds), numbers within ``rel`` relative (``rel`` absolute below 1):
     answers derived from traced manifolds, whose samples agree between the paths within 1e-9 rad
-    (tests/test_compiled.py)."""
+    (tests/solver/native/test_compiled.py)."""
     if isinstance(a, dict):
         assert isinstance(b, dict) and sorted(a) == sorted(b), path
         for k in a:

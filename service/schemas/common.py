@@ -260,7 +260,7 @@ class CapsuleObstacle(RequestModel):
 
 
 #: an obstacle of a request or an answer: one schema class per obstacle ``type`` of the solver's shape
-#: registry (:data:`ftplan.solver.geometry.shapes.SHAPE_KINDS`; tests/test_shape_registry.py checks the two
+#: registry (:data:`ftplan.solver.geometry.shapes.SHAPE_KINDS`; tests/solver/geometry/test_shape_registry.py checks the two
 #: agree), converted by :func:`ftplan.solver.geometry.shapes.shape_from_dict` / ``shape_to_dict``
 Obstacle = Annotated[
     CircleObstacle | SphereObstacle | BoxObstacle | CylinderObstacle | CapsuleObstacle, Field(discriminator="type")

@@ -10,7 +10,7 @@ name (or a ``renamed`` entry).  What does not map is declared: ``service_only`` 
 solver does not take: answer format, nested requests), ``converted`` (request fields the operation
 converts before the solver takes them, under the same or a ``renamed`` name) and ``excluded`` (solver
 options the API does not offer: the solver's default holds, or the operation supplies them).
-``tests/test_option_defaults.py`` checks every option model against its solver counterpart: equal
+``tests/service/test_option_defaults.py`` checks every option model against its solver counterpart: equal
 defaults, every solver option mapped or excluded.
 """
 

@@ -14,7 +14,7 @@ returned (equal, since sqrt and the subtractions are correctly rounded and so mo
 anywhere in a configuration's terms makes its clearance NaN, as numpy's ``min`` does.  Compiled
 with ``-ffp-contract=off`` and without fast-math, each operation is an IEEE double operation, so
 the result is within a few ulps of the lengths of the numpy path's (which evaluates the same
-formula with elementwise operations); tests/test_geometry.py compares them within ``1e-12 (1 +
+formula with elementwise operations); tests/solver/geometry/test_geometry.py compares them within ``1e-12 (1 +
 |c|)`` and both with a brute-force reference.  The bits may differ, and nothing relies on them:
 either path's value is the clearance up to its own rounding.
 """

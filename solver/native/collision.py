@@ -1,7 +1,7 @@
 """Compiled C loops of the collision model's clearance (:func:`ftplan.solver.native.compiled.library`),
 each performing its numpy path's method (the same formulas, candidates, pruning and samples) in
 IEEE double arithmetic summed in its own order, so both agree to rounding: a few ulps of the
-coordinates' magnitude (tests/test_collision_kernel.py compares them within ``1e-12 (1 + |x|)`` for
+coordinates' magnitude (tests/solver/native/test_collision_kernel.py compares them within ``1e-12 (1 + |x|)`` for
 lengths of order 1 m, and against brute force and exact arithmetic).  Neither path relies on the
 other's bits: the pruning of each is justified by its own values (a skipped pair's lower bound
 exceeds a value that path computed), and each returns its own evaluation of the same clearance

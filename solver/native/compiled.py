@@ -155,7 +155,7 @@ def vectorize(source: str) -> str | None:
     writes the outputs of points k..k+3 exactly as four scalar calls would (input i of point k at
     ``base_arg[i] + k astride[i]``).  Every lane performs the scalar code's IEEE operations in the
     same order, and the kernels are compiled without contraction or reassociation, so each lane's
-    bits are the scalar call's (tests/test_compiled.py compares them on random, huge and non-finite
+    bits are the scalar call's (tests/solver/native/test_compiled.py compares them on random, huge and non-finite
     inputs).  What it saves is instruction count: the four points share each instruction."""
     if source.count("static int casadi_f") != 1 or "static int casadi_f0(" not in source:
         return None

@@ -13,7 +13,8 @@ The events ``(r, position, k)`` are sorted by r, position, k and repeats dropped
 one correctly rounded IEEE operation on the same operands as on the numpy path, with no sum to
 reorder and nothing to fuse (compiled with ``-ffp-contract=off``, without fast-math), and the
 searches and the sort compare exactly, so both paths return the same arrays whatever their
-summation orders elsewhere (tests/test_crossings_paths.py compares them exactly for that reason).  Non-finite input takes the numpy path.
+summation orders elsewhere (tests/solver/native/test_crossings_paths.py compares them exactly for
+that reason).  Non-finite input takes the numpy path.
 
 The searches walk from the previous sample's bounds (consecutive samples are close), which ends on
 the same index as a binary search.  :func:`windows_native` continues in C from one arc's

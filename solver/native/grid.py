@@ -4,7 +4,7 @@ the floating-point operations moved into C are the IEEE basic operations (``+ - 
 ``floor``, ``ceil``, compiled with ``-ffp-contract=off`` and without fast-math), written in the
 numpy path's order; the trigonometric functions stay in numpy.  The two agree to rounding, so a
 cell's verdict may differ between them only where its clearance lies within rounding of its margin
-(tests/test_complete_kernels.py allows exactly that, and sees no such cell); each path's free cells
+(tests/solver/native/test_complete_kernels.py allows exactly that, and sees no such cell); each path's free cells
 are free by that path's own clearances.  The integer work (slices, labels, searches) is exact.
 Every function returns None / False when no compiled code runs (``FTPLAN_NO_CODEGEN=1``, no C
 compiler): the caller then runs its numpy path.

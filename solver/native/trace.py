@@ -22,7 +22,7 @@ false alarm lets the loop go on, an event ends it, and a distance within that ba
 block back to the tracer, which tests it with numpy.  The decisions thus rely on the C and numpy
 norms agreeing within that relative 1e-12, not on their bits.  The tracer's answer is therefore the
 one it gives on the chunk path (compiled too: the same generated step), bit for bit
-(tests/test_compiled.py compares both, and the C test with ``_block_event`` block by block); on
+(tests/solver/native/test_compiled.py compares both, and the C test with ``_block_event`` block by block); on
 the pure path (CasADi's virtual machine) the states agree with these to rounding.
 """
 

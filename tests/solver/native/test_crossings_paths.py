@@ -1,7 +1,7 @@
 """The two paths of the crossings: ``steps.crossings`` (one level) against ``steps.crossings_many``,
 and the compiled loops of :mod:`ftplan.solver.native.crossings` against the numpy path, bit for bit,
 on random walks and on the goal arcs of real [ft-path-planning] plans (planar 3R).  Moved unchanged
-from ``tests/test_surface_fast.py``, which now checks the surface's steps against independent
+from ``tests/solver/planning/test_surface_fast.py``, which now checks the surface's steps against independent
 computations: these compare two production paths that the docstrings say agree exactly (each value
 one correctly rounded operation on the same operands), so the comparison is the claim itself."""
 

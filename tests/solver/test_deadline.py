@@ -25,7 +25,7 @@ from ftplan.solver.geometry.work_cells import generate_cell
 from ftplan.solver.planning import PlanOptions, plan
 from ftplan.solver.planning.common import CLEARANCE_BLOCK, Environment
 
-DATA = Path(__file__).resolve().parents[1] / "solver" / "robots" / "data" / "xarm7"
+DATA = Path(__file__).resolve().parents[2] / "solver" / "robots" / "data" / "xarm7"
 
 
 # ------------------------------------------------------------------------------ the helper

@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 from ftplan.service.api import create_app
 from ftplan.service.settings import Settings
 
-DATA = Path(__file__).resolve().parents[1] / "solver" / "robots" / "data" / "panda"
+DATA = Path(__file__).resolve().parents[3] / "solver" / "robots" / "data" / "panda"
 URDF = (DATA / "panda_collision.urdf").read_text()
 SRDF = (DATA / "panda.srdf").read_text()
 PANDA = {"type": "urdf", "urdf": URDF, "srdf": SRDF, "base_link": "panda_link0", "tip_link": "panda_link8", "task": "pose"}

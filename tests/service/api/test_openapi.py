@@ -17,7 +17,7 @@ from openapi_spec_validator import validate
 
 from ftplan.service.app import openapi_spec
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 SPEC = ROOT / "openapi" / "openapi.json"
 BIN = Path(sys.executable).parent
 

@@ -30,7 +30,7 @@ from ftplan.service.settings import Settings
 from ftplan.solver.errors import SolverFailedError
 from ftplan.study import draw_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 BIN = Path(sys.executable).parent
 
 

@@ -32,7 +32,7 @@ def _obs(c, r):
 
 
 def _constructed():
-    """The case of tests/test_complete.py: start near full reach along +x, goal up-left, two discs
+    """The case of tests/solver/planning/test_complete.py: start near full reach along +x, goal up-left, two discs
     60 from the elbow p1 = (100, 0) at 50 and -90 degrees: with joint 0 locked, link 2 cannot turn
     past either disc, while every goal configuration needs it on the other side."""
     xs, g = np.array([290.0, 0.0]), np.array([0.0, 150.0])
@@ -158,7 +158,7 @@ def test_certificate_proves_the_constructed_case_and_a_dense_flood_fill_agrees()
 
 @pytest.mark.slow
 def test_certificate_never_contradicts_a_guarantee():
-    """Where a plan is guaranteed (the complete method's seeded case of tests/test_complete.py, a
+    """Where a plan is guaranteed (the complete method's seeded case of tests/solver/planning/test_complete.py, a
     study scenario guaranteed by the surface method, one by the complete method with link margins),
     the certificate proves nothing, at 2 and 3 degrees."""
     cases = [draw_scenario(np.random.default_rng(19), 12)[:3]]

@@ -362,7 +362,7 @@ def test_urdf_panda_axis_task_equals_the_dh_one():
     from ftplan.solver import urdf_robot
     from ftplan.solver.kinematics.model import kinematics
 
-    data = Path(__file__).resolve().parents[1] / "solver" / "robots" / "data" / "panda"
+    data = Path(__file__).resolve().parents[3] / "solver" / "robots" / "data" / "panda"
     urdf = urdf_robot((data / "panda_collision.urdf").read_text(), "panda_link0", "panda_link8", task="axis", mesh_dir=str(data))
     dh = _panda_axis()
     q = np.random.default_rng(5).uniform(-1.5, 1.5, (50, 7))

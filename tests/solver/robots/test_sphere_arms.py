@@ -24,7 +24,7 @@ from ftplan.solver.geometry.work_cells import generate_cell
 from ftplan.solver.planning import PlanOptions
 from ftplan.solver.planning.common import Environment
 
-URDF = Path(__file__).resolve().parents[1] / "solver" / "robots" / "data" / "panda" / "panda_collision.urdf"
+URDF = Path(__file__).resolve().parents[3] / "solver" / "robots" / "data" / "panda" / "panda_collision.urdf"
 READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 LINKS = [f"panda_link{i}" for i in range(8)] + ["panda_hand"]
 

@@ -27,7 +27,7 @@ def _obs(centers, radii):
 
 
 def _plan(xs, g, centers=(), radii=(), **kw):
-    kw.setdefault("method", "surface")  # this module tests the surface method; tests/test_complete.py the grid one
+    kw.setdefault("method", "surface")  # this module tests the surface method; tests/solver/planning/test_complete.py the grid one
     return plan(ROBOT, np.asarray(xs, float), np.asarray(g, float), _obs(centers, radii), PlanOptions(**kw))
 
 

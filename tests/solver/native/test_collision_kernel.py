@@ -373,7 +373,7 @@ def test_a_finished_plan_keeps_no_memo():
     import sys
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "benchmarks"))
     from workloads import panda_cases
 
     from ftplan.solver.planning import PlanOptions, plan

@@ -23,7 +23,7 @@ from ftplan.solver.motion import onboard
 from ftplan.solver.motion.recovery_table import read_table, recovery_table, table_bytes
 from ftplan.solver.planning.recovery import recover_on_surface
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 #: a start for the pose and axis tasks: from the ready pose, joint 5 locked at pi/2 loses every nearby goal
 Q0 = np.array([0.3, -0.5, 0.2, -2.0, 0.3, 1.8, 0.5])

@@ -24,7 +24,7 @@ from ftplan.solver.errors import TimeBudgetExceededError
 from ftplan.study import runner as study_cli
 
 #: 002's figures as transcribed from the paper ("A Computational Feasibility Study of Failure-Tolerant Path Planning")
-REFERENCE = Path(__file__).resolve().parents[1] / "docs" / "study" / "paper-002-tables.json"
+REFERENCE = Path(__file__).resolve().parents[2] / "docs" / "study" / "paper-002-tables.json"
 COUNTS = list(range(0, 21, 2))
 
 

@@ -1,6 +1,6 @@
 """Registered robots (``POST /v1/robots``): a mesh arm registered once over HTTP and used by id.
 
-The arms are the 7- and 6-joint mesh arms of tests/test_mesh_arms.py (link meshes made there).
+The arms are the 7- and 6-joint mesh arms of tests/service/api/test_mesh_arms.py (link meshes made there).
 Checked: the id names the description (the same description, the same id; another, another); plans
 and recoveries by id equal those of the robot given in full, and every recovery is checked by the
 test's own forward kinematics and mesh distances; the store survives a restart and is shared by

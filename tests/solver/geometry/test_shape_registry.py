@@ -33,7 +33,7 @@ from ftplan.solver.geometry.shapes import (
     shape_to_dict,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _quaternion(rng) -> np.ndarray:

@@ -228,7 +228,7 @@ def test_xarm7_agrees_with_exact_mesh_distances(xarm, xarm_meshes):
 @pytest.mark.slow
 @pytest.mark.parametrize("chain", ["ARM7", "ARM6"])
 def test_mesh_arms_agree_with_exact_mesh_distances(chain):
-    """The same for the mesh arms of tests/test_mesh_arms.py (cylinders, no SRDF), covered with
+    """The same for the mesh arms of tests/service/api/test_mesh_arms.py (cylinders, no SRDF), covered with
     ``mesh_fit="split"``; with the default slabs, never optimistic either."""
     import base64
 

@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from ftplan.service.api import create_app, openapi_spec
 from ftplan.service.settings import Settings
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 VERSION = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
 
 

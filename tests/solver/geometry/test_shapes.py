@@ -498,7 +498,7 @@ def test_scene_aabb_pruning_leaves_the_result_bit_for_bit(monkeypatch, rounds):
     scene bound (against the same computation refining every pair the ball bounds keep), on
     mixed scenes with flat boxes (a table top) and long cylinders, near and far segments.  The
     numpy path (``_aabb_keep``); the compiled path's own pruning is checked against it in
-    tests/test_collision_kernel.py."""
+    tests/solver/native/test_collision_kernel.py."""
     monkeypatch.setenv("FTPLAN_NO_CODEGEN", "1")
     rng = np.random.default_rng(21 + rounds)
     scene, _ = mixed_scene(rng, n_each=4)
