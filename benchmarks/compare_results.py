@@ -18,11 +18,10 @@ and versions while its status may not.
 
 The bits of a response depend on the CPU (numpy picks its SIMD kernels by the instruction set) and
 on the versions of numpy, SciPy and CasADi, so write the reference with the old code on the machine
-where you check.  ``benchmarks/reference/heldout.jsonl`` was written at commit 842b94b on an AMD
-EPYC (2 cores, AVX2, no AVX-512; numpy 2.4.6, SciPy 1.17.1, CasADi 3.8.2); its first 222 lines,
-the plans from a task point, are those written at commit 66d23e2 on the same machine.  The reference of the
-earlier sessions, written on an Intel Xeon, differed from it in 3 of the 222 responses (two planar
-surface plans and the Panda stick-model plan), with the same statuses.
+where you check.  ``benchmarks/reference/heldout.jsonl`` was written at commit 70ed770 on an AMD
+EPYC (2 cores, AVX-512; numpy 2.4.6, SciPy 1.17.1, CasADi 3.8.2), the kernels at x86-64-v3.  Against
+the reference before it (commit 842b94b, same machine) the statuses of all 257 responses were equal
+and 85 responses differed in bytes (fields added since, such as the failed joint's name).
 """
 
 from __future__ import annotations
