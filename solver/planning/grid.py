@@ -20,6 +20,7 @@ free by its own clearances).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -475,16 +476,19 @@ class Transversal:
 
 def containing_cells(grid: Grid, q: np.ndarray, eps: float = BOX_EPS) -> np.ndarray:
     """Unwrapped indices of the cells whose closed boxes (widened by ``eps`` cell widths) contain
-    q, the floor cell first."""
+    q, the floor cell first (then the neighbours in ``np.ndindex`` order of their offsets)."""
     w = grid.coords(q)
     base = np.floor(w).astype(np.int64)
-    out = [base]
-    for off in np.ndindex(*([3] * len(q))):
-        o = np.array(off) - 1
-        if not o.any():
-            continue
-        c = base + o
-        if np.all((w >= c - eps) & (w <= c + 1 + eps)):
-            out.append(c)
-    return np.array(out)
+    c = base + _neighbour_offsets(len(w))
+    keep = np.all((w >= c - eps) & (w <= c + 1 + eps), axis=1)
+    return np.vstack([base[None], c[keep]])
+
+
+@functools.cache
+def _neighbour_offsets(n: int) -> np.ndarray:
+    """The ``3**n - 1`` non-zero offsets in {-1, 0, 1}^n, in ``np.ndindex`` order."""
+    o = np.array(list(np.ndindex(*([3] * n))), dtype=np.int64) - 1
+    o = o[o.any(axis=1)]
+    o.setflags(write=False)
+    return o
 

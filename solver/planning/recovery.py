@@ -34,7 +34,7 @@ from ftplan.solver.manifolds.components import DEG, polish, task_tolerance
 from ftplan.solver.motion import onboard
 from ftplan.solver.motion.onboard import densify, nearest_on_path, point_on_path
 from ftplan.solver.planning.grid import bfs, containing_cells, label, shortcut, unwrap_cells
-from ftplan.solver.planning.types import STATUS_GUARANTEED, Plan, Recovery, Surface
+from ftplan.solver.planning.types import STATUS_GUARANTEED, CompleteData, Plan, Recovery, Surface
 from ftplan.solver.robots import within_limits
 
 
@@ -201,6 +201,16 @@ def _nearest_on_hyperplane(surf: Surface, j: int) -> int:
 
 
 # ----------------------------------------------------------------------------- complete
+def _layer(data: CompleteData, j: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Layer ``m`` of joint ``j``: its free cells and their components (labelled once per plan)."""
+    key = (j, m)
+    if key not in data.layers:
+        layer = data.free.take(m, axis=j)
+        others = [i for i in range(data.free.ndim) if i != j]
+        data.layers[key] = (layer, label(layer, data.grid.wrap[others], tuple(range(data.free.ndim - 1))))
+    return data.layers[key]
+
+
 def _polish_local(kin: Kinematics, q0: np.ndarray, xp: np.ndarray, fixed: int, max_step: float, iters: int = 30) -> np.ndarray:
     """Newton projection of ``q0`` onto the goal manifold with joint ``fixed`` held, kept local:
     directions whose singular value is below ``1e-8`` of the largest are left alone, and a step
@@ -261,8 +271,7 @@ def recover_complete(plan: Plan, joint: int, at: float | None = None, configurat
     c = wc[int(np.argmax(inF))]
     m = int(c[j])
     others = [i for i in range(n) if i != j]
-    layer = data.free.take(m, axis=j)
-    lab = label(layer, grid.wrap[others], tuple(range(n - 1)))
+    layer, lab = _layer(data, j, m)
     comp = lab[tuple(c[others])]
     frac = float(np.clip(grid.coords(p)[j] - c_un[j], 0.0, 1.0))
     goal_cell: np.ndarray | None = None

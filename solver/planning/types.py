@@ -315,6 +315,9 @@ class CompleteData:
     xp: np.ndarray
     margin: float
     path_cells: np.ndarray
+    #: per (joint, layer): the layer's free cells and their component labels, computed by the first
+    #: recovery that needs them (a cache: recoveries of the same layer share one labelling)
+    layers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict, repr=False, compare=False)
 
 
 @dataclass
