@@ -381,33 +381,10 @@ def joint_constraints(
     ``method`` of :func:`analyse_point`; ``env`` an :class:`~ftplan.solver.planning.common.Environment`
     whose obstacles the coverages and the witnesses must keep clear of (None: no collision check)."""
     t0 = time.perf_counter()
-    pts = np.atleast_2d(np.asarray(task_points, dtype=float))
-    x_len = robot.task_kind.x_len
-    if pts.shape[1] != x_len:
-        raise InvalidInputError(f"task points need {x_len} values each (m = {robot.m}), got {pts.shape[1]}")
-    if len(pts) == 0:
-        raise InvalidInputError("at least one task point is needed")
-    resolved = resolve_method(robot, method)
-    if not (isinstance(seeds, int) and 1 <= seeds <= 64):
-        raise InvalidInputError(f"seeds must be an integer in [1, 64], got {seeds!r}")
+    pts, resolved = _checked_points(robot, task_points, method, seeds)
     env = env if env is not None and len(env) else None
     deadline = None if time_limit_s is None else t0 + float(time_limit_s)
-    kin = kinematics(robot)
-    for k, x in enumerate(pts):  # cheap reachability checks first, before any manifold is traced
-        try:
-            kin.target_param(x)
-        except UnreachableTargetError as exc:
-            raise UnreachableTargetError(
-                f"task point {k} {x.tolist()} is not reachable: {exc.message}", target=x.tolist(), index=k
-            ) from None
-    analyses = []
-    for k, x in enumerate(pts):
-        try:
-            analyses.append(analyse_point(robot, x, step_deg, resolved, env, seeds, deadline))
-        except UnreachableTargetError as exc:
-            raise UnreachableTargetError(
-                f"task point {k} {x.tolist()} is not reachable: {exc.message}", target=x.tolist(), index=k
-            ) from None
+    analyses = _analyse_points(robot, pts, step_deg, resolved, env, seeds, deadline)
     certified = all(all(a.certified) for a in analyses)
     notes = _notes(robot, analyses, resolved, env is not None)
     ranking = sorted(range(len(pts)), key=lambda k: -analyses[k].k_fm_max)
@@ -428,19 +405,7 @@ def joint_constraints(
             collision_checked=env is not None,
             notes=notes,
         )
-    # One interval per joint: when an intersection falls apart (several branches), try the
-    # combinations widest first and keep the first in which every point has a witness.
-    combos = sorted(itertools.product(*inter), key=lambda c: -sum(p[1] - p[0] for p in c))[:_MAX_COMBOS]
-    tried = []
-    for combo in combos:
-        box = np.array(combo, dtype=float)
-        found = [witness(robot, a, box, env=env) for a in analyses]
-        unreachable = [k for k, (th, _) in enumerate(found) if th is None]
-        tried.append((box, found, unreachable))
-        if not unreachable:
-            break
-    # the first combination with the fewest points without a witness
-    box, found, unreachable = min(tried, key=lambda t: len(t[2]))
+    box, found, unreachable = _witnessed_box(robot, analyses, inter, env)
     witnesses = [th for th, _ in found]
     margins = [mg if th is not None else None for th, mg in found]
     feasible = not unreachable
@@ -455,6 +420,65 @@ def joint_constraints(
         analyses, box, feasible, witnesses, margins, unreachable, ranking, reason, (time.perf_counter() - t0) * 1e3,
         binding, constrained, certified, env is not None, notes,
     )
+
+
+def _checked_points(robot: Robot, task_points: np.ndarray, method: str, seeds: int) -> tuple[np.ndarray, str]:
+    """Check :func:`joint_constraints`' arguments: the task points as a (K, x_len) array (K >= 1),
+    the resolved ``method`` (:func:`resolve_method`)."""
+    pts = np.atleast_2d(np.asarray(task_points, dtype=float))
+    x_len = robot.task_kind.x_len
+    if pts.shape[1] != x_len:
+        raise InvalidInputError(f"task points need {x_len} values each (m = {robot.m}), got {pts.shape[1]}")
+    if len(pts) == 0:
+        raise InvalidInputError("at least one task point is needed")
+    resolved = resolve_method(robot, method)
+    if not (isinstance(seeds, int) and 1 <= seeds <= 64):
+        raise InvalidInputError(f"seeds must be an integer in [1, 64], got {seeds!r}")
+    return pts, resolved
+
+
+def _analyse_points(
+    robot: Robot, pts: np.ndarray, step_deg: float, resolved: str, env: Any, seeds: int, deadline: float | None
+) -> list[PointAnalysis]:
+    """:func:`analyse_point` of every task point, after checking that each is reachable (cheap,
+    before any manifold is traced); an unreachable point's error names its index."""
+    kin = kinematics(robot)
+    for k, x in enumerate(pts):  # cheap reachability checks first, before any manifold is traced
+        try:
+            kin.target_param(x)
+        except UnreachableTargetError as exc:
+            raise UnreachableTargetError(
+                f"task point {k} {x.tolist()} is not reachable: {exc.message}", target=x.tolist(), index=k
+            ) from None
+    analyses = []
+    for k, x in enumerate(pts):
+        try:
+            analyses.append(analyse_point(robot, x, step_deg, resolved, env, seeds, deadline))
+        except UnreachableTargetError as exc:
+            raise UnreachableTargetError(
+                f"task point {k} {x.tolist()} is not reachable: {exc.message}", target=x.tolist(), index=k
+            ) from None
+    return analyses
+
+
+def _witnessed_box(
+    robot: Robot, analyses: list[PointAnalysis], inter: list, env: Any
+) -> tuple[np.ndarray, list[tuple[np.ndarray | None, float]], list[int]]:
+    """One interval per joint from the coverages' intersection ``inter``: when an intersection falls
+    apart (several branches), the combinations are tried widest first and the first in which every
+    point has a witness is kept; else the first with the fewest points without one.  Returns the box,
+    each point's (witness, margin) and the points without a witness."""
+    combos = sorted(itertools.product(*inter), key=lambda c: -sum(p[1] - p[0] for p in c))[:_MAX_COMBOS]
+    tried = []
+    for combo in combos:
+        box = np.array(combo, dtype=float)
+        found = [witness(robot, a, box, env=env) for a in analyses]
+        unreachable = [k for k, (th, _) in enumerate(found) if th is None]
+        tried.append((box, found, unreachable))
+        if not unreachable:
+            break
+    # the first combination with the fewest points without a witness
+    return min(tried, key=lambda t: len(t[2]))
 
 
 def _notes(robot: Robot, analyses: list[PointAnalysis], method: str, collisions: bool) -> list[str]:

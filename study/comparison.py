@@ -67,29 +67,46 @@ def differences(agg: dict) -> list[dict]:
     values); for percentages without a std (Table II, Sec. V) twice the sampling std of the
     difference of two binomial shares (ours with our n, the paper's with 1000 per count); times
     without a std (Table II) are listed when they differ by more than a factor of two."""
+    out = _std_differences(
+        agg["table_I"],
+        PAPER_TABLE_I,
+        (
+            ("length_Ms_deg", "Table I: length of M_s [deg]"),
+            ("length_Mg_deg", "Table I: length of M_g [deg]"),
+            ("time_Ms_Mg_ms", "Table I: time for M_s and M_g [ms]"),
+        ),
+    )
+    out += _std_differences(
+        agg["table_III"],
+        PAPER_TABLE_III,
+        (
+            ("pct_surface_found", "Table III: % S found given NC"),
+            ("pct_linear_paths", "Table III: % linear paths on S"),
+            ("time_surface_s", "Table III: time to compute S [s]"),
+            ("time_no_surface_s", "Table III: time to not find S [s]"),
+        ),
+    )
+    out += _table_II_differences(agg["per_count"])
+    out += _summary_differences(agg["summary"])
+    return out
+
+
+def _std_differences(table: dict, paper: dict, labels) -> list[dict]:
+    """The figures of ``table`` (Table I or III: ``key -> {"mean": ...}``) farther from the paper's
+    mean than the paper's std, in the order of ``labels`` ((key, label) pairs)."""
     out = []
-    t1 = agg["table_I"]
-    for key, label in (
-        ("length_Ms_deg", "Table I: length of M_s [deg]"),
-        ("length_Mg_deg", "Table I: length of M_g [deg]"),
-        ("time_Ms_Mg_ms", "Table I: time for M_s and M_g [ms]"),
-    ):
-        pm, ps = PAPER_TABLE_I[key]
-        ours = t1[key]["mean"]
+    for key, label in labels:
+        pm, ps = paper[key]
+        ours = table[key]["mean"]
         if math.isfinite(ours) and abs(ours - pm) > ps:
             out.append({"key": key, "what": label, "ours": ours, "paper": pm, "spread": ps, "sigmas": abs(ours - pm) / ps})
-    t3 = agg["table_III"]
-    for key, label in (
-        ("pct_surface_found", "Table III: % S found given NC"),
-        ("pct_linear_paths", "Table III: % linear paths on S"),
-        ("time_surface_s", "Table III: time to compute S [s]"),
-        ("time_no_surface_s", "Table III: time to not find S [s]"),
-    ):
-        pm, ps = PAPER_TABLE_III[key]
-        ours = t3[key]["mean"]
-        if math.isfinite(ours) and abs(ours - pm) > ps:
-            out.append({"key": key, "what": label, "ours": ours, "paper": pm, "spread": ps, "sigmas": abs(ours - pm) / ps})
-    per = agg["per_count"]
+    return out
+
+
+def _table_II_differences(per: dict) -> list[dict]:
+    """Table II's differences: per obstacle count the shares (% cases NC, % of M_s meeting NC) beyond
+    twice the binomial spread, then one entry per time column whose counts differ by more than 2x."""
+    out = []
     time_flags: dict[str, list] = {}
     for c, p in per.items():
         if c not in PAPER_TABLE_II:
@@ -139,7 +156,13 @@ def differences(agg: dict) -> list[dict]:
                     "sigmas": math.nan,
                 }
             )
-    s = agg["summary"]
+    return out
+
+
+def _summary_differences(s: dict) -> list[dict]:
+    """Sec. V's differences: the shares of cases with a path beyond twice the binomial spread, then the
+    mean times off by more than a factor of two."""
+    out = []
     for key, n_key, label in (
         ("pct_paths_0", "n_0", "Sec. V: % cases with a path, 0 obstacles"),
         ("pct_paths_20", "n_20", "Sec. V: % cases with a path, 20 obstacles"),

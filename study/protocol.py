@@ -59,20 +59,7 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
     (``stats.infeasibility``, method "auto"; None for a stopped plan); ``message`` for a
     ``no_failure_surface`` plan: its reason (what kept it undecided, or the infeasibility proof).
     ``nc_satisfied`` stays the path-planning paper's eq. (6): a proven-infeasible case meets it."""
-    row: dict = {c: None for c in COLUMN_NAMES}
-    row.update(
-        id=sc.id,
-        count=sc.count,
-        index=sc.index,
-        seed=sc.seed,
-        joints=joints,
-        start_x=float(sc.start[0]),
-        goal_x=float(sc.goal[0]),
-        goal_y=float(sc.goal[1]),
-        goal_distance=float(np.linalg.norm(sc.goal - sc.start)),
-        message="",
-        method=options.method,
-    )
+    row = _scenario_row(sc, joints, options)
     t0, c0 = time.perf_counter(), time.thread_time()
     exc: Exception | None
     try:
@@ -87,19 +74,51 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
     row["nc_arcs"] = 0
     row["gamma_g_nc_length_deg"] = math.nan
     if p is None:
-        msg = exc.message if isinstance(exc, FtplanError) else f"{type(exc).__name__}: {exc}"
-        row["message"] = msg.replace("\n", " ")[:500]
-        row["nc_satisfied"] = True if row["status"] == STATUS_TIME_BUDGET else None
-        data = getattr(exc, "data", None) or {}
-        if isinstance(data.get("stats"), dict):  # the planner attaches its partial stats to a stop
-            try:
-                partial = planning.SurfaceStats.from_dict(data["stats"])
-                _fill_from_stats(row, planning.PlanStats("surface", surface=partial), data.get("timings_ms") or {})
-                if row["nc_satisfied"] is None:
-                    row["nc_satisfied"] = partial.nc_holds
-            except Exception:  # noqa: BLE001 - partial stats are a bonus
-                pass
+        _fill_stopped(row, exc)
         return row
+    _fill_from_plan(row, p)
+    return row
+
+
+def _scenario_row(sc: Scenario, joints: str, options: StudyOptions) -> dict:
+    """A row of every column, None but the scenario's own (id, start, goal, joints, method)."""
+    row: dict = {c: None for c in COLUMN_NAMES}
+    row.update(
+        id=sc.id,
+        count=sc.count,
+        index=sc.index,
+        seed=sc.seed,
+        joints=joints,
+        start_x=float(sc.start[0]),
+        goal_x=float(sc.goal[0]),
+        goal_y=float(sc.goal[1]),
+        goal_distance=float(np.linalg.norm(sc.goal - sc.start)),
+        message="",
+        method=options.method,
+    )
+    return row
+
+
+def _fill_stopped(row: dict, exc: Exception | None) -> None:
+    """The row of a plan that raised ``exc``: its message, whether the NC holds (a stopped plan: by its
+    partial stats, which fill the figures they hold)."""
+    msg = exc.message if isinstance(exc, FtplanError) else f"{type(exc).__name__}: {exc}"
+    row["message"] = msg.replace("\n", " ")[:500]
+    row["nc_satisfied"] = True if row["status"] == STATUS_TIME_BUDGET else None
+    data = getattr(exc, "data", None) or {}
+    if isinstance(data.get("stats"), dict):  # the planner attaches its partial stats to a stop
+        try:
+            partial = planning.SurfaceStats.from_dict(data["stats"])
+            _fill_from_stats(row, planning.PlanStats("surface", surface=partial), data.get("timings_ms") or {})
+            if row["nc_satisfied"] is None:
+                row["nc_satisfied"] = partial.nc_holds
+        except Exception:  # noqa: BLE001 - partial stats are a bonus
+            pass
+
+
+def _fill_from_plan(row: dict, p: planning.Plan) -> None:
+    """The row of a plan: its status, NC, stats and path figures, and the message of a plan without a
+    surface or failing the NC (a plan whose stats cannot be read: an error row)."""
     try:
         row["status"] = p.status
         row["nc_satisfied"] = p.status != planning.STATUS_NC_FAILED
@@ -115,7 +134,7 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
         row["straight_path_share"] = math.nan if share is None or not guaranteed else float(share)
     except Exception as e:  # noqa: BLE001 - a plan whose stats this study cannot read is an error row
         row["status"], row["message"] = STATUS_ERROR, f"reading the plan's stats: {type(e).__name__}: {e}"[:500]
-        return row
+        return
     if p.status == planning.STATUS_NC_FAILED:
         if row["Ms_free_fraction"] == 0:
             row["message"] = "no collision-free start configuration"
@@ -123,7 +142,6 @@ def run_scenario(sc: Scenario, robot: Robot, joints: str, options: StudyOptions)
             row["message"] = "no collision-free goal configuration"
         else:
             row["message"] = "necessary condition (eq. 6) fails"
-    return row
 
 
 def _fill_from_stats(row: dict, stats: planning.PlanStats, timings: dict) -> None:

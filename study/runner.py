@@ -279,25 +279,8 @@ def run_study(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / CSV_NAME
-    key = _meta_key(seed, joints, options)
-    meta = _load_meta(out)
-    if meta is not None:
-        try:  # options compared with their defaults filled in (older study files lack later options)
-            old_opts = study.StudyOptions(**(meta.get("options") or {}))
-        except TypeError:
-            old_opts = None
-        old = {"seed": meta.get("seed"), "joints": meta.get("joints"), "options": asdict(old_opts) if old_opts else meta.get("options")}
-        if old != json.loads(json.dumps(key)):
-            raise StudyConfigError(f"{out} holds a different study ({old}); this one is {key}: use another --out")
-        meta["options"] = key["options"]
-    else:
-        meta = {**key, "sessions": []}
-    existing = study.read_rows(csv_path, repair=True)
-    for r in existing:
-        if r["seed"] != seed or r["joints"] != joints:
-            raise StudyConfigError(f"{csv_path} holds rows of another study (seed {r['seed']}, joints {r['joints']})")
-    done_ids = {r["id"] for r in existing}
-    keys = study.study_keys(list(counts), per_count)
+    meta = _study_meta(out, seed, joints, options)
+    keys, done_ids = _keys_and_done(csv_path, seed, joints, counts, per_count)
     todo = [k for k in keys if study.scenario_id(*k) not in done_ids]
     if limit is not None:
         todo = todo[: max(int(limit), 0)]
@@ -307,21 +290,7 @@ def run_study(
 
         own_client = client = Client(scheduler)
     pool_workers = workers or os.cpu_count() or 1  # the local pool's size when neither dask nor serial
-    if client is not None:
-        nth = client.nthreads()
-        executor = f"dask.distributed at {client.scheduler.address}, {len(nth)} workers, {sum(nth.values())} threads"
-        cs = chunk_size or 10
-    elif workers == 0:
-        executor = "in-process (serial)"
-        cs = chunk_size or 10
-    else:
-        executor = f"process pool, {pool_workers} workers (spawn)"
-        cs = chunk_size or 10
-    executor += f", chunks of {cs}"
-    # the compiled kinematics kernels (ftplan.solver.native.compiled) on disk before the workers start, so
-    # every worker loads them at once; the pure path when code generation is off or no compiler is found
-    kinematics(study.study_robot(joints)).warm()
-    executor += f"; kinematics {compiled_status()}"
+    executor, cs = _executor(client, workers, pool_workers, chunk_size, joints)
     chunks = [todo[i : i + cs] for i in range(0, len(todo), cs)]
     run_args = (int(seed), joints, asdict(options))
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -337,14 +306,102 @@ def run_study(
         "commit": git_commit(),
     }
     t0 = time.perf_counter()
+    gen = _results(chunks, run_args, client, workers, pool_workers, max_retries, chunk_fn)
+    written, interrupted = _write_in_order(gen, writer, bar, own_client, progress is not None)
+    wall = time.perf_counter() - t0
+    _record_session(out, meta, session, written, wall, interrupted)
+    rows_all = study.read_rows(csv_path)
+    wanted = {study.scenario_id(*k) for k in keys}
+    rows_req = [r for r in rows_all if r["id"] in wanted]
+    complete = len({r["id"] for r in rows_req}) == len(wanted)
+    rep = None
+    if report and complete and not interrupted:
+        rep = write_report(out, rows_req, meta, command=command, compare=compare, notes=notes)
+    return StudyResult(out, len(rows_req), written, complete, interrupted, wall, rep, executor, meta["sessions"])
+
+
+def _study_meta(out: Path, seed: int, joints: str, options: study.StudyOptions) -> dict:
+    """The study's settings and sessions: ``out``'s study file, checked to hold this study (seed,
+    joints and options, the options compared with their defaults filled in), or a new one."""
+    key = _meta_key(seed, joints, options)
+    meta = _load_meta(out)
+    if meta is not None:
+        try:  # options compared with their defaults filled in (older study files lack later options)
+            old_opts = study.StudyOptions(**(meta.get("options") or {}))
+        except TypeError:
+            old_opts = None
+        old = {"seed": meta.get("seed"), "joints": meta.get("joints"), "options": asdict(old_opts) if old_opts else meta.get("options")}
+        if old != json.loads(json.dumps(key)):
+            raise StudyConfigError(f"{out} holds a different study ({old}); this one is {key}: use another --out")
+        meta["options"] = key["options"]
+    else:
+        meta = {**key, "sessions": []}
+    return meta
+
+
+def _keys_and_done(csv_path: Path, seed: int, joints: str, counts: Sequence[int], per_count: int) -> tuple[list, set]:
+    """The study's scenario keys and the ids of those already in ``csv_path`` (its rows checked to be
+    of this seed and joint convention; a torn last line repaired)."""
+    existing = study.read_rows(csv_path, repair=True)
+    for r in existing:
+        if r["seed"] != seed or r["joints"] != joints:
+            raise StudyConfigError(f"{csv_path} holds rows of another study (seed {r['seed']}, joints {r['joints']})")
+    done_ids = {r["id"] for r in existing}
+    return study.study_keys(list(counts), per_count), done_ids
+
+
+def _executor(client, workers: int | None, pool_workers: int, chunk_size: int | None, joints: str) -> tuple[str, int]:
+    """The executor's description and the chunk size; warms the study robot's compiled kinematics."""
+    if client is not None:
+        nth = client.nthreads()
+        executor = f"dask.distributed at {client.scheduler.address}, {len(nth)} workers, {sum(nth.values())} threads"
+        cs = chunk_size or 10
+    elif workers == 0:
+        executor = "in-process (serial)"
+        cs = chunk_size or 10
+    else:
+        executor = f"process pool, {pool_workers} workers (spawn)"
+        cs = chunk_size or 10
+    executor += f", chunks of {cs}"
+    # the compiled kinematics kernels (ftplan.solver.native.compiled) on disk before the workers start, so
+    # every worker loads them at once; the pure path when code generation is off or no compiler is found
+    kinematics(study.study_robot(joints)).warm()
+    executor += f"; kinematics {compiled_status()}"
+    return executor, cs
+
+
+def _results(
+    chunks: list, run_args: tuple, client, workers: int | None, pool_workers: int, max_retries: int, chunk_fn
+) -> Iterator[tuple[int, list[dict]]]:
+    """The chunks' results, (chunk index, rows), from the executor: dask with a ``client``, this
+    process with ``workers=0``, else a local process pool (nothing to run: nothing started)."""
+    if client is not None:
+        return _dask_results(chunks, run_args, client, max_retries, chunk_fn)
+    if workers == 0:
+        return _serial_results(chunks, run_args)
+    return _pool_results(chunks, run_args, pool_workers, max_retries) if chunks else iter(())
+
+
+def _record_session(out: Path, meta: dict, session: dict, written: int, wall: float, interrupted: bool) -> None:
+    """Close this run's session (finish time, rows, wall time, interruption, load) and save the
+    study file with it."""
+    session.update(
+        finished=time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        rows=written,
+        wall_s=round(wall, 3),
+        interrupted=interrupted,
+        loadavg_end=_loadavg(),
+    )
+    meta["sessions"].append(session)
+    _save_meta(out, meta)
+
+
+def _write_in_order(gen: Iterator[tuple[int, list[dict]]], writer, bar: Progress, own_client, close_bar: bool) -> tuple[int, bool]:
+    """Write the chunks' rows as ``gen`` yields them, in the study's order (chunks that come back early
+    wait for those before them); Ctrl-C stops it.  Closes ``gen``, ``writer``, ``own_client`` and
+    (``close_bar``) the progress bar.  Returns the rows written and whether it was interrupted."""
     written = 0
     interrupted = False
-    if client is not None:
-        gen = _dask_results(chunks, run_args, client, max_retries, chunk_fn)
-    elif workers == 0:
-        gen = _serial_results(chunks, run_args)
-    else:
-        gen = _pool_results(chunks, run_args, pool_workers, max_retries) if chunks else iter(())
     buffer: dict[int, list[dict]] = {}
     nxt = 0
     try:
@@ -365,26 +422,9 @@ def run_study(
         writer.close()
         if own_client is not None:
             own_client.close()
-        if progress is not None:
+        if close_bar:
             bar.close()
-    wall = time.perf_counter() - t0
-    session.update(
-        finished=time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        rows=written,
-        wall_s=round(wall, 3),
-        interrupted=interrupted,
-        loadavg_end=_loadavg(),
-    )
-    meta["sessions"].append(session)
-    _save_meta(out, meta)
-    rows_all = study.read_rows(csv_path)
-    wanted = {study.scenario_id(*k) for k in keys}
-    rows_req = [r for r in rows_all if r["id"] in wanted]
-    complete = len({r["id"] for r in rows_req}) == len(wanted)
-    rep = None
-    if report and complete and not interrupted:
-        rep = write_report(out, rows_req, meta, command=command, compare=compare, notes=notes)
-    return StudyResult(out, len(rows_req), written, complete, interrupted, wall, rep, executor, meta["sessions"])
+    return written, interrupted
 
 
 def write_report(

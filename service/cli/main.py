@@ -268,6 +268,22 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    parser, study_cli = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return _run_command(args, study_cli)
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as exc:  # never a traceback on the terminal
+        print(f"ftplan: internal error ({type(exc).__name__}): {exc}", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def _parser() -> tuple[argparse.ArgumentParser, Any]:
+    """The ``ftplan`` argument parser with every sub-command, and :mod:`ftplan.study.runner` (None
+    when the study's optional packages are missing: then no ``study`` sub-command)."""
     parser = argparse.ArgumentParser(prog="ftplan", description="failure-tolerant motion planning for redundant arms",
                                      epilog=EXIT_STATUS_HELP)
     parser.add_argument("--version", action=_VersionAction, help="print the version (and the git commit when known) and exit")
@@ -280,6 +296,18 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("file", nargs="?", default="-", help="request file, or - for stdin (default)")
         p.add_argument("--jsonl", action="store_true", help="one request per line, one response (or error record) line each")
         p.set_defaults(operation=name)
+    _add_tool_commands(sub)
+    try:
+        from ftplan.study import runner as study_cli
+
+        study_cli.register(sub)
+    except ImportError:  # pragma: no cover - the study needs optional packages
+        study_cli = None  # type: ignore[assignment]
+    return parser, study_cli
+
+
+def _add_tool_commands(sub: Any) -> None:
+    """Add the sub-commands that are not operations: robots, demo, openapi, scene, simulate, kernels, serve."""
     sub.add_parser("robots", help="list the robot presets with their parameters")
     sub.add_parser("demo", help="print a self-motion and joint-constraint analysis")
     sub.add_parser("openapi", help="print the OpenAPI document of the HTTP API")
@@ -297,67 +325,66 @@ def main(argv: list[str] | None = None) -> int:
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
     serve.add_argument("--workers", type=int, default=1, help="uvicorn server processes (each with its solver pool)")
-    try:
-        from ftplan.study import runner as study_cli
 
-        study_cli.register(sub)
-    except ImportError:  # pragma: no cover - the study needs optional packages
-        study_cli = None  # type: ignore[assignment]
-    args = parser.parse_args(argv)
-    try:
-        if args.command == "openapi":
-            from ftplan.service.app import openapi_spec
 
-            print(json.dumps(openapi_spec(), indent=2, sort_keys=True))
-            return 0
-        if args.command == "serve":
-            import os
+def _run_command(args: argparse.Namespace, study_cli: Any) -> int:
+    """Run the parsed sub-command; its exit status."""
+    if args.command == "openapi":
+        from ftplan.service.app import openapi_spec
 
-            import uvicorn
-
-            from ftplan.service.plan_token import KEY_ENV, process_key_text
-
-            if args.workers > 1 and not os.environ.get(KEY_ENV, "").strip():
-                # one random plan-token key for every server process of this command (they share the port)
-                os.environ[KEY_ENV] = process_key_text()
-            print(f"ftplan: serving http://{args.host}:{args.port} (docs at /docs)", file=sys.stderr)
-            # idle keep-alive connections close after 5 s; a request head may hold at most 16 KiB
-            # (h11's buffer: a longer one is refused); a body pausing past FTPLAN_READ_TIMEOUT_S is a 408
-            uvicorn.run("ftplan.service.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers,
-                        log_level="warning", timeout_keep_alive=5, h11_max_incomplete_event_size=16 * 1024)
-            return 0
-        if args.command == "kernels":
-            from pathlib import Path
-
-            from ftplan.service.cli.kernels import build
-
-            return 0 if build(Path(args.out)) else EXIT_INTERNAL
-        if args.command == "study" and study_cli is not None:
-            return study_cli.run(args)
-        if args.command == "robots":  # the presets and the robots registered in this machine's data directory
-            from ftplan.service.robot_store import store
-
-            try:
-                registered = [store().summary(rid) for rid in store().ids()]
-            except FtplanError as exc:
-                print(f"ftplan: {_one_line(exc.message)}", file=sys.stderr)
-                registered = []
-            print(operations.robots_op(registered).model_dump_json(indent=2))
-            return 0
-        if args.command == "demo":
-            return demo()
-        if args.command == "scene":
-            return _scene(args.file)
-        if args.command == "simulate":
-            return _simulate(args)
-        return _serve_operation(args)
-    except KeyboardInterrupt:
-        return 130
-    except BrokenPipeError:
+        print(json.dumps(openapi_spec(), indent=2, sort_keys=True))
         return 0
-    except Exception as exc:  # never a traceback on the terminal
-        print(f"ftplan: internal error ({type(exc).__name__}): {exc}", file=sys.stderr)
-        return EXIT_INTERNAL
+    if args.command == "serve":
+        return _serve(args)
+    if args.command == "kernels":
+        from pathlib import Path
+
+        from ftplan.service.cli.kernels import build
+
+        return 0 if build(Path(args.out)) else EXIT_INTERNAL
+    if args.command == "study" and study_cli is not None:
+        return study_cli.run(args)
+    if args.command == "robots":
+        return _robots()
+    if args.command == "demo":
+        return demo()
+    if args.command == "scene":
+        return _scene(args.file)
+    if args.command == "simulate":
+        return _simulate(args)
+    return _serve_operation(args)
+
+
+def _serve(args: argparse.Namespace) -> int:
+    """``ftplan serve [--host] [--port] [--workers]``: the HTTP API under uvicorn."""
+    import os
+
+    import uvicorn
+
+    from ftplan.service.plan_token import KEY_ENV, process_key_text
+
+    if args.workers > 1 and not os.environ.get(KEY_ENV, "").strip():
+        # one random plan-token key for every server process of this command (they share the port)
+        os.environ[KEY_ENV] = process_key_text()
+    print(f"ftplan: serving http://{args.host}:{args.port} (docs at /docs)", file=sys.stderr)
+    # idle keep-alive connections close after 5 s; a request head may hold at most 16 KiB
+    # (h11's buffer: a longer one is refused); a body pausing past FTPLAN_READ_TIMEOUT_S is a 408
+    uvicorn.run("ftplan.service.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers,
+                log_level="warning", timeout_keep_alive=5, h11_max_incomplete_event_size=16 * 1024)
+    return 0
+
+
+def _robots() -> int:
+    """``ftplan robots``: the presets and the robots registered in this machine's data directory."""
+    from ftplan.service.robot_store import store
+
+    try:
+        registered = [store().summary(rid) for rid in store().ids()]
+    except FtplanError as exc:
+        print(f"ftplan: {_one_line(exc.message)}", file=sys.stderr)
+        registered = []
+    print(operations.robots_op(registered).model_dump_json(indent=2))
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

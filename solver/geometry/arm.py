@@ -356,6 +356,38 @@ def segments_free_by(
     Once a segment is contact or undecided its other pieces are no longer refined.
     Non-finite clearances are never proven free.
     """
+    theta_a, theta_b, lever_arms = _segment_ends(theta_a, theta_b, lever_arms, max_step)
+    S, n = theta_a.shape
+    if S == 0:
+        empty = np.zeros(0, dtype=bool)
+        return MotionCheck(empty, empty.copy(), 0, empty.copy())
+
+    delta = theta_b - theta_a  # (S, n)
+    seg_len = np.max(np.abs(delta), axis=1) if n else np.zeros(S)  # inf-norm, radians
+    seg_bound = motion_bound(delta, lever_arms)  # (S,) workspace units
+
+    def evaluate(seg: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return _clearance_along(clearance_fn, theta_a, delta, seg, t)
+
+    contact, point_sample_free, pieces, evaluations = _initial_pieces(seg_len, max_step, evaluate)
+    undecided = np.zeros(S, dtype=bool)
+    evaluations = _refine_pieces(pieces, seg_len, seg_bound, contact, undecided, evaluate, evaluations, min_piece, max_evaluations)
+    free = ~contact & ~undecided
+    return MotionCheck(
+        free=free,
+        contact=contact,
+        evaluations=evaluations,
+        point_sample_free=point_sample_free,
+    )
+
+
+#: the unproven pieces of the segments: (segment index, t0, t1, clearance at t0, clearance at t1), each (P,)
+_Pieces = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _segment_ends(theta_a, theta_b, lever_arms, max_step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 1 of :func:`segments_free_by`: check its arguments and return the segment ends as (S, n)
+    float64 arrays and the lever arms as an (n,) one."""
     theta_a = np.atleast_2d(np.asarray(theta_a, dtype=np.float64))
     theta_b = np.atleast_2d(np.asarray(theta_b, dtype=np.float64))
     if theta_a.shape != theta_b.shape or theta_a.ndim != 2:
@@ -367,31 +399,33 @@ def segments_free_by(
         )
     if not max_step > 0:
         raise InvalidInputError(f"max_step must be > 0, got {max_step}", max_step=max_step)
-    S, n = theta_a.shape
+    n = theta_a.shape[1]
     lever_arms = np.asarray(lever_arms, dtype=np.float64).reshape(-1)
     if lever_arms.shape[0] != n:
         raise InvalidShapeError(f"lever_arms must have {n} entries, got {lever_arms.shape[0]}", "lever_arms", n, lever_arms.shape[0])
     if not np.all(np.isfinite(theta_a)) or not np.all(np.isfinite(theta_b)):
         raise InvalidInputError("segment ends must be finite")
+    return theta_a, theta_b, lever_arms
 
-    if S == 0:
-        empty = np.zeros(0, dtype=bool)
-        return MotionCheck(empty, empty.copy(), 0, empty.copy())
 
-    delta = theta_b - theta_a  # (S, n)
-    seg_len = np.max(np.abs(delta), axis=1) if n else np.zeros(S)  # inf-norm, radians
-    seg_bound = motion_bound(delta, lever_arms)  # (S,) workspace units
+def _clearance_along(clearance_fn, theta_a: np.ndarray, delta: np.ndarray, seg: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Evaluate ``clearance_fn`` at ``theta_a[seg] + t delta[seg]`` (one configuration per entry of
+    ``seg`` and ``t``), in blocks of :data:`_EVAL_BLOCK` configurations."""
+    out = np.empty(seg.shape[0])
+    for i0 in range(0, seg.shape[0], _EVAL_BLOCK):
+        i1 = min(seg.shape[0], i0 + _EVAL_BLOCK)
+        s = seg[i0:i1]
+        th = theta_a[s] + t[i0:i1, None] * delta[s]
+        out[i0:i1] = clearance_fn(th)
+    return out
 
-    def evaluate(seg: np.ndarray, t: np.ndarray) -> np.ndarray:
-        out = np.empty(seg.shape[0])
-        for i0 in range(0, seg.shape[0], _EVAL_BLOCK):
-            i1 = min(seg.shape[0], i0 + _EVAL_BLOCK)
-            s = seg[i0:i1]
-            th = theta_a[s] + t[i0:i1, None] * delta[s]
-            out[i0:i1] = clearance_fn(th)
-        return out
 
-    # ---- initial uniform samples
+def _initial_pieces(seg_len: np.ndarray, max_step: float, evaluate) -> tuple[np.ndarray, np.ndarray, _Pieces, int]:
+    """Step 2 of :func:`segments_free_by`: split each segment into ``max(1, ceil(seg_len / max_step))``
+    equal pieces and evaluate the clearance at their ends.  Returns the segments in contact (an end of
+    clearance <= 0), the point-sample verdict (every end's clearance > 0), the pieces of the segments
+    not in contact, and the number of evaluations."""
+    S = seg_len.shape[0]
     m = np.maximum(1, np.ceil(seg_len / max_step)).astype(np.int64)  # pieces per segment
     n_samp = m + 1
     samp_off = np.concatenate(([0], np.cumsum(n_samp)[:-1]))
@@ -404,7 +438,6 @@ def segments_free_by(
     min_init = np.minimum.reduceat(c, samp_off)
     point_sample_free = min_init > 0.0  # NaN -> False
     contact = min_init <= 0.0
-    undecided = np.zeros(S, dtype=bool)
 
     piece_off = np.concatenate(([0], np.cumsum(m)[:-1]))
     p_seg = np.repeat(np.arange(S), m)
@@ -414,9 +447,26 @@ def segments_free_by(
     c0, c1 = c[first], c[first + 1]
 
     keep = ~contact[p_seg]
-    p_seg, t0, t1, c0, c1 = p_seg[keep], t0[keep], t1[keep], c0[keep], c1[keep]
+    return contact, point_sample_free, (p_seg[keep], t0[keep], t1[keep], c0[keep], c1[keep]), evaluations
 
-    # ---- rounds of refinement
+
+def _refine_pieces(
+    pieces: _Pieces,
+    seg_len: np.ndarray,
+    seg_bound: np.ndarray,
+    contact: np.ndarray,
+    undecided: np.ndarray,
+    evaluate,
+    evaluations: int,
+    min_piece: float,
+    max_evaluations: int,
+) -> int:
+    """Step 3 of :func:`segments_free_by`: the rounds of refinement.  Each round drops the proven pieces
+    (``c0 + c1 > (t1 - t0) seg_bound``), marks ``undecided`` the segments with a piece too small to
+    split or, when the round would exceed ``max_evaluations``, with any piece left, and splits the
+    others at their midpoints, marking ``contact`` the segments with a midpoint of clearance <= 0
+    (``contact`` and ``undecided`` are updated in place).  Returns the number of evaluations."""
+    p_seg, t0, t1, c0, c1 = pieces
     while p_seg.shape[0]:
         width = t1 - t0
         proven = c0 + c1 > width * seg_bound[p_seg]  # NaN -> not proven
@@ -448,14 +498,7 @@ def segments_free_by(
         c0, c1 = np.concatenate((c0, cm)), np.concatenate((cm, c1))
         keep = ~contact[p_seg]
         p_seg, t0, t1, c0, c1 = p_seg[keep], t0[keep], t1[keep], c0[keep], c1[keep]
-
-    free = ~contact & ~undecided
-    return MotionCheck(
-        free=free,
-        contact=contact,
-        evaluations=evaluations,
-        point_sample_free=point_sample_free,
-    )
+    return evaluations
 
 
 def path_free(path: np.ndarray, points_fn, lever_arms, obstacles, link_radii=None, **kw) -> bool:

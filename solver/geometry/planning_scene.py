@@ -364,7 +364,27 @@ def dot_scene_document(text: str) -> dict:
     planes are refused (primitives only)."""
     lines = text.splitlines()
     name = lines[0].strip() if lines else ""
-    # tokens as MoveIt's reader takes them: whitespace-separated, but an object's id is the rest of its "*" line
+    tokens = _dot_scene_tokens(lines)
+    stars = [k for k, t in enumerate(tokens) if isinstance(t, tuple)]
+    newer = bool(stars) and stars[0] + 1 < len(tokens) and _line_after_star_has_spaces(lines)
+    reader = _DotSceneReader(tokens)
+    objects = []
+    while True:
+        if reader.pos >= len(tokens):
+            raise InvalidInputError(".scene file: it ends without the closing '.'")
+        marker = tokens[reader.pos]
+        reader.pos += 1
+        if marker == ".":
+            break
+        if not isinstance(marker, tuple):
+            raise InvalidInputError(f".scene file: expected '* object id' or '.', got {marker!r}")
+        objects.append(reader.collision_object(marker[1], newer))
+    return {"name": name, "world": {"collision_objects": objects}}
+
+
+def _dot_scene_tokens(lines: list[str]) -> list[str | tuple[str, str]]:
+    """The tokens of a ``.scene`` file after its name line, as MoveIt's reader takes them:
+    whitespace-separated, but an object's id is the rest of its ``*`` line (a ``("*", id)`` token)."""
     tokens: list[str | tuple[str, str]] = []
     for ln in lines[1:]:
         st = ln.strip()
@@ -372,22 +392,32 @@ def dot_scene_document(text: str) -> dict:
             tokens.append(("*", st[1:].strip()))
         else:
             tokens.extend(st.split())
-    stars = [k for k, t in enumerate(tokens) if isinstance(t, tuple)]
-    newer = bool(stars) and stars[0] + 1 < len(tokens) and _line_after_star_has_spaces(lines)
-    pos = 0
+    return tokens
 
-    def take(k: int, what: str) -> list[str]:
-        nonlocal pos
-        if pos + k > len(tokens):
+
+class _DotSceneReader:
+    """Reads the objects of a ``.scene`` file from its tokens (:func:`_dot_scene_tokens`), from
+    :attr:`pos` on, counting the primitives read (at most :data:`MAX_PRIMITIVES`)."""
+
+    def __init__(self, tokens: list[str | tuple[str, str]]) -> None:
+        self.tokens = tokens
+        self.pos = 0
+        self.count = 0
+
+    def take(self, k: int, what: str) -> list[str]:
+        """The next ``k`` tokens, none of them an object marker."""
+        tokens = self.tokens
+        if self.pos + k > len(tokens):
             raise InvalidInputError(f".scene file: it ends inside {what}")
-        out = tokens[pos : pos + k]
-        pos += k
+        out = tokens[self.pos : self.pos + k]
+        self.pos += k
         if any(isinstance(t, tuple) for t in out):
             raise InvalidInputError(f".scene file: a new object starts inside {what}")
         return [str(t) for t in out]
 
-    def numbers(k: int, what: str) -> list[float]:
-        vals = take(k, what)
+    def numbers(self, k: int, what: str) -> list[float]:
+        """The next ``k`` tokens as finite numbers."""
+        vals = self.take(k, what)
         try:
             got = [float(v) for v in vals]
         except ValueError:
@@ -396,53 +426,52 @@ def dot_scene_document(text: str) -> dict:
             raise InvalidInputError(f".scene file: {what} must be finite, got {' '.join(vals)!r}")
         return got
 
-    def pose(what: str) -> dict:
-        x, y, z = numbers(3, f"the position of {what}")
-        qx, qy, qz, qw = numbers(4, f"the orientation of {what}")
+    def pose(self, what: str) -> dict:
+        """The next pose, ``x y z qx qy qz qw``, as a ``geometry_msgs/Pose`` mapping."""
+        x, y, z = self.numbers(3, f"the position of {what}")
+        qx, qy, qz, qw = self.numbers(4, f"the orientation of {what}")
         return {"position": {"x": x, "y": y, "z": z}, "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}
 
-    objects = []
-    count = 0
-    while True:
-        if pos >= len(tokens):
-            raise InvalidInputError(".scene file: it ends without the closing '.'")
-        marker = tokens[pos]
-        pos += 1
-        if marker == ".":
-            break
-        if not isinstance(marker, tuple):
-            raise InvalidInputError(f".scene file: expected '* object id' or '.', got {marker!r}")
-        oid = marker[1]
+    def collision_object(self, oid: str, newer: bool) -> dict:
+        """The object ``oid`` whose ``*`` line was just read, as a ``moveit_msgs/CollisionObject``
+        mapping: (in the newer format) its pose, its shapes, (newer format) its subframes, skipped."""
         what = f"object '{oid}'"
-        obj_pose = pose(what) if newer else {}
-        n_shapes = numbers(1, f"the shape count of {what}")[0]
+        obj_pose = self.pose(what) if newer else {}
+        n_shapes = self.numbers(1, f"the shape count of {what}")[0]
         if n_shapes != int(n_shapes) or n_shapes < 0:
             raise InvalidInputError(f".scene file: the shape count of {what} must be a whole number, got {n_shapes}")
         prims, poses = [], []
         for j in range(int(n_shapes)):
-            word = take(1, f"shape {j} of {what}")[0].lower()
-            if word not in _DOT_SHAPES:
-                raise InvalidInputError(f".scene file: shape {j} of {what} is a {word}; only box, sphere, cylinder are read (give primitives)",
-                                        object=oid)
-            dims = numbers(_DOT_SHAPES[word], f"the dimensions of shape {j} of {what}")
-            if word == "cylinder" or word == "cone":
-                dims = [dims[1], dims[0]]  # .scene: radius length; SolidPrimitive: height radius
-            prims.append({"type": word.upper(), "dimensions": dims})
-            poses.append(pose(f"shape {j} of {what}"))
-            numbers(4, f"the colour of shape {j} of {what}")
-            count += 1
-            if count > MAX_PRIMITIVES:
-                raise InvalidInputError(f"the scene has more than {MAX_PRIMITIVES} primitives", limit=MAX_PRIMITIVES)
+            prim, prim_pose = self.shape(j, oid, what)
+            prims.append(prim)
+            poses.append(prim_pose)
         if newer:
-            n_sub = numbers(1, f"the subframe count of {what}")[0]
+            n_sub = self.numbers(1, f"the subframe count of {what}")[0]
             for k in range(int(n_sub)):
-                take(1, f"subframe {k} of {what}")
-                pose(f"subframe {k} of {what}")
+                self.take(1, f"subframe {k} of {what}")
+                self.pose(f"subframe {k} of {what}")
         entry: dict[str, Any] = {"id": oid, "header": {"frame_id": ""}, "primitives": prims, "primitive_poses": poses}
         if obj_pose:
             entry["pose"] = obj_pose
-        objects.append(entry)
-    return {"name": name, "world": {"collision_objects": objects}}
+        return entry
+
+    def shape(self, j: int, oid: str, what: str) -> tuple[dict, dict]:
+        """Shape ``j`` of the object: its word and dimensions as a ``shape_msgs/SolidPrimitive`` mapping,
+        and its pose (its colour is read and dropped)."""
+        word = self.take(1, f"shape {j} of {what}")[0].lower()
+        if word not in _DOT_SHAPES:
+            raise InvalidInputError(f".scene file: shape {j} of {what} is a {word}; only box, sphere, cylinder are read (give primitives)",
+                                    object=oid)
+        dims = self.numbers(_DOT_SHAPES[word], f"the dimensions of shape {j} of {what}")
+        if word == "cylinder" or word == "cone":
+            dims = [dims[1], dims[0]]  # .scene: radius length; SolidPrimitive: height radius
+        prim = {"type": word.upper(), "dimensions": dims}
+        prim_pose = self.pose(f"shape {j} of {what}")
+        self.numbers(4, f"the colour of shape {j} of {what}")
+        self.count += 1
+        if self.count > MAX_PRIMITIVES:
+            raise InvalidInputError(f"the scene has more than {MAX_PRIMITIVES} primitives", limit=MAX_PRIMITIVES)
+        return prim, prim_pose
 
 
 def _line_after_star_has_spaces(lines: list[str]) -> bool:

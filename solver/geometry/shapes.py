@@ -882,21 +882,9 @@ class Scene:
         candidate of smallest key is refined first and a candidate whose key exceeds the smallest
         value found so far is left out: the pair attaining the minimum is always refined.
         """
-        a = np.asarray(segments_a, dtype=np.float64)
-        b = np.asarray(segments_b, dtype=np.float64)
-        if a.ndim != 3 or a.shape != b.shape or a.shape[2] != self.dim:
-            raise InvalidInputError(f"segments_a and segments_b must both have shape (K, L, {self.dim}), got {a.shape} and {b.shape}")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-            raise InvalidInputError("segment ends must be finite")
+        a, b, rho, rounds, allow = self._checked_segments(segments_a, segments_b, radii, rounds, skip)
         K, L, d = a.shape
-        rho = self._radii(radii, L)
-        rounds = _rounds(rounds)
         P = len(self)
-        allow = np.zeros((L, P), dtype=bool)
-        if skip is not None:
-            allow = np.asarray(skip, dtype=bool)
-            if allow.shape != (L, P):
-                raise InvalidInputError(f"skip must have shape ({L}, {P}), got {allow.shape}")
         out = np.full(K, np.inf)
         if K == 0 or L == 0 or P == 0:
             return out
@@ -907,32 +895,78 @@ class Scene:
                 return got
         kc = int(max(1, min(K, _CHUNK_ELEMS // (L * P))))
         pc = int(max(1, _CHUNK_ELEMS // (kc * L * d)))
-        rows_per_block = max(1, _CHUNK_ELEMS // (SEGMENT_SAMPLES * d))
         for k0 in range(0, K, kc):
             A, B = a[k0 : k0 + kc, :, None, :], b[k0 : k0 + kc, :, None, :]
-            upper = np.full(A.shape[0], np.inf)
-            centre_dist = []
-            for g in self._groups:
-                dc = np.concatenate([_point_segment(g.center[None, None, p0 : p0 + pc], A, B) for p0 in range(0, len(g.index), pc)], axis=2)
-                up = np.maximum(dc - g.inner[None, None, :], 0.0) - rho[None, :, None]
-                up[:, allow[:, g.index]] = np.inf
-                np.minimum(upper, up.min(axis=(1, 2)), out=upper)
-                centre_dist.append(dc)
-            best = np.full(A.shape[0], np.inf)
-            for g, dc in zip(self._groups, centre_dist):
-                cheap = np.maximum(dc - g.bound[None, None, :], 0.0)
-                cand = cheap - rho[None, :, None] <= upper[:, None, None]
-                cand[:, allow[:, g.index]] = False
-                if isinstance(g, _ConvexGroup):
-                    cand &= self._aabb_keep(g, A[:, :, 0], B[:, :, 0], rho, upper, rounds)
-                ki, li, pi = np.nonzero(cand)
-                for r0 in range(0, ki.shape[0], rows_per_block):
-                    r = slice(r0, r0 + rows_per_block)
-                    lb = g.refine(A[ki[r], li[r], 0], B[ki[r], li[r], 0], pi[r], rounds)
-                    val = np.maximum(lb, cheap[ki[r], li[r], pi[r]]) - rho[li[r]]
-                    np.minimum.at(best, ki[r], val)
-            out[k0 : k0 + kc] = best
+            upper, centre_dist = self._cheap_upper_bound(A, B, rho, allow, pc)
+            out[k0 : k0 + kc] = self._refined_lower_bound(A, B, rho, allow, rounds, upper, centre_dist)
         return out
+
+    def _checked_segments(
+        self, segments_a, segments_b, radii, rounds: int, skip
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]:
+        """Check :meth:`distance_lower_bound`'s arguments: the segment ends (K, L, dim), the element
+        radii (L,), the rounds, and the allowed pairs (L, P) (all False without ``skip``)."""
+        a = np.asarray(segments_a, dtype=np.float64)
+        b = np.asarray(segments_b, dtype=np.float64)
+        if a.ndim != 3 or a.shape != b.shape or a.shape[2] != self.dim:
+            raise InvalidInputError(f"segments_a and segments_b must both have shape (K, L, {self.dim}), got {a.shape} and {b.shape}")
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise InvalidInputError("segment ends must be finite")
+        L = a.shape[1]
+        rho = self._radii(radii, L)
+        rounds = _rounds(rounds)
+        P = len(self)
+        allow = np.zeros((L, P), dtype=bool)
+        if skip is not None:
+            allow = np.asarray(skip, dtype=bool)
+            if allow.shape != (L, P):
+                raise InvalidInputError(f"skip must have shape ({L}, {P}), got {allow.shape}")
+        return a, b, rho, rounds, allow
+
+    def _cheap_upper_bound(
+        self, A: np.ndarray, B: np.ndarray, rho: np.ndarray, allow: np.ndarray, pc: int
+    ) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Per configuration of the chunk (``A``, ``B``: (k, L, 1, dim)), the smallest cheap upper bound
+        ``max(dist(segment, c) - r_in, 0) - rho`` of the pairs' clearances (allowed pairs left out), and
+        per group the centre distances (k, L, P_g), obstacles ``pc`` at a time."""
+        upper = np.full(A.shape[0], np.inf)
+        centre_dist = []
+        for g in self._groups:
+            dc = np.concatenate([_point_segment(g.center[None, None, p0 : p0 + pc], A, B) for p0 in range(0, len(g.index), pc)], axis=2)
+            up = np.maximum(dc - g.inner[None, None, :], 0.0) - rho[None, :, None]
+            up[:, allow[:, g.index]] = np.inf
+            np.minimum(upper, up.min(axis=(1, 2)), out=upper)
+            centre_dist.append(dc)
+        return upper, centre_dist
+
+    def _refined_lower_bound(
+        self,
+        A: np.ndarray,
+        B: np.ndarray,
+        rho: np.ndarray,
+        allow: np.ndarray,
+        rounds: int,
+        upper: np.ndarray,
+        centre_dist: list[np.ndarray],
+    ) -> np.ndarray:
+        """Per configuration of the chunk, the lower bound of its clearance: the minimum over the pairs
+        whose cheap lower bound ``max(dist(segment, c) - R, 0) - rho`` is at most ``upper`` of
+        ``max(refined bound, cheap bound) - rho``, refined in blocks of rows."""
+        rows_per_block = max(1, _CHUNK_ELEMS // (SEGMENT_SAMPLES * A.shape[3]))
+        best = np.full(A.shape[0], np.inf)
+        for g, dc in zip(self._groups, centre_dist):
+            cheap = np.maximum(dc - g.bound[None, None, :], 0.0)
+            cand = cheap - rho[None, :, None] <= upper[:, None, None]
+            cand[:, allow[:, g.index]] = False
+            if isinstance(g, _ConvexGroup):
+                cand &= self._aabb_keep(g, A[:, :, 0], B[:, :, 0], rho, upper, rounds)
+            ki, li, pi = np.nonzero(cand)
+            for r0 in range(0, ki.shape[0], rows_per_block):
+                r = slice(r0, r0 + rows_per_block)
+                lb = g.refine(A[ki[r], li[r], 0], B[ki[r], li[r], 0], pi[r], rounds)
+                val = np.maximum(lb, cheap[ki[r], li[r], pi[r]]) - rho[li[r]]
+                np.minimum.at(best, ki[r], val)
+        return best
 
     def _native_tables(self) -> dict[str, np.ndarray] | None:
         """The shapes as the arrays of :func:`~ftplan.solver.native.collision.scene_lower_bound`, in

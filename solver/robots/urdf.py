@@ -316,15 +316,51 @@ def urdf_robot(
     :class:`~ftplan.solver.errors.InvalidRobotError` saying what is wrong.
     """
     check_task(task)
+    fit = _mesh_fit(mesh_fit, mesh_slabs, mesh_elements)
+    robot = read_urdf(urdf)
+    ch = find_chain(robot, base_link, tip_link)
+    n, tool_arr = _checked_chain(ch, task, tool)
+    lower, upper, continuous = limits(n, joint_limits if joint_limits is not None else urdf_limits(ch))
+    given = [math.nan if v is None else v for v in urdf_velocities(ch)]
+    velocities = None if all(math.isnan(v) for v in given) else freeze(np.asarray(given, dtype=float))
+    links, bodies, ends, rad = _collision_elements(robot, ch, meshes if meshes is not None else mesh_dir, fit)
+    allowed = _allowed_pairs(robot, srdf, allowed_collisions)
+    b = np.asarray(bodies, dtype=int)
+    pairs = [
+        (i, j)
+        for i in range(len(links))
+        for j in range(i + 1, len(links))
+        if abs(b[i] - b[j]) > 1 and frozenset((links[i], links[j])) not in allowed
+    ]
+    digest = hashlib.sha256(urdf.encode()).hexdigest()
+    parts = _ChainParts(
+        name, task, base_link, tip_link, ch, tool_arr, lower, upper, continuous, velocities, digest,
+        tuple(links), b, np.asarray(ends, dtype=float).reshape(-1, 2, 3), np.asarray(rad, dtype=float), mesh_fit,
+    )
+    robot_ = parts.robot(pairs, allowed)
+    if srdf is not None or allowed_collisions or not pairs:
+        return robot_
+    # neither an SRDF nor allowed pairs: the Setup Assistant's defaults (default_disabled_pairs)
+    defaults = default_disabled_pairs(robot_)
+    off = {frozenset(p) for _, ps in defaults for p in ps}
+    kept = [(i, j) for i, j in pairs if frozenset((links[i], links[j])) not in off]
+    return parts.robot(kept, allowed | off, defaults) if defaults else robot_
+
+
+def _mesh_fit(mesh_fit: str, mesh_slabs: int, mesh_elements: int) -> MeshFit:
+    """Check :func:`urdf_robot`'s mesh-covering options and return them as a :class:`MeshFit`."""
     if not isinstance(mesh_slabs, int) or not 1 <= mesh_slabs <= 32:
         raise InvalidRobotError(f"mesh_slabs must be an integer in [1, 32], got {mesh_slabs!r}")
     if mesh_fit not in MESH_FITS:
         raise InvalidRobotError(f"mesh_fit must be one of {', '.join(map(repr, MESH_FITS))}, got {mesh_fit!r}")
     if not isinstance(mesh_elements, int) or not 1 <= mesh_elements <= 32:
         raise InvalidRobotError(f"mesh_elements must be an integer in [1, 32], got {mesh_elements!r}")
-    fit = MeshFit(mesh_fit, mesh_slabs, mesh_elements)
-    robot = read_urdf(urdf)
-    ch = find_chain(robot, base_link, tip_link)
+    return MeshFit(mesh_fit, mesh_slabs, mesh_elements)
+
+
+def _checked_chain(ch, task: Task, tool: Sequence[float]) -> tuple[int, np.ndarray]:
+    """Check the chain's size for the task, the tool point and the joint origins' lengths; return the
+    number of moving joints and the tool point as an array."""
     n = sum(a is not None for a in ch.axes)
     m = 3 if task == "position" else 6
     if n > MAX_JOINTS:
@@ -338,18 +374,19 @@ def urdf_robot(
     if max(offsets) > MAX_LENGTH:
         raise InvalidRobotError(f"a joint origin of the chain is farther than {MAX_LENGTH:g} from its parent")
     check_length_ratio(np.asarray(offsets + [float(np.linalg.norm(tool_arr))]), "joint origins and tool")
-    lower, upper, continuous = limits(n, joint_limits if joint_limits is not None else urdf_limits(ch))
-    given = [math.nan if v is None else v for v in urdf_velocities(ch)]
-    velocities = None if all(math.isnan(v) for v in given) else freeze(np.asarray(given, dtype=float))
+    return n, tool_arr
 
-    # collision elements, in body frames
+
+def _collision_elements(robot, ch, source, fit: MeshFit) -> tuple[list, list, list, list]:
+    """The collision elements of the chain's links, in their bodies' frames: per element its owner
+    link, body index, core ends and radius (at most :data:`MAX_ELEMENTS` of them)."""
     links, bodies, ends, rad = [], [], [], []
     rel, body = np.eye(4), 0
     for k, link in enumerate(ch.links):
         if k > 0:
             rel = np.eye(4) if ch.axes[k - 1] is not None else rel @ ch.origins[k - 1]
             body += ch.axes[k - 1] is not None
-        for owner, el in link_elements(robot, ch, link, meshes if meshes is not None else mesh_dir, fit):
+        for owner, el in link_elements(robot, ch, link, source, fit):
             p0, p1, r = cf.transform(rel, el)
             links.append(owner)
             bodies.append(body)
@@ -357,8 +394,12 @@ def urdf_robot(
             rad.append(r)
     if len(links) > MAX_ELEMENTS:
         raise InvalidRobotError(f"the robot has {len(links)} collision elements; at most {MAX_ELEMENTS} are accepted")
+    return links, bodies, ends, rad
 
-    # self-collision pairs
+
+def _allowed_pairs(robot, srdf: str | None, allowed_collisions: Sequence[Sequence[str]]) -> set:
+    """The link pairs never checked against each other: the SRDF's ``<disable_collisions>`` and
+    ``allowed_collisions``, each checked to name two links of the URDF."""
     known = {lk.name for lk in robot.links}
     allowed = disabled_pairs(srdf)
     for pair in allowed_collisions:
@@ -369,63 +410,69 @@ def urdf_robot(
         unknown = sorted(fpair - known)
         if unknown:
             raise InvalidRobotError(f"allowed collision pair {sorted(fpair)} names links not in the URDF: {unknown}")
-    b = np.asarray(bodies, dtype=int)
-    pairs = [
-        (i, j)
-        for i in range(len(links))
-        for j in range(i + 1, len(links))
-        if abs(b[i] - b[j]) > 1 and frozenset((links[i], links[j])) not in allowed
-    ]
-    digest = hashlib.sha256(urdf.encode()).hexdigest()
-    ends_arr = np.asarray(ends, dtype=float).reshape(-1, 2, 3)
-    rad_arr = np.asarray(rad, dtype=float)
+    return allowed
 
-    def make(pairs: list[tuple[int, int]], allowed: set, defaults: tuple = ()) -> URDFRobot:
+
+@dataclass(frozen=True, eq=False)
+class _ChainParts:
+    """What :func:`urdf_robot` read and checked, less the self-collision pairs (:meth:`robot` adds them)."""
+
+    name: str
+    task: Task
+    base_link: str
+    tip_link: str
+    ch: Any
+    tool_arr: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    continuous: np.ndarray
+    velocities: np.ndarray | None
+    digest: str
+    links: tuple[str, ...]
+    bodies: np.ndarray
+    ends_arr: np.ndarray
+    rad_arr: np.ndarray
+    mesh_fit: str
+
+    def robot(self, pairs: list[tuple[int, int]], allowed: set, defaults: tuple = ()) -> URDFRobot:
+        """The :class:`URDFRobot` with these self-collision ``pairs`` (its key names ``allowed``)."""
+        ch, tool_arr = self.ch, self.tool_arr
         pairs_arr = np.asarray(pairs, dtype=int).reshape(-1, 2)
-        model_digest = hashlib.sha256(ends_arr.tobytes() + rad_arr.tobytes() + pairs_arr.tobytes()).hexdigest()
+        model_digest = hashlib.sha256(self.ends_arr.tobytes() + self.rad_arr.tobytes() + pairs_arr.tobytes()).hexdigest()
         key = (
             "urdf",
-            digest,
-            base_link,
-            tip_link,
-            task,
+            self.digest,
+            self.base_link,
+            self.tip_link,
+            self.task,
             tuple(float(v) for v in tool_arr),
-            tuple(lower),
-            tuple(upper),
-            tuple(continuous),
+            tuple(self.lower),
+            tuple(self.upper),
+            tuple(self.continuous),
             tuple(sorted(tuple(sorted(p)) for p in allowed)),
             model_digest,
         )
         return URDFRobot(
-            name=name,
-            task=task,
-            lower=freeze(lower),
-            upper=freeze(upper),
-            continuous=freeze(continuous),
+            name=self.name,
+            task=self.task,
+            lower=freeze(self.lower),
+            upper=freeze(self.upper),
+            continuous=freeze(self.continuous),
             key=key,
             joints=tuple(ChainJoint(j.name, freeze(O), None if a is None else freeze(a)) for j, O, a in zip(ch.joints, ch.origins, ch.axes)),
             tool=(float(tool_arr[0]), float(tool_arr[1]), float(tool_arr[2])),
-            base_link=base_link,
-            tip_link=tip_link,
-            urdf_sha256=digest,
-            element_link=tuple(links),
-            element_body=freeze(b),
-            element_ends=freeze(ends_arr),
-            element_radius=freeze(rad_arr),
+            base_link=self.base_link,
+            tip_link=self.tip_link,
+            urdf_sha256=self.digest,
+            element_link=self.links,
+            element_body=freeze(self.bodies),
+            element_ends=freeze(self.ends_arr),
+            element_radius=freeze(self.rad_arr),
             element_pairs=freeze(pairs_arr),
             collision_defaults=defaults,
-            mesh_fit=mesh_fit,
-            velocity_limits=velocities,
+            mesh_fit=self.mesh_fit,
+            velocity_limits=self.velocities,
         )
-
-    robot_ = make(pairs, allowed)
-    if srdf is not None or allowed_collisions or not pairs:
-        return robot_
-    # neither an SRDF nor allowed pairs: the Setup Assistant's defaults (default_disabled_pairs)
-    defaults = default_disabled_pairs(robot_)
-    off = {frozenset(p) for _, ps in defaults for p in ps}
-    kept = [(i, j) for i, j in pairs if frozenset((links[i], links[j])) not in off]
-    return make(kept, allowed | off, defaults) if defaults else robot_
 
 
 def collision_meshes(
