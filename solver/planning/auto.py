@@ -69,17 +69,22 @@ def _cells(robot: Robot, resolution_deg: float) -> int:
     return math.prod(make_grid(robot, resolution_deg).N)
 
 
-def plan_auto(robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions) -> Plan:
-    """The answer of ``method="auto"`` from the task point ``start`` (module docstring).  Raises
-    :class:`TimeBudgetExceededError` when the budget ends before any answer (the surface method
-    before its necessary condition, or the first complete search)."""
-    t0 = time.perf_counter()
-    deadline = t0 + options.time_limit_s
-    if not complete.supports(robot, env):
-        return plan_surface(robot, start, goal, env, options, deadline)
-    surface_stop: TimeBudgetExceededError | None = None
-    surface_stats: SurfaceStats | None = None
-    surface_answer: Plan | None = None
+@dataclasses.dataclass
+class _SurfaceAttempt:
+    """Step 1 when the complete search follows: the surface method's ``no_failure_surface`` answer,
+    or its stop at its share of the budget, and its statistics."""
+
+    answer: Plan | None = None
+    stop: TimeBudgetExceededError | None = None
+    stats: SurfaceStats | None = None
+
+
+def _surface_first(
+    robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions, t0: float
+) -> Plan | _SurfaceAttempt:
+    """Step 1: the surface method with :data:`SURFACE_SHARE` of the budget; its answer when it is
+    final (``guaranteed`` or ``necessary_condition_failed``), else what the complete search goes on
+    from.  A stop before the necessary condition held is raised."""
     try:
         answer = plan_surface(robot, start, goal, env, options, t0 + SURFACE_SHARE * options.time_limit_s)
     except TimeBudgetExceededError as exc:
@@ -89,78 +94,115 @@ def plan_auto(robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environmen
         # condition was decided (no figures): the complete search decides on its own
         if surface_stats is not None and not surface_stats.nc_holds:
             raise
-        surface_stop = exc
-    else:
-        if answer.status != STATUS_NO_SURFACE:
-            return answer
-        surface_answer, surface_stats = answer, answer.stats.surface
+        return _SurfaceAttempt(stop=exc, stats=surface_stats)
+    if answer.status != STATUS_NO_SURFACE:
+        return answer
+    return _SurfaceAttempt(answer=answer, stats=answer.stats.surface)
 
-    def remaining() -> float:
-        return deadline - time.perf_counter()
 
-    if remaining() <= 0:
-        raise TimeBudgetExceededError(
-            f"planning ran past its time budget of {options.time_limit_s:g} s before the complete search",
-            time_limit_s=options.time_limit_s,
-            stats=surface_stats.to_dict() if surface_stats is not None else {},
-        )
+@dataclasses.dataclass
+class _CompleteSearch:
+    """Steps 2 and 3: the complete searches and certificates after the surface attempt ``surface``,
+    within the budget's ``deadline`` (``time.perf_counter()`` seconds)."""
 
-    def run_complete(res: float) -> Plan:
-        cp = complete.plan_complete(robot, start, goal, env, res, remaining(), options.step_deg)
-        cp.stats.surface = surface_stats
+    robot: Robot
+    start: np.ndarray
+    goal: np.ndarray
+    env: Environment
+    options: PlanOptions
+    deadline: float
+    surface: _SurfaceAttempt
+
+    def remaining(self) -> float:
+        return self.deadline - time.perf_counter()
+
+    def run_complete(self, res: float) -> Plan:
+        """The complete method on the grid of ``res`` degrees, with the rest of the budget."""
+        cp = complete.plan_complete(self.robot, self.start, self.goal, self.env, res, self.remaining(), self.options.step_deg)
+        cp.stats.surface = self.surface.stats
         return cp
 
-    def proven(cp: Plan, res: float) -> Plan | None:
-        cert = certify_infeasible(robot, start, goal, env, res, deadline)
+    def proven(self, cp: Plan, res: float) -> Plan | None:
+        """The complete answer ``cp`` proven infeasible by the certificate on the grid of ``res`` degrees, or None."""
+        cert = certify_infeasible(self.robot, self.start, self.goal, self.env, res, self.deadline)
         if cert is None:
             return None
         cp.stats.infeasibility = cert
-        return diagnosed(dataclasses.replace(cp, reason=cert.reason))
+        return self.diagnosed(dataclasses.replace(cp, reason=cert.reason))
 
-    def diagnosed(cp: Plan) -> Plan:
+    def diagnosed(self, cp: Plan) -> Plan:
         # the complete answer's diagnosis, with the surface attempt's start, obstacles and rejection
-        d = complete_diagnosis(robot, start, goal, env, options, cp.status, surface_answer.diagnosis if surface_answer else None)
+        answer = self.surface.answer
+        d = complete_diagnosis(self.robot, self.start, self.goal, self.env, self.options, cp.status, answer.diagnosis if answer else None)
         return dataclasses.replace(cp, diagnosis=d, reason=with_diagnosis(cp.reason, d))
 
+    def finer(self, best: Plan, res: float, cost: float, seen: float) -> Plan:
+        """Step 3 after the first complete search ``best`` (on the grid of ``res`` degrees, ``cost``
+        seconds): the :data:`STEPS` that fit the remaining budget and can see the task points (``seen``:
+        their clearance), until one guarantees or proves infeasibility; else the finest complete
+        method's answer with what kept it undecided."""
+        robot = self.robot
+        skipped = False  # a step left out because its predicted time did not fit
+        for kind, factor in STEPS:
+            r = res * factor
+            if r < MIN_RESOLUTION_DEG or _cells(robot, r) > complete.MAX_CELLS:
+                continue
+            predicted = (1.0 if kind == "complete" else CERTIFICATE_COST) * cost * _cells(robot, r) / _cells(robot, res)
+            # a grid whose margin hides the start or goal point cannot guarantee: only a certificate may decide there
+            if kind == "complete" and float(np.min(link_margins(robot, make_grid(robot, r))[2])) >= seen:
+                continue
+            if predicted > self.remaining():
+                skipped = True
+                continue
+            try:
+                if kind == "complete":
+                    cp = self.run_complete(r)
+                    if cp.status == STATUS_GUARANTEED:
+                        return cp
+                    if cp.status == STATUS_NO_SURFACE:
+                        best = cp
+                else:
+                    certified = self.proven(best, r)
+                    if certified is not None:
+                        return certified
+            except TimeBudgetExceededError:
+                skipped = True
+                break
+        stop = "budget" if skipped else ""
+        return self.diagnosed(dataclasses.replace(best, reason=best.reason + "; " + _undecided(robot, best, seen, stop, self.surface.stop)))
+
+
+def plan_auto(robot: Robot, start: np.ndarray, goal: np.ndarray, env: Environment, options: PlanOptions) -> Plan:
+    """The answer of ``method="auto"`` from the task point ``start`` (module docstring).  Raises
+    :class:`TimeBudgetExceededError` when the budget ends before any answer (the surface method
+    before its necessary condition, or the first complete search)."""
+    t0 = time.perf_counter()
+    deadline = t0 + options.time_limit_s
+    if not complete.supports(robot, env):
+        return plan_surface(robot, start, goal, env, options, deadline)
+    surface = _surface_first(robot, start, goal, env, options, t0)
+    if isinstance(surface, Plan):
+        return surface
+    search = _CompleteSearch(robot, start, goal, env, options, deadline, surface)
+    if search.remaining() <= 0:
+        raise TimeBudgetExceededError(
+            f"planning ran past its time budget of {options.time_limit_s:g} s before the complete search",
+            time_limit_s=options.time_limit_s,
+            stats=surface.stats.to_dict() if surface.stats is not None else {},
+        )
+    # step 2: the complete method at options.resolution_deg
     res = float(options.resolution_deg)
     tc = time.perf_counter()
-    best = run_complete(res)
+    best = search.run_complete(res)
     cost = time.perf_counter() - tc
     if best.status == STATUS_GUARANTEED:
         return best
     if best.status != STATUS_NO_SURFACE:  # the complete method's sampled free check saw no free configuration
-        if surface_answer is not None:
-            return surface_answer
-        raise surface_stop if surface_stop is not None else TimeBudgetExceededError("planning ran past its time budget")
+        if surface.answer is not None:
+            return surface.answer
+        raise surface.stop if surface.stop is not None else TimeBudgetExceededError("planning ran past its time budget")
     seen = min(_tip_clearance(env, start), _tip_clearance(env, goal))
-    skipped = False  # a step left out because its predicted time did not fit
-    for kind, factor in STEPS:
-        r = res * factor
-        if r < MIN_RESOLUTION_DEG or _cells(robot, r) > complete.MAX_CELLS:
-            continue
-        predicted = (1.0 if kind == "complete" else CERTIFICATE_COST) * cost * _cells(robot, r) / _cells(robot, res)
-        # a grid whose margin hides the start or goal point cannot guarantee: only a certificate may decide there
-        if kind == "complete" and float(np.min(link_margins(robot, make_grid(robot, r))[2])) >= seen:
-            continue
-        if predicted > remaining():
-            skipped = True
-            continue
-        try:
-            if kind == "complete":
-                cp = run_complete(r)
-                if cp.status == STATUS_GUARANTEED:
-                    return cp
-                if cp.status == STATUS_NO_SURFACE:
-                    best = cp
-            else:
-                certified = proven(best, r)
-                if certified is not None:
-                    return certified
-        except TimeBudgetExceededError:
-            skipped = True
-            break
-    stop = "budget" if skipped else ""
-    return diagnosed(dataclasses.replace(best, reason=best.reason + "; " + _undecided(robot, best, seen, stop, surface_stop)))
+    return search.finer(best, res, cost, seen)
 
 
 def _undecided(robot: Robot, best: Plan, seen: float, stop: str, surface_stop: TimeBudgetExceededError | None) -> str:

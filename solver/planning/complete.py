@@ -273,6 +273,203 @@ def _result(
     )
 
 
+def _check_resolution(robot: Robot, resolution_deg: float) -> Grid:
+    """Step 1 (grid): the grid of ``resolution_deg``, after checking the resolution and the number of cells."""
+    if not (math.isfinite(resolution_deg) and 0.25 <= resolution_deg <= 30):
+        raise InvalidInputError(f"resolution_deg must be in [0.25, 30], got {resolution_deg}")
+    grid = make_grid(robot, resolution_deg)
+    if math.prod(grid.N) > MAX_CELLS:
+        raise InvalidInputError(
+            f"resolution_deg = {resolution_deg:g} gives {math.prod(grid.N)} cells, more than the {MAX_CELLS} the complete method builds"
+        )
+    return grid
+
+
+def _check_time(deadline: float, time_limit_s: float, what: str) -> None:
+    """The complete method's time-budget check after one of its steps (``what``)."""
+    if time.perf_counter() > deadline:
+        raise TimeBudgetExceededError(
+            f"complete planning ran past its time budget of {time_limit_s:g} s ({what})", time_limit_s=time_limit_s
+        )
+
+
+def _traced_samples(
+    robot: Robot, start: np.ndarray, goal: np.ndarray, resolution_deg: float
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[bool]]:
+    """Steps 4 and 6 (the fine traces): M_s and M_g traced at ``min(0.5, resolution / 4)`` degrees;
+    returns (the samples of M_s, those of M_g, M_g's components unwrapped into one chart each,
+    whether each is closed)."""
+    trace = min(0.5, resolution_deg / 4)
+    ms = manifold(robot, start, "start", trace)
+    mg = manifold(robot, goal, "goal", trace)
+    S_s = np.concatenate([c.samples for c in ms.components])
+    S_g = np.concatenate([c.samples for c in mg.components])
+    g_comps = [unwrapped(robot, c.samples) for c in mg.components]
+    g_closed = [c.closed for c in mg.components]
+    return S_s, S_g, g_comps, g_closed
+
+
+def _failure_slices(
+    robot: Robot, grid: Grid, free: np.ndarray, trans: list[Transversal], deadline: float, time_limit_s: float
+) -> tuple[np.ndarray, list[Transversal]]:
+    """Steps 3 and 5 (failure slices, F): per joint, the free cells of its layers labelled into
+    components, the transversals whose cells lie in one component kept, and F narrowed to the cells
+    of goal-reaching components; returns (F, the kept transversals).  The time budget is checked
+    after each joint."""
+    n = robot.n
+    F = free.copy()
+    valid: list[Transversal] = []
+    work = grid_kernel.SliceReach(free, grid.wrap) if grid_kernel.available() else None
+    for j in range(n):
+        trs = [t for t in trans if t.joint == j]
+        kept = grid_kernel.slice_reach(work, F, j, [t.cells for t in trs], [t.layer for t in trs])
+        if kept is not None:  # compiled (union-find over runs): the same components, kept transversals and F
+            valid += [t for t, k in zip(trs, kept) if k]
+            _check_time(deadline, time_limit_s, "failure slices")
+            continue
+        comp = label(free, grid.wrap, tuple(a for a in range(n) if a != j))
+        ids = []
+        for tr in trs:
+            c = comp[tuple(tr.cells.T)]
+            if np.all(c > 0) and np.all(c == c[0]):
+                ids.append(int(c[0]))
+                valid.append(tr)
+        lut = np.zeros(int(comp.max()) + 1, dtype=bool)
+        lut[ids] = True
+        lut[0] = False
+        F &= lut[comp]
+        del comp
+        _check_time(deadline, time_limit_s, "failure slices")
+    del work
+    return F, valid
+
+
+def _cells_in_F(grid: Grid, F: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Step 6 (start or goal cells): the cells of the samples ``S`` (wrapped indices) and which
+    samples lie inside the grid, in a cell of F."""
+    c, ok = grid.wrapped(np.floor(grid.coords(S)).astype(np.int64))
+    inside = np.zeros(len(S), bool)
+    inside[ok] = F[tuple(c[ok].T)]
+    return c, inside
+
+
+def _connected(grid: Grid, F: np.ndarray, start_cells: np.ndarray, goal_cells: np.ndarray, n: int) -> np.ndarray:
+    """Step 6 (the labelling of F): which start cells share a 26-connected component of F with a goal cell."""
+    reach = grid_kernel.reach_3d(F, grid.wrap, goal_cells, start_cells)
+    if reach is None:
+        lab = label(F, grid.wrap, tuple(range(n)))
+        gl = np.unique(lab[tuple(goal_cells.T)])
+        sl = lab[tuple(start_cells.T)]
+        reach = np.isin(sl, gl)
+        del lab
+    return reach
+
+
+def _end_configurations(
+    robot: Robot,
+    grid: Grid,
+    cells: np.ndarray,
+    starts: tuple[np.ndarray, np.ndarray, np.ndarray],
+    goals: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> np.ndarray:
+    """Step 6 (the nominal path's vertices): a start configuration in the first cell of the cell
+    path and a goal configuration in its last, the path in one chart (``starts``, ``goals``: the
+    samples, their cells and which lie in F); returns ``theta_s``, the cell centres, ``theta_g``."""
+    S_s, cs, in_s = starts
+    S_g, cg, in_g = goals
+    s_idx = np.flatnonzero(in_s & np.all(cs == cells[0], axis=1))
+    g_idx = np.flatnonzero(in_g & np.all(cg == cells[-1], axis=1))
+    c0 = grid.centers(cells[0])
+    theta_s = S_s[s_idx[np.argmin(np.linalg.norm(S_s[s_idx] - c0, axis=1))]]
+    first = np.floor(grid.coords(theta_s)).astype(np.int64)
+    U = unwrap_cells(grid, cells, first, list(range(robot.n)))
+    cK = grid.centers(U[-1])
+    gi = g_idx[np.argmin(np.linalg.norm(wrap_diff(robot, cK, S_g[g_idx]), axis=1))]
+    theta_g = cK + wrap_diff(robot, cK, S_g[gi])
+    # lift exactly: a lift by whole turns keeps the configuration
+    theta_g = np.where(robot.continuous, S_g[gi] + 2 * math.pi * np.round((theta_g - S_g[gi]) / (2 * math.pi)), S_g[gi])
+    return np.vstack([theta_s, grid.centers(U), theta_g])
+
+
+def _nominal_path(
+    robot: Robot,
+    grid: Grid,
+    F: np.ndarray,
+    env: Environment,
+    step_deg: float,
+    starts: tuple[np.ndarray, np.ndarray, np.ndarray],
+    goals: tuple[np.ndarray, np.ndarray, np.ndarray],
+    reach: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Step 6 (the path): the breadth-first cell path from the start cells connected to a goal cell,
+    the nominal path through it shortened by shortcuts in F, densified to ``step_deg`` and
+    re-checked; returns (path, cells)."""
+    _, cs, in_s = starts
+    _, cg, in_g = goals
+    targets = np.zeros(grid.N, dtype=bool)
+    targets[tuple(cg[in_g].T)] = True
+    src = cs[in_s][reach]
+    cells = bfs(F, grid.wrap, src, targets)
+    if cells is None:  # pragma: no cover - the labelling said they are connected
+        raise SolverFailedError("internal error: the search found no path between connected cells", status="search")
+    V = _end_configurations(robot, grid, cells, starts, goals)
+    V = shortcut(grid, F, V)
+    path = densify(V, step_deg * DEG)
+    chk = env.segments_free(path[:-1], path[1:])
+    if len(path) > 1 and not chk.free.all():  # pragma: no cover - F cells are free boxes
+        raise SolverFailedError("internal error: the complete path is not proven collision-free", status="complete")
+    return path, cells
+
+
+def _search(
+    robot: Robot,
+    grid: Grid,
+    F: np.ndarray,
+    env: Environment,
+    step_deg: float,
+    S_s: np.ndarray,
+    S_g: np.ndarray,
+    stats: CompleteStats,
+    deadline: float,
+    time_limit_s: float,
+) -> tuple[np.ndarray, np.ndarray] | str:
+    """Step 6 (search): the start and goal cells in F (counted in ``stats``), one labelling of F
+    that rules out the search when no start cell shares a component with a goal cell, and the
+    nominal path; returns (path, cells), or why there is no path.  The time budget is checked
+    before the breadth-first search."""
+    cs, in_s = _cells_in_F(grid, F, S_s)
+    cg, in_g = _cells_in_F(grid, F, S_g)
+    stats.start_cells = int(len(np.unique(cs[in_s], axis=0))) if in_s.any() else 0
+    stats.goal_cells = int(len(np.unique(cg[in_g], axis=0))) if in_g.any() else 0
+    if not in_s.any():
+        return "no start configuration lies in a cell from which every single-joint failure still reaches the goal"
+    if not in_g.any():
+        return "no goal configuration lies in a cell from which every single-joint failure still reaches the goal"
+    reach = _connected(grid, F, cs[in_s], cg[in_g], robot.n)
+    if not reach.any():
+        return "the cells of F holding start configurations are not connected to those holding goal configurations"
+    _check_time(deadline, time_limit_s, "search")
+    return _nominal_path(robot, grid, F, env, step_deg, (S_s, cs, in_s), (S_g, cg, in_g), reach)
+
+
+def _guard_failure(robot: Robot, found: Plan) -> str | None:
+    """The guard after step 6 (not the proof): the reason why some joint's recovery at one of the
+    :data:`GUARD_POINTS` points of the path (its ends and equal steps of its length) cannot be
+    constructed, or None when every one can."""
+    # a near pair with a joint at its limit, -pi, was seen to find no goal configuration in the failure cell's
+    # component; when a recovery cannot be built, the answer is not guaranteed rather than a guarantee that cannot recover
+    from ftplan.solver.planning.recovery import recover_complete
+
+    for j in range(robot.n):
+        for at in np.linspace(0.0, 1.0, GUARD_POINTS):
+            try:
+                recover_complete(found, j, at=float(at))
+            except SolverFailedError as exc:
+                return (f"not guaranteed: the recovery of joint {j} failing at {float(at):.3g} of the path "
+                        f"could not be constructed on the grid ({exc.message})")
+    return None
+
+
 def plan_complete(
     robot: Robot,
     start: np.ndarray,
@@ -288,13 +485,7 @@ def plan_complete(
     ``obstacles``: discs, or an :class:`Environment` of discs without self-collision pairs."""
     env = obstacles if isinstance(obstacles, Environment) else Environment(robot, obstacles)
     discs = _check_robot(robot, env)
-    if not (math.isfinite(resolution_deg) and 0.25 <= resolution_deg <= 30):
-        raise InvalidInputError(f"resolution_deg must be in [0.25, 30], got {resolution_deg}")
-    grid = make_grid(robot, resolution_deg)
-    if math.prod(grid.N) > MAX_CELLS:
-        raise InvalidInputError(
-            f"resolution_deg = {resolution_deg:g} gives {math.prod(grid.N)} cells, more than the {MAX_CELLS} the complete method builds"
-        )
+    grid = _check_resolution(robot, resolution_deg)
     t0 = time.perf_counter()
     deadline = t0 + time_limit_s
     timings = {"manifolds": 0.0, "occupancy": 0.0, "slices": 0.0, "search": 0.0, "total": 0.0}
@@ -302,21 +493,8 @@ def plan_complete(
     goal = np.asarray(goal, float)
     kin = kinematics(robot)
     options = PlanOptions(step_deg=step_deg, time_limit_s=time_limit_s)
-    n = robot.n
 
-    def check_time(what: str) -> None:
-        if time.perf_counter() > deadline:
-            raise TimeBudgetExceededError(
-                f"complete planning ran past its time budget of {time_limit_s:g} s ({what})", time_limit_s=time_limit_s
-            )
-
-    trace = min(0.5, resolution_deg / 4)
-    ms = manifold(robot, start, "start", trace)
-    mg = manifold(robot, goal, "goal", trace)
-    S_s = np.concatenate([c.samples for c in ms.components])
-    S_g = np.concatenate([c.samples for c in mg.components])
-    g_comps = [unwrapped(robot, c.samples) for c in mg.components]
-    g_closed = [c.closed for c in mg.components]
+    S_s, S_g, g_comps, g_closed = _traced_samples(robot, start, goal, resolution_deg)
     t1 = time.perf_counter()
     timings["manifolds"] = (t1 - t0) * 1e3
     margins = link_margins(robot, grid)
@@ -332,99 +510,28 @@ def plan_complete(
         return done(STATUS_NC_FAILED, "no collision-free configuration on the start self-motion manifold")
     if not np.any(clearances(robot, S_g, env) > 0):
         return done(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold")
-    check_time("manifolds")
+    _check_time(deadline, time_limit_s, "manifolds")
 
     free = occupancy(robot, grid, discs, margins)
     t2 = time.perf_counter()
     timings["occupancy"] = (t2 - t1) * 1e3
     stats.free_fraction = float(np.count_nonzero(free) / free.size)  # = free.mean(): an exact count over the size
-    check_time("occupancy")
+    _check_time(deadline, time_limit_s, "occupancy")
 
     sag = chord_sag(robot, g_comps, g_closed, kin.target_param(goal))
     trans = _goal_transversals(robot, grid, g_comps, g_closed, sag)
-    F = free.copy()
-    valid: list[Transversal] = []
-    work = grid_kernel.SliceReach(free, grid.wrap) if grid_kernel.available() else None
-    for j in range(n):
-        trs = [t for t in trans if t.joint == j]
-        kept = grid_kernel.slice_reach(work, F, j, [t.cells for t in trs], [t.layer for t in trs])
-        if kept is not None:  # compiled (union-find over runs): the same components, kept transversals and F
-            valid += [t for t, k in zip(trs, kept) if k]
-            check_time("failure slices")
-            continue
-        comp = label(free, grid.wrap, tuple(a for a in range(n) if a != j))
-        ids = []
-        for tr in trs:
-            c = comp[tuple(tr.cells.T)]
-            if np.all(c > 0) and np.all(c == c[0]):
-                ids.append(int(c[0]))
-                valid.append(tr)
-        lut = np.zeros(int(comp.max()) + 1, dtype=bool)
-        lut[ids] = True
-        lut[0] = False
-        F &= lut[comp]
-        del comp
-        check_time("failure slices")
-    del work
+    F, valid = _failure_slices(robot, grid, free, trans, deadline, time_limit_s)
     t3 = time.perf_counter()
     timings["slices"] = (t3 - t2) * 1e3
     stats.transversals = len(valid)
     stats.F_fraction = float(np.count_nonzero(F) / F.size)
     stats.goal_chord_sag_rad = sag
 
-    # start and goal cells
-    cs, oks = grid.wrapped(np.floor(grid.coords(S_s)).astype(np.int64))
-    cg, okg = grid.wrapped(np.floor(grid.coords(S_g)).astype(np.int64))
-    in_s = np.zeros(len(S_s), bool)
-    in_s[oks] = F[tuple(cs[oks].T)]
-    in_g = np.zeros(len(S_g), bool)
-    in_g[okg] = F[tuple(cg[okg].T)]
-    stats.start_cells = int(len(np.unique(cs[in_s], axis=0))) if in_s.any() else 0
-    stats.goal_cells = int(len(np.unique(cg[in_g], axis=0))) if in_g.any() else 0
-
-    def none(why: str) -> Plan:
+    searched = _search(robot, grid, F, env, step_deg, S_s, S_g, stats, deadline, time_limit_s)
+    if isinstance(searched, str):
         timings["search"] = (time.perf_counter() - t3) * 1e3
-        return done(STATUS_NO_SURFACE, f"no failure-tolerant path exists at {resolution_deg:g} degree resolution: {why}")
-
-    if not in_s.any():
-        return none("no start configuration lies in a cell from which every single-joint failure still reaches the goal")
-    if not in_g.any():
-        return none("no goal configuration lies in a cell from which every single-joint failure still reaches the goal")
-    # one labelling of F rules out the search when no start cell shares a component with a goal cell
-    reach = grid_kernel.reach_3d(F, grid.wrap, cg[in_g], cs[in_s])
-    if reach is None:
-        lab = label(F, grid.wrap, tuple(range(n)))
-        gl = np.unique(lab[tuple(cg[in_g].T)])
-        sl = lab[tuple(cs[in_s].T)]
-        reach = np.isin(sl, gl)
-        del lab
-    if not reach.any():
-        return none("the cells of F holding start configurations are not connected to those holding goal configurations")
-    check_time("search")
-    targets = np.zeros(grid.N, dtype=bool)
-    targets[tuple(cg[in_g].T)] = True
-    src = cs[in_s][reach]
-    cells = bfs(F, grid.wrap, src, targets)
-    if cells is None:  # pragma: no cover - the labelling said they are connected
-        raise SolverFailedError("internal error: the search found no path between connected cells", status="search")
-    # start and goal configurations inside the end cells, path in one chart
-    s_idx = np.flatnonzero(in_s & np.all(cs == cells[0], axis=1))
-    g_idx = np.flatnonzero(in_g & np.all(cg == cells[-1], axis=1))
-    c0 = grid.centers(cells[0])
-    theta_s = S_s[s_idx[np.argmin(np.linalg.norm(S_s[s_idx] - c0, axis=1))]]
-    first = np.floor(grid.coords(theta_s)).astype(np.int64)
-    U = unwrap_cells(grid, cells, first, list(range(n)))
-    cK = grid.centers(U[-1])
-    gi = g_idx[np.argmin(np.linalg.norm(wrap_diff(robot, cK, S_g[g_idx]), axis=1))]
-    theta_g = cK + wrap_diff(robot, cK, S_g[gi])
-    # lift exactly: a lift by whole turns keeps the configuration
-    theta_g = np.where(robot.continuous, S_g[gi] + 2 * math.pi * np.round((theta_g - S_g[gi]) / (2 * math.pi)), S_g[gi])
-    V = np.vstack([theta_s, grid.centers(U), theta_g])
-    V = shortcut(grid, F, V)
-    path = densify(V, step_deg * DEG)
-    chk = env.segments_free(path[:-1], path[1:])
-    if len(path) > 1 and not chk.free.all():  # pragma: no cover - F cells are free boxes
-        raise SolverFailedError("internal error: the complete path is not proven collision-free", status="complete")
+        return done(STATUS_NO_SURFACE, f"no failure-tolerant path exists at {resolution_deg:g} degree resolution: {searched}")
+    path, cells = searched
     stats.path_cells = int(len(cells))
     timings["search"] = (time.perf_counter() - t3) * 1e3
     data = CompleteData(grid, free, F, valid, kin.target_param(goal), margin, cells)
@@ -435,18 +542,6 @@ def plan_complete(
         path,
         data,
     )
-    # a guard, not the proof: every joint's recovery at 17 points of the path (its ends and every
-    # sixteenth of its length) must be constructible (a near pair with a joint at its limit, -pi, was seen
-    # to find no goal configuration in the failure cell's component); when one is not, the answer is not
-    # guaranteed rather than a guarantee that cannot recover
-    from ftplan.solver.planning.recovery import recover_complete
-
-    for j in range(robot.n):
-        for at in np.linspace(0.0, 1.0, GUARD_POINTS):
-            try:
-                recover_complete(found, j, at=float(at))
-            except SolverFailedError as exc:
-                return done(STATUS_NO_SURFACE, f"not guaranteed: the recovery of joint {j} failing at {float(at):.3g} of the path "
-                            f"could not be constructed on the grid ({exc.message})")
-    return found
-
+    # a guard, not the proof: every joint's recovery at GUARD_POINTS points of the path must be constructible
+    failed = _guard_failure(robot, found)
+    return found if failed is None else done(STATUS_NO_SURFACE, failed)

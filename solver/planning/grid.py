@@ -132,28 +132,19 @@ def link_margins(robot: Robot, grid: Grid) -> LinkMargins:
     return m1, m2, m3
 
 
-def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | LinkMargins, chunk: int = 4_000_000) -> np.ndarray:
-    """(N0, N1, N2) bool: clearance at the cell centre > ``margin`` (a planar 3R arm); ``margin``
-    is one number for every link, or :data:`LinkMargins` (link k's clearance against its own
-    margin; margins may be negative, as long as every disc radius plus the link radius exceeds
-    minus link 3's margin).
-
-    Separable: link 1 depends on ``theta_0`` only, link 2 on ``(theta_0, theta_1)``; link 3 is
-    evaluated per cell only for elbow positions whose links 1-2 are clear and only against the
-    obstacles that link 3 can reach from that elbow (closer than ``l_3 + r_p + rho_3 + margin``)."""
-    N0, N1, N2 = grid.N
-    if len(obstacles) == 0:
-        return np.ones(grid.N, dtype=bool)
+def _margins_per_link(grid: Grid, margin: float | LinkMargins) -> tuple[float, np.ndarray, np.ndarray]:
+    """The margins of :func:`occupancy` per link: link 1's, links 2's and 3's per ``theta_1`` cell."""
     if isinstance(margin, tuple):
-        m1, m2, m3 = float(margin[0]), np.asarray(margin[1], float), np.asarray(margin[2], float)
-    else:
-        m1, m2, m3 = float(margin), np.full(N1, float(margin)), np.full(N1, float(margin))
-    L = _link_lengths(robot)
-    radii = robot.segment_radii()
-    rho = np.zeros(3) if radii is None else np.asarray(radii, dtype=float)
-    C, R = obstacles.centers, obstacles.radii
-    t = [grid.lo[i] + (np.arange(n) + 0.5) * grid.h[i] for i, n in enumerate(grid.N)]
-    cx, cy = C[:, 0], C[:, 1]
+        return float(margin[0]), np.asarray(margin[1], float), np.asarray(margin[2], float)
+    return float(margin), np.full(grid.N[1], float(margin)), np.full(grid.N[1], float(margin))
+
+
+def _links_1_2(
+    L: np.ndarray, rho: np.ndarray, t: list[np.ndarray], cx: np.ndarray, cy: np.ndarray, R: np.ndarray, m1: float, m2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Links 1 and 2 of :func:`occupancy` (separable: link 1 per ``theta_0``, link 2 per
+    ``(theta_0, theta_1)``); returns (the (N0, N1) pairs whose links 1-2 are clear, the elbow
+    positions p2 (x, y), the direction ``phi2 = theta_0 + theta_1`` of link 2)."""
     # link 1: base -> p1(theta_0)
     p1x, p1y = L[0] * np.cos(t[0]), L[0] * np.sin(t[0])
     d1 = _seg_clear(0.0, 0.0, p1x[:, None], p1y[:, None], cx[None], cy[None]) - R[None] - rho[0]
@@ -166,54 +157,58 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     if ok2 is None:
         d2 = _seg_clear(p1x[:, None, None], p1y[:, None, None], p2x[..., None], p2y[..., None], cx, cy) - R - rho[1]
         ok2 = (d2.min(axis=2) > m2[None, :]) & ok1[:, None]  # (N0, N1)
-    free = np.zeros(grid.N, dtype=bool)
-    pairs = np.flatnonzero(ok2.ravel())
-    if not len(pairs):
-        return free
-    ex, ey, ph = p2x.ravel()[pairs], p2y.ravel()[pairs], phi2.ravel()[pairs]
-    # link 3 from the elbow p2, direction phi2 + theta_2: only obstacles it can reach matter
-    m3p = m3[pairs % N1]
-    cand = grid_kernel.link3_candidates(ex, ey, m3p, cx, cy, R, rho[2], L[2])
+    return ok2, p2x, p2y, phi2
+
+
+def _link3_reach(
+    ex: np.ndarray, ey: np.ndarray, m3p: np.ndarray, cx: np.ndarray, cy: np.ndarray, R: np.ndarray, rho3: float, L3: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Link 3 of :func:`occupancy`, from the elbows ``(ex, ey)``: the (elbow, obstacle) pairs it can
+    reach (closer than ``l_3 + r_p + rho_3 + margin``); returns (elbow index, elbow-centre distance,
+    the blocking radius ``r_p + rho_3 + margin``, the direction of the centre)."""
+    cand = grid_kernel.link3_candidates(ex, ey, m3p, cx, cy, R, rho3, L3)
     if cand is None:
         acx, acy = cx[None] - ex[:, None], cy[None] - ey[:, None]
         rho_c = np.hypot(acx, acy)  # elbow-centre distances (pairs, P)
-        Reff = R[None] + rho[2] + m3p[:, None]  # blocked iff dist(centre, link 3) <= Reff
-        pp, oo = np.nonzero(rho_c <= Reff + L[2])
-        r_ = rho_c[pp, oo]
-        Rr = Reff[pp, oo]
-        alpha = np.arctan2(acy[pp, oo], acx[pp, oo])
-    else:  # the same test on a superset of the pairs it selects (grid_kernel.link3_candidates)
-        pp, oo = cand
-        acx_c, acy_c = cx[oo] - ex[pp], cy[oo] - ey[pp]
-        rho_c = np.hypot(acx_c, acy_c)
-        Reff_c = R[oo] + rho[2] + m3p[pp]
-        sel = rho_c <= Reff_c + L[2]
-        pp, oo = pp[sel], oo[sel]
-        r_, Rr = rho_c[sel], Reff_c[sel]
-        alpha = np.arctan2(acy_c[sel], acx_c[sel])
-    # half-width of the blocked cone of directions (exact point-segment distance <= Reff):
+        Reff = R[None] + rho3 + m3p[:, None]  # blocked iff dist(centre, link 3) <= Reff
+        pp, oo = np.nonzero(rho_c <= Reff + L3)
+        return pp, rho_c[pp, oo], Reff[pp, oo], np.arctan2(acy[pp, oo], acx[pp, oo])
+    # the same test on a superset of the pairs it selects (grid_kernel.link3_candidates)
+    pp, oo = cand
+    acx_c, acy_c = cx[oo] - ex[pp], cy[oo] - ey[pp]
+    rho_c = np.hypot(acx_c, acy_c)
+    Reff_c = R[oo] + rho3 + m3p[pp]
+    sel = rho_c <= Reff_c + L3
+    return pp[sel], rho_c[sel], Reff_c[sel], np.arctan2(acy_c[sel], acx_c[sel])
+
+
+def _blocked_half_widths(r_: np.ndarray, Rr: np.ndarray, L3: float) -> np.ndarray:
+    """Link 3 of :func:`occupancy`: the half-width of the blocked cone of directions per (elbow,
+    obstacle) pair, -1 where none is blocked (exact point-segment distance <= Rr)."""
     # the elbow inside the disc -> every direction; the tangent point within reach -> the
     # tangent cone asin(R/rho); else the tip must enter the disc: cos d >= kappa
     # (each inverse sine / cosine evaluated only where its branch is taken: elementwise, the same values)
     with np.errstate(invalid="ignore", divide="ignore"):
         tang = np.sqrt(np.maximum(r_ * r_ - Rr * Rr, 0.0))
-        kappa = (r_ * r_ + L[2] ** 2 - Rr * Rr) / (2 * r_ * L[2])
+        kappa = (r_ * r_ + L3**2 - Rr * Rr) / (2 * r_ * L3)
         inside = r_ <= Rr
-        by_tangent = ~inside & (tang <= L[2])
-        by_tip = ~inside & ~(tang <= L[2]) & (kappa <= 1)
+        by_tangent = ~inside & (tang <= L3)
+        by_tip = ~inside & ~(tang <= L3) & (kappa <= 1)
         half = np.full(len(r_), -1.0)
         half[inside] = np.pi
         half[by_tangent] = np.arcsin(np.clip(Rr[by_tangent] / r_[by_tangent], 0.0, 1.0))
         half[by_tip] = np.arccos(np.clip(kappa[by_tip], -1, 1))
-    keep = half >= 0
-    pp, alpha, half = pp[keep], alpha[keep], half[keep]
+    return half
+
+
+def _paint_blocked(free: np.ndarray, grid: Grid, pairs: np.ndarray, pp: np.ndarray, s0: np.ndarray, half: np.ndarray) -> None:
+    """Link 3 of :func:`occupancy` without the compiled kernel: the free ``theta_2`` cells of each
+    pair ``pairs`` (in ``free``), those outside every blocked interval ``[s0, s0 + 2 half]`` of the
+    pair (its lifts by one and two turns included)."""
+    N0, N1, N2 = grid.N
     lo2, h2 = grid.lo[2], grid.h[2]
     hi2 = lo2 + N2 * h2
     two_pi = 2 * np.pi
-    start = alpha - ph[pp] - half  # blocked theta_2 in [start, start + 2 half] (mod 2 pi)
-    s0 = lo2 + np.mod(start - lo2, two_pi) - two_pi
-    if grid_kernel.paint_link3(free, pairs, pp, s0, half, lo2, h2, hi2, two_pi):
-        return free
     full = half >= np.pi
     rows_k = []
     for q in range(3):
@@ -235,6 +230,45 @@ def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | Li
     diff = np.bincount(r_all * (N2 + 1) + klo_all, minlength=size) - np.bincount(r_all * (N2 + 1) + khi_all + 1, minlength=size)
     blocked = np.cumsum(diff.reshape(len(pairs), N2 + 1), axis=1)[:, :N2] > 0
     free.reshape(N0 * N1, N2)[pairs] = ~blocked
+
+
+def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | LinkMargins, chunk: int = 4_000_000) -> np.ndarray:
+    """(N0, N1, N2) bool: clearance at the cell centre > ``margin`` (a planar 3R arm); ``margin``
+    is one number for every link, or :data:`LinkMargins` (link k's clearance against its own
+    margin; margins may be negative, as long as every disc radius plus the link radius exceeds
+    minus link 3's margin).
+
+    Separable: link 1 depends on ``theta_0`` only, link 2 on ``(theta_0, theta_1)``; link 3 is
+    evaluated per cell only for elbow positions whose links 1-2 are clear and only against the
+    obstacles that link 3 can reach from that elbow (closer than ``l_3 + r_p + rho_3 + margin``)."""
+    N0, N1, N2 = grid.N
+    if len(obstacles) == 0:
+        return np.ones(grid.N, dtype=bool)
+    m1, m2, m3 = _margins_per_link(grid, margin)
+    L = _link_lengths(robot)
+    radii = robot.segment_radii()
+    rho = np.zeros(3) if radii is None else np.asarray(radii, dtype=float)
+    C, R = obstacles.centers, obstacles.radii
+    t = [grid.lo[i] + (np.arange(n) + 0.5) * grid.h[i] for i, n in enumerate(grid.N)]
+    cx, cy = C[:, 0], C[:, 1]
+    ok2, p2x, p2y, phi2 = _links_1_2(L, rho, t, cx, cy, R, m1, m2)
+    free = np.zeros(grid.N, dtype=bool)
+    pairs = np.flatnonzero(ok2.ravel())
+    if not len(pairs):
+        return free
+    ex, ey, ph = p2x.ravel()[pairs], p2y.ravel()[pairs], phi2.ravel()[pairs]
+    # link 3 from the elbow p2, direction phi2 + theta_2: only obstacles it can reach matter
+    pp, r_, Rr, alpha = _link3_reach(ex, ey, m3[pairs % N1], cx, cy, R, rho[2], L[2])
+    half = _blocked_half_widths(r_, Rr, L[2])
+    keep = half >= 0
+    pp, alpha, half = pp[keep], alpha[keep], half[keep]
+    lo2, h2 = grid.lo[2], grid.h[2]
+    hi2 = lo2 + N2 * h2
+    two_pi = 2 * np.pi
+    start = alpha - ph[pp] - half  # blocked theta_2 in [start, start + 2 half] (mod 2 pi)
+    s0 = lo2 + np.mod(start - lo2, two_pi) - two_pi
+    if not grid_kernel.paint_link3(free, pairs, pp, s0, half, lo2, h2, hi2, two_pi):
+        _paint_blocked(free, grid, pairs, pp, s0, half)
     return free
 
 

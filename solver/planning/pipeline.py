@@ -29,6 +29,7 @@ from ftplan.solver.planning import joint_box, near
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.diagnosis import necessary_diagnosis, no_free_diagnosis, surface_diagnosis, with_diagnosis
 from ftplan.solver.planning.steps import (
+    PairList,
     candidate_pairs,
     given_start_reason,
     manifold,
@@ -42,6 +43,7 @@ from ftplan.solver.planning.types import (
     STATUS_GUARANTEED,
     STATUS_NC_FAILED,
     STATUS_NO_SURFACE,
+    Arc,
     Diagnosis,
     Plan,
     PlanOptions,
@@ -152,6 +154,104 @@ def planning_budget(options: PlanOptions, deadline: float, clock: Clock, stats: 
         raise
 
 
+#: a finished answer without a surface: (status, reason, diagnosis)
+_Verdict = tuple[Status, str, Diagnosis]
+
+
+def _necessary_failure(
+    robot: Robot,
+    env: Environment,
+    ms: SelfMotion | None,
+    mg: SelfMotion,
+    starts: np.ndarray,
+    arcs: list[Arc],
+    nc: np.ndarray,
+    start_configuration: np.ndarray | None,
+) -> _Verdict | None:
+    """Steps 2 and 3 (obstacle-free parts, necessary condition) failed: no collision-free start
+    configuration (or the given one in collision), no collision-free part of M_g, or no start
+    configuration meeting eq. (6); the answer with its diagnosis, or None when the condition holds."""
+    if not len(starts):
+        given = start_configuration is not None
+        S_all = np.asarray(start_configuration, float)[None] if ms is None else np.concatenate([c.samples for c in ms.components])
+        why = "the given start configuration is in collision" if given else "no collision-free configuration on the start self-motion manifold"
+        return STATUS_NC_FAILED, why, no_free_diagnosis(env, S_all)
+    if not arcs:
+        d = no_free_diagnosis(env, np.concatenate([c.samples for c in mg.components]), starts[0].copy() if len(starts) == 1 else None)
+        return STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold", d
+    if not nc.any() and start_configuration is not None:
+        return STATUS_NC_FAILED, given_start_reason(robot, starts[0], arcs), necessary_diagnosis(robot, starts, arcs, mg, env)
+    if not nc.any():
+        return (
+            STATUS_NC_FAILED,
+            "no collision-free start configuration has every failure hyperplane meeting a collision-free "
+            "part of the goal self-motion manifold ([ft-path-planning], eq. (6))",
+            necessary_diagnosis(robot, starts, arcs, mg, env),
+        )
+    return None
+
+
+def _near_plan(
+    robot: Robot,
+    start: np.ndarray,
+    goal: np.ndarray,
+    starts: np.ndarray,
+    nc: np.ndarray,
+    arcs: list[Arc],
+    mg: SelfMotion,
+    env: Environment,
+    options: PlanOptions,
+    stats: SurfaceStats,
+) -> tuple[SurfaceFound, str] | None:
+    """The trivial plan of :mod:`ftplan.solver.planning.near` when the start and the goal are closer
+    than one step: (its surface, the reason), its figures copied into ``stats``; or None (a trivial
+    attempt that fails leaves the surface search's figures as they were)."""
+    if not near.may_apply(robot, start, goal, options.step_deg):
+        return None
+    trial = SurfaceStats()
+    found, reason = near.trivial_plan(robot, starts[nc.any(axis=1)], arcs, mg, env, options, trial)
+    if found is None:
+        return None
+    stats.pairs_tried, stats.paths_tried, stats.rejections = trial.pairs_tried, trial.paths_tried, trial.rejections
+    return found, reason
+
+
+def _inside_constraints(robot: Robot, box: joint_box.Box, starts: np.ndarray, nc: np.ndarray, stats: SurfaceStats) -> np.ndarray:
+    """With joint constraints ``box``: the necessary condition's table ``nc`` restricted to the start
+    configurations inside them (the nominal path starts at theta_s), ``stats.box_violation`` saying
+    why when none is left."""
+    inb = joint_box.inside(robot, box, starts)
+    if not inb.any():
+        stats.box_violation = (f"none of the {len(starts)} collision-free start configurations is inside them (the first: "
+                               f"{joint_box.start_reason(robot, box, starts[0])})")
+    elif not (inb & nc.any(axis=1)).any():
+        stats.box_violation = (f"none of the {int(inb.sum())} collision-free start configurations inside them meets the "
+                               "necessary condition ([ft-path-planning], eq. (6))")
+    return nc & inb[:, None]
+
+
+def _sufficient(
+    robot: Robot,
+    starts: np.ndarray,
+    arcs: list[Arc],
+    pairs: PairList,
+    xp: np.ndarray,
+    env: Environment,
+    options: PlanOptions,
+    stats: SurfaceStats,
+    deadline: float,
+    clock: Clock,
+) -> SurfaceFound | None:
+    """Step 4 (sufficient condition, eq. (7)): the pair search; a :class:`TimeBudgetExceededError`
+    leaving it carries the partial ``stats`` and ``timings_ms``."""
+    try:
+        return sufficient_condition(robot, starts, arcs, pairs, xp, env, options, stats, deadline)
+    except TimeBudgetExceededError as exc:
+        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
+        exc.data.update(stats=stats.to_dict(), timings_ms=dict(clock.ms))
+        raise
+
+
 def _plan_surface(
     robot: Robot,
     start: np.ndarray,
@@ -185,47 +285,17 @@ def _plan_surface(
     def finish(status: Status, reason: str, found: SurfaceFound | None = None, diagnosis: Diagnosis | None = None) -> Plan:
         return plan_result(robot, goal, env, options, status, reason, stats, clock, found, diagnosis)
 
-    if not len(starts):
-        given = start_configuration is not None
-        S_all = np.asarray(start_configuration, float)[None] if ms is None else np.concatenate([c.samples for c in ms.components])
-        why = "the given start configuration is in collision" if given else "no collision-free configuration on the start self-motion manifold"
-        return finish(STATUS_NC_FAILED, why, diagnosis=no_free_diagnosis(env, S_all))
-    if not arcs:
-        d = no_free_diagnosis(env, np.concatenate([c.samples for c in mg.components]), starts[0].copy() if len(starts) == 1 else None)
-        return finish(STATUS_NC_FAILED, "no collision-free configuration on the goal self-motion manifold", diagnosis=d)
-    if not nc.any() and start_configuration is not None:
-        return finish(STATUS_NC_FAILED, given_start_reason(robot, starts[0], arcs), diagnosis=necessary_diagnosis(robot, starts, arcs, mg, env))
-    if not nc.any():
-        return finish(
-            STATUS_NC_FAILED,
-            "no collision-free start configuration has every failure hyperplane meeting a collision-free "
-            "part of the goal self-motion manifold ([ft-path-planning], eq. (6))",
-            diagnosis=necessary_diagnosis(robot, starts, arcs, mg, env),
-        )
-    if near.may_apply(robot, start, goal, options.step_deg):
-        trial = SurfaceStats()  # a trivial attempt that fails leaves the surface search's figures as they were
-        found, reason = near.trivial_plan(robot, starts[nc.any(axis=1)], arcs, mg, env, options, trial)
-        if found is not None:
-            stats.pairs_tried, stats.paths_tried, stats.rejections = trial.pairs_tried, trial.paths_tried, trial.rejections
-            return finish(STATUS_GUARANTEED, reason, found)
+    failed = _necessary_failure(robot, env, ms, mg, starts, arcs, nc, start_configuration)
+    if failed is not None:
+        return finish(failed[0], failed[1], diagnosis=failed[2])
+    trivial = _near_plan(robot, start, goal, starts, nc, arcs, mg, env, options, stats)
+    if trivial is not None:
+        return finish(STATUS_GUARANTEED, trivial[1], trivial[0])
     box = options.joint_constraints
     if box is not None:
-        # the nominal path starts at theta_s: only start configurations inside the joint constraints are candidates
-        inb = joint_box.inside(robot, box, starts)
-        if not inb.any():
-            stats.box_violation = (f"none of the {len(starts)} collision-free start configurations is inside them (the first: "
-                                   f"{joint_box.start_reason(robot, box, starts[0])})")
-        elif not (inb & nc.any(axis=1)).any():
-            stats.box_violation = (f"none of the {int(inb.sum())} collision-free start configurations inside them meets the "
-                                   "necessary condition ([ft-path-planning], eq. (6))")
-        nc = nc & inb[:, None]
+        nc = _inside_constraints(robot, box, starts, nc, stats)
     pairs = candidate_pairs(robot, starts, arcs, nc)
-    try:
-        found = sufficient_condition(robot, starts, arcs, pairs, mg.xp, env, options, stats, deadline)
-    except TimeBudgetExceededError as exc:
-        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
-        exc.data.update(stats=stats.to_dict(), timings_ms=dict(clock.ms))
-        raise
+    found = _sufficient(robot, starts, arcs, pairs, mg.xp, env, options, stats, deadline, clock)
     if found is not None:
         return finish(
             STATUS_GUARANTEED,

@@ -312,6 +312,99 @@ def plan_redundant(
         return _plan_redundant(robot, start, goal, env, options, deadline, start_configuration, clock, stats)
 
 
+#: a finished answer without a surface: (status, reason, diagnosis)
+_Verdict = tuple[Status, str, Diagnosis]
+
+
+def _no_start_verdict(options: PlanOptions, ms_free: int) -> _Verdict:
+    """The answer when no start configuration is left to try: none collision-free on M_s, or (with
+    joint constraints) none of the ``ms_free`` collision-free ones inside them."""
+    if options.joint_constraints is not None and ms_free:
+        why = joint_box.reason(f"none of the {ms_free} collision-free start configurations found on the start self-motion manifold "
+                               "is inside them", "")
+        return STATUS_NO_SURFACE, why, Diagnosis("sufficient", rejection=REJECT_START)
+    return STATUS_NO_SURFACE, "no collision-free start configuration found on the start self-motion manifold", Diagnosis("obstacle_free")
+
+
+def _check_time(deadline: float, options: PlanOptions, clock: AccumulatingClock, stats: SurfaceStats) -> None:
+    """The time-budget check before each start configuration (carrying the partial ``stats`` and ``timings_ms``)."""
+    if time.perf_counter() > deadline:
+        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
+        raise TimeBudgetExceededError(
+            f"planning ran past its time budget of {options.time_limit_s:g} s",
+            time_limit_s=options.time_limit_s,
+            stats=stats.to_dict(),
+            timings_ms=dict(clock.ms),
+        )
+
+
+def _found_reason(robot: Robot, found: SurfaceFound) -> str:
+    """The reason of a guaranteed plan: the trivial chord (start and goal closer than one step) or the fan onto a goal curve."""
+    if found.surface.trivial:
+        return (f"start and goal are closer than one step: the straight path from the start configuration to the goal self-motion "
+                f"manifold ({found.window_length_deg * DEG:.3g} rad), every locked-joint correction from it proven collision-free")
+    return (f"failure surface found: {len(found.surface.nodes)} monotonic paths from the start configuration to a goal "
+            f"curve on the {robot.r}-dimensional goal self-motion manifold, proven collision-free")
+
+
+def _given_start_verdict(
+    robot: Robot,
+    goal: np.ndarray,
+    theta_s: np.ndarray,
+    missing: list[int],
+    unjoined: list[np.ndarray],
+    deadline: float,
+    clock: AccumulatingClock,
+) -> _Verdict | None:
+    """The necessary condition proven false from a given start configuration that gave no surface:
+    a joint without a goal configuration (``missing``) proven unable to reach the goal locked at its
+    start value, or the goal configurations of every joint (``unjoined``) split into parts that are
+    not connected; or None (nothing proven)."""
+    if missing:
+        proof = _proven_outside(robot, goal, theta_s, missing, deadline)
+        clock.lap("necessary")
+        if proof is not None:
+            j, why = proof
+            return (
+                STATUS_NC_FAILED,
+                f"from the given start configuration, joint {j} locked at {float(theta_s[j]):.6g} rad{robot.joint_name(j)} "
+                f"cannot reach the goal: {why}",
+                Diagnosis("necessary", theta_s.copy(), (FailedJoint(j, float(theta_s[j]), "unreachable"),)),
+            )
+    if unjoined:
+        split = split_goal(robot, theta_s, goal, unjoined, deadline)
+        clock.lap("necessary")
+        if split is not None:
+            return (
+                STATUS_NC_FAILED,
+                f"from the given start configuration, the failure hyperplanes of joints {split.low} and {split.high} meet the "
+                f"goal self-motion manifold only on parts that are not connected: {split.text(robot)}",
+                Diagnosis("necessary", theta_s.copy(), (
+                    FailedJoint(split.low, split.low_value, "other_segment"),
+                    FailedJoint(split.high, split.high_value, "other_segment"),
+                )),
+            )
+    return None
+
+
+def _disjoint_verdict(robot: Robot, start: np.ndarray, goal: np.ndarray, starts: np.ndarray, clock: AccumulatingClock) -> _Verdict | None:
+    """The necessary condition proven false from a start task point whose every start configuration
+    tried missed some joint's goal configuration: a joint whose projections of M_s and M_g are
+    disjoint; or None."""
+    disjoint = _disjoint_projection(robot, start, goal)
+    clock.lap("necessary")
+    if disjoint is None:
+        return None
+    j, s_iv, g_iv = disjoint
+    q = starts[0]  # any start on M_s loses the goal; the first one tried is the one named
+    return (
+        STATUS_NC_FAILED,
+        f"joint {j} takes the values {s_iv} on the start self-motion manifold and {g_iv} on the goal self-motion "
+        "manifold (the joint-constraints paper's bounding boxes): locked anywhere on M_s it cannot reach the goal",
+        Diagnosis("necessary", q.copy(), (FailedJoint(j, float(q[j]), "unreachable"),)),
+    )
+
+
 def _plan_redundant(
     robot: Robot,
     start: np.ndarray,
@@ -342,82 +435,30 @@ def _plan_redundant(
         return pipeline.plan_result(robot, goal, env, options, status, reason, stats, clock, found, diagnosis)
 
     if not len(starts):
-        if options.joint_constraints is not None and ms_free:
-            why = joint_box.reason(f"none of the {ms_free} collision-free start configurations found on the start self-motion manifold "
-                                   "is inside them", "")
-            return finish(STATUS_NO_SURFACE, why, diagnosis=Diagnosis("sufficient", rejection=REJECT_START))
-        return finish(STATUS_NO_SURFACE, "no collision-free start configuration found on the start self-motion manifold",
-                      diagnosis=Diagnosis("obstacle_free"))
+        status, why, d = _no_start_verdict(options, ms_free)
+        return finish(status, why, diagnosis=d)
     reasons: list[str] = []
     first: Diagnosis | None = None  # the diagnosis of the first (best scored) start configuration
     all_missing = True
     for theta_s in starts:
-        if time.perf_counter() > deadline:
-            clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
-            raise TimeBudgetExceededError(
-                f"planning ran past its time budget of {options.time_limit_s:g} s",
-                time_limit_s=options.time_limit_s,
-                stats=stats.to_dict(),
-                timings_ms=dict(clock.ms),
-            )
+        _check_time(deadline, options, clock, stats)
         tried += 1
         rejections_before = dict(stats.rejections)
         unjoined: list[np.ndarray] = []
         found, reason, missing = _try_start(robot, theta_s, start, goal, xp, env, samples, options, stats, deadline, clock, unjoined)
-        if found is not None and found.surface.trivial:
-            return finish(
-                STATUS_GUARANTEED,
-                f"start and goal are closer than one step: the straight path from the start configuration to the goal self-motion "
-                f"manifold ({found.window_length_deg * DEG:.3g} rad), every locked-joint correction from it proven collision-free",
-                found,
-            )
         if found is not None:
-            return finish(
-                STATUS_GUARANTEED,
-                f"failure surface found: {len(found.surface.nodes)} monotonic paths from the start configuration to a goal "
-                f"curve on the {robot.r}-dimensional goal self-motion manifold, proven collision-free",
-                found,
-            )
+            return finish(STATUS_GUARANTEED, _found_reason(robot, found), found)
         reasons.append(reason)
         if first is None:
             first = _diagnosis(theta_s, missing, rejections_before, stats)
         all_missing &= bool(missing)
-        if start_configuration is not None and missing:
-            proof = _proven_outside(robot, goal, theta_s, missing, deadline)
-            clock.lap("necessary")
-            if proof is not None:
-                j, why = proof
-                return finish(
-                    STATUS_NC_FAILED,
-                    f"from the given start configuration, joint {j} locked at {float(theta_s[j]):.6g} rad{robot.joint_name(j)} "
-                    f"cannot reach the goal: {why}",
-                    diagnosis=Diagnosis("necessary", theta_s.copy(), (FailedJoint(j, float(theta_s[j]), "unreachable"),)),
-                )
-        if start_configuration is not None and unjoined:
-            split = split_goal(robot, theta_s, goal, unjoined, deadline)
-            clock.lap("necessary")
-            if split is not None:
-                return finish(
-                    STATUS_NC_FAILED,
-                    f"from the given start configuration, the failure hyperplanes of joints {split.low} and {split.high} meet the "
-                    f"goal self-motion manifold only on parts that are not connected: {split.text(robot)}",
-                    diagnosis=Diagnosis("necessary", theta_s.copy(), (
-                        FailedJoint(split.low, split.low_value, "other_segment"),
-                        FailedJoint(split.high, split.high_value, "other_segment"),
-                    )),
-                )
+        if start_configuration is not None:
+            verdict = _given_start_verdict(robot, goal, theta_s, missing, unjoined, deadline, clock)
+            if verdict is not None:
+                return finish(verdict[0], verdict[1], diagnosis=verdict[2])
     if start_configuration is None and all_missing:
-        disjoint = _disjoint_projection(robot, start, goal)
-        clock.lap("necessary")
-        if disjoint is not None:
-            j, s_iv, g_iv = disjoint
-            q = starts[0]  # any start on M_s loses the goal; the first one tried is the one named
-            return finish(
-                STATUS_NC_FAILED,
-                f"joint {j} takes the values {s_iv} on the start self-motion manifold and {g_iv} on the goal self-motion "
-                "manifold (the joint-constraints paper's bounding boxes): locked anywhere on M_s it cannot reach the goal",
-                diagnosis=Diagnosis("necessary", q.copy(), (FailedJoint(j, float(q[j]), "unreachable"),)),
-            )
+        verdict = _disjoint_verdict(robot, start, goal, starts, clock)
+        if verdict is not None:
+            return finish(verdict[0], verdict[1], diagnosis=verdict[2])
     head = reasons[0] if len(reasons) == 1 else f"{len(reasons)} start configurations tried; the first: {reasons[0]}"
     return finish(STATUS_NO_SURFACE, head, diagnosis=first)
-

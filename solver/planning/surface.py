@@ -75,15 +75,12 @@ REJECT_START = "start_outside_joint_constraints"
 ChordCache = dict[tuple[bytes, bytes], bool]
 
 
-def node_configs(
-    robot: Robot, arc: Arc, theta_s: np.ndarray, window: tuple[float, float], xp: np.ndarray
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Nodes of a window: exact crossing nodes (locked-joint IK onto M_g) and the samples between,
-    in the chart lifted so that every crossing value equals ``theta_s,i`` (per-joint shift)."""
-    kin = kinematics(robot)
-    lo, hi = window
-    U = arc.samples
-    # per joint: the lift whose crossing lies in the window (closest to theta_s if several)
+def _window_crossings(
+    robot: Robot, U: np.ndarray, theta_s: np.ndarray, lo: float, hi: float
+) -> tuple[np.ndarray, list[tuple[float, int]]] | None:
+    """The crossing nodes of a window: per joint, the lift whose crossings of ``theta_s,i`` lie in
+    the window (closest to theta_s if several); returns (the per-joint shift of the chart, the
+    crossings as (position, joint)), or None when some joint has no crossing in the window."""
     shift = np.zeros(robot.n)
     cross_nodes: list[tuple[float, int]] = []
     for i in range(robot.n):
@@ -94,18 +91,28 @@ def node_configs(
         k = ks[0]
         shift[i] = -2 * math.pi * k
         cross_nodes += [(p, i) for p, kk in cands if kk == k]
-    Us = U + shift
-    per_joint = np.bincount([i for _, i in cross_nodes], minlength=robot.n)
-    # the positions: the samples inside the window (label -1) and the crossing nodes (label i),
-    # sorted by (position, label) as the tuples were (lexsort is stable like Python's sort)
+    return shift, cross_nodes
+
+
+def _node_positions(lo: float, hi: float, cross_nodes: list[tuple[float, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """The positions along the arc of a window's nodes: the samples inside the window (label -1)
+    and the crossing nodes (label i), sorted by (position, label) as the tuples were (lexsort is
+    stable like Python's sort); returns (positions, labels)."""
     samples = np.arange(math.ceil(lo), math.floor(hi) + 1, dtype=float)
     pos = np.concatenate([samples, np.array([p for p, _ in cross_nodes], dtype=float)])
     lab = np.concatenate([np.full(len(samples), -1, dtype=np.int64), np.array([i for _, i in cross_nodes], dtype=np.int64)])
     order = np.lexsort((lab, pos))
-    pos, lab = pos[order], lab[order]
-    # start points of the nodes, polished all at once (a sample itself is not polished):
-    # q = Us[a] + f (Us[a + 1] - Us[a]) with a = floor(p), f = p - a, or the sample Us[min(a, N-1)]
-    # when f < 1e-12 or a + 1 >= N; a crossing node then takes theta_s on its joint
+    return pos[order], lab[order]
+
+
+def _polished_nodes(
+    kin: Kinematics, Us: np.ndarray, pos: np.ndarray, lab: np.ndarray, theta_s: np.ndarray, xp: np.ndarray
+) -> tuple[np.ndarray, list[Exception | None]]:
+    """The configurations of the nodes at ``pos`` on the lifted samples ``Us``, polished onto M_g
+    all at once (a sample itself is not polished; a crossing node keeps theta_s on its joint);
+    returns (the nodes, each node's projection error or None)."""
+    # start points: q = Us[a] + f (Us[a + 1] - Us[a]) with a = floor(p), f = p - a, or the sample
+    # Us[min(a, N-1)] when f < 1e-12 or a + 1 >= N; a crossing node then takes theta_s on its joint
     N = len(Us)
     at = np.floor(pos).astype(np.int64)
     f = pos - at
@@ -121,9 +128,14 @@ def node_configs(
         Q[idx], errs = polish_many(kin, Q[idx], xp, fixed)
         for r, e in zip(idx.tolist(), errs):
             errors[r] = e
+    return Q, errors
+
+
+def _nodes_on_manifold(robot: Robot, kin: Kinematics, Q: np.ndarray, xp: np.ndarray, errors: list[Exception | None]) -> bool:
+    """Whether every node lies on M_g: the first node with a failed projection raises (as the
+    one-by-one projection did), the first with a task error above 1e-7 reach (or not finite) ends
+    the window (False), whichever comes first."""
     res = kin.residuals(Q, xp)
-    # the first node with a failed projection raises (as the one-by-one projection did), the first
-    # with a task error above 1e-7 reach (or not finite) ends the window, whichever comes first
     bound = 1e-7 * max(robot.reach, 1.0)
     rough = np.sqrt(np.sum(res * res, axis=1))  # within a few ulps of each node's norm
     unsure = ~(rough < bound * (1 - 1e-9)) | ~np.isfinite(rough)
@@ -134,8 +146,13 @@ def node_configs(
             raise failed
         err = float(np.linalg.norm(np.ascontiguousarray(res[k])))
         if not np.isfinite(err) or err > bound:
-            return None
-    # consecutive nodes closer than 1e-12 (max norm) merge: the exact differences, loop only then
+            return False
+    return True
+
+
+def _merged_nodes(robot: Robot, Q: np.ndarray, lab: np.ndarray, per_joint: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The window's nodes and labels after consecutive nodes closer than 1e-12 (max norm) merge
+    (the exact differences, loop only then); for r >= 2 every joint keeps a label (:func:`_cover_labels`)."""
     close = np.max(np.abs(Q[1:] - Q[:-1]), axis=1, initial=0.0) < 1e-12 if len(Q) > 1 else np.zeros(0, bool)
     if not close.any():
         nodes_arr, labels_arr = Q, lab
@@ -162,6 +179,27 @@ def node_configs(
     if robot.r >= 2 and not set(range(robot.n)) <= set(labels):
         labels = _cover_labels(labels, merged, robot.n)
     return np.array(nodes), np.array(labels, dtype=int)
+
+
+def node_configs(
+    robot: Robot, arc: Arc, theta_s: np.ndarray, window: tuple[float, float], xp: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Nodes of a window: exact crossing nodes (locked-joint IK onto M_g) and the samples between,
+    in the chart lifted so that every crossing value equals ``theta_s,i`` (per-joint shift)."""
+    kin = kinematics(robot)
+    lo, hi = window
+    U = arc.samples
+    lifted = _window_crossings(robot, U, theta_s, lo, hi)
+    if lifted is None:
+        return None
+    shift, cross_nodes = lifted
+    Us = U + shift
+    per_joint = np.bincount([i for _, i in cross_nodes], minlength=robot.n)
+    pos, lab = _node_positions(lo, hi, cross_nodes)
+    Q, errors = _polished_nodes(kin, Us, pos, lab, theta_s, xp)
+    if not _nodes_on_manifold(robot, kin, Q, xp, errors):
+        return None
+    return _merged_nodes(robot, Q, lab, per_joint)
 
 
 def _cover_labels(labels: list[int], merged: list[set[int]], n: int) -> list[int]:
@@ -529,6 +567,150 @@ def chords_free(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, env:
     return ok
 
 
+def _sorted_halton(count: int, n: int) -> np.ndarray:
+    """The control points of the quadratic candidates (in the box of ``theta_s`` and the node):
+    ``count`` Halton points, nearest the straight line first."""
+    U = _halton(count, n)
+    return U[np.argsort(np.abs(U - 0.5).sum(axis=1), kind="stable")]  # nearest the straight line first
+
+
+def _free_vertex_curves(
+    robot: Robot, theta_s: np.ndarray, g: np.ndarray, U: np.ndarray, t: np.ndarray, step: float, env: Environment, stats: SurfaceStats
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The quadratic candidates to the node ``g`` whose vertices are all free, with their vertex
+    clearances (every candidate counted in ``stats.paths_tried``); None when no candidate is dense
+    at ``step``."""
+    P = _quadratic_candidates(theta_s, g, U, t, step)
+    if P is None:
+        return None
+    Cp = clearances(robot, P.reshape(-1, P.shape[-1]), env).reshape(P.shape[:2])
+    pv = np.all(Cp > 0, axis=1)
+    stats.paths_tried += len(P)
+    return P[pv], Cp[pv]
+
+
+def _coarse_rejection(
+    robot: Robot, nodes: np.ndarray, V: np.ndarray, N: int, xp: np.ndarray, env: Environment, options: PlanOptions,
+    cache: ChordCache | None,
+) -> str | None:
+    """Phase 0 of :func:`failure_surface`: the goal-segment corrections (cached per chord across
+    pairs), and a coarse look at the fan; the rejection, or None."""
+    K, n = nodes.shape
+    if not corrections_free(robot, nodes, xp, env, cache):
+        return "goal_segment_not_proven"
+    coarse = V[:, :: max(1, N // 12)]
+    Cc = clearances(robot, coarse.reshape(-1, n), env).reshape(K, -1)
+    if np.count_nonzero(~np.all(Cc > 0, axis=1)) > options.max_quadratic_share * K + 2:
+        return "too_many_blocked_paths"
+    return None
+
+
+def _blocked_curves(
+    robot: Robot, theta_s: np.ndarray, nodes: np.ndarray, t: np.ndarray, step: float, C0: np.ndarray, vertex_ok: np.ndarray,
+    env: Environment, options: PlanOptions, stats: SurfaceStats,
+) -> dict[int, tuple[np.ndarray, np.ndarray]] | None:
+    """Phase 1 of :func:`failure_surface`, for the straight paths with a blocked vertex: their
+    quadratic candidates with free vertices (and those vertices' clearances) by node, the deepest
+    contact first; None (the rejection counted in ``stats``) when too many are blocked or a node has
+    no such candidate.  The time budget is checked per blocked path."""
+    K, n = nodes.shape
+    quad: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    if vertex_ok.all():
+        return quad
+    blocked = np.flatnonzero(~vertex_ok)
+    if len(blocked) > options.max_quadratic_share * K + 2:
+        stats.reject("too_many_blocked_paths")
+        return None
+    U = _sorted_halton(options.quadratic_candidates, n)
+    # the deepest contact first: the node most likely to have no free monotonic path
+    for k in blocked[np.argsort(C0[blocked].min(axis=1), kind="stable")]:
+        check_deadline("the failure surface's curved paths")
+        cands = _free_vertex_curves(robot, theta_s, nodes[k], U, t, step, env, stats)
+        if cands is None:
+            stats.reject("no_dense_quadratic")
+            return None
+        if not len(cands[0]):
+            stats.reject("no_free_path")  # no monotonic path with free vertices to this node
+            return None
+        quad[int(k)] = cands
+    return quad
+
+
+def _proven_paths(
+    robot: Robot, theta_s: np.ndarray, nodes: np.ndarray, t: np.ndarray, step: float, V: np.ndarray, C0: np.ndarray,
+    straight: np.ndarray, vertex_ok: np.ndarray, quad: dict[int, tuple[np.ndarray, np.ndarray]], env: Environment,
+    options: PlanOptions, stats: SurfaceStats,
+) -> bool:
+    """Phase 2 of :func:`failure_surface`: the sound checks of the straight paths with free
+    vertices; every other path is replaced (in ``V``, its vertex clearances in ``C0``, ``straight``
+    cleared) by its first proven free quadratic candidate.  False (with the rejection counted,
+    except when no candidate is dense) when some node has none.  The time budget is checked per path
+    replaced."""
+    n = nodes.shape[1]
+    free = np.zeros(len(nodes), dtype=bool)
+    if vertex_ok.any():
+        free[vertex_ok] = _paths_free(robot, V[vertex_ok], env, step, C0[vertex_ok])
+    U_q = None
+    for k in np.flatnonzero(~free):
+        check_deadline("the failure surface's curved paths")
+        cands: tuple[np.ndarray, np.ndarray] | None = quad.get(int(k))
+        if cands is None:  # straight path had free vertices but a contact in between
+            if U_q is None:
+                U_q = _sorted_halton(options.quadratic_candidates, n)
+            cands = _free_vertex_curves(robot, theta_s, nodes[k], U_q, t, step, env, stats)
+            if cands is None:
+                return False
+        if len(cands[0]) == 0:
+            stats.reject("no_free_path")
+            return False
+        ok = _paths_free(robot, cands[0], env, step, cands[1])  # all candidates in one vectorized check
+        if not ok.any():
+            stats.reject("no_free_path")
+            return False
+        pick = int(np.argmax(ok))
+        V[k] = cands[0][pick]  # the first proven free, in candidate order
+        C0[k] = cands[1][pick]  # its vertex clearances
+        straight[k] = False
+    return True
+
+
+def _strip_proven(
+    robot: Robot, V: np.ndarray, C0: np.ndarray, straight: np.ndarray, env: Environment, options: PlanOptions, stats: SurfaceStats
+) -> bool:
+    """Phase 3 of :func:`failure_surface`: the triangles between consecutive paths proven free (the
+    rejection counted in ``stats`` when not)."""
+    K, N1, n = V.shape
+    if straight.all() or env.discs() is not None:
+        # the clearance of V's vertices: C0 with the chosen curves' rows (the disc clearance is
+        # computed configuration by configuration, the same bits in any batch: geometry.clearance)
+        C = C0
+    else:
+        C = clearances(robot, V.reshape(-1, n), env).reshape(K, N1)
+    proven, point_ok = _triangles_free(robot, V, C, env, options.subdivision_depth)
+    if not proven:
+        if point_ok:
+            stats.rejected_by_sound_check += 1
+        stats.reject("strip_blocked")
+    return proven
+
+
+def _nominal_index(robot: Robot, V: np.ndarray, options: PlanOptions, stats: SurfaceStats) -> int | None:
+    """Phase 4 of :func:`failure_surface`: the index of the nominal path, the shortest of the fan
+    (inside the joint constraints, when given: None, the rejection counted, when none is)."""
+    K = len(V)
+    lengths = np.linalg.norm(np.diff(V, axis=1), axis=2).sum(axis=1)
+    box = options.joint_constraints
+    if box is not None:
+        # the nominal path: the shortest fan path inside the joint constraints (joint_box)
+        ok = np.array([joint_box.path_inside(robot, box, V[k]) for k in range(K)])
+        if not ok.any():
+            stats.box_violation = stats.box_violation or joint_box.describe(robot, box, V[int(np.argmin(lengths))])
+            stats.reject(REJECT_BOX)
+            return None
+        lengths = np.where(ok, lengths, np.inf)
+    return int(np.argmin(lengths))
+
+
 def failure_surface(
     robot: Robot,
     theta_s: np.ndarray,
@@ -553,92 +735,25 @@ def failure_surface(
     straight = np.ones(K, dtype=bool)
     stats.paths_tried += K
     # 0. goal-segment corrections (cached per chord across pairs), and a coarse look at the fan
-    if not corrections_free(robot, nodes, xp, env, cache):
-        stats.reject("goal_segment_not_proven")
-        return None
-    coarse = V[:, :: max(1, N // 12)]
-    Cc = clearances(robot, coarse.reshape(-1, n), env).reshape(K, -1)
-    if np.count_nonzero(~np.all(Cc > 0, axis=1)) > options.max_quadratic_share * K + 2:
-        stats.reject("too_many_blocked_paths")
+    rejection = _coarse_rejection(robot, nodes, V, N, xp, env, options, cache)
+    if rejection is not None:
+        stats.reject(rejection)
         return None
     # 1. vertex clearances: straight paths, then quadratic candidates for the blocked
     C0 = clearances(robot, V.reshape(-1, n), env).reshape(K, N + 1)
     vertex_ok = np.all(C0 > 0, axis=1)
-    quad: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    if not vertex_ok.all():
-        blocked = np.flatnonzero(~vertex_ok)
-        if len(blocked) > options.max_quadratic_share * K + 2:
-            stats.reject("too_many_blocked_paths")
-            return None
-        U = _halton(options.quadratic_candidates, n)
-        U = U[np.argsort(np.abs(U - 0.5).sum(axis=1), kind="stable")]  # nearest the straight line first
-        # the deepest contact first: the node most likely to have no free monotonic path
-        for k in blocked[np.argsort(C0[blocked].min(axis=1), kind="stable")]:
-            check_deadline("the failure surface's curved paths")
-            P = _quadratic_candidates(theta_s, nodes[k], U, t, step)
-            if P is None:
-                stats.reject("no_dense_quadratic")
-                return None
-            Cp = clearances(robot, P.reshape(-1, n), env).reshape(P.shape[:2])
-            pv = np.all(Cp > 0, axis=1)
-            stats.paths_tried += len(P)
-            if not pv.any():
-                stats.reject("no_free_path")  # no monotonic path with free vertices to this node
-                return None
-            quad[int(k)] = (P[pv], Cp[pv])
-    # 2. sound checks of the straight paths with free vertices
-    free = np.zeros(K, dtype=bool)
-    if vertex_ok.any():
-        free[vertex_ok] = _paths_free(robot, V[vertex_ok], env, step, C0[vertex_ok])
-    U_q = None
-    for k in np.flatnonzero(~free):
-        check_deadline("the failure surface's curved paths")
-        cands: tuple[np.ndarray, np.ndarray] | None = quad.get(int(k))
-        if cands is None:  # straight path had free vertices but a contact in between
-            if U_q is None:
-                U_q = _halton(options.quadratic_candidates, n)
-                U_q = U_q[np.argsort(np.abs(U_q - 0.5).sum(axis=1), kind="stable")]
-            P = _quadratic_candidates(theta_s, nodes[k], U_q, t, step)
-            if P is None:
-                return None
-            Cp = clearances(robot, P.reshape(-1, n), env).reshape(P.shape[:2])
-            pv = np.all(Cp > 0, axis=1)
-            stats.paths_tried += len(P)
-            cands = (P[pv], Cp[pv])
-        if len(cands[0]) == 0:
-            stats.reject("no_free_path")
-            return None
-        ok = _paths_free(robot, cands[0], env, step, cands[1])  # all candidates in one vectorized check
-        if not ok.any():
-            stats.reject("no_free_path")
-            return None
-        pick = int(np.argmax(ok))
-        V[k] = cands[0][pick]  # the first proven free, in candidate order
-        C0[k] = cands[1][pick]  # its vertex clearances
-        straight[k] = False
-    if straight.all() or env.discs() is not None:
-        # the clearance of V's vertices: C0 with the chosen curves' rows (the disc clearance is
-        # computed configuration by configuration, the same bits in any batch: geometry.clearance)
-        C = C0
-    else:
-        C = clearances(robot, V.reshape(-1, n), env).reshape(K, N + 1)
-    proven, point_ok = _triangles_free(robot, V, C, env, options.subdivision_depth)
-    if not proven:
-        if point_ok:
-            stats.rejected_by_sound_check += 1
-        stats.reject("strip_blocked")
+    quad = _blocked_curves(robot, theta_s, nodes, t, step, C0, vertex_ok, env, options, stats)
+    if quad is None:
         return None
-    lengths = np.linalg.norm(np.diff(V, axis=1), axis=2).sum(axis=1)
-    box = options.joint_constraints
-    if box is not None:
-        # the nominal path: the shortest fan path inside the joint constraints (joint_box)
-        ok = np.array([joint_box.path_inside(robot, box, V[k]) for k in range(K)])
-        if not ok.any():
-            stats.box_violation = stats.box_violation or joint_box.describe(robot, box, V[int(np.argmin(lengths))])
-            stats.reject(REJECT_BOX)
-            return None
-        lengths = np.where(ok, lengths, np.inf)
-    nominal = int(np.argmin(lengths))
+    # 2. sound checks of the straight paths with free vertices, curves for the others
+    if not _proven_paths(robot, theta_s, nodes, t, step, V, C0, straight, vertex_ok, quad, env, options, stats):
+        return None
+    # 3. the triangles between the paths, 4. the nominal path
+    if not _strip_proven(robot, V, C0, straight, env, options, stats):
+        return None
+    nominal = _nominal_index(robot, V, options, stats)
+    if nominal is None:
+        return None
     return Surface(V, straight, nodes, labels, nominal)
 
 
