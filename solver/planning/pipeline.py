@@ -155,7 +155,7 @@ def planning_budget(options: PlanOptions, deadline: float, clock: Clock, stats: 
 
 
 #: a finished answer without a surface: (status, reason, diagnosis)
-_Verdict = tuple[Status, str, Diagnosis]
+Verdict = tuple[Status, str, Diagnosis]
 
 
 def _necessary_failure(
@@ -167,7 +167,7 @@ def _necessary_failure(
     arcs: list[Arc],
     nc: np.ndarray,
     start_configuration: np.ndarray | None,
-) -> _Verdict | None:
+) -> Verdict | None:
     """Steps 2 and 3 (obstacle-free parts, necessary condition) failed: no collision-free start
     configuration (or the given one in collision), no collision-free part of M_g, or no start
     configuration meeting eq. (6); the answer with its diagnosis, or None when the condition holds."""

@@ -312,11 +312,7 @@ def plan_redundant(
         return _plan_redundant(robot, start, goal, env, options, deadline, start_configuration, clock, stats)
 
 
-#: a finished answer without a surface: (status, reason, diagnosis)
-_Verdict = tuple[Status, str, Diagnosis]
-
-
-def _no_start_verdict(options: PlanOptions, ms_free: int) -> _Verdict:
+def _no_start_verdict(options: PlanOptions, ms_free: int) -> pipeline.Verdict:
     """The answer when no start configuration is left to try: none collision-free on M_s, or (with
     joint constraints) none of the ``ms_free`` collision-free ones inside them."""
     if options.joint_constraints is not None and ms_free:
@@ -355,7 +351,7 @@ def _given_start_verdict(
     unjoined: list[np.ndarray],
     deadline: float,
     clock: AccumulatingClock,
-) -> _Verdict | None:
+) -> pipeline.Verdict | None:
     """The necessary condition proven false from a given start configuration that gave no surface:
     a joint without a goal configuration (``missing``) proven unable to reach the goal locked at its
     start value, or the goal configurations of every joint (``unjoined``) split into parts that are
@@ -387,7 +383,9 @@ def _given_start_verdict(
     return None
 
 
-def _disjoint_verdict(robot: Robot, start: np.ndarray, goal: np.ndarray, starts: np.ndarray, clock: AccumulatingClock) -> _Verdict | None:
+def _disjoint_verdict(
+    robot: Robot, start: np.ndarray, goal: np.ndarray, starts: np.ndarray, clock: AccumulatingClock
+) -> pipeline.Verdict | None:
     """The necessary condition proven false from a start task point whose every start configuration
     tried missed some joint's goal configuration: a joint whose projections of M_s and M_g are
     disjoint; or None."""
