@@ -254,59 +254,17 @@ def recover_complete(plan: Plan, joint: int, at: float | None = None, configurat
     j = joint
     v = float(p[j])
     kin = kinematics(robot)
-    xp = data.xp
     grid = data.grid
-    tol_goal = 1e-6 * robot.reach
-    err0 = float(np.linalg.norm(kin.at("residual", p, xp)[0].ravel()))
+    err0 = float(np.linalg.norm(kin.at("residual", p, data.xp)[0].ravel()))
     if err0 <= 1e-9 * robot.reach:  # failed at the goal
         return Recovery(j, v, p[None].copy(), err0)
-    # the cell of F holding p
-    cand = containing_cells(grid, p)
-    wc, ok = grid.wrapped(cand)
-    inF = np.zeros(len(cand), bool)
-    inF[ok] = data.F[tuple(wc[ok].T)]
-    if not inF.any():
-        raise SolverFailedError("internal error: the failure point lies in no cell of F", status="recovery")
-    c_un = cand[int(np.argmax(inF))]
-    c = wc[int(np.argmax(inF))]
+    c_un, c = _failure_cell(data, p)
     m = int(c[j])
     others = [i for i in range(n) if i != j]
     layer, lab = _layer(data, j, m)
     comp = lab[tuple(c[others])]
     frac = float(np.clip(grid.coords(p)[j] - c_un[j], 0.0, 1.0))
-    goal_cell: np.ndarray | None = None
-    g: np.ndarray | None = None
-    for tr in data.transversals:
-        if tr.joint != j or tr.layer != m or lab[tuple(tr.cells[0][others])] != comp:
-            continue
-        target = grid.lo[j] + (tr.layer_unwrapped + frac) * grid.h[j]
-        vals = tr.samples[:, j] - target
-        for c_i in np.flatnonzero(vals[:-1] * vals[1:] <= 0):
-            a, b = tr.samples[c_i], tr.samples[c_i + 1]
-            u = 0.5 if vals[c_i] == vals[c_i + 1] else vals[c_i] / (vals[c_i] - vals[c_i + 1])
-            q0 = a + u * (b - a)
-            q0[j] = v
-            for qg in (_polish_local(kin, q0, xp, j, 0.25 * float(grid.h.min())), q0):
-                err = float(np.linalg.norm(kin.at("residual", qg, xp)[0].ravel()))
-                if not np.isfinite(err) or err > tol_goal:
-                    continue
-                cc = containing_cells(grid, qg)
-                cw, okc = grid.wrapped(cc)
-                for k in np.flatnonzero(okc):
-                    if layer[tuple(cw[k][others])] and lab[tuple(cw[k][others])] == comp:
-                        goal_cell, g = cc[k], qg
-                        break
-                if g is not None:
-                    break
-            if g is not None:
-                break
-        if g is not None:
-            break
-    if g is None or goal_cell is None:
-        raise SolverFailedError(
-            f"internal error: no goal configuration with joint {j} at {v:.6g} found in the failure cell's component",
-            status="recovery",
-        )
+    goal_cell, g = _goal_in_component(data, kin, j, v, m, frac, comp, 1e-6 * robot.reach)
     tgt = np.zeros(layer.shape, bool)
     gw, _ = grid.wrapped(goal_cell)
     tgt[tuple(gw[others])] = True
@@ -327,6 +285,54 @@ def recover_complete(plan: Plan, joint: int, at: float | None = None, configurat
     dense = densify(V, plan.options.step_deg * DEG)
     dense[:, j] = v
     dense[-1] = g
-    err = float(np.linalg.norm(kin.at("residual", dense[-1], xp)[0].ravel()))
+    err = float(np.linalg.norm(kin.at("residual", dense[-1], data.xp)[0].ravel()))
     _proven(plan, dense)
     return Recovery(j, v, dense, err)
+
+
+def _failure_cell(data: CompleteData, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cell of F holding the failure point p: its unwrapped and wrapped indices."""
+    cand = containing_cells(data.grid, p)
+    wc, ok = data.grid.wrapped(cand)
+    inF = np.zeros(len(cand), bool)
+    inF[ok] = data.F[tuple(wc[ok].T)]
+    if not inF.any():
+        raise SolverFailedError("internal error: the failure point lies in no cell of F", status="recovery")
+    k = int(np.argmax(inF))
+    return cand[k], wc[k]
+
+
+def _goal_in_component(
+    data: CompleteData, kin: Kinematics, j: int, v: float, m: int, frac: float, comp: int, tol_goal: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A goal configuration g with ``g_j = v`` in component ``comp`` of layer m (step 4 of
+    :mod:`ftplan.solver.planning.complete`): where a transversal of the layer in that component
+    crosses ``theta_j = v``, projected onto the goal manifold with joint j held (within the task
+    tolerance) and kept if a cell holding it is a free cell of the component.  Returns g's cell
+    (unwrapped) and g."""
+    grid, xp = data.grid, data.xp
+    layer, lab = _layer(data, j, m)
+    others = [i for i in range(data.free.ndim) if i != j]
+    for tr in data.transversals:
+        if tr.joint != j or tr.layer != m or lab[tuple(tr.cells[0][others])] != comp:
+            continue
+        target = grid.lo[j] + (tr.layer_unwrapped + frac) * grid.h[j]
+        vals = tr.samples[:, j] - target
+        for c_i in np.flatnonzero(vals[:-1] * vals[1:] <= 0):
+            a, b = tr.samples[c_i], tr.samples[c_i + 1]
+            u = 0.5 if vals[c_i] == vals[c_i + 1] else vals[c_i] / (vals[c_i] - vals[c_i + 1])
+            q0 = a + u * (b - a)
+            q0[j] = v
+            for qg in (_polish_local(kin, q0, xp, j, 0.25 * float(grid.h.min())), q0):
+                err = float(np.linalg.norm(kin.at("residual", qg, xp)[0].ravel()))
+                if not np.isfinite(err) or err > tol_goal:
+                    continue
+                cc = containing_cells(grid, qg)
+                cw, okc = grid.wrapped(cc)
+                for k in np.flatnonzero(okc):
+                    if layer[tuple(cw[k][others])] and lab[tuple(cw[k][others])] == comp:
+                        return cc[k], qg
+    raise SolverFailedError(
+        f"internal error: no goal configuration with joint {j} at {v:.6g} found in the failure cell's component",
+        status="recovery",
+    )
