@@ -16,7 +16,7 @@ import numpy as np
 import ftplan.solver.native.compiled as compiled
 from ftplan.solver import preset
 from ftplan.solver.kinematics.model import Kinematics
-from ftplan.solver.manifolds.components import random_configurations
+from ftplan.solver.manifolds.seeding import random_configurations
 
 
 def _kernel(fn, vector: bool, level: str):

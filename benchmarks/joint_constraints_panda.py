@@ -49,7 +49,7 @@ def _warm_kernels(robot) -> str:
     kin = kinematics(robot)
     kin.warm()
     try:
-        from ftplan.solver.manifolds.preimage import certificate
+        from ftplan.solver.manifolds.certificate import certificate
     except ImportError:  # the code before
         return kin.kernel_path()[0]
     compiled.kernel(certificate(robot).fn, wait=True, vector=True)

@@ -8,7 +8,8 @@ papers, module by module:
 - :mod:`ftplan.solver.kinematics.cache`        the bounded cache of compiled per-robot functions
 - :mod:`ftplan.solver.kinematics.model`   CasADi FK / Jacobians (cached), numpy batch FK of joint points
 - :mod:`ftplan.solver.kinematics.measures`     k_fm ([joint-constraints], eq. (5)), workspace maps
-- :mod:`ftplan.solver.manifolds.components`    self-motion manifolds: 1-D tracing, 2-D spiral ([joint-constraints], eqs. (7)-(10))
+- :mod:`ftplan.solver.manifolds.components`    self-motion manifolds (``self_motion``): 1-D tracing ([ft-path-planning];
+  :mod:`~ftplan.solver.manifolds.tracing`), 2-D spiral ([joint-constraints], eqs. (7)-(10); :mod:`~ftplan.solver.manifolds.spiral`)
 - :mod:`ftplan.solver.manifolds.bounds`       NLP extrema -> bounding boxes; interval arithmetic
 - :mod:`ftplan.solver.constraints`  critical-task joint constraints ([joint-constraints], Sec. III)
 - :mod:`ftplan.solver.geometry.arm`     obstacles, collision checks, sound motion checks
@@ -36,7 +37,8 @@ from ftplan.solver.kinematics.cache import CacheInfo, cache_info, clear_cache, r
 from ftplan.solver.kinematics.measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspace_map
 from ftplan.solver.kinematics.model import Kinematics, joint_points, kinematics
 from ftplan.solver.manifolds.bounds import BoundingBox, bounding_box, manifold_boxes
-from ftplan.solver.manifolds.components import Component, SelfMotion, self_motion
+from ftplan.solver.manifolds.components import self_motion
+from ftplan.solver.manifolds.types import Component, SelfMotion
 from ftplan.solver.planning import Environment, Plan, PlanOptions, Recovery, plan, recovery_path, recovery_paths
 from ftplan.solver.robots import (
     PRESET_NOTES,

@@ -53,8 +53,10 @@ from ftplan.solver.kinematics.cache import SlotView, robot_cache
 from ftplan.solver.kinematics.measures import failure_tolerance
 from ftplan.solver.kinematics.model import kinematics
 from ftplan.solver.manifolds.bounds import BoundingBox, as_arcs, contains, intersect, manifold_boxes, union
-from ftplan.solver.manifolds.components import SelfMotion, ik_solutions, self_motion
+from ftplan.solver.manifolds.components import self_motion
 from ftplan.solver.manifolds.preimage import JointRange, joint_ranges, polyline_ranges
+from ftplan.solver.manifolds.seeding import ik_solutions
+from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.robots import Robot
 from ftplan.solver.units import TWO_PI
 

@@ -22,7 +22,8 @@ from ftplan.solver.errors import InvalidInputError, InvalidRobotError
 from ftplan.solver.kinematics.measures import failure_tolerance
 from ftplan.solver.kinematics.model import kinematics
 from ftplan.solver.manifolds.bounds import manifold_boxes
-from ftplan.solver.manifolds.components import ik_solutions, random_configurations, self_motion
+from ftplan.solver.manifolds.components import self_motion
+from ftplan.solver.manifolds.seeding import ik_solutions, random_configurations
 from ftplan.solver.robots import DHLink, dh_robot, planar_robot, preset, task_kind
 
 PI = math.pi

@@ -182,22 +182,23 @@ def test_trace_loop_gives_the_chunk_paths_manifolds(name, monkeypatch):
     # the compiled step loop (trace_kernel.drive) against the chunk-by-chunk tracer: the same
     # samples bit for bit, in the same memory layout, and the same ends, on closed loops and on
     # arcs cut by the limits (planar3 and the Panda have limits)
-    import ftplan.solver.manifolds.components as M
+    import ftplan.solver.manifolds.tracing as T
+    from ftplan.solver.manifolds.seeding import random_configurations
 
     robot = preset(name)
     kin = kinematics(robot)
     kin.warm()
     assert kin.kernel("null_step") is not None
     calls = []
-    real_drive = M.drive
+    real_drive = T.drive
 
     def counted(*a, **k):
         calls.append(1)
         return real_drive(*a, **k)
 
-    monkeypatch.setattr(M, "drive", counted)
+    monkeypatch.setattr(T, "drive", counted)
     rng = np.random.default_rng(5)
-    Q = M.random_configurations(robot, 12, rng)
+    Q = random_configurations(robot, 12, rng)
     X = kin.task_vector(Q)
     orig = Kinematics.kernel
 
@@ -226,7 +227,7 @@ def test_near_polyline_is_numpys_verdict(limits):
     # the compiled verdicts (trace_kernel.near_polyline_native) against the numpy distances, with
     # points placed at the threshold itself (the undecided band: numpy decides those) and just off it
     from ftplan.solver import planar_robot
-    from ftplan.solver.manifolds.components import _distance_to_polyline, near_polyline
+    from ftplan.solver.manifolds.tracing import distance_to_polyline, near_polyline
     from ftplan.solver.native.trace import near_polyline_native
 
     robot = planar_robot([100, 80, 60], joint_limits=limits)
@@ -235,9 +236,9 @@ def test_near_polyline_is_numpys_verdict(limits):
     for closed in (True, False):
         for N in (1, 2, 40):
             S = rng.uniform(-3.5, 3.5, (N, 3))
-            d0 = _distance_to_polyline(robot, S + 1e-3, S, closed)  # near the samples
+            d0 = distance_to_polyline(robot, S + 1e-3, S, closed)  # near the samples
             P = np.concatenate([rng.uniform(-3.5, 3.5, (30, 3)), S[: min(N, 5)] + 1e-3, S[:1] + np.array([thr, 0, 0])])
-            d = _distance_to_polyline(robot, P, S, closed)
+            d = distance_to_polyline(robot, P, S, closed)
             v = near_polyline_native(P, S, closed, robot.continuous, thr)
             assert v is not None
             sure = v >= 0
@@ -254,7 +255,7 @@ def test_near_polyline_is_numpys_verdict(limits):
             P = S[rng.integers(0, k, 300)] + rng.normal(0, 1, (300, 3)) * rng.choice([1e-3, 0.03, 0.3, 2.0], (300, 1))
             P = np.concatenate([P, S[:3] + np.array([thr, 0, 0])])
             for closed in (comp.closed, not comp.closed):
-                d = _distance_to_polyline(robot, P, S, closed)
+                d = distance_to_polyline(robot, P, S, closed)
                 v = near_polyline_native(P, S, closed, robot.continuous, thr)
                 sure = v >= 0
                 assert k > 100 and np.all((v[sure] == 1) == (d[sure] < thr)) and np.all(np.abs(d[~sure] - thr) <= 1e-9)
@@ -332,7 +333,7 @@ def test_kinematics_batches_four_points_per_call(name, monkeypatch):
     # 1e-9 rad), the task errors and Jacobians at the solutions to rounding, and the solutions reach
     # the target by an independent forward kinematics
     from ftplan.solver.kinematics.model import _VECTOR
-    from ftplan.solver.manifolds.components import random_configurations
+    from ftplan.solver.manifolds.seeding import random_configurations
 
     robot = preset(name)
     kin = kinematics(robot)
@@ -366,7 +367,9 @@ def test_step_loops_block_test_is_the_tracers(name):
     # joint limits, and near the workspace boundary, where the corrector blows up or jumps), every
     # block it passes has no event by manifolds._block_event, and the last block's event is the one
     # _block_event finds (code -1: left to it)
-    import ftplan.solver.manifolds.components as M
+    import ftplan.solver.manifolds.tracing as T
+    from ftplan.solver.manifolds.projection import polish
+    from ftplan.solver.manifolds.seeding import random_configurations
     from ftplan.solver.native.trace import drive
 
     robot = preset(name)
@@ -374,24 +377,24 @@ def test_step_loops_block_test_is_the_tracers(name):
     kin.warm()
     loop = kin.kernel("null_step")
     rng = np.random.default_rng(11)
-    Q = M.random_configurations(robot, 40, rng)
+    Q = random_configurations(robot, 40, rng)
     X = kin.task_vector(Q)
     if robot.dim == 2:  # targets within a hair of the reach: singular manifolds
         X[:10] *= (robot.reach * (1 - rng.uniform(1e-9, 1e-4, 10)) / np.linalg.norm(X[:10], axis=1))[:, None]
     seen = set()
     for x, q in zip(X, Q):
         xp = kin.target_param(x)
-        seed = M._polish(kin, q, xp)
-        t0 = M._null_vector(kin.at("jac", seed)[0])
+        seed = polish(kin, q, xp)
+        t0 = T._null_vector(kin.at("jac", seed)[0])
         for sign in (1.0, -1.0):
             h = float(rng.choice([0.5, 2.0, 6.0])) * np.pi / 180
             state, prev, steps = np.concatenate([seed, sign * t0]), seed, 0
             for _ in range(6):
-                states, code, at = drive(loop, state, xp, h, 4 * M._CHUNK, M._CHUNK, steps, seed, robot.lower, robot.upper, robot.continuous)
-                blocks = states.shape[1] // M._CHUNK
+                states, code, at = drive(loop, state, xp, h, 4 * T._CHUNK, T._CHUNK, steps, seed, robot.lower, robot.upper, robot.continuous)
+                blocks = states.shape[1] // T._CHUNK
                 for b in range(blocks):
-                    S = states[:, b * M._CHUNK : (b + 1) * M._CHUNK]
-                    want = M._block_event(robot, S, prev, seed, steps + b * M._CHUNK, h)
+                    S = states[:, b * T._CHUNK : (b + 1) * T._CHUNK]
+                    want = T._block_event(robot, S, prev, seed, steps + b * T._CHUNK, h)
                     if b < blocks - 1 or code == 0:
                         assert want == (0, 0)
                     elif code > 0:

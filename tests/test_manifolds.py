@@ -156,7 +156,7 @@ def test_puma_spiral_covers_a_2d_surface():
     # independent dense check: random IK solutions (other seeds) lie near the spiral samples.
     # Random seeding can miss a component whose in-limit part is a sliver at a joint limit
     # (this target has one near theta1 = -160 deg); missing it only shrinks the coverage.
-    from ftplan.solver.manifolds.components import ik_solutions
+    from ftplan.solver.manifolds.seeding import ik_solutions
 
     sols = ik_solutions(robot, x, count=256, seed=7)
     allS = np.concatenate([c.samples for c in sm.components])
@@ -171,16 +171,18 @@ def test_batched_connection_walks_equal_the_single_walks(name, x):
     """The r = 2 tracer asks, for each inverse-kinematics solution not next to a traced spiral,
     whether a null-space walk reaches the spiral; the batched walks answer exactly as the walks
     made one by one (both outcomes occur)."""
-    import ftplan.solver.manifolds.components as M
+    from ftplan.solver.manifolds.projection import polish
+    from ftplan.solver.manifolds.seeding import _connected_on_surface, connected_many, ik_solutions
+    from ftplan.solver.manifolds.spiral import spiral_component
 
     robot = preset(name)
     kin = kinematics(robot)
     xp = kin.target_param(np.array(x))
     h = math.radians(5.0)
-    sols = M.ik_solutions(robot, np.array(x), 64, 0, kin)
-    comp = M._spiral_component(kin, M.polish(kin, sols[0], xp), xp, h, 3 * h, 50_000)
-    single = np.array([M._connected_on_surface(kin, q, comp.samples, xp, h, 6 * h) for q in sols[1:]])
-    assert np.array_equal(M._connected_many(kin, sols[1:], comp.samples, xp, h, 6 * h), single)
+    sols = ik_solutions(robot, np.array(x), 64, 0, kin)
+    comp = spiral_component(kin, polish(kin, sols[0], xp), xp, h, 3 * h, 50_000)
+    single = np.array([_connected_on_surface(kin, q, comp.samples, xp, h, 6 * h) for q in sols[1:]])
+    assert np.array_equal(connected_many(kin, sols[1:], comp.samples, xp, h, 6 * h), single)
     assert single.any() and not single.all()
 
 
@@ -309,7 +311,7 @@ def test_distance_to_polyline_matches_a_loop_over_segments(limits):
     # continuous, mixed and limited joints; closed and open polylines: per point, the smallest
     # Euclidean distance to a segment [a, a + w(b - a)] in the chart where q sits at a + w(q - a)
     # (w wraps continuous joints to [-pi, pi)), by the clipped projection on each segment
-    from ftplan.solver.manifolds.components import _distance_to_polyline
+    from ftplan.solver.manifolds.tracing import distance_to_polyline
 
     robot = planar_robot([100, 80, 60], joint_limits=limits)
     rng = np.random.default_rng(7)
@@ -320,7 +322,7 @@ def test_distance_to_polyline_matches_a_loop_over_segments(limits):
     for closed in (True, False):
         S = rng.uniform(-3.5, 3.5, (40, 3))
         P = np.concatenate([rng.uniform(-3.5, 3.5, (9, 3)), S[[3, 17]] + 1e-4])
-        got = _distance_to_polyline(robot, P, S, closed)
+        got = distance_to_polyline(robot, P, S, closed)
         ends = list(zip(S, np.roll(S, -1, axis=0))) if closed else list(zip(S[:-1], S[1:]))
         for q, g in zip(P, got):
             best = math.inf
@@ -340,7 +342,7 @@ def test_stacked_least_squares_agree_with_numpys_lstsq():
     # scales 1e-8 to 1e3, rank-deficient (dependent columns, rank one, all zero) and ill-conditioned
     # (kappa = 1e10) matrices; a matrix with a singular value within a factor 4 of the cut has no
     # well-defined answer at this precision (keeping or dropping it changes x by 1 / s) and is left out.
-    from ftplan.solver.manifolds.components import lstsq_many
+    from ftplan.solver.manifolds.projection import lstsq_many
 
     rng = np.random.default_rng(1)
     eps = np.finfo(np.float64).eps
@@ -409,7 +411,7 @@ def test_batched_polish_agrees_with_each_rows_polish(name):
     # (the two least-squares solvers agree to rounding, and Newton's steps contract what rounding
     # leaves: seen 3e-14); a row that does not converge in the 8 steps (a Panda row with a joint
     # held, near a singularity) is not contracted, and only its failing is compared
-    from ftplan.solver.manifolds.components import polish, polish_many, task_tolerance
+    from ftplan.solver.manifolds.projection import polish, polish_many, task_tolerance
 
     robot = preset(name)
     kin = kinematics(robot)
@@ -437,7 +439,7 @@ def test_batched_polish_agrees_with_each_rows_polish(name):
 def test_near_singular_from_the_full_svd_is_the_values_alone():
     # the singular values of the full decomposition decide only away from the threshold; at it
     # (ratios a few ulps from 1e-3), at J = 0 and with a zero row the values computed alone do
-    from ftplan.solver.manifolds.components import _NEAR_SINGULAR, _near_singular
+    from ftplan.solver.manifolds.singular import NEAR_SINGULAR, near_singular
 
     rng = np.random.default_rng(12)
     count = 0
@@ -448,18 +450,18 @@ def test_near_singular_from_the_full_svd_is_the_values_alone():
         V, _ = np.linalg.qr(rng.normal(size=(n, n)))
         s = np.sort(rng.uniform(0.1, 10, m))[::-1]
         if k % 3 == 0:  # near the threshold, at every scale: inside the 1e-9 band, at its edge and outside it
-            s[-1] = s[0] * (_NEAR_SINGULAR + rng.choice([-1, 1]) * 10 ** rng.uniform(-16, -7))
+            s[-1] = s[0] * (NEAR_SINGULAR + rng.choice([-1, 1]) * 10 ** rng.uniform(-16, -7))
         J = U @ np.diag(s) @ V[:m]
         if k % 97 == 0:
             J = np.zeros((m, n))
         elif k % 89 == 0:
             J[-1] = 0.0
-        alone = _near_singular(J)
+        alone = near_singular(J)
         sv = np.linalg.svd(J)[1]
-        assert _near_singular(J, sv) == alone
+        assert near_singular(J, sv) == alone
         count += alone
         if k % 3 == 0 and sv[0] > 0:
-            band[abs(sv[-1] - _NEAR_SINGULAR * sv[0]) > 1e-9 * sv[0]] += 1
+            band[abs(sv[-1] - NEAR_SINGULAR * sv[0]) > 1e-9 * sv[0]] += 1
     assert 100 < count < 2900
     assert band[True] > 100 and band[False] > 100  # decided by the full values, and by the values alone
 
@@ -469,34 +471,37 @@ def test_limit_points_of_both_ends_are_the_one_by_one_projections(name):
     # _limit_points projects all chords of a component in one polish_many; each end is, to rounding
     # (1e-9 rad: the two least-squares solvers agree to rounding, Newton contracts it), what _polish
     # with the limit joint fixed gives from the same guess, with the same checks
-    import ftplan.solver.manifolds.components as M
+    import ftplan.solver.manifolds.tracing as T
+    from ftplan.solver.manifolds.projection import polish, task_tolerance
+    from ftplan.solver.manifolds.seeding import random_configurations
+    from ftplan.solver.robots import within_limits
 
     robot = preset(name)
     kin = kinematics(robot)
     rng = np.random.default_rng(13)
-    Q = M.random_configurations(robot, 12, rng)
+    Q = random_configurations(robot, 12, rng)
     X = kin.task_vector(Q)
 
     def one(inside, outside, xp):  # the projection, one chord at a time, by _polish
-        got = M._limit_guess(robot, inside, outside)
+        got = T._limit_guess(robot, inside, outside)
         if got is None:
             return None
         guess, j = got
         delta = outside - inside
-        p = M._polish(kin, guess, xp, fixed=j)
+        p = polish(kin, guess, xp, fixed=j)
         err = np.linalg.norm(kin.residuals(p[None], xp)[0])
-        ok = np.isfinite(err) and err <= 1e3 * M.task_tolerance(robot) and M.within_limits(robot, p, tol=1e-9)
+        ok = np.isfinite(err) and err <= 1e3 * task_tolerance(robot) and within_limits(robot, p, tol=1e-9)
         return p if ok and np.linalg.norm(p - inside) <= 2 * np.linalg.norm(delta) + 1e-12 else None
 
     ends = 0
     for x, q in zip(X, Q):
         xp = kin.target_param(x)
-        seed = M._polish(kin, q, xp)
-        t0 = M._null_vector(kin.at("jac", seed)[0])
-        chords = [c for sign in (1.0, -1.0) if (c := M._trace_direction(kin, seed, sign * t0, xp, 2 * np.pi / 180, 5000)[2]) is not None]
+        seed = polish(kin, q, xp)
+        t0 = T._null_vector(kin.at("jac", seed)[0])
+        chords = [c for sign in (1.0, -1.0) if (c := T._trace_direction(kin, seed, sign * t0, xp, 2 * np.pi / 180, 5000)[2]) is not None]
         if not chords:
             continue
-        got = M._limit_points(kin, chords, xp)
+        got = T._limit_points(kin, chords, xp)
         for (inside, outside), p in zip(chords, got):
             want = one(inside, outside, xp)
             assert (p is None) == (want is None)

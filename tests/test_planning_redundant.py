@@ -18,7 +18,7 @@ from ftplan.service.settings import Settings
 from ftplan.solver.errors import InvalidInputError
 from ftplan.solver.geometry.arm import Obstacles
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import ik_solutions
+from ftplan.solver.manifolds.seeding import ik_solutions
 from ftplan.solver.planning import PlanOptions, plan, recovery_path
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.goal_curve import goal_configurations

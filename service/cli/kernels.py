@@ -54,7 +54,7 @@ def _exercise() -> None:
             for goal in cell.goals[:2]:
                 solver.plan(robot, None, goal, cell.scene, solver.PlanOptions(time_limit_s=60),
                             start_configuration=cell.start_configuration)
-    from ftplan.solver.manifolds.preimage import certificate
+    from ftplan.solver.manifolds.certificate import certificate
     from ftplan.solver.robots.presets import PRESET_TASKS
 
     for name in solver.PRESETS:  # the joint constraints' certificate residual, for every task of every preset

@@ -13,7 +13,8 @@ import numpy as np
 
 from ftplan.solver.constraints import JointConstraints, joint_constraints
 from ftplan.solver.kinematics.cache import LRU
-from ftplan.solver.manifolds.components import SelfMotion, self_motion
+from ftplan.solver.manifolds.components import self_motion
+from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.robots import Robot
 
 #: results kept (joint constraints and self-motion manifolds together)

@@ -24,7 +24,9 @@ import numpy as np
 
 from ftplan.solver.constraints import margin_nlp
 from ftplan.solver.kinematics.model import Kinematics, kinematics
-from ftplan.solver.manifolds.components import SelfMotion, ik_solutions, task_tolerance
+from ftplan.solver.manifolds.projection import task_tolerance
+from ftplan.solver.manifolds.seeding import ik_solutions
+from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.robots import Robot, joint_difference, normalize, within_limits, wrap_angle
 from ftplan.solver.units import TWO_PI
 

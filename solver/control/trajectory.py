@@ -22,7 +22,7 @@ from ftplan.solver.control.targets import box_bounds, locked_configurations, out
 from ftplan.solver.control.types import ControlOptions, Trajectory
 from ftplan.solver.errors import InvalidInputError, UnreachableTargetError
 from ftplan.solver.kinematics.model import Kinematics, kinematics
-from ftplan.solver.manifolds.components import SelfMotion
+from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.robots import Robot, joint_difference, wrap_angle
 from ftplan.solver.units import TWO_PI
 

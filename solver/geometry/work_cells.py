@@ -37,7 +37,7 @@ from scipy.spatial.transform import Rotation
 from ftplan.solver.errors import InvalidInputError
 from ftplan.solver.geometry.shapes import Box, Cylinder, Scene, Shape
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import random_configurations
+from ftplan.solver.manifolds.seeding import random_configurations
 from ftplan.solver.robots import Robot
 from ftplan.solver.robots.base import within_limits
 

@@ -30,7 +30,7 @@ import numpy as np
 from ftplan.solver.deadline import check_deadline
 from ftplan.solver.kinematics.cache import SlotView, robot_cache
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import Component, SelfMotion
+from ftplan.solver.manifolds.types import Component, SelfMotion
 from ftplan.solver.robots import Robot, wrap_angle
 from ftplan.solver.units import TWO_PI
 

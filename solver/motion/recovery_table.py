@@ -23,12 +23,13 @@ import numpy as np
 
 from ftplan.solver.errors import InvalidInputError
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import DEG, task_tolerance
+from ftplan.solver.manifolds.projection import task_tolerance
 from ftplan.solver.motion import onboard
 from ftplan.solver.planning.types import STATUS_GUARANTEED, Plan
 from ftplan.solver.robots import DHRobot, PlanarRobot, Robot
 from ftplan.solver.robots.tasks import POLE_OFFSET, POLE_ZONE
 from ftplan.solver.robots.urdf import URDFRobot
+from ftplan.solver.units import DEG
 
 FORMAT = "ftplan-recovery-table/1"
 _Z = [0.0, 0.0, 1.0]

@@ -1,6 +1,6 @@
 """The 1-D tracer's step loop as compiled C: many predictor-corrector steps in one call.
 
-The tracer (:func:`ftplan.solver.manifolds.components._trace_direction`) walks a self-motion curve in blocks of
+The tracer (:func:`ftplan.solver.manifolds.tracing._trace_direction`) walks a self-motion curve in blocks of
 ``B`` = :data:`~ftplan.solver.kinematics.model.TRACE_CHUNK` steps of :attr:`Kinematics.null_step
 <ftplan.solver.kinematics.model.Kinematics.null_step>` and, after each block, checks the block for the
 events that end the walk: a non-finite state (singular Jacobian), a jump ``|theta_k - theta_{k-1}|
@@ -15,7 +15,7 @@ same four events with *looser* thresholds (``3h (1 - 1e-6)``, ``h (1 + 1e-9)(1 +
 limits themselves, any non-finite component): a block with no such flag has none of the tracer's
 events (each loose test holds wherever the tracer's holds, whatever the last-bit rounding of the
 norms), so the tracer may append it unchecked.  A flagged block gets the tracer's own test
-(:func:`ftplan.solver.manifolds.components._block_event`: the same priorities, the same elementwise
+(:func:`ftplan.solver.manifolds.tracing._block_event`: the same priorities, the same elementwise
 arithmetic, the norms summed in C's order) wherever each distance is further than a relative
 1e-12 from its threshold, far more than the few ulps the two summation orders can differ by; a
 false alarm lets the loop go on, an event ends it, and a distance within that band hands the
@@ -112,7 +112,7 @@ _GUARD = 1e-9
 def near_polyline_native(points: np.ndarray, samples: np.ndarray, closed: bool, continuous: np.ndarray, thr: float) -> np.ndarray | None:
     """(k,) int8 verdicts (1: within ``thr`` of the polyline, 0: not, -1: within :data:`_GUARD`
     of ``thr``, undecided) of points (k, n) against the sampled curve (N, n), or None without
-    compiled code (see :func:`ftplan.solver.manifolds.components.near_polyline`)."""
+    compiled code (see :func:`ftplan.solver.manifolds.tracing.near_polyline`)."""
     from ftplan.solver.native.compiled import c_functions
 
     n = points.shape[1]

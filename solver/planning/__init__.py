@@ -34,7 +34,6 @@ from ftplan.solver.geometry.planning_scene import AllowedPairs
 from ftplan.solver.geometry.shapes import Scene, Shape
 from ftplan.solver.kinematics.cache import LRU
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import DEG
 from ftplan.solver.planning import joint_box as _joint_box
 from ftplan.solver.planning.auto import plan_auto
 from ftplan.solver.planning.common import Environment
@@ -73,6 +72,7 @@ from ftplan.solver.planning.types import (
     SurfaceStats,
 )
 from ftplan.solver.robots import Robot
+from ftplan.solver.units import DEG
 
 METHODS = ("surface", "complete", "auto")
 #: plans kept by :func:`cached_plan` (most recently used; a complete plan holds its grid, ~12 MB at 2 degrees)

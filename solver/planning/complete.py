@@ -84,7 +84,6 @@ import numpy as np
 from ftplan.solver.errors import InvalidInputError, SolverFailedError, TimeBudgetExceededError
 from ftplan.solver.geometry.shapes import Obstacles, Scene
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import DEG
 from ftplan.solver.motion.onboard import densify
 from ftplan.solver.native import grid as grid_kernel
 from ftplan.solver.planning.common import Environment, clearances
@@ -102,6 +101,7 @@ from ftplan.solver.planning.types import (
     Status,
 )
 from ftplan.solver.robots import Robot
+from ftplan.solver.units import DEG
 
 METHOD = "complete"
 #: largest grid the complete method builds (cells); 1.5-degree cells on the torus are 13.8 million

@@ -26,12 +26,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from ftplan.solver.geometry.shapes import Obstacles
-from ftplan.solver.manifolds.components import DEG, SelfMotion
+from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.steps import Pair, crossings, hyperplanes_met, manifolds
 from ftplan.solver.planning.surface import MIN_WINDOW_RAD, failure_surface, node_configs
 from ftplan.solver.planning.types import Arc, Diagnosis, FailedJoint, LockReason, PlanOptions, SurfaceStats
 from ftplan.solver.robots import Robot, joint_difference
+from ftplan.solver.units import DEG
 
 
 # --------------------------------------------------------------------------- obstacles

@@ -63,7 +63,7 @@ import numpy as np
 from ftplan.solver.deadline import check_deadline
 from ftplan.solver.kinematics.cache import robot_cache
 from ftplan.solver.kinematics.model import WALK_CHUNK, kinematics
-from ftplan.solver.manifolds.components import least_norm_newton
+from ftplan.solver.manifolds.projection import least_norm_newton
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.types import Arc
 from ftplan.solver.robots import Robot, joint_difference, within_limits

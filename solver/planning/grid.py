@@ -29,9 +29,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ftplan.solver.geometry.shapes import Obstacles
-from ftplan.solver.manifolds.components import DEG
 from ftplan.solver.native import grid as grid_kernel
 from ftplan.solver.robots import Robot
+from ftplan.solver.units import DEG
 
 #: closed-box membership tolerance [cell widths] when locating a configuration in the grid
 BOX_EPS = 1e-9

@@ -23,12 +23,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import DEG, SelfMotion
+from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.planning import joint_box
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.surface import SurfaceFound, chords_free
 from ftplan.solver.planning.types import Arc, PlanOptions, Surface, SurfaceStats
 from ftplan.solver.robots import Robot
+from ftplan.solver.units import DEG
 
 #: Newton steps of the batched projection onto M_g
 _PROJECTION_STEPS = 6

@@ -24,7 +24,7 @@ import numpy as np
 
 from ftplan.solver.deadline import time_budget
 from ftplan.solver.errors import TimeBudgetExceededError
-from ftplan.solver.manifolds.components import SelfMotion
+from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.planning import joint_box, near
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.diagnosis import necessary_diagnosis, no_free_diagnosis, surface_diagnosis, with_diagnosis

@@ -30,12 +30,13 @@ import numpy as np
 
 from ftplan.solver.errors import InvalidInputError, SolverFailedError
 from ftplan.solver.kinematics.model import Kinematics, kinematics
-from ftplan.solver.manifolds.components import DEG, polish, task_tolerance
+from ftplan.solver.manifolds.projection import polish, task_tolerance
 from ftplan.solver.motion import onboard
 from ftplan.solver.motion.onboard import densify, nearest_on_path, point_on_path
 from ftplan.solver.planning.grid import bfs, containing_cells, label, shortcut, unwrap_cells
 from ftplan.solver.planning.types import STATUS_GUARANTEED, Plan, Recovery, Surface
 from ftplan.solver.robots import within_limits
+from ftplan.solver.units import DEG
 
 
 def _check_joint(plan: Plan, joint: int) -> None:

@@ -36,7 +36,8 @@ from ftplan.solver.deadline import check_deadline
 from ftplan.solver.errors import TimeBudgetExceededError, UnreachableTargetError
 from ftplan.solver.kinematics.model import kinematics
 from ftplan.solver.manifolds.bounds import contains, intersect, manifold_boxes, union
-from ftplan.solver.manifolds.components import DEG, SelfMotion, ik_solutions
+from ftplan.solver.manifolds.seeding import ik_solutions
+from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.planning import joint_box, near, pipeline
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.exclusion import locked_unreachable
@@ -58,6 +59,7 @@ from ftplan.solver.planning.types import (
     SurfaceStats,
 )
 from ftplan.solver.robots import Robot, joint_difference
+from ftplan.solver.units import DEG
 
 #: start configurations tried at most from a start task point
 MAX_STARTS = 6

@@ -40,7 +40,7 @@ import numpy as np
 
 from ftplan.solver.errors import InvalidInputError, SolverFailedError, TimeBudgetExceededError
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import DEG, polish
+from ftplan.solver.manifolds.projection import polish
 from ftplan.solver.motion.onboard import densify, nearest_on_path, point_on_path
 from ftplan.solver.planning.common import Environment, box_free
 from ftplan.solver.planning.pipeline import plan_surface
@@ -48,6 +48,7 @@ from ftplan.solver.planning.steps import manifold, necessary_condition, obstacle
 from ftplan.solver.planning.surface import chords_free
 from ftplan.solver.planning.types import STATUS_GUARANTEED, STATUS_NC_FAILED, Arc, Plan, PlanOptions, Recovery, Reposition
 from ftplan.solver.robots import Robot
+from ftplan.solver.units import DEG
 
 #: subdivision rounds of a patch of the ruled surface, and the most patches examined per joint
 _PATCH_DEPTH = 5

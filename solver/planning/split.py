@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftplan.solver.errors import SolverFailedError, UnreachableTargetError
-from ftplan.solver.manifolds.components import ik_solutions
+from ftplan.solver.manifolds.seeding import ik_solutions
 from ftplan.solver.planning.exclusion import Exclusion, locked_unreachable
 from ftplan.solver.robots import Robot
 

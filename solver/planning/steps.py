@@ -26,7 +26,8 @@ from typing import overload
 import numpy as np
 
 from ftplan.solver.errors import InvalidInputError, UnreachableTargetError
-from ftplan.solver.manifolds.components import Component, SelfMotion, self_motion
+from ftplan.solver.manifolds.components import self_motion
+from ftplan.solver.manifolds.types import Component, SelfMotion
 from ftplan.solver.native.crossings import crossings_native, windows_native
 from ftplan.solver.planning.common import Environment, clearances
 from ftplan.solver.planning.types import Arc

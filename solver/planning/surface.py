@@ -53,12 +53,13 @@ import numpy as np
 from ftplan.solver.deadline import check_deadline, time_budget
 from ftplan.solver.errors import TimeBudgetExceededError
 from ftplan.solver.kinematics.model import Kinematics, kinematics
-from ftplan.solver.manifolds.components import DEG, polish_many, task_tolerance
+from ftplan.solver.manifolds.projection import polish_many, task_tolerance
 from ftplan.solver.planning import joint_box
 from ftplan.solver.planning.common import Environment, clearances
 from ftplan.solver.planning.steps import Pair, crossings
 from ftplan.solver.planning.types import Arc, PlanOptions, Surface, SurfaceStats
 from ftplan.solver.robots import Robot
+from ftplan.solver.units import DEG
 
 #: configurations the triangle subdivision may evaluate per surface before giving up (not proven)
 _TRIANGLE_BUDGET = 30_000

@@ -11,10 +11,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ftplan.solver.manifolds.components import DEG
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.grid import Grid, Transversal
 from ftplan.solver.robots import Robot
+from ftplan.solver.units import DEG
 
 Status = Literal["guaranteed", "necessary_condition_failed", "no_failure_surface"]
 Method = Literal["surface", "complete"]

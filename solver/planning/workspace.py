@@ -37,7 +37,9 @@ import numpy as np
 from ftplan.solver.deadline import time_budget
 from ftplan.solver.errors import InvalidInputError, TimeBudgetExceededError, UnreachableTargetError
 from ftplan.solver.kinematics.model import kinematics
-from ftplan.solver.manifolds.components import ik_solutions, random_configurations, self_motion, task_tolerance
+from ftplan.solver.manifolds.components import self_motion
+from ftplan.solver.manifolds.projection import task_tolerance
+from ftplan.solver.manifolds.seeding import ik_solutions, random_configurations
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.steps import free_arcs, hyperplanes_met
 from ftplan.solver.robots import Robot, within_limits
