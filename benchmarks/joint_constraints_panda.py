@@ -50,8 +50,11 @@ def _warm_kernels(robot) -> str:
     kin.warm()
     try:
         from ftplan.solver.manifolds.certificate import certificate
-    except ImportError:  # the code before
-        return kin.kernel_path()[0]
+    except ImportError:
+        try:  # the code before the certificate had its own module
+            from ftplan.solver.manifolds.preimage import certificate
+        except ImportError:  # the code before
+            return kin.kernel_path()[0]
     compiled.kernel(certificate(robot).fn, wait=True, vector=True)
     return kin.kernel_path()[0]
 
