@@ -49,9 +49,12 @@ def _warm_kernels(robot) -> str:
     kin = kinematics(robot)
     kin.warm()
     try:
-        from ftplan.solver.manifolds.preimage import certificate
-    except ImportError:  # the code before
-        return kin.kernel_path()[0]
+        from ftplan.solver.manifolds.certificate import certificate
+    except ImportError:
+        try:  # the code before the certificate had its own module
+            from ftplan.solver.manifolds.preimage import certificate
+        except ImportError:  # the code before
+            return kin.kernel_path()[0]
     compiled.kernel(certificate(robot).fn, wait=True, vector=True)
     return kin.kernel_path()[0]
 
