@@ -2,7 +2,7 @@
 
 The figures are those of "A Computational Feasibility Study of Failure-Tolerant Path Planning"
 ([ft-path-planning]), Section IV, Tables I-III, and the summary of Section V, as transcribed in
-``docs/study/paper-002-tables.json`` (tests/test_study.py checks these constants against that file).
+``docs/study/paper-002-tables.json`` (tests/study/test_study.py checks these constants against that file).
 """
 
 from __future__ import annotations

@@ -122,7 +122,7 @@ def _segment_clearance(
     subtractions are correctly rounded, hence monotonic, so ``min sqrt(s) - r - rho = sqrt(min s) -
     r - rho`` exactly.  The compiled loop evaluates the same formula in the order written here, in
     IEEE double arithmetic without fused multiply-adds; the paths agree to rounding, within a few
-    ulps of the lengths involved (tests/test_geometry.py: ``1e-12 (1 + |c|)`` in units of order 100),
+    ulps of the lengths involved (tests/solver/geometry/test_geometry.py: ``1e-12 (1 + |c|)`` in units of order 100),
     and need not give the same bits.  Each path's value is an exact distance up to its own
     rounding, so a proof built on either (``segments_free``: ``c0 + c1 > D``) is as sound on one
     as on the other."""

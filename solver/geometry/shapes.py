@@ -39,7 +39,7 @@ schema's, :func:`shape_to_dict` / :func:`shape_from_dict`), its distance model i
 drawing (``outline``, for the figures) and its solid primitive (``solid``, for the simulation's
 MuJoCo scene).  Adding a shape: its class, its record and, for a new distance model, its group in
 this module; its schema class in the obstacle union of ``service/schemas.py``; its tests
-(tests/test_shape_registry.py fails until the new kind has a sampler and a membership test);
+(tests/solver/geometry/test_shape_registry.py fails until the new kind has a sampler and a membership test);
 and, to draw it in the browser's 3-D viewer, a case in ``service/static/scene3d.js`` (the one other
 place; without it the viewer skips the shape).  A compiled distance (``native/collision.c``) is
 optional.
@@ -51,7 +51,7 @@ of the same method: the same candidates, samples, brackets and Lipschitz cones, 
 orders (its dot products ``(u0 v0 + u2 v2) + u1 v1``, its local coordinates without BLAS), where
 numpy sums as written here and multiplies matrices with ``matmul``.  The two paths agree to
 rounding: a few ulps of the coordinates' magnitude, each rounding of the formulas below being a
-relative ``2**-53`` (tests/test_collision_kernel.py compares them within ``1e-12 (1 + |x|)`` for
+relative ``2**-53`` (tests/solver/native/test_collision_kernel.py compares them within ``1e-12 (1 + |x|)`` for
 coordinates of order 1 m), so a verdict (free or not) can differ only for a value within rounding
 of its threshold.  Neither path needs the other's bits:
 each returns its own evaluation of the same lower bound, and every proof built on it
@@ -523,7 +523,7 @@ def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Dot products over the last axis (2 or 3 coordinates), broadcast over the others: the plain
     sum ``u0 v0 + u1 v1 [+ u2 v2]`` left to right (the value ``(u * v).sum(axis=-1)`` gives, without
     its (..., d) temporary).  Every step is an elementwise numpy operation, so an entry does not
-    depend on the arrays' memory layout or on how a batch is split (tests/test_shapes.py slices
+    depend on the arrays' memory layout or on how a batch is split (tests/solver/geometry/test_shapes.py slices
     batches); the compiled loops may sum in another order and differ in the last bits (module
     docstring, "Two paths")."""
     out = u[..., 0] * v[..., 0]
@@ -593,8 +593,9 @@ def _local(x: np.ndarray, c: np.ndarray, rot: np.ndarray) -> np.ndarray:
     ``v = x - c``, one matrix product per shape (``v @ R``, numpy's matmul: its order of summation and
     its use of fused multiply-adds are numpy's and the CPU's, so the last bits may differ from the
     compiled scene loop's; module docstring, "Two paths").  Each shape's product is its own, so its
-    coordinates do not depend on the other shapes of the batch (tests/test_collision_kernel.py).  For a signed-permutation rotation the
-    other terms are products with 0, so ``|q_j| = |v_{pi(j)}|`` exactly whatever the order."""
+    coordinates do not depend on the other shapes of the batch
+    (tests/solver/native/test_collision_kernel.py).  For a signed-permutation rotation the other terms
+    are products with 0, so ``|q_j| = |v_{pi(j)}|`` exactly whatever the order."""
     return np.matmul(x - c[:, None, :], rot)
 
 

@@ -45,7 +45,7 @@ def lstsq_many(A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     SVD).  The two are backward stable solutions of the same problem, so they agree within rounding
     amplified by the conditioning, ``|x - x_lstsq| <~ eps (kappa |x| + kappa^2 |r| / |A|)`` (``kappa``
     the ratio of the extreme kept singular values, ``r`` the residual), wherever no singular value
-    lies near the cut (tests/test_manifolds.py); not bit for bit.  Each matrix is decomposed alone,
+    lies near the cut (tests/solver/manifolds/test_manifolds.py); not bit for bit.  Each matrix is decomposed alone,
     so a row's solution does not depend on the others in the stack.  A row it cannot answer (a
     non-finite entry, an SVD that does not converge) is NaN: the caller then solves that one with
     ``lstsq``.  None for input that is not a non-empty stack."""

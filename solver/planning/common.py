@@ -83,7 +83,7 @@ class Environment:
 
     The minimum of 1-Lipschitz functions is 1-Lipschitz, so the lemma of ``geometry.segments_free_by``
     (``c0 + c1 > D`` proves a piece free) and the box lemma hold for c; c > 0 iff ``c_obs > 0`` and
-    ``c_self > 0``, so "free" keeps its meaning (``tests/test_guarantee_property.py`` checks the bound
+    ``c_self > 0``, so "free" keeps its meaning (``tests/solver/planning/test_guarantee_property.py`` checks the bound
     on sampled segments).
     """
 

@@ -229,7 +229,7 @@ def _project_stack(
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per joint j = ``joints[b]``: the rows of ``rows[b]`` (K_b, n) with ``theta_j = values[j]``,
     moved by up to ``iters`` least-norm Newton steps with joint j fixed
-    (:func:`ftplan.solver.manifolds.components.least_norm_newton`: every row of every joint in one kinematics
+    (:func:`ftplan.solver.manifolds.projection.least_norm_newton`: every row of every joint in one kinematics
     evaluation per step, a row stopping below ``1e-3 * 1e-9 reach``).  Returns per joint its rows
     and their residual norms."""
     kin = kinematics(robot)
@@ -340,7 +340,7 @@ def _valid(robot: Robot, S: np.ndarray, xp: np.ndarray, step: float) -> bool:
 
 def _connect_batched(robot: Robot, a: np.ndarray, b: np.ndarray, xp: np.ndarray, step: float, pieces: int) -> np.ndarray | None:
     """The chord's interior points ``a + (k / pieces)(b - a)`` all projected onto M_g at once by
-    least-norm Newton steps (:func:`ftplan.solver.manifolds.components.least_norm_newton`), or None when the
+    least-norm Newton steps (:func:`ftplan.solver.manifolds.projection.least_norm_newton`), or None when the
     result is not a valid connection (:func:`_valid`, which also refuses non-finite samples)."""
     kin = kinematics(robot)
     tol = 1e-9 * max(robot.reach, 1.0)

@@ -368,7 +368,7 @@ def locked_project_many(robot: Robot, Q: np.ndarray, xp: np.ndarray, joints: lis
     """Batched Newton onto the manifold with joint j held fixed, for each j of ``joints``: ``Q``
     (K, n) -> (len(joints), K, n).  For r = 1 a square system per step; for r >= 2 the least-norm
     steps ``J_free^+ e`` (the correction the recovery makes, by the same iteration as
-    :func:`ftplan.solver.manifolds.components.polish`), a joint's batch stopping once all its errors are below
+    :func:`ftplan.solver.manifolds.projection.polish`), a joint's batch stopping once all its errors are below
     ``1e-3`` of the task tolerance.  Every iteration evaluates the task errors and Jacobians of all
     the batches in one call; the steps are solved per joint's batch.  The time budget
     (:mod:`ftplan.solver.deadline`) is checked before every iteration."""

@@ -6,7 +6,7 @@
 EXPLANATIONS = {
     "length_Ms_deg": (
         "Mean length of M_s.  Same protocol, same 2° step.  The closed-form expectation of the length over "
-        "x_s ~ U[100, 200] is 1061.0° (README, 'Findings'; tests/test_manifolds.py -k table_I), so our figure is that of "
+        "x_s ~ U[100, 200] is 1061.0° (README, 'Findings'; tests/solver/manifolds/test_manifolds.py -k table_I), so our figure is that of "
         "the exact pre-image and the paper's is ~1.6 % (3-4 of its std) short.  The std of our per-count means matches "
         "the paper's (4.9 vs 4.97), confirming that its std is that of group means.  Most likely cause: a fixed 2° "
         "tracer cuts corners where the two elbow branches nearly touch (|x| close to 100, the singular radius); ours "
@@ -25,7 +25,7 @@ EXPLANATIONS = {
         "Share of cases meeting the necessary condition: ours is 13-19 points above the paper's at every obstacle "
         "count (at 0 obstacles 82 % vs 69 %), with a parallel decline.  Checked and ruled out: (1) our NC test agrees "
         "with an independent dense closed-form test of eq. (6) without obstacles "
-        "(tests/test_planning.py::test_no_obstacles_nc_iff_start_values_in_goal_projection); (2) the 2 pi lifts of "
+        "(tests/solver/planning/test_planning.py::test_no_obstacles_nc_iff_start_values_in_goal_projection); (2) the 2 pi lifts of "
         "continuous joints change nothing (400 scenarios at 0 obstacles: 83.5 % with, 83.25 % without lifts); (3) "
         "drawing the goal area-uniformly in the 200-disk instead of at a uniform distance would give 73 % NC, but a "
         "mean M_g length of 838°, contradicting the paper's Table I (883.7°), so the paper's goals are drawn as ours; "
