@@ -34,6 +34,7 @@ def test_only_ftplan_at_top_level(wheel: Path) -> None:
     assert "ftplan/__init__.py" not in names  # a namespace package: no file of ours claims `ftplan`
 
 
+@pytest.mark.slow
 def test_wheel_holds_every_module(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     for folder in ("solver", "service", "study"):

@@ -43,6 +43,7 @@ def test_health(client):
     assert m.status_code == 200 and "ftplan_requests_total" in m.text
 
 
+@pytest.mark.slow
 def test_robots(client):
     names = [r["name"] for r in client.get("/v1/robots").json()["robots"]]
     assert names == ["panda", "panda-dh", "planar3", "planar3-100", "puma560", "xarm7"]

@@ -107,6 +107,7 @@ def test_the_token_recovery_equals_the_replanned_one(client, tokens, name, body,
     np.testing.assert_allclose(single.json()["path"], via_token[1]["path"], atol=0)
 
 
+@pytest.mark.slow
 def test_the_plan_fields_may_come_with_the_token_and_must_be_the_plans(client, tokens):
     token = tokens["planar"]["plan_token"]
     f = {"joint": 1, "at": 0.5}

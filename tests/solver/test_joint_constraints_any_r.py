@@ -82,6 +82,7 @@ def test_panda_every_task_kind_gives_certified_constraints(panda_case):
             assert lows or highs or (lo > robot.lower[i] + 1e-9 or hi < robot.upper[i] - 1e-9)
 
 
+@pytest.mark.slow
 def test_panda_witnesses_by_independent_forward_kinematics(panda_case):
     task, robot, pts, jc = panda_case
     box = jc.constraints

@@ -80,6 +80,7 @@ def test_panda_geometry_matches_the_dh_table(client):
     assert np.ptp(world[:, -1], axis=0).max() > 0.05
 
 
+@pytest.mark.slow
 def test_panda_dh_has_the_joint_polyline_only(client):
     q = _configs(1)[0]
     r = client.post("/v1/robots/geometry", json={"robot": {"preset": "panda-dh"}, "configurations": [q.tolist()]})

@@ -189,6 +189,7 @@ class _Records(logging.Handler):
         self.records.append(record)
 
 
+@pytest.mark.slow
 def test_an_unhandled_exception_is_a_counted_logged_500_problem(client, monkeypatch):
     def boom():
         raise RuntimeError("bug")
@@ -282,6 +283,7 @@ def test_malformed_json_is_400_and_authentication_comes_first(client, keyed):
     _problem(r, 400, "malformed-body")
 
 
+@pytest.mark.slow
 def test_no_slash_redirects_and_authentication_first(client, keyed):
     r = client.post("/v1/plans/", json=PLAN, headers={"Host": "evil.example"}, follow_redirects=False)
     _problem(r, 404, "not-found")
@@ -311,6 +313,7 @@ def test_request_id_is_echoed_only_when_it_is_a_short_token(client):
 
 
 # ----------------------------------------------------------- the 504 says what happened (pool phases)
+@pytest.mark.slow
 @pytest.mark.parametrize("phase, needle", [("running", "ran past its time budget of 2.5 s"),
                                            ("queued", "waited in the queue past its time budget of 2.5 s")])
 def test_pool_timeout_detail_names_the_phase(phase, needle):

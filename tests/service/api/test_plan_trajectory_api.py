@@ -72,6 +72,7 @@ def _problem(r, status: int) -> dict:
     return r.json()
 
 
+@pytest.mark.slow
 def test_not_guaranteed_is_409(client):
     body = {**PLAN, "obstacles": [{"type": "circle", "center": [0, 0], "radius": 10}]}
     assert "not guaranteed" in _problem(client.post(URL, json=body), 409)["detail"]

@@ -114,6 +114,7 @@ def test_the_store_survives_a_restart_and_is_shared_by_replicas(tmp_path):
         assert again.get(f"/v1/robots/{rid}").json()["n"] == 6
 
 
+@pytest.mark.slow
 def test_unknown_and_malformed_ids(client):
     r = client.post("/v1/failure-tolerance", json={"robot": {"robot_id": "0" * 32}, "configurations": [[0.0] * 7]})
     assert r.status_code == 404 and r.json()["code"] == "unknown-robot" and "POST /v1/robots" in r.json()["detail"]

@@ -52,6 +52,7 @@ def test_the_arm_itself_is_accepted(client):
     assert r.status_code == 200, r.text
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "old, new, needle",
     [

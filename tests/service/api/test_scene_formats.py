@@ -130,6 +130,7 @@ def test_every_encoding_gives_the_same_obstacles(client, encoding):
     _check(_obstacles(client, scene))
 
 
+@pytest.mark.slow
 def test_the_older_dot_scene_format(client):
     obs = _obstacles(client, OLDER)
     assert len(obs) == 1 and obs[0]["type"] == "box"

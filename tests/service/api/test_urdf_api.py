@@ -36,6 +36,7 @@ def test_urdf_robot_equals_the_preset_from_the_same_files(client):
     assert np.allclose(mine.json()["k_fm"], ref.json()["k_fm"], atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("change, needle", [
     ({"urdf": "<robot name='x'><link name='a'/>"}, "URDF is not well-formed XML"),
     ({"tip_link": "panda_link0", "base_link": "panda_link8"}, "panda_link"),

@@ -91,6 +91,7 @@ def test_recovery_figure_data_names_the_locked_joint(body):
     assert np.allclose(fig.spatial.recoveries[0].tool_path[-1], tool, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_not_guaranteed_recovery_figure_is_a_409(client, body):
     cell = generate_cell(preset("panda"), "table", 0, goals=1)
     bad = {**body, "start": None, "start_configuration": cell.start_configuration.tolist(), "goal": cell.goals[0].tolist(),

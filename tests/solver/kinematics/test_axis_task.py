@@ -342,6 +342,7 @@ def test_http_axis_self_motion(client):
         _on_task(_arm6(), np.array(c["samples"]), x)
 
 
+@pytest.mark.slow
 def test_http_bad_axis_is_problem_json(client):
     x = ref_task(_arm6(), np.full(6, 0.4))
     zero = client.post("/v1/self-motion", json={"robot": DH_AXIS, "target": [*x[:3].tolist(), 0.0, 0.0, 0.0]})

@@ -243,6 +243,7 @@ def test_planar_plan_and_recoveries_are_timed_on_their_paths(planar_plan):
         assert np.all(r.trajectory.q[:, j] == r.recovery.locked_value) and np.all(r.trajectory.qd[:, j] == 0.0)
 
 
+@pytest.mark.slow
 def test_panda_plan_and_recoveries_within_the_urdf_limits(panda_plan):
     pt = time_plan(panda_plan, [(j, 0.5) for j in range(7)], acceleration=[5.0] * 7)
     assert pt.joint_names == tuple(f"panda_joint{k}" for k in range(1, 8))

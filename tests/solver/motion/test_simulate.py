@@ -271,6 +271,7 @@ def _problem(r, status: int) -> dict:
     return r.json()
 
 
+@pytest.mark.slow
 def test_http_refuses_a_plan_that_is_not_guaranteed(client):
     body = {**PLAN, "obstacles": [{"type": "circle", "center": [0, 0], "radius": 10}], "simulation": {"failure": {"joint": 0, "at": 0.5}}}
     assert "not guaranteed" in _problem(client.post(URL, json=body), 409)["detail"]

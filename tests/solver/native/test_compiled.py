@@ -360,6 +360,7 @@ def test_kinematics_batches_four_points_per_call(name, monkeypatch):
     assert np.max(np.linalg.norm(tip - x[: robot.dim], axis=1)) < 1e-6 * max(robot.reach, 1)
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize("name", ["planar3", "planar3-100", "panda-dh"])
 def test_step_loops_block_test_is_the_tracers(name):

@@ -124,6 +124,7 @@ def _loaded_path(k) -> str:
     return next(slot for slot, v in compiled._KERNELS.items() if v is k)
 
 
+@pytest.mark.slow
 @needs_cc
 @needs_v3
 @pytest.mark.parametrize("name,task", [("panda", "pose"), ("panda", "position"), ("planar3-100", None)])
@@ -188,6 +189,7 @@ def _ship(cache, shipped) -> list[str]:
     return names
 
 
+@pytest.mark.slow
 @needs_cc
 def test_prebuilt_lookup_falls_back_to_the_baseline(tmp_path, monkeypatch):
     """A prebuilt directory made by an older ``ftplan kernels`` (baseline only): a host with v3 and

@@ -162,6 +162,7 @@ def _planar_locked_reach(x: np.ndarray, j: int, v: float) -> np.ndarray | None:
     return None
 
 
+@pytest.mark.slow
 def test_planar_plan_inside_the_joint_constraints_of_critical_points():
     critical = np.array([[1.0, 1.5], [1.8, 0.5]])
     jc = joint_constraints(PLANAR, critical)
@@ -225,6 +226,7 @@ def _panda_recoveries(p, goal):
             assert np.linalg.norm(_pose_error(rec.path[-1], goal)) < 1e-6, (j, s)
 
 
+@pytest.mark.slow
 def test_panda_box_containing_the_path_gives_the_same_plan(panda):
     robot, goal, free = panda
     lo, hi = free.path.min(axis=0) - 0.01, free.path.max(axis=0) + 0.01
@@ -268,6 +270,7 @@ def _panda_locked_reach(x: np.ndarray, j: int, v: float, seeds: list[np.ndarray]
     return None
 
 
+@pytest.mark.slow
 def test_panda_plan_inside_the_joint_constraints_of_critical_points(panda):
     robot, goal, free = panda
     critical = np.array([panda_pose(PANDA_Q0), goal])
@@ -309,6 +312,7 @@ def _post(client, jc):
     return client.post("/v1/plans", content=json.dumps(body), headers={"content-type": "application/json"})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("form", ["faces", "intervals"])
 def test_http_joint_constraints_round_trip(client, form):
     lo, hi = [-PI, -PI, 0.0], [PI, PI, PI]

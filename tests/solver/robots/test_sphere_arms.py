@@ -152,6 +152,7 @@ def test_guaranteed_plans_of_the_sphere_arm_recover_clear_of_everything(arm):
     assert guaranteed >= 2
 
 
+@pytest.mark.slow
 def test_the_tests_kinematics_place_the_models_spheres(arm):
     """The test's own forward kinematics and sphere list give the centres and radii of the
     model's elements (sphere elements are point segments), so the distances above are the model's."""
