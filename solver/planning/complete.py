@@ -456,8 +456,10 @@ def _guard_failure(robot: Robot, found: Plan) -> str | None:
     """The guard after step 6 (not the proof): the reason why some joint's recovery at one of the
     :data:`GUARD_POINTS` points of the path (its ends and equal steps of its length) cannot be
     constructed, or None when every one can."""
-    # a near pair with a joint at its limit, -pi, was seen to find no goal configuration in the failure cell's
-    # component; when a recovery cannot be built, the answer is not guaranteed rather than a guarantee that cannot recover
+    # a near pair with the elbow folded at its limit -pi once found no goal configuration in the failure cell's
+    # component (the goal search's Newton step left the limits; fixed in recovery._polish_local); should another
+    # gap between the argument and its construction appear, the answer is not guaranteed rather than a guarantee
+    # that cannot recover
     from ftplan.solver.planning.recovery import recover_complete
 
     for j in range(robot.n):
