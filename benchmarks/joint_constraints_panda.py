@@ -84,7 +84,8 @@ def main() -> None:
         pts = kinematics(robot).task_vector(POINTS)
         env = None
         if args.scene:
-            from ftplan.solver.geometry.shapes import Box, Scene
+            from ftplan.solver.geometry.obstacles import Scene
+            from ftplan.solver.geometry.shapes import Box
             from ftplan.solver.planning.common import Environment
 
             env = Environment(robot, Scene([Box(c, h) for c, h in SCENE], dim=3))

@@ -32,7 +32,8 @@ from ftplan.solver.errors import (
     TimeBudgetExceededError,
     UnreachableTargetError,
 )
-from ftplan.solver.geometry.shapes import Box, Capsule, Circle, Cylinder, Obstacles, Rectangle, Scene, Sphere
+from ftplan.solver.geometry.obstacles import Obstacles, Scene
+from ftplan.solver.geometry.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Sphere
 from ftplan.solver.kinematics.cache import CacheInfo, cache_info, clear_cache, robot_cache
 from ftplan.solver.kinematics.measures import FailureTolerance, WorkspaceMap, failure_tolerance, workspace_map
 from ftplan.solver.kinematics.model import Kinematics, joint_points, kinematics

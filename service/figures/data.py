@@ -11,7 +11,7 @@ import numpy as np
 
 from ftplan.service import schemas as S
 from ftplan.solver import Robot, kinematics
-from ftplan.solver.geometry.shapes import Scene
+from ftplan.solver.geometry.obstacles import Scene
 
 #: poses of the arm drawn along a path (evenly spaced by sample index, both ends included)
 FIGURE_POSES = 5

@@ -14,8 +14,9 @@ from ftplan import solver
 from ftplan.service import robot_store
 from ftplan.service import schemas as S
 from ftplan.solver.errors import InvalidInputError
+from ftplan.solver.geometry.obstacles import Scene
 from ftplan.solver.geometry.planning_scene import AllowedPairs, frames_for, scene_document, scene_from_moveit
-from ftplan.solver.geometry.shapes import Scene, Shape, shape_from_dict
+from ftplan.solver.geometry.shapes import Shape, shape_from_dict
 
 
 def _base64(name: str, data: str) -> bytes:

@@ -1,7 +1,7 @@
 """Collision geometry and sound motion checks for serial arms among round obstacles (and, in
 the motion check, the shapes of :mod:`ftplan.solver.geometry.shapes`).
 
-Obstacles are a :class:`~ftplan.solver.geometry.shapes.Scene` (:class:`Obstacles`, re-exported
+Obstacles are a :class:`~ftplan.solver.geometry.obstacles.Scene` (:class:`Obstacles`, re-exported
 here, is the scene of discs / balls built from arrays); the clearance functions below take any
 scene whose shapes are all discs or balls and work on its vectorised ``round_view()``.
 
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftplan.solver.errors import InvalidInputError, InvalidShapeError
-from ftplan.solver.geometry.shapes import Obstacles, Scene
+from ftplan.solver.geometry.obstacles import Obstacles, Scene
 from ftplan.solver.native.clearance import segment_clearance_native
 
 __all__ = [
@@ -286,11 +286,11 @@ def segments_free(
     max_evaluations: int = 2_000_000,
 ) -> MotionCheck:
     """Soundly check S straight joint-space segments of an arm polyline (``points_fn``) among the
-    shapes of a :class:`~ftplan.solver.geometry.shapes.Scene`: discs / balls by their signed
+    shapes of a :class:`~ftplan.solver.geometry.obstacles.Scene`: discs / balls by their signed
     clearance (:func:`clearance`, on the scene's ``round_view()``), other shapes by the certified
     lower bound ``Scene.distance_lower_bound`` on the polyline's capsules; the conservative
     advancement of :func:`segments_free_by` (its docstring has the lemma; a lower bound of the
-    clearance keeps it sound, see :mod:`ftplan.solver.geometry.shapes`)."""
+    clearance keeps it sound, see :mod:`ftplan.solver.geometry.distances`)."""
     scene = obstacles
     if scene.round_view() is None:
 

@@ -1,4 +1,4 @@
-"""Read a MoveIt planning scene into a :class:`~.shapes.Scene` of primitive obstacles.
+"""Read a MoveIt planning scene into a :class:`~.obstacles.Scene` of primitive obstacles.
 
 The input is a ``moveit_msgs/PlanningScene`` message as a dict (as from YAML or JSON, e.g.
 ``ros2 topic echo --once /monitored_planning_scene`` or a saved ``.scene`` converted to
@@ -38,7 +38,8 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from ftplan.solver.errors import InvalidInputError
-from ftplan.solver.geometry.shapes import Box, Cylinder, Scene, Shape, Sphere
+from ftplan.solver.geometry.obstacles import Scene
+from ftplan.solver.geometry.shapes import Box, Cylinder, Shape, Sphere
 
 __all__ = [
     "scene_from_moveit", "load_scene_text", "scene_document", "dot_scene_document", "frames_for", "AllowedPairs", "MAX_PRIMITIVES",

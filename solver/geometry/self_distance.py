@@ -2,7 +2,7 @@
 
 For elements with core segments ``[a_e, b_e]`` and radii ``r_e`` the clearance of a checked pair
 (i, j) is ``c_ij = dist([a_i, b_i], [a_j, b_j]) - r_i - r_j`` (exact,
-:func:`~ftplan.solver.geometry.shapes.segment_segment_distance`), and the self clearance of a configuration
+:func:`~ftplan.solver.geometry.distances.segment_segment_distance`), and the self clearance of a configuration
 is ``min_ij c_ij``.
 
 Pruning without changing the result.  A segment lies in the ball about its midpoint m of radius
@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftplan.solver.geometry.shapes import segment_segment_distance
+from ftplan.solver.geometry.distances import segment_segment_distance
 from ftplan.solver.native.collision import self_min
 
 __all__ = ["min_pair_clearance"]

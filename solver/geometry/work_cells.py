@@ -35,7 +35,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ftplan.solver.errors import InvalidInputError
-from ftplan.solver.geometry.shapes import Box, Cylinder, Scene, Shape
+from ftplan.solver.geometry.obstacles import Scene
+from ftplan.solver.geometry.shapes import Box, Cylinder, Shape
 from ftplan.solver.kinematics.model import kinematics
 from ftplan.solver.manifolds.seeding import random_configurations
 from ftplan.solver.robots import Robot

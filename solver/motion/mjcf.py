@@ -42,7 +42,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ftplan.solver.errors import InvalidInputError, InvalidRobotError
-from ftplan.solver.geometry.shapes import Scene, shape_kind
+from ftplan.solver.geometry.obstacles import Scene
+from ftplan.solver.geometry.shapes import shape_kind
 from ftplan.solver.robots import DHRobot, PlanarRobot, Robot, URDFRobot
 
 #: the smallest geom size handed to MuJoCo, times the robot's reach (MuJoCo refuses sizes of 0)

@@ -8,7 +8,7 @@ static double clip01(double x) {
 static double fmin_(double a, double b) { return b < a ? b : a; }
 static double fmax0(double x) { return x > 0.0 ? x : 0.0; }
 
-/* shapes.segment_segment_distance, one pair */
+/* distances.segment_segment_distance, one pair */
 static double segseg(const double* p0, const double* p1, const double* q0, const double* q1) {
   double d1[3], d2[3], r[3], v[3], x[3];
   double a, b, c, e, f, det, best = INFINITY, u;
@@ -99,7 +99,7 @@ void ftplan_self_min(const double* seg, long long K, long long E, const long lon
   }
 }
 
-/* shapes._point_segment: point x to segment [a, b] */
+/* distances.point_segment_distance: point x to segment [a, b] */
 static double point_segment(const double* x, const double* a, const double* b) {
   double ab[3], w[3], diff[3], ab2, t = 0.0;
   int i;
@@ -115,7 +115,7 @@ static double point_segment(const double* x, const double* a, const double* b) {
 
 /* exact distance of x to a box (kind 1) or cylinder (kind 2) with rotation R (row-major, R[3 i + j] =
    R_ij): local coordinates q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j, v = x - c (this loop's own order;
-   numpy's shapes._local takes matmul's: the two agree to rounding) */
+   numpy's distances._local takes matmul's: the two agree to rounding) */
 static double convex_point(int kind, const double* x, const double* c, const double* R, const double* size) {
   double v[3], q[3];
   int i;
@@ -129,7 +129,7 @@ static double convex_point(int kind, const double* x, const double* c, const dou
   return hypot(fmax0(hypot(q[0], q[1]) - size[0]), fmax0(fabs(q[2]) - size[1]));
 }
 
-/* shapes._convex_segment_lb, one segment [a, b] and one shape */
+/* distances._convex_segment_lb, one segment [a, b] and one shape */
 static double convex_lb(int kind, const double* a, const double* b, const double* c, const double* R,
                         const double* size, int rounds) {
   double ab[3], x[3], g[9], lo = 0.0, w = 1.0, h, lip, m;

@@ -10,7 +10,7 @@ compiled code is available; its caller then runs the numpy path.  All lengths ar
 unit.
 
 Notation (the C's own orders): ``dot(u, v) = (u0 v0 + u2 v2) + u1 v1`` (numpy:
-:func:`ftplan.solver.geometry.shapes._dot`, left to right), ``sum3(y) = (y0 + y1) + y2``, ``norm(u) =
+:func:`ftplan.solver.geometry.distances.fixed_order_dot`, left to right), ``sum3(y) = (y0 + y1) + y2``, ``norm(u) =
 sqrt(dot(u, u))``, ``clip(x) = min(max(x, 0), 1)``.
 
 * :func:`element_segments` -- the world coordinates of the elements' core ends, body frame
@@ -22,7 +22,7 @@ sqrt(dot(u, u))``, ``clip(x) = min(max(x, 0), 1)``.
   the minimum of its own exact values over all pairs.
 * :func:`scene_lower_bound` -- ``Scene.distance_lower_bound`` for 3-D scenes, boxes and cylinders
   of any rotation R: the local coordinates ``q = R^T (x - c)`` summed as
-  ``q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j``, ``v = x - c`` (numpy: :func:`ftplan.solver.geometry.shapes._local`,
+  ``q_j = (v_0 R_0j + v_1 R_1j) + v_2 R_2j``, ``v = x - c`` (numpy: :func:`ftplan.solver.geometry.distances._local`,
   matmul; for a signed-permutation R both give ``+-v_{pi(j)}`` exactly, as any order does).  The
   same centre distances, upper bound, cheap rejection, axis-aligned-box pruning, sampled lower
   bounds (``_convex_segment_lb``: N = 9 samples per round at ``lo + w i / 8``, first minimiser,
@@ -31,7 +31,7 @@ sqrt(dot(u, u))``, ``clip(x) = min(max(x, 0), 1)``.
   paths may keep different brackets; both bounds are then still within the method's
   ``|ab| / (16 4**rounds)`` of the distance, so the two may differ by that much there.)
 
-Segment-segment distance (``shapes.segment_segment_distance``): with ``d1 = p1 - p0``,
+Segment-segment distance (``distances.segment_segment_distance``): with ``d1 = p1 - p0``,
 ``d2 = q1 - q0``, ``r = p0 - q0`` and ``a, b, c, e, f`` their dots, ``det = a e - b b``; when
 ``det > (1e-14 a) e`` the interior candidate ``|(r + s d1) - t d2|``, ``s = clip((b f - c e) / det)``,
 ``t = clip((a f - b c) / det)``; then the four edge candidates (point-segment distances), the

@@ -30,8 +30,9 @@ import numpy as np
 
 from ftplan.solver.deadline import current_budget, time_budget
 from ftplan.solver.errors import FtplanError, InvalidInputError, SolverFailedError
+from ftplan.solver.geometry.obstacles import Scene
 from ftplan.solver.geometry.planning_scene import AllowedPairs
-from ftplan.solver.geometry.shapes import Scene, Shape
+from ftplan.solver.geometry.shapes import Shape
 from ftplan.solver.kinematics.cache import LRU
 from ftplan.solver.kinematics.model import kinematics
 from ftplan.solver.planning import joint_box as _joint_box
@@ -94,7 +95,7 @@ def plan(
     ``guaranteed``), or the reason why not (``necessary_condition_failed``, ``no_failure_surface``),
     by ``options.method``.
 
-    ``obstacles``: discs / balls or a :class:`~ftplan.solver.geometry.shapes.Scene` (planar arms: circles
+    ``obstacles``: discs / balls or a :class:`~ftplan.solver.geometry.obstacles.Scene` (planar arms: circles
     and rectangles; spatial arms: spheres, boxes, cylinders, capsules), a list of such shapes, or
     None (or ``[]``) for none; ``allowed``: name pairs
     that may touch (a MoveIt allowed collision matrix, :class:`.common.Environment`).  Every proof

@@ -18,9 +18,11 @@ import numpy as np
 from ftplan.solver.deadline import check_deadline
 from ftplan.solver.errors import InvalidInputError
 from ftplan.solver.geometry.arm import MotionCheck, clearance, segment_clearance, segments_free_by
+from ftplan.solver.geometry.distances import segment_segment_distance
+from ftplan.solver.geometry.obstacles import Obstacles, Scene, as_scene
 from ftplan.solver.geometry.planning_scene import AllowedPairs
 from ftplan.solver.geometry.self_distance import min_pair_clearance
-from ftplan.solver.geometry.shapes import Obstacles, Scene, Shape, as_scene, segment_segment_distance, shape_to_dict
+from ftplan.solver.geometry.shapes import Shape, shape_to_dict
 from ftplan.solver.kinematics.model import joint_points, kinematics
 from ftplan.solver.robots import Robot
 from ftplan.solver.robots.base import CollisionModel
@@ -31,7 +33,7 @@ CHANNEL_BLOCK = 256
 #: is checked between blocks (a few tenths of a second each for a mesh arm's hundreds of pairs)
 CLEARANCE_BLOCK = 4096
 #: refinement rounds of the scene's box and cylinder distance bounds: at most |b - a| / (16 * 4**2)
-#: below the true distance (``shapes.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
+#: below the true distance (``distances.segment_distance``), e.g. 1.2 mm for a 0.3 m link; a lower
 #: bound keeps every proof sound and costs about 40 % less than the default four rounds
 SCENE_ROUNDS = 2
 #: most clearances an :class:`Environment` remembers (about 150 bytes each)
@@ -52,9 +54,9 @@ def link_radii(robot: Robot) -> np.ndarray | None:
 class Environment:
     """A robot's collision model among the obstacles of a plan: the clearance of every proof.
 
-    ``obstacles``: a :class:`~ftplan.solver.geometry.shapes.Scene` (or a list of shapes, or None):
+    ``obstacles``: a :class:`~ftplan.solver.geometry.obstacles.Scene` (or a list of shapes, or None):
     a scene whose shapes are all circles or spheres (its ``round_view()``; e.g.
-    :class:`~ftplan.solver.geometry.shapes.Obstacles`), none of them named by an allowed pair, is
+    :class:`~ftplan.solver.geometry.obstacles.Obstacles`), none of them named by an allowed pair, is
     taken as discs / balls (:attr:`obstacles` is then its ``as_discs()``); ``allowed``: pairs of names (a link of
     :meth:`~ftplan.solver.robots.base.Robot.collision_model` and a scene object's name, or two
     links) that may touch, as read from a MoveIt allowed collision matrix.

@@ -82,7 +82,7 @@ import time
 import numpy as np
 
 from ftplan.solver.errors import InvalidInputError, SolverFailedError, TimeBudgetExceededError
-from ftplan.solver.geometry.shapes import Obstacles, Scene
+from ftplan.solver.geometry.obstacles import Obstacles, Scene
 from ftplan.solver.kinematics.model import kinematics
 from ftplan.solver.motion.onboard import densify
 from ftplan.solver.native import grid as grid_kernel

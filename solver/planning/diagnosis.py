@@ -25,7 +25,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ftplan.solver.geometry.shapes import Obstacles
+from ftplan.solver.geometry.obstacles import Obstacles
 from ftplan.solver.manifolds.types import SelfMotion
 from ftplan.solver.planning.common import Environment
 from ftplan.solver.planning.steps import Pair, crossings, hyperplanes_met, manifolds
@@ -63,7 +63,7 @@ def contacts(env: Environment, theta: np.ndarray, limit: int = 3) -> list[tuple[
     for an obstacle hit (:func:`obstacle_clearances`) its certified bound against each element;
     per link pair, the deepest of its elements'."""
     from ftplan.solver.geometry.arm import segment_clearance
-    from ftplan.solver.geometry.shapes import segment_segment_distance
+    from ftplan.solver.geometry.distances import segment_segment_distance
 
     model = env.robot.collision_model()
     q = np.asarray(theta, dtype=float).reshape(1, -1)

@@ -29,7 +29,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ftplan.solver.geometry.shapes import Obstacles
+from ftplan.solver.geometry.obstacles import Obstacles
 from ftplan.solver.native import grid as grid_kernel
 from ftplan.solver.robots import Robot
 from ftplan.solver.units import DEG

@@ -526,7 +526,7 @@ def default_disabled_pairs(robot: URDFRobot, samples: int = DEFAULT_SAMPLES) -> 
     samples; ftplan keeps checking those (a pair unseen in samples may still touch along a path, and
     a guarantee must hold for the model as given).  Link pairs: one is disabled when some pair of
     its elements qualifies."""
-    from ftplan.solver.geometry.shapes import segment_segment_distance
+    from ftplan.solver.geometry.distances import segment_segment_distance
 
     pairs = np.asarray(robot.element_pairs, dtype=int).reshape(-1, 2)
     if not len(pairs):

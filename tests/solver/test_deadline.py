@@ -20,7 +20,7 @@ import pytest
 from ftplan.solver import kinematics, urdf_robot
 from ftplan.solver.deadline import check_deadline, current_budget, deadline_passed, remaining_time, time_budget
 from ftplan.solver.errors import TimeBudgetExceededError
-from ftplan.solver.geometry.shapes import segment_segment_distance
+from ftplan.solver.geometry.distances import segment_segment_distance
 from ftplan.solver.geometry.work_cells import generate_cell
 from ftplan.solver.planning import PlanOptions, plan
 from ftplan.solver.planning.common import CLEARANCE_BLOCK, Environment

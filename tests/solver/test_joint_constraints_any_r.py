@@ -16,7 +16,8 @@ from scipy.optimize import least_squares
 
 from ftplan.solver import UnreachableTargetError, joint_constraints, kinematics, planar_robot, preset
 from ftplan.solver.constraints import analyse_point
-from ftplan.solver.geometry.shapes import Box, Scene
+from ftplan.solver.geometry.obstacles import Scene
+from ftplan.solver.geometry.shapes import Box
 from ftplan.solver.manifolds.certificate import certificate, certify_chords, project
 from ftplan.solver.manifolds.graph import Graph
 from ftplan.solver.manifolds.preimage import joint_ranges

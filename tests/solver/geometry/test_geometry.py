@@ -605,7 +605,8 @@ def _rect_distance(x, center, half, angle):
 def test_segments_free_with_a_scene_of_rectangles_is_sound():
     """segments_free among rectangles (a Scene): every segment proven free is free at dense
     samples (points 0.5 apart along the links, 2000 configurations per segment)."""
-    from ftplan.solver.geometry.shapes import Rectangle, Scene
+    from ftplan.solver.geometry.obstacles import Scene
+    from ftplan.solver.geometry.shapes import Rectangle
 
     rects = [([150.0, 60.0], [25.0, 10.0], 0.5), ([-80.0, -160.0], [15.0, 40.0], -1.0)]
     scene = Scene([Rectangle(c, h, a) for c, h, a in rects])

@@ -1,4 +1,4 @@
-"""Tests of solver.scene: MoveIt planning scenes (moveit_msgs/PlanningScene as YAML / JSON).
+"""Tests of solver.geometry.planning_scene: MoveIt planning scenes (moveit_msgs/PlanningScene as YAML / JSON).
 
 Expected poses are computed here with rotation matrices (Rodrigues), independently of the
 module's quaternion arithmetic.
@@ -146,7 +146,7 @@ def test_cylinder_dimensions_are_height_then_radius():
     assert cyl.length == 0.9 and cyl.radius == 0.2
     # the axis is local z: a point 0.45 above the center is on the top cap
     assert cyl.center[2] == 0.0
-    from ftplan.solver.geometry.shapes import point_distance
+    from ftplan.solver.geometry.distances import point_distance
 
     assert point_distance(cyl, np.array([0.0, 0.0, 0.45 + 0.1])) == pytest.approx(0.1)
     assert point_distance(cyl, np.array([0.2 + 0.3, 0.0, 0.0])) == pytest.approx(0.3)

@@ -10,8 +10,9 @@ import pytest
 from two_paths import assert_close, assert_same_decisions
 
 from ftplan.solver import preset
+from ftplan.solver.geometry.distances import segment_segment_distance
+from ftplan.solver.geometry.obstacles import Scene
 from ftplan.solver.geometry.self_distance import min_pair_clearance
-from ftplan.solver.geometry.shapes import Scene, segment_segment_distance
 from ftplan.solver.planning.common import Environment
 
 

@@ -19,19 +19,9 @@ import pytest
 from ftplan.service import schemas as S
 from ftplan.service.figures.data import obstacles_out
 from ftplan.solver.errors import InvalidInputError
-from ftplan.solver.geometry.shapes import (
-    SHAPE_KINDS,
-    Capsule,
-    Circle,
-    Obstacles,
-    Rectangle,
-    Scene,
-    point_distance,
-    shape_from_dict,
-    shape_kind,
-    shape_outline,
-    shape_to_dict,
-)
+from ftplan.solver.geometry.distances import point_distance
+from ftplan.solver.geometry.obstacles import Obstacles, Scene
+from ftplan.solver.geometry.shapes import SHAPE_KINDS, Capsule, Circle, Rectangle, shape_from_dict, shape_kind, shape_outline, shape_to_dict
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -215,12 +205,12 @@ def _isinstance_names(path: Path) -> list[str]:
 def test_no_type_branches_on_the_obstacle_model():
     """Planning, motion, geometry and figure code ask a scene for its round view, not its type:
     no ``isinstance(..., Obstacles)``, and ``isinstance(..., Scene)`` only where a list of shapes
-    is taken as a scene (``shapes.as_scene``)."""
+    is taken as a scene (``obstacles.as_scene``)."""
     files = [*sorted((ROOT / "solver" / "planning").glob("*.py")), *sorted((ROOT / "solver" / "motion").glob("*.py")),
              *sorted((ROOT / "solver" / "geometry").glob("*.py")), *sorted((ROOT / "service").rglob("*.py")),
              *sorted((ROOT / "study").glob("*.py"))]
     hits = {str(f.relative_to(ROOT)): names for f in files if (names := [n for n in _isinstance_names(f) if n in ("Obstacles", "Scene")])}
-    assert hits == {"solver/geometry/shapes.py": ["Scene"]}
+    assert hits == {"solver/geometry/obstacles.py": ["Scene"]}
 
 
 def test_per_obstacle_clearances_of_a_scene_are_each_obstacles_own():

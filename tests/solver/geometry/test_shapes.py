@@ -1,4 +1,4 @@
-"""Tests of solver.shapes against independent computations.
+"""Tests of solver.geometry.shapes, .distances and .obstacles (the scene) against independent computations.
 
 References written here, independently of the module: rotations from axis-angle
 (Rodrigues), nearest points by clamping in the local frame, true segment distances by
@@ -11,23 +11,11 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-import ftplan.solver.geometry.shapes as shapes_mod
+import ftplan.solver.geometry.obstacles as obstacles_mod
 from ftplan.solver.errors import InvalidInputError
-from ftplan.solver.geometry.shapes import (
-    Box,
-    Capsule,
-    Circle,
-    Cylinder,
-    Rectangle,
-    Scene,
-    Sphere,
-    aabb,
-    bounding_radius,
-    point_distance,
-    quaternion_to_matrix,
-    segment_distance,
-    segment_segment_distance,
-)
+from ftplan.solver.geometry.distances import point_distance, segment_distance, segment_segment_distance
+from ftplan.solver.geometry.obstacles import Scene
+from ftplan.solver.geometry.shapes import Box, Capsule, Circle, Cylinder, Rectangle, Sphere, aabb, bounding_radius, quaternion_to_matrix
 
 
 # ----------------------------------------------------------------------------- references
@@ -243,11 +231,11 @@ def test_segment_segment_parallel_and_crossing():
 
 @pytest.mark.parametrize("d", [2, 3])
 def test_dot_and_distances_do_not_depend_on_the_batch_or_the_layout(d):
-    # _dot is the plain left-to-right sum (the value of (u * v).sum(-1) to rounding), the same bits
+    # fixed_order_dot is the plain left-to-right sum (the value of (u * v).sum(-1) to rounding), the same bits
     # for a row alone, a slice, a strided view and a Fortran-ordered copy; so are the exact
     # segment distances built on it (the planner's memos rely on a row's value not depending on
     # the batch it was computed in); signed zeros and a NaN stay where they are
-    from ftplan.solver.geometry.shapes import _dot
+    from ftplan.solver.geometry.distances import fixed_order_dot as _dot
 
     rng = np.random.default_rng(60 + d)
     u = rng.normal(size=(40, 7, d)) * 10.0 ** rng.uniform(-3, 3, (40, 7, 1))
@@ -488,7 +476,7 @@ def test_scene_chunking_does_not_change_result(monkeypatch):
     per_shape = np.min([segment_distance(s, a, b).min(axis=1) for s in scene.shapes], axis=0)
     # the scene may only be tighter than the per-shape bounds (it also uses the bounding sphere)
     assert np.all(full >= per_shape - 0.1 - 1e-12)
-    monkeypatch.setattr(shapes_mod, "_CHUNK_ELEMS", 50)
+    monkeypatch.setattr(obstacles_mod, "_CHUNK_ELEMS", 50)
     np.testing.assert_allclose(scene.distance_lower_bound(a, b, 0.1), full, rtol=0, atol=1e-12)
 
 
@@ -509,20 +497,20 @@ def test_scene_aabb_pruning_leaves_the_result_bit_for_bit(monkeypatch, rounds):
     rho = np.array([0.06, 0.0, 0.1, 0.03, 0.2])
     pruned = scene.distance_lower_bound(a, b, rho, rounds=rounds)
     calls = []
-    keep = shapes_mod.Scene._aabb_keep
+    keep = obstacles_mod.Scene._aabb_keep
 
     def count(*args):
         out = keep(*args)
         calls.append(int((~out).sum()))
         return out
 
-    monkeypatch.setattr(shapes_mod.Scene, "_aabb_keep", staticmethod(count))
+    monkeypatch.setattr(obstacles_mod.Scene, "_aabb_keep", staticmethod(count))
     assert np.array_equal(scene.distance_lower_bound(a, b, rho, rounds=rounds), pruned)
     assert sum(calls) > 0  # the boxes did leave pairs out
     def keep_all(g, A, B, *rest):
         return np.ones((A.shape[0], A.shape[1], len(g.index)), bool)
 
-    monkeypatch.setattr(shapes_mod.Scene, "_aabb_keep", staticmethod(keep_all))
+    monkeypatch.setattr(obstacles_mod.Scene, "_aabb_keep", staticmethod(keep_all))
     assert np.array_equal(scene.distance_lower_bound(a, b, rho, rounds=rounds), pruned)
 
 

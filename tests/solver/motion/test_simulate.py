@@ -37,7 +37,8 @@ from ftplan.service.app import create_app
 from ftplan.service.settings import Settings
 from ftplan.solver.errors import InvalidInputError, MissingDependencyError, NotGuaranteedError, TimeBudgetExceededError
 from ftplan.solver.geometry.arm import Obstacles
-from ftplan.solver.geometry.shapes import Box, Circle, Scene
+from ftplan.solver.geometry.obstacles import Scene
+from ftplan.solver.geometry.shapes import Box, Circle
 from ftplan.solver.geometry.work_cells import READY_7, generate_cell
 from ftplan.solver.kinematics.model import kinematics
 from ftplan.solver.motion import mjcf as mjcf_mod

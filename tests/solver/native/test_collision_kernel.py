@@ -23,8 +23,9 @@ from test_self_distance import brute_force  # every pair, one at a time, then th
 from two_paths import assert_close, assert_same_decisions
 
 from ftplan.solver import preset
+from ftplan.solver.geometry.obstacles import Scene
 from ftplan.solver.geometry.self_distance import min_pair_clearance
-from ftplan.solver.geometry.shapes import Box, Capsule, Circle, Cylinder, Scene, Sphere, quaternion_to_matrix
+from ftplan.solver.geometry.shapes import Box, Capsule, Circle, Cylinder, Sphere, quaternion_to_matrix
 from ftplan.solver.native.collision import signed_permutation
 from ftplan.solver.planning.common import Environment
 
@@ -234,7 +235,7 @@ def test_local_coordinates_within_rounding_of_the_exact_product():
     # multiply-adds; for signed permutations |q_j| = |v_pi(j)| exactly (the other products are 0)
     from fractions import Fraction
 
-    from ftplan.solver.geometry.shapes import _local
+    from ftplan.solver.geometry.distances import _local
 
     rng = np.random.default_rng(3)
     n, m = 6, 5

@@ -270,7 +270,7 @@ def test_self_distances_are_one_lipschitz_in_the_motion_bound(name):
     arms of the joints between them, not 2 D.  Checked on sampled straight segments for every checked
     pair: the change of each pair's distance never exceeds D, and comes close to it (the bound is not
     loose by the factor the old ``c_self / 2`` rule paid)."""
-    from ftplan.solver.geometry.shapes import segment_segment_distance
+    from ftplan.solver.geometry.distances import segment_segment_distance
     from ftplan.solver.kinematics.model import kinematics
 
     robot = solver.preset(name, "position")

@@ -33,7 +33,8 @@ from independent import box_point_distance, cylinder_point_distance, dense, pand
 from scipy.spatial.transform import Rotation
 
 from ftplan.solver import InvalidInputError, kinematics, preset
-from ftplan.solver.geometry.shapes import Box, Cylinder, Scene
+from ftplan.solver.geometry.obstacles import Scene
+from ftplan.solver.geometry.shapes import Box, Cylinder
 from ftplan.solver.geometry.work_cells import generate_cell
 from ftplan.solver.planning import STATUS_GUARANTEED, STATUS_NC_FAILED, PlanOptions, plan, recovery_path
 from ftplan.solver.robots.presets import DATA_DIR

@@ -301,7 +301,8 @@ def test_cached_plan_reuses_the_same_request_only():
 
 def test_obstacles_as_none_an_empty_list_or_a_list_of_shapes():
     from ftplan.solver import InvalidInputError
-    from ftplan.solver.geometry.shapes import Circle, Scene
+    from ftplan.solver.geometry.obstacles import Scene
+    from ftplan.solver.geometry.shapes import Circle
 
     robot = preset("planar3-100")
     start, goal = np.array([150.0, 0.0]), np.array([100.0, 120.0])

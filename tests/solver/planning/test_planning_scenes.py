@@ -15,7 +15,8 @@ from independent import box_point_distance, cylinder_point_distance, dense, poin
 from scipy.spatial.transform import Rotation
 
 from ftplan.solver import DHLink, InvalidInputError, dh_robot, planar_robot
-from ftplan.solver.geometry.shapes import Box, Circle, Cylinder, Rectangle, Scene
+from ftplan.solver.geometry.obstacles import Scene
+from ftplan.solver.geometry.shapes import Box, Circle, Cylinder, Rectangle
 from ftplan.solver.planning import (
     STATUS_GUARANTEED,
     STATUS_NC_FAILED,
@@ -433,7 +434,7 @@ def test_self_collision_clearance_is_the_link_distance():
     # against the closed form of two segments: c = dist - r0 - r2 (not halved: the distance moves
     # only with the joints between the two links, planning.common.Environment)
     P = planar_points(stretched)[0]
-    from ftplan.solver.geometry.shapes import segment_segment_distance
+    from ftplan.solver.geometry.distances import segment_segment_distance
 
     expected = float(segment_segment_distance(P[0], P[1], P[2], P[3])) - 60.0
     assert env.clearance(stretched)[0] == pytest.approx(expected, rel=1e-12)
