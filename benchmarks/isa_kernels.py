@@ -17,15 +17,17 @@ import ftplan.solver.native.compiled as compiled
 from ftplan.solver import preset
 from ftplan.solver.kinematics.model import Kinematics
 from ftplan.solver.manifolds.seeding import random_configurations
+from ftplan.solver.native.isa import BASELINE, X86_64_V3
+from ftplan.solver.native.kernel_cache import cache_dir
 
 
 def _kernel(fn, vector: bool, level: str):
     os.environ["FTPLAN_ISA"] = level
-    if vector or level == compiled.BASELINE:
+    if vector or level == BASELINE:
         return compiled.kernel(fn, wait=True, vector=vector)
     # a kernel without four lanes is never loaded at v3 (this measurement is why): built here for the comparison
-    path = compiled.cache_dir() / f"{fn.name()}-v3-{compiled._key(fn, '', False, compiled.X86_64_V3)}.so"
-    return compiled._build(fn, path, "", False, compiled.X86_64_V3)
+    path = cache_dir() / f"{fn.name()}-v3-{compiled._key(fn, '', False, X86_64_V3)}.so"
+    return compiled._build(fn, path, "", False, X86_64_V3)
 
 
 def _times(k, args, out: list) -> None:

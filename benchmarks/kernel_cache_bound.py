@@ -35,11 +35,12 @@ def main() -> int:
 
     from ftplan.solver import plan, planar_robot
     from ftplan.solver.native import compiled
+    from ftplan.solver.native.kernel_cache import cache_dir, verified
 
     header(f"kernel cache bound: {args.robots} distinct robots, FTPLAN_KERNEL_CACHE_MB={args.cache_mb}")
     print(f"kernels: {compiled.status()}")
     limit = args.cache_mb * 1e6
-    cache = compiled.cache_dir()
+    cache = cache_dir()
     worst, compiles, bad = 0, [], []
     first = None
     for i in range(args.robots):
@@ -59,7 +60,7 @@ def main() -> int:
         files = list(cache.glob("*.so"))
         size = sum(f.stat().st_size for f in files)
         worst = max(worst, size)
-        if size > limit or not all(compiled.verified(f, remove=False) for f in files) or a.status != b.status:
+        if size > limit or not all(verified(f, remove=False) for f in files) or a.status != b.status:
             bad.append((i, size, a.status, b.status))
         print(f"robot {i:2d} ({n}R): {a.status:>26} / {b.status:<26} cache {size / 1e6:5.2f} MB in {len(files):3d} artefacts")
     links, start, goal, ref = first

@@ -259,7 +259,7 @@ class WorkerPool:
         with contextlib.suppress(Exception):
             old.conn.close()
         # the build directory of a compilation the old worker was running (its compiler died with it)
-        from ftplan.solver.native.compiled import remove_orphan_builds
+        from ftplan.solver.native.kernel_cache import remove_orphan_builds
 
         with contextlib.suppress(OSError):
             await loop.run_in_executor(self._threads, remove_orphan_builds)

@@ -6,9 +6,9 @@ The kernels are made by running the service's own work on every preset (the warm
 with obstacles by each method, a cell plan for the spatial arms, the measures, the joint
 constraints' certificate residual of every preset task), so that what is
 compiled is what requests use; every artefact is copied with its SHA-256 record
-(:func:`ftplan.solver.native.compiled.verified`).
+(:func:`ftplan.solver.native.kernel_cache.verified`).
 
-Both instruction-set levels (:func:`ftplan.solver.native.compiled.isa`): the work runs on baseline
+Both instruction-set levels (:func:`ftplan.solver.native.isa.isa`): the work runs on baseline
 kernels (the building CPU need not have AVX2), then every kernel it asked for is compiled again at
 x86-64-v3 where that level applies (the four-lane kernels; on x86-64, with a compiler that knows
 the level), without being loaded.  A host loads the v3 artefact when its CPU has the level, else
@@ -67,8 +67,10 @@ def _exercise() -> None:
 def build(out: Path) -> int:
     """Compile into ``out`` (created); returns the number of artefacts written."""
     from ftplan.solver.native import compiled
+    from ftplan.solver.native.isa import BASELINE, ISA_LEVELS, compiler
+    from ftplan.solver.native.kernel_cache import verified
 
-    if compiled._compiler() is None:
+    if compiler() is None:
         print("ftplan kernels: no C compiler found ($CC or cc): nothing can be built here", file=sys.stderr)
         return 0
     out.mkdir(parents=True, exist_ok=True)
@@ -77,12 +79,12 @@ def build(out: Path) -> int:
         os.environ["FTPLAN_CACHE_DIR"] = tmp
         os.environ["FTPLAN_KERNEL_DIRS"] = ""  # build everything here, load nothing prebuilt
         os.environ.pop("FTPLAN_NO_CODEGEN", None)
-        os.environ["FTPLAN_ISA"] = compiled.BASELINE  # the work runs on baseline kernels, on any CPU
+        os.environ["FTPLAN_ISA"] = BASELINE  # the work runs on baseline kernels, on any CPU
         _exercise()
-        wide = {level: compiled.build_at(level) for level in compiled.ISA_LEVELS[1:]}
+        wide = {level: compiled.build_at(level) for level in ISA_LEVELS[1:]}
         count = 0
         for so in sorted((Path(tmp) / "kernels").glob("*.so")):
-            if compiled.verified(so, remove=False):
+            if verified(so, remove=False):
                 shutil.copy2(so, out / so.name)
                 shutil.copy2(so.with_name(so.name + ".sha256"), out / (so.name + ".sha256"))
                 count += 1

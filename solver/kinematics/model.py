@@ -49,7 +49,7 @@ _CHUNK_STEPS = {"trace": "null_step", "spiral": "spiral_step", "walk": "walk_ste
 #: C compiled into a function's kernel beside it (:func:`ftplan.solver.native.compiled.kernel` ``extra``)
 _KERNEL_EXTRA = {"null_step": TRACE_DRIVER_C}
 #: the functions evaluated at many points at once (multi-start IK, samples, polishing, fans):
-#: their kernels also get a four-lane copy (:func:`ftplan.solver.native.compiled.vectorize`)
+#: their kernels also get a four-lane copy (:func:`ftplan.solver.native.vectorize.vectorize`)
 _VECTOR = frozenset({"newton_ik", "residual", "jac", "res_jac", "_task_raw", "hyperplane_kkt_step"})
 
 

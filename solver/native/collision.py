@@ -46,7 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from ftplan.solver.native.compiled import c_functions, native_source
+from ftplan.solver.native.compiled import c_functions
+from ftplan.solver.native.sources import native_source
 
 __all__ = ["element_segments", "self_min", "scene_lower_bound", "signed_permutation"]
 

@@ -30,7 +30,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ftplan.solver.native.compiled import c_functions, native_source
+from ftplan.solver.native.compiled import c_functions
+from ftplan.solver.native.sources import native_source
 
 __all__ = ["crossings_native", "windows_native"]
 

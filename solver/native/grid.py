@@ -52,7 +52,8 @@ from typing import Any
 
 import numpy as np
 
-from ftplan.solver.native.compiled import c_functions, native_source
+from ftplan.solver.native.compiled import c_functions
+from ftplan.solver.native.sources import native_source
 
 __all__ = ["bfs_parents", "link2_ok", "link3_candidates", "paint_link3", "reach_3d", "slice_reach"]
 

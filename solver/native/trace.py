@@ -33,7 +33,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ftplan.solver.native.compiled import native_source
+from ftplan.solver.native.sources import native_source
 
 __all__ = ["TRACE_DRIVER_C", "drive", "near_polyline_native"]
 

@@ -17,7 +17,8 @@ from two_paths import LENGTH_TOL, assert_close
 
 from ftplan.solver import preset, self_motion
 from ftplan.solver.kinematics.model import Kinematics, kinematics
-from ftplan.solver.native import compiled
+from ftplan.solver.native import compiled, isa, kernel_cache
+from ftplan.solver.native.vectorize import vectorize
 
 needs_cc = pytest.mark.skipif(
     shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the pure path exists here"
@@ -147,9 +148,9 @@ def test_a_kernel_built_for_another_architecture_is_not_loaded(cache, monkeypatc
     assert compiled.kernel(fn, wait=True) is not None
     files = list(cache.glob("*.so"))
     here = compiled._key(fn)
-    assert "model name" not in compiled._CPU and "flags" not in compiled._CPU
+    assert "model name" not in isa.arch() and "flags" not in isa.arch()
     # the same function, the same compiler and flags, another architecture: a different file name
-    monkeypatch.setattr(compiled, "_CPU", "riscv64")
+    monkeypatch.setattr(isa, "_CPU", "riscv64")  # read by the key (isa.arch) at every call
     monkeypatch.setattr(compiled, "_KEYS", {})
     fn2 = Kinematics(preset("planar3-100")).res_jac
     assert compiled._key(fn2) != here
@@ -263,7 +264,7 @@ def test_near_polyline_is_numpys_verdict(limits):
 
 
 def _every_rule():
-    """An SX function whose generated code holds the statements :func:`compiled.vectorize`
+    """An SX function whose generated code holds the statements :func:`vectorize`
     rewrites: + - * /, casadi_sq, libm calls and casadi_fabs, the four comparisons, !, negation,
     if_else (``c ? x : 0`` twice and a sum, one branch a negative constant), positive and negative
     constants, and outputs that are inputs.  (CasADi folds -0.0 to ``0.`` and never writes a plain
@@ -306,7 +307,7 @@ def test_four_lane_batch_gives_the_scalar_bits(cache):
             np.testing.assert_allclose(got, ref, rtol=4 * np.finfo(float).eps, atol=0, err_msg=str(X[i]))
             zero = ref == 0
             assert np.array_equal(np.signbit(ref[zero]), np.signbit(got[zero])) or np.isnan(ref).any()
-    assert compiled.vectorize("static int casadi_f0(const casadi_real** arg) {\n  a1=atan2(a0,a2);\n  return 0;\n}\n") is None
+    assert vectorize("static int casadi_f0(const casadi_real** arg) {\n  a1=atan2(a0,a2);\n  return 0;\n}\n") is None
     scalar = compiled.kernel(f, wait=True)  # not asked for lanes: the plain batch
     assert scalar is not None and scalar.lanes == 1 and scalar.batch(X[:9])[0].tobytes() == out[:9].tobytes()
 
@@ -458,7 +459,7 @@ def test_the_cache_refuses_a_damaged_artefact_and_rebuilds_it(tmp_path, damage):
     again = _probe("planar3-100", env)
     assert again["compiled"]
     np.testing.assert_allclose(np.array(again["J"]), np.array(big["J"]), rtol=1e-13, atol=1e-12)
-    assert compiled.verified(path)  # rebuilt, with its record
+    assert kernel_cache.verified(path)  # rebuilt, with its record
 
 
 @pytest.mark.slow
@@ -475,7 +476,7 @@ def test_the_cache_stays_under_its_size_setting(cache, monkeypatch):
         assert sum(sizes) <= 0.05e6 or len(sizes) == 1, sizes
         assert any(f.name.startswith(f"probe{i}-") for f in cache.glob("*.so"))  # the newest is kept
     assert len(list(cache.glob("*.so"))) < 8  # some were evicted
-    assert all(compiled.verified(f) for f in cache.glob("*.so"))
+    assert all(kernel_cache.verified(f) for f in cache.glob("*.so"))
 
 
 def test_orphan_build_directories_are_removed(cache):
@@ -489,7 +490,7 @@ def test_orphan_build_directories_are_removed(cache):
     (orphan / "built.so").write_bytes(b"x" * 100)
     mine = cache / f"tmp{__import__('os').getpid()}-def"
     mine.mkdir()
-    assert compiled.remove_orphan_builds(cache) == 1
+    assert kernel_cache.remove_orphan_builds(cache) == 1
     assert not orphan.exists() and mine.exists()
 
 
@@ -546,7 +547,7 @@ def test_a_killed_worker_leaves_no_compiler_and_no_build_directory(tmp_path):
     proc.join(10)
     time.sleep(0.5)
     assert not _running(str(cc)), "the compiler outlived its worker"
-    assert compiled.remove_orphan_builds(kernels) == 1 and not list(kernels.glob("tmp*"))
+    assert kernel_cache.remove_orphan_builds(kernels) == 1 and not list(kernels.glob("tmp*"))
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""Run-time instruction-set dispatch of the compiled kernels (ftplan.solver.native.compiled.isa): the level
+"""Run-time instruction-set dispatch of the compiled kernels (ftplan.solver.native.isa): the level
 is read from the CPU's flags (here from synthetic /proc/cpuinfo texts), ``FTPLAN_ISA`` overrides it
 (never up to a level the CPU is known to lack), the level is part of the cache key, a v3 kernel
 performs the baseline kernel's IEEE operations (the same bits; no fused multiply-add in its code),
@@ -14,15 +14,15 @@ import numpy as np
 import pytest
 from two_paths import assert_close
 
-import ftplan.solver.native.compiled as compiled
 from ftplan.solver import preset
 from ftplan.solver.kinematics.model import Kinematics
-from ftplan.solver.native.compiled import BASELINE, X86_64_V3
+from ftplan.solver.native import compiled, isa, kernel_cache
+from ftplan.solver.native.isa import BASELINE, X86_64_V3
 
 needs_cc = pytest.mark.skipif(
     shutil.which(os.environ.get("CC", "cc")) is None, reason="no C compiler: only the pure path exists here"
 )
-HOST_V3 = compiled._CPU in compiled._X86_64 and compiled._v3_support()[0] is True
+HOST_V3 = isa.arch() in isa.X86_64_NAMES and isa._v3_support()[0] is True
 needs_v3 = pytest.mark.skipif(not HOST_V3, reason="this CPU has no x86-64-v3")
 
 # the flags lines of real CPUs (Linux /proc/cpuinfo), written out here rather than taken from the code
@@ -48,43 +48,43 @@ def _cpuinfo(*flag_lines: str) -> str:
 
 
 def test_the_level_is_read_from_the_cpus_flags():
-    assert compiled.v3_from_cpuinfo(_cpuinfo(HASWELL))[0] is True
-    assert compiled.v3_from_cpuinfo(_cpuinfo(HASWELL, HASWELL))[0] is True
-    has, why = compiled.v3_from_cpuinfo(_cpuinfo(SANDY_BRIDGE))
+    assert isa.v3_from_cpuinfo(_cpuinfo(HASWELL))[0] is True
+    assert isa.v3_from_cpuinfo(_cpuinfo(HASWELL, HASWELL))[0] is True
+    has, why = isa.v3_from_cpuinfo(_cpuinfo(SANDY_BRIDGE))
     assert has is False and all(f in why.split() for f in ("avx2", "fma", "bmi1", "bmi2", "f16c", "movbe", "abm"))
     assert "avx" not in why.split() and "sse4_2" not in why.split()  # Sandy Bridge has those
-    has, why = compiled.v3_from_cpuinfo(_cpuinfo(HIDDEN_AVX))
+    has, why = isa.v3_from_cpuinfo(_cpuinfo(HIDDEN_AVX))
     assert has is False and {"avx", "avx2", "fma", "f16c", "xsave"} <= set(why.split())
     # every processor must have the level: one without LZCNT (abm) among them decides
-    has, why = compiled.v3_from_cpuinfo(_cpuinfo(HASWELL, HASWELL.replace(" abm", "")))
+    has, why = isa.v3_from_cpuinfo(_cpuinfo(HASWELL, HASWELL.replace(" abm", "")))
     assert has is False and why.split()[-1] == "abm"
-    assert compiled.v3_from_cpuinfo("processor : 0\nmodel name : unknown\n")[0] is None  # no flags: unknown
-    assert compiled.v3_from_cpuinfo("")[0] is None
+    assert isa.v3_from_cpuinfo("processor : 0\nmodel name : unknown\n")[0] is None  # no flags: unknown
+    assert isa.v3_from_cpuinfo("")[0] is None
     # each single feature of the level is required (the x86-64 psABI's list, beyond the baseline)
     for f in ("avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave", "sse4_2", "popcnt", "ssse3", "cx16"):
         flags = " ".join(x for x in HASWELL.split() if x != f)
-        assert compiled.v3_from_cpuinfo(_cpuinfo(flags)) == (False, f"the CPU lacks {f}"), f
+        assert isa.v3_from_cpuinfo(_cpuinfo(flags)) == (False, f"the CPU lacks {f}"), f
 
 
 def test_the_override_and_the_architecture(monkeypatch):
     yes, no, unknown = (True, "has"), (False, "the CPU lacks avx2"), (None, "unknown")
     monkeypatch.delenv("FTPLAN_ISA", raising=False)
-    assert compiled.isa("x86_64", yes)[0] == X86_64_V3
-    assert compiled.isa("x86_64", no) == (BASELINE, "the CPU lacks avx2")
-    assert compiled.isa("x86_64", unknown)[0] == BASELINE
-    assert compiled.isa("aarch64", yes)[0] == BASELINE  # no other level exists there
+    assert isa.isa("x86_64", yes)[0] == X86_64_V3
+    assert isa.isa("x86_64", no) == (BASELINE, "the CPU lacks avx2")
+    assert isa.isa("x86_64", unknown)[0] == BASELINE
+    assert isa.isa("aarch64", yes)[0] == BASELINE  # no other level exists there
     monkeypatch.setenv("FTPLAN_ISA", "baseline")
-    assert compiled.isa("x86_64", yes) == (BASELINE, "FTPLAN_ISA=baseline")
+    assert isa.isa("x86_64", yes) == (BASELINE, "FTPLAN_ISA=baseline")
     monkeypatch.setenv("FTPLAN_ISA", "x86-64-v3")
-    assert compiled.isa("x86_64", unknown)[0] == X86_64_V3  # asked for where the CPU's features are unknown
-    level, why = compiled.isa("x86_64", no)  # never on a CPU known to lack it: an illegal instruction
+    assert isa.isa("x86_64", unknown)[0] == X86_64_V3  # asked for where the CPU's features are unknown
+    level, why = isa.isa("x86_64", no)  # never on a CPU known to lack it: an illegal instruction
     assert level == BASELINE and "refused" in why and "avx2" in why
-    assert compiled.isa("riscv64", yes)[0] == BASELINE
+    assert isa.isa("riscv64", yes)[0] == BASELINE
     monkeypatch.setenv("FTPLAN_ISA", "avx512")
-    level, why = compiled.isa("x86_64", yes)
+    level, why = isa.isa("x86_64", yes)
     assert level == X86_64_V3 and "not understood" in why  # an unknown value: the detection decides
     monkeypatch.setenv("FTPLAN_ISA", "auto")
-    assert compiled.isa("x86_64", no)[0] == BASELINE
+    assert isa.isa("x86_64", no)[0] == BASELINE
 
 
 @pytest.fixture
@@ -100,18 +100,18 @@ def test_the_level_is_part_of_the_key(cache, monkeypatch):
     fn = Kinematics(preset("planar3-100")).res_jac
     base, v3 = compiled._key(fn, vector=True, level=BASELINE), compiled._key(fn, vector=True, level=X86_64_V3)
     assert base != v3
-    monkeypatch.setattr(compiled, "_v3_support", lambda: (True, "has"))
-    paths = compiled._paths(fn.name(), lambda lv: compiled._key(fn, "", True, lv), "vector")
+    monkeypatch.setattr(isa, "_v3_support", lambda: (True, "has"))
+    paths = kernel_cache.artefact_paths(fn.name(), lambda lv: compiled._key(fn, "", True, lv), "vector")
     assert list(paths) == [X86_64_V3, BASELINE] and paths[X86_64_V3].name != paths[BASELINE].name
     assert paths[X86_64_V3].name == f"res_jac-v3-{v3}.so" and paths[BASELINE].name == f"res_jac-{base}.so"
     # the kernels without a four-lane copy stay at the baseline (measured: no gain), so do libraries
-    assert list(compiled._paths(fn.name(), lambda lv: compiled._key(fn, "", False, lv), "kernel")) == [BASELINE]
-    assert list(compiled._paths("lib", lambda lv: lv, "library")) == [BASELINE]
-    monkeypatch.setattr(compiled, "_v3_support", lambda: (False, "the CPU lacks avx2"))
-    assert list(compiled._paths(fn.name(), lambda lv: compiled._key(fn, "", True, lv), "vector")) == [BASELINE]
-    monkeypatch.setattr(compiled, "_v3_support", lambda: (True, "has"))
+    assert list(kernel_cache.artefact_paths(fn.name(), lambda lv: compiled._key(fn, "", False, lv), "kernel")) == [BASELINE]
+    assert list(kernel_cache.artefact_paths("lib", lambda lv: lv, "library")) == [BASELINE]
+    monkeypatch.setattr(isa, "_v3_support", lambda: (False, "the CPU lacks avx2"))
+    assert list(kernel_cache.artefact_paths(fn.name(), lambda lv: compiled._key(fn, "", True, lv), "vector")) == [BASELINE]
+    monkeypatch.setattr(isa, "_v3_support", lambda: (True, "has"))
     monkeypatch.setenv("FTPLAN_ISA", "baseline")
-    assert list(compiled._paths(fn.name(), lambda lv: compiled._key(fn, "", True, lv), "vector")) == [BASELINE]
+    assert list(kernel_cache.artefact_paths(fn.name(), lambda lv: compiled._key(fn, "", True, lv), "vector")) == [BASELINE]
 
 
 def _disassembly(path) -> str | None:
@@ -209,7 +209,7 @@ def test_prebuilt_lookup_falls_back_to_the_baseline(tmp_path, monkeypatch):
     xp = Kinematics(preset("planar3-100")).target_param(np.array([120.0, 40.0]))
 
     def there(cpu_has: bool | None, cache_name: str):
-        monkeypatch.setattr(compiled, "_v3_support", lambda: (cpu_has, "test"))
+        monkeypatch.setattr(isa, "_v3_support", lambda: (cpu_has, "test"))
         monkeypatch.delenv("FTPLAN_ISA", raising=False)
         monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
         monkeypatch.setenv("FTPLAN_KERNEL_DIRS", str(shipped))
@@ -225,7 +225,7 @@ def test_prebuilt_lookup_falls_back_to_the_baseline(tmp_path, monkeypatch):
     # ftplan kernels' second level: the same functions at v3, compiled without being loaded
     monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path / "build"))
     monkeypatch.setenv("FTPLAN_KERNEL_DIRS", "")
-    if compiled._CPU in compiled._X86_64 and compiled._compiler_takes(X86_64_V3):
+    if isa.arch() in isa.X86_64_NAMES and isa.compiler_takes(X86_64_V3):
         assert compiled.build_at(X86_64_V3) >= 1
         want = f"res_jac-v3-{compiled._key(fn, '', True, X86_64_V3)}.so"  # the function asked for above, at v3
         v3 = [n for n in _ship(build, shipped) if n == want]
