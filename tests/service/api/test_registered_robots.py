@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from test_mesh_arms import ARM6, ARM7, BOX, LIMIT, arm_urdf, mesh_clearance, tip
+from mesh_arms import ARM6, ARM7, BOX, LIMIT, arm_urdf, mesh_clearance, tip
 
 from ftplan.service.app import create_app
 from ftplan.service.settings import Settings

@@ -7,22 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pair_distances import brute_force
 from two_paths import assert_close, assert_same_decisions
 
 from ftplan.solver import preset
-from ftplan.solver.geometry.distances import segment_segment_distance
 from ftplan.solver.geometry.obstacles import Scene
 from ftplan.solver.geometry.self_distance import min_pair_clearance
 from ftplan.solver.planning.common import Environment
-
-
-def brute_force(seg: np.ndarray, pairs: np.ndarray, radius: np.ndarray) -> np.ndarray:
-    """Every pair, one at a time, then the minimum."""
-    out = np.full(seg.shape[0], np.inf)
-    for i, j in pairs:
-        d = segment_segment_distance(seg[:, i, 0], seg[:, i, 1], seg[:, j, 0], seg[:, j, 1]) - (radius[i] + radius[j])
-        out = np.minimum(out, d)
-    return out
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ import shutil
 
 import numpy as np
 import pytest
-from test_self_distance import brute_force  # every pair, one at a time, then the minimum
+from pair_distances import brute_force  # every pair, one at a time, then the minimum
 from two_paths import assert_close, assert_same_decisions
 
 from ftplan.solver import preset

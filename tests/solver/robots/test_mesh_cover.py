@@ -232,7 +232,7 @@ def test_mesh_arms_agree_with_exact_mesh_distances(chain):
     ``mesh_fit="split"``; with the default slabs, never optimistic either."""
     import base64
 
-    import test_mesh_arms as arms
+    import mesh_arms as arms
 
     text, meshes = arms.arm_urdf(getattr(arms, chain))
     files = {k: base64.b64decode(v) for k, v in meshes.items()}
