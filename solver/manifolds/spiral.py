@@ -27,12 +27,6 @@ def _null_basis(J: np.ndarray, r: int) -> np.ndarray:
     return np.linalg.svd(J)[2][-r:].T  # (n, r)
 
 
-def _smallest_rotation(N: np.ndarray, B_prev: np.ndarray) -> np.ndarray:
-    """Orthonormal basis of span(N) closest to ``B_prev`` ([joint-constraints], eqs. (9)-(10))."""
-    U, _, Vt = np.linalg.svd(N.T @ B_prev)
-    return N @ (U @ Vt)
-
-
 def spiral_component(
     kin: Kinematics,
     seed: np.ndarray,
