@@ -128,11 +128,16 @@ def _loaded_path(k) -> str:
 @needs_cc
 @needs_v3
 @pytest.mark.parametrize("name,task", [("panda", "pose"), ("panda", "position"), ("planar3-100", None)])
-def test_a_v3_kernel_gives_the_baseline_kernels_values(name, task, cache, monkeypatch, tmp_path):
+def test_a_v3_kernel_gives_the_baseline_kernels_values(name, task, monkeypatch):
     """The four-lane kernels at x86-64-v3 and at the baseline, on random configurations (K = 4 m + 3:
     the lanes and the scalar tail): the same bits (no contraction, no reassociation: the same IEEE
     operations, and the same libm), hence within the tolerance of the compiled-vs-CasADi tests;
-    both against CasADi's own evaluation within that tolerance."""
+    both against CasADi's own evaluation within that tolerance.  The artefacts come from the
+    ordinary kernel cache (the level is part of each file's name and key, checked below), so the
+    suite's other Panda tests and this one compile each kernel once per machine, not once per run."""
+    monkeypatch.setenv("FTPLAN_KERNEL_DIRS", "")
+    monkeypatch.delenv("FTPLAN_NO_CODEGEN", raising=False)
+    monkeypatch.delenv("FTPLAN_ISA", raising=False)
     robot = preset(name, task) if task else preset(name)
     kin = Kinematics(robot)
     rng = np.random.default_rng(2)
@@ -200,6 +205,9 @@ def test_prebuilt_lookup_falls_back_to_the_baseline(tmp_path, monkeypatch):
     monkeypatch.setenv("FTPLAN_KERNEL_DIRS", "")
     monkeypatch.setenv("FTPLAN_CACHE_DIR", str(tmp_path / "build"))
     monkeypatch.setenv("FTPLAN_ISA", "baseline")
+    # only this test's kernel is "asked for in this process": build_at compiles every asked kernel at
+    # v3, and the worker running this file may have asked for a hundred before it
+    monkeypatch.setattr(compiled, "_ASKED", {})
     build = tmp_path / "build" / "kernels"
     fn = Kinematics(preset("planar3-100")).res_jac
     assert compiled.kernel(fn, wait=True, vector=True) is not None
