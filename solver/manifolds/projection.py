@@ -20,8 +20,21 @@ def task_tolerance(robot: Robot) -> float:
     return 1e-9 * max(robot.reach, 1.0)
 
 
-def polish(kin: Kinematics, theta: np.ndarray, xp: np.ndarray, fixed: int | None = None, iters: int = 8) -> np.ndarray:
-    """Newton projection onto the manifold, optionally keeping joint ``fixed`` constant."""
+def polish(
+    kin: Kinematics,
+    theta: np.ndarray,
+    xp: np.ndarray,
+    fixed: int | None = None,
+    iters: int = 8,
+    rcond: float | None = None,
+    max_step: float | None = None,
+) -> np.ndarray:
+    """Newton projection onto the manifold, optionally keeping joint ``fixed`` constant: minimum-norm
+    least-squares steps (``lstsq`` with ``rcond``: singular values below ``rcond`` of the largest are
+    left alone).  ``max_step`` [rad] shortens a step whose largest joint change exceeds it, keeping
+    the projection local where the free joints' Jacobian is nearly singular (a planar 3R arm with the
+    elbow locked folded at +-pi: joints 0 and 2 move the tip alike, and a plain step divides a task
+    error of 1e-8 by a singular value of 1e-9)."""
     th = np.array(theta, dtype=float)
     n = len(th)
     free = [j for j in range(n) if j != fixed]
@@ -32,7 +45,9 @@ def polish(kin: Kinematics, theta: np.ndarray, xp: np.ndarray, fixed: int | None
         if np.linalg.norm(e) < 1e-3 * task_tolerance(kin.robot):
             break
         Jf = J[:, free]
-        dq = np.linalg.lstsq(Jf, e, rcond=None)[0]
+        dq = np.linalg.lstsq(Jf, e, rcond=rcond)[0]
+        if max_step is not None and (big := float(np.abs(dq).max())) > max_step:
+            dq *= max_step / big
         th[free] += dq
     return th
 

@@ -457,9 +457,9 @@ def _guard_failure(robot: Robot, found: Plan) -> str | None:
     :data:`GUARD_POINTS` points of the path (its ends and equal steps of its length) cannot be
     constructed, or None when every one can."""
     # a near pair with the elbow folded at its limit -pi once found no goal configuration in the failure cell's
-    # component (the goal search's Newton step left the limits; fixed in recovery._polish_local); should another
-    # gap between the argument and its construction appear, the answer is not guaranteed rather than a guarantee
-    # that cannot recover
+    # component (the goal search's Newton step left the limits; fixed by polish's rcond and max_step); should
+    # another gap between the argument and its construction appear, the answer is not guaranteed rather than a
+    # guarantee that cannot recover
     from ftplan.solver.planning.recovery import recover_complete
 
     for j in range(robot.n):

@@ -30,7 +30,7 @@ import numpy as np
 
 from ftplan.solver.errors import InvalidInputError, SolverFailedError
 from ftplan.solver.kinematics.model import Kinematics, kinematics
-from ftplan.solver.manifolds.projection import polish, task_tolerance
+from ftplan.solver.manifolds.projection import polish
 from ftplan.solver.motion import onboard
 from ftplan.solver.motion.onboard import densify, nearest_on_path, point_on_path
 from ftplan.solver.planning.grid import bfs, containing_cells, label, shortcut, unwrap_cells
@@ -212,29 +212,6 @@ def _layer(data: CompleteData, j: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     return data.layers[key]
 
 
-def _polish_local(kin: Kinematics, q0: np.ndarray, xp: np.ndarray, fixed: int, max_step: float, iters: int = 30) -> np.ndarray:
-    """Newton projection of ``q0`` onto the goal manifold with joint ``fixed`` held, kept local:
-    directions whose singular value is below ``1e-8`` of the largest are left alone, and a step
-    longer than ``max_step`` (in its largest joint) is shortened to it.  Near a locked joint's own
-    singularity (planar3's elbow folded at +-pi, where joints 0 and 2 move the tip alike) the plain
-    minimum-norm step divides a task error of 1e-8 by a singular value of 1e-9 and lands radians
-    away, outside the joint limits, although ``q0`` itself is within the task tolerance."""
-    q = np.array(q0, dtype=float)
-    free = [i for i in range(len(q)) if i != fixed]
-    tol = 1e-3 * task_tolerance(kin.robot)
-    for _ in range(iters):
-        e, J = kin.at("res_jac", q, xp)
-        e = np.asarray(e).ravel()
-        if not np.all(np.isfinite(e)) or np.linalg.norm(e) < tol:
-            break
-        dq = np.linalg.lstsq(np.asarray(J)[:, free], e, rcond=1e-8)[0]
-        big = float(np.abs(dq).max())
-        if big > max_step:
-            dq *= max_step / big
-        q[free] += dq
-    return q
-
-
 def recover_complete(plan: Plan, joint: int, at: float | None = None, configuration: np.ndarray | None = None) -> Recovery:
     """The recovery on a complete plan (``at`` in [0, 1] by arc length, or a ``configuration`` on
     the path): a path at ``theta_j = v`` through free cells of the failure cell's layer to a goal
@@ -324,7 +301,7 @@ def _goal_in_component(
             u = 0.5 if vals[c_i] == vals[c_i + 1] else vals[c_i] / (vals[c_i] - vals[c_i + 1])
             q0 = a + u * (b - a)
             q0[j] = v
-            for qg in (_polish_local(kin, q0, xp, j, 0.25 * float(grid.h.min())), q0):
+            for qg in (polish(kin, q0, xp, fixed=j, iters=30, rcond=1e-8, max_step=0.25 * float(grid.h.min())), q0):
                 err = float(np.linalg.norm(kin.at("residual", qg, xp)[0].ravel()))
                 if not np.isfinite(err) or err > tol_goal:
                     continue

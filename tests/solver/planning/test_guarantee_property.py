@@ -146,6 +146,31 @@ def test_the_complete_recovery_at_a_folded_elbow_stays_local(monkeypatch):
     check_guarantee(robot, tip, limits, start, goal, points=17, options=PlanOptions(method="complete", time_limit_s=30))
 
 
+@pytest.mark.parametrize("off", [1e-5, 1e-4, 1e-3])
+def test_the_goal_search_projection_stays_local_at_a_folded_elbow(off):
+    """The projection the complete recovery's goal search uses (``polish`` with ``rcond`` and
+    ``max_step``), from points 5e-6 to 5e-4 off the goal (beyond the task tolerance, so the crossing
+    itself cannot be taken) with joint 1 held at -pi + 1.8e-9: it reaches the goal (the test's own
+    kinematics) within a few steps of the start, inside the limits.  The plain minimum-norm step
+    lands more than 100 rad away there (joints 0 and 2 move the tip alike)."""
+    from ftplan.solver.kinematics.model import kinematics
+    from ftplan.solver.manifolds.projection import polish
+
+    robot, tip = _robot("planar3"), ROBOTS["planar3"][1]
+    kin = kinematics(robot)
+    goal = np.array([-0.7648421695877314, -0.6442176922310879])
+    xp = kin.target_param(goal)
+    q0 = np.array([0.7000041605756 + off, -PI + 1.8e-9, -4.145355928298e-06 - 0.5 * off])
+    assert np.linalg.norm(tip(q0) - goal) > 1e-6 * robot.reach
+    h = math.radians(2.0)  # the recovery caps a step at a quarter of the 2-degree cell
+    q = polish(kin, q0, xp, fixed=1, iters=30, rcond=1e-8, max_step=0.25 * h)
+    assert q[1] == q0[1]
+    assert np.linalg.norm(tip(q) - goal) < 1e-6 * robot.reach
+    assert np.abs(q - q0).max() < 2 * off + 1e-9 and _inside(q[None], ROBOTS["planar3"][2])
+    plain = polish(kin, q0, xp, fixed=1, iters=30)
+    assert np.abs(plain - q0).max() > 100.0
+
+
 def test_a_failure_while_the_locked_joint_is_still_at_its_start_value_recovers():
     """A near pair (found by this file's property test): the nominal path keeps joint 0 at its start
     value over its first segments, so the level set of a joint-0 failure there lies along the path
