@@ -24,15 +24,29 @@ if ! podman --storage-driver vfs image exists "$BASE"; then
   rm -rf "$root"
 fi
 
+# Every run removes what it built (the tagged image and the build's intermediate images, about
+# 2.7 GB a run with the vfs driver): runs on a shared machine filled its disk otherwise. A run that
+# was killed before its cleanup leaves dangling images, which the next run prunes first.
+prune() {
+  podman --storage-driver vfs rmi -f "$IMAGE" >/dev/null 2>&1 || true
+  podman --storage-driver vfs image prune -f >/dev/null 2>&1 || true
+}
+prune
+
 # 2. the image
 podman --storage-driver vfs build --isolation chroot --network host --format docker \
   --build-arg BASE_IMAGE="$BASE" --build-arg FTPLAN_GIT_COMMIT="$(git rev-parse HEAD 2>/dev/null || true)" \
   -v /etc/ssl/certs/ca-certificates.crt:/run/host-ca.crt:ro \
-  -f docker/Dockerfile -t "$IMAGE" . >/tmp/ftplan-smoke-build.log 2>&1 || { tail -30 /tmp/ftplan-smoke-build.log; exit 1; }
+  -f docker/Dockerfile -t "$IMAGE" . >/tmp/ftplan-smoke-build.log 2>&1 || { tail -30 /tmp/ftplan-smoke-build.log; prune; exit 1; }
 
 # 3. start the service inside it and talk to it on loopback
 ctr=$(buildah --storage-driver vfs from "$IMAGE")
-cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null || true; buildah --storage-driver vfs rm "$ctr" >/dev/null 2>&1 || true; }
+cleanup() {
+  [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null || true
+  [ -n "${pid:-}" ] && wait "$pid" 2>/dev/null || true
+  buildah --storage-driver vfs rm "$ctr" >/dev/null 2>&1 || true
+  prune
+}
 trap cleanup EXIT
 buildah --storage-driver vfs run --isolation chroot --network host "$ctr" -- \
   /opt/venv/bin/uvicorn ftplan.service.app:create_app --factory --host 127.0.0.1 --port "$PORT" >/tmp/ftplan-smoke-run.log 2>&1 &

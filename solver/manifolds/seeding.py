@@ -104,16 +104,6 @@ def shifted_seeds(robot: Robot, comps: list[Component]) -> np.ndarray:
     return np.array(out).reshape(-1, robot.n)
 
 
-def _connected_on_surface(
-    kin: Kinematics, start: np.ndarray, samples: np.ndarray, xp: np.ndarray, h: float, tol: float, max_steps: int = 400
-) -> bool:
-    """Whether ``start`` lies on the same surface component as ``samples``: walk on the manifold
-    (null-space steps of length <= h toward the nearest sample, Newton-corrected) until within
-    ``tol`` of a sample (True) or stuck / diverged (False: treated as a separate component).  The
-    walk of :func:`connected_many` for one seed."""
-    return bool(connected_many(kin, np.asarray(start, dtype=float)[None], samples, xp, h, tol, max_steps)[0])
-
-
 def _walk_polish(kin: Kinematics, TH: np.ndarray, xp: np.ndarray, iters: int = 4) -> np.ndarray:
     """The polishing of the connection walks: :func:`~ftplan.solver.manifolds.projection.least_norm_newton` of every joint, down to
     ``1e-3`` of the task tolerance."""

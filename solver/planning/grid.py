@@ -233,7 +233,7 @@ def _paint_blocked(free: np.ndarray, grid: Grid, pairs: np.ndarray, pp: np.ndarr
     free.reshape(N0 * N1, N2)[pairs] = ~blocked
 
 
-def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | LinkMargins, chunk: int = 4_000_000) -> np.ndarray:
+def occupancy(robot: Robot, grid: Grid, obstacles: Obstacles, margin: float | LinkMargins) -> np.ndarray:
     """(N0, N1, N2) bool: clearance at the cell centre > ``margin`` (a planar 3R arm); ``margin``
     is one number for every link, or :data:`LinkMargins` (link k's clearance against its own
     margin; margins may be negative, as long as every disc radius plus the link radius exceeds

@@ -70,6 +70,18 @@ class Clock:
         self.last = now
         self.ms["total"] = (now - self.t0) * 1e3
 
+    def attach_to(self, exc: TimeBudgetExceededError, stats: SurfaceStats | None = None, *, replace: bool = False) -> None:
+        """Give an exceeded budget's error the partial ``timings_ms`` (and ``stats``) as they stand.
+        ``replace``: these figures win over any the error carries (a step that counts more than the
+        scope it ran in); else figures already there stay."""
+        self.ms["total"] = (time.perf_counter() - self.t0) * 1e3
+        data: dict[str, object] = {"timings_ms": dict(self.ms)}
+        if stats is not None:
+            data["stats"] = stats.to_dict()
+        for key, value in data.items():
+            if replace or key not in exc.data:
+                exc.data[key] = value
+
 
 def manifold_stats(ms: SelfMotion, mg: SelfMotion) -> SurfaceStats:
     """The statistics' manifold figures: lengths [deg] and the number of M_s samples."""
@@ -147,10 +159,7 @@ def planning_budget(options: PlanOptions, deadline: float, clock: Clock, stats: 
         with time_budget(options.time_limit_s, deadline=deadline):
             yield
     except TimeBudgetExceededError as exc:
-        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
-        if stats is not None:
-            exc.data.setdefault("stats", stats.to_dict())
-        exc.data.setdefault("timings_ms", dict(clock.ms))
+        clock.attach_to(exc, stats)
         raise
 
 
@@ -247,8 +256,7 @@ def _sufficient(
     try:
         return sufficient_condition(robot, starts, arcs, pairs, xp, env, options, stats, deadline)
     except TimeBudgetExceededError as exc:
-        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
-        exc.data.update(stats=stats.to_dict(), timings_ms=dict(clock.ms))
+        clock.attach_to(exc, stats, replace=True)
         raise
 
 

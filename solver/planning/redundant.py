@@ -245,8 +245,7 @@ def _try_start(
         found = sufficient_condition(robot, theta_s[None], arcs, pairs, xp, env, options, stats, deadline)
     except TimeBudgetExceededError as exc:
         stats.pairs_tried += tried
-        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
-        exc.data.update(stats=stats.to_dict(), timings_ms=dict(clock.ms))
+        clock.attach_to(exc, stats, replace=True)
         raise
     stats.pairs_tried += tried
     clock.lap("sufficient")

@@ -205,3 +205,22 @@ def test_the_service_budget_is_checked_in_the_worker_too() -> None:
     assert b is not None and b.what == "the request" and b.limit_s == 10.0
     call_with_budget(capture, req.model_copy(update={"options": req.options.model_copy(update={"time_limit_s": 2.0})}), 10.0)
     assert seen["limit"] == 2.0  # a smaller own limit stands
+
+
+def test_a_budget_error_gets_the_partial_figures_once_or_the_newest() -> None:
+    """A plan's budget scope keeps the figures a deeper step already put on the error; the pair
+    search, which counts more than its scope, replaces them."""
+    from ftplan.solver.planning.pipeline import Clock
+    from ftplan.solver.planning.types import SurfaceStats
+
+    clock = Clock()
+    time.sleep(0.01)
+    exc = TimeBudgetExceededError("late", time_limit_s=1.0, stats={"pairs_tried": 1})
+    clock.attach_to(exc, SurfaceStats(pairs_tried=3))
+    assert exc.data["stats"] == {"pairs_tried": 1}
+    assert exc.data["timings_ms"]["total"] >= 10.0
+    clock.attach_to(exc, SurfaceStats(pairs_tried=3), replace=True)
+    assert exc.data["stats"]["pairs_tried"] == 3 and exc.data["time_limit_s"] == 1.0
+    bare = TimeBudgetExceededError("late")
+    clock.attach_to(bare)
+    assert set(bare.data) == {"timings_ms"}

@@ -172,7 +172,7 @@ def test_batched_connection_walks_equal_the_single_walks(name, x):
     whether a null-space walk reaches the spiral; the batched walks answer exactly as the walks
     made one by one (both outcomes occur)."""
     from ftplan.solver.manifolds.projection import polish
-    from ftplan.solver.manifolds.seeding import _connected_on_surface, connected_many, ik_solutions
+    from ftplan.solver.manifolds.seeding import connected_many, ik_solutions
     from ftplan.solver.manifolds.spiral import spiral_component
 
     robot = preset(name)
@@ -181,7 +181,7 @@ def test_batched_connection_walks_equal_the_single_walks(name, x):
     h = math.radians(5.0)
     sols = ik_solutions(robot, np.array(x), 64, 0, kin)
     comp = spiral_component(kin, polish(kin, sols[0], xp), xp, h, 3 * h, 50_000)
-    single = np.array([_connected_on_surface(kin, q, comp.samples, xp, h, 6 * h) for q in sols[1:]])
+    single = np.array([connected_many(kin, q[None], comp.samples, xp, h, 6 * h)[0] for q in sols[1:]])
     assert np.array_equal(connected_many(kin, sols[1:], comp.samples, xp, h, 6 * h), single)
     assert single.any() and not single.all()
 
