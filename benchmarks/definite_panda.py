@@ -13,6 +13,10 @@ counts as false if the search reaches the goal (to 1e-6 m).  Printed: the table,
 and median plan times per mode, for the tuning seeds and, separately, the held-apart seeds.
 
     .venv/bin/python benchmarks/definite_panda.py --seeds 0,1,2,3 --heldout 4,5 --goals 2
+    .venv/bin/python benchmarks/definite_panda.py --kinds wall --seeds 0 --heldout '' --time-limit 60
+
+The split's proofs get shares of the time a plan has left, so ``--time-limit`` decides how hard
+a cut can be proven.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ MODES = ("no proofs", "exclusion", "now")
 DEFINITE = ("guaranteed", "necessary_condition_failed")
 
 
-def _plan(robot, cell, goal, mode: str):
+def _plan(robot, cell, goal, mode: str, limit: float):
     """(status, seconds, claims): claims the boxes (lo, hi) the failure claims are about."""
     from ftplan.solver.planning import PlanOptions, plan, redundant
 
@@ -64,7 +68,7 @@ def _plan(robot, cell, goal, mode: str):
     patches = [mock.patch.object(redundant, "split_goal", split if mode == "now" else (lambda *a, **k: None))]
     if mode == "no proofs":
         patches.append(mock.patch.object(redundant, "_excluded", lambda *a, **k: None))
-    opts = PlanOptions(method="surface", time_limit_s=30.0)
+    opts = PlanOptions(method="surface", time_limit_s=limit)
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
         for patch in patches:
@@ -104,7 +108,7 @@ def _reached(robot, goal, lo, hi) -> float:
     return best
 
 
-def run(robot, kinds, seeds, goals):
+def run(robot, kinds, seeds, goals, limit):
     from ftplan.solver.geometry.work_cells import generate_cell
 
     rows = []
@@ -112,7 +116,7 @@ def run(robot, kinds, seeds, goals):
         for seed in seeds:
             cell = generate_cell(robot, kind, seed=seed, goals=goals)
             for gi, goal in enumerate(cell.goals):
-                got = {m: _plan(robot, cell, goal, m) for m in MODES}
+                got = {m: _plan(robot, cell, goal, m, limit) for m in MODES}
                 status, _, claims = got["now"]
                 false = sum(_reached(robot, goal, lo, hi) < 1e-6 for lo, hi in claims)
                 rows.append((kind, seed, gi, got, false, len(claims)))
@@ -139,18 +143,19 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1,2,3")
     ap.add_argument("--heldout", default="4,5", help="seeds not used for tuning, reported apart ('' for none)")
     ap.add_argument("--goals", type=int, default=2, help="goals per cell")
+    ap.add_argument("--time-limit", type=float, default=30.0, help="the plans' time limit [s]")
     a = ap.parse_args()
     from ftplan.solver import preset
 
     header("Definite answers, Panda position task (r = 4), pick goals of generated cells")
     robot = preset("panda", "position")
-    print(f"load average at start {os.getloadavg()[0]:.1f}; planner method surface, 30 s")
+    print(f"load average at start {os.getloadavg()[0]:.1f}; planner method surface, {a.time_limit:g} s")
     print()
     print("| cell | seed | goal | " + " | ".join(MODES) + " | claims of 'now' |")
     print("|---|---|---|" + "---|" * len(MODES) + "---|")
     kinds = a.kinds.split(",")
-    tuned = run(robot, kinds, [int(s) for s in a.seeds.split(",")], a.goals)
-    held = run(robot, kinds, [int(s) for s in a.heldout.split(",") if s], a.goals) if a.heldout else []
+    tuned = run(robot, kinds, [int(s) for s in a.seeds.split(",")], a.goals, a.time_limit)
+    held = run(robot, kinds, [int(s) for s in a.heldout.split(",") if s], a.goals, a.time_limit) if a.heldout else []
     summary(f"tuning seeds {a.seeds}", tuned)
     if held:
         summary(f"held-apart seeds {a.heldout}", held)

@@ -19,10 +19,13 @@ connected to each other:
    bound with joint k locked at theta_s,k and joint i restricted to the other side (the range
    ``[c, upper_i]`` shows that H_k misses M^+; :func:`locked_unreachable`'s ``ranges``).
 
-Which cuts to try comes from samples of M_g (multi-start inverse kinematics): the widest gaps
-between the sorted values of a limited joint with goal configurations (the planner's g_j) on both
-sides, cut at :data:`CUTS` of their width.  The samples only choose what to prove; every claim is
-the branch and bound's.  On the Panda the gaps are those of the shoulder (joint 1) about 0, where
+Which cuts to try comes from samples of M_g (multi-start inverse kinematics): the gaps between the
+sorted values of a limited joint with goal configurations (the planner's g_j) on both sides, the
+widest *relative to the spacing of the samples around them* first (a gap of 0.02 rad where the
+samples lie 0.001 rad apart says more than one of 0.1 rad where they lie 0.03 apart), cut at
+:data:`CUTS` of their width.  The samples only choose what to prove; every claim is the branch and
+bound's.  The proofs' budgets are shares of the time the plan has left (at least
+:data:`TOTAL_BUDGET_S`): a plan given more time tries harder cuts.  On the Panda the gaps are those of the shoulder (joint 1) about 0, where
 joints 0 and 2 are aligned: the goal is reached with the shoulder leaning back (joint 1 locked at
 its start value, joint 0 turned about a quarter turn) and with it leaning forward, but not upright.
 
@@ -31,6 +34,7 @@ Angles in radians.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -45,17 +49,22 @@ from ftplan.solver.robots import Robot
 #: inverse-kinematics seeds whose solutions show the gaps of M_g's projections
 SAMPLES = 1024
 #: a gap between sorted sample values narrower than this [rad] is not tried
-MIN_GAP_RAD = 0.05
+MIN_GAP_RAD = 0.01
+#: sample spacings on each side of a gap that measure the local spacing (their median)
+SPACING_NEIGHBOURS = 8
 #: where a gap is cut (shares of its width, in this order)
 CUTS = (0.5, 0.3, 0.7)
 #: gaps tried at most (widest first)
 MAX_GAPS = 4
-#: time budget of the branch and bound of a cut [s] (joint i locked at the cut: a 5- or 6-joint box)
-CUT_BUDGET_S = 3.5
-#: time budget of the branch and bound of a side [s]
-SIDE_BUDGET_S = 2.0
-#: time budget of a whole split attempt [s]
+#: time budget of a whole split attempt [s]: this, or :data:`PLAN_SHARE` of the time the plan has
+#: left if that is more (the rest answers the plan)
 TOTAL_BUDGET_S = 10.0
+PLAN_SHARE = 0.9
+#: share of the split's budget given to the branch and bound of a cut (joint i locked at the cut: a
+#: 5- or 6-joint box): 3.5 s of 10
+CUT_SHARE = 0.35
+#: share of the split's budget given to the branch and bound of a side: 2 s of 10
+SIDE_SHARE = 0.2
 
 
 @dataclass(frozen=True)
@@ -92,17 +101,25 @@ class Split:
 
 
 def _gaps(robot: Robot, Q: np.ndarray, G: np.ndarray) -> list[tuple[float, int, float, float]]:
-    """(width, joint, lower end, upper end) of the gaps between the sorted sample values of each
-    limited joint with goal configurations ``G`` on both sides, widest first."""
-    out = []
+    """(width, joint, lower end, upper end) of the gaps of at least :data:`MIN_GAP_RAD` between the
+    sorted sample values of each limited joint with goal configurations ``G`` on both sides; the
+    :data:`MAX_GAPS` widest relative to the local spacing (the median of the
+    :data:`SPACING_NEIGHBOURS` spacings on either side), in that order."""
+    ranked = []
+    k = SPACING_NEIGHBOURS
     for i in range(robot.n):
         if robot.continuous[i] or not len(Q):
             continue
         v = np.unique(np.concatenate([Q[:, i], G[:, i]]))
-        for a, b in zip(v[:-1], v[1:]):
-            if b - a >= MIN_GAP_RAD and np.any(G[:, i] <= a) and np.any(G[:, i] >= b):
-                out.append((float(b - a), i, float(a), float(b)))
-    return sorted(out, reverse=True)[:MAX_GAPS]
+        w = np.diff(v)
+        for m in np.flatnonzero(w >= MIN_GAP_RAD):
+            a, b = float(v[m]), float(v[m + 1])
+            if np.any(G[:, i] <= a) and np.any(G[:, i] >= b):
+                around = np.concatenate([w[max(0, m - k) : m], w[m + 1 : m + 1 + k]])
+                spacing = float(np.median(around)) if len(around) else float(w[m])
+                ranked.append((float(w[m]) / max(spacing, 1e-12), float(w[m]), i, a, b))
+    ranked.sort(reverse=True)
+    return [(width, i, a, b) for _, width, i, a, b in ranked[:MAX_GAPS]]
 
 
 def split_goal(
@@ -119,11 +136,12 @@ def split_goal(
     except (UnreachableTargetError, SolverFailedError):
         return None
 
-    deadline = min(deadline, t0 + TOTAL_BUDGET_S)
+    total = max(TOTAL_BUDGET_S, PLAN_SHARE * (deadline - t0)) if math.isfinite(deadline) else TOTAL_BUDGET_S
+    deadline = min(deadline, t0 + total)
 
     def prove(j: int, v: float, ranges: dict[int, tuple[float, float]]) -> Exclusion | None:
         left = deadline - time.perf_counter()
-        budget = SIDE_BUDGET_S if ranges else CUT_BUDGET_S
+        budget = (SIDE_SHARE if ranges else CUT_SHARE) * total
         return None if left <= 0 else locked_unreachable(robot, j, v, goal, min(budget, left), ranges)
 
     for _, i, ga, gb in _gaps(robot, Q, G):

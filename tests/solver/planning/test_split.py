@@ -115,31 +115,43 @@ def test_bad_ranges_prove_nothing():
 
 
 # ------------------------------------------------------------------ splits, in generated cells
-CASES = [("table", 0, 0), ("shelf", 0, 0), ("bin", 0, 1)]
+#: (cell, seed, goal, the plan's time limit [s]); wall 0/1's cut lies in a gap of the shoulder's
+#: sample values 0.017 rad wide, where the goal stays about 1 mm out of reach: its proof takes
+#: 5 million boxes (about 17 s here), so the plan needs more than the default budget (its cut is
+#: given 35 % of 90 % of the limit: 47 s, room for a slower machine)
+CASES = [("table", 0, 0, 30.0), ("shelf", 0, 0, 30.0), ("bin", 0, 1, 30.0), ("wall", 0, 1, 150.0)]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind,seed,goal", CASES)
-def test_split_of_a_pick_problem_is_true(kind, seed, goal):
+@pytest.mark.parametrize("kind,seed,goal,limit", CASES)
+def test_split_of_a_pick_problem_is_true(kind, seed, goal, limit):
     """The plan answers necessary_condition_failed by a split; independently: (1) no configuration
     with joint i at the cut reaches the goal (least squares at least the certified bound away);
     (2) each side joint locked at its start value does not reach it on the other side of the cut;
     (3) it does on its own side (both parts exist: the failure is not an artefact of an empty
     side), so the two hyperplanes meet the goal manifold only on parts that no path on it joins."""
+    from unittest import mock
+
+    from ftplan.solver.planning import redundant
+
     cell = generate_cell(PANDA, kind, seed=seed, goals=2)
     x = np.asarray(cell.goals[goal], float)
     q_s = np.asarray(cell.start_configuration, float)
-    p = plan(PANDA, None, x, cell.scene, PlanOptions(method="surface", time_limit_s=30.0), start_configuration=q_s)
+    splits = []
+
+    def kept(*args, **kwargs):  # the plan's own split, kept for the checks
+        splits.append(split_goal(*args, **kwargs))
+        return splits[-1]
+
+    with mock.patch.object(redundant, "split_goal", kept):
+        p = plan(PANDA, None, x, cell.scene, PlanOptions(method="surface", time_limit_s=limit), start_configuration=q_s)
     assert p.status == "necessary_condition_failed", p.reason
     assert "cuts it in two" in p.reason and sorted(f.reason for f in p.diagnosis.failed_joints) == ["other_segment"] * 2
-    got = split_goal(PANDA, q_s, x, _configs(cell, x, q_s), time.perf_counter() + 30)
+    got = splits[-1]
     assert got is not None
     i, c = got.joint, got.cut
-    # the plan's own cut (its budgets may pick another cut than this second search on a loaded
-    # machine): no configuration with that joint at that value comes near the goal either
     m = re.search(r"has joint (\d+) \(panda_joint\d+\) at (-?[0-9.e+-]+) rad", p.reason)
-    assert m, p.reason
-    assert nearest(x, *box({int(m.group(1)): float(m.group(2))}))[0] > 1e-6
+    assert m and int(m.group(1)) == i and float(m.group(2)) == pytest.approx(c, abs=1e-5), p.reason
     # (1) the cut
     d, _ = nearest(x, *box({i: c}))
     assert 0 < got.cut_proof.bound <= d + 1e-9
@@ -155,6 +167,61 @@ def test_split_of_a_pick_problem_is_true(kind, seed, goal):
             assert proof is not None and 0 < proof.bound <= d + 1e-9
             reach, _ = nearest(x, *box({k: float(q_s[k])}, {i: own}))
         assert reach < 1e-6, (k, side, reach)  # (3) its own side is reached
+
+
+def test_gaps_rank_by_the_spacing_around_them():
+    """A narrow gap among densely spread samples comes before a wider one among sparse samples,
+    and a gap without goal configurations on both sides, or below the smallest width, is never
+    tried: the ranking against the spacings computed here by hand."""
+    from types import SimpleNamespace
+
+    from ftplan.solver.planning import split
+
+    dense = np.concatenate([np.linspace(-0.5, -0.01, 491), np.linspace(0.01, 0.5, 491)])  # 0.001 apart, gap 0.02
+    sparse = np.concatenate([np.linspace(-1.5, -0.6, 31), np.linspace(-0.4, 1.4, 61)])  # 0.03 apart, gap 0.2
+    n = max(len(dense), len(sparse))
+    Q = np.zeros((n, 3))
+    Q[:, 0] = np.resize(dense, n)
+    Q[:, 1] = np.resize(sparse, n)
+    Q[:, 2] = np.resize(np.linspace(-1.0, 1.0, 400), n)  # no gap at all
+    G = np.array([[-0.3, -1.0, 0.0], [0.3, 1.0, 0.5]])
+    robot = SimpleNamespace(n=3, continuous=np.zeros(3, bool))
+    got = split._gaps(robot, Q, G)
+    # relative widths 0.02 / 0.001 = 20, 0.2 / 0.03 = 6.7, then the sparse samples' own spacings
+    # of 0.03 (relative width 1): by width alone the first two would swap
+    assert len(got) == split.MAX_GAPS
+    assert [(i, round(a, 6), round(b, 6)) for _, i, a, b in got[:2]] == [(0, -0.01, 0.01), (1, -0.6, -0.4)]
+    assert got[0][0] == pytest.approx(0.02) and got[1][0] == pytest.approx(0.2)
+    assert all(i == 1 and w == pytest.approx(0.03) for w, i, _, _ in got[2:])
+    G_one_side = np.array([[0.3, 1.45, 0.0], [0.3, 1.45, 0.5]])  # every gap has them on one side
+    assert split._gaps(robot, Q, G_one_side) == []
+
+
+def test_a_split_with_more_time_gives_its_proofs_more():
+    """The proofs' budgets: 3.5 s per cut and 2 s per side of a 10 s attempt when the plan has less
+    left, and the same shares of 90 % of what the plan has left when that is more."""
+    from unittest import mock
+
+    from ftplan.solver.planning import split
+
+    cell = generate_cell(PANDA, "table", seed=0, goals=2)
+    x = np.asarray(cell.goals[0], float)
+    q_s = np.asarray(cell.start_configuration, float)
+    configs = _configs(cell, x, q_s)
+    for left, cut, side in ((5.0, 3.5, 2.0), (100.0, 31.5, 18.0)):
+        asked: list[tuple[bool, float]] = []
+
+        def record(robot, j, v, goal, budget, ranges=None, asked=asked):
+            asked.append((bool(ranges), budget))
+            return None if ranges else object()  # every cut "proven", no side: every gap is tried
+
+        with mock.patch.object(split, "locked_unreachable", record):
+            assert split_goal(PANDA, q_s, x, configs, time.perf_counter() + left) is None
+        cuts = [b for r, b in asked if not r]
+        sides = [b for r, b in asked if r]
+        assert cuts and sides
+        assert cuts[0] == pytest.approx(min(cut, left), rel=0.02)
+        assert sides[0] == pytest.approx(side, rel=0.02)
 
 
 def _configs(cell, x, q_s):
