@@ -352,11 +352,13 @@ def _given_start_verdict(
     unjoined: list[np.ndarray],
     deadline: float,
     clock: AccumulatingClock,
+    unfinished: list[str] | None = None,
 ) -> pipeline.Verdict | None:
     """The necessary condition proven false from a given start configuration that gave no surface:
     a joint without a goal configuration (``missing``) proven unable to reach the goal locked at its
     start value, or the goal configurations of every joint (``unjoined``) split into parts that are
-    not connected; or None (nothing proven)."""
+    not connected; or None (nothing proven; the split's proofs that ran out of time are put in
+    ``unfinished``, :func:`split_goal`)."""
     if missing:
         proof = _proven_outside(robot, goal, theta_s, missing, deadline)
         clock.lap("necessary")
@@ -369,7 +371,7 @@ def _given_start_verdict(
                 Diagnosis("necessary", theta_s.copy(), (FailedJoint(j, float(theta_s[j]), "unreachable"),)),
             )
     if unjoined:
-        split = split_goal(robot, theta_s, goal, unjoined, deadline)
+        split = split_goal(robot, theta_s, goal, unjoined, deadline, unfinished)
         clock.lap("necessary")
         if split is not None:
             return (
@@ -452,9 +454,13 @@ def _plan_redundant(
             first = _diagnosis(theta_s, missing, rejections_before, stats)
         all_missing &= bool(missing)
         if start_configuration is not None:
-            verdict = _given_start_verdict(robot, goal, theta_s, missing, unjoined, deadline, clock)
+            unfinished: list[str] = []
+            verdict = _given_start_verdict(robot, goal, theta_s, missing, unjoined, deadline, clock, unfinished)
             if verdict is not None:
                 return finish(verdict[0], verdict[1], diagnosis=verdict[2])
+            if unfinished:
+                reasons[-1] += (f"; undecided for lack of time: {unfinished[0]}"
+                                f"{f' (and {len(unfinished) - 1} more)' if len(unfinished) > 1 else ''}, a longer time limit may decide")
     if start_configuration is None and all_missing:
         verdict = _disjoint_verdict(robot, start, goal, starts, clock)
         if verdict is not None:

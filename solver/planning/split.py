@@ -60,6 +60,9 @@ MAX_GAPS = 4
 #: left if that is more (the rest answers the plan)
 TOTAL_BUDGET_S = 10.0
 PLAN_SHARE = 0.9
+#: a proof that returns None after this share of its budget ran out of time (one that finds the
+#: goal reached returns sooner)
+OUT_OF_TIME = 0.95
 #: share of the split's budget given to the branch and bound of a cut (joint i locked at the cut: a
 #: 5- or 6-joint box): 3.5 s of 10
 CUT_SHARE = 0.35
@@ -123,12 +126,15 @@ def _gaps(robot: Robot, Q: np.ndarray, G: np.ndarray) -> list[tuple[float, int, 
 
 
 def split_goal(
-    robot: Robot, theta_s: np.ndarray, goal: np.ndarray, configs: list[np.ndarray], deadline: float
+    robot: Robot, theta_s: np.ndarray, goal: np.ndarray, configs: list[np.ndarray], deadline: float,
+    unfinished: list[str] | None = None,
 ) -> Split | None:
     """A :class:`Split` for the start configuration theta_s (n,) and the goal (a task vector),
     tried on the gaps between ``configs`` (the goal configurations found on the failure
     hyperplanes, one per joint, every joint's), or None (nothing proven; also past ``deadline``,
-    ``time.perf_counter()`` seconds)."""
+    ``time.perf_counter()`` seconds).  ``unfinished``, when given, gets a sentence for each proof
+    that ran out of its time (rather than finding the goal reached), in the order tried: where a
+    longer time limit may decide."""
     t0 = time.perf_counter()
     G = np.array(configs, dtype=float)
     try:
@@ -141,8 +147,22 @@ def split_goal(
 
     def prove(j: int, v: float, ranges: dict[int, tuple[float, float]]) -> Exclusion | None:
         left = deadline - time.perf_counter()
-        budget = (SIDE_SHARE if ranges else CUT_SHARE) * total
-        return None if left <= 0 else locked_unreachable(robot, j, v, goal, min(budget, left), ranges)
+        budget = min((SIDE_SHARE if ranges else CUT_SHARE) * total, left)
+        if budget <= 0:
+            late = f"the split's {total:.3g} s ran out before every gap was tried"
+            if unfinished is not None and late not in unfinished:
+                unfinished.append(late)
+            return None
+        t = time.perf_counter()
+        proof = locked_unreachable(robot, j, v, goal, budget, ranges)
+        if proof is None and unfinished is not None and time.perf_counter() - t >= OUT_OF_TIME * budget:
+            if ranges:
+                (i, (a, b)), = ranges.items()
+                unfinished.append(f"joint {j} locked at {v:.6g} rad{robot.joint_name(j)} was not proven out of reach with "
+                                  f"joint {i} in [{a:.6g}, {b:.6g}] rad in its {budget:.3g} s")
+            else:
+                unfinished.append(f"a cut of joint {j}{robot.joint_name(j)} at {v:.6g} rad was not proven in its {budget:.3g} s")
+        return proof
 
     for _, i, ga, gb in _gaps(robot, Q, G):
         for m in CUTS:

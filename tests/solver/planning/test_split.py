@@ -236,3 +236,36 @@ def _configs(cell, x, q_s):
     gc = goal_configurations(PANDA, q_s, xp, env, redundant._goal_samples(PANDA, x, env))
     assert not gc.missing
     return gc.configs
+
+
+@pytest.mark.slow
+def test_a_split_out_of_time_says_so_and_one_refuted_does_not():
+    """A plan whose split proofs all run out of their time answers no_failure_surface and says that
+    a longer time limit may decide, naming the first cut tried; one whose cuts are all refuted (the
+    goal found reached at once) says nothing of the kind."""
+    from unittest import mock
+
+    from ftplan.solver.planning import split
+
+    cell = generate_cell(PANDA, "table", seed=0, goals=2)
+    x = np.asarray(cell.goals[0], float)
+    q_s = np.asarray(cell.start_configuration, float)
+    cuts = []
+
+    def out_of_time(robot, j, v, goal, budget, ranges=None):
+        cuts.append((j, v))
+        time.sleep(budget)
+        return None
+
+    def refuted(robot, j, v, goal, budget, ranges=None):
+        return None
+
+    with mock.patch.object(split, "locked_unreachable", out_of_time):
+        p = plan(PANDA, None, x, cell.scene, PlanOptions(method="surface", time_limit_s=4.0), start_configuration=q_s)
+    assert p.status == "no_failure_surface"
+    j, v = cuts[0]
+    assert f"undecided for lack of time: a cut of joint {j} (panda_joint{j + 1}) at {v:.6g} rad was not proven" in p.reason
+    assert "a longer time limit may decide" in p.reason
+    with mock.patch.object(split, "locked_unreachable", refuted):
+        p = plan(PANDA, None, x, cell.scene, PlanOptions(method="surface", time_limit_s=4.0), start_configuration=q_s)
+    assert p.status == "no_failure_surface" and "lack of time" not in p.reason
