@@ -203,6 +203,27 @@ def test_panda_dh_table_is_the_solver_chain():
     assert np.allclose(panda_points(q), kinematics(PANDA).task_vector(q), atol=1e-12)
 
 
+def test_the_proofs_chain_is_the_dh_table_and_composes_as_matrix_products():
+    """The branch and bound's own chain (its batched rotations, composed as (3, 3, K) stacks) puts
+    the tool point where the DH table does, with Jacobians equal to central differences of it; its
+    composition equals the products taken one by one."""
+    from ftplan.solver.planning.exclusion import _chain, _compose
+
+    q = np.random.default_rng(1).uniform(PANDA.lower, PANDA.upper, (300, 7))
+    chain = _chain(PANDA)
+    assert chain.valid
+    p, J = chain.evaluate(q)
+    assert np.allclose(p, panda_points(q), atol=1e-12)
+    h = 1e-6
+    for i in range(7):
+        e = np.zeros(7)
+        e[i] = h
+        assert np.allclose(J[:, :, i], (panda_points(q + e) - panda_points(q - e)) / (2 * h), atol=1e-8)
+    rng = np.random.default_rng(2)
+    R, Q = rng.normal(size=(3, 3, 50)), rng.normal(size=(3, 3, 50))
+    assert np.allclose(_compose(R, Q), np.stack([R[:, :, k] @ Q[:, :, k] for k in range(50)], axis=2), rtol=0, atol=1e-14)
+
+
 @pytest.mark.slow
 def test_panda_proofs_against_sampling_and_least_squares():
     """Random goals (the flange of random configurations) with a joint locked 60-95 % of the way to
