@@ -80,7 +80,6 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ftplan.solver.kinematics.cache import robot_cache
 from ftplan.solver.robots import Robot
@@ -183,8 +182,13 @@ def _compose(R: np.ndarray, Q: np.ndarray) -> np.ndarray:
 
 
 def _rotations(axis: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(K,) angles about the unit ``axis`` -> (3, 3, K) (scipy's ``Rotation``)."""
-    return Rotation.from_rotvec(np.asarray(t, dtype=float)[:, None] * np.asarray(axis, dtype=float)).as_matrix().transpose(1, 2, 0)
+    """(K,) angles about the unit ``axis`` -> (3, 3, K): Rodrigues' formula
+    ``R = I cos t + [a]_x sin t + a a^T (1 - cos t)``."""
+    a = np.asarray(axis, dtype=float)
+    t = np.asarray(t, dtype=float)
+    c, s = np.cos(t), np.sin(t)
+    cross = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3)[:, :, None] * c + cross[:, :, None] * s + np.outer(a, a)[:, :, None] * (1.0 - c)
 
 
 def _in_3d(v: Any, dim: int) -> Any:
