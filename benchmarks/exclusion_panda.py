@@ -31,11 +31,13 @@ KINDS = ("table", "shelf", "bin", "wall")
 
 def _plan(robot, cell, goal, excluding: bool):
     """The planner's status and the joints of its diagnosis, with the exclusion on, or off (its
-    ``_excluded`` step answering None: the planner as it was for r >= 3)."""
+    ``_excluded`` step and the split proofs answering None: the planner as it was for r >= 3)."""
     from ftplan.solver.planning import PlanOptions, plan, redundant
 
     opts = PlanOptions(method="surface", time_limit_s=30.0)
-    with mock.patch.object(redundant, "_excluded", redundant._excluded if excluding else (lambda *a, **k: None)):
+    off = lambda *a, **k: None  # noqa: E731
+    with mock.patch.object(redundant, "_excluded", redundant._excluded if excluding else off), \
+            mock.patch.object(redundant, "split_goal", redundant.split_goal if excluding else off):
         p = plan(robot, None, goal, cell.scene, opts, start_configuration=cell.start_configuration)
     failed = [f.joint for f in p.diagnosis.failed_joints] if p.diagnosis is not None else []
     return p.status, failed
