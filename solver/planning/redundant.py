@@ -326,13 +326,9 @@ def _no_start_verdict(options: PlanOptions, ms_free: int) -> pipeline.Verdict:
 def _check_time(deadline: float, options: PlanOptions, clock: AccumulatingClock, stats: SurfaceStats) -> None:
     """The time-budget check before each start configuration (carrying the partial ``stats`` and ``timings_ms``)."""
     if time.perf_counter() > deadline:
-        clock.ms["total"] = (time.perf_counter() - clock.t0) * 1e3
-        raise TimeBudgetExceededError(
-            f"planning ran past its time budget of {options.time_limit_s:g} s",
-            time_limit_s=options.time_limit_s,
-            stats=stats.to_dict(),
-            timings_ms=dict(clock.ms),
-        )
+        exc = TimeBudgetExceededError(f"planning ran past its time budget of {options.time_limit_s:g} s", time_limit_s=options.time_limit_s)
+        clock.attach_to(exc, stats)
+        raise exc
 
 
 def _found_reason(robot: Robot, found: SurfaceFound) -> str:
@@ -459,8 +455,8 @@ def _plan_redundant(
             if verdict is not None:
                 return finish(verdict[0], verdict[1], diagnosis=verdict[2])
             if unfinished:
-                reasons[-1] += (f"; undecided for lack of time: {unfinished[0]}"
-                                f"{f' (and {len(unfinished) - 1} more)' if len(unfinished) > 1 else ''}, a longer time limit may decide")
+                more = f" (and {len(unfinished) - 1} more)" if len(unfinished) > 1 else ""
+                reasons[-1] += f"; undecided for lack of time: {unfinished[0]}{more}, a longer time limit may decide"
     if start_configuration is None and all_missing:
         verdict = _disjoint_verdict(robot, start, goal, starts, clock)
         if verdict is not None:

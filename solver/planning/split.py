@@ -23,11 +23,12 @@ Which cuts to try comes from samples of M_g (multi-start inverse kinematics): th
 sorted values of a limited joint with goal configurations (the planner's g_j) on both sides, the
 widest *relative to the spacing of the samples around them* first (a gap of 0.02 rad where the
 samples lie 0.001 rad apart says more than one of 0.1 rad where they lie 0.03 apart), cut at
-:data:`CUTS` of their width.  The samples only choose what to prove; every claim is the branch and
-bound's.  The proofs' budgets are shares of the time the plan has left (at least
-:data:`TOTAL_BUDGET_S`): a plan given more time tries harder cuts.  On the Panda the gaps are those of the shoulder (joint 1) about 0, where
-joints 0 and 2 are aligned: the goal is reached with the shoulder leaning back (joint 1 locked at
-its start value, joint 0 turned about a quarter turn) and with it leaning forward, but not upright.
+:data:`CUTS` of their width. The samples only choose what to prove; every claim is the branch and
+bound's. The proofs' budgets are shares of the time the plan has left (at least
+:data:`TOTAL_BUDGET_S`): a plan given more time tries harder cuts. On the Panda the gaps are those
+of the shoulder (joint 1) about 0, where joints 0 and 2 are aligned: the goal is reached with the
+shoulder leaning back (joint 1 locked at its start value, joint 0 turned about a quarter turn) and
+with it leaning forward, but not upright.
 
 Angles in radians.
 """
