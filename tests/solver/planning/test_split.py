@@ -195,6 +195,8 @@ def test_gaps_rank_by_the_spacing_around_them():
     assert all(i == 1 and w == pytest.approx(0.03) for w, i, _, _ in got[2:])
     G_one_side = np.array([[0.3, 1.45, 0.0], [0.3, 1.45, 0.5]])  # every gap has them on one side
     assert split._gaps(robot, Q, G_one_side) == []
+    fine = np.tile(Q[:, 2:], (1, 3))  # every joint 0.005 apart: goal configurations on both sides, no gap of 0.01
+    assert split.MIN_GAP_RAD == pytest.approx(0.01) and split._gaps(robot, fine, G) == []
 
 
 def test_a_split_with_more_time_gives_its_proofs_more():
