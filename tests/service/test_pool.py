@@ -171,10 +171,16 @@ def test_real_slow_request_answers_at_the_budget():
         await pool.start()
         try:
             t0 = time.monotonic()
-            with pytest.raises(PoolTimeout) as info:
-                await pool.run("workspace-map", SLOW_MAP, 0.3)
+            # two lines of defence race at the budget, and either may answer first: the pool's own
+            # deadline (PoolTimeout), or the worker's time-budget scope of the budget it was sent
+            # (a little less than the pool's, less the pipe's latency), which replies with an error
+            try:
+                reply = await pool.run("workspace-map", SLOW_MAP, 0.3)
+            except PoolTimeout as exc:
+                assert exc.phase == "running"
+            else:
+                assert reply[0] == "error" and reply[1] == "time-budget-exceeded", reply
             assert time.monotonic() - t0 < 0.3 + 0.5
-            assert info.value.phase == "running"
         finally:
             await pool.stop()
 
