@@ -24,8 +24,9 @@ def valid_arcs(links, x, n=20001):
     """phi intervals where the wrist is reachable: (lo, hi) pairs, or [(0, 2 pi)] with a flag full."""
     l1, l2, l3 = links
     phi = np.linspace(0, 2 * np.pi, n)
-    _, c2 = branch(links, x, phi, 1)
-    ok = np.abs(c2) <= 1
+    # the wrist w = x - l3 (cos phi, sin phi): |w|^2 = |x|^2 + l3^2 - 2 l3 (x . (cos phi, sin phi))
+    w2 = x[0] ** 2 + x[1] ** 2 + l3**2 - 2 * l3 * (x[0] * np.cos(phi) + x[1] * np.sin(phi))
+    ok = np.abs((w2 - l1**2 - l2**2) / (2 * l1 * l2)) <= 1
     if ok.all():
         return [], True
     # the valid set is one arc for the 3R arm (|w| <= l1 + l2 fails on one arc)

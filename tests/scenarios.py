@@ -34,12 +34,12 @@ def min_clearance(q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.n
 
 def densify(path: np.ndarray, step: float) -> np.ndarray:
     """Samples of a joint-space polyline with inf-norm spacing <= step."""
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        m = max(1, int(np.ceil(np.max(np.abs(b - a)) / step)))
-        u = np.linspace(0, 1, m + 1)[1:, None]
-        out.append(a + u * (b - a))
-    return np.concatenate(out)
+    d = np.diff(path, axis=0)
+    m = np.maximum(1, np.ceil(np.abs(d).max(axis=1, initial=0.0) / step)).astype(int)
+    # segment i gives the points a_i + (k / m_i) (b_i - a_i), k = 1..m_i
+    i = np.repeat(np.arange(len(d)), m)
+    k = np.concatenate([np.arange(1, mi + 1) for mi in m]) if len(m) else np.zeros(0)
+    return np.concatenate([path[:1], path[i] + (k / m[i])[:, None] * d[i]])
 
 
 def tip(q: np.ndarray) -> np.ndarray:

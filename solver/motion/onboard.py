@@ -38,12 +38,18 @@ class RecoveryError(Exception):
 def densify(pts: np.ndarray, step: float) -> np.ndarray:
     """The polyline ``pts`` with every segment cut into pieces no longer than ``step`` [rad]
     (Euclidean in joint space); the given vertices are kept."""
-    out = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:]):
-        m = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
-        u = np.linspace(0, 1, m + 1)[1:, None]
-        out.append(a + u * (b - a))
-    return np.concatenate(out)
+    pts = np.asarray(pts, dtype=float)
+    if len(pts) < 2:
+        return pts[:1].copy()
+    d = np.diff(pts, axis=0)
+    pieces = np.maximum(1, np.ceil(np.sqrt(np.einsum("ij,ij->i", d, d)) / step)).astype(np.intp)
+    seg = np.repeat(np.arange(len(d)), pieces)
+    # the k-th of a segment's m pieces ends at u = k / m (k = 1..m: u = 1 is the segment's end vertex)
+    k = np.arange(1, len(seg) + 1) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    u = k / pieces[seg]
+    out = pts[seg] + u[:, None] * d[seg]
+    out[np.cumsum(pieces) - 1] = pts[1:]  # the vertices exactly, not a + 1 * (b - a)
+    return np.vstack([pts[:1], out])
 
 
 def point_on_path(path: np.ndarray, s: float) -> tuple[np.ndarray, int, float]:

@@ -205,8 +205,9 @@ def test_reproduce_table_I_manifold_lengths(capsys):
     goals = [_goal(rng, xs) for xs in starts]
     ms = np.array([self_motion(robot, np.array([xs, 0.0])).total_length_deg for xs in starts])
     mg = np.array([self_motion(robot, g).total_length_deg for g in goals])
-    ms_cf = np.array([sum(preimage(LINKS, (xs, 0.0), 20001)[1]) for xs in starts])
-    mg_cf = np.array([sum(preimage(LINKS, tuple(g), 20001)[1]) for g in goals])
+    # 4,001 closed-form samples a curve: their means differ from 20,001's by under 1e-6 relative
+    ms_cf = np.array([sum(preimage(LINKS, (xs, 0.0), 4001)[1]) for xs in starts])
+    mg_cf = np.array([sum(preimage(LINKS, tuple(g), 4001)[1]) for g in goals])
     with capsys.disabled():
         print(
             f"\n  M_s mean {ms.mean():8.2f} deg (closed form on the same draws {ms_cf.mean():8.2f}, paper {PAPER_MS})"

@@ -69,6 +69,29 @@ def test_the_module_loads_with_numpy_alone():
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr + out.stdout
 
 
+def test_densify_keeps_the_vertices_and_cuts_each_segment_into_the_fewest_short_pieces():
+    """Checked point by point: the given vertices appear exactly and in order; between two of them
+    the points lie on the segment, evenly, ceil(length / step) pieces of it (1 for a repeated
+    vertex), none longer than the step."""
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        pts = rng.normal(size=(int(rng.integers(1, 9)), int(rng.integers(1, 8))))
+        if len(pts) > 2:
+            pts[2] = pts[1]  # a zero-length segment
+        step = float(rng.uniform(0.05, 1.5))
+        out = onboard.densify(pts, step)
+        want = [1 + sum(max(1, int(np.ceil(np.linalg.norm(b - a) / step))) for a, b in zip(pts[:i], pts[1 : i + 1]))
+                for i in range(len(pts))]
+        assert len(out) == want[-1]
+        for i, row in enumerate(want):
+            assert np.array_equal(out[row - 1], pts[i])
+        for i in range(len(pts) - 1):
+            a, b, piece = pts[i], pts[i + 1], out[want[i] - 1 : want[i + 1]]
+            m = len(piece) - 1
+            assert np.allclose(piece, a + np.arange(m + 1)[:, None] / m * (b - a), rtol=0, atol=1e-12)
+            assert np.linalg.norm(np.diff(piece, axis=0), axis=1).max() <= step * (1 + 1e-12)
+
+
 @pytest.mark.parametrize("name, task", [("planar3", "position"), ("planar4-pose", "pose"), ("panda", "position"), ("panda", "pose"),
                                         ("panda", "axis"), ("panda-dh", "pose"), ("xarm7", "axis"), ("puma560", "position"),
                                         ("dh-modified", "axis")])
