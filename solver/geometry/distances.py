@@ -113,6 +113,10 @@ def segment_segment_distance(p0, p1, q0, q1) -> np.ndarray:
     """
     p0, p1, q0, q1 = (np.asarray(v, dtype=np.float64) for v in (p0, p1, q0, q1))
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    if not (d1.any() or d2.any()):
+        # every segment a point (a spherized model): each of the five candidates below is |r|
+        # exactly (s = t = u = 0, p1 - q0 = r, q1 - p0 = -r), so this is the same value
+        return fixed_order_norm(r)
     a, b, c = fixed_order_dot(d1, d1), fixed_order_dot(d1, d2), fixed_order_dot(d1, r)
     e, f = fixed_order_dot(d2, d2), fixed_order_dot(d2, r)
     det = a * e - b * b

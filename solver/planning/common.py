@@ -239,16 +239,20 @@ class Environment:
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
         assert self._spans is not None and self._pair_span is not None
         out = np.full((len(th), 1 + len(self._spans)), np.inf)
-        I, J = self.pairs[:, 0], self.pairs[:, 1]
+        # the pairs in the order of their spans, so that each span's pairs are one run of columns
+        # (every span has a pair: the spans are the pairs' own) and a reduction gives its minimum
+        order = np.argsort(self._pair_span, kind="stable")
+        I, J = self.pairs[order, 0], self.pairs[order, 1]
+        starts = np.flatnonzero(np.r_[True, np.diff(self._pair_span[order]) != 0])
+        r_i, r_j = self.radius[I], self.radius[J]
         for k0 in range(0, len(th), CHANNEL_BLOCK):
             check_deadline("the clearance channels")
             seg = self.robot.collision_segments(th[k0 : k0 + CHANNEL_BLOCK])
             a, b = seg[:, :, 0], seg[:, :, 1]
             if len(self.obstacles):
                 out[k0 : k0 + len(seg), 0] = self.obstacle_clearance(a, b)
-            d = segment_segment_distance(a[:, I], b[:, I], a[:, J], b[:, J]) - self.radius[I] - self.radius[J]  # (k, P)
-            rows = np.arange(k0, k0 + len(seg))[:, None]
-            np.minimum.at(out, (rows, 1 + self._pair_span[None, :]), d)
+            d = segment_segment_distance(a[:, I], b[:, I], a[:, J], b[:, J]) - r_i - r_j  # (k, P)
+            out[k0 : k0 + len(seg), 1:] = np.minimum.reduceat(d, starts, axis=1)
         return out
 
     def obstacle_clearance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:

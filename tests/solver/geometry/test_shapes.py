@@ -218,6 +218,21 @@ def test_segment_segment_exact():
         assert abs(segment_segment_distance(p0, p1, q0, q1) - ref_segment_segment(p0, p1, q0, q1)) <= 1e-9
 
 
+def test_segment_segment_of_points_is_the_point_distance_in_a_batch_or_alone():
+    """Every segment a point (a spherized arm's elements): the distance is |p - q| (numpy's norm),
+    and each entry equals the one computed with a single real segment in the batch (the general
+    formula), so the batch's shape does not change a value."""
+    rng = np.random.default_rng(16)
+    p, q = rng.normal(size=(2, 40, 25, 3))
+    d = segment_segment_distance(p, p, q, q)
+    assert np.allclose(d, np.linalg.norm(p - q, axis=-1), rtol=1e-15, atol=0)
+    p1 = p.copy()
+    p1[0, 0] += 0.5  # one segment of length > 0: the general formula for the whole batch
+    general = segment_segment_distance(p, p1, q, q)
+    assert np.array_equal(d.ravel()[1:], general.ravel()[1:])
+    assert general[0, 0] == pytest.approx(ref_segment_segment(p[0, 0], p1[0, 0], q[0, 0], q[0, 0]), abs=1e-12)
+
+
 def test_segment_segment_parallel_and_crossing():
     # parallel, offset by 0.3 along z and overlapping in x: distance 0.3
     d = segment_segment_distance([0, 0, 0], [2, 0, 0], [1, 0, 0.3], [3, 0, 0.3])

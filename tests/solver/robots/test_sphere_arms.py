@@ -79,6 +79,25 @@ def arm():
     return urdf_robot(text, "panda_link0", "panda_link8", task="position", name="panda-spheres"), spheres
 
 
+def test_each_channel_is_the_smallest_gap_of_the_sphere_pairs_of_its_span(arm):
+    """Channel 1 + s is, for every configuration, the smallest gap of the checked sphere pairs whose
+    bodies span s (computed here pair by pair from the sphere centres, |c_a - c_b| - r_a - r_b), and
+    +inf never stays: every span has its pairs."""
+    robot, _ = arm
+    env = Environment(robot, None)
+    body = np.asarray(robot.element_body)
+    spans = sorted({(min(body[i], body[j]), max(body[i], body[j])) for i, j in env.pairs})
+    Q = np.random.default_rng(12).uniform(robot.lower, robot.upper, (300, robot.n))
+    ch = env.channel_clearances(Q)
+    assert ch.shape == (300, 1 + len(spans)) and np.isfinite(ch[:, 1:]).all()
+    seg = robot.collision_segments(Q)  # (K, E, 2, 3): the spheres are points, both ends the centre
+    assert np.array_equal(seg[:, :, 0], seg[:, :, 1])
+    for s, span in enumerate(spans):
+        mine = [(i, j) for i, j in env.pairs if (min(body[i], body[j]), max(body[i], body[j])) == span]
+        gaps = np.array([np.linalg.norm(seg[:, i, 0] - seg[:, j, 0], axis=1) - env.radius[i] - env.radius[j] for i, j in mine])
+        np.testing.assert_allclose(ch[:, 1 + s], gaps.min(axis=0), rtol=0, atol=1e-12)
+
+
 @pytest.mark.slow
 def test_each_channel_moves_by_at_most_its_own_bound(arm):
     robot, _ = arm
@@ -105,13 +124,17 @@ def test_each_channel_moves_by_at_most_its_own_bound(arm):
         assert worst > 0.3, worst  # the bounds are not loose everywhere: the test can fail
 
 
-def _sphere_clearance(robot, spheres, q: np.ndarray, scene) -> float:
+def _link_pairs(robot) -> set[tuple[str, str]]:
+    """The link pairs whose spheres the model checks against each other."""
+    return {tuple(sorted((robot.element_link[i], robot.element_link[j]))) for i, j in robot.element_pairs}
+
+
+def _sphere_clearance(pairs: set[tuple[str, str]], spheres, q: np.ndarray, scene) -> float:
     """The smallest gap between the spheres of the checked link pairs and from every sphere to the
     scene's boxes and cylinders, at q (the test's own kinematics and distances)."""
     F = link_frames(q)
     world = {lk: (np.array([c for c, _ in s]) @ F[lk][:3, :3].T + F[lk][:3, 3], np.array([r for _, r in s]))
              for lk, s in spheres.items() if s}
-    pairs = {tuple(sorted((robot.element_link[i], robot.element_link[j]))) for i, j in robot.element_pairs}
     best = np.inf
     for a, b in pairs:
         (ca, ra), (cb, rb) = world[a], world[b]
@@ -135,6 +158,7 @@ def test_guaranteed_plans_of_the_sphere_arm_recover_clear_of_everything(arm):
     robot, spheres = arm
     kin = kinematics(robot)
     rng = np.random.default_rng(1)
+    pairs = _link_pairs(robot)
     guaranteed = 0
     for kind in ("table",):
         scene = generate_cell(preset("panda", "position"), kind, 0).scene
@@ -148,7 +172,7 @@ def test_guaranteed_plans_of_the_sphere_arm_recover_clear_of_everything(arm):
             paths = [p.path] + [recovery_path(p, j, at=float(at)).path for j in range(7) for at in (0.0, 0.6)]
             for path in paths:
                 for q in dense(path, 0.02):
-                    assert _sphere_clearance(robot, spheres, q, scene) > 0, (kind, q)
+                    assert _sphere_clearance(pairs, spheres, q, scene) > 0, (kind, q)
     assert guaranteed >= 2
 
 
