@@ -10,6 +10,23 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+TESTS = Path(__file__).resolve().parents[1] / "tests"
+
+
+def tests_module(name: str):
+    """The test module ``name`` (a file ``name.py`` somewhere under ``tests/``, which mirrors the
+    packages), imported with ``tests/`` and its own folder on ``sys.path`` as pytest has them, for
+    a benchmark that reuses a test's scenarios or its independent checks."""
+    import importlib
+
+    found = sorted(TESTS.rglob(f"{name}.py"))
+    if len(found) != 1:
+        raise ImportError(f"{len(found)} test modules named {name!r} under {TESTS}")
+    for folder in (str(TESTS), str(found[0].parent)):
+        if folder not in sys.path:
+            sys.path.insert(0, folder)
+    return importlib.import_module(name)
+
 
 def machine() -> str:
     """CPU model, cores, Python and OS (the same description the study report gives)."""

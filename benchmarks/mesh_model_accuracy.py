@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/mesh_model_accuracy.py [--samples 2000] [--fits slabs,split] [--no-plans]``
 (needs python-fcl, the ``dev`` extra).  Arms: the ``xarm7`` preset's URDF with its SRDF, and the
-two mesh arms of tests/service/api/test_mesh_arms.py (trimesh cylinders, no SRDF: the self-collision defaults);
+two mesh arms of tests/mesh_arms.py (trimesh cylinders, no SRDF: the self-collision defaults);
 each built with every ``mesh_fit``.  For each: the number of elements and checked pairs and the
 build time; the named poses (the SRDF's group states; the mesh arms: the zero state) with their
 model clearance (the smallest over the checked pairs of the capsule distance) and exact mesh
@@ -95,7 +95,7 @@ def random_configurations(robot, k: int, seed: int = 0) -> np.ndarray:
 
 def arms():
     """(name, urdf kwargs, named poses {name: q}) of the measured arms."""
-    from test_mesh_arms import ARM6, ARM7, arm_urdf
+    from mesh_arms import ARM6, ARM7, arm_urdf
 
     urdf, srdf = (DATA / "xarm7" / "xarm7.urdf").read_text(), (DATA / "xarm7" / "xarm7.srdf").read_text()
     xarm = {"urdf": urdf, "base_link": "link_base", "tip_link": "link_eef", "srdf": srdf, "mesh_dir": str(DATA / "xarm7")}

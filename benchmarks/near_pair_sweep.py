@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT / "benchmarks"), str(ROOT / "tests"), str(ROOT / "tests" / "solver" / "planning")]
-from _common import header  # noqa: E402
+sys.path[:0] = [str(ROOT / "benchmarks"), str(ROOT / "tests")]
+from _common import header, tests_module  # noqa: E402
 
 METHODS = {"planar3": ("complete", "auto", "surface"), "planar3-100": ("complete", "auto", "surface"), "planar4": ("surface",),
            "urdf4": ("surface",)}
@@ -34,7 +34,7 @@ def main() -> None:
     ap.add_argument("--no-guard", action="store_true", help="the complete method without its recovery guard")
     args = ap.parse_args()
     header("near pairs: every guaranteed plan's recoveries checked by the test's own kinematics")
-    import test_guarantee_property as T
+    T = tests_module("test_guarantee_property")
 
     import ftplan.solver.planning.complete as complete
     from ftplan.solver import PlanOptions

@@ -18,9 +18,11 @@ import httpx
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import header  # noqa: E402
+from _common import header, tests_module  # noqa: E402
 from live_server import abandon, live_server  # noqa: E402
-from test_reliability_inputs import PANDA_PLAN, _cylinder_scene  # noqa: E402
+
+_inputs = tests_module("test_reliability_inputs")
+PANDA_PLAN, _cylinder_scene = _inputs.PANDA_PLAN, _inputs._cylinder_scene
 
 CHEAP = {"robot": {"preset": "planar3"}, "configurations": [[0.1, 0.2, 0.3]]}
 

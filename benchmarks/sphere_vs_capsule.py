@@ -22,7 +22,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import header  # noqa: E402
+from _common import header, tests_module  # noqa: E402
 
 from ftplan.solver import kinematics, preset, urdf_robot  # noqa: E402
 from ftplan.solver.geometry.work_cells import generate_cell  # noqa: E402
@@ -41,7 +41,7 @@ def main() -> int:
     if args.urdf:
         text = Path(args.urdf).read_text()
     else:
-        from test_sphere_arms import sphere_panda
+        sphere_panda = tests_module("test_sphere_arms").sphere_panda
 
         text = sphere_panda()[0]
     srdf = (ROOT / "solver" / "robots" / "data" / "panda" / "panda.srdf").read_text() if args.srdf else None
