@@ -417,11 +417,26 @@ def _self_checked(radius: float) -> SelfCheckedPlanar:
     return SelfCheckedPlanar(**{f.name: getattr(base, f.name) for f in fields(base)})
 
 
+def _point_segment(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(K, 2) points, segments [a, b] -> (K,) exact distances (the nearest point a + t (b - a), t clipped)."""
+    ab = b - a
+    t = np.clip(np.einsum("kd,kd->k", x - a, ab) / np.maximum(np.einsum("kd,kd->k", ab, ab), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(a + t[:, None] * ab - x, axis=1)
+
+
 def self_distance(q: np.ndarray, radius: float) -> np.ndarray:
-    """dist(link 0, link 2) - 2 radius from points 1 apart along both links (a sampled upper bound)."""
-    pts, _ = _link_samples(planar_points(q), 1.0)
-    d = np.linalg.norm(pts[:, 0, :, None, :] - pts[:, 2, None, :, :], axis=-1).min(axis=(1, 2))
-    return d - 2 * radius
+    """dist(link 0, link 2) - 2 radius, exactly: in the plane two segments that do not cross are
+    nearest at an end of one of them, so the distance is 0 if they cross (each one's ends on
+    opposite sides of the other's line) and else the least of the four end-to-segment distances."""
+    P = planar_points(q)
+    a, b, c, d = P[:, 0], P[:, 1], P[:, 2], P[:, 3]
+
+    def side(p, u, v):  # the sign of the cross product (v - u) x (p - u)
+        return np.sign((v[:, 0] - u[:, 0]) * (p[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (p[:, 0] - u[:, 0]))
+
+    cross = (side(c, a, b) * side(d, a, b) < 0) & (side(a, c, d) * side(b, c, d) < 0)
+    ends = np.min([_point_segment(a, c, d), _point_segment(b, c, d), _point_segment(c, a, b), _point_segment(d, a, b)], axis=0)
+    return np.where(cross, 0.0, ends) - 2 * radius
 
 
 def test_self_collision_clearance_is_the_link_distance():
