@@ -17,18 +17,24 @@ def fk_points(q: np.ndarray) -> np.ndarray:
 
 
 def min_clearance(q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """(K, 3) -> (K,) smallest distance from a link segment to an obstacle boundary (brute force)."""
-    if len(centers) == 0:
-        return np.full(len(q), np.inf)
+    """(K, 3) -> (K,) smallest distance from a link segment to an obstacle boundary (brute force:
+    every link against every disc, ``|c - a - t (b - a)| - r`` with t the clipped projection; the
+    coordinates kept apart, x and y arrays, which numpy handles far faster than a last axis of 2)."""
     out = np.full(len(q), np.inf)
+    if len(centers) == 0:
+        return out
+    cx, cy, r = centers[None, :, 0], centers[None, :, 1], radii[None, :]
     for i0 in range(0, len(q), 20000):
         P = fk_points(q[i0 : i0 + 20000])
-        a, b = P[:, :-1, None, :], P[:, 1:, None, :]
-        c = centers[None, None, :, :]
-        ab = b - a
-        t = np.clip(np.sum((c - a) * ab, -1) / np.sum(ab * ab, -1), 0, 1)
-        d = np.linalg.norm(a + t[..., None] * ab - c, axis=-1) - radii[None, None, :]
-        out[i0 : i0 + 20000] = d.min(axis=(1, 2))
+        best = np.full(len(P), np.inf)
+        for i in range(P.shape[1] - 1):
+            ax, ay = P[:, i, 0, None], P[:, i, 1, None]
+            ux, uy = P[:, i + 1, 0, None] - ax, P[:, i + 1, 1, None] - ay
+            vx, vy = cx - ax, cy - ay
+            t = np.clip((vx * ux + vy * uy) / (ux * ux + uy * uy), 0.0, 1.0)
+            dx, dy = vx - t * ux, vy - t * uy
+            np.minimum(best, (np.sqrt(dx * dx + dy * dy) - r).min(axis=1), out=best)
+        out[i0 : i0 + 20000] = best
     return out
 
 
