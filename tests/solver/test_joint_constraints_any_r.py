@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 from closed_form import preimage
-from independent import box_point_distance, panda_flange
+from independent import box_point_distance, panda_flange, panda_frames
 from scipy.optimize import least_squares
 
 from ftplan.solver import UnreachableTargetError, joint_constraints, kinematics, planar_robot, preset
@@ -35,20 +35,48 @@ def _task(q, task):
     return T[:3, 3] if task == "position" else np.concatenate([T[:3, 3], T[:3, 2]])
 
 
+def _task_jacobian(q, task):
+    """The geometric Jacobian of :func:`_task` by the test's DH frames: joint i turns about the z
+    axis z_i of its frame (Craig's convention) through its origin p_i, so the flange position moves
+    by z_i x (p - p_i) and the flange's z axis by z_i x z (checked against central differences in
+    :func:`test_the_tests_jacobian_is_the_derivative_of_its_task`)."""
+    frames = panda_frames(q)
+    p, z = frames[-1][:3, 3], frames[-1][:3, 2]
+    axes = np.array([T[:3, 2] for T in frames[:7]])
+    origins = np.array([T[:3, 3] for T in frames[:7]])
+    J = np.cross(axes, p - origins).T
+    return J if task == "position" else np.vstack([J, np.cross(axes, z).T])
+
+
+def test_the_tests_jacobian_is_the_derivative_of_its_task():
+    rng = np.random.default_rng(2)
+    for task in ("position", "axis"):
+        for q in rng.uniform(-2.5, 2.5, (5, 7)):
+            h = 1e-6
+            fd = np.column_stack([(_task(q + h * e, task) - _task(q - h * e, task)) / (2 * h) for e in np.eye(7)])
+            assert np.allclose(_task_jacobian(q, task), fd, atol=1e-8)
+
+
 def _solve_locked(robot, task, x, j, v, starts):
-    """Bounded least squares over the joints other than j (j fixed at v), with the test's FK, from
-    each start in turn: the first configuration reaching x within 1e-7, or None."""
+    """Bounded least squares over the joints other than j (j fixed at v), with the test's FK and
+    its Jacobian, from each start in turn: the first configuration reaching x within 1e-7, or None."""
     free = [i for i in range(robot.n) if i != j]
     lo, hi = robot.lower[free], robot.upper[free]
 
-    def res(z):
+    def full(z):
         q = np.empty(robot.n)
         q[free], q[j] = z, v
-        return _task(q, task) - x
+        return q
+
+    def res(z):
+        return _task(full(z), task) - x
+
+    def jac(z):
+        return _task_jacobian(full(z), task)[:, free]
 
     for s in starts:
         z0 = np.clip(np.asarray(s, float)[free], lo + 1e-9, hi - 1e-9)
-        sol = least_squares(res, z0, bounds=(lo, hi), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=400)
+        sol = least_squares(res, z0, jac=jac, bounds=(lo, hi), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=400)
         if np.linalg.norm(sol.fun) < 1e-7:
             q = np.empty(robot.n)
             q[free], q[j] = sol.x, v
