@@ -195,9 +195,12 @@ def exact_and_model(robot, meshes, k: int = 2000) -> tuple[np.ndarray, np.ndarra
         bvh.beginModel(len(V), len(F))
         bvh.addSubModel(V, F.astype(np.int64))
         bvh.endModel()
-        objects.setdefault(link, []).append((body, fcl.CollisionObject(bvh, fcl.Transform())))
+        centre = V.mean(axis=0)  # a ball around the mesh: its centre and the farthest vertex
+        ball = float(np.linalg.norm(V - centre, axis=1).max())
+        objects.setdefault(link, []).append((body, fcl.CollisionObject(bvh, fcl.Transform()), centre, ball))
     el = robot.element_link
     pairs = sorted({tuple(sorted((el[i], el[j]))) for i, j in robot.element_pairs})
+    mesh_pairs = [(oa, ob) for a, b in pairs for oa in objects[a] for ob in objects[b]]
     lo = np.where(robot.continuous, -np.pi, robot.lower)
     hi = np.where(robot.continuous, np.pi, robot.upper)
     Q = np.random.default_rng(0).uniform(lo, hi, (k, robot.n))
@@ -207,10 +210,18 @@ def exact_and_model(robot, meshes, k: int = 2000) -> tuple[np.ndarray, np.ndarra
     for i, q in enumerate(Q):
         T = robot.body_frames(q[None])[0]
         for objs in objects.values():
-            for body, o in objs:
+            for body, o, _, _ in objs:
                 o.setTransform(fcl.Transform(T[body, :3, :3], T[body, :3, 3]))
-        exact[i] = min(fcl.distance(oa, ob, fcl.DistanceRequest(), fcl.DistanceResult())
-                       for a, b in pairs for _, oa in objects[a] for _, ob in objects[b])
+        # the pairs in the order of their balls' gaps, a lower bound of their distance: once that
+        # bound reaches the smallest exact distance so far, no later pair can be nearer
+        gaps = [float(np.linalg.norm(T[ba][:3, :3] @ ca + T[ba][:3, 3] - T[bb][:3, :3] @ cb - T[bb][:3, 3])) - ra - rb
+                for (ba, _, ca, ra), (bb, _, cb, rb) in mesh_pairs]
+        best = np.inf
+        for g, ((_, oa, _, _), (_, ob, _, _)) in sorted(zip(gaps, mesh_pairs), key=lambda t: t[0]):
+            if g >= best:
+                break
+            best = min(best, fcl.distance(oa, ob, fcl.DistanceRequest(), fcl.DistanceResult()))
+        exact[i] = best
     return exact, model
 
 
