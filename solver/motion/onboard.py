@@ -44,11 +44,11 @@ def densify(pts: np.ndarray, step: float) -> np.ndarray:
     d = np.diff(pts, axis=0)
     pieces = np.maximum(1, np.ceil(np.sqrt(np.einsum("ij,ij->i", d, d)) / step)).astype(np.intp)
     seg = np.repeat(np.arange(len(d)), pieces)
+    ends = np.cumsum(pieces)  # segment i's last piece is row ends[i] - 1
     # the k-th of a segment's m pieces ends at u = k / m (k = 1..m: u = 1 is the segment's end vertex)
-    k = np.arange(1, len(seg) + 1) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-    u = k / pieces[seg]
-    out = pts[seg] + u[:, None] * d[seg]
-    out[np.cumsum(pieces) - 1] = pts[1:]  # the vertices exactly, not a + 1 * (b - a)
+    k = np.arange(1, len(seg) + 1) - np.repeat(ends - pieces, pieces)
+    out = pts[seg] + (k / pieces[seg])[:, None] * d[seg]
+    out[ends - 1] = pts[1:]  # the vertices exactly, not a + 1 * (b - a)
     return np.vstack([pts[:1], out])
 
 

@@ -111,7 +111,14 @@ class Environment:
         self.obstacles: Scene = scene if self._discs is None else self._discs
         self._polyline = type(robot).collision_segments is Robot.collision_segments
         self._memo: dict[bytes, float] = {}
-        self._spans, self._pair_span = _pair_spans(robot, self.pairs)
+        self._spans, pair_span = _pair_spans(robot, self.pairs)
+        #: the self pairs (I, J) in the order of their spans and where each span's run of them starts:
+        #: every span has a pair (the spans are the pairs' own), so one reduction per run is its minimum
+        self._span_runs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        if pair_span is not None:
+            order = np.argsort(pair_span, kind="stable")
+            runs = np.flatnonzero(np.r_[True, np.diff(pair_span[order]) != 0])
+            self._span_runs = (self.pairs[order, 0], self.pairs[order, 1], runs)
         self._levers: np.ndarray | None = None
 
     def __len__(self) -> int:
@@ -237,13 +244,9 @@ class Environment:
         and their minimum is :meth:`clearance`: a proof may take each column with its own bound.
         The time budget is checked before each block of :data:`CHANNEL_BLOCK` configurations."""
         th = np.atleast_2d(np.asarray(thetas, dtype=float))
-        assert self._spans is not None and self._pair_span is not None
+        assert self._spans is not None and self._span_runs is not None
         out = np.full((len(th), 1 + len(self._spans)), np.inf)
-        # the pairs in the order of their spans, so that each span's pairs are one run of columns
-        # (every span has a pair: the spans are the pairs' own) and a reduction gives its minimum
-        order = np.argsort(self._pair_span, kind="stable")
-        I, J = self.pairs[order, 0], self.pairs[order, 1]
-        starts = np.flatnonzero(np.r_[True, np.diff(self._pair_span[order]) != 0])
+        I, J, starts = self._span_runs
         r_i, r_j = self.radius[I], self.radius[J]
         for k0 in range(0, len(th), CHANNEL_BLOCK):
             check_deadline("the clearance channels")
