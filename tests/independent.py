@@ -65,11 +65,12 @@ def trans(x: float, y: float, z: float) -> np.ndarray:
 # ------------------------------------------------------------------ paths
 def dense(path: np.ndarray, step: float) -> np.ndarray:
     """Samples of a joint-space polyline, inf-norm spacing <= step [rad]."""
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
-        m = max(1, math.ceil(float(np.max(np.abs(b - a))) / step))
-        out.append(a + np.linspace(0, 1, m + 1)[1:, None] * (b - a))
-    return np.concatenate(out)
+    d = np.diff(path, axis=0)
+    m = np.maximum(1, np.ceil(np.abs(d).max(axis=1, initial=0.0) / step)).astype(int)
+    # segment i gives the points a_i + (k / m_i) (b_i - a_i), k = 1..m_i
+    i = np.repeat(np.arange(len(d)), m)
+    k = np.concatenate([np.arange(1, mi + 1) for mi in m]) if len(m) else np.zeros(0)
+    return np.concatenate([path[:1], path[i] + (k / m[i])[:, None] * d[i]])
 
 
 def point_at(path: np.ndarray, s: float) -> np.ndarray:

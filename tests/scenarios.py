@@ -1,6 +1,6 @@
-"""Independent geometry of planar3-100 for the tests (no solver code): joint points, brute-force
-clearance, path densification.  The 002 scenarios themselves come from the solver's one generator,
-:func:`ftplan.study.draw_scenario`."""
+"""Independent geometry of planar3-100 for the tests (no solver code): joint points and brute-force
+clearance (paths are sampled by :func:`independent.dense`).  The 002 scenarios themselves come from
+the solver's one generator, :func:`ftplan.study.draw_scenario`."""
 
 from __future__ import annotations
 
@@ -36,16 +36,6 @@ def min_clearance(q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.n
             np.minimum(best, (np.sqrt(dx * dx + dy * dy) - r).min(axis=1), out=best)
         out[i0 : i0 + 20000] = best
     return out
-
-
-def densify(path: np.ndarray, step: float) -> np.ndarray:
-    """Samples of a joint-space polyline with inf-norm spacing <= step."""
-    d = np.diff(path, axis=0)
-    m = np.maximum(1, np.ceil(np.abs(d).max(axis=1, initial=0.0) / step)).astype(int)
-    # segment i gives the points a_i + (k / m_i) (b_i - a_i), k = 1..m_i
-    i = np.repeat(np.arange(len(d)), m)
-    k = np.concatenate([np.arange(1, mi + 1) for mi in m]) if len(m) else np.zeros(0)
-    return np.concatenate([path[:1], path[i] + (k / m[i])[:, None] * d[i]])
 
 
 def tip(q: np.ndarray) -> np.ndarray:

@@ -9,7 +9,8 @@ import math
 
 import numpy as np
 import pytest
-from scenarios import densify, min_clearance, tip
+from independent import dense
+from scenarios import min_clearance, tip
 
 from ftplan.service.cli.main import main
 
@@ -40,7 +41,7 @@ def test_plan_contract(capsys, monkeypatch):
     assert np.linalg.norm(tip(path[-1])[0] - REQ["goal"]) < 1e-6
     c = np.array([o["center"] for o in REQ["obstacles"]], float)
     r = np.array([o["radius"] for o in REQ["obstacles"]], float)
-    assert min_clearance(densify(path, math.radians(0.1)), c, r).min() > 0
+    assert min_clearance(dense(path, math.radians(0.1)), c, r).min() > 0
     box = np.array(resp["failure_box"])
     assert np.all(path >= box[:, 0] - 1e-12) and np.all(path <= box[:, 1] + 1e-12)
     assert set(resp["timings_ms"]) == {"manifolds", "obstacle_free", "necessary", "sufficient", "total"}

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from independent import panda_flange
-from scenarios import densify, min_clearance, tip
+from independent import dense, panda_flange
+from scenarios import min_clearance, tip
 
 from ftplan.solver import InvalidInputError, Obstacles, kinematics, plan, preset
 from ftplan.solver.motion import onboard
@@ -143,7 +143,7 @@ def test_planar_recoveries_equal_the_planners_and_check(planar):
         table = read_table(form)
         for _, path in _same_as_the_planner(planar, table, range(3), np.linspace(0, 1, 13)):
             np.testing.assert_allclose(tip(path[-1])[0], planar.goal, atol=1e-6)
-            assert min_clearance(densify(path, 0.002), *DISC).min() > 0
+            assert min_clearance(dense(path, 0.002), *DISC).min() > 0
 
 
 def test_a_failure_given_by_configuration(planar):

@@ -11,8 +11,8 @@ from collections import deque
 import numpy as np
 import pytest
 from closed_form import preimage
-from independent import torus_labels
-from scenarios import densify, min_clearance, tip
+from independent import dense, torus_labels
+from scenarios import min_clearance, tip
 from test_planning import _slice_connected
 
 from ftplan.solver import InvalidInputError, TimeBudgetExceededError, planar_robot, preset
@@ -50,8 +50,8 @@ def _check_recovery(p, rec, j, q_fail, centers, radii, scale=1.0):
     assert np.all(rec.path[:, j] == rec.locked_value)
     assert np.max(np.abs(rec.path[0] - q_fail)) <= 1e-9
     assert np.linalg.norm(tip(rec.path[-1])[0] / scale - p.goal) <= 1e-6 * 300 / scale
-    dense = densify(rec.path, math.radians(0.1))
-    assert min_clearance(dense, centers * scale, radii * scale).min() > 0
+    samples = dense(rec.path, math.radians(0.1))
+    assert min_clearance(samples, centers * scale, radii * scale).min() > 0
 
 
 def _check_plan(p, xs, centers, radii, points=20, scale=1.0):
@@ -61,7 +61,7 @@ def _check_plan(p, xs, centers, radii, points=20, scale=1.0):
     assert np.max(np.linalg.norm(np.diff(path, axis=0), axis=1)) <= math.radians(2.0) * (1 + 1e-9)
     assert np.linalg.norm(tip(p.start_configuration)[0] / scale - xs) <= 1e-6 * 300 / scale
     assert np.linalg.norm(tip(p.goal_configuration)[0] / scale - p.goal) <= 1e-6 * 300 / scale
-    assert min_clearance(densify(path, math.radians(0.1)), centers * scale, radii * scale).min() > 0
+    assert min_clearance(dense(path, math.radians(0.1)), centers * scale, radii * scale).min() > 0
     for j in range(3):
         for s in np.linspace(0.0, 1.0, points):
             q = _point_at(path, float(s))

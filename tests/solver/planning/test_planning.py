@@ -10,8 +10,8 @@ import pytest
 from closed_form import preimage
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from independent import torus_labels
-from scenarios import densify, min_clearance, tip
+from independent import dense, torus_labels
+from scenarios import min_clearance, tip
 
 from ftplan.solver import UnreachableTargetError, preset
 from ftplan.solver.geometry.arm import Obstacles
@@ -125,14 +125,14 @@ def _check_recoveries(p, centers, radii, points=50):
     path = p.path
     assert np.max(np.linalg.norm(np.diff(path, axis=0), axis=1)) <= math.radians(2.0) * (1 + 1e-9)
     assert np.linalg.norm(tip(p.goal_configuration)[0] - p.goal) < 1e-6 * 300
-    assert min_clearance(densify(path, math.radians(0.1)), centers, radii).min() > 0
+    assert min_clearance(dense(path, math.radians(0.1)), centers, radii).min() > 0
     for j in range(3):
         for s in np.linspace(0.0, 1.0, points):
             rec = recovery_path(p, j, at=float(s))
             assert np.all(rec.path[:, j] == rec.locked_value)
             assert np.linalg.norm(tip(rec.path[-1])[0] - p.goal) <= 1e-6 * 300
-            dense = densify(rec.path, math.radians(0.1))
-            assert min_clearance(dense, centers, radii).min() > 0, (j, s)
+            samples = dense(rec.path, math.radians(0.1))
+            assert min_clearance(samples, centers, radii).min() > 0, (j, s)
             # it starts where the failure happened
             seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
             assert np.min(np.linalg.norm(path - rec.path[0], axis=1)) <= seg.max()
@@ -235,7 +235,7 @@ def _check_recovery_apart(p, j: int, s: float, centers: np.ndarray, radii: np.nd
     assert rec.locked_joint == j and abs(rec.locked_value - q_fail[j]) <= 1e-12
     assert np.all(rec.path[:, j] == rec.locked_value)  # the locked joint never moves
     assert np.linalg.norm(tip(rec.path[-1])[0] - p.goal) <= 1e-6 * 300, (j, s)
-    assert min_clearance(densify(rec.path, math.radians(0.05)), centers, radii).min() > 0, (j, s)
+    assert min_clearance(dense(rec.path, math.radians(0.05)), centers, radii).min() > 0, (j, s)
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -260,7 +260,7 @@ def test_start_and_goal_closer_than_a_step_recover_from_every_failure(radius, an
         return
     assert np.linalg.norm(tip(p.path[0])[0] - xs) <= 1e-6 * 300
     assert np.linalg.norm(tip(p.path[-1])[0] - g) <= 1e-6 * 300
-    assert min_clearance(densify(p.path, math.radians(0.05)), c, r).min() > 0
+    assert min_clearance(dense(p.path, math.radians(0.05)), c, r).min() > 0
     for j in range(3):
         for s in (0.0, 0.25, 0.5, 0.75, 1.0, *extra):
             _check_recovery_apart(p, j, float(s), c, r)
